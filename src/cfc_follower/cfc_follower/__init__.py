@@ -1,0 +1,1 @@
+"""The formation model, its spring and damper forces, and the follower controller."""

@@ -1,0 +1,1 @@
+"""Path generation from waypoints and the leader vehicle that tracks the path."""

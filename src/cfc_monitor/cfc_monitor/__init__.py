@@ -1,0 +1,1 @@
+"""The formation monitor: potential energy, free-length errors and visualization markers."""

@@ -1,0 +1,13 @@
+# The formation's stored energy and its per-edge state, published by cfc_monitor.
+
+# Stamp: the instant of the poses the energy was computed from. frame_id: unused.
+std_msgs/Header header
+
+# Linear-spring potential energy, seed eq. 4-42: sum over edges of 1/2 k (DL - |L|)^2 [J].
+float64 potential_energy
+
+# Torsional-spring energy, sum of 1/2 k_t dtheta^2 [J], kept apart from the seed's sum.
+float64 torsional_energy
+
+# One entry per edge of the formation graph, in the order of the formation file.
+EdgeState[] edges

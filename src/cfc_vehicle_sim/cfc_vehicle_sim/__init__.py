@@ -1,0 +1,1 @@
+"""One dynamics node per vehicle: the front-steered (tricycle) vehicle model."""
