@@ -1,0 +1,191 @@
+"""
+The front-steered (tricycle) vehicle model of SPEC section 2 (seed ch. 4, eq. 4-8, 4-13 ...).
+
+State vector ``x`` (numpy array of 5 floats):
+
+====  =========================  ======  ======================================
+ idx   name                        unit    meaning
+====  =========================  ======  ======================================
+  0    ``X``      position x        m       rear-axle centre, world frame (map)
+  1    ``Y``      position y        m       rear-axle centre, world frame (map)
+  2    ``YAW``    heading theta     rad     counter-clockwise from world x (REP-103)
+  3    ``SPEED``  speed V           m/s     of the rear-axle centre along the heading
+  4    ``STEER``  steering phi      rad     front-wheel angle, positive left
+====  =========================  ======  ======================================
+
+Input vector ``u`` (2 floats), held constant over one step:
+
+- ``u[0]``: throttle force f [N] after saturation (`effective_throttle`);
+- ``u[1]``: steering rate phi_dot [rad/s] after the rate limit (`steering_rate`).
+
+The seed's Lagrange equations in x and y (4-24, 4-28) are integrated on the rolling
+constraint, with the arc length as the coordinate (SPEC section 2):
+
+    d/dt (M(phi) V) = f - f_friction,   f_friction = k_d m V
+    x_dot = V cos(theta),  y_dot = V sin(theta),  theta_dot = V tan(phi) / L   (4-8)
+    M(phi) = m + m tan^2(phi) / 4 + Izz tan^2(phi) / L^2                        (4-14)
+
+Saturation and rate limits are separate named functions; `step` applies them around one
+fourth-order Runge-Kutta step (`rk4_step`), the only integrator of the project.
+"""
+
+import math
+
+import numpy as np
+
+X, Y, YAW, SPEED, STEER = range(5)
+STATE_NAMES = ('x', 'y', 'yaw', 'speed', 'steering_angle')
+
+
+def make_state(x=0.0, y=0.0, yaw=0.0, speed=0.0, steering_angle=0.0):
+    """Return a state vector from named components (units as in the module table)."""
+    return np.array([x, y, yaw, speed, steering_angle], dtype=float)
+
+
+def generalized_mass(steering_angle, params):
+    """
+    Return M(phi) = m + m tan^2(phi) / 4 + Izz tan^2(phi) / L^2 [kg] (seed eq. 4-14).
+
+    The kinetic energy of the vehicle is 1/2 M(phi) V^2.
+    """
+    tan2 = math.tan(steering_angle) ** 2
+    return params.mass * (1.0 + tan2 / 4.0) + params.izz * tan2 / params.wheelbase ** 2
+
+
+def generalized_mass_derivative(steering_angle, params):
+    """Return dM/dphi = (m/2 + 2 Izz / L^2) tan(phi) / cos^2(phi) [kg/rad]."""
+    return ((params.mass / 2.0 + 2.0 * params.izz / params.wheelbase ** 2)
+            * math.tan(steering_angle) / math.cos(steering_angle) ** 2)
+
+
+def friction_force(speed, params):
+    """Return the viscous friction force k_d m V [N], opposing the motion."""
+    return params.friction_coefficient * params.mass * speed
+
+
+def vehicle_dynamics(t, x, u, params):
+    """
+    Return the state derivative x_dot = f(t, x, u, params) of the tricycle model.
+
+    Parameters
+    ----------
+    t : float
+        Time [s]; the model is time-invariant.
+    x : numpy.ndarray
+        State (x, y, theta, V, phi), see the module table.
+    u : sequence of float
+        Input (f [N], phi_dot [rad/s]).
+    params : VehicleParameters
+        The vehicle.
+
+    Returns
+    -------
+    numpy.ndarray
+        (x_dot, y_dot, theta_dot, V_dot, phi_dot). V_dot solves
+        M V_dot + M'(phi) phi_dot V = f - f_friction.
+
+    """
+    yaw, speed, steer = x[YAW], x[SPEED], x[STEER]
+    throttle, steer_rate = u
+    mass = generalized_mass(steer, params)
+    mass_rate = generalized_mass_derivative(steer, params) * steer_rate
+    speed_rate = (throttle - friction_force(speed, params) - mass_rate * speed) / mass
+    return np.array([
+        speed * math.cos(yaw),
+        speed * math.sin(yaw),
+        speed * math.tan(steer) / params.wheelbase,
+        speed_rate,
+        steer_rate,
+    ])
+
+
+def rk4_step(dynamics, t, x, u, dt, params):
+    """Advance ``x`` by one classical fourth-order Runge-Kutta step of ``dt`` seconds."""
+    k1 = dynamics(t, x, u, params)
+    k2 = dynamics(t + dt / 2.0, x + dt / 2.0 * k1, u, params)
+    k3 = dynamics(t + dt / 2.0, x + dt / 2.0 * k2, u, params)
+    k4 = dynamics(t + dt, x + dt * k3, u, params)
+    return x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def clamp(value, low, high):
+    """Return ``value`` limited to [low, high]."""
+    return min(max(value, low), high)
+
+
+def saturate_throttle(throttle_force, params):
+    """Limit a commanded throttle force to [-f_max, f_max] [N]."""
+    return clamp(throttle_force, -params.max_throttle_force, params.max_throttle_force)
+
+
+def effective_throttle(throttle_force, speed, params):
+    """
+    Return the force that acts during a step [N], from a saturated throttle force.
+
+    Without reverse, a negative force is a brake: it acts only while the vehicle moves
+    forward, so a vehicle at rest stays at rest instead of creeping backwards.
+    """
+    if not params.allow_reverse and throttle_force < 0.0 and speed <= 0.0:
+        return 0.0
+    return throttle_force
+
+
+def saturate_steering(steering_angle, params):
+    """Limit a commanded steering angle to [-phi_max, phi_max] [rad]."""
+    return clamp(steering_angle, -params.max_steering_angle, params.max_steering_angle)
+
+
+def steering_rate(steering_command, steering_angle, dt, params):
+    """
+    Return the steering rate [rad/s] that moves phi toward the command over one step.
+
+    The command is first limited to the steering range; the rate is the one that would
+    reach it in ``dt``, limited to the steering-rate limit.
+    """
+    target = saturate_steering(steering_command, params)
+    return clamp((target - steering_angle) / dt,
+                 -params.max_steering_rate, params.max_steering_rate)
+
+
+def limit_speed(speed, params):
+    """Limit V to [0, V_max], or [-V_max, V_max] with reverse enabled [m/s]."""
+    low = -params.max_speed if params.allow_reverse else 0.0
+    return clamp(speed, low, params.max_speed)
+
+
+def step(x, throttle_command, steering_command, dt, params, t=0.0):
+    """
+    Advance the vehicle by one step of ``dt`` seconds under a held command.
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        State (x, y, theta, V, phi) at the start of the step.
+    throttle_command : float
+        Commanded throttle force [N]; negative brakes. Clamped to the force limit.
+    steering_command : float
+        Commanded steering angle [rad]; clamped to the steering limit and followed at
+        the steering-rate limit.
+    dt : float
+        Step [s] (10 ms in the seed's simulator).
+    params : VehicleParameters
+        The vehicle.
+    t : float
+        Time at the start of the step [s].
+
+    Returns
+    -------
+    (numpy.ndarray, float, float)
+        The state at the end of the step, the force that acted [N], and the steering
+        rate that acted [rad/s].
+
+    """
+    throttle = effective_throttle(saturate_throttle(throttle_command, params), x[SPEED], params)
+    rate = steering_rate(steering_command, x[STEER], dt, params)
+    x_next = rk4_step(vehicle_dynamics, t, x, (throttle, rate), dt, params)
+    # phi is linear in time over the step: set it exactly, so it never leaves its limits
+    # through rounding.
+    x_next[STEER] = saturate_steering(x[STEER] + rate * dt, params)
+    x_next[SPEED] = limit_speed(x_next[SPEED], params)
+    x_next[YAW] = math.remainder(x_next[YAW], 2.0 * math.pi)
+    return x_next, throttle, rate

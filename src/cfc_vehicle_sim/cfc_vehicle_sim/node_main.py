@@ -1,0 +1,67 @@
+"""
+The one ``main()`` of every cfc node: start-up errors, spinning and shutdown.
+
+Every package's console script calls `run_node`, so the choice of executor and the
+signal handling live here once. Bad start-up input (a parameter out of range, an
+unreadable parameter file, an invalid configuration) prints one line naming the node and
+exits with 2; SIGINT and SIGTERM shut the node down cleanly with exit code 0.
+"""
+
+import re
+import sys
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+EXIT_BAD_INPUT = 2
+
+
+def _one_line(error):
+    # rcl appends source locations (", at /project/src/...") that mean nothing to a user.
+    text = re.split(r', at /', str(error))[0]
+    return ' '.join(text.split())
+
+
+def run_node(node_factory, name, args=None):
+    """
+    Initialise rclpy, build the node with ``node_factory()``, spin it, shut down.
+
+    Parameters
+    ----------
+    node_factory : callable
+        Returns the node; may raise ValueError or ParameterException on bad input.
+    name : str
+        The executable's name, prefixed to error messages.
+    args : list of str, optional
+        Command-line arguments (``--ros-args ...``); default ``sys.argv``.
+
+    Returns
+    -------
+    int
+        The process exit code.
+
+    """
+    try:
+        rclpy.init(args=args)
+    except _rclpy.RCLError as error:
+        print(f'{name}: {_one_line(error)}', file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        node = node_factory()
+    except (ValueError, ParameterException) as error:
+        print(f'{name}: {_one_line(error)}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return EXIT_BAD_INPUT
+    except (KeyboardInterrupt, ExternalShutdownException):
+        rclpy.try_shutdown()
+        return 0
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,210 @@
+"""The front-steered vehicle model: closed forms, conservation laws and limits."""
+
+import dataclasses
+import math
+
+from cfc_vehicle_sim import model
+from cfc_vehicle_sim.parameters import load_vehicle_parameters, VehicleParameters
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+
+DT = 0.01
+DEFAULT = VehicleParameters()
+FRICTIONLESS = dataclasses.replace(DEFAULT, friction_coefficient=0.0)
+
+
+def run(x, seconds, params, throttle, steering):
+    """Step ``seconds`` under commands that may be callables of the time."""
+    t = 0.0
+    states = [x]
+    for _ in range(int(round(seconds / DT))):
+        f = throttle(t, x) if callable(throttle) else throttle
+        phi = steering(t, x) if callable(steering) else steering
+        x, _, _ = model.step(x, f, phi, DT, params, t)
+        t += DT
+        states.append(x)
+    return np.array(states)
+
+
+def test_defaults_are_table_5_1_and_spec():
+    assert DEFAULT.mass == 75.0
+    assert DEFAULT.wheelbase == 1.0
+    assert DEFAULT.max_throttle_force == 50.0
+    assert DEFAULT.max_speed == 5.0
+    assert DEFAULT.friction_coefficient == 0.2
+    assert math.degrees(DEFAULT.max_steering_angle) == pytest.approx(30.0)
+    assert DEFAULT.izz == pytest.approx(75.0 * (1.0 + 0.36) / 12.0)
+    assert DEFAULT.min_turning_radius == pytest.approx(math.sqrt(3.0))
+    assert DEFAULT.terminal_speed == pytest.approx(10.0 / 3.0)
+
+
+def test_generalized_mass_known_values_and_derivative():
+    assert model.generalized_mass(0.0, DEFAULT) == DEFAULT.mass
+    phi = 0.4
+    tan2 = math.tan(phi) ** 2
+    assert model.generalized_mass(phi, DEFAULT) == pytest.approx(
+        75.0 + 75.0 * tan2 / 4.0 + DEFAULT.izz * tan2)
+    # The analytic derivative against a central difference.
+    h = 1e-6
+    numeric = (model.generalized_mass(phi + h, DEFAULT)
+               - model.generalized_mass(phi - h, DEFAULT)) / (2 * h)
+    assert model.generalized_mass_derivative(phi, DEFAULT) == pytest.approx(numeric, rel=1e-8)
+    assert model.generalized_mass_derivative(0.0, DEFAULT) == 0.0
+
+
+@pytest.mark.parametrize('steering', [0.1, 0.3, -0.5])
+def test_constant_steering_and_speed_gives_circle_of_radius_l_over_tan_phi(steering):
+    speed = 2.0
+    radius = DEFAULT.wheelbase / math.tan(steering)
+    # Throttle that exactly balances the friction keeps the speed constant.
+    throttle = model.friction_force(speed, DEFAULT)
+    x0 = model.make_state(speed=speed, steering_angle=steering)
+    lap = 2.0 * math.pi * abs(radius) / speed
+    states = run(x0, lap, DEFAULT, throttle, steering)
+    centre = np.array([0.0, radius])
+    distance = np.hypot(states[:, 0] - centre[0], states[:, 1] - centre[1])
+    assert np.max(np.abs(distance - abs(radius))) < 1e-3
+    assert_allclose(states[:, model.SPEED], speed, rtol=1e-12)
+    # After one lap (to the nearest step) it is back where it started.
+    closing = abs(lap - round(lap / DT) * DT) * speed
+    assert math.hypot(states[-1, 0], states[-1, 1]) < 1e-3 + closing
+
+
+def test_generalized_momentum_is_conserved_while_steering_varies():
+    # No force, no friction: d/dt(M V) = 0 although phi, and so M, keeps changing.
+    x0 = model.make_state(speed=3.0)
+
+    def steering(t, x):
+        return 0.5 * math.sin(0.7 * t) + 0.2 * math.sin(2.3 * t)
+
+    states = run(x0, 60.0, FRICTIONLESS, 0.0, steering)
+    momentum = np.array([model.generalized_mass(s[model.STEER], FRICTIONLESS) * s[model.SPEED]
+                         for s in states])
+    assert np.ptp(states[:, model.STEER]) > 0.5  # the steering really did vary
+    assert np.ptp(states[:, model.SPEED]) > 0.1  # so did the speed, as M changed
+    assert np.max(np.abs(momentum / momentum[0] - 1.0)) < 1e-6
+
+
+def test_friction_alone_decays_speed_exponentially():
+    x0 = model.make_state(speed=4.0)
+    states = run(x0, 20.0, DEFAULT, 0.0, 0.0)
+    t = np.arange(len(states)) * DT
+    expected = 4.0 * np.exp(-DEFAULT.friction_coefficient * t)
+    assert_allclose(states[:, model.SPEED], expected, rtol=1e-4)
+
+
+def test_full_throttle_reaches_terminal_speed():
+    states = run(model.make_state(), 60.0, DEFAULT, 1e6, 0.0)  # clamped to 50 N
+    assert states[-1, model.SPEED] == pytest.approx(50.0 / (0.2 * 75.0), rel=1e-4)
+    assert np.all(np.diff(states[:, model.SPEED]) >= 0.0)
+    # It is a straight line along x.
+    assert np.max(np.abs(states[:, model.Y])) == 0.0
+
+
+def test_speed_cap_holds_without_friction():
+    states = run(model.make_state(), 30.0, FRICTIONLESS, 50.0, 0.0)
+    assert np.max(states[:, model.SPEED]) == DEFAULT.max_speed
+    assert states[-1, model.SPEED] == DEFAULT.max_speed
+
+
+def test_braking_stops_and_never_reverses():
+    states = run(model.make_state(speed=3.0), 20.0, DEFAULT, -50.0, 0.0)
+    speeds = states[:, model.SPEED]
+    assert np.min(speeds) >= 0.0
+    assert speeds[-1] == 0.0
+    stopped = int(np.argmax(speeds == 0.0))
+    # Once at rest it stays where it stopped: no creeping backwards under the brake.
+    assert np.all(np.diff(states[:, model.X]) >= 0.0)
+    assert np.ptp(states[stopped:, model.X]) == 0.0
+
+
+def test_reverse_when_enabled():
+    reverse = dataclasses.replace(DEFAULT, allow_reverse=True)
+    states = run(model.make_state(), 10.0, reverse, -50.0, 0.0)
+    assert states[-1, model.SPEED] < -1.0
+    assert states[-1, model.X] < 0.0
+
+
+def test_steering_follows_a_step_at_exactly_the_rate_limit():
+    states = run(model.make_state(speed=1.0), 1.0, DEFAULT, 0.0, 0.3)
+    steer = states[:, model.STEER]
+    rate = DEFAULT.max_steering_rate
+    for k in range(len(steer)):
+        assert steer[k] == pytest.approx(min(k * DT * rate, 0.3), abs=1e-12)
+
+
+def test_steering_never_exceeds_its_limit_or_its_rate():
+    rng = np.random.default_rng(7)
+    commands = rng.uniform(-3.0, 3.0, size=2000)
+    x = model.make_state(speed=2.0)
+    previous = x[model.STEER]
+    for command in commands:
+        x, _, rate = model.step(x, 10.0, command, DT, DEFAULT)
+        assert abs(x[model.STEER]) <= DEFAULT.max_steering_angle
+        assert abs(rate) <= DEFAULT.max_steering_rate
+        assert abs(x[model.STEER] - previous) <= DEFAULT.max_steering_rate * DT + 1e-15
+        previous = x[model.STEER]
+
+
+def test_rk4_is_fourth_order():
+    # Halving the step shrinks the global error about 16 times.
+    x0 = model.make_state(speed=2.0)
+    u = (20.0, 0.3)
+
+    def integrate(dt, seconds=1.0):
+        x = x0
+        for k in range(int(round(seconds / dt))):
+            x = model.rk4_step(model.vehicle_dynamics, k * dt, x, u, dt, DEFAULT)
+        return x
+
+    reference = integrate(1e-4)
+    errors = [np.max(np.abs(integrate(dt) - reference)) for dt in (0.1, 0.05)]
+    assert 12.0 < errors[0] / errors[1] < 20.0
+
+
+def test_at_rest_with_zero_input_nothing_moves():
+    x = model.make_state(x=1.0, y=2.0, yaw=0.5)
+    x_next, throttle, rate = model.step(x, 0.0, 0.0, DT, DEFAULT)
+    assert_allclose(x_next, x, atol=0.0)
+    assert throttle == 0.0 and rate == 0.0
+
+
+@pytest.mark.parametrize('field, value, message', [
+    ('mass', 0.0, 'mass must be > 0'),
+    ('mass', -1.0, 'mass must be > 0'),
+    ('wheelbase', 0.0, 'wheelbase must be > 0'),
+    ('max_throttle_force', 0.0, 'max_throttle_force must be > 0'),
+    ('max_speed', -5.0, 'max_speed must be > 0'),
+    ('max_steering_angle', math.pi / 2, 'max_steering_angle must be below pi/2'),
+    ('max_steering_angle', 2.0, 'max_steering_angle must be below pi/2'),
+    ('max_steering_rate', 0.0, 'max_steering_rate must be > 0'),
+    ('friction_coefficient', -0.1, 'friction_coefficient must be >= 0'),
+    ('mass', math.nan, 'mass must be finite'),
+    ('wheelbase', math.inf, 'wheelbase must be finite'),
+    ('mass', '75', 'mass must be a number'),
+    ('allow_reverse', 1, 'allow_reverse must be true or false'),
+])
+def test_invalid_parameters_are_refused_naming_the_field(field, value, message):
+    with pytest.raises(ValueError, match=message):
+        VehicleParameters(**{field: value})
+
+
+def test_unknown_parameter_is_refused():
+    with pytest.raises(ValueError, match="unknown vehicle parameter 'mas'"):
+        VehicleParameters.from_mapping({'mas': 75.0})
+
+
+def test_config_file_holds_the_defaults(tmp_path):
+    import os
+    path = os.path.join(os.path.dirname(__file__), '..', 'config', 'vehicle.yaml')
+    assert load_vehicle_parameters(path) == DEFAULT
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('/**:\n  ros__parameters:\n    mass: 75\n    wheel_base: 1.0\n')
+    with pytest.raises(ValueError, match=r"bad.yaml: unknown vehicle parameter 'wheel_base'"):
+        load_vehicle_parameters(str(bad))
+    bad.write_text('/**:\n  ros__parameters: [1, 2\n')
+    with pytest.raises(ValueError, match=r'bad.yaml: malformed YAML \(line \d+\)'):
+        load_vehicle_parameters(str(bad))
+    with pytest.raises(ValueError, match='cannot read'):
+        load_vehicle_parameters(str(tmp_path / 'missing.yaml'))

@@ -1,0 +1,193 @@
+"""The vehicle dynamics node, in-process on a private context, driven by /clock."""
+
+import math
+import os
+import subprocess
+import time
+
+from cfc_msgs.msg import VehicleCommand, VehicleState
+from cfc_vehicle_sim import model
+from cfc_vehicle_sim.parameters import VehicleParameters
+from cfc_vehicle_sim.vehicle_node import VehicleSimNode
+from nav_msgs.msg import Odometry
+import pytest
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+
+TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+STEP_NS = 10_000_000
+
+
+class SimHarness:
+    """A vehicle node plus a test node that owns /clock, sends commands, reads outputs."""
+
+    def __init__(self, domain, **overrides):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain.domain_id)
+        parameters = [Parameter('use_sim_time', value=True)]
+        parameters += [Parameter(name, value=value) for name, value in overrides.items()]
+        self.vehicle = VehicleSimNode(context=self.context, namespace='f1',
+                                      parameter_overrides=parameters)
+        self.probe = rclpy.create_node('probe', context=self.context)
+        self.clock_pub = self.probe.create_publisher(Clock, '/clock', 10)
+        self.command_pub = self.probe.create_publisher(VehicleCommand, '/f1/command', 10)
+        self.states, self.odoms = [], []
+        self.probe.create_subscription(VehicleState, '/f1/vehicle_state',
+                                       self.states.append, 100)
+        self.probe.create_subscription(Odometry, '/f1/odom', self.odoms.append, 100)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.vehicle)
+        self.executor.add_node(self.probe)
+        self.now_ns = 0
+        self._wait(lambda: self.probe.count_subscribers('/f1/command') > 0
+                   and self.vehicle.count_subscribers('/f1/vehicle_state') > 0)
+        self.advance(1)  # the first tick publishes the initial state
+
+    def _wait(self, predicate, timeout=5.0):
+        end = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > end:
+                raise TimeoutError('condition not reached')
+            self.executor.spin_once(timeout_sec=0.01)
+
+    def advance(self, steps=1):
+        """Advance /clock by whole steps, waiting for the state of each one."""
+        for _ in range(steps):
+            self.now_ns += STEP_NS
+            counts = (len(self.states), len(self.odoms))
+            self.clock_pub.publish(Clock(clock=rclpy.time.Time(nanoseconds=self.now_ns).to_msg()))
+            self._wait(lambda: len(self.states) > counts[0] and len(self.odoms) > counts[1])
+
+    def send(self, throttle, steering):
+        command = VehicleCommand(throttle_force=throttle, steering_angle=steering)
+        command.header.stamp = rclpy.time.Time(nanoseconds=self.now_ns).to_msg()
+        before = (self.vehicle.last_command_time, self.vehicle.dropped_commands)
+        self.command_pub.publish(command)
+        self._wait(lambda: (self.vehicle.last_command_time, self.vehicle.dropped_commands)
+                   != before)
+
+    def close(self):
+        self.executor.shutdown()
+        self.vehicle.destroy_node()
+        self.probe.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture
+def sim(ros_domain):
+    harness = SimHarness(ros_domain)
+    yield harness
+    harness.close()
+
+
+def test_commands_in_odometry_out_matching_the_model(sim):
+    params = VehicleParameters()
+    x = model.make_state()
+    for _ in range(150):
+        sim.send(40.0, 0.25)
+        sim.advance()
+        x, _, _ = model.step(x, 40.0, 0.25, 0.01, params)
+    odom = sim.odoms[-1]
+    assert odom.header.frame_id == 'map'
+    assert odom.child_frame_id == 'f1/base_link'
+    assert odom.header.stamp.sec == 1 and odom.header.stamp.nanosec == 510_000_000
+    assert odom.pose.pose.position.x == pytest.approx(x[model.X], abs=1e-12)
+    assert odom.pose.pose.position.y == pytest.approx(x[model.Y], abs=1e-12)
+    assert 2.0 * math.atan2(odom.pose.pose.orientation.z, odom.pose.pose.orientation.w) \
+        == pytest.approx(x[model.YAW], abs=1e-12)
+    assert odom.twist.twist.linear.x == pytest.approx(x[model.SPEED], abs=1e-12)
+    assert odom.twist.twist.angular.z == pytest.approx(
+        x[model.SPEED] * math.tan(x[model.STEER]), abs=1e-12)
+    state = sim.states[-1]
+    assert not state.command_timed_out
+    assert state.throttle_force == 40.0
+    assert state.friction_force == pytest.approx(0.2 * 75.0 * state.speed)
+
+
+def test_no_command_for_the_timeout_brakes_to_rest(sim):
+    for _ in range(200):
+        sim.send(50.0, 0.0)
+        sim.advance()
+    moving = sim.states[-1].speed
+    assert moving > 1.0
+    # The last command is now one step old; 19 more make it exactly 0.2 s old.
+    sim.advance(19)
+    assert not sim.states[-1].command_timed_out
+    sim.advance(1)
+    state = sim.states[-1]
+    assert state.command_timed_out
+    assert state.throttle_force == -50.0
+    sim.advance(600)
+    assert sim.states[-1].speed == 0.0
+    assert sim.states[-1].throttle_force == 0.0  # at rest the brake only holds
+
+
+def test_non_finite_commands_are_dropped_and_counted(sim):
+    sim.send(30.0, 0.1)
+    for bad in ((math.nan, 0.0), (0.0, math.inf), (-math.inf, math.nan)):
+        sim.send(*bad)
+        sim.advance(5)
+    state = sim.states[-1]
+    assert state.dropped_commands == 3
+    assert sim.vehicle.command == (30.0, 0.1)
+    for message in sim.states:
+        assert all(math.isfinite(getattr(message, name)) for name in
+                   ('speed', 'steering_angle', 'throttle_force', 'friction_force'))
+
+
+def test_out_of_range_commands_are_clamped(sim):
+    for _ in range(100):
+        sim.send(1e9, -10.0)
+        sim.advance()
+    state = sim.states[-1]
+    assert state.commanded_throttle_force == 1e9
+    assert state.throttle_force == 50.0
+    assert state.steering_angle == pytest.approx(-math.radians(30.0))
+
+
+def test_invalid_parameters_are_refused_at_start(ros_domain):
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain.domain_id)
+    try:
+        with pytest.raises(ParameterException, match='mass'):
+            VehicleSimNode(context=context, parameter_overrides=[Parameter('mass', value=-1.0)])
+        with pytest.raises(ParameterException, match='max_steering_angle'):
+            VehicleSimNode(context=context, parameter_overrides=[
+                Parameter('max_steering_angle', value=math.pi / 2)])
+        with pytest.raises(ParameterException, match='expecting type'):
+            VehicleSimNode(context=context, parameter_overrides=[
+                Parameter('allow_reverse', value=1.0)])
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def test_executable_refuses_bad_parameters_with_one_line_and_exit_2(ros_domain):
+    executable = os.path.join(TOP, '.venv', 'bin', 'vehicle_sim')
+    result = subprocess.run(
+        [executable, '--ros-args', '-p', 'max_speed:=-3.0'], env=ros_domain.env(),
+        capture_output=True, text=True, timeout=30)
+    assert result.returncode == 2
+    assert result.stderr.startswith('vehicle_sim: ')
+    assert 'max_speed' in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize('signal_name', ['SIGINT', 'SIGTERM'])
+def test_executable_shuts_down_cleanly_on_signals(ros_domain, signal_name):
+    import signal
+    executable = os.path.join(TOP, '.venv', 'bin', 'vehicle_sim')
+    process = subprocess.Popen([executable, '--ros-args', '-r', '__ns:=/f9'],
+                               env=ros_domain.env(), stderr=subprocess.PIPE, text=True)
+    try:
+        # The start-up log line says the node is up and spinning.
+        assert 'simulating f9' in process.stderr.readline()
+        time.sleep(0.3)
+        process.send_signal(getattr(signal, signal_name))
+        assert process.wait(timeout=10) == 0
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
