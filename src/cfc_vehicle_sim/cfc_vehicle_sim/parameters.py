@@ -9,7 +9,7 @@ the tests build it from the same YAML file, and nothing else holds a copy.
 from dataclasses import asdict, dataclass, field, fields
 import math
 
-import yaml
+from .yaml_io import load_yaml
 
 _NOT_IN_SEED = ' (not in the seed: SPEC section 2)'
 
@@ -132,12 +132,6 @@ class VehicleParameters:
         return cls(**converted)
 
 
-def parameter_specs():
-    """Yield (name, default, description, (low, high)) for every vehicle parameter."""
-    for spec in fields(VehicleParameters):
-        yield spec.name, spec.default, spec.metadata['description'], spec.metadata['range']
-
-
 def load_vehicle_parameters(path, node_name=None):
     """
     Read vehicle parameters from a ROS 2 parameter file.
@@ -153,15 +147,7 @@ def load_vehicle_parameters(path, node_name=None):
         One line naming the file, on a missing or malformed file or a bad value.
 
     """
-    try:
-        with open(path) as handle:
-            document = yaml.safe_load(handle)
-    except OSError as error:
-        raise ValueError(f'{path}: cannot read: {error.strerror}') from None
-    except yaml.YAMLError as error:
-        mark = getattr(error, 'problem_mark', None)
-        where = f' (line {mark.line + 1})' if mark else ''
-        raise ValueError(f'{path}: malformed YAML{where}') from None
+    document = load_yaml(path)
     if not isinstance(document, dict):
         raise ValueError(f'{path}: expected a mapping of node names to ros__parameters')
     values = {}

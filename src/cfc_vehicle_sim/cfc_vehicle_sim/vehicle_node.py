@@ -24,26 +24,18 @@ import sys
 from cfc_msgs.msg import VehicleCommand, VehicleState
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.duration import Duration
 from rclpy.node import Node
 
 from . import model
 from .node_main import run_node
-from .parameters import parameter_specs, VehicleParameters
+from .parameters import VehicleParameters
+from .ros_parameters import declare_dataclass, declare_value
 
 NODE_NAME = 'vehicle_sim'
 WORLD_FRAME = 'map'
 # A stalled process catches up at most this many steps at once; beyond, time is skipped.
 MAX_CATCH_UP_STEPS = 100
-
-
-def _descriptor(description, low=None, high=None):
-    descriptor = ParameterDescriptor(description=description)
-    if low is not None:
-        descriptor.floating_point_range = [FloatingPointRange(
-            from_value=float(low), to_value=float(high), step=0.0)]
-    return descriptor
 
 
 def yaw_to_quaternion(yaw):
@@ -56,19 +48,19 @@ class VehicleSimNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        self.params = self._declare_vehicle_parameters()
-        self.update_rate = self._declare_float(
-            'update_rate', 100.0, 'Integration and publishing rate [Hz]; step = 1/rate.',
-            1.0, 10000.0)
-        self.command_timeout = self._declare_float(
-            'command_timeout', 0.2,
+        self.params = declare_dataclass(self, VehicleParameters)
+        self.update_rate = declare_value(
+            self, 'update_rate', 100.0, 'Integration and publishing rate [Hz]; step = 1/rate.',
+            (1.0, 10000.0))
+        self.command_timeout = declare_value(
+            self, 'command_timeout', 0.2,
             'Without a valid command for this long [s], the vehicle brakes to rest.',
-            1e-3, 3600.0)
+            (1e-3, 3600.0))
         self.dt = 1.0 / self.update_rate
         self.state = model.make_state(
-            x=self._declare_float('initial_x', 0.0, 'Initial x of the rear axle [m], map.'),
-            y=self._declare_float('initial_y', 0.0, 'Initial y of the rear axle [m], map.'),
-            yaw=self._declare_float('initial_yaw', 0.0, 'Initial heading [rad], map.'))
+            x=declare_value(self, 'initial_x', 0.0, 'Initial x of the rear axle [m], map.'),
+            y=declare_value(self, 'initial_y', 0.0, 'Initial y of the rear axle [m], map.'),
+            yaw=declare_value(self, 'initial_yaw', 0.0, 'Initial heading [rad], map.'))
         if not all(math.isfinite(value) for value in self.state):
             raise ValueError('initial pose must be finite')
 
@@ -92,17 +84,6 @@ class VehicleSimNode(Node):
         self.get_logger().info(
             f'simulating {self.vehicle_name} at {self.update_rate:g} Hz, '
             f'R_min {self.params.min_turning_radius:.3f} m')
-
-    def _declare_float(self, name, default, description, low=None, high=None):
-        self.declare_parameter(name, float(default), _descriptor(description, low, high))
-        return self.get_parameter(name).value
-
-    def _declare_vehicle_parameters(self):
-        values = {}
-        for name, default, description, (low, high) in parameter_specs():
-            self.declare_parameter(name, default, _descriptor(description, low, high))
-            values[name] = self.get_parameter(name).value
-        return VehicleParameters.from_mapping(values)
 
     def _on_command(self, message):
         throttle, steering = message.throttle_force, message.steering_angle

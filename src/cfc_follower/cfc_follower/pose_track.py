@@ -1,0 +1,53 @@
+"""
+The latest pose of one vehicle as seen by another, with its velocity estimated.
+
+Poses of different vehicles arrive with slightly different stamps; `PoseTrack` estimates
+each vehicle's velocity from its own consecutive poses (so stamps of one source are
+always compared with each other) and extrapolates its position a little way to the
+instant a controller needs, so an edge is measured between positions of the same time.
+"""
+
+import math
+
+import numpy as np
+
+# Extrapolate at most this far [s]; an older pose is used as it is.
+MAX_EXTRAPOLATION = 0.1
+
+
+class PoseTrack:
+    """Position [m], heading [rad] and estimated velocity [m/s] of one vehicle, world frame."""
+
+    def __init__(self):
+        self.stamp = None  # [s] of the latest pose
+        self.position = None
+        self.heading = None
+        self.velocity = np.zeros(2)
+
+    @property
+    def known(self):
+        return self.stamp is not None
+
+    def update(self, stamp, x, y, heading):
+        """
+        Take a new pose (stamp [s], x [m], y [m], heading [rad]).
+
+        Returns False, and changes nothing, for a pose with a non-finite value.
+        """
+        if not all(math.isfinite(value) for value in (stamp, x, y, heading)):
+            return False
+        position = np.array([x, y])
+        if self.stamp is not None:
+            dt = stamp - self.stamp
+            if dt <= 0.0:
+                # Same or older stamp (a repeat): take the pose, keep the velocity.
+                self.position, self.heading = position, heading
+                return True
+            self.velocity = (position - self.position) / dt
+        self.stamp, self.position, self.heading = stamp, position, heading
+        return True
+
+    def position_at(self, stamp):
+        """Return the position extrapolated to ``stamp`` [s] (at most MAX_EXTRAPOLATION)."""
+        ahead = min(max(stamp - self.stamp, 0.0), MAX_EXTRAPOLATION)
+        return self.position + self.velocity * ahead

@@ -1,0 +1,60 @@
+"""
+ROS parameters declared from a frozen dataclass, so the dataclass stays the one owner.
+
+A field's ``metadata`` gives its description (with units) and its range; `declare_dataclass`
+declares one typed ROS parameter per field with a `ParameterDescriptor` carrying both, and
+builds the dataclass from the values the node was given (its ``__post_init__`` validates).
+"""
+
+from dataclasses import fields, MISSING
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+
+def descriptor(description, value_range=(None, None), integer=False):
+    """Return a ParameterDescriptor with a description and an optional inclusive range."""
+    result = ParameterDescriptor(description=description)
+    low, high = value_range
+    if low is not None and high is not None:
+        if integer:
+            result.integer_range = [IntegerRange(from_value=int(low), to_value=int(high),
+                                                 step=1)]
+        else:
+            result.floating_point_range = [FloatingPointRange(
+                from_value=float(low), to_value=float(high), step=0.0)]
+    return result
+
+
+def declare_dataclass(node, cls, prefix=''):
+    """
+    Declare one ROS parameter per field of ``cls``; return ``cls`` built from their values.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The node to declare on.
+    cls : type
+        A dataclass whose fields have defaults and ``metadata['description']`` (and
+        optionally ``metadata['range']``).
+    prefix : str
+        Prepended to each parameter name, e.g. ``'controller.'``.
+
+    """
+    values = {}
+    for spec in fields(cls):
+        default = spec.default if spec.default is not MISSING else spec.default_factory()
+        metadata = spec.metadata
+        name = prefix + spec.name
+        node.declare_parameter(name, default, descriptor(
+            metadata.get('description', ''), metadata.get('range', (None, None)),
+            integer=isinstance(default, int) and not isinstance(default, bool)))
+        values[spec.name] = node.get_parameter(name).value
+    return cls(**values)
+
+
+def declare_value(node, name, default, description, value_range=(None, None)):
+    """Declare one ROS parameter with a typed default, description and range; return it."""
+    node.declare_parameter(name, default, descriptor(
+        description, value_range,
+        integer=isinstance(default, int) and not isinstance(default, bool)))
+    return node.get_parameter(name).value

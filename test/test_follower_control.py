@@ -1,0 +1,162 @@
+"""The follower controller, alone and in closed loop with the vehicle model (no DDS)."""
+
+import math
+import os
+
+from cfc_follower.controller import ControllerGains, FollowerController
+from cfc_follower.energy import orientation_error
+from cfc_follower.formation import build_formation, generate_formation, load_formation
+from cfc_vehicle_sim.parameters import VehicleParameters
+from helpers.formation_sim import simulate
+import numpy as np
+import pytest
+
+CONFIG = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'config')
+VEHICLE = VehicleParameters()
+DT = 0.01
+
+
+def controller(**gains):
+    return FollowerController(ControllerGains(**gains), VEHICLE)
+
+
+def test_at_rest_with_no_force_nothing_happens():
+    output = controller().update(np.zeros(2), heading=0.3, speed=0.0, dt=DT)
+    assert output.throttle_force == 0.0
+    assert output.steering_angle == 0.0
+    assert output.desired_speed == 0.0
+    assert output.desired_heading == 0.3
+
+
+def test_proportional_part_known_value():
+    output = controller(force_gain=0.5, force_integral_gain=0.0).update(
+        np.array([2.0, 0.0]), heading=0.0, speed=0.0, dt=DT)
+    assert output.desired_speed == pytest.approx(1.0)
+    # Inner loop: friction feed-forward k_d m v_d plus m k_v (v_d - V), clamped to 50 N.
+    assert output.throttle_force == pytest.approx(min(0.2 * 75.0 * 1.0 + 75.0 * 2.0, 50.0))
+
+
+def test_integral_carries_the_speed_once_the_force_is_gone():
+    control = controller(force_gain=0.7, force_integral_gain=0.25)
+    for _ in range(400):  # 4 s of a 1 N forward force
+        control.update(np.array([1.0, 0.0]), heading=0.0, speed=1.0, dt=DT)
+    output = control.update(np.zeros(2), heading=0.0, speed=1.0, dt=DT)
+    assert output.desired_speed == pytest.approx(0.25 * 4.0, rel=1e-9)
+    assert output.desired_heading == pytest.approx(0.0)
+
+
+def test_desired_speed_is_clamped_and_the_integral_does_not_wind_up():
+    control = controller(max_desired_speed=3.0)
+    for _ in range(3000):  # a huge force for 30 s
+        output = control.update(np.array([100.0, 0.0]), heading=0.0, speed=3.0, dt=DT)
+        assert np.hypot(*output.desired_velocity) <= 3.0 + 1e-12
+    assert output.velocity_saturated
+    output = control.update(np.zeros(2), heading=0.0, speed=3.0, dt=DT)
+    assert output.desired_speed <= 3.0 + 1e-12
+    # A reversed force brings it down at once: no stored excess to unwind.
+    for _ in range(100):
+        output = control.update(np.array([-1.0, 0.0]), heading=0.0, speed=3.0, dt=DT)
+    assert output.desired_speed < 3.0 - 0.25 * 1.0 * 0.9 - 0.7
+
+
+@pytest.mark.parametrize('side', [1.0, -1.0])
+def test_steering_turns_toward_a_lateral_force_and_is_clamped(side):
+    control = controller()
+    small = control.update(np.array([1.0, side * 0.1]), heading=0.0, speed=2.0, dt=DT)
+    assert math.copysign(1.0, small.steering_angle) == side
+    assert small.steering_angle == pytest.approx(side * math.atan2(0.1, 1.0), rel=1e-3)
+    big = controller().update(np.array([0.0, side * 5.0]), heading=0.0, speed=2.0, dt=DT)
+    assert big.steering_angle == pytest.approx(side * VEHICLE.max_steering_angle)
+    assert big.steering_saturated
+
+
+def test_no_lateral_windup_while_steering_is_saturated():
+    control = controller()
+    for _ in range(500):
+        output = control.update(np.array([0.2, 3.0]), heading=0.0, speed=2.0, dt=DT)
+    assert output.steering_saturated
+    # The integral grew along the heading only.
+    assert control.integral[1] == pytest.approx(0.0, abs=3.0 * DT)
+    assert control.integral[0] == pytest.approx(0.2 * 5.0, rel=1e-6)
+
+
+def test_force_behind_a_moving_vehicle_means_slow_down_not_turn_around():
+    output = controller().update(np.array([-2.0, 0.0]), heading=0.0, speed=2.0, dt=DT)
+    assert output.desired_speed == 0.0
+    assert output.throttle_force < 0.0
+
+
+def test_no_steering_chatter_when_the_force_is_near_zero():
+    rng = np.random.default_rng(3)
+    control = controller()
+    steering = [control.update(rng.normal(0.0, 0.01, 2), heading=1.0, speed=0.0, dt=DT)
+                .steering_angle for _ in range(500)]
+    assert max(abs(s) for s in steering) == 0.0
+
+
+@pytest.mark.parametrize('field, value, message', [
+    ('force_gain', -1.0, 'force_gain must be >= 0'),
+    ('speed_gain', 0.0, 'speed_gain must be > 0'),
+    ('heading_gain', math.nan, 'heading_gain must be finite'),
+    ('max_desired_speed', 0.0, 'max_desired_speed must be > 0'),
+])
+def test_bad_gains_are_refused(field, value, message):
+    with pytest.raises(ValueError, match=message):
+        ControllerGains(**{field: value})
+
+
+def min_separation(run, formation):
+    names = formation.vehicles
+    return min(np.min(np.hypot(*(run.array(a)[:, :2] - run.array(b)[:, :2]).T))
+               for i, a in enumerate(names) for b in names[i + 1:])
+
+
+@pytest.mark.parametrize('damping', [False, True])
+def test_three_robot_wedge_on_a_straight_line_holds_formation(damping):
+    formation = load_formation(os.path.join(CONFIG, 'formations', 'wedge3.yaml'))
+    offsets = {'f1': (0.4, -0.3), 'f2': (-0.5, 0.3)}
+    run = simulate(formation, 60.0, cruise_speed=2.5, offsets=offsets, damping=damping)
+    errors = np.array(run.free_length_errors)
+    settled = np.array(run.times) >= 30.0
+    rms = float(np.sqrt(np.mean(errors[settled] ** 2)))
+    separation = min_separation(run, formation)
+    print(f'wedge3 straight, damping={damping}: RMS free-length error after 30 s '
+          f'{rms:.4f} m, min separation {separation:.2f} m')
+    assert abs(errors[0]).max() > 0.3  # it did start out of formation
+    assert rms <= 0.10
+    assert separation >= 1.0
+    for name in formation.followers:
+        assert run.array(name)[-1, 3] == pytest.approx(2.5, abs=0.05)
+
+
+def rotated_offsets(formation, angle):
+    offsets = {}
+    for name, (x, y) in formation.positions.items():
+        if name != formation.leader:
+            offsets[name] = (math.cos(angle) * x - math.sin(angle) * y - x,
+                             math.sin(angle) * x + math.cos(angle) * y - y)
+    return offsets
+
+
+def orientation_errors(run, formation):
+    steps = range(0, len(run.times), 100)
+    return np.degrees([orientation_error(
+        formation, {n: run.array(n)[k, :2] for n in formation.vehicles},
+        run.array(formation.leader)[k, 2]) for k in steps])
+
+
+def test_without_torsional_springs_the_shape_rotates_about_the_leader():
+    start = math.radians(25.0)
+    free = build_formation(generate_formation('wedge', 3, torsional_constant=0.0))
+    held = build_formation(generate_formation('wedge', 3))
+    free_run = simulate(free, 100.0, offsets=rotated_offsets(free, start))
+    held_run = simulate(held, 100.0, offsets=rotated_offsets(held, start))
+    free_errors = np.abs(orientation_errors(free_run, free))
+    held_errors = np.abs(orientation_errors(held_run, held))
+    print(f'orientation error: k_t = 0 reaches {free_errors.max():.1f} deg; '
+          f'k_t = 3 after 40 s at most {held_errors[40:].max():.1f} deg')
+    assert free_errors.max() > 90.0
+    assert held_errors[40:].max() < 10.0
+    # Either way the linear springs keep the distances.
+    for run in (free_run, held_run):
+        assert np.abs(np.array(run.free_length_errors)[3000:]).max() < 0.5
