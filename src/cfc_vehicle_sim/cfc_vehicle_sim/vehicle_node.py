@@ -28,6 +28,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 
 from . import model
+from .conversions import yaw_to_quaternion
 from .node_main import run_node
 from .parameters import VehicleParameters
 from .ros_parameters import declare_dataclass, declare_value
@@ -36,11 +37,6 @@ NODE_NAME = 'vehicle_sim'
 WORLD_FRAME = 'map'
 # A stalled process catches up at most this many steps at once; beyond, time is skipped.
 MAX_CATCH_UP_STEPS = 100
-
-
-def yaw_to_quaternion(yaw):
-    """Return (x, y, z, w) of a rotation by ``yaw`` about z."""
-    return 0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)
 
 
 class VehicleSimNode(Node):

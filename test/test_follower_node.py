@@ -1,0 +1,141 @@
+"""The follower node in-process: poses in, commands and force diagnostics out, staleness."""
+
+import math
+import os
+
+from cfc_follower.follower_node import FollowerNode
+from cfc_follower.formation import load_formation
+from cfc_msgs.msg import FormationForce, VehicleCommand
+from cfc_vehicle_sim.conversions import yaw_to_quaternion
+from geometry_msgs.msg import PoseStamped
+from helpers.ros_harness import Harness
+from nav_msgs.msg import Odometry
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+
+TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+WEDGE3 = os.path.join(TOP, 'config', 'formations', 'wedge3.yaml')
+
+
+class FollowerHarness(Harness):
+
+    def __init__(self, domain, name='f1'):
+        super().__init__(domain)
+        self.follower = self.add(FollowerNode(
+            context=self.context, namespace=name, parameter_overrides=[
+                Parameter('use_sim_time', value=True),
+                Parameter('formation_file', value=WEDGE3)]))
+        self.pose_pubs = {n: self.probe.create_publisher(PoseStamped, f'/{n}/pose', 10)
+                          for n in ('leader', 'f2')}
+        self.odom_pub = self.probe.create_publisher(Odometry, f'/{name}/odom', 10)
+        self.commands = self.collect(VehicleCommand, f'/{name}/command')
+        self.forces = self.collect(FormationForce, f'/{name}/formation_force')
+        self.spin_until(lambda: self.probe.count_subscribers('/f1/odom') > 0
+                        and self.probe.count_publishers('/f1/command') > 0)
+        self.places = load_formation(WEDGE3).world_positions(10.0, 0.0, 0.0)
+
+    def pose(self, name, x, y, yaw=0.0):
+        message = PoseStamped()
+        message.header.stamp = self.stamp()
+        message.header.frame_id = 'map'
+        message.pose.position.x, message.pose.position.y = x, y
+        q = yaw_to_quaternion(yaw)
+        o = message.pose.orientation
+        o.x, o.y, o.z, o.w = q
+        return message
+
+    def step(self, dt_ms=10, own_offset=(0.0, 0.0), neighbours=True, leader=None):
+        """Advance the clock, publish the neighbours' poses and the own odometry."""
+        self.set_clock(self.now_ns + dt_ms * 1_000_000)
+        if neighbours:
+            for name, publisher in self.pose_pubs.items():
+                x, y = self.places[name]
+                publisher.publish(leader if (leader and name == 'leader')
+                                  else self.pose(name, x, y))
+            received = self.follower.dropped_poses
+            self.spin_until(lambda: all(
+                r is not None and r.nanoseconds == self.now_ns
+                for r in self.follower.last_receipt.values())
+                or self.follower.dropped_poses > received)
+        odom = Odometry()
+        x, y = self.places['f1']
+        odom.header.stamp = self.stamp()
+        odom.pose.pose = self.pose('f1', x + own_offset[0], y + own_offset[1]).pose
+        count = len(self.commands)
+        self.odom_pub.publish(odom)
+        self.spin_until(lambda: len(self.commands) > count)
+        return self.commands[-1]
+
+
+@pytest.fixture
+def harness(ros_domain):
+    h = FollowerHarness(ros_domain)
+    yield h
+    h.close()
+
+
+def test_in_formation_no_force_and_no_throttle(harness):
+    harness.step()
+    command = harness.step()
+    force = harness.forces[-1]
+    assert {edge.neighbour for edge in force.edges} == {'leader', 'f2'}
+    assert abs(force.resultant.x) < 1e-9 and abs(force.resultant.y) < 1e-9
+    assert command.throttle_force == pytest.approx(0.0, abs=1e-9)
+    assert command.steering_angle == pytest.approx(0.0, abs=1e-9)
+    assert force.header.frame_id == 'map' and force.vehicle == 'f1'
+
+
+def test_behind_its_place_it_is_pulled_forward(harness):
+    harness.step(own_offset=(-1.0, 0.0))
+    command = harness.step(own_offset=(-1.0, 0.0))
+    force = harness.forces[-1]
+    assert force.resultant.x > 0.5
+    assert command.throttle_force > 0.0
+    assert force.desired_speed > 0.0
+    spring = {e.neighbour: e.linear_spring for e in force.edges}['leader']
+    assert spring.x > 0.0  # the stretched spring to the leader pulls forward
+
+
+def test_stale_neighbours_brake_and_fresh_ones_resume(harness):
+    for _ in range(3):
+        harness.step(own_offset=(-1.0, 0.0))
+    assert harness.commands[-1].throttle_force > 0.0
+    for _ in range(50):  # 0.5 s of own odometry only: still within the timeout
+        command = harness.step(own_offset=(-1.0, 0.0), neighbours=False)
+    assert command.throttle_force > 0.0
+    command = harness.step(own_offset=(-1.0, 0.0), neighbours=False)
+    assert command.throttle_force == -50.0
+    assert harness.follower.stale == ['leader', 'f2']
+    command = harness.step(own_offset=(-1.0, 0.0))
+    assert command.throttle_force > 0.0
+    assert harness.follower.stale == []
+
+
+def test_non_finite_poses_are_dropped_counted_and_never_reach_the_output(harness):
+    harness.step()
+    bad = harness.pose('leader', math.nan, 0.0)
+    harness.step(leader=bad)
+    inf = harness.pose('leader', 0.0, math.inf)
+    harness.step(leader=inf)
+    assert harness.follower.dropped_poses == 2
+    for command in harness.commands:
+        assert math.isfinite(command.throttle_force) and math.isfinite(command.steering_angle)
+    for force in harness.forces:
+        assert math.isfinite(force.resultant.x) and math.isfinite(force.resultant.y)
+
+
+def test_refuses_a_vehicle_that_is_not_a_follower_and_a_missing_formation(ros_domain):
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain.domain_id)
+    try:
+        with pytest.raises(ValueError, match='f9 is not a follower of formation wedge3'):
+            FollowerNode(context=context, namespace='f9', parameter_overrides=[
+                Parameter('formation_file', value=WEDGE3)])
+        with pytest.raises(ValueError, match='formation_file is required'):
+            FollowerNode(context=context, namespace='f1')
+        with pytest.raises(ValueError, match='nowhere.yaml: cannot read'):
+            FollowerNode(context=context, namespace='f1', parameter_overrides=[
+                Parameter('formation_file', value='/nowhere.yaml')])
+    finally:
+        rclpy.try_shutdown(context=context)
