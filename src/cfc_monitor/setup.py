@@ -18,6 +18,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'formation_monitor = cfc_monitor.monitor_node:main',
         ],
     },
 )

@@ -1,0 +1,137 @@
+"""
+The formation monitor: every vehicle's pose in, the formation's energy and markers out.
+
+========  ===========================  ==============================================
+ dir       topic                        type, QoS
+========  ===========================  ==============================================
+ in        ``/<vehicle>/pose``          geometry_msgs/PoseStamped, every vehicle
+ in        ``/<leader>/path``           nav_msgs/Path, transient local (for markers)
+ out       ``/formation/energy``        cfc_msgs/FormationEnergy, reliable, depth 10
+ out       ``/formation/markers``       visualization_msgs/MarkerArray, reliable
+========  ===========================  ==============================================
+
+The energy is computed with the follower package's formation model (`cfc_follower.energy`),
+once per leader pose, from every vehicle's pose extrapolated to that pose's stamp. Markers
+go out at ``marker_rate``; the path marker once a second.
+"""
+
+from cfc_follower.energy import formation_energy
+from cfc_follower.formation import load_formation
+from cfc_follower.pose_track import PoseTrack
+from cfc_msgs.msg import EdgeState, FormationEnergy
+from cfc_vehicle_sim.conversions import planar_pose, stamp_to_seconds
+from cfc_vehicle_sim.node_main import run_node
+from cfc_vehicle_sim.parameters import VehicleParameters
+from cfc_vehicle_sim.ros_parameters import declare_dataclass, declare_value
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from visualization_msgs.msg import MarkerArray
+
+from .markers import path_marker, springs_marker, vehicle_marker
+
+NODE_NAME = 'formation_monitor'
+PATH_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# The path marker is sent this often [s]: a viewer that joins late still gets it.
+PATH_MARKER_PERIOD = 1.0
+
+
+class MonitorNode(Node):
+    """Publishes the formation's potential energy (seed eq. 4-42) and its markers."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        formation_file = declare_value(
+            self, 'formation_file', '', 'Path of the formation YAML file (required).')
+        if not formation_file:
+            raise ValueError('parameter formation_file is required')
+        self.formation = load_formation(formation_file)
+        self.vehicle = declare_dataclass(self, VehicleParameters)
+        marker_rate = declare_value(self, 'marker_rate', 10.0,
+                                    'Rate of the marker arrays [Hz]; 0 sends none.',
+                                    (0.0, 1000.0))
+        self.tracks = {name: PoseTrack() for name in self.formation.vehicles}
+        self.dropped_poses = 0
+        self.path_points = []
+        self.leader_stamp = None
+        self.last_path_marker = None
+        for name in self.formation.vehicles:
+            self.create_subscription(
+                PoseStamped, f'/{name}/pose',
+                lambda message, name=name: self._on_pose(name, message), 10)
+        self.create_subscription(Path, f'/{self.formation.leader}/path', self._on_path,
+                                 PATH_QOS)
+        self.energy_pub = self.create_publisher(FormationEnergy, '/formation/energy', 10)
+        self.marker_pub = self.create_publisher(MarkerArray, '/formation/markers', 10)
+        if marker_rate > 0.0:
+            self.create_timer(1.0 / marker_rate, self._publish_markers)
+        self.get_logger().info(
+            f'monitoring {self.formation.name}: {len(self.formation.vehicles)} vehicles, '
+            f'{len(self.formation.edges)} edges')
+
+    def _on_path(self, message):
+        self.path_points = [(p.pose.position.x, p.pose.position.y) for p in message.poses]
+        self.last_path_marker = None
+
+    def _on_pose(self, name, message):
+        if not self.tracks[name].update(*planar_pose(message)):
+            self.dropped_poses += 1
+            self.get_logger().warning(f'dropped a non-finite pose of {name} '
+                                      f'({self.dropped_poses} so far)',
+                                      throttle_duration_sec=1.0)
+            return
+        if name != self.formation.leader:
+            return
+        self.leader_stamp = message.header.stamp
+        if all(track.known for track in self.tracks.values()):
+            self._publish_energy(message.header.stamp)
+
+    def _positions(self, t):
+        return {name: track.position_at(t) for name, track in self.tracks.items()}
+
+    def _publish_energy(self, stamp):
+        t = stamp_to_seconds(stamp)
+        leader_heading = self.tracks[self.formation.leader].heading
+        energy = formation_energy(self.formation, self._positions(t), leader_heading)
+        message = FormationEnergy()
+        message.header.stamp = stamp
+        message.header.frame_id = 'map'
+        message.potential_energy = float(energy.potential_energy)
+        message.torsional_energy = float(energy.torsional_energy)
+        message.edges = [EdgeState(vehicle_a=e.a, vehicle_b=e.b, length=float(e.length),
+                                   desired_length=float(e.desired_length),
+                                   free_length_error=float(e.free_length_error),
+                                   potential_energy=float(e.potential_energy))
+                         for e in energy.edges]
+        self.energy_pub.publish(message)
+
+    def _publish_markers(self):
+        if not all(track.known for track in self.tracks.values()):
+            return
+        stamp = self.leader_stamp
+        positions = self._positions(stamp_to_seconds(stamp))
+        markers = MarkerArray()
+        for index, name in enumerate(self.formation.vehicles):
+            x, y = positions[name]
+            markers.markers.append(vehicle_marker(
+                stamp, index, name, float(x), float(y), float(self.tracks[name].heading),
+                self.vehicle.wheelbase, self.vehicle.body_width,
+                name == self.formation.leader))
+        segments = []
+        for edge in self.formation.edges:
+            a, b = positions[edge.a], positions[edge.b]
+            length = float(((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2) ** 0.5)
+            segments.append((a, b, (edge.desired_length - length) / edge.desired_length))
+        markers.markers.append(springs_marker(stamp, segments))
+        now = self.get_clock().now()
+        if self.path_points and (self.last_path_marker is None or (
+                now - self.last_path_marker).nanoseconds > PATH_MARKER_PERIOD * 1e9):
+            markers.markers.append(path_marker(stamp, self.path_points))
+            self.last_path_marker = now
+        self.marker_pub.publish(markers)
+
+
+def main(args=None):
+    return run_node(MonitorNode, 'formation_monitor', args)

@@ -1,0 +1,92 @@
+"""The monitor node in-process: poses in, the formation's energy and markers out."""
+
+import os
+
+from cfc_follower.formation import load_formation
+from cfc_monitor.markers import strain_color
+from cfc_monitor.monitor_node import MonitorNode
+from cfc_msgs.msg import FormationEnergy
+from cfc_vehicle_sim.conversions import yaw_to_quaternion
+from geometry_msgs.msg import PoseStamped
+from helpers.ros_harness import Harness
+import pytest
+from rclpy.parameter import Parameter
+from visualization_msgs.msg import Marker, MarkerArray
+
+TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+WEDGE5 = os.path.join(TOP, 'config', 'formations', 'wedge5.yaml')
+
+
+@pytest.fixture
+def harness(ros_domain):
+    h = Harness(ros_domain)
+    h.monitor = h.add(MonitorNode(context=h.context, parameter_overrides=[
+        Parameter('use_sim_time', value=True), Parameter('formation_file', value=WEDGE5),
+        Parameter('marker_rate', value=100.0)]))
+    h.energies = h.collect(FormationEnergy, '/formation/energy')
+    h.markers = h.collect(MarkerArray, '/formation/markers')
+    h.formation = load_formation(WEDGE5)
+    h.pubs = {n: h.probe.create_publisher(PoseStamped, f'/{n}/pose', 10)
+              for n in h.formation.vehicles}
+    h.spin_until(lambda: all(h.probe.count_subscribers(f'/{n}/pose') > 0 for n in h.pubs))
+    yield h
+    h.close()
+
+
+def publish_poses(h, positions, yaw):
+    count = len(h.energies)
+    h.set_clock(h.now_ns + 10_000_000)
+    # Followers first: the leader's pose triggers the computation.
+    for name in [*h.formation.followers, h.formation.leader]:
+        message = PoseStamped()
+        message.header.stamp = h.stamp()
+        message.header.frame_id = 'map'
+        message.pose.position.x, message.pose.position.y = positions[name]
+        o = message.pose.orientation
+        o.x, o.y, o.z, o.w = yaw_to_quaternion(yaw)
+        h.pubs[name].publish(message)
+        if name != h.formation.leader:
+            h.spin_until(lambda name=name: h.monitor.tracks[name].known
+                         and h.monitor.tracks[name].stamp == h.now_ns * 1e-9)
+    h.spin_until(lambda: len(h.energies) > count)
+    return h.energies[-1]
+
+
+def test_energy_is_zero_in_formation_and_eq_4_42_when_stretched(harness):
+    places = harness.formation.world_positions(3.0, -2.0, 0.5)
+    energy = publish_poses(harness, places, 0.5)
+    assert energy.potential_energy == pytest.approx(0.0, abs=1e-18)
+    assert energy.torsional_energy == pytest.approx(0.0, abs=1e-18)
+    assert [(e.vehicle_a, e.vehicle_b) for e in energy.edges] == [
+        (e.a, e.b) for e in harness.formation.edges]
+    moved = dict(places)
+    moved['f4'] = (places['f4'][0], places['f4'][1] - 1.0)  # f4 straight out: 2 edges
+    energy = publish_poses(harness, moved, 0.5)
+    expected = 0.0
+    for edge in harness.formation.edges:
+        length = ((moved[edge.a][0] - moved[edge.b][0]) ** 2
+                  + (moved[edge.a][1] - moved[edge.b][1]) ** 2) ** 0.5
+        expected += 0.5 * edge.spring_constant * (edge.desired_length - length) ** 2
+    assert energy.potential_energy == pytest.approx(expected, rel=1e-9)
+    assert energy.potential_energy > 0.0
+    by_pair = {(e.vehicle_a, e.vehicle_b): e for e in energy.edges}
+    assert by_pair[('f3', 'f4')].free_length_error < 0.0  # stretched
+
+
+def test_markers_show_every_vehicle_and_spring(harness):
+    publish_poses(harness, harness.formation.world_positions(0.0, 0.0, 0.0), 0.0)
+    for _ in range(3):  # the marker timer runs on the simulated clock
+        harness.set_clock(harness.now_ns + 10_000_000)
+        harness.spin_for(0.05)
+    harness.spin_until(lambda: len(harness.markers) > 0)
+    array = harness.markers[-1]
+    boxes = [m for m in array.markers if m.ns == 'vehicles']
+    springs = [m for m in array.markers if m.ns == 'springs']
+    assert len(boxes) == 5 and all(m.type == Marker.CUBE for m in boxes)
+    assert len(springs) == 1 and len(springs[0].points) == 2 * len(harness.formation.edges)
+
+
+def test_strain_colours():
+    assert strain_color(0.0).g == 1.0 and strain_color(0.0).r == 0.0
+    assert strain_color(-0.5).r == 1.0  # stretched: red
+    assert strain_color(0.5).b == 1.0  # compressed: blue
