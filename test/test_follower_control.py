@@ -32,8 +32,8 @@ def test_proportional_part_known_value():
     output = controller(force_gain=0.5, force_integral_gain=0.0).update(
         np.array([2.0, 0.0]), heading=0.0, speed=0.0, dt=DT)
     assert output.desired_speed == pytest.approx(1.0)
-    # Inner loop: friction feed-forward k_d m v_d plus m k_v (v_d - V), clamped to 50 N.
-    assert output.throttle_force == pytest.approx(min(0.2 * 75.0 * 1.0 + 75.0 * 2.0, 50.0))
+    # Inner loop: friction feed-forward k_d m v_d plus 150 N s/m (v_d - V), clamped to 50 N.
+    assert output.throttle_force == pytest.approx(min(0.2 * 75.0 * 1.0 + 150.0 * 1.0, 50.0))
 
 
 def test_integral_carries_the_speed_once_the_force_is_gone():
@@ -96,7 +96,6 @@ def test_no_steering_chatter_when_the_force_is_near_zero():
 
 @pytest.mark.parametrize('field, value, message', [
     ('force_gain', -1.0, 'force_gain must be >= 0'),
-    ('speed_gain', 0.0, 'speed_gain must be > 0'),
     ('heading_gain', math.nan, 'heading_gain must be finite'),
     ('max_desired_speed', 0.0, 'max_desired_speed must be > 0'),
 ])

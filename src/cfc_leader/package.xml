@@ -9,7 +9,12 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>cfc_msgs</exec_depend>
+  <exec_depend>cfc_vehicle_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

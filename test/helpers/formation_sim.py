@@ -13,7 +13,7 @@ from cfc_follower.energy import formation_energy
 from cfc_follower.forces import follower_forces
 from cfc_vehicle_sim import model
 from cfc_vehicle_sim.parameters import VehicleParameters
-from cfc_vehicle_sim.speed_control import throttle_for_speed
+from cfc_vehicle_sim.speed_control import SpeedController, SpeedLoopGains
 import numpy as np
 
 DT = 0.01
@@ -45,6 +45,7 @@ def simulate(formation, seconds, cruise_speed=2.0, leader_steering=0.0, accelera
         dx, dy = offsets.get(name, (0.0, 0.0))
         states[name] = model.make_state(x=x + dx, y=y + dy)
     controllers = {name: FollowerController(gains, params) for name in formation.followers}
+    leader_speed_loop = SpeedController(SpeedLoopGains(), params)
     run = Run(states={name: [state.copy()] for name, state in states.items()})
     t = 0.0
     for _ in range(int(round(seconds / DT))):
@@ -62,7 +63,7 @@ def simulate(formation, seconds, cruise_speed=2.0, leader_steering=0.0, accelera
         commands = {}
         target = min(cruise_speed, acceleration * (t + DT)) if t >= start_time else 0.0
         commands[formation.leader] = (
-            throttle_for_speed(target, leader[model.SPEED], params, 2.0), leader_steering)
+            leader_speed_loop.update(target, leader[model.SPEED], DT), leader_steering)
         for name in formation.followers:
             forces = follower_forces(formation, name, positions, velocities, heading,
                                      damping=damping)

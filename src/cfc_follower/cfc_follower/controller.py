@@ -26,14 +26,14 @@ Steering: proportional on the heading error, ``phi = k_h wrap(theta_d - theta)``
 clamped to the steering limit (the vehicle adds its rate limit).
 
 Inner loop: throttle tracks the desired speed with the shared speed loop
-(`cfc_vehicle_sim.speed_control.throttle_for_speed`).
+(`cfc_vehicle_sim.speed_control.SpeedController`, its own gains).
 """
 
 from dataclasses import dataclass, field, fields
 import math
 
 from cfc_vehicle_sim.model import clamp
-from cfc_vehicle_sim.speed_control import throttle_for_speed
+from cfc_vehicle_sim.speed_control import SpeedController, SpeedLoopGains
 import numpy as np
 
 
@@ -51,8 +51,6 @@ class ControllerGains:
         'k_i of v_d = k_p F + k_i int F dt [m/s per N s].', 0.0, 100.0))
     heading_gain: float = field(default=1.0, metadata=_spec(
         'k_h: steering angle per heading error [rad/rad].', 1e-6, 100.0))
-    speed_gain: float = field(default=2.0, metadata=_spec(
-        'k_v of the inner speed loop [1/s].', 1e-6, 1000.0))
     max_desired_speed: float = field(default=3.2, metadata=_spec(
         'Limit of |v_d| [m/s]; keep it below the terminal speed f_max / (k_d m).',
         1e-6, 100.0))
@@ -68,7 +66,7 @@ class ControllerGains:
                 raise ValueError(f'{spec.name} must be finite, not {value!r}')
             if value < 0.0:
                 raise ValueError(f'{spec.name} must be >= 0, not {value!r}')
-        for name in ('heading_gain', 'speed_gain', 'max_desired_speed'):
+        for name in ('heading_gain', 'max_desired_speed'):
             if getattr(self, name) <= 0.0:
                 raise ValueError(f'{name} must be > 0, not {getattr(self, name)!r}')
 
@@ -94,16 +92,18 @@ def wrap_angle(angle):
 class FollowerController:
     """The outer PI force-to-velocity loop, heading steering and inner speed loop."""
 
-    def __init__(self, gains, vehicle):
+    def __init__(self, gains, vehicle, speed_gains=None):
         self.gains = gains
         self.vehicle = vehicle
+        self.speed_loop = SpeedController(speed_gains or SpeedLoopGains(), vehicle)
         self.integral = np.zeros(2)  # integral of F dt [N s]
         self._last_steering_saturation = 0.0  # -1, 0 or +1
 
     def reset(self):
-        """Forget the integral (the formation's carried velocity)."""
+        """Forget the integral (the formation's carried velocity) and the speed loop's."""
         self.integral = np.zeros(2)
         self._last_steering_saturation = 0.0
+        self.speed_loop.reset()
 
     def update(self, force, heading, speed, dt):
         """
@@ -164,6 +164,6 @@ class FollowerController:
         self._last_steering_saturation = (
             0.0 if abs(raw_steering) <= max_steer else math.copysign(1.0, raw_steering))
 
-        throttle = throttle_for_speed(desired_speed, speed, self.vehicle, gains.speed_gain)
+        throttle = self.speed_loop.update(desired_speed, speed, dt)
         return ControlOutput(throttle, steering, desired_speed, desired_heading, velocity,
                              saturated, self._last_steering_saturation != 0.0)

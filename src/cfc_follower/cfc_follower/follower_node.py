@@ -30,6 +30,7 @@ from cfc_vehicle_sim.conversions import planar_pose, quaternion_to_yaw, stamp_to
 from cfc_vehicle_sim.node_main import run_node
 from cfc_vehicle_sim.parameters import VehicleParameters
 from cfc_vehicle_sim.ros_parameters import declare_dataclass, declare_value
+from cfc_vehicle_sim.speed_control import SpeedLoopGains
 from geometry_msgs.msg import PoseStamped, Vector3
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -65,7 +66,8 @@ class FollowerNode(Node):
             (0.01, 3600.0))
         self.vehicle = declare_dataclass(self, VehicleParameters)
         self.controller = FollowerController(
-            declare_dataclass(self, ControllerGains, prefix='controller.'), self.vehicle)
+            declare_dataclass(self, ControllerGains, prefix='controller.'), self.vehicle,
+            declare_dataclass(self, SpeedLoopGains, prefix='speed_loop.'))
 
         self.name = self.get_namespace().strip('/')
         if self.name not in self.formation.followers:

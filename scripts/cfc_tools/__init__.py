@@ -1,0 +1,1 @@
+"""Tools of cfc outside the nodes: recording, bags, orchestration, metrics and plots."""

@@ -1,0 +1,85 @@
+"""
+The recorder: every topic on the ROS graph into one rosbag2 MCAP bag (`bag.BagWriter`).
+
+Like ``ros2 bag record --all``: topics are discovered every ``discovery_period`` and
+recorded from the moment they appear, with a raw subscription whose QoS matches what
+the publishers offer (reliable only if all of them are, transient-local only if all of
+them are, so a latched path recorded late still arrives). Payloads are written as
+received (CDR); the log time is the node's clock at reception (the simulation's with
+``use_sim_time``), the publish time the source timestamp.
+"""
+
+import importlib
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from .bag import qos_to_dict
+
+NODE_NAME = 'cfc_recorder'
+
+
+def message_class(type_name):
+    """Return the Python class of a ``pkg/msg/Type`` name."""
+    package, _, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{package}.msg'), name)
+
+
+def adapted_qos(profiles, depth=100):
+    """Return the subscription QoS that matches every offered profile, as rosbag2 does."""
+    reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
+    latched = all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+class Recorder(Node):
+    """Subscribes to every topic that has a publisher and writes it to ``writer``."""
+
+    def __init__(self, writer, discovery_period=0.2, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        self.writer = writer
+        self.subscriptions_by_topic = {}
+        self.skipped = set()
+        self.discover()
+        # Discovery runs on wall time even with use_sim_time: topics appear before /clock.
+        self.create_timer(discovery_period, self.discover,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def discover(self):
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self.subscriptions_by_topic or topic in self.skipped:
+                continue
+            if len(types) != 1:
+                self.get_logger().warning(f'not recording {topic}: it has several types '
+                                          f'({", ".join(types)})')
+                self.skipped.add(topic)
+                continue
+            publishers = self.get_publishers_info_by_topic(topic)
+            if not publishers:
+                continue
+            type_name = types[0]
+            try:
+                cls = message_class(type_name)
+                entry = self.writer.add_topic(
+                    topic, type_name, [qos_to_dict(p.qos_profile) for p in publishers],
+                    str(publishers[0].topic_type_hash))
+            except (ImportError, AttributeError, LookupError, ValueError) as error:
+                self.get_logger().error(f'not recording {topic}: {error}')
+                self.skipped.add(topic)
+                continue
+            self.subscriptions_by_topic[topic] = self.create_subscription(
+                cls, topic, self._callback(entry), adapted_qos(
+                    [p.qos_profile for p in publishers]), raw=True)
+            self.get_logger().info(f'recording {topic} [{type_name}]')
+
+    def _callback(self, entry):
+        clock = self.get_clock()
+        writer = self.writer
+
+        def on_message(data, info):
+            writer.write(entry, data, clock.now().nanoseconds, info['source_timestamp'])
+        return on_message
