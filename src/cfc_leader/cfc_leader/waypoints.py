@@ -19,8 +19,8 @@ driven with the vehicle's turning radius is the path generator's concern
 from dataclasses import dataclass
 import math
 
+from cfc_vehicle_sim.yaml_io import check_keys, load_yaml
 import numpy as np
-import yaml
 
 REQUIRED_KEYS = ('frame_id', 'waypoints')
 OPTIONAL_KEYS = ('name', 'description')
@@ -123,20 +123,6 @@ def validate_waypoints(points):
     return array
 
 
-def _read_document(path):
-    try:
-        with open(path) as handle:
-            return yaml.safe_load(handle)
-    except OSError as error:
-        raise ValueError(f'{path}: cannot read: {error.strerror}') from None
-    except yaml.YAMLError as error:
-        mark = getattr(error, 'problem_mark', None)
-        where = f' (line {mark.line + 1}, column {mark.column + 1})' if mark else ''
-        problem = getattr(error, 'problem', None)
-        raise ValueError(f'{path}: malformed YAML{where}'
-                         + (f': {problem}' if problem else '')) from None
-
-
 def _text_field(path, document, key, default):
     value = document.get(key, default)
     if not isinstance(value, str):
@@ -169,14 +155,11 @@ def load_waypoints(path):
 
     """
     path = str(path)
-    document = _read_document(path)
+    document = load_yaml(path)
     if not isinstance(document, dict):
         raise ValueError(f'{path}: expected a mapping with the keys '
                          f'{", ".join(REQUIRED_KEYS)}, got {type(document).__name__}')
-    unknown = sorted(str(key) for key in document if key not in KNOWN_KEYS)
-    if unknown:
-        raise ValueError(f'{path}: unknown key {unknown[0]!r} '
-                         f'(known: {", ".join(KNOWN_KEYS)})')
+    check_keys(document, KNOWN_KEYS, path)
     for key in REQUIRED_KEYS:
         if key not in document:
             raise ValueError(f'{path}: missing key {key!r}')
