@@ -1,9 +1,14 @@
 """Test-wide fixtures: every DDS participant of a test runs on a domain of its own."""
 
 import os
+import sys
 
-from helpers.domain import claim_domain
-import pytest
+TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+# The tools under scripts/ (recorder, orchestration, analysis) are a package there.
+sys.path.insert(0, os.path.join(TOP, 'scripts'))
+
+from cfc_tools.domain import claim_domain  # noqa: E402, I100
+import pytest  # noqa: E402, I100
 
 # Discovery stays on this machine for every participant the tests create, in this process
 # and in the processes it starts.

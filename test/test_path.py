@@ -258,7 +258,8 @@ def test_waypoint_file_fields_are_loaded(tmp_path):
     assert_allclose(loaded.waypoints, [[0.0, 0.0], [3.0, 4.5]], rtol=0.0, atol=0.0)
 
 
-@pytest.mark.parametrize('name', ['straight', 'racetrack', 'refused_inside_turning_circle'])
+@pytest.mark.parametrize('name', ['straight', 'racetrack', 'racetrack_sharp',
+                                  'refused_inside_turning_circle'])
 def test_shipped_trajectory_files_load(name):
     loaded = load_waypoints(os.path.join(TRAJECTORIES, f'{name}.yaml'))
     assert loaded.frame_id == 'map'
@@ -275,15 +276,22 @@ def test_straight_is_long_enough_for_a_minute_at_cruise():
 def test_racetrack_has_turns_at_the_minimum_turning_radius_and_gentle_curves():
     path = case_path('racetrack')
     sweeps = np.degrees(np.abs([arc.sweep for arc in path.arcs]))
-    assert np.sum(sweeps >= 60.0) >= 2, sweeps
+    assert np.sum(sweeps >= 35.0) >= 6, sweeps  # the corners, two turns each
     assert np.sum(sweeps <= 30.0) >= 2, sweeps  # the gentle curves
+    assert np.max(sweeps) < 60.0, sweeps  # no square corner: see racetrack_sharp
     assert all(arc.radius == R_MIN for arc in path.arcs)
-    assert sum(isinstance(segment, Line) and segment.length >= 30.0
-               for segment in path.segments) >= 2  # straights
+    straights = [segment.length for segment in path.segments if isinstance(segment, Line)]
+    assert max(straights) >= 50.0 and sum(length >= 15.0 for length in straights) >= 3
     # 90 to 150 s at 2.5 m/s, counting the slower arcs, the ramp and the stop.
     assert 200.0 <= path.length <= 300.0
     # Closed-ish: the end is near the start but not on it.
     assert 1.0 < np.hypot(*(path.waypoints[-1] - path.waypoints[0])) < 10.0
+
+
+def test_sharp_racetrack_has_square_corners_at_the_minimum_turning_radius():
+    path = load_path(os.path.join(TRAJECTORIES, 'racetrack_sharp.yaml'), R_MIN)
+    sweeps = np.degrees(np.abs([arc.sweep for arc in path.arcs]))
+    assert np.sum(sweeps >= 80.0) >= 4, sweeps
 
 
 def figure_eight_crossing():

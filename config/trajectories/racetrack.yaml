@@ -3,30 +3,33 @@
 # Format: config/trajectories/README.md. Coordinates [m] in the map frame.
 #
 # Every arc of a generated path has the minimum turning radius R_min = L / tan(phi_max)
-# (1.732 m for the default vehicle), so how sharp a turn is shows in its sweep:
-# - four corners of about 90 degrees (after waypoints 2, 3, 9 and 10; sweeps 89.5, 82.7,
-#   86.9 and 81.8 degrees) that need the full steering angle for a quarter circle;
-# - a gentle curve along the top (waypoints 4 to 8), 14 to 25 degrees of heading change
-#   at each waypoint.
-# The arc of a turn starts at its waypoint and bulges outside the corner (the path
-# passes through every waypoint). The circuit is driven counter-clockwise and ends 6 m
-# short of the start on the same line, so the start and the end do not overlap.
-# Length 247.4 m: about 134 s at a 2.5 m/s cruise with the default speed profile, which
-# slows to 1.3 m/s in the arcs (test/test_tracking.py).
+# (1.732 m for the default vehicle): each turn is driven at full steering. Each of the
+# four corners of the circuit is two such turns of about 45 degrees, 8 to 10 m apart
+# (waypoints 2-3, 4-5, 11-12, 13-14); the gentle curve along the top (waypoints 6 to
+# 10) turns 14 to 25 degrees at each waypoint. A square corner, a quarter circle at
+# R_min, swings the followers' places round the leader faster than they can follow
+# (racetrack_sharp.yaml holds that variant).
+# The circuit is driven counter-clockwise and ends 6 m short of the start on the same
+# line. Length 237 m: about 130 s at a 2.5 m/s cruise with the default speed profile,
+# which slows to 1.3 m/s in the arcs.
 name: racetrack
 description: >-
-  Seed experiment 2: a counter-clockwise circuit with a 70 m straight, four corners at
-  the minimum turning radius and a gentle curve, 247 m.
+  Seed experiment 2: a counter-clockwise circuit with straights, eight turns at the
+  minimum turning radius and a gentle curve, 237 m.
 frame_id: map
 waypoints:
   - [0.0, 0.0]      # 1: start, heading +x
-  - [70.0, 0.0]     # 2: end of the main straight; sharp left corner
-  - [72.0, 32.0]    # 3: end of the back straight; sharp left corner
-  - [54.0, 36.0]    # 4: gentle curve begins (a slight right)
-  - [40.0, 42.0]    # 5: gentle left
-  - [26.0, 44.0]    # 6: gentle left, the top of the curve
-  - [12.0, 41.0]    # 7: gentle left
-  - [0.0, 35.0]     # 8: gentle right, out of the curve
-  - [-20.0, 34.0]   # 9: sharp left corner, down the west straight
-  - [-22.0, 4.0]    # 10: sharp left corner, back toward the start line
-  - [-6.0, 0.0]     # 11: stop, 6 m before the start
+  - [64.0, 0.0]     # 2: end of the main straight; first half of a corner
+  - [72.0, 6.0]     # 3: second half of the corner, up the east straight
+  - [73.0, 28.0]    # 4: first half of a corner
+  - [66.0, 34.0]    # 5: second half of the corner, into the gentle curve
+  - [54.0, 36.0]    # 6: gentle curve
+  - [40.0, 42.0]    # 7: gentle left
+  - [26.0, 44.0]    # 8: the top of the curve
+  - [12.0, 41.0]    # 9: gentle left
+  - [0.0, 35.0]     # 10: gentle right, out of the curve
+  - [-14.0, 34.0]   # 11: first half of a corner
+  - [-21.0, 28.0]   # 12: second half of the corner, down the west straight
+  - [-22.0, 9.0]    # 13: first half of a corner
+  - [-16.0, 2.0]    # 14: second half of the corner, back toward the start line
+  - [-6.0, 0.0]     # 15: stop, 6 m before the start

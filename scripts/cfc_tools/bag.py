@@ -226,7 +226,7 @@ def recover_bag(folder):
     with open(source, 'rb') as handle:
         reader = NonSeekingReader(handle, validate_crcs=True)
         try:
-            for schema, channel, message in reader.iter_messages():
+            for schema, channel, message in reader.iter_messages(log_time_order=False):
                 topic = channels.get(channel.id)
                 if topic is None:
                     offered = yaml.safe_load(channel.metadata.get('offered_qos_profiles', '[]'))

@@ -6,6 +6,7 @@ the type's .msg text, then for each dependency, depth first and in sorted order,
 of 80 ``=``, a line ``MSG: <pkg>/<Type>`` as the field names it, and that type's text.
 """
 
+import json
 import os
 import re
 import sys
@@ -72,3 +73,20 @@ def full_definition(type_name):
         return result
 
     return append(type_name, 50)
+
+
+def type_hash(type_name):
+    """
+    Return the RIHS01 type hash of an installed type (``pkg/msg/Type``).
+
+    rosidl writes it beside the .msg file, in ``share/<pkg>/msg/<Type>.json``.
+    """
+    package, namespace, name = type_name.split('/')
+    for share in _share_dirs():
+        path = os.path.join(share, package, namespace, name + '.json')
+        if os.path.isfile(path):
+            with open(path) as handle:
+                for entry in json.load(handle)['type_hashes']:
+                    if entry['type_name'] == type_name:
+                        return entry['hash_string']
+    raise LookupError(f'no type hash of {type_name} installed')

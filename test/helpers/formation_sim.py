@@ -34,16 +34,27 @@ class Run:
 
 
 def simulate(formation, seconds, cruise_speed=2.0, leader_steering=0.0, acceleration=0.25,
-             offsets=None, damping=True, gains=None, params=None, start_time=0.0):
-    """Run the formation; ``offsets`` maps followers to initial (dx, dy) errors [m]."""
+             offsets=None, damping=True, gains=None, params=None, start_time=0.0,
+             leader_controller=None):
+    """
+    Run the formation; ``offsets`` maps followers to initial (dx, dy) errors [m].
+
+    The leader drives straight (or at ``leader_steering``) at a ramped speed, or, with
+    ``leader_controller`` (a `cfc_leader.tracking.LeaderController`), along its path.
+    """
     params = params or VehicleParameters()
     gains = gains or ControllerGains()
     offsets = offsets or {}
-    places = formation.world_positions(0.0, 0.0, 0.0)
+    if leader_controller is not None:
+        x0, y0, yaw0, _ = leader_controller.path.sample(0.0)
+        places = formation.world_positions(float(x0), float(y0), float(yaw0))
+    else:
+        yaw0 = 0.0
+        places = formation.world_positions(0.0, 0.0, 0.0)
     states = {}
     for name, (x, y) in places.items():
         dx, dy = offsets.get(name, (0.0, 0.0))
-        states[name] = model.make_state(x=x + dx, y=y + dy)
+        states[name] = model.make_state(x=x + dx, y=y + dy, yaw=float(yaw0))
     controllers = {name: FollowerController(gains, params) for name in formation.followers}
     leader_speed_loop = SpeedController(SpeedLoopGains(), params)
     run = Run(states={name: [state.copy()] for name, state in states.items()})
@@ -62,8 +73,13 @@ def simulate(formation, seconds, cruise_speed=2.0, leader_steering=0.0, accelera
         run.free_length_errors.append([edge.free_length_error for edge in energy.edges])
         commands = {}
         target = min(cruise_speed, acceleration * (t + DT)) if t >= start_time else 0.0
-        commands[formation.leader] = (
-            leader_speed_loop.update(target, leader[model.SPEED], DT), leader_steering)
+        if leader_controller is not None:
+            command = leader_controller.update(leader[model.X], leader[model.Y],
+                                               leader[model.YAW], leader[model.SPEED], DT)
+            commands[formation.leader] = (command.throttle_force, command.steering_angle)
+        else:
+            commands[formation.leader] = (
+                leader_speed_loop.update(target, leader[model.SPEED], DT), leader_steering)
         for name in formation.followers:
             forces = follower_forces(formation, name, positions, velocities, heading,
                                      damping=damping)

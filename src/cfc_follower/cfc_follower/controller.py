@@ -13,9 +13,14 @@ is the same in every direction, lateral and longitudinal errors are corrected al
 - Desired heading: the direction of v_d. Below ``heading_hold_speed`` v_d has no reliable
   direction (at rest, or F and the integral nearly cancelling), so the follower holds its
   heading: no steering chatter when the force is near zero.
-- Desired speed: the component of v_d along the vehicle's heading, at least 0. A
-  front-steered vehicle cannot move sideways: the lateral part of v_d is reached by
-  steering, and a v_d pointing behind the vehicle means "stop", not "turn around".
+- Desired speed: ``|v_d| (1 + cos e) / 2``, e the angle from the vehicle's heading to
+  v_d. A front-steered vehicle cannot move sideways or turn in place: the lateral part
+  of v_d is reached by steering, and the speed falls smoothly as e grows, to 0 only for
+  a v_d straight behind. Taking just the component along the heading, max(0, v_d . h),
+  was tried first: a follower whose v_d swung behind it in a sharp turn stopped, could
+  then never turn, and was left behind for good (the 5-robot wedge on a racetrack with
+  90-degree corners lost a follower 96 m behind); with this law it keeps rolling slowly
+  while it steers round.
 - Clamping and anti-windup: |v_d| is limited to ``max_desired_speed`` (below the vehicle's
   terminal speed, so the throttle is not saturated for long). The integral does not grow
   while |v_d| is at that limit (conditional integration), nor in the lateral direction
@@ -156,7 +161,10 @@ class FollowerController:
             desired_heading = heading
         else:
             desired_heading = math.atan2(velocity[1], velocity[0])
-        desired_speed = max(0.0, float(velocity @ forward))
+        if magnitude > 0.0:
+            desired_speed = magnitude * (1.0 + float(velocity @ forward) / magnitude) / 2.0
+        else:
+            desired_speed = 0.0
 
         max_steer = self.vehicle.max_steering_angle
         raw_steering = gains.heading_gain * wrap_angle(desired_heading - heading)

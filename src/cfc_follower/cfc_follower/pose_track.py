@@ -3,15 +3,16 @@ The latest pose of one vehicle as seen by another, with its velocity estimated.
 
 Poses of different vehicles arrive with slightly different stamps; `PoseTrack` estimates
 each vehicle's velocity from its own consecutive poses (so stamps of one source are
-always compared with each other) and extrapolates its position a little way to the
-instant a controller needs, so an edge is measured between positions of the same time.
+always compared with each other) and moves its position a little way, forward or back,
+to the instant a controller needs, so an edge is measured between positions of the same
+time.
 """
 
 import math
 
 import numpy as np
 
-# Extrapolate at most this far [s]; an older pose is used as it is.
+# Move a position at most this far in time [s], forward or back.
 MAX_EXTRAPOLATION = 0.1
 
 
@@ -48,6 +49,11 @@ class PoseTrack:
         return True
 
     def position_at(self, stamp):
-        """Return the position extrapolated to ``stamp`` [s] (at most MAX_EXTRAPOLATION)."""
-        ahead = min(max(stamp - self.stamp, 0.0), MAX_EXTRAPOLATION)
-        return self.position + self.velocity * ahead
+        """
+        Return the position moved along the velocity to ``stamp`` [s].
+
+        Forward for an older pose, back for a newer one, by at most MAX_EXTRAPOLATION,
+        so positions of different sources are compared at one instant.
+        """
+        shift = min(max(stamp - self.stamp, -MAX_EXTRAPOLATION), MAX_EXTRAPOLATION)
+        return self.position + self.velocity * shift

@@ -1,9 +1,9 @@
 """
-Private ROS domain ids for tests, claimed without writing to the file system.
+Private ROS domain ids for runs and tests, claimed without writing to the file system.
 
 A claim is an abstract Unix socket named after the id; the kernel frees it when the
-claiming process exits, so a crashed test run leaves nothing behind, and two test runs
-on one machine never share a domain.
+claiming process exits, so a crashed run leaves nothing behind, and two runs (or test
+sessions) on one machine never share a domain.
 """
 
 import os
@@ -11,7 +11,7 @@ import random
 import socket
 
 # Fast DDS port arithmetic keeps ids 0..101 safe on one host; 0 is the default domain
-# that other ROS software on the machine uses, so tests stay off it.
+# that other ROS software on the machine uses, so runs stay off it.
 FIRST_ID = 1
 LAST_ID = 101
 
@@ -35,10 +35,21 @@ class DomainClaim:
         self._sock.close()
 
 
-def claim_domain():
-    """Claim a free domain id in [FIRST_ID, LAST_ID]; raise RuntimeError if none is free."""
-    ids = list(range(FIRST_ID, LAST_ID + 1))
-    random.shuffle(ids)
+def claim_domain(domain_id=None):
+    """
+    Claim a free domain id in [FIRST_ID, LAST_ID], or exactly ``domain_id``.
+
+    Raises
+    ------
+    RuntimeError
+        If none is free, or ``domain_id`` is held by another run.
+
+    """
+    if domain_id is not None:
+        ids = [domain_id]
+    else:
+        ids = list(range(FIRST_ID, LAST_ID + 1))
+        random.shuffle(ids)
     for domain_id in ids:
         sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         try:
@@ -47,4 +58,6 @@ def claim_domain():
             sock.close()
             continue
         return DomainClaim(domain_id, sock)
+    if len(ids) == 1:
+        raise RuntimeError(f'ROS domain id {ids[0]} is in use by another cfc run')
     raise RuntimeError(f'no free ROS domain id in {FIRST_ID}..{LAST_ID}')

@@ -1,0 +1,365 @@
+"""
+One recorded experiment: start every node as its own process, run, stop, analyse.
+
+`Run` is what ``scripts/cfc-run`` does. In order:
+
+1. Everything the run needs is validated (`experiment.load_experiment`) before anything
+   is written; the run folder is created only then.
+2. The run gets a ROS domain of its own (`domain.claim_domain`) and discovery stays on
+   this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``).
+3. The recorder starts first, then a dynamics node per vehicle, a follower per follower,
+   the monitor and the leader, each a process with its own log in ``logs/``.
+4. A readiness barrier waits until every node has matched its inputs and the recorder
+   records every topic, then calls the leader's ``start`` service.
+5. Progress (simulated time, leader progress, potential energy) is shown until the
+   leader is done, the time limit passes, a node dies, or the user presses Ctrl-C.
+6. Shutdown in order, the recorder last (SIGINT, SIGTERM, SIGKILL on timeouts).
+7. From the bag alone: ``metrics.json`` and the figures. ``run.json`` says how the run
+   ended; the bag is kept in every case.
+"""
+
+import json
+import math
+import os
+import shutil
+import signal
+import sys
+import time
+
+from cfc_msgs.msg import FormationEnergy, LeaderProgress
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from std_srvs.srv import Trigger
+import yaml
+
+from .analysis import compute_metrics, read_run
+from .domain import claim_domain
+from .plots import plot_run
+from .processes import executable, NodeProcess, stop_all
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+READY_TIMEOUT = 60.0
+RECORDER = 'recorder'
+SCRIPTS = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+class Interrupted(Exception):
+    """The user asked the run to stop (SIGINT or SIGTERM to the orchestrator)."""
+
+
+def prepare_output(folder, overwrite):
+    """
+    Make an empty run folder; refuse one that already holds a run unless ``overwrite``.
+
+    Raises
+    ------
+    ValueError
+        If the folder holds files and ``overwrite`` is false.
+
+    """
+    if os.path.exists(folder) and os.listdir(folder):
+        if not overwrite:
+            raise ValueError(f'{folder}: output folder already holds a run '
+                             f'(use --overwrite to replace it)')
+        shutil.rmtree(folder)
+    os.makedirs(os.path.join(folder, 'logs'), exist_ok=True)
+
+
+class Run:
+    """A recorded experiment, from start to figures."""
+
+    def __init__(self, experiment, output, domain_id=None, show_progress=None,
+                 time_limit=None, log=print):
+        self.experiment = experiment
+        self.output = os.path.abspath(output)
+        self.requested_domain = domain_id
+        self.time_limit = time_limit or experiment.time_limit
+        self.show_progress = sys.stderr.isatty() if show_progress is None else show_progress
+        self.log = log
+        self.processes = []
+        self.failures = []
+        self.status = 'starting'
+        self.sim_time = 0.0
+        self.progress = None
+        self.energy = None
+        self._interrupted = False
+
+    # -- set-up -------------------------------------------------------------------------
+
+    def _env(self):
+        env = dict(os.environ)
+        env['ROS_DOMAIN_ID'] = str(self.domain.domain_id)
+        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        env.pop('ROS_LOCALHOST_ONLY', None)
+        env['PYTHONUNBUFFERED'] = '1'
+        env['RCUTILS_COLORIZED_OUTPUT'] = '0'
+        return env
+
+    def _node(self, name, argv):
+        process = NodeProcess(name, argv, self._env(),
+                              os.path.join(self.output, 'logs', f'{name}.log'))
+        self.processes.append(process)
+        return process
+
+    def _plan(self):
+        experiment = self.experiment
+        formation = experiment.formation
+        params = ['--params-file', experiment.vehicle_file]
+        recorder = self._node(RECORDER, [sys.executable, os.path.join(SCRIPTS, 'cfc-record'),
+                                         os.path.join(self.output, 'bag')])
+        vehicles = []
+        for name, (x, y, yaw) in experiment.initial_poses().items():
+            vehicles.append(self._node(f'{name}.vehicle_sim', [
+                executable('vehicle_sim'), '--ros-args', '-r', f'__ns:=/{name}', *params,
+                '-p', f'initial_x:={x!r}', '-p', f'initial_y:={y!r}',
+                '-p', f'initial_yaw:={yaw!r}']))
+        followers = [self._node(f'{name}.follower', [
+            executable('follower'), '--ros-args', '-r', f'__ns:=/{name}', *params,
+            '-p', f'formation_file:={experiment.formation_file}',
+            '-p', f'damping:={str(experiment.damping).lower()}']) for name in formation.followers]
+        monitor = self._node('formation_monitor', [
+            executable('formation_monitor'), '--ros-args', *params,
+            '-p', f'formation_file:={experiment.formation_file}'])
+        leader = self._node(f'{formation.leader}.leader', [
+            executable('leader'), '--ros-args', '-r', f'__ns:=/{formation.leader}', *params,
+            '-p', f'waypoint_file:={experiment.trajectory_file}',
+            '-p', f'speed_profile.cruise_speed:={experiment.cruise_speed!r}'])
+        # Stopped in this order: the leader, the followers, the monitor, the vehicles,
+        # the recorder last, so it records everything up to the end.
+        self.stop_order = [[leader], followers, [monitor], vehicles, [recorder]]
+        self.recorder = recorder
+
+    # -- the run ------------------------------------------------------------------------
+
+    def _on_signal(self, signum, frame):
+        self._interrupted = True
+
+    def _check(self):
+        if self._interrupted:
+            raise Interrupted()
+        for process in self.processes:
+            if process.died():
+                self.failures.append(f'{process.name} exited with code {process.poll()} '
+                                     f'(log: {process.log_path})')
+        if self.failures:
+            raise RuntimeError('; '.join(self.failures))
+
+    def _spin(self, seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=min(0.05, max(end - time.monotonic(), 0.0)))
+
+    def _missing_inputs(self):
+        """Return what is not matched yet, or an empty list when every node is ready."""
+        node = self.node
+        formation = self.experiment.formation
+        missing = []
+
+        def subscribers(topic):
+            return {(info.node_namespace, info.node_name)
+                    for info in node.get_subscriptions_info_by_topic(topic)}
+
+        for name in formation.vehicles:
+            if node.count_publishers(f'/{name}/pose') == 0:
+                missing.append(f'/{name}/pose has no publisher')
+            if node.count_subscribers(f'/{name}/command') == 0:
+                missing.append(f'/{name}/command has no subscriber')
+            if node.count_publishers(f'/{name}/command') == 0:
+                missing.append(f'/{name}/command has no publisher')
+        for follower in formation.followers:
+            for neighbour in set(formation.neighbours_of(follower)) | {formation.leader}:
+                if (f'/{follower}', 'follower') not in subscribers(f'/{neighbour}/pose'):
+                    missing.append(f'{follower} does not receive /{neighbour}/pose')
+        if node.count_publishers('/formation/energy') == 0:
+            missing.append('/formation/energy has no publisher')
+        recorded = {topic for topic, _ in node.get_topic_names_and_types()
+                    if ('/', 'cfc_recorder') in subscribers(topic)}
+        for topic in self.expected_topics():
+            if topic not in recorded:
+                missing.append(f'the recorder does not record {topic}')
+        if not self.start_client.service_is_ready():
+            missing.append(f'/{formation.leader}/start is not available')
+        return missing
+
+    def expected_topics(self):
+        formation = self.experiment.formation
+        topics = ['/formation/energy', f'/{formation.leader}/path',
+                  f'/{formation.leader}/progress']
+        for name in formation.vehicles:
+            topics += [f'/{name}/pose', f'/{name}/odom', f'/{name}/vehicle_state',
+                       f'/{name}/command']
+        topics += [f'/{name}/formation_force' for name in formation.followers]
+        return topics
+
+    def _wait_until_ready(self):
+        deadline = time.monotonic() + READY_TIMEOUT
+        while True:
+            self._check()
+            missing = self._missing_inputs()
+            if not missing:
+                return
+            if time.monotonic() > deadline:
+                raise RuntimeError(f'nodes not ready after {READY_TIMEOUT:g} s: '
+                                   + '; '.join(missing[:5]))
+            self._spin(0.1)
+
+    def _start_leader(self):
+        future = self.start_client.call_async(Trigger.Request())
+        deadline = time.monotonic() + 10.0
+        while not future.done():
+            self._check()
+            if time.monotonic() > deadline:
+                raise RuntimeError('the leader did not answer its start service')
+            self._spin(0.05)
+        if not future.result().success:
+            raise RuntimeError(f'the leader refused to start: {future.result().message}')
+
+    def _on_progress(self, message):
+        self.progress = message
+        t = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+        if self.start_stamp is None:
+            self.start_stamp = t
+        self.sim_time = t - self.start_stamp
+
+    def _on_energy(self, message):
+        self.energy = message.potential_energy
+
+    def _progress_line(self):
+        fraction = self.progress.fraction if self.progress else 0.0
+        energy = '-' if self.energy is None else f'{self.energy:8.4f} J'
+        return (f'{self.experiment.name}: t {self.sim_time:6.1f} s  leader '
+                f'{100.0 * fraction:5.1f} %  potential energy {energy}')
+
+    def _drive(self):
+        bar = None
+        if self.show_progress:
+            from tqdm import tqdm
+            bar = tqdm(total=100, unit='%', bar_format='{l_bar}{bar}| {postfix}',
+                       desc=self.experiment.name, file=sys.stderr)
+        last_print = time.monotonic()
+        try:
+            while True:
+                self._check()
+                self._spin(0.1)
+                if bar is not None:
+                    bar.n = round(100.0 * (self.progress.fraction if self.progress else 0.0), 1)
+                    bar.set_postfix_str(self._progress_line().split(': ', 1)[1])
+                elif time.monotonic() - last_print >= 10.0:
+                    self.log(self._progress_line())
+                    last_print = time.monotonic()
+                if self.progress is not None and self.progress.done:
+                    self.status = 'completed'
+                    self._spin(0.5)  # let the final states reach the recorder
+                    return
+                if self.sim_time >= self.time_limit:
+                    self.status = 'time limit'
+                    return
+        finally:
+            if bar is not None:
+                bar.close()
+
+    def _shutdown(self):
+        results = {}
+        for group in self.stop_order:
+            results.update(stop_all(group))
+        return results
+
+    def execute(self):
+        """Run the experiment; return the exit code."""
+        started = time.monotonic()
+        previous = {sig: signal.signal(sig, self._on_signal)
+                    for sig in (signal.SIGINT, signal.SIGTERM)}
+        self.domain = claim_domain(self.requested_domain)
+        message = None
+        try:
+            self._plan()
+            with open(os.path.join(self.output, 'config.yaml'), 'w') as handle:
+                resolved = self.experiment.resolved()
+                resolved.update(output=self.output, domain_id=self.domain.domain_id,
+                                time_limit=self.time_limit)
+                yaml.safe_dump(resolved, handle, sort_keys=False)
+            self.log(f'{self.experiment.name}: {len(self.experiment.formation.vehicles)} '
+                     f'vehicles on ROS domain {self.domain.domain_id}; run folder {self.output}')
+            self.recorder.start()
+            for group in self.stop_order[:-1][::-1]:
+                for process in group:
+                    process.start()
+            self.context = rclpy.Context()
+            rclpy.init(context=self.context, domain_id=self.domain.domain_id,
+                       signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+            self.node = rclpy.create_node('cfc_orchestrator', context=self.context)
+            self.executor = SingleThreadedExecutor(context=self.context)
+            self.executor.add_node(self.node)
+            leader = self.experiment.formation.leader
+            self.start_stamp = None
+            self.node.create_subscription(LeaderProgress, f'/{leader}/progress',
+                                          self._on_progress, 10)
+            self.node.create_subscription(FormationEnergy, '/formation/energy',
+                                          self._on_energy, 10)
+            self.start_client = self.node.create_client(Trigger, f'/{leader}/start')
+            self._wait_until_ready()
+            self.log(f'{self.experiment.name}: every node ready after '
+                     f'{time.monotonic() - started:.1f} s; starting the leader')
+            self._start_leader()
+            self._drive()
+        except Interrupted:
+            self.status = 'interrupted'
+            message = 'interrupted by a signal'
+        except RuntimeError as error:
+            self.status = 'failed'
+            message = str(error)
+        finally:
+            if getattr(self, 'context', None) is not None:
+                self.node.destroy_node()
+                rclpy.try_shutdown(context=self.context)
+            stopped = self._shutdown()
+            self.domain.release()
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+        return self._finish(stopped, message, time.monotonic() - started)
+
+    def _finish(self, stopped, message, wall_time):
+        bag = os.path.join(self.output, 'bag')
+        record = {'experiment': self.experiment.name, 'status': self.status,
+                  'message': message, 'wall_time': round(wall_time, 3),
+                  'simulated_time': round(self.sim_time, 3),
+                  'domain_id': self.domain.domain_id,
+                  'nodes': {p.name: {'pid': p.pid, 'stopped': stopped.get(p.name)}
+                            for p in self.processes},
+                  'failures': self.failures}
+        if not os.path.exists(os.path.join(bag, 'metadata.yaml')):
+            record['bag'] = 'incomplete: the recorder did not close it (scripts/cfc-bag recover)'
+        else:
+            record['bag'] = bag
+            try:
+                data = read_run(bag)
+                metrics = compute_metrics(data, self.experiment.settle_time)
+                metrics['status'] = self.status
+                with open(os.path.join(self.output, 'metrics.json'), 'w') as handle:
+                    json.dump(_plain(metrics), handle, indent=2)
+                plot_run(data, os.path.join(self.output, 'figures'), self.experiment.name)
+            except Exception as error:  # noqa: B902 (the run record says what went wrong)
+                record['analysis_error'] = f'{type(error).__name__}: {error}'
+        code = {'completed': EXIT_OK, 'time limit': EXIT_OK,
+                'interrupted': EXIT_INTERRUPTED}.get(self.status, EXIT_FAILED)
+        if self.status == 'time limit' and self.time_limit < self.experiment.time_limit:
+            code = EXIT_OK
+        record['exit_code'] = code
+        with open(os.path.join(self.output, 'run.json'), 'w') as handle:
+            json.dump(record, handle, indent=2)
+        summary = f'{self.experiment.name}: {self.status}'
+        if message:
+            summary += f': {message}'
+        self.log(summary + f' ({wall_time:.1f} s wall, {self.sim_time:.1f} s simulated); '
+                 f'results in {self.output}')
+        return code
+
+
+def _plain(value):
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
