@@ -7,13 +7,21 @@ import subprocess
 import sys
 import time
 
+from cfc_follower.energy import formation_energy
+from cfc_follower.formation import load_formation
+from cfc_tools.analysis import read_run
 from cfc_tools.bag import read_summary
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
+from rosbags.typesys import get_typestore, Stores
+import yaml
 
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIG = os.path.join(TOP, 'config')
-RUN = [sys.executable, os.path.join(TOP, 'scripts', 'cfc-run')]
+RUN = [os.path.join(TOP, 'scripts', 'cfc-run')]
 
 
 def experiment_file(tmp_path, name='wedge3_straight', **settings):
@@ -38,13 +46,20 @@ def alive(pid):
     return True
 
 
-@pytest.mark.timeout(300)
-def test_three_robot_wedge_straight_line_recorded_run(tmp_path):
+@pytest.fixture(scope='module')
+def straight_run(tmp_path_factory):
+    """One 45 s recorded run of the 3-robot wedge on the straight line, shared."""
+    tmp_path = tmp_path_factory.mktemp('straight')
     path = experiment_file(tmp_path, time_limit=45, settle_time=30)
     result = subprocess.run([*RUN, path, '--no-progress'], capture_output=True, text=True,
                             timeout=280)
+    return result, tmp_path / 'run'
+
+
+@pytest.mark.timeout(300)
+def test_three_robot_wedge_straight_line_recorded_run(straight_run):
+    result, run = straight_run
     assert result.returncode == 0, result.stderr[-3000:]
-    run = tmp_path / 'run'
     record = json.loads((run / 'run.json').read_text())
     assert record['status'] == 'time limit' and record['failures'] == []
     assert all(not alive(node['pid']) for node in record['nodes'].values())
@@ -135,3 +150,119 @@ def test_an_existing_run_is_refused_unless_overwrite(tmp_path):
     assert result.returncode == 2
     assert 'already holds a run (use --overwrite' in result.stderr
     assert (tmp_path / 'run' / 'run.json').read_text() == '{}'
+
+
+def test_every_message_decodes_with_the_definitions_in_the_bag(straight_run):
+    _, run = straight_run
+    with AnyReader([run / 'bag'], default_typestore=get_typestore(Stores.EMPTY)) as reader:
+        count = sum(1 for c, _, raw in reader.messages()
+                    if reader.deserialize(raw, c.msgtype) is not None)
+    with open(next((run / 'bag').glob('*.mcap')), 'rb') as handle:
+        decoded = sum(1 for _ in make_reader(
+            handle, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
+    assert count == decoded == sum(read_summary(str(run / 'bag')).values())
+
+
+def test_recorder_completeness_from_publication_sequence_numbers(straight_run):
+    _, run = straight_run
+    info = yaml.safe_load((run / 'bag' / 'metadata.yaml').read_text())
+    completeness = json.loads(
+        info['rosbag2_bagfile_information']['custom_data']['cfc_recorder_completeness'])
+    for topic in ('/leader/pose', '/f1/pose', '/f2/odom', '/f1/command', '/formation/energy'):
+        assert completeness[topic]['sent'] > 3000, topic
+    worst = min(value['completeness'] for value in completeness.values())
+    print(f'recorder completeness: worst topic {100 * worst:.3f} % over '
+          f'{len(completeness)} topics')
+    assert worst >= 0.999
+
+
+def test_recorded_energy_agrees_with_the_recorded_poses(straight_run):
+    _, run = straight_run
+    data = read_run(str(run / 'bag'))
+    formation = load_formation(os.path.join(CONFIG, 'formations', 'wedge3.yaml'))
+    differences = []
+    for k in range(0, len(data.energy_t), 25):
+        t = data.energy_t[k]
+        positions = {n: (np.interp(t, s[:, 0], s[:, 1]), np.interp(t, s[:, 0], s[:, 2]))
+                     for n, s in data.poses.items()}
+        leader = data.poses['leader']
+        heading = np.interp(t, leader[:, 0], np.unwrap(leader[:, 3]))
+        recomputed = formation_energy(formation, positions, heading).potential_energy
+        differences.append(abs(recomputed - data.potential_energy[k]))
+    print(f'energy recomputed from poses: max difference {max(differences):.2e} J, '
+          f'peak {np.max(data.potential_energy):.3f} J')
+    assert max(differences) <= 1e-3 * max(1.0, np.max(data.potential_energy))
+
+
+def test_replay_is_received_with_the_original_types(straight_run, ros_domain):
+    _, run = straight_run
+    received = []
+    process = subprocess.Popen(
+        [sys.executable, '-c', RECEIVER], env=ros_domain.env(), stdout=subprocess.PIPE,
+        text=True)
+    try:
+        assert process.stdout.readline().strip() == 'READY'
+        result = subprocess.run(
+            [os.path.join(TOP, 'scripts', 'cfc-bag'), 'replay', str(run / 'bag'),
+             '--rate', '20', '--topics', '/f1/formation_force', '/leader/pose'],
+            env=ros_domain.env(), capture_output=True, text=True, timeout=120)
+        assert result.returncode == 0, result.stderr
+        received = json.loads(process.stdout.readline())
+    finally:
+        process.kill()
+        process.wait()
+    counts = read_summary(str(run / 'bag'))
+    assert received['FormationForce'] >= 0.99 * counts['/f1/formation_force']
+    assert received['PoseStamped'] >= 0.99 * counts['/leader/pose']
+    assert received['edges'] == 2  # f1's edges to the leader and to f2, as recorded
+
+
+RECEIVER = """
+import json, sys, time
+import rclpy
+from cfc_msgs.msg import FormationForce
+from geometry_msgs.msg import PoseStamped
+rclpy.init()
+node = rclpy.create_node('replay_receiver')
+got = {'FormationForce': 0, 'PoseStamped': 0, 'edges': 0}
+def force(message):
+    got['FormationForce'] += 1
+    got['edges'] = len(message.edges)
+def pose(message):
+    got['PoseStamped'] += 1
+node.create_subscription(FormationForce, '/f1/formation_force', force, 1000)
+node.create_subscription(PoseStamped, '/leader/pose', pose, 1000)
+print('READY', flush=True)
+last, start = None, time.monotonic()
+while time.monotonic() - start < 100:
+    rclpy.spin_once(node, timeout_sec=0.1)
+    total = got['FormationForce'] + got['PoseStamped']
+    if total and total == last and time.monotonic() - changed > 2.0:
+        break
+    if total != last:
+        last, changed = total, time.monotonic()
+print(json.dumps(got), flush=True)
+"""
+
+
+@pytest.mark.timeout(120)
+def test_a_node_that_dies_is_named_and_the_exit_code_says_so(tmp_path):
+    path = experiment_file(tmp_path)
+    process = subprocess.Popen([*RUN, path, '--no-progress'], stderr=subprocess.PIPE,
+                               text=True)
+    try:
+        for line in process.stderr:
+            if 'starting the leader' in line:
+                break
+        time.sleep(2.0)
+        record = json.loads((tmp_path / 'run' / 'run.json').read_text())
+        os.kill(record['nodes']['f2.follower']['pid'], signal.SIGKILL)
+        assert process.wait(timeout=60) == 1
+    finally:
+        if process.poll() is None:
+            process.kill()
+    record = json.loads((tmp_path / 'run' / 'run.json').read_text())
+    assert record['status'] == 'failed'
+    assert 'f2.follower exited with code -9' in record['message']
+    assert all(not alive(node['pid']) for node in record['nodes'].values())
+    assert read_summary(str(tmp_path / 'run' / 'bag'))['/leader/pose'] > 100

@@ -44,6 +44,8 @@ class Recorder(Node):
         self.writer = writer
         self.subscriptions_by_topic = {}
         self.skipped = set()
+        self.sequences = {}  # topic -> [first, last] publication sequence number seen
+        self.multi_publisher = set()
         self.discover()
         # Discovery runs on wall time even with use_sim_time: topics appear before /clock.
         self.create_timer(discovery_period, self.discover,
@@ -61,6 +63,8 @@ class Recorder(Node):
             publishers = self.get_publishers_info_by_topic(topic)
             if not publishers:
                 continue
+            if len(publishers) > 1:
+                self.multi_publisher.add(topic)
             type_name = types[0]
             try:
                 cls = message_class(type_name)
@@ -79,7 +83,33 @@ class Recorder(Node):
     def _callback(self, entry):
         clock = self.get_clock()
         writer = self.writer
+        sequence = self.sequences.setdefault(entry.name, [None, None])
 
         def on_message(data, info):
             writer.write(entry, data, clock.now().nanoseconds, info['source_timestamp'])
+            number = info['publication_sequence_number']
+            if number is not None:
+                if sequence[0] is None or number < sequence[0]:
+                    sequence[0] = number
+                if sequence[1] is None or number > sequence[1]:
+                    sequence[1] = number
         return on_message
+
+    def completeness(self):
+        """
+        Return topic -> {received, sent, completeness} for single-publisher topics.
+
+        ``sent`` counts what the publisher sent from the first message the recorder got
+        to the last, from the DDS publication sequence numbers, so a gap is a message
+        the recorder lost. Topics with several publishers when they were found
+        interleave their numbers and are left out.
+        """
+        result = {}
+        for topic, (first, last) in self.sequences.items():
+            if first is None or topic in self.multi_publisher:
+                continue
+            received = self.writer.topics[topic].count
+            sent = last - first + 1
+            result[topic] = {'received': received, 'sent': sent,
+                             'completeness': received / sent}
+        return result

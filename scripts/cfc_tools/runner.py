@@ -92,6 +92,8 @@ class Run:
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         env.pop('ROS_LOCALHOST_ONLY', None)
         env['PYTHONUNBUFFERED'] = '1'
+        env['PYTHONPATH'] = os.pathsep.join(
+            [SCRIPTS] + [p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
         env['RCUTILS_COLORIZED_OUTPUT'] = '0'
         return env
 
@@ -105,7 +107,7 @@ class Run:
         experiment = self.experiment
         formation = experiment.formation
         params = ['--params-file', experiment.vehicle_file]
-        recorder = self._node(RECORDER, [sys.executable, os.path.join(SCRIPTS, 'cfc-record'),
+        recorder = self._node(RECORDER, [sys.executable, '-m', 'cfc_tools.record_main',
                                          os.path.join(self.output, 'bag')])
         vehicles = []
         for name, (x, y, yaw) in experiment.initial_poses().items():
@@ -284,6 +286,9 @@ class Run:
             for group in self.stop_order[:-1][::-1]:
                 for process in group:
                     process.start()
+            self._write_record({'experiment': self.experiment.name, 'status': 'running',
+                                'domain_id': self.domain.domain_id,
+                                'nodes': {p.name: {'pid': p.pid} for p in self.processes}})
             self.context = rclpy.Context()
             rclpy.init(context=self.context, domain_id=self.domain.domain_id,
                        signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
@@ -318,6 +323,12 @@ class Run:
                 signal.signal(sig, handler)
         return self._finish(stopped, message, time.monotonic() - started)
 
+    def _write_record(self, record):
+        path = os.path.join(self.output, 'run.json')
+        with open(path + '.tmp', 'w') as handle:
+            json.dump(record, handle, indent=2)
+        os.replace(path + '.tmp', path)
+
     def _finish(self, stopped, message, wall_time):
         bag = os.path.join(self.output, 'bag')
         record = {'experiment': self.experiment.name, 'status': self.status,
@@ -345,8 +356,7 @@ class Run:
         if self.status == 'time limit' and self.time_limit < self.experiment.time_limit:
             code = EXIT_OK
         record['exit_code'] = code
-        with open(os.path.join(self.output, 'run.json'), 'w') as handle:
-            json.dump(record, handle, indent=2)
+        self._write_record(record)
         summary = f'{self.experiment.name}: {self.status}'
         if message:
             summary += f': {message}'

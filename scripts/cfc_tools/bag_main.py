@@ -1,0 +1,112 @@
+"""
+Inspect, repair and plot rosbag2 MCAP bags of cfc runs, without a ROS installation.
+
+    scripts/cfc-bag info BAG              topics, types, counts, duration
+    scripts/cfc-bag recover BAG           complete a bag whose recorder was killed
+    scripts/cfc-bag plot BAG [--output DIR] [--title T]
+                                          positions, potential energy, free-length errors
+    scripts/cfc-bag metrics BAG [--settle-time S]
+                                          the run's metrics as JSON
+    scripts/cfc-bag replay BAG [--rate R] [--clock] [--topics T ...]
+                                          republish over DDS with the recorded QoS
+
+BAG is a bag folder (with metadata.yaml) or a run folder that holds one in bag/.
+Exit code 2 on bad input.
+"""
+
+import argparse
+import json
+import os
+import sys
+
+import yaml
+
+from .analysis import compute_metrics, read_run
+from .bag import read_summary, recover_bag
+from .plots import plot_run
+
+
+def bag_folder(path):
+    if os.path.isfile(os.path.join(path, 'bag', 'metadata.yaml')) or (
+            os.path.isdir(os.path.join(path, 'bag')) and not os.path.isfile(
+                os.path.join(path, 'metadata.yaml'))):
+        return os.path.join(path, 'bag')
+    return path
+
+
+def main():
+    parser = argparse.ArgumentParser(prog='cfc-bag',
+                                     description=__doc__.strip().splitlines()[0])
+    commands = parser.add_subparsers(dest='command', required=True)
+    for name in ('info', 'recover', 'plot', 'metrics', 'replay'):
+        command = commands.add_parser(name)
+        command.add_argument('bag')
+        if name == 'replay':
+            command.add_argument('--rate', type=float, default=1.0,
+                                 help='speed factor over the recorded timing (default 1)')
+            command.add_argument('--clock', action='store_true',
+                                 help='also publish /clock with the recorded log times')
+            command.add_argument('--topics', nargs='+', help='only these topics')
+        if name == 'plot':
+            command.add_argument('--output', help='folder of the figures (default: BAG/../'
+                                 'figures)')
+            command.add_argument('--title', default='')
+        if name == 'metrics':
+            command.add_argument('--settle-time', type=float, default=30.0)
+    args = parser.parse_args()
+    folder = bag_folder(args.bag)
+    if not os.path.isdir(folder):
+        print(f'cfc-bag: {args.bag}: no such bag folder', file=sys.stderr)
+        return 2
+    try:
+        if args.command == 'recover':
+            info = recover_bag(folder)
+            print(f'recovered {info["message_count"]} messages into {folder}')
+            return 0
+        if not os.path.isfile(os.path.join(folder, 'metadata.yaml')):
+            print(f'cfc-bag: {folder}: no metadata.yaml (an unfinished bag: run '
+                  f'"scripts/cfc-bag recover {folder}")', file=sys.stderr)
+            return 2
+        if args.command == 'info':
+            info = yaml.safe_load(open(os.path.join(folder, 'metadata.yaml')))
+            info = info['rosbag2_bagfile_information']
+            counts = read_summary(folder)
+            duration = info['duration']['nanoseconds'] * 1e-9
+            print(f'bag: {folder}\nstorage: {info["storage_identifier"]} '
+                  f'(metadata version {info["version"]})\n'
+                  f'duration: {duration:.3f} s\n'
+                  f'messages: {info["message_count"]}\n'
+                  f'{"topic":32s} {"type":36s} {"count":>8s} {"rate [Hz]":>10s}')
+            for topic in info['topics_with_message_count']:
+                meta = topic['topic_metadata']
+                count = counts.get(meta['name'], 0)
+                rate = count / duration if duration > 0 else 0.0
+                print(f'{meta["name"]:32s} {meta["type"]:36s} {count:8d} {rate:10.2f}')
+            return 0
+        if args.command == 'replay':
+            if not args.rate > 0.0:
+                print(f'cfc-bag: --rate must be > 0, not {args.rate:g}', file=sys.stderr)
+                return 2
+            from .replay import replay
+            try:
+                sent = replay(folder, rate=args.rate, clock=args.clock, topics=args.topics)
+            except KeyboardInterrupt:
+                return 130
+            print(f'replayed {sum(sent.values())} messages on {len(sent)} topics')
+            return 0
+        data = read_run(folder)
+        if args.command == 'metrics':
+            print(json.dumps(compute_metrics(data, args.settle_time), indent=2, default=str))
+            return 0
+        output = args.output or os.path.join(os.path.dirname(os.path.abspath(folder)),
+                                             'figures')
+        for path in plot_run(data, output, args.title).values():
+            print(path)
+        return 0
+    except (OSError, ValueError, LookupError) as error:
+        print(f'cfc-bag: {error}', file=sys.stderr)
+        return 2
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,58 @@
+"""
+Record every topic of the ROS graph into a rosbag2 bag with MCAP storage.
+
+    scripts/cfc-record BAG_FOLDER [--ros-args ...]
+
+Stops on SIGINT or SIGTERM and closes the bag (summary, footer, metadata.yaml). Exit
+code 2 on bad input (an existing, non-empty bag folder).
+"""
+
+import argparse
+import json
+import signal
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+
+from .bag import BagWriter
+from .recorder import Recorder
+
+
+def main():
+    parser = argparse.ArgumentParser(prog='cfc-record',
+                                     description=__doc__.strip().splitlines()[0])
+    parser.add_argument('bag', help='bag folder to create')
+    args, ros_args = parser.parse_known_args(rclpy.utilities.remove_ros_args(sys.argv)[1:])
+    if ros_args:
+        parser.error(f'unknown arguments: {" ".join(ros_args)}')
+    try:
+        writer = BagWriter(args.bag)
+    except (OSError, ValueError) as error:
+        print(f'cfc-record: {error}', file=sys.stderr)
+        return 2
+    rclpy.init(args=sys.argv)
+    node = None
+    try:
+        node = Recorder(writer)
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        # Closing must not be cut short by a second signal.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        if node is not None:
+            writer.custom_data['cfc_recorder_completeness'] = json.dumps(
+                node.completeness(), sort_keys=True)
+            node.destroy_node()
+        writer.close()
+        rclpy.try_shutdown()
+        counts = ', '.join(f'{t.name} {t.count}' for t in writer.topics.values())
+        print(f'cfc-record: wrote {sum(t.count for t in writer.topics.values())} messages '
+              f'to {writer.path} ({counts})', file=sys.stderr)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,90 @@
+"""
+Republish a bag over DDS, like ``ros2 bag play``: recorded timing, QoS and payloads.
+
+Messages go out as recorded (serialized CDR, no decoding) on publishers with the QoS
+their publishers offered when they were recorded, at ``rate`` times the recorded pace;
+with ``clock``, ``/clock`` carries the recorded log time before each message, so nodes
+with ``use_sim_time`` follow the replay.
+"""
+
+import importlib
+import os
+import time
+
+from mcap.reader import make_reader
+import rclpy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+import yaml
+
+_RELIABILITY = {'reliable': ReliabilityPolicy.RELIABLE,
+                'best_effort': ReliabilityPolicy.BEST_EFFORT}
+_DURABILITY = {'transient_local': DurabilityPolicy.TRANSIENT_LOCAL,
+               'volatile': DurabilityPolicy.VOLATILE}
+
+
+def recorded_qos(profiles):
+    """Return the QoS to replay with, from the offered profiles of metadata.yaml."""
+    if not profiles:
+        return QoSProfile(depth=10)
+    first = profiles[0]
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(int(first.get('depth', 10)), 10),
+                      reliability=_RELIABILITY.get(first.get('reliability'),
+                                                   ReliabilityPolicy.RELIABLE),
+                      durability=_DURABILITY.get(first.get('durability'),
+                                                 DurabilityPolicy.VOLATILE))
+
+
+def _message_class(type_name):
+    package, _, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{package}.msg'), name)
+
+
+def replay(folder, rate=1.0, clock=False, topics=None, context=None):
+    """Publish the bag in ``folder``; return topic -> messages sent."""
+    info = yaml.safe_load(open(os.path.join(folder, 'metadata.yaml')))
+    info = info['rosbag2_bagfile_information']
+    metadata = {t['topic_metadata']['name']: t['topic_metadata']
+                for t in info['topics_with_message_count']}
+    own_context = context is None
+    if own_context:
+        context = rclpy.Context()
+        rclpy.init(context=context)
+    node = rclpy.create_node('cfc_replay', context=context)
+    publishers, sent = {}, {}
+    clock_pub = node.create_publisher(Clock, '/clock', 10) if clock else None
+    try:
+        for name, meta in metadata.items():
+            if (topics and name not in topics) or (clock and name == '/clock'):
+                continue
+            publishers[name] = node.create_publisher(
+                _message_class(meta['type']), name, recorded_qos(meta['offered_qos_profiles']))
+            sent[name] = 0
+        time.sleep(1.0)  # let subscribers match, as ros2 bag play waits a moment too
+        start_wall, start_log = time.monotonic(), None
+        for file_name in info['relative_file_paths']:
+            with open(os.path.join(folder, file_name), 'rb') as handle:
+                for _, channel, message in make_reader(handle).iter_messages(
+                        log_time_order=True):
+                    publisher = publishers.get(channel.topic)
+                    if publisher is None:
+                        continue
+                    if start_log is None:
+                        start_log = message.log_time
+                    due = start_wall + (message.log_time - start_log) * 1e-9 / rate
+                    delay = due - time.monotonic()
+                    if delay > 0:
+                        time.sleep(delay)
+                    if clock_pub is not None:
+                        stamp = Clock()
+                        stamp.clock.sec, stamp.clock.nanosec = divmod(message.log_time,
+                                                                      1_000_000_000)
+                        clock_pub.publish(stamp)
+                    publisher.publish(message.data)
+                    sent[channel.topic] += 1
+        time.sleep(0.5)  # reliable messages still on their way
+    finally:
+        node.destroy_node()
+        if own_context:
+            rclpy.try_shutdown(context=context)
+    return sent

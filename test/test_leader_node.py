@@ -1,0 +1,94 @@
+"""The leader node in-process: latched path, holding until start, driving, progress."""
+
+import os
+
+from cfc_leader.leader_node import LeaderNode
+from cfc_msgs.msg import LeaderProgress, VehicleCommand
+from helpers.ros_harness import Harness
+from nav_msgs.msg import Odometry, Path
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+
+TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+STRAIGHT = os.path.join(TOP, 'config', 'trajectories', 'straight.yaml')
+
+
+@pytest.fixture
+def harness(ros_domain):
+    h = Harness(ros_domain)
+    h.leader = h.add(LeaderNode(context=h.context, namespace='leader', parameter_overrides=[
+        Parameter('use_sim_time', value=True), Parameter('waypoint_file', value=STRAIGHT)]))
+    h.commands = h.collect(VehicleCommand, '/leader/command')
+    h.progress = h.collect(LeaderProgress, '/leader/progress')
+    h.odom_pub = h.probe.create_publisher(Odometry, '/leader/odom', 10)
+    h.start = h.probe.create_client(Trigger, '/leader/start')
+    h.spin_until(lambda: h.probe.count_subscribers('/leader/odom') > 0
+                 and h.start.service_is_ready())
+    yield h
+    h.close()
+
+
+def send_odom(h, x=0.0, speed=0.0):
+    h.set_clock(h.now_ns + 10_000_000)
+    odom = Odometry()
+    odom.header.stamp = h.stamp()
+    odom.pose.pose.position.x = x
+    odom.pose.pose.orientation.w = 1.0
+    odom.twist.twist.linear.x = speed
+    count = len(h.commands)
+    h.odom_pub.publish(odom)
+    h.spin_until(lambda: len(h.commands) > count and len(h.progress) >= len(h.commands))
+    return h.commands[-1]
+
+
+def test_path_is_latched_for_late_subscribers(harness):
+    paths = []
+    qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    harness.probe.create_subscription(Path, '/leader/path', paths.append, qos)
+    harness.spin_until(lambda: paths)
+    poses = paths[0].poses
+    assert paths[0].header.frame_id == 'map'
+    assert poses[0].pose.position.x == pytest.approx(0.0)
+    assert poses[-1].pose.position.x == pytest.approx(150.0)
+
+
+def test_holds_at_rest_until_started_then_drives(harness):
+    for _ in range(5):
+        command = send_odom(harness)
+        assert command.throttle_force == 0.0 and command.steering_angle == 0.0
+    assert harness.progress[-1].fraction == 0.0 and not harness.progress[-1].done
+    future = harness.start.call_async(Trigger.Request())
+    harness.spin_until(future.done)
+    assert future.result().success
+    send_odom(harness)
+    command = send_odom(harness)
+    assert command.throttle_force > 0.0
+    progress = harness.progress[-1]
+    assert progress.path_length == pytest.approx(150.0)
+    assert progress.header.stamp == command.header.stamp
+
+
+def test_done_once_stopped_at_the_end(harness):
+    harness.leader.started = True
+    send_odom(harness, x=150.0, speed=0.0)
+    send_odom(harness, x=150.0, speed=0.0)
+    assert harness.progress[-1].done
+    assert harness.progress[-1].fraction == pytest.approx(1.0)
+
+
+def test_refuses_a_waypoint_file_inside_the_turning_circle(ros_domain):
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain.domain_id)
+    refused = os.path.join(TOP, 'config', 'trajectories', 'refused_inside_turning_circle.yaml')
+    try:
+        with pytest.raises(ValueError, match='lies inside the turning circle'):
+            LeaderNode(context=context, parameter_overrides=[
+                Parameter('waypoint_file', value=refused)])
+        with pytest.raises(ValueError, match='waypoint_file is required'):
+            LeaderNode(context=context)
+    finally:
+        rclpy.try_shutdown(context=context)
