@@ -38,6 +38,16 @@ def experiment_file(tmp_path, name='wedge3_straight', **settings):
     return str(path)
 
 
+def start_and_wait_for_the_leader(path):
+    """Start cfc-run; return its process once it has started the leader."""
+    process = subprocess.Popen([*RUN, path, '--no-progress'], stderr=subprocess.PIPE,
+                               text=True)
+    for line in process.stderr:
+        if 'starting the leader' in line:
+            break
+    return process
+
+
 def alive(pid):
     try:
         os.kill(pid, 0)
@@ -93,12 +103,8 @@ def test_three_robot_wedge_straight_line_recorded_run(straight_run):
 @pytest.mark.timeout(120)
 def test_sigint_mid_run_stops_everything_and_keeps_the_bag(tmp_path):
     path = experiment_file(tmp_path)
-    process = subprocess.Popen([*RUN, path, '--no-progress'], stderr=subprocess.PIPE,
-                               text=True)
+    process = start_and_wait_for_the_leader(path)
     try:
-        for line in process.stderr:
-            if 'starting the leader' in line:
-                break
         time.sleep(3.0)
         process.send_signal(signal.SIGINT)
         started = time.monotonic()
@@ -248,12 +254,8 @@ print(json.dumps(got), flush=True)
 @pytest.mark.timeout(120)
 def test_a_node_that_dies_is_named_and_the_exit_code_says_so(tmp_path):
     path = experiment_file(tmp_path)
-    process = subprocess.Popen([*RUN, path, '--no-progress'], stderr=subprocess.PIPE,
-                               text=True)
+    process = start_and_wait_for_the_leader(path)
     try:
-        for line in process.stderr:
-            if 'starting the leader' in line:
-                break
         time.sleep(2.0)
         record = json.loads((tmp_path / 'run' / 'run.json').read_text())
         os.kill(record['nodes']['f2.follower']['pid'], signal.SIGKILL)

@@ -360,8 +360,12 @@ class Run:
         summary = f'{self.experiment.name}: {self.status}'
         if message:
             summary += f': {message}'
-        self.log(summary + f' ({wall_time:.1f} s wall, {self.sim_time:.1f} s simulated); '
-                 f'results in {self.output}')
+        self.log(summary + f' ({wall_time:.1f} s wall, {self.sim_time:.1f} s simulated)')
+        self.log(f'  bag:     {bag}')
+        if os.path.isdir(os.path.join(self.output, 'figures')):
+            self.log(f'  figures: {os.path.join(self.output, "figures")}')
+        if os.path.exists(os.path.join(self.output, 'metrics.json')):
+            self.log(f'  metrics: {os.path.join(self.output, "metrics.json")}')
         return code
 
 

@@ -29,7 +29,8 @@ from cfc_msgs.msg import EdgeForce, FormationForce, VehicleCommand
 from cfc_vehicle_sim.conversions import planar_pose, quaternion_to_yaw, stamp_to_seconds
 from cfc_vehicle_sim.node_main import run_node
 from cfc_vehicle_sim.parameters import VehicleParameters
-from cfc_vehicle_sim.ros_parameters import declare_dataclass, declare_value
+from cfc_vehicle_sim.ros_parameters import (declare_dataclass, declare_required_file,
+                                            declare_value)
 from cfc_vehicle_sim.speed_control import SpeedLoopGains
 from geometry_msgs.msg import PoseStamped, Vector3
 from nav_msgs.msg import Odometry
@@ -54,11 +55,8 @@ class FollowerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        formation_file = declare_value(
-            self, 'formation_file', '', 'Path of the formation YAML file (required).')
-        if not formation_file:
-            raise ValueError('parameter formation_file is required')
-        self.formation = load_formation(formation_file)
+        self.formation = load_formation(declare_required_file(
+            self, 'formation_file', 'Path of the formation YAML file'))
         self.damping = declare_value(self, 'damping', True, 'Whether the dampers act.')
         self.stale_timeout = declare_value(
             self, 'stale_timeout', 0.5,

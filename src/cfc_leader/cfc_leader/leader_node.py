@@ -25,7 +25,8 @@ from cfc_msgs.msg import LeaderProgress, VehicleCommand
 from cfc_vehicle_sim.conversions import quaternion_to_yaw, stamp_to_seconds, yaw_to_quaternion
 from cfc_vehicle_sim.node_main import run_node
 from cfc_vehicle_sim.parameters import VehicleParameters
-from cfc_vehicle_sim.ros_parameters import declare_dataclass, declare_value
+from cfc_vehicle_sim.ros_parameters import (declare_dataclass, declare_required_file,
+                                            declare_value)
 from cfc_vehicle_sim.speed_control import SpeedLoopGains
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
@@ -48,10 +49,8 @@ class LeaderNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        waypoint_file = declare_value(
-            self, 'waypoint_file', '', 'Path of the waypoint YAML file (required).')
-        if not waypoint_file:
-            raise ValueError('parameter waypoint_file is required')
+        waypoint_file = declare_required_file(
+            self, 'waypoint_file', 'Path of the waypoint YAML file')
         self.autostart = declare_value(
             self, 'autostart', False, 'Start driving at once instead of waiting for start.')
         self.vehicle = declare_dataclass(self, VehicleParameters)

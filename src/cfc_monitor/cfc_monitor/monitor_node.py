@@ -22,7 +22,8 @@ from cfc_msgs.msg import EdgeState, FormationEnergy
 from cfc_vehicle_sim.conversions import planar_pose, stamp_to_seconds
 from cfc_vehicle_sim.node_main import run_node
 from cfc_vehicle_sim.parameters import VehicleParameters
-from cfc_vehicle_sim.ros_parameters import declare_dataclass, declare_value
+from cfc_vehicle_sim.ros_parameters import (declare_dataclass, declare_required_file,
+                                            declare_value)
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from rclpy.node import Node
@@ -43,11 +44,8 @@ class MonitorNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        formation_file = declare_value(
-            self, 'formation_file', '', 'Path of the formation YAML file (required).')
-        if not formation_file:
-            raise ValueError('parameter formation_file is required')
-        self.formation = load_formation(formation_file)
+        self.formation = load_formation(declare_required_file(
+            self, 'formation_file', 'Path of the formation YAML file'))
         self.vehicle = declare_dataclass(self, VehicleParameters)
         marker_rate = declare_value(self, 'marker_rate', 10.0,
                                     'Rate of the marker arrays [Hz]; 0 sends none.',

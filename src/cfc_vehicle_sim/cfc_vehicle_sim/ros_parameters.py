@@ -58,3 +58,19 @@ def declare_value(node, name, default, description, value_range=(None, None)):
         description, value_range,
         integer=isinstance(default, int) and not isinstance(default, bool)))
     return node.get_parameter(name).value
+
+
+def declare_required_file(node, name, description):
+    """
+    Declare a string parameter naming a file that must be given; return its value.
+
+    Raises
+    ------
+    ValueError
+        ``parameter <name> is required`` when it was left empty.
+
+    """
+    value = declare_value(node, name, '', f'{description} (required).')
+    if not value:
+        raise ValueError(f'parameter {name} is required')
+    return value
