@@ -15,6 +15,10 @@ Experiment files (``config/experiments/*.yaml``): what one recorded run is made 
     initial_errors:                # optional start offsets from the desired places [m]
       f1: [0.3, -0.2]
     output: runs/wedge3_straight   # optional; default runs/<name>, relative to the repo
+    controller:                    # optional follower gains (cfc_follower.controller)
+      force_gain: 0.7
+    speed_loop:                    # optional speed-loop gains (cfc_vehicle_sim.speed_control)
+      integral_gain: 20.0
 
 Paths are relative to the folder that holds ``config/`` (the experiment file's parent's
 parent), so the files of a run are found wherever the repository is. `load_experiment`
@@ -22,18 +26,21 @@ validates everything a run needs (formation, waypoints, path against the vehicle
 turning radius, vehicle parameters) before anything is started.
 """
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 import math
 import os
 
+from cfc_follower.controller import ControllerGains
 from cfc_follower.formation import load_formation
 from cfc_leader.path import load_path
 from cfc_leader.tracking import SpeedLimits
 from cfc_vehicle_sim.parameters import load_vehicle_parameters
+from cfc_vehicle_sim.speed_control import SpeedLoopGains
 from cfc_vehicle_sim.yaml_io import check_keys, load_yaml
 
 _KEYS = {'name', 'description', 'formation', 'trajectory', 'vehicle', 'damping',
-         'cruise_speed', 'time_limit', 'settle_time', 'initial_errors', 'output'}
+         'cruise_speed', 'time_limit', 'settle_time', 'initial_errors', 'output',
+         'controller', 'speed_loop'}
 # Small spacing errors and no heading error at the start (seed ch. 6), when a file has none.
 DEFAULT_ERROR = 0.3
 
@@ -53,6 +60,8 @@ class Experiment:
     settle_time: float
     initial_errors: dict
     output: str
+    controller: object
+    speed_loop: object
     formation: object = field(repr=False, compare=False)
     path: object = field(repr=False, compare=False)
     vehicle: object = field(repr=False, compare=False)
@@ -62,8 +71,18 @@ class Experiment:
         values = asdict(self)
         for key in ('formation', 'path', 'vehicle'):
             values.pop(key)
+        values['controller'] = asdict(self.controller)
+        values['speed_loop'] = asdict(self.speed_loop)
         values['vehicle_parameters'] = self.vehicle.as_dict()
         values['path_length'] = self.path.length
+        return values
+
+    def follower_parameters(self):
+        """Return the followers' gain parameters (``controller.*``, ``speed_loop.*``)."""
+        values = {}
+        for prefix, gains in (('controller', self.controller), ('speed_loop', self.speed_loop)):
+            for key, value in asdict(gains).items():
+                values[f'{prefix}.{key}'] = value
         return values
 
     def initial_poses(self):
@@ -96,6 +115,16 @@ def _number(document, key, default, where, minimum, strict=True):
         raise ValueError(f'{where}: {key} must be {">" if strict else ">="} {minimum:g}, '
                          f'not {value!r}')
     return float(value)
+
+
+def _gains(document, key, cls, path):
+    values = document.get(key) or {}
+    check_keys(values, {spec.name for spec in fields(cls)}, f'{path}: {key}')
+    try:
+        return cls(**{k: float(v) if isinstance(v, int) and not isinstance(v, bool) else v
+                      for k, v in values.items()})
+    except ValueError as error:
+        raise ValueError(f'{path}: {key}.{error}') from None
 
 
 def load_experiment(path, top=None):
@@ -158,6 +187,9 @@ def load_experiment(path, top=None):
             raise ValueError(f'{path}: initial_errors.{name} must be [dx, dy], finite metres')
         checked[name] = (float(offset[0]), float(offset[1]))
 
+    controller = _gains(document, 'controller', ControllerGains, path)
+    speed_loop = _gains(document, 'speed_loop', SpeedLoopGains, path)
+
     name = document.get('name', os.path.splitext(os.path.basename(path))[0])
     output = document.get('output', os.path.join('runs', str(name)))
     if not isinstance(output, str) or not output:
@@ -168,4 +200,5 @@ def load_experiment(path, top=None):
         formation_file=formation_file, trajectory_file=trajectory_file,
         vehicle_file=vehicle_file, damping=damping, cruise_speed=cruise,
         time_limit=time_limit, settle_time=settle, initial_errors=checked, output=output,
+        controller=controller, speed_loop=speed_loop,
         formation=formation, path=trajectory, vehicle=vehicle)

@@ -35,6 +35,9 @@ def main():
     node = None
     try:
         node = Recorder(writer)
+        # The SingleThreadedExecutor: rclpy's EventsExecutor (7.1.6) never calls a
+        # callback that takes the message info, which holds the source timestamp and
+        # the sequence number the completeness is measured with.
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

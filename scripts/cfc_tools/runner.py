@@ -33,12 +33,19 @@ from std_srvs.srv import Trigger
 import yaml
 
 from .analysis import compute_metrics, read_run
+from .bag import recover_bag
 from .domain import claim_domain
 from .plots import plot_run
 from .processes import executable, NodeProcess, stop_all
+from .shm import files_of, remove_unused
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 READY_TIMEOUT = 60.0
+# After a node dies the others run on this long [s], so their reaction (braking) is
+# recorded before everything is stopped.
+FAILURE_GRACE = 3.0
+# Resident memory of every process is sampled this often [s] (run.json, "memory").
+MEMORY_PERIOD = 5.0
 RECORDER = 'recorder'
 SCRIPTS = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -83,6 +90,9 @@ class Run:
         self.progress = None
         self.energy = None
         self._interrupted = False
+        self.shm_files = {}
+        self.memory = {}
+        self._last_sample = None
 
     # -- set-up -------------------------------------------------------------------------
 
@@ -115,10 +125,13 @@ class Run:
                 executable('vehicle_sim'), '--ros-args', '-r', f'__ns:=/{name}', *params,
                 '-p', f'initial_x:={x!r}', '-p', f'initial_y:={y!r}',
                 '-p', f'initial_yaw:={yaw!r}']))
+        gains = [arg for key, value in experiment.follower_parameters().items()
+                 for arg in ('-p', f'{key}:={_ros_value(value)}')]
         followers = [self._node(f'{name}.follower', [
             executable('follower'), '--ros-args', '-r', f'__ns:=/{name}', *params,
             '-p', f'formation_file:={experiment.formation_file}',
-            '-p', f'damping:={str(experiment.damping).lower()}']) for name in formation.followers]
+            '-p', f'damping:={str(experiment.damping).lower()}', *gains])
+            for name in formation.followers]
         monitor = self._node('formation_monitor', [
             executable('formation_monitor'), '--ros-args', *params,
             '-p', f'formation_file:={experiment.formation_file}'])
@@ -145,6 +158,22 @@ class Run:
                                      f'(log: {process.log_path})')
         if self.failures:
             raise RuntimeError('; '.join(self.failures))
+
+    def _sample(self, force=False):
+        """Note each process's shared-memory files and resident memory, now and then."""
+        now = time.monotonic()
+        if not force and self._last_sample is not None \
+                and now - self._last_sample < MEMORY_PERIOD:
+            return
+        self._last_sample = now
+        for process in self.processes:
+            if process.pid is None or process.poll() is not None:
+                continue
+            self.shm_files.setdefault(process.name, set()).update(files_of(process.pid))
+            rss = _resident_kib(process.pid)
+            if rss is not None:
+                self.memory.setdefault(process.name, []).append(
+                    [round(now - self.started, 1), rss])
 
     def _spin(self, seconds):
         end = time.monotonic() + seconds
@@ -243,6 +272,7 @@ class Run:
             while True:
                 self._check()
                 self._spin(0.1)
+                self._sample()
                 if bar is not None:
                     bar.n = round(100.0 * (self.progress.fraction if self.progress else 0.0), 1)
                     bar.set_postfix_str(self._progress_line().split(': ', 1)[1])
@@ -260,6 +290,15 @@ class Run:
             if bar is not None:
                 bar.close()
 
+    def _clean_shared_memory(self):
+        """Remove the shared-memory files of our processes that were killed."""
+        killed = set()
+        for process in self.processes:
+            code = process.poll()
+            if code is not None and code < 0:  # ended by a signal: SIGKILL, SIGSEGV, ...
+                killed |= self.shm_files.get(process.name, set())
+        return remove_unused(killed)
+
     def _shutdown(self):
         results = {}
         for group in self.stop_order:
@@ -268,7 +307,7 @@ class Run:
 
     def execute(self):
         """Run the experiment; return the exit code."""
-        started = time.monotonic()
+        started = self.started = time.monotonic()
         previous = {sig: signal.signal(sig, self._on_signal)
                     for sig in (signal.SIGINT, signal.SIGTERM)}
         self.domain = claim_domain(self.requested_domain)
@@ -303,6 +342,7 @@ class Run:
                                           self._on_energy, 10)
             self.start_client = self.node.create_client(Trigger, f'/{leader}/start')
             self._wait_until_ready()
+            self._sample(force=True)
             self.log(f'{self.experiment.name}: every node ready after '
                      f'{time.monotonic() - started:.1f} s; starting the leader')
             self._start_leader()
@@ -313,11 +353,19 @@ class Run:
         except RuntimeError as error:
             self.status = 'failed'
             message = str(error)
+            self.log(f'{self.experiment.name}: {message}')
+            if self.failures:
+                # Let the other nodes react (brake to rest) while the recorder records it.
+                try:
+                    self._spin(FAILURE_GRACE)
+                except Exception:  # noqa: B902 (shutting down anyway)
+                    pass
         finally:
             if getattr(self, 'context', None) is not None:
                 self.node.destroy_node()
                 rclpy.try_shutdown(context=self.context)
             stopped = self._shutdown()
+            self.removed_shm = self._clean_shared_memory()
             self.domain.release()
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
@@ -337,7 +385,18 @@ class Run:
                   'domain_id': self.domain.domain_id,
                   'nodes': {p.name: {'pid': p.pid, 'stopped': stopped.get(p.name)}
                             for p in self.processes},
-                  'failures': self.failures}
+                  'failures': self.failures,
+                  'removed_shared_memory': self.removed_shm,
+                  'memory': self.memory}
+        if not os.path.exists(os.path.join(bag, 'metadata.yaml')) and os.path.isdir(bag):
+            # The recorder was killed: make a complete bag of what it wrote.
+            try:
+                recover_bag(bag)
+                record['bag_recovered'] = True
+                self.log(f'{self.experiment.name}: the recorder did not close the bag; '
+                         f'recovered what it wrote')
+            except (OSError, ValueError) as error:
+                record['bag_recovered'] = f'failed: {error}'
         if not os.path.exists(os.path.join(bag, 'metadata.yaml')):
             record['bag'] = 'incomplete: the recorder did not close it (scripts/cfc-bag recover)'
         else:
@@ -367,6 +426,22 @@ class Run:
         if os.path.exists(os.path.join(self.output, 'metrics.json')):
             self.log(f'  metrics: {os.path.join(self.output, "metrics.json")}')
         return code
+
+
+def _ros_value(value):
+    """Return a parameter value as ``-p name:=value`` takes it (YAML)."""
+    return str(value).lower() if isinstance(value, bool) else repr(value)
+
+
+def _resident_kib(pid):
+    try:
+        with open(f'/proc/{pid}/status') as handle:
+            for line in handle:
+                if line.startswith('VmRSS:'):
+                    return int(line.split()[1])
+    except OSError:
+        return None
+    return None
 
 
 def _plain(value):

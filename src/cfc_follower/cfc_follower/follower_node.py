@@ -13,7 +13,7 @@ The follower's name is the node's namespace (``/f1/follower`` drives ``f1``):
  out       ``/<self>/formation_force``      cfc_msgs/FormationForce
 ========  ===============================  ====================================
 
-All reliable, depth 10. Every own odometry message is one control step at its stamp, so
+All reliable, depth 100. Every own odometry message is one control step at its stamp, so
 the command answers the newest state at once and the controller's time is the
 simulation's. Neighbour positions are extrapolated to that stamp (`PoseTrack`).
 
@@ -29,6 +29,7 @@ from cfc_msgs.msg import EdgeForce, FormationForce, VehicleCommand
 from cfc_vehicle_sim.conversions import planar_pose, quaternion_to_yaw, stamp_to_seconds
 from cfc_vehicle_sim.node_main import run_node
 from cfc_vehicle_sim.parameters import VehicleParameters
+from cfc_vehicle_sim.qos import DATA_QOS
 from cfc_vehicle_sim.ros_parameters import (declare_dataclass, declare_required_file,
                                             declare_value)
 from cfc_vehicle_sim.speed_control import SpeedLoopGains
@@ -86,9 +87,10 @@ class FollowerNode(Node):
                 PoseStamped, f'/{name}/pose',
                 lambda message, name=name: self._on_neighbour_pose(name, message), 10)
         self.create_subscription(Odometry, f'/{self.name}/odom', self._on_own_odom, 10)
-        self.command_pub = self.create_publisher(VehicleCommand, f'/{self.name}/command', 10)
+        self.command_pub = self.create_publisher(VehicleCommand, f'/{self.name}/command',
+                                                 DATA_QOS)
         self.force_pub = self.create_publisher(
-            FormationForce, f'/{self.name}/formation_force', 10)
+            FormationForce, f'/{self.name}/formation_force', DATA_QOS)
         self.get_logger().info(
             f'{self.name} in {self.formation.name}: neighbours '
             f'{", ".join(self.formation.neighbours_of(self.name))}, '
@@ -98,7 +100,7 @@ class FollowerNode(Node):
         if not self.tracks[name].update(stamp, x, y, yaw):
             self.dropped_poses += 1
             self.get_logger().warning(
-                f'dropped a pose of {name} with a non-finite value '
+                f'dropped a pose of {name} with a non-finite or implausible value '
                 f'({self.dropped_poses} so far)', throttle_duration_sec=1.0)
             return False
         return True
@@ -168,6 +170,7 @@ class FollowerNode(Node):
         message.resultant = _vector(forces.resultant)
         message.desired_speed = float(output.desired_speed)
         message.desired_heading = float(output.desired_heading)
+        message.dropped_poses = self.dropped_poses
         self.force_pub.publish(message)
 
     def _publish_command(self, stamp, throttle, steering):

@@ -14,6 +14,8 @@ import numpy as np
 
 # Move a position at most this far in time [s], forward or back.
 MAX_EXTRAPOLATION = 0.1
+# A coordinate beyond this [m] is not a vehicle but a broken or hostile message.
+MAX_COORDINATE = 1e6
 
 
 class PoseTrack:
@@ -33,9 +35,11 @@ class PoseTrack:
         """
         Take a new pose (stamp [s], x [m], y [m], heading [rad]).
 
-        Returns False, and changes nothing, for a pose with a non-finite value.
+        Returns False, and changes nothing, for a pose with a non-finite value or a
+        coordinate beyond MAX_COORDINATE.
         """
-        if not all(math.isfinite(value) for value in (stamp, x, y, heading)):
+        if not all(math.isfinite(value) for value in (stamp, x, y, heading)) \
+                or abs(x) > MAX_COORDINATE or abs(y) > MAX_COORDINATE:
             return False
         position = np.array([x, y])
         if self.stamp is not None:

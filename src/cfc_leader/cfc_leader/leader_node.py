@@ -7,9 +7,9 @@ The leader's name is the node's namespace (``/leader/leader`` drives ``leader``)
  dir       topic / service            type, QoS
 ========  =========================  ==============================================
  in        ``odom``                   nav_msgs/Odometry, from its vehicle (pose, speed)
- out       ``command``                cfc_msgs/VehicleCommand, reliable, depth 10
+ out       ``command``                cfc_msgs/VehicleCommand, reliable, depth 100
  out       ``path``                   nav_msgs/Path, reliable, transient local (latched)
- out       ``progress``               cfc_msgs/LeaderProgress, reliable, depth 10
+ out       ``progress``               cfc_msgs/LeaderProgress, reliable, depth 100
  service   ``start``                  std_srvs/Trigger: begin driving
 ========  =========================  ==============================================
 
@@ -25,6 +25,7 @@ from cfc_msgs.msg import LeaderProgress, VehicleCommand
 from cfc_vehicle_sim.conversions import quaternion_to_yaw, stamp_to_seconds, yaw_to_quaternion
 from cfc_vehicle_sim.node_main import run_node
 from cfc_vehicle_sim.parameters import VehicleParameters
+from cfc_vehicle_sim.qos import DATA_QOS
 from cfc_vehicle_sim.ros_parameters import (declare_dataclass, declare_required_file,
                                             declare_value)
 from cfc_vehicle_sim.speed_control import SpeedLoopGains
@@ -66,8 +67,8 @@ class LeaderNode(Node):
         self.last_stamp = None
         self.name = self.get_namespace().strip('/') or NODE_NAME
 
-        self.command_pub = self.create_publisher(VehicleCommand, 'command', 10)
-        self.progress_pub = self.create_publisher(LeaderProgress, 'progress', 10)
+        self.command_pub = self.create_publisher(VehicleCommand, 'command', DATA_QOS)
+        self.progress_pub = self.create_publisher(LeaderProgress, 'progress', DATA_QOS)
         self.path_pub = self.create_publisher(Path, 'path', PATH_QOS)
         self.create_subscription(Odometry, 'odom', self._on_odom, 10)
         self.create_service(Trigger, 'start', self._on_start)

@@ -6,8 +6,8 @@ The formation monitor: every vehicle's pose in, the formation's energy and marke
 ========  ===========================  ==============================================
  in        ``/<vehicle>/pose``          geometry_msgs/PoseStamped, every vehicle
  in        ``/<leader>/path``           nav_msgs/Path, transient local (for markers)
- out       ``/formation/energy``        cfc_msgs/FormationEnergy, reliable, depth 10
- out       ``/formation/markers``       visualization_msgs/MarkerArray, reliable
+ out       ``/formation/energy``        cfc_msgs/FormationEnergy, reliable, depth 100
+ out       ``/formation/markers``       visualization_msgs/MarkerArray, reliable, depth 10
 ========  ===========================  ==============================================
 
 The energy is computed with the follower package's formation model (`cfc_follower.energy`),
@@ -22,6 +22,7 @@ from cfc_msgs.msg import EdgeState, FormationEnergy
 from cfc_vehicle_sim.conversions import planar_pose, stamp_to_seconds
 from cfc_vehicle_sim.node_main import run_node
 from cfc_vehicle_sim.parameters import VehicleParameters
+from cfc_vehicle_sim.qos import DATA_QOS
 from cfc_vehicle_sim.ros_parameters import (declare_dataclass, declare_required_file,
                                             declare_value)
 from geometry_msgs.msg import PoseStamped
@@ -61,7 +62,8 @@ class MonitorNode(Node):
                 lambda message, name=name: self._on_pose(name, message), 10)
         self.create_subscription(Path, f'/{self.formation.leader}/path', self._on_path,
                                  PATH_QOS)
-        self.energy_pub = self.create_publisher(FormationEnergy, '/formation/energy', 10)
+        self.energy_pub = self.create_publisher(FormationEnergy, '/formation/energy',
+                                                DATA_QOS)
         self.marker_pub = self.create_publisher(MarkerArray, '/formation/markers', 10)
         if marker_rate > 0.0:
             self.create_timer(1.0 / marker_rate, self._publish_markers)
@@ -76,7 +78,7 @@ class MonitorNode(Node):
     def _on_pose(self, name, message):
         if not self.tracks[name].update(*planar_pose(message)):
             self.dropped_poses += 1
-            self.get_logger().warning(f'dropped a non-finite pose of {name} '
+            self.get_logger().warning(f'dropped a non-finite or implausible pose of {name} '
                                       f'({self.dropped_poses} so far)',
                                       throttle_duration_sec=1.0)
             return
@@ -103,6 +105,7 @@ class MonitorNode(Node):
                                    free_length_error=float(e.free_length_error),
                                    potential_energy=float(e.potential_energy))
                          for e in energy.edges]
+        message.dropped_poses = self.dropped_poses
         self.energy_pub.publish(message)
 
     def _publish_markers(self):

@@ -11,3 +11,6 @@ float64 torsional_energy
 
 # One entry per edge of the formation graph, in the order of the formation file.
 EdgeState[] edges
+
+# Poses the monitor dropped since it started: a value not finite, or a position beyond 1e6 m.
+uint32 dropped_poses

@@ -17,3 +17,7 @@ float64 desired_speed
 
 # Heading the controller steers toward [rad], world frame, counter-clockwise from x.
 float64 desired_heading
+
+# Poses this follower dropped since it started: a value not finite, or a position beyond
+# 1e6 m (not a vehicle on this planet's scale).
+uint32 dropped_poses

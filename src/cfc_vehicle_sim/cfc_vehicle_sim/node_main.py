@@ -2,9 +2,17 @@
 The one ``main()`` of every cfc node: start-up errors, spinning and shutdown.
 
 Every package's console script calls `run_node`, so the choice of executor and the
-signal handling live here once. Bad start-up input (a parameter out of range, an
-unreadable parameter file, an invalid configuration) prints one line naming the node and
-exits with 2; SIGINT and SIGTERM shut the node down cleanly with exit code 0.
+signal handling live here once. The executor is rclpy's EventsExecutor, driven by a
+loop of ``spin_once``: in these wheels its ``spin()`` keeps a core busy and ignores
+SIGINT and SIGTERM, while the ``spin_once`` loop idles and turns both into exceptions
+(shared/ENVIRONMENT.md). It costs about half of what the SingleThreadedExecutor does
+per 100 Hz node: with it on every node, the recorder of a 5-robot run (still on the
+SingleThreadedExecutor, see scripts/cfc_tools/record_main.py) received 100 % of the
+messages, against 91-99 % when every node ran the SingleThreadedExecutor.
+
+Bad start-up input (a parameter out of range, an unreadable parameter file, an invalid
+configuration) prints one line naming the node and exits with 2; SIGINT and SIGTERM shut
+the node down cleanly with exit code 0.
 """
 
 import re
@@ -13,6 +21,7 @@ import sys
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
 EXIT_BAD_INPUT = 2
@@ -58,10 +67,21 @@ def run_node(node_factory, name, args=None):
         rclpy.try_shutdown()
         return 0
     try:
-        rclpy.spin(node)
+        spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def spin(node, period=0.1):
+    """Spin ``node`` on an EventsExecutor until the context shuts down."""
+    executor = EventsExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while node.context.ok():
+            executor.spin_once(timeout_sec=period)
+    finally:
+        executor.shutdown()

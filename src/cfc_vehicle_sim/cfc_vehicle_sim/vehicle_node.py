@@ -7,10 +7,10 @@ topic is relative to it:
 ========  ==========================  ====  ============================================
  dir       topic                       type  notes
 ========  ==========================  ====  ============================================
- in        ``command``                 cfc_msgs/VehicleCommand       reliable, depth 10
- out       ``pose``                    geometry_msgs/PoseStamped     reliable, depth 10
- out       ``odom``                    nav_msgs/Odometry             reliable, depth 10
- out       ``vehicle_state``           cfc_msgs/VehicleState         reliable, depth 10
+ in        ``command``                 cfc_msgs/VehicleCommand       reliable, depth 100
+ out       ``pose``                    geometry_msgs/PoseStamped     reliable, depth 100
+ out       ``odom``                    nav_msgs/Odometry             reliable, depth 100
+ out       ``vehicle_state``           cfc_msgs/VehicleState         reliable, depth 100
 ========  ==========================  ====  ============================================
 
 Time comes only from the node's clock, so with ``use_sim_time`` the model advances with
@@ -31,6 +31,7 @@ from . import model
 from .conversions import yaw_to_quaternion
 from .node_main import run_node
 from .parameters import VehicleParameters
+from .qos import DATA_QOS
 from .ros_parameters import declare_dataclass, declare_value
 
 NODE_NAME = 'vehicle_sim'
@@ -71,10 +72,10 @@ class VehicleSimNode(Node):
         self.applied_throttle = 0.0
         self.steering_rate = 0.0
 
-        self.create_subscription(VehicleCommand, 'command', self._on_command, 10)
-        self.pose_pub = self.create_publisher(PoseStamped, 'pose', 10)
-        self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
-        self.state_pub = self.create_publisher(VehicleState, 'vehicle_state', 10)
+        self.create_subscription(VehicleCommand, 'command', self._on_command, DATA_QOS)
+        self.pose_pub = self.create_publisher(PoseStamped, 'pose', DATA_QOS)
+        self.odom_pub = self.create_publisher(Odometry, 'odom', DATA_QOS)
+        self.state_pub = self.create_publisher(VehicleState, 'vehicle_state', DATA_QOS)
         self.sim_time = None  # the instant of self.state; set by the first tick
         self.timer = self.create_timer(self.dt, self._on_timer)
         self.get_logger().info(

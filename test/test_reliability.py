@@ -1,0 +1,272 @@
+"""
+Faults survived, bad input refused, nothing lost: against the real multi-process system.
+
+Every run here is started by scripts/cfc-run, on a ROS domain of its own.
+"""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from cfc_tools.analysis import read_run
+from cfc_tools.bag import read_summary
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import get_typestore, Stores
+from test_system import alive, CONFIG, experiment_file, RUN, start_and_wait_for_the_leader
+import yaml
+
+
+def messages(bag, topic):
+    """Return [(log_time, message)] of one topic, decoded with the bag's definitions."""
+    with AnyReader([bag], default_typestore=get_typestore(Stores.EMPTY)) as reader:
+        connections = [c for c in reader.connections if c.topic == topic]
+        return [(t, reader.deserialize(raw, c.msgtype))
+                for c, t, raw in reader.messages(connections=connections)]
+
+
+def stamp(message):
+    return message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+
+
+def kill_after_start(tmp_path, node, delay=3.0, **settings):
+    """Run the wedge on the straight line and SIGKILL ``node`` ``delay`` s after the start."""
+    path = experiment_file(tmp_path, **settings)
+    process = start_and_wait_for_the_leader(path)
+    try:
+        time.sleep(delay)
+        record = json.loads((tmp_path / 'run' / 'run.json').read_text())
+        killed_at = time.time()
+        os.kill(record['nodes'][node]['pid'], signal.SIGKILL)
+        code = process.wait(timeout=90)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    record = json.loads((tmp_path / 'run' / 'run.json').read_text())
+    return code, record, killed_at
+
+
+@pytest.mark.timeout(150)
+def test_sigkill_of_the_recorder_is_reported_and_the_bag_recovered(tmp_path):
+    code, record, killed_at = kill_after_start(tmp_path, 'recorder')
+    assert code == 1
+    assert record['status'] == 'failed' and 'recorder exited with code -9' in record['message']
+    assert record['bag_recovered'] is True
+    bag = tmp_path / 'run' / 'bag'
+    assert (bag / 'metadata.yaml').exists()
+    poses = messages(bag, '/leader/pose')
+    lost = killed_at - poses[-1][0] * 1e-9  # real-time run: log times are wall times
+    print(f'recorder killed: the last {lost:.3f} s before the kill were lost '
+          f'({len(poses)} leader poses kept)')
+    assert lost <= 0.5
+    assert all(not alive(node['pid']) for node in record['nodes'].values())
+    assert (tmp_path / 'run' / 'metrics.json').exists()  # analysed from the recovered bag
+
+
+@pytest.mark.timeout(150)
+@pytest.mark.parametrize('node, dependent', [
+    ('f1.follower', 'f1'),      # its vehicle loses its commands
+    ('leader.leader', 'leader'),  # the leader's vehicle loses its commands
+])
+def test_sigkill_of_a_controller_brakes_its_vehicle_to_rest(tmp_path, node, dependent):
+    code, record, killed_at = kill_after_start(tmp_path, node)
+    assert code == 1 and f'{node} exited with code -9' in record['message']
+    assert all(not alive(n['pid']) for n in record['nodes'].values())
+    states = messages(tmp_path / 'run' / 'bag', f'/{dependent}/vehicle_state')
+    timed_out = [stamp(m) for _, m in states if m.command_timed_out and stamp(m) > killed_at - 1]
+    detected = timed_out[0] - killed_at
+    print(f'{node} killed: {dependent} braking after {detected:.3f} s')
+    assert detected <= 0.5
+    assert states[-1][1].speed == 0.0
+    assert states[-1][1].command_timed_out
+    assert record['removed_shared_memory'], 'the killed participant left no files?'
+    assert not any(os.path.exists(path) for path in record['removed_shared_memory'])
+
+
+@pytest.mark.timeout(150)
+def test_sigkill_of_a_vehicle_makes_its_neighbours_brake(tmp_path):
+    code, record, _ = kill_after_start(tmp_path, 'f1.vehicle_sim')
+    assert code == 1 and 'f1.vehicle_sim exited with code -9' in record['message']
+    bag = tmp_path / 'run' / 'bag'
+    last_pose = stamp(messages(bag, '/f1/pose')[-1][1])
+    commands = messages(bag, '/f2/command')
+    braking = [stamp(m) for _, m in commands if stamp(m) > last_pose and m.throttle_force == -50.0]
+    detected = braking[0] - last_pose
+    print(f'f1 vehicle killed: f2 braking {detected:.3f} s after the last pose of f1')
+    assert detected <= 0.6  # the 0.5 s stale timeout plus one control step of slack
+    assert messages(bag, '/f2/vehicle_state')[-1][1].speed < 0.5
+    assert all(m.throttle_force == -50.0 for _, m in commands if stamp(m) > braking[0])
+
+
+@pytest.mark.timeout(150)
+def test_hostile_messages_are_dropped_or_clamped_and_counted(tmp_path, ros_domain):
+    path = experiment_file(tmp_path, time_limit=12)
+    process = start_and_wait_for_the_leader(path)
+    try:
+        record = json.loads((tmp_path / 'run' / 'run.json').read_text())
+        env = dict(os.environ, ROS_DOMAIN_ID=str(record['domain_id']),
+                   ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+        rogue = subprocess.run([sys.executable, '-c', ROGUE], env=env, timeout=60,
+                               capture_output=True, text=True)
+        assert rogue.returncode == 0, rogue.stderr
+        assert process.wait(timeout=90) == 0
+    finally:
+        if process.poll() is None:
+            process.kill()
+    bag = tmp_path / 'run' / 'bag'
+    states = messages(bag, '/f1/vehicle_state')
+    assert states[-1][1].dropped_commands >= 40  # the NaN and inf commands
+    assert max(m.throttle_force for _, m in states) <= 50.0  # 1e308 was clamped
+    assert max(abs(m.steering_angle) for _, m in states) <= math.radians(30.0) + 1e-12
+    assert messages(bag, '/f1/formation_force')[-1][1].dropped_poses >= 40
+    assert messages(bag, '/formation/energy')[-1][1].dropped_poses >= 40
+    # Nothing the nodes published is non-finite.
+    data = read_run(str(bag))
+    for name, series in data.poses.items():
+        if name != 'f2':  # /f2/pose also holds the rogue's own messages
+            assert np.isfinite(series).all(), name
+    assert np.isfinite(data.potential_energy).all()
+    for vehicle in ('leader', 'f1', 'f2'):
+        for _, m in messages(bag, f'/{vehicle}/vehicle_state'):
+            assert all(math.isfinite(v) for v in (m.speed, m.steering_angle, m.throttle_force,
+                                                  m.friction_force, m.generalized_mass))
+    for follower in ('f1', 'f2'):
+        for _, m in messages(bag, f'/{follower}/formation_force'):
+            assert math.isfinite(m.resultant.x) and math.isfinite(m.desired_speed)
+
+
+ROGUE = """
+import math, time
+import rclpy
+from cfc_msgs.msg import VehicleCommand
+from geometry_msgs.msg import PoseStamped
+rclpy.init()
+node = rclpy.create_node('rogue')
+commands = node.create_publisher(VehicleCommand, '/f1/command', 10)
+poses = node.create_publisher(PoseStamped, '/f2/pose', 10)
+end = time.monotonic() + 5.0
+while node.count_subscribers('/f1/command') < 2 and time.monotonic() < end:
+    time.sleep(0.05)
+bad = [math.nan, math.inf, -math.inf, 1e308]
+for k in range(100):
+    value = bad[k % 4]
+    commands.publish(VehicleCommand(throttle_force=value, steering_angle=value))
+    pose = PoseStamped()
+    pose.header.stamp = node.get_clock().now().to_msg()
+    pose.pose.position.x = value if value != 1e308 else 1e300
+    pose.pose.orientation.w = 1.0
+    poses.publish(pose)
+    time.sleep(0.02)
+time.sleep(0.5)
+node.destroy_node()
+rclpy.try_shutdown()
+"""
+
+
+@pytest.mark.timeout(200)
+def test_two_runs_side_by_side_do_not_see_each_other(tmp_path):
+    runs = []
+    for name in ('one', 'two'):
+        folder = tmp_path / name
+        folder.mkdir()
+        runs.append((folder, subprocess.Popen(
+            [*RUN, experiment_file(folder, time_limit=8), '--no-progress'],
+            stderr=subprocess.DEVNULL)))
+    for folder, process in runs:
+        assert process.wait(timeout=180) == 0
+    records = [json.loads((f / 'run' / 'run.json').read_text()) for f, _ in runs]
+    assert records[0]['domain_id'] != records[1]['domain_id']
+    for folder, _ in runs:
+        info = yaml.safe_load((folder / 'run' / 'bag' / 'metadata.yaml').read_text())
+        completeness = json.loads(info['rosbag2_bagfile_information']['custom_data'][
+            'cfc_recorder_completeness'])
+        # Each topic had one publisher: the other run's nodes never joined.
+        for topic in ('/leader/pose', '/f1/pose', '/f2/command', '/formation/energy'):
+            assert topic in completeness, topic
+        assert read_summary(str(folder / 'run' / 'bag'))['/leader/progress'] > 500
+
+
+def write(tmp_path, name, text):
+    path = tmp_path / name
+    path.write_text(text)
+    return str(path)
+
+
+def formation_text(change=lambda text: text):
+    return change(open(os.path.join(CONFIG, 'formations', 'wedge3.yaml')).read())
+
+
+def vehicle_text(change=lambda text: text):
+    return change(open(os.path.join(CONFIG, 'vehicle.yaml')).read())
+
+
+BAD = {
+    'missing formation file': (
+        lambda t: {'formation': str(t / 'nowhere.yaml')}, 'nowhere.yaml: cannot read'),
+    'malformed formation YAML': (
+        lambda t: {'formation': write(t, 'f.yaml', 'leader: leader\npositions: {f1: [1\n')},
+        r'f.yaml: malformed YAML \(line \d+\)'),
+    'unknown experiment key (a typo)': (
+        lambda t: {'dampng': True}, r"x.yaml: unknown key 'dampng' \(did you mean 'damping'"),
+    'unknown vehicle in an edge': (
+        lambda t: {'formation': write(t, 'f.yaml', formation_text(
+            lambda s: s.replace('vehicles: [f1, f2]', 'vehicles: [f1, f9]')))},
+        r"f.yaml: edges\[3\]: unknown vehicle 'f9'"),
+    'duplicate vehicle name': (
+        lambda t: {'formation': write(t, 'f.yaml', formation_text(
+            lambda s: s.replace('  f2: [', '  f1: [', 1)))},
+        r"f.yaml: duplicate key 'f1' \(line \d+\)"),
+    'negative spring': (
+        lambda t: {'formation': write(t, 'f.yaml', formation_text(
+            lambda s: s.replace('k: 1.0', 'k: -2.0', 1)))},
+        r'f.yaml: edges\[1\].k must be >= 0, not -2'),
+    'non-finite damper': (
+        lambda t: {'formation': write(t, 'f.yaml', formation_text(
+            lambda s: s.replace('c: 0.2', 'c: .nan', 1)))},
+        r'f.yaml: edges\[1\].c must be finite'),
+    'zero gain': (
+        lambda t: {'controller': {'heading_gain': 0.0}},
+        r'x.yaml: controller.heading_gain must be > 0'),
+    'negative gain': (
+        lambda t: {'speed_loop': {'proportional_gain': -1.0}},
+        r'x.yaml: speed_loop.proportional_gain must be finite and >= 0'),
+    'fewer than two waypoints': (
+        lambda t: {'trajectory': write(t, 'w.yaml', 'frame_id: map\nwaypoints: [[0, 0]]\n')},
+        r'w.yaml: waypoints: at least two are needed, got 1'),
+    'duplicate consecutive waypoints': (
+        lambda t: {'trajectory': write(t, 'w.yaml',
+                                       'frame_id: map\nwaypoints: [[0, 0], [5, 0], [5, 0]]\n')},
+        r'w.yaml: waypoint 3 \(5.0, 0.0\) repeats waypoint 2'),
+    'non-finite waypoint': (
+        lambda t: {'trajectory': write(t, 'w.yaml',
+                                       'frame_id: map\nwaypoints: [[0, 0], [.inf, 0]]\n')},
+        r'w.yaml: waypoint 2 \(inf, 0.0\): coordinates must be finite'),
+    'waypoint inside the turning circle': (
+        lambda t: {'trajectory': os.path.join(CONFIG, 'trajectories',
+                                              'refused_inside_turning_circle.yaml')},
+        r'refused_inside_turning_circle.yaml: waypoint 3 .* inside the turning circle'),
+    'steering limit at 90 degrees': (
+        lambda t: {'vehicle': write(t, 'v.yaml', vehicle_text(lambda s: s.replace(
+            '0.5235987755982988', '1.5707963267948966')))},
+        r'v.yaml: max_steering_angle must be below pi/2'),
+}
+
+
+@pytest.mark.parametrize('case', sorted(BAD))
+def test_bad_input_table(tmp_path, case):
+    change, message = BAD[case]
+    path = experiment_file(tmp_path, name='x', **change(tmp_path))
+    result = subprocess.run([*RUN, path], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, lines
+    import re
+    assert re.search(message, lines[0]), lines[0]
+    assert lines[0].startswith('cfc-run: /')  # the file is named by its path
+    assert not (tmp_path / 'run').exists()
