@@ -109,13 +109,17 @@ def test_sigint_mid_run_stops_everything_and_keeps_the_bag(tmp_path):
         process.send_signal(signal.SIGINT)
         started = time.monotonic()
         assert process.wait(timeout=60) == 130
-        assert time.monotonic() - started < 30
+        # Analysing the bag and drawing the figures follow the shutdown.
+        print(f'Ctrl-C: cfc-run exited after {time.monotonic() - started:.1f} s')
+        assert time.monotonic() - started < 20
     finally:
         if process.poll() is None:
             process.kill()
     run = tmp_path / 'run'
     record = json.loads((run / 'run.json').read_text())
     assert record['status'] == 'interrupted'
+    print(f'Ctrl-C: every node down after {record["shutdown_time"]:.2f} s')
+    assert record['shutdown_time'] < 10.0
     assert all(not alive(node['pid']) for node in record['nodes'].values())
     assert (run / 'bag' / 'metadata.yaml').exists()
     assert read_summary(str(run / 'bag'))['/leader/pose'] > 100

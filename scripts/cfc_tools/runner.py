@@ -364,7 +364,9 @@ class Run:
             if getattr(self, 'context', None) is not None:
                 self.node.destroy_node()
                 rclpy.try_shutdown(context=self.context)
+            stopping = time.monotonic()
             stopped = self._shutdown()
+            self.shutdown_time = time.monotonic() - stopping
             self.removed_shm = self._clean_shared_memory()
             self.domain.release()
             for sig, handler in previous.items():
@@ -386,6 +388,7 @@ class Run:
                   'nodes': {p.name: {'pid': p.pid, 'stopped': stopped.get(p.name)}
                             for p in self.processes},
                   'failures': self.failures,
+                  'shutdown_time': round(self.shutdown_time, 3),
                   'removed_shared_memory': self.removed_shm,
                   'memory': self.memory}
         if not os.path.exists(os.path.join(bag, 'metadata.yaml')) and os.path.isdir(bag):
