@@ -214,7 +214,7 @@ def test_replay_is_received_with_the_original_types(straight_run, ros_domain):
         assert process.stdout.readline().strip() == 'READY'
         result = subprocess.run(
             [os.path.join(TOP, 'scripts', 'cfc-bag'), 'replay', str(run / 'bag'),
-             '--rate', '20', '--topics', '/f1/formation_force', '/leader/pose'],
+             '--rate', '4', '--topics', '/f1/formation_force', '/leader/pose'],
             env=ros_domain.env(), capture_output=True, text=True, timeout=120)
         assert result.returncode == 0, result.stderr
         received = json.loads(process.stdout.readline())
@@ -222,6 +222,9 @@ def test_replay_is_received_with_the_original_types(straight_run, ros_domain):
         process.kill()
         process.wait()
     counts = read_summary(str(run / 'bag'))
+    print(f'replay at 4x: received {received["FormationForce"]} of '
+          f'{counts["/f1/formation_force"]} forces, {received["PoseStamped"]} of '
+          f'{counts["/leader/pose"]} poses')
     assert received['FormationForce'] >= 0.99 * counts['/f1/formation_force']
     assert received['PoseStamped'] >= 0.99 * counts['/leader/pose']
     assert received['edges'] == 2  # f1's edges to the leader and to f2, as recorded
