@@ -101,7 +101,9 @@ def test_stale_neighbours_brake_and_fresh_ones_resume(harness):
     for _ in range(3):
         harness.step(own_offset=(-1.0, 0.0))
     assert harness.commands[-1].throttle_force > 0.0
-    for _ in range(50):  # 0.5 s of own odometry only: still within the timeout
+    steps = round(harness.follower.stale_timeout / 0.01)
+    assert steps == 45
+    for _ in range(steps):  # own odometry only, up to the timeout: still fresh
         command = harness.step(own_offset=(-1.0, 0.0), neighbours=False)
     assert command.throttle_force > 0.0
     command = harness.step(own_offset=(-1.0, 0.0), neighbours=False)

@@ -99,7 +99,7 @@ def test_sigkill_of_a_vehicle_makes_its_neighbours_brake(tmp_path):
     braking = [stamp(m) for _, m in commands if stamp(m) > last_pose and m.throttle_force == -50.0]
     detected = braking[0] - last_pose
     print(f'f1 vehicle killed: f2 braking {detected:.3f} s after the last pose of f1')
-    assert detected <= 0.6  # the 0.5 s stale timeout plus one control step of slack
+    assert detected <= 0.5
     assert messages(bag, '/f2/vehicle_state')[-1][1].speed < 0.5
     assert all(m.throttle_force == -50.0 for _, m in commands if stamp(m) > braking[0])
 

@@ -9,71 +9,48 @@ from cfc_msgs.msg import VehicleCommand, VehicleState
 from cfc_vehicle_sim import model
 from cfc_vehicle_sim.parameters import VehicleParameters
 from cfc_vehicle_sim.vehicle_node import VehicleSimNode
+from helpers.ros_harness import Harness
 from nav_msgs.msg import Odometry
 import pytest
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rosgraph_msgs.msg import Clock
 
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 STEP_NS = 10_000_000
 
 
-class SimHarness:
-    """A vehicle node plus a test node that owns /clock, sends commands, reads outputs."""
+class SimHarness(Harness):
+    """A vehicle node plus the probe, which owns /clock, sends commands, reads outputs."""
 
     def __init__(self, domain, **overrides):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain.domain_id)
+        super().__init__(domain)
         parameters = [Parameter('use_sim_time', value=True)]
         parameters += [Parameter(name, value=value) for name, value in overrides.items()]
-        self.vehicle = VehicleSimNode(context=self.context, namespace='f1',
-                                      parameter_overrides=parameters)
-        self.probe = rclpy.create_node('probe', context=self.context)
-        self.clock_pub = self.probe.create_publisher(Clock, '/clock', 10)
+        self.vehicle = self.add(VehicleSimNode(context=self.context, namespace='f1',
+                                               parameter_overrides=parameters))
         self.command_pub = self.probe.create_publisher(VehicleCommand, '/f1/command', 10)
-        self.states, self.odoms = [], []
-        self.probe.create_subscription(VehicleState, '/f1/vehicle_state',
-                                       self.states.append, 100)
-        self.probe.create_subscription(Odometry, '/f1/odom', self.odoms.append, 100)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.vehicle)
-        self.executor.add_node(self.probe)
-        self.now_ns = 0
-        self._wait(lambda: self.probe.count_subscribers('/f1/command') > 0
-                   and self.vehicle.count_subscribers('/f1/vehicle_state') > 0)
+        self.states = self.collect(VehicleState, '/f1/vehicle_state')
+        self.odoms = self.collect(Odometry, '/f1/odom')
+        self.spin_until(lambda: self.probe.count_subscribers('/f1/command') > 0
+                        and self.vehicle.count_subscribers('/f1/vehicle_state') > 0)
         self.advance(1)  # the first tick publishes the initial state
-
-    def _wait(self, predicate, timeout=5.0):
-        end = time.monotonic() + timeout
-        while not predicate():
-            if time.monotonic() > end:
-                raise TimeoutError('condition not reached')
-            self.executor.spin_once(timeout_sec=0.01)
 
     def advance(self, steps=1):
         """Advance /clock by whole steps, waiting for the state of each one."""
         for _ in range(steps):
-            self.now_ns += STEP_NS
             counts = (len(self.states), len(self.odoms))
-            self.clock_pub.publish(Clock(clock=rclpy.time.Time(nanoseconds=self.now_ns).to_msg()))
-            self._wait(lambda: len(self.states) > counts[0] and len(self.odoms) > counts[1])
+            self.set_clock(self.now_ns + STEP_NS)
+            self.spin_until(lambda: len(self.states) > counts[0]
+                            and len(self.odoms) > counts[1])
 
     def send(self, throttle, steering):
         command = VehicleCommand(throttle_force=throttle, steering_angle=steering)
-        command.header.stamp = rclpy.time.Time(nanoseconds=self.now_ns).to_msg()
+        command.header.stamp = self.stamp()
         before = (self.vehicle.last_command_time, self.vehicle.dropped_commands)
         self.command_pub.publish(command)
-        self._wait(lambda: (self.vehicle.last_command_time, self.vehicle.dropped_commands)
-                   != before)
-
-    def close(self):
-        self.executor.shutdown()
-        self.vehicle.destroy_node()
-        self.probe.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        self.spin_until(lambda: (self.vehicle.last_command_time,
+                                 self.vehicle.dropped_commands) != before)
 
 
 @pytest.fixture

@@ -18,7 +18,8 @@ the command answers the newest state at once and the controller's time is the
 simulation's. Neighbour positions are extrapolated to that stamp (`PoseTrack`).
 
 Staleness is judged on the node's clock (so it works the same on ``/clock``): a
-neighbour or leader pose older than ``stale_timeout`` makes the follower brake to rest,
+neighbour or leader pose older than ``stale_timeout`` (0.45 s, so that a dead neighbour
+is detected within 0.5 s) makes the follower brake to rest,
 said once in the log; control resumes when poses return. A QoS deadline would measure
 wall time, which in a lockstep run faster than real time is not the simulation's time.
 """
@@ -45,6 +46,10 @@ from .pose_track import PoseTrack
 
 NODE_NAME = 'follower'
 WORLD_FRAME = 'map'
+# A neighbour pose older than this [s] makes the follower brake. It is judged at each
+# control step (10 ms), so the follower brakes before a pose is 0.5 s old: a dead
+# neighbour is detected within 0.5 s.
+STALE_TIMEOUT = 0.45
 
 
 def _vector(array):
@@ -60,7 +65,7 @@ class FollowerNode(Node):
             self, 'formation_file', 'Path of the formation YAML file'))
         self.damping = declare_value(self, 'damping', True, 'Whether the dampers act.')
         self.stale_timeout = declare_value(
-            self, 'stale_timeout', 0.5,
+            self, 'stale_timeout', STALE_TIMEOUT,
             'A neighbour pose older than this [s] makes the follower brake to rest.',
             (0.01, 3600.0))
         self.vehicle = declare_dataclass(self, VehicleParameters)

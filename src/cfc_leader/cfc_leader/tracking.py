@@ -28,13 +28,18 @@ Frames and units: positions and the path are in the path's frame (``map``) [m], 
 angles [rad] positive left.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import math
 
 from cfc_vehicle_sim.speed_control import SpeedController, SpeedLoopGains
 import numpy as np
 
 from .path import DEFAULT_SEARCH_AHEAD, wrap_angle
+
+
+def _described(description, low, high):
+    """Field metadata: the description and range its ROS parameter is declared with."""
+    return {'description': description, 'range': (low, high)}
 
 
 def _require(condition, message):
@@ -71,10 +76,15 @@ class PurePursuitGains:
 
     """
 
-    lookahead_gain: float = 0.4
-    lookahead_offset: float = 0.6
-    min_lookahead: float = 0.6
-    max_lookahead: float = 3.0
+    lookahead_gain: float = field(default=0.4, metadata=_described(
+        'k of Ld = clamp(k V + Ld0, Ld_min, Ld_max): lookahead per unit speed [s].',
+        0.0, 100.0))
+    lookahead_offset: float = field(default=0.6, metadata=_described(
+        'Ld0: lookahead at rest [m].', 0.0, 100.0))
+    min_lookahead: float = field(default=0.6, metadata=_described(
+        'Ld_min: shortest lookahead [m].', 1e-3, 100.0))
+    max_lookahead: float = field(default=3.0, metadata=_described(
+        'Ld_max: longest lookahead [m], >= Ld_min.', 1e-3, 1000.0))
 
     def __post_init__(self):
         _finite_fields(self)
@@ -200,13 +210,21 @@ class SpeedLimits:
 
     """
 
-    cruise_speed: float = 2.5
-    max_acceleration: float = 0.3
-    max_deceleration: float = 0.3
-    max_lateral_acceleration: float = 1.0
-    start_speed: float = 0.2
-    curvature_preview: float = 2.0
-    resolution: float = 0.02
+    cruise_speed: float = field(default=2.5, metadata=_described(
+        'Speed on the straights [m/s]; below the terminal speed f_max / (k_d m).',
+        1e-3, 100.0))
+    max_acceleration: float = field(default=0.3, metadata=_described(
+        'Acceleration of the ramp from rest and out of turns [m/s^2].', 1e-3, 100.0))
+    max_deceleration: float = field(default=0.3, metadata=_described(
+        'Deceleration before turns and before the end [m/s^2].', 1e-3, 100.0))
+    max_lateral_acceleration: float = field(default=1.0, metadata=_described(
+        'Bound on V^2 |curvature| in arcs [m/s^2].', 1e-3, 1000.0))
+    start_speed: float = field(default=0.2, metadata=_described(
+        'Desired speed at the first waypoint [m/s], in (0, cruise_speed].', 1e-3, 100.0))
+    curvature_preview: float = field(default=2.0, metadata=_described(
+        'How far before an arc its speed already applies [m].', 0.0, 1000.0))
+    resolution: float = field(default=0.02, metadata=_described(
+        'Arc-length step of the tabulated speed profile [m].', 1e-4, 10.0))
 
     def __post_init__(self):
         _finite_fields(self)
