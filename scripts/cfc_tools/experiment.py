@@ -14,7 +14,8 @@ Experiment files (``config/experiments/*.yaml``): what one recorded run is made 
     settle_time: 30                # metrics "after settling" start here [s]
     initial_errors:                # optional start offsets from the desired places [m]
       f1: [0.3, -0.2]
-    output: runs/wedge3_straight   # optional; default runs/<name>, relative to the repo
+    output: runs/wedge3_straight   # optional, relative to the repository; default
+                                   # runs/<name>-<date>-<time>, new for every run
     controller:                    # optional follower gains (cfc_follower.controller)
       force_gain: 0.7
     speed_loop:                    # optional speed-loop gains (cfc_vehicle_sim.speed_control)
@@ -29,6 +30,7 @@ turning radius, vehicle parameters) before anything is started.
 from dataclasses import asdict, dataclass, field, fields
 import math
 import os
+import time
 
 from cfc_follower.controller import ControllerGains
 from cfc_follower.formation import load_formation
@@ -191,7 +193,10 @@ def load_experiment(path, top=None):
     speed_loop = _gains(document, 'speed_loop', SpeedLoopGains, path)
 
     name = document.get('name', os.path.splitext(os.path.basename(path))[0])
-    output = document.get('output', os.path.join('runs', str(name)))
+    output = document.get('output')
+    if output is None:
+        # Like ros2 bag record: a new folder per run, so running twice never collides.
+        output = os.path.join('runs', f'{name}-{time.strftime("%Y%m%d-%H%M%S")}')
     if not isinstance(output, str) or not output:
         raise ValueError(f'{path}: output must be a folder path, not {output!r}')
     output = output if os.path.isabs(output) else os.path.join(top, output)

@@ -43,29 +43,6 @@ class NodeProcess:
         """Return True if the process ended without being asked to."""
         return self.process is not None and not self.stopping and self.poll() is not None
 
-    def stop(self, sigint_timeout=5.0, sigterm_timeout=5.0):
-        """Stop the process (SIGINT, SIGTERM, SIGKILL); return how it ended."""
-        self.stopping = True
-        if self.process is None:
-            return 'not started'
-        if self.process.poll() is not None:
-            self.how_stopped = f'had exited ({self.process.returncode})'
-            return self.how_stopped
-        for sig, timeout in ((signal.SIGINT, sigint_timeout), (signal.SIGTERM, sigterm_timeout),
-                             (signal.SIGKILL, 10.0)):
-            try:
-                self.process.send_signal(sig)
-            except ProcessLookupError:
-                break
-            try:
-                self.process.wait(timeout=timeout)
-                self.how_stopped = f'{signal.Signals(sig).name} ({self.process.returncode})'
-                return self.how_stopped
-            except subprocess.TimeoutExpired:
-                continue
-        self.how_stopped = 'could not be stopped'
-        return self.how_stopped
-
 
 def stop_all(processes, sigint_timeout=5.0, sigterm_timeout=5.0):
     """
