@@ -214,19 +214,28 @@ def test_replay_is_received_with_the_original_types(straight_run, ros_domain):
         assert process.stdout.readline().strip() == 'READY'
         result = subprocess.run(
             [os.path.join(TOP, 'scripts', 'cfc-bag'), 'replay', str(run / 'bag'),
-             '--rate', '4', '--topics', '/f1/formation_force', '/leader/pose'],
-            env=ros_domain.env(), capture_output=True, text=True, timeout=120)
+             '--start', '20', '--duration', '8', '--topics', '/f1/formation_force',
+             '/leader/pose'], env=ros_domain.env(), capture_output=True, text=True,
+            timeout=120)
         assert result.returncode == 0, result.stderr
         received = json.loads(process.stdout.readline())
     finally:
         process.kill()
         process.wait()
-    counts = read_summary(str(run / 'bag'))
-    print(f'replay at 4x: received {received["FormationForce"]} of '
-          f'{counts["/f1/formation_force"]} forces, {received["PoseStamped"]} of '
-          f'{counts["/leader/pose"]} poses')
-    assert received['FormationForce'] >= 0.99 * counts['/f1/formation_force']
-    assert received['PoseStamped'] >= 0.99 * counts['/leader/pose']
+    info = yaml.safe_load((run / 'bag' / 'metadata.yaml').read_text())
+    first = info['rosbag2_bagfile_information']['starting_time']['nanoseconds_since_epoch']
+    window = (first + 20_000_000_000, first + 28_000_000_000)
+    with open(next((run / 'bag').glob('*.mcap')), 'rb') as handle:
+        expected = {'/f1/formation_force': 0, '/leader/pose': 0}
+        for _, channel, message in make_reader(handle).iter_messages(topics=list(expected)):
+            if window[0] <= message.log_time < window[1]:
+                expected[channel.topic] += 1
+    print(f'replay of 8 s: received {received["FormationForce"]} of '
+          f'{expected["/f1/formation_force"]} forces, {received["PoseStamped"]} of '
+          f'{expected["/leader/pose"]} poses')
+    assert expected['/f1/formation_force'] > 700
+    assert received['FormationForce'] >= 0.99 * expected['/f1/formation_force']
+    assert received['PoseStamped'] >= 0.99 * expected['/leader/pose']
     assert received['edges'] == 2  # f1's edges to the leader and to f2, as recorded
 
 

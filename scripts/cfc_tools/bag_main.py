@@ -7,7 +7,8 @@ Inspect, repair and plot rosbag2 MCAP bags of cfc runs, without a ROS installati
                                           positions, potential energy, free-length errors
     scripts/cfc-bag metrics BAG [--settle-time S]
                                           the run's metrics as JSON
-    scripts/cfc-bag replay BAG [--rate R] [--clock] [--topics T ...]
+    scripts/cfc-bag replay BAG [--rate R] [--clock] [--topics T ...] [--start S]
+                               [--duration S]
                                           republish over DDS with the recorded QoS
 
 BAG is a bag folder (with metadata.yaml) or a run folder that holds one in bag/.
@@ -47,6 +48,10 @@ def main():
             command.add_argument('--clock', action='store_true',
                                  help='also publish /clock with the recorded log times')
             command.add_argument('--topics', nargs='+', help='only these topics')
+            command.add_argument('--start', type=float, default=0.0,
+                                 help='skip this many seconds of the bag')
+            command.add_argument('--duration', type=float,
+                                 help='replay only this many seconds (default: to the end)')
         if name == 'plot':
             command.add_argument('--output', help='folder of the figures (default: BAG/../'
                                  'figures)')
@@ -89,7 +94,8 @@ def main():
                 return 2
             from .replay import replay
             try:
-                sent = replay(folder, rate=args.rate, clock=args.clock, topics=args.topics)
+                sent = replay(folder, rate=args.rate, clock=args.clock, topics=args.topics,
+                              start=args.start, duration=args.duration)
             except KeyboardInterrupt:
                 return 130
             print(f'replayed {sum(sent.values())} messages on {len(sent)} topics')

@@ -40,8 +40,15 @@ def _message_class(type_name):
     return getattr(importlib.import_module(f'{package}.msg'), name)
 
 
-def replay(folder, rate=1.0, clock=False, topics=None, context=None):
-    """Publish the bag in ``folder``; return topic -> messages sent."""
+def replay(folder, rate=1.0, clock=False, topics=None, context=None, start=0.0,
+           duration=None):
+    """
+    Publish the bag in ``folder``; return topic -> messages sent.
+
+    Only messages from ``start`` seconds after the bag's first message, for ``duration``
+    seconds (default: to the end), like ``ros2 bag play --start-offset`` and
+    ``--playback-duration``.
+    """
     info = yaml.safe_load(open(os.path.join(folder, 'metadata.yaml')))
     info = info['rosbag2_bagfile_information']
     metadata = {t['topic_metadata']['name']: t['topic_metadata']
@@ -61,13 +68,17 @@ def replay(folder, rate=1.0, clock=False, topics=None, context=None):
                 _message_class(meta['type']), name, recorded_qos(meta['offered_qos_profiles']))
             sent[name] = 0
         time.sleep(1.0)  # let subscribers match, as ros2 bag play waits a moment too
+        first = info['starting_time']['nanoseconds_since_epoch']
+        window_start = first + int(start * 1e9)
+        window_end = None if duration is None else window_start + int(duration * 1e9)
         start_wall, start_log = time.monotonic(), None
         for file_name in info['relative_file_paths']:
             with open(os.path.join(folder, file_name), 'rb') as handle:
                 for _, channel, message in make_reader(handle).iter_messages(
                         log_time_order=True):
                     publisher = publishers.get(channel.topic)
-                    if publisher is None:
+                    if publisher is None or message.log_time < window_start or (
+                            window_end is not None and message.log_time >= window_end):
                         continue
                     if start_log is None:
                         start_log = message.log_time

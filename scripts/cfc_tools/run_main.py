@@ -5,7 +5,8 @@ Run one recorded formation experiment: every robot its own ROS 2 node and proces
                     [--time-limit S] [--no-progress]
 
 EXPERIMENT is a file of config/experiments/ (default: wedge3_racetrack.yaml). The run
-folder (default: the experiment's output, else runs/<name>-<date>-<time>) receives the bag, the resolved configuration, a log per
+folder (default: the experiment's output, else runs/<name>-<date>-<time>) receives the
+bag, the resolved configuration, a log per
 node, metrics.json and the figures. Exit codes: 0 done, 1 a node failed, 2 bad input,
 130 interrupted (the bag is kept in every case).
 """
