@@ -38,28 +38,25 @@ from dataclasses import dataclass, field, fields
 import math
 
 from cfc_vehicle_sim.model import clamp
+from cfc_vehicle_sim.parameters import described
 from cfc_vehicle_sim.speed_control import SpeedController, SpeedLoopGains
 import numpy as np
-
-
-def _spec(description, low, high):
-    return {'description': description, 'range': (low, high)}
 
 
 @dataclass(frozen=True)
 class ControllerGains:
     """Gains and limits of the follower controller; see the module docstring."""
 
-    force_gain: float = field(default=0.7, metadata=_spec(
+    force_gain: float = field(default=0.7, metadata=described(
         'k_p of v_d = k_p F + k_i int F dt [m/s per N].', 0.0, 100.0))
-    force_integral_gain: float = field(default=0.25, metadata=_spec(
+    force_integral_gain: float = field(default=0.25, metadata=described(
         'k_i of v_d = k_p F + k_i int F dt [m/s per N s].', 0.0, 100.0))
-    heading_gain: float = field(default=1.0, metadata=_spec(
+    heading_gain: float = field(default=1.0, metadata=described(
         'k_h: steering angle per heading error [rad/rad].', 1e-6, 100.0))
-    max_desired_speed: float = field(default=3.2, metadata=_spec(
+    max_desired_speed: float = field(default=3.2, metadata=described(
         'Limit of |v_d| [m/s]; keep it below the terminal speed f_max / (k_d m).',
         1e-6, 100.0))
-    heading_hold_speed: float = field(default=0.1, metadata=_spec(
+    heading_hold_speed: float = field(default=0.1, metadata=described(
         'Below this |v_d| [m/s] the follower holds its heading.', 0.0, 100.0))
 
     def __post_init__(self):

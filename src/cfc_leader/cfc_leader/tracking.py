@@ -31,15 +31,11 @@ angles [rad] positive left.
 from dataclasses import dataclass, field
 import math
 
+from cfc_vehicle_sim.parameters import described
 from cfc_vehicle_sim.speed_control import SpeedController, SpeedLoopGains
 import numpy as np
 
 from .path import DEFAULT_SEARCH_AHEAD, wrap_angle
-
-
-def _described(description, low, high):
-    """Field metadata: the description and range its ROS parameter is declared with."""
-    return {'description': description, 'range': (low, high)}
 
 
 def _require(condition, message):
@@ -76,14 +72,14 @@ class PurePursuitGains:
 
     """
 
-    lookahead_gain: float = field(default=0.4, metadata=_described(
+    lookahead_gain: float = field(default=0.4, metadata=described(
         'k of Ld = clamp(k V + Ld0, Ld_min, Ld_max): lookahead per unit speed [s].',
         0.0, 100.0))
-    lookahead_offset: float = field(default=0.6, metadata=_described(
+    lookahead_offset: float = field(default=0.6, metadata=described(
         'Ld0: lookahead at rest [m].', 0.0, 100.0))
-    min_lookahead: float = field(default=0.6, metadata=_described(
+    min_lookahead: float = field(default=0.6, metadata=described(
         'Ld_min: shortest lookahead [m].', 1e-3, 100.0))
-    max_lookahead: float = field(default=3.0, metadata=_described(
+    max_lookahead: float = field(default=3.0, metadata=described(
         'Ld_max: longest lookahead [m], >= Ld_min.', 1e-3, 1000.0))
 
     def __post_init__(self):
@@ -210,20 +206,20 @@ class SpeedLimits:
 
     """
 
-    cruise_speed: float = field(default=2.5, metadata=_described(
+    cruise_speed: float = field(default=2.5, metadata=described(
         'Speed on the straights [m/s]; below the terminal speed f_max / (k_d m).',
         1e-3, 100.0))
-    max_acceleration: float = field(default=0.3, metadata=_described(
+    max_acceleration: float = field(default=0.3, metadata=described(
         'Acceleration of the ramp from rest and out of turns [m/s^2].', 1e-3, 100.0))
-    max_deceleration: float = field(default=0.3, metadata=_described(
+    max_deceleration: float = field(default=0.3, metadata=described(
         'Deceleration before turns and before the end [m/s^2].', 1e-3, 100.0))
-    max_lateral_acceleration: float = field(default=1.0, metadata=_described(
+    max_lateral_acceleration: float = field(default=1.0, metadata=described(
         'Bound on V^2 |curvature| in arcs [m/s^2].', 1e-3, 1000.0))
-    start_speed: float = field(default=0.2, metadata=_described(
+    start_speed: float = field(default=0.2, metadata=described(
         'Desired speed at the first waypoint [m/s], in (0, cruise_speed].', 1e-3, 100.0))
-    curvature_preview: float = field(default=2.0, metadata=_described(
+    curvature_preview: float = field(default=2.0, metadata=described(
         'How far before an arc its speed already applies [m].', 0.0, 1000.0))
-    resolution: float = field(default=0.02, metadata=_described(
+    resolution: float = field(default=0.02, metadata=described(
         'Arc-length step of the tabulated speed profile [m].', 1e-4, 10.0))
 
     def __post_init__(self):

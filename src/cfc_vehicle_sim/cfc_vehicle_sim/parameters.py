@@ -19,8 +19,14 @@ NODE_PARAMETERS = ('update_rate', 'command_timeout', 'initial_x', 'initial_y', '
                    'use_sim_time')
 
 
-def _spec(description, low=None, high=None):
-    """Field metadata: a description with units, and the range the node declares."""
+def described(description, low=None, high=None):
+    """
+    Return dataclass field metadata: a description with units, and an inclusive range.
+
+    `cfc_vehicle_sim.ros_parameters.declare_dataclass` declares each such field as a ROS
+    parameter with this description and range; every parameter dataclass of the
+    project uses it.
+    """
     return {'description': description, 'range': (low, high)}
 
 
@@ -33,27 +39,27 @@ class VehicleParameters:
     wheelbase ahead of it. All values are SI.
     """
 
-    mass: float = field(default=75.0, metadata=_spec(
+    mass: float = field(default=75.0, metadata=described(
         'Vehicle mass m [kg] (seed Table 5-1).', 1e-3, 1e5))
-    wheelbase: float = field(default=1.0, metadata=_spec(
+    wheelbase: float = field(default=1.0, metadata=described(
         'Wheelbase L, rear axle to front wheel [m] (seed Table 5-1).', 1e-3, 100.0))
-    max_throttle_force: float = field(default=50.0, metadata=_spec(
+    max_throttle_force: float = field(default=50.0, metadata=described(
         'Largest throttle or brake force |f| [N] (seed Table 5-1).', 1e-6, 1e6))
-    max_speed: float = field(default=5.0, metadata=_spec(
+    max_speed: float = field(default=5.0, metadata=described(
         'Hard speed limit [m/s] (seed Table 5-1).', 1e-6, 100.0))
-    friction_coefficient: float = field(default=0.2, metadata=_spec(
+    friction_coefficient: float = field(default=0.2, metadata=described(
         'Dynamic friction k_d [1/s], viscous: f_friction = k_d m V (seed Table 5-1).',
         0.0, 100.0))
-    max_steering_angle: float = field(default=math.radians(30.0), metadata=_spec(
+    max_steering_angle: float = field(default=math.radians(30.0), metadata=described(
         'Steering limit phi_max [rad], strictly below pi/2' + _NOT_IN_SEED, 1e-6, 1.5707))
-    max_steering_rate: float = field(default=1.0, metadata=_spec(
+    max_steering_rate: float = field(default=1.0, metadata=described(
         'Steering rate limit [rad/s]' + _NOT_IN_SEED, 1e-6, 100.0))
-    body_width: float = field(default=0.6, metadata=_spec(
+    body_width: float = field(default=0.6, metadata=described(
         'Body width W [m], for the default yaw inertia' + _NOT_IN_SEED, 0.0, 100.0))
-    yaw_inertia: float = field(default=0.0, metadata=_spec(
+    yaw_inertia: float = field(default=0.0, metadata=described(
         'Yaw inertia Izz about the centre of mass [kg m^2]; 0 derives m (L^2 + W^2) / 12'
         + _NOT_IN_SEED, 0.0, 1e7))
-    allow_reverse: bool = field(default=False, metadata=_spec(
+    allow_reverse: bool = field(default=False, metadata=described(
         'Whether a negative throttle force may drive the vehicle backwards; if false, '
         'braking stops it at rest.'))
 

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import math
 
 from .model import friction_force
+from .parameters import described
 
 
 @dataclass(frozen=True)
@@ -36,13 +37,12 @@ class SpeedLoopGains:
 
     """
 
-    proportional_gain: float = field(default=150.0, metadata={
-        'description': 'k_p of the speed loop [N s/m] (150 = m * 2/s for m = 75 kg).',
-        'range': (0.0, 1e6)})
-    integral_gain: float = field(default=20.0, metadata={
-        'description': 'k_i of the speed loop [N/m].', 'range': (0.0, 1e6)})
-    acceleration_feedforward: bool = field(default=True, metadata={
-        'description': 'Whether to add m a_d, the desired acceleration, as feed-forward.'})
+    proportional_gain: float = field(default=150.0, metadata=described(
+        'k_p of the speed loop [N s/m] (150 = m * 2/s for m = 75 kg).', 0.0, 1e6))
+    integral_gain: float = field(default=20.0, metadata=described(
+        'k_i of the speed loop [N/m].', 0.0, 1e6))
+    acceleration_feedforward: bool = field(default=True, metadata=described(
+        'Whether to add m a_d, the desired acceleration, as feed-forward.'))
 
     def __post_init__(self):
         if not isinstance(self.acceleration_feedforward, bool):
