@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import math
 from pathlib import Path
 
+from cfc_vehicle_sim.conversions import quaternion_to_yaw, stamp_to_seconds
 import numpy as np
 from rosbags.highlevel import AnyReader
 
@@ -39,14 +40,6 @@ class RunData:
         return list(self.poses)
 
 
-def _stamp(header):
-    return header.stamp.sec + header.stamp.nanosec * 1e-9
-
-
-def _yaw(q):
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-
-
 def read_run(bag_folder):
     """Decode the poses, energy, progress and path of the bag in ``bag_folder``."""
     data = RunData()
@@ -65,19 +58,21 @@ def read_run(bag_folder):
         for connection, _, raw in reader.messages(connections=wanted):
             message = reader.deserialize(raw, connection.msgtype)
             parts = connection.topic.strip('/').split('/')
+            t = stamp_to_seconds(message.header.stamp)  # every wanted type has a header
             if connection.topic == ENERGY_TOPIC:
                 if not data.edge_names:
                     data.edge_names = [f'{e.vehicle_a}-{e.vehicle_b}' for e in message.edges]
-                energy.append([_stamp(message.header), message.potential_energy,
+                energy.append([t, message.potential_energy,
                                message.torsional_energy,
                                *[e.free_length_error for e in message.edges]])
             elif parts[1] == 'pose':
                 p = message.pose
+                q = p.orientation
                 poses.setdefault(parts[0], []).append(
-                    [_stamp(message.header), p.position.x, p.position.y, _yaw(p.orientation)])
+                    [t, p.position.x, p.position.y, quaternion_to_yaw(q.x, q.y, q.z, q.w)])
             elif parts[1] == 'progress':
                 data.leader = parts[0]
-                progress.append([_stamp(message.header), message.arc_length, message.fraction,
+                progress.append([t, message.arc_length, message.fraction,
                                  message.cross_track_error, float(message.done)])
             else:
                 data.path = np.array([[q.pose.position.x, q.pose.position.y]

@@ -15,6 +15,18 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 
 
+def _save(figure, axes, path, xlabel, ylabel, title, columns=1):
+    axes.set_xlabel(xlabel)
+    axes.set_ylabel(ylabel)
+    axes.set_title(title)
+    axes.grid(True, alpha=0.3)
+    if axes.get_legend_handles_labels()[0]:
+        axes.legend(loc='best', fontsize='small', ncol=columns)
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+
+
 def plot_positions(data, path, title=''):
     figure, axes = plt.subplots(figsize=(8, 6))
     if data.path is not None:
@@ -25,14 +37,7 @@ def plot_positions(data, path, title=''):
         axes.plot(series[0, 1], series[0, 2], 'o', color=axes.lines[-1].get_color(),
                   markersize=4)
     axes.set_aspect('equal', adjustable='datalim')
-    axes.set_xlabel('x [m]')
-    axes.set_ylabel('y [m]')
-    axes.set_title(title or 'Vehicle positions')
-    axes.grid(True, alpha=0.3)
-    axes.legend(loc='best', fontsize='small')
-    figure.tight_layout()
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
+    _save(figure, axes, path, 'x [m]', 'y [m]', title or 'Vehicle positions')
 
 
 def plot_energy(data, path, title=''):
@@ -41,14 +46,8 @@ def plot_energy(data, path, title=''):
         t = data.energy_t - data.start_time
         axes.plot(t, data.potential_energy, label='linear springs (eq. 4-42)')
         axes.plot(t, data.torsional_energy, label='torsional springs', alpha=0.7)
-    axes.set_xlabel('time since start [s]')
-    axes.set_ylabel('potential energy [J]')
-    axes.set_title(title or 'Potential energy')
-    axes.grid(True, alpha=0.3)
-    axes.legend(loc='best', fontsize='small')
-    figure.tight_layout()
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
+    _save(figure, axes, path, 'time since start [s]', 'potential energy [J]',
+          title or 'Potential energy')
 
 
 def plot_free_length_errors(data, path, title=''):
@@ -57,14 +56,8 @@ def plot_free_length_errors(data, path, title=''):
         t = data.energy_t - data.start_time
         for index, name in enumerate(data.edge_names):
             axes.plot(t, data.free_length_errors[:, index], label=name, linewidth=1.0)
-    axes.set_xlabel('time since start [s]')
-    axes.set_ylabel('free-length error DL - |L| [m]')
-    axes.set_title(title or 'Free-length errors')
-    axes.grid(True, alpha=0.3)
-    axes.legend(loc='best', fontsize='small', ncol=2)
-    figure.tight_layout()
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
+    _save(figure, axes, path, 'time since start [s]', 'free-length error DL - |L| [m]',
+          title or 'Free-length errors', columns=2)
 
 
 def plot_run(data, folder, title=''):

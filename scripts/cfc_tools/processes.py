@@ -22,7 +22,6 @@ class NodeProcess:
         self.log_path = log_path
         self.process = None
         self.stopping = False
-        self.how_stopped = None
 
     def start(self):
         log = open(self.log_path, 'w')
@@ -78,8 +77,6 @@ def stop_all(processes, sigint_timeout=5.0, sigterm_timeout=5.0):
             break
     for process in alive:
         results[process.name] = 'could not be stopped'
-    for process in processes:
-        process.how_stopped = results.get(process.name)
     return results
 
 

@@ -415,8 +415,6 @@ class Run:
                 record['analysis_error'] = f'{type(error).__name__}: {error}'
         code = {'completed': EXIT_OK, 'time limit': EXIT_OK,
                 'interrupted': EXIT_INTERRUPTED}.get(self.status, EXIT_FAILED)
-        if self.status == 'time limit' and self.time_limit < self.experiment.time_limit:
-            code = EXIT_OK
         record['exit_code'] = code
         self._write_record(record)
         summary = f'{self.experiment.name}: {self.status}'

@@ -27,7 +27,7 @@ wall time, which in a lockstep run faster than real time is not the simulation's
 import math
 
 from cfc_msgs.msg import EdgeForce, FormationForce, VehicleCommand
-from cfc_vehicle_sim.conversions import planar_pose, quaternion_to_yaw, stamp_to_seconds
+from cfc_vehicle_sim.conversions import planar_odometry, planar_pose, stamp_to_seconds
 from cfc_vehicle_sim.node_main import run_node
 from cfc_vehicle_sim.parameters import VehicleParameters
 from cfc_vehicle_sim.qos import DATA_QOS
@@ -115,13 +115,8 @@ class FollowerNode(Node):
             self.last_receipt[name] = self.get_clock().now()
 
     def _on_own_odom(self, message):
-        pose = message.pose.pose
-        q = pose.orientation
-        stamp = stamp_to_seconds(message.header.stamp)
-        speed = message.twist.twist.linear.x
-        if not math.isfinite(speed) or not self._take_pose(
-                self.name, stamp, pose.position.x, pose.position.y,
-                quaternion_to_yaw(q.x, q.y, q.z, q.w)):
+        *pose, speed = planar_odometry(message)
+        if not math.isfinite(speed) or not self._take_pose(self.name, *pose):
             return
         self.speed = speed
         self._control(message.header.stamp)

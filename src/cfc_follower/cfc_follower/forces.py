@@ -150,7 +150,6 @@ class EdgeForces:
     linear_spring: np.ndarray
     torsional_spring: np.ndarray
     damper: np.ndarray
-    torsional_angle: float = 0.0
 
     @property
     def total(self):
@@ -199,16 +198,16 @@ def follower_forces(formation, follower, positions, velocities, leader_heading,
         neighbour = edge.other(follower)
         vector = np.asarray(positions[neighbour], dtype=float) - own
         linear = linear_spring_force(edge.spring_constant, vector, edge.desired_length)
-        torsion, angle = ZERO.copy(), 0.0
+        torsion = ZERO.copy()
         spring = springs.get(neighbour)
         if spring is not None:
             direction = rotate(spring.desired_direction, leader_heading)
-            torsion, angle = torsional_spring_force(spring.constant, vector, direction)
+            torsion, _ = torsional_spring_force(spring.constant, vector, direction)
         damper = ZERO.copy()
         if damping and edge.damping > 0.0:
             rate = length_rate(vector, velocities[follower], velocities[neighbour])
             damper = damper_force(edge.damping, vector, rate)
-        forces = EdgeForces(neighbour, linear, torsion, damper, angle)
+        forces = EdgeForces(neighbour, linear, torsion, damper)
         resultant += forces.total
         edges.append(forces)
     return FollowerForces(edges, resultant)

@@ -163,6 +163,19 @@ def _number(value, where, minimum=0.0, strict=False):
     return value
 
 
+def _require_keys(mapping, keys, where):
+    for key in keys:
+        if key not in mapping:
+            raise ValueError(f'{where}: missing key {key!r}')
+
+
+def _check_vehicles(names, positions, where):
+    for name in names:
+        if name not in positions:
+            raise ValueError(f'{where}: unknown vehicle {name!r} '
+                             f'(known: {", ".join(positions)})')
+
+
 def build_formation(document, source='formation'):
     """
     Build and validate a Formation from a parsed formation document (see module doc).
@@ -181,9 +194,7 @@ def build_formation(document, source='formation'):
 
     """
     check_keys(document, _TOP_KEYS, source)
-    for key in ('leader', 'positions', 'edges'):
-        if key not in document:
-            raise ValueError(f'{source}: missing key {key!r}')
+    _require_keys(document, ('leader', 'positions', 'edges'), source)
     leader = document['leader']
     if not isinstance(leader, str) or not leader:
         raise ValueError(f'{source}: leader must be a vehicle name')
@@ -223,17 +234,12 @@ def build_formation(document, source='formation'):
     for index, raw in enumerate(raw_edges, start=1):
         where = f'{source}: edges[{index}]'
         check_keys(raw, _EDGE_KEYS, where)
-        for key in ('vehicles', 'k'):
-            if key not in raw:
-                raise ValueError(f'{where}: missing key {key!r}')
+        _require_keys(raw, ('vehicles', 'k'), where)
         pair = raw['vehicles']
         if not isinstance(pair, list) or len(pair) != 2:
             raise ValueError(f'{where}: vehicles must be a list of two vehicle names')
         a, b = pair
-        for name in (a, b):
-            if name not in positions:
-                raise ValueError(f'{where}: unknown vehicle {name!r} '
-                                 f'(known: {", ".join(positions)})')
+        _check_vehicles(pair, positions, where)
         if a == b:
             raise ValueError(f'{where}: an edge needs two different vehicles, not {a!r} twice')
         key = frozenset((a, b))
@@ -270,14 +276,9 @@ def build_formation(document, source='formation'):
     for index, raw in enumerate(raw_springs, start=1):
         where = f'{source}: torsional_springs[{index}]'
         check_keys(raw, _TORSION_KEYS, where)
-        for key in _TORSION_KEYS:
-            if key not in raw:
-                raise ValueError(f'{where}: missing key {key!r}')
+        _require_keys(raw, ('follower', 'reference', 'k_t'), where)
         follower, reference = raw['follower'], raw['reference']
-        for name in (follower, reference):
-            if name not in positions:
-                raise ValueError(f'{where}: unknown vehicle {name!r} '
-                                 f'(known: {", ".join(positions)})')
+        _check_vehicles((follower, reference), positions, where)
         if follower == leader:
             raise ValueError(f'{where}: the leader {leader!r} follows the path, not a spring')
         if frozenset((follower, reference)) not in seen:

@@ -22,7 +22,7 @@ The vehicle's own pose (``pose``) comes from its dynamics node.
 import math
 
 from cfc_msgs.msg import LeaderProgress, VehicleCommand
-from cfc_vehicle_sim.conversions import quaternion_to_yaw, stamp_to_seconds, yaw_to_quaternion
+from cfc_vehicle_sim.conversions import planar_odometry, yaw_to_quaternion
 from cfc_vehicle_sim.node_main import run_node
 from cfc_vehicle_sim.parameters import VehicleParameters
 from cfc_vehicle_sim.qos import DATA_QOS
@@ -101,16 +101,11 @@ class LeaderNode(Node):
         return response
 
     def _on_odom(self, message):
-        pose = message.pose.pose
-        q = pose.orientation
-        x, y = pose.position.x, pose.position.y
-        yaw = quaternion_to_yaw(q.x, q.y, q.z, q.w)
-        speed = message.twist.twist.linear.x
+        t, x, y, yaw, speed = planar_odometry(message)
         if not all(math.isfinite(v) for v in (x, y, yaw, speed)):
             self.get_logger().warning('dropped a non-finite odometry message',
                                       throttle_duration_sec=1.0)
             return
-        t = stamp_to_seconds(message.header.stamp)
         dt = None if self.last_stamp is None else t - self.last_stamp
         self.last_stamp = t
         command = VehicleCommand()

@@ -29,15 +29,21 @@ def strain_color(strain):
     return ColorRGBA(r=0.0, g=1.0 - level, b=level, a=1.0)
 
 
-def vehicle_marker(stamp, marker_id, name, x, y, yaw, length, width, is_leader):
-    """Return a CUBE marker for a vehicle: its body over the wheelbase, rear axle at (x, y)."""
+def _marker(stamp, namespace, marker_id, marker_type):
     marker = Marker()
     marker.header.stamp = stamp
     marker.header.frame_id = WORLD_FRAME
-    marker.ns = 'vehicles'
+    marker.ns = namespace
     marker.id = marker_id
-    marker.type = Marker.CUBE
+    marker.type = marker_type
     marker.action = Marker.ADD
+    marker.pose.orientation.w = 1.0
+    return marker
+
+
+def vehicle_marker(stamp, marker_id, name, x, y, yaw, length, width, is_leader):
+    """Return a CUBE marker for a vehicle: its body over the wheelbase, rear axle at (x, y)."""
+    marker = _marker(stamp, 'vehicles', marker_id, Marker.CUBE)
     marker.pose.position.x = x + 0.5 * length * math.cos(yaw)
     marker.pose.position.y = y + 0.5 * length * math.sin(yaw)
     marker.pose.position.z = 0.25
@@ -57,14 +63,7 @@ def springs_marker(stamp, segments):
 
     ``segments`` is a list of ((x_a, y_a), (x_b, y_b), strain).
     """
-    marker = Marker()
-    marker.header.stamp = stamp
-    marker.header.frame_id = WORLD_FRAME
-    marker.ns = 'springs'
-    marker.id = 0
-    marker.type = Marker.LINE_LIST
-    marker.action = Marker.ADD
-    marker.pose.orientation.w = 1.0
+    marker = _marker(stamp, 'springs', 0, Marker.LINE_LIST)
     marker.scale.x = 0.08
     for (xa, ya), (xb, yb), strain in segments:
         color = strain_color(strain)
@@ -76,14 +75,7 @@ def springs_marker(stamp, segments):
 
 def path_marker(stamp, points):
     """Return a LINE_STRIP marker of the path through ``points`` [(x, y), ...]."""
-    marker = Marker()
-    marker.header.stamp = stamp
-    marker.header.frame_id = WORLD_FRAME
-    marker.ns = 'path'
-    marker.id = 0
-    marker.type = Marker.LINE_STRIP
-    marker.action = Marker.ADD
-    marker.pose.orientation.w = 1.0
+    marker = _marker(stamp, 'path', 0, Marker.LINE_STRIP)
     marker.scale.x = 0.05
     marker.color = ColorRGBA(r=0.6, g=0.6, b=0.6, a=1.0)
     marker.points = [Point(x=float(x), y=float(y), z=0.0) for x, y in points]

@@ -12,7 +12,7 @@ The formation monitor: every vehicle's pose in, the formation's energy and marke
 
 The energy is computed with the follower package's formation model (`cfc_follower.energy`),
 once per leader pose, from every vehicle's pose extrapolated to that pose's stamp. Markers
-go out at ``marker_rate``; the path marker once a second.
+of the latest such instant go out at ``marker_rate``; the path marker once a second.
 """
 
 from cfc_follower.energy import formation_energy
@@ -54,7 +54,7 @@ class MonitorNode(Node):
         self.tracks = {name: PoseTrack() for name in self.formation.vehicles}
         self.dropped_poses = 0
         self.path_points = []
-        self.leader_stamp = None
+        self.latest = None  # (stamp, positions, energy) of the last energy computation
         self.last_path_marker = None
         for name in self.formation.vehicles:
             self.create_subscription(
@@ -84,7 +84,6 @@ class MonitorNode(Node):
             return
         if name != self.formation.leader:
             return
-        self.leader_stamp = message.header.stamp
         if all(track.known for track in self.tracks.values()):
             self._publish_energy(message.header.stamp)
 
@@ -94,7 +93,10 @@ class MonitorNode(Node):
     def _publish_energy(self, stamp):
         t = stamp_to_seconds(stamp)
         leader_heading = self.tracks[self.formation.leader].heading
-        energy = formation_energy(self.formation, self._positions(t), leader_heading)
+        positions = self._positions(t)
+        energy = formation_energy(self.formation, positions, leader_heading)
+        # The markers show this instant: no second computation of the same lengths.
+        self.latest = (stamp, positions, energy)
         message = FormationEnergy()
         message.header.stamp = stamp
         message.header.frame_id = 'map'
@@ -109,10 +111,9 @@ class MonitorNode(Node):
         self.energy_pub.publish(message)
 
     def _publish_markers(self):
-        if not all(track.known for track in self.tracks.values()):
+        if self.latest is None:
             return
-        stamp = self.leader_stamp
-        positions = self._positions(stamp_to_seconds(stamp))
+        stamp, positions, energy = self.latest
         markers = MarkerArray()
         for index, name in enumerate(self.formation.vehicles):
             x, y = positions[name]
@@ -120,12 +121,9 @@ class MonitorNode(Node):
                 stamp, index, name, float(x), float(y), float(self.tracks[name].heading),
                 self.vehicle.wheelbase, self.vehicle.body_width,
                 name == self.formation.leader))
-        segments = []
-        for edge in self.formation.edges:
-            a, b = positions[edge.a], positions[edge.b]
-            length = float(((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2) ** 0.5)
-            segments.append((a, b, (edge.desired_length - length) / edge.desired_length))
-        markers.markers.append(springs_marker(stamp, segments))
+        markers.markers.append(springs_marker(stamp, [
+            (positions[e.a], positions[e.b], e.free_length_error / e.desired_length)
+            for e in energy.edges]))
         now = self.get_clock().now()
         if self.path_points and (self.last_path_marker is None or (
                 now - self.last_path_marker).nanoseconds > PATH_MARKER_PERIOD * 1e9):

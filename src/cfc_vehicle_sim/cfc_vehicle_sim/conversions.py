@@ -18,9 +18,18 @@ def stamp_to_seconds(stamp):
     return stamp.sec + stamp.nanosec * 1e-9
 
 
+def _planar(stamp, pose):
+    q = pose.orientation
+    return (stamp_to_seconds(stamp), pose.position.x, pose.position.y,
+            quaternion_to_yaw(q.x, q.y, q.z, q.w))
+
+
 def planar_pose(pose_stamped):
     """Return (t [s], x [m], y [m], yaw [rad]) of a geometry_msgs/PoseStamped."""
-    pose = pose_stamped.pose
-    q = pose.orientation
-    return (stamp_to_seconds(pose_stamped.header.stamp), pose.position.x, pose.position.y,
-            quaternion_to_yaw(q.x, q.y, q.z, q.w))
+    return _planar(pose_stamped.header.stamp, pose_stamped.pose)
+
+
+def planar_odometry(odometry):
+    """Return (t [s], x [m], y [m], yaw [rad], forward speed [m/s]) of a nav_msgs/Odometry."""
+    return (*_planar(odometry.header.stamp, odometry.pose.pose),
+            odometry.twist.twist.linear.x)
