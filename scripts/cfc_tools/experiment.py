@@ -20,6 +20,13 @@ Experiment files (``config/experiments/*.yaml``): what one recorded run is made 
       force_gain: 0.7
     speed_loop:                    # optional speed-loop gains (cfc_vehicle_sim.speed_control)
       integral_gain: 20.0
+    clock: realtime                # realtime (default, live use) or lockstep: simulated
+                                   # time advances by 10 ms steps once every node has
+                                   # finished the last one, as fast as the machine can,
+                                   # and two runs give identical results
+    layout: node                   # processes: node (one per node, default), robot (one
+                                   # per robot: its controller and its vehicle_sim) or
+                                   # single (every node in one process)
 
 Paths are relative to the folder that holds ``config/`` (the experiment file's parent's
 parent), so the files of a run are found wherever the repository is. `load_experiment`
@@ -42,7 +49,9 @@ from cfc_vehicle_sim.yaml_io import check_keys, load_yaml
 
 _KEYS = {'name', 'description', 'formation', 'trajectory', 'vehicle', 'damping',
          'cruise_speed', 'time_limit', 'settle_time', 'initial_errors', 'output',
-         'controller', 'speed_loop'}
+         'controller', 'speed_loop', 'clock', 'layout'}
+CLOCKS = ('realtime', 'lockstep')
+LAYOUTS = ('node', 'robot', 'single')
 # Small spacing errors and no heading error at the start (seed ch. 6), when a file has none.
 DEFAULT_ERROR = 0.3
 
@@ -64,6 +73,8 @@ class Experiment:
     output: str
     controller: object
     speed_loop: object
+    clock: str
+    layout: str
     formation: object = field(repr=False, compare=False)
     path: object = field(repr=False, compare=False)
     vehicle: object = field(repr=False, compare=False)
@@ -129,6 +140,13 @@ def _gains(document, key, cls, path):
         raise ValueError(f'{path}: {key}.{error}') from None
 
 
+def _choice(document, key, choices, path):
+    value = document.get(key, choices[0])
+    if value not in choices:
+        raise ValueError(f'{path}: {key} must be one of {", ".join(choices)}, not {value!r}')
+    return value
+
+
 def load_experiment(path, top=None):
     """
     Read and validate an experiment file and everything it names.
@@ -190,6 +208,8 @@ def load_experiment(path, top=None):
         checked[name] = (float(offset[0]), float(offset[1]))
 
     controller = _gains(document, 'controller', ControllerGains, path)
+    clock = _choice(document, 'clock', CLOCKS, path)
+    layout = _choice(document, 'layout', LAYOUTS, path)
     speed_loop = _gains(document, 'speed_loop', SpeedLoopGains, path)
 
     name = document.get('name', os.path.splitext(os.path.basename(path))[0])
@@ -205,5 +225,5 @@ def load_experiment(path, top=None):
         formation_file=formation_file, trajectory_file=trajectory_file,
         vehicle_file=vehicle_file, damping=damping, cruise_speed=cruise,
         time_limit=time_limit, settle_time=settle, initial_errors=checked, output=output,
-        controller=controller, speed_loop=speed_loop,
+        controller=controller, speed_loop=speed_loop, clock=clock, layout=layout,
         formation=formation, path=trajectory, vehicle=vehicle)

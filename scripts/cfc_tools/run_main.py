@@ -2,7 +2,8 @@
 Run one recorded formation experiment: every robot its own ROS 2 node and process.
 
     scripts/cfc-run [EXPERIMENT] [--output DIR] [--overwrite] [--domain-id N]
-                    [--time-limit S] [--no-progress]
+                    [--time-limit S] [--clock realtime|lockstep]
+                    [--layout node|robot|single] [--no-progress]
 
 EXPERIMENT is a file of config/experiments/ (default: wedge3_racetrack.yaml). The run
 folder (default: the experiment's output, else runs/<name>-<date>-<time>) receives the
@@ -12,11 +13,12 @@ node, metrics.json and the figures. Exit codes: 0 done, 1 a node failed, 2 bad i
 """
 
 import argparse
+import dataclasses
 import os
 import sys
 
 from .domain import FIRST_ID, LAST_ID
-from .experiment import load_experiment
+from .experiment import CLOCKS, LAYOUTS, load_experiment
 from .runner import EXIT_BAD_INPUT, prepare_output, Run
 
 TOP = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -36,6 +38,11 @@ def main():
                         help=f'ROS domain id ({FIRST_ID}..{LAST_ID}; default: a free one)')
     parser.add_argument('--time-limit', type=float,
                         help='stop after this many simulated seconds')
+    parser.add_argument('--clock', choices=CLOCKS,
+                        help="realtime or lockstep (default: the experiment's, else realtime)")
+    parser.add_argument('--layout', choices=LAYOUTS,
+                        help="processes: node, robot or single (default: the experiment's, "
+                        'else node)')
     parser.add_argument('--no-progress', action='store_true',
                         help='no progress bar, a line every 10 s instead')
     args = parser.parse_args()
@@ -51,6 +58,8 @@ def main():
         return refuse(f'--time-limit must be > 0, not {args.time_limit:g}')
     try:
         experiment = load_experiment(args.experiment, top=TOP)
+        experiment = dataclasses.replace(experiment, clock=args.clock or experiment.clock,
+                                         layout=args.layout or experiment.layout)
         output = os.path.abspath(args.output or experiment.output)
         prepare_output(output, args.overwrite)
     except ValueError as error:

@@ -3,6 +3,7 @@ project(cfc_msgs)
 
 find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
+find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 
@@ -14,7 +15,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/EdgeState.msg"
   "msg/FormationEnergy.msg"
   "msg/LeaderProgress.msg"
-  DEPENDENCIES std_msgs geometry_msgs
+  "msg/StepAck.msg"
+  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

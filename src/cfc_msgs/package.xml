@@ -3,13 +3,14 @@
 <package format="3">
   <name>cfc_msgs</name>
   <version>0.1.0</version>
-  <description>Interfaces of cfc, compliant formation control: vehicle commands and state, formation forces and energy, leader progress.</description>
+  <description>Interfaces of cfc, compliant formation control: vehicle commands and state, formation forces and energy, leader progress, lockstep acknowledgements.</description>
   <maintainer email="dev@cfc.invalid">cfc developers</maintainer>
   <license>Apache-2.0</license>
 
   <buildtool_depend>ament_cmake</buildtool_depend>
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
 
+  <depend>builtin_interfaces</depend>
   <depend>std_msgs</depend>
   <depend>geometry_msgs</depend>
 
