@@ -6,11 +6,19 @@ recorded from the moment they appear, with a raw subscription whose QoS matches 
 the publishers offer (reliable only if all of them are, transient-local only if all of
 them are, so a latched path recorded late still arrives). Payloads are written as
 received (CDR); the log time is the node's clock at reception (the simulation's with
-``use_sim_time``), the publish time the source timestamp.
+``use_sim_time``), the publish time the source timestamp. Hidden topics (a name part
+that starts with ``_``, such as ``/_lockstep/ack``) are left out, as ``--all`` does.
+
+With the ``lockstep`` parameter the recorder is a lagging participant of a lockstep run
+(`cfc_vehicle_sim.lockstep`): after writing each ``/clock`` it acknowledges that step,
+so the clock never runs so far ahead that the recorder's histories overflow.
 """
 
 import importlib
+import struct
 
+from builtin_interfaces.msg import Time
+from cfc_vehicle_sim.lockstep import Acknowledger, CLOCK_TOPIC
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -36,6 +44,18 @@ def adapted_qos(profiles, depth=100):
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
+def is_hidden(topic):
+    """Return True for a hidden topic: one with a name part that starts with ``_``."""
+    return any(part.startswith('_') for part in topic.split('/'))
+
+
+def clock_stamp(data):
+    """Return the time of a serialized rosgraph_msgs/Clock (CDR) as builtin_interfaces/Time."""
+    order = '<' if data[1] & 1 else '>'  # encapsulation: CDR_LE = 0x0001, CDR_BE = 0x0000
+    sec, nanosec = struct.unpack_from(order + 'iI', data, 4)
+    return Time(sec=sec, nanosec=nanosec)
+
+
 class Recorder(Node):
     """Subscribes to every topic that has a publisher and writes it to ``writer``."""
 
@@ -46,6 +66,8 @@ class Recorder(Node):
         self.skipped = set()
         self.sequences = {}  # topic -> [first, last] publication sequence number seen
         self.multi_publisher = set()
+        self.declare_parameter('lockstep', False)
+        self.lockstep = Acknowledger(self) if self.get_parameter('lockstep').value else None
         self.discover()
         # Discovery runs on wall time even with use_sim_time: topics appear before /clock.
         self.create_timer(discovery_period, self.discover,
@@ -54,6 +76,9 @@ class Recorder(Node):
     def discover(self):
         for topic, types in self.get_topic_names_and_types():
             if topic in self.subscriptions_by_topic or topic in self.skipped:
+                continue
+            if is_hidden(topic):
+                self.skipped.add(topic)
                 continue
             if len(types) != 1:
                 self.get_logger().warning(f'not recording {topic}: it has several types '
@@ -84,9 +109,12 @@ class Recorder(Node):
         clock = self.get_clock()
         writer = self.writer
         sequence = self.sequences.setdefault(entry.name, [None, None])
+        acknowledge = self.lockstep is not None and entry.name == CLOCK_TOPIC
 
         def on_message(data, info):
             writer.write(entry, data, clock.now().nanoseconds, info['source_timestamp'])
+            if acknowledge:
+                self.lockstep.ack(clock_stamp(data))
             number = info['publication_sequence_number']
             if number is not None:
                 if sequence[0] is None or number < sequence[0]:

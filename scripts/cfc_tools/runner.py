@@ -27,6 +27,7 @@ import sys
 import time
 
 from cfc_msgs.msg import FormationEnergy, LeaderProgress
+from cfc_vehicle_sim.lockstep import ACK_TOPIC, CLOCK_TOPIC, START_SERVICE
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from std_srvs.srv import Trigger
@@ -47,6 +48,9 @@ FAILURE_GRACE = 3.0
 # Resident memory of every process is sampled this often [s] (run.json, "memory").
 MEMORY_PERIOD = 5.0
 RECORDER = 'recorder'
+RECORDER_NODE = 'cfc_recorder'
+# In lockstep, a run whose simulated time stands still this long [s, wall] has stalled.
+STALL_TIMEOUT = 30.0
 SCRIPTS = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
@@ -116,33 +120,84 @@ class Run:
     def _plan(self):
         experiment = self.experiment
         formation = experiment.formation
-        params = ['--params-file', experiment.vehicle_file]
-        recorder = self._node(RECORDER, [sys.executable, '-m', 'cfc_tools.record_main',
-                                         os.path.join(self.output, 'bag')])
-        vehicles = []
+        lockstep = experiment.clock == 'lockstep'
+        common = ['--params-file', experiment.vehicle_file]
+        if lockstep:
+            common += ['-p', 'use_sim_time:=true', '-p', 'lockstep:=true']
+        recorder = self._node(RECORDER, [
+            sys.executable, '-m', 'cfc_tools.record_main', os.path.join(self.output, 'bag'),
+            *(['--ros-args', '-p', 'use_sim_time:=true', '-p', 'lockstep:=true']
+              if lockstep else [])])
+        # (robot, executable, ROS arguments) of every node of the formation.
+        nodes = []
         for name, (x, y, yaw) in experiment.initial_poses().items():
-            vehicles.append(self._node(f'{name}.vehicle_sim', [
-                executable('vehicle_sim'), '--ros-args', '-r', f'__ns:=/{name}', *params,
+            nodes.append((name, 'vehicle_sim', [
+                '--ros-args', '-r', f'__ns:=/{name}', *common,
                 '-p', f'initial_x:={x!r}', '-p', f'initial_y:={y!r}',
                 '-p', f'initial_yaw:={yaw!r}']))
         gains = [arg for key, value in experiment.follower_parameters().items()
                  for arg in ('-p', f'{key}:={_ros_value(value)}')]
-        followers = [self._node(f'{name}.follower', [
-            executable('follower'), '--ros-args', '-r', f'__ns:=/{name}', *params,
-            '-p', f'formation_file:={experiment.formation_file}',
-            '-p', f'damping:={str(experiment.damping).lower()}', *gains])
-            for name in formation.followers]
-        monitor = self._node('formation_monitor', [
-            executable('formation_monitor'), '--ros-args', *params,
-            '-p', f'formation_file:={experiment.formation_file}'])
-        leader = self._node(f'{formation.leader}.leader', [
-            executable('leader'), '--ros-args', '-r', f'__ns:=/{formation.leader}', *params,
+        for name in formation.followers:
+            nodes.append((name, 'follower', [
+                '--ros-args', '-r', f'__ns:=/{name}', *common,
+                '-p', f'formation_file:={experiment.formation_file}',
+                '-p', f'damping:={str(experiment.damping).lower()}', *gains]))
+        nodes.append((None, 'formation_monitor', [
+            '--ros-args', *common, '-p', f'formation_file:={experiment.formation_file}']))
+        nodes.append((formation.leader, 'leader', [
+            '--ros-args', '-r', f'__ns:=/{formation.leader}', *common,
             '-p', f'waypoint_file:={experiment.trajectory_file}',
-            '-p', f'speed_profile.cruise_speed:={experiment.cruise_speed!r}'])
-        # Stopped in this order: the leader, the followers, the monitor, the vehicles,
-        # the recorder last, so it records everything up to the end.
-        self.stop_order = [[leader], followers, [monitor], vehicles, [recorder]]
+            '-p', f'speed_profile.cruise_speed:={experiment.cruise_speed!r}']))
+        groups = self._layout(nodes)
+        # Stopped in this order: the clock, the leader, the followers, the monitor, the
+        # vehicles, the recorder last, so it records everything up to the end.
+        self.stop_order = groups + [[recorder]]
+        self.participants = [_node_name(robot, name) for robot, name, _ in nodes]
+        self.clock = None
+        if lockstep:
+            self.clock = self._node('lockstep_clock', [
+                executable('lockstep_clock'), '--ros-args',
+                '-p', f'participants:={json.dumps(self.participants)}',
+                '-p', f'lagging:={json.dumps(["/" + RECORDER_NODE])}',
+                '-p', f'end_time:={self.time_limit!r}'])
+            self.stop_order.insert(0, [self.clock])
         self.recorder = recorder
+
+    def _layout(self, nodes):
+        """Group the nodes into processes; return the groups in their stopping order."""
+        layout = self.experiment.layout
+        leader = self.experiment.formation.leader
+
+        def order(robot, executable):
+            # leader, followers, monitor, vehicles
+            if executable == 'leader':
+                return 0
+            return {'follower': 1, 'formation_monitor': 2, 'vehicle_sim': 3}[executable]
+
+        if layout == 'node':
+            processes = {}
+            for robot, executable_name, arguments in nodes:
+                name = executable_name if robot is None else f'{robot}.{executable_name}'
+                processes.setdefault(order(robot, executable_name), []).append(self._node(
+                    name, [executable(executable_name), *arguments]))
+            return [processes[key] for key in sorted(processes)]
+        if layout == 'single':
+            return [[self._container('nodes', nodes)]]
+        robots = {}
+        for robot, executable_name, arguments in nodes:
+            robots.setdefault(robot, []).append((robot, executable_name, arguments))
+        groups = [[self._container(leader, robots.pop(leader))]]
+        monitor = robots.pop(None)
+        groups.append([self._container(robot, members) for robot, members in robots.items()])
+        groups.append([self._container('formation_monitor', monitor)])
+        return groups
+
+    def _container(self, name, nodes):
+        spec = os.path.join(self.output, 'logs', f'{name}.nodes.json')
+        with open(spec, 'w') as handle:
+            json.dump([{'executable': executable_name, 'arguments': arguments}
+                       for _, executable_name, arguments in nodes], handle, indent=2)
+        return self._node(name, [sys.executable, '-m', 'cfc_tools.container', name, spec])
 
     # -- the run ------------------------------------------------------------------------
 
@@ -210,6 +265,18 @@ class Run:
                 missing.append(f'the recorder does not record {topic}')
         if not self.start_client.service_is_ready():
             missing.append(f'/{formation.leader}/start is not available')
+        if self.clock is not None:
+            if not self.clock_client.service_is_ready():
+                missing.append(f'{START_SERVICE} is not available')
+            acknowledging = {f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+                             for info in node.get_publishers_info_by_topic(ACK_TOPIC)}
+            for name in self.participants + ['/' + RECORDER_NODE]:
+                if name not in acknowledging:
+                    missing.append(f'{name} does not acknowledge steps yet')
+            ticking = subscribers(CLOCK_TOPIC)
+            for name in formation.vehicles:
+                if (f'/{name}', 'vehicle_sim') not in ticking:
+                    missing.append(f'/{name}/vehicle_sim does not receive {CLOCK_TOPIC}')
         return missing
 
     def expected_topics(self):
@@ -234,16 +301,16 @@ class Run:
                                    + '; '.join(missing[:5]))
             self._spin(0.1)
 
-    def _start_leader(self):
-        future = self.start_client.call_async(Trigger.Request())
+    def _call_start(self, client, what):
+        future = client.call_async(Trigger.Request())
         deadline = time.monotonic() + 10.0
         while not future.done():
             self._check()
             if time.monotonic() > deadline:
-                raise RuntimeError('the leader did not answer its start service')
+                raise RuntimeError(f'the {what} did not answer its start service')
             self._spin(0.05)
         if not future.result().success:
-            raise RuntimeError(f'the leader refused to start: {future.result().message}')
+            raise RuntimeError(f'the {what} refused to start: {future.result().message}')
 
     def _on_progress(self, message):
         self.progress = message
@@ -268,10 +335,17 @@ class Run:
             bar = tqdm(total=100, unit='%', bar_format='{l_bar}{bar}| {postfix}',
                        desc=self.experiment.name, file=sys.stderr)
         last_print = time.monotonic()
+        last_advance = (time.monotonic(), self.sim_time)
         try:
             while True:
                 self._check()
                 self._spin(0.1)
+                if self.sim_time != last_advance[1]:
+                    last_advance = (time.monotonic(), self.sim_time)
+                elif self.clock is not None and \
+                        time.monotonic() - last_advance[0] > STALL_TIMEOUT:
+                    raise RuntimeError(f'lockstep stalled at {self.sim_time:.2f} s for '
+                                       f'{STALL_TIMEOUT:g} s (log: {self.clock.log_path})')
                 self._sample()
                 if bar is not None:
                     bar.n = round(100.0 * (self.progress.fraction if self.progress else 0.0), 1)
@@ -281,7 +355,8 @@ class Run:
                     last_print = time.monotonic()
                 if self.progress is not None and self.progress.done:
                     self.status = 'completed'
-                    self._spin(0.5)  # let the final states reach the recorder
+                    if self.clock is None:
+                        self._spin(0.5)  # let the final states reach the recorder
                     return
                 if self.sim_time >= self.time_limit:
                     self.status = 'time limit'
@@ -341,11 +416,15 @@ class Run:
             self.node.create_subscription(FormationEnergy, '/formation/energy',
                                           self._on_energy, 10)
             self.start_client = self.node.create_client(Trigger, f'/{leader}/start')
+            self.clock_client = self.node.create_client(Trigger, START_SERVICE)
             self._wait_until_ready()
             self._sample(force=True)
             self.log(f'{self.experiment.name}: every node ready after '
                      f'{time.monotonic() - started:.1f} s; starting the leader')
-            self._start_leader()
+            self._call_start(self.start_client, 'leader')
+            if self.clock is not None:
+                # After the leader: in lockstep it starts driving at the first step.
+                self._call_start(self.clock_client, 'lockstep clock')
             self._drive()
         except Interrupted:
             self.status = 'interrupted'
@@ -427,6 +506,11 @@ class Run:
         if os.path.exists(os.path.join(self.output, 'metrics.json')):
             self.log(f'  metrics: {os.path.join(self.output, "metrics.json")}')
         return code
+
+
+def _node_name(robot, executable_name):
+    """Return the fully qualified name of a node of the formation."""
+    return f'/{executable_name}' if robot is None else f'/{robot}/{executable_name}'
 
 
 def _ros_value(value):

@@ -19,6 +19,7 @@ setup(
     entry_points={
         'console_scripts': [
             'vehicle_sim = cfc_vehicle_sim.vehicle_node:main',
+            'lockstep_clock = cfc_vehicle_sim.lockstep:main',
         ],
     },
 )

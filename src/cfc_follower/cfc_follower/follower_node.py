@@ -22,12 +22,17 @@ neighbour or leader pose older than ``stale_timeout`` (0.45 s, so that a dead ne
 is detected within 0.5 s) makes the follower brake to rest,
 said once in the log; control resumes when poses return. A QoS deadline would measure
 wall time, which in a lockstep run faster than real time is not the simulation's time.
+
+With ``lockstep`` (`cfc_vehicle_sim.lockstep`) the step at an own odometry stamp waits
+until every watched pose of that instant is in, then acknowledges it: the poses are
+never stale or extrapolated, and the result does not depend on delivery order.
 """
 
 import math
 
 from cfc_msgs.msg import EdgeForce, FormationForce, VehicleCommand
 from cfc_vehicle_sim.conversions import planar_odometry, planar_pose, stamp_to_seconds
+from cfc_vehicle_sim.lockstep import declare_lockstep
 from cfc_vehicle_sim.node_main import run_node
 from cfc_vehicle_sim.parameters import VehicleParameters
 from cfc_vehicle_sim.qos import DATA_QOS
@@ -69,6 +74,8 @@ class FollowerNode(Node):
             'A neighbour pose older than this [s] makes the follower brake to rest.',
             (0.01, 3600.0))
         self.vehicle = declare_dataclass(self, VehicleParameters)
+        self.lockstep = declare_lockstep(self)
+        self.pending = None  # lockstep: the odometry stamp waiting for its poses
         self.controller = FollowerController(
             declare_dataclass(self, ControllerGains, prefix='controller.'), self.vehicle,
             declare_dataclass(self, SpeedLoopGains, prefix='speed_loop.'))
@@ -113,13 +120,26 @@ class FollowerNode(Node):
     def _on_neighbour_pose(self, name, message):
         if self._take_pose(name, *planar_pose(message)):
             self.last_receipt[name] = self.get_clock().now()
+            if self.pending is not None:
+                self._lockstep_step()
 
     def _on_own_odom(self, message):
         *pose, speed = planar_odometry(message)
         if not math.isfinite(speed) or not self._take_pose(self.name, *pose):
             return
         self.speed = speed
-        self._control(message.header.stamp)
+        if self.lockstep is None:
+            self._control(message.header.stamp)
+        else:
+            self.pending = message.header.stamp
+            self._lockstep_step()
+
+    def _lockstep_step(self):
+        t = stamp_to_seconds(self.pending)
+        if all(track.known and track.stamp >= t for track in self.tracks.values()):
+            stamp, self.pending = self.pending, None
+            self._control(stamp)
+            self.lockstep.ack(stamp)
 
     def _stale_neighbours(self):
         now = self.get_clock().now()
@@ -129,7 +149,7 @@ class FollowerNode(Node):
 
     def _control(self, stamp):
         t = stamp_to_seconds(stamp)
-        stale = self._stale_neighbours()
+        stale = self._stale_neighbours() if self.lockstep is None else []
         if stale != self.stale:
             self._log_staleness(stale)
             self.stale = stale

@@ -16,13 +16,15 @@ The leader's name is the node's namespace (``/leader/leader`` drives ``leader``)
 Until ``start`` is called (or with ``autostart``) the leader holds its vehicle at rest,
 so an orchestrator can start it once every node has matched its inputs. Every odometry
 message is one control step at its stamp (`cfc_leader.tracking.LeaderController`).
-The vehicle's own pose (``pose``) comes from its dynamics node.
+The vehicle's own pose (``pose``) comes from its dynamics node. With ``lockstep``
+(`cfc_vehicle_sim.lockstep`) each step is acknowledged once its command is out.
 """
 
 import math
 
 from cfc_msgs.msg import LeaderProgress, VehicleCommand
 from cfc_vehicle_sim.conversions import planar_odometry, yaw_to_quaternion
+from cfc_vehicle_sim.lockstep import declare_lockstep
 from cfc_vehicle_sim.node_main import run_node
 from cfc_vehicle_sim.parameters import VehicleParameters
 from cfc_vehicle_sim.qos import DATA_QOS
@@ -55,6 +57,7 @@ class LeaderNode(Node):
         self.autostart = declare_value(
             self, 'autostart', False, 'Start driving at once instead of waiting for start.')
         self.vehicle = declare_dataclass(self, VehicleParameters)
+        self.lockstep = declare_lockstep(self)
         self.path = load_path(waypoint_file, self.vehicle.min_turning_radius)
         limits = declare_dataclass(self, SpeedLimits, prefix='speed_profile.')
         self.controller = LeaderController(
@@ -134,6 +137,8 @@ class LeaderNode(Node):
         progress.cross_track_error = float(cross_track)
         progress.done = self.done
         self.progress_pub.publish(progress)
+        if self.lockstep is not None:
+            self.lockstep.ack(message.header.stamp)
 
 
 def main(args=None):

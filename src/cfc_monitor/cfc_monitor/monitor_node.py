@@ -12,7 +12,10 @@ The formation monitor: every vehicle's pose in, the formation's energy and marke
 
 The energy is computed with the follower package's formation model (`cfc_follower.energy`),
 once per leader pose, from every vehicle's pose extrapolated to that pose's stamp. Markers
-of the latest such instant go out at ``marker_rate``; the path marker once a second.
+of such an instant go out at ``marker_rate`` of simulated time (judged on the stamps, so
+the same in real time and in lockstep); the path marker once a second. With
+``lockstep`` (`cfc_vehicle_sim.lockstep`) the energy at a leader pose waits until every
+vehicle's pose of that instant is in, and the step is then acknowledged.
 """
 
 from cfc_follower.energy import formation_energy
@@ -20,6 +23,7 @@ from cfc_follower.formation import load_formation
 from cfc_follower.pose_track import PoseTrack
 from cfc_msgs.msg import EdgeState, FormationEnergy
 from cfc_vehicle_sim.conversions import planar_pose, stamp_to_seconds
+from cfc_vehicle_sim.lockstep import declare_lockstep
 from cfc_vehicle_sim.node_main import run_node
 from cfc_vehicle_sim.parameters import VehicleParameters
 from cfc_vehicle_sim.qos import DATA_QOS
@@ -51,11 +55,14 @@ class MonitorNode(Node):
         marker_rate = declare_value(self, 'marker_rate', 10.0,
                                     'Rate of the marker arrays [Hz]; 0 sends none.',
                                     (0.0, 1000.0))
+        self.marker_period = 1.0 / marker_rate if marker_rate > 0.0 else None
+        self.lockstep = declare_lockstep(self)
         self.tracks = {name: PoseTrack() for name in self.formation.vehicles}
         self.dropped_poses = 0
         self.path_points = []
-        self.latest = None  # (stamp, positions, energy) of the last energy computation
-        self.last_path_marker = None
+        self.pending = None  # the leader pose stamp whose energy is still to compute
+        self.last_marker = None  # [s] stamp of the last marker array
+        self.last_path_marker = None  # [s] stamp of the last path marker
         for name in self.formation.vehicles:
             self.create_subscription(
                 PoseStamped, f'/{name}/pose',
@@ -65,8 +72,6 @@ class MonitorNode(Node):
         self.energy_pub = self.create_publisher(FormationEnergy, '/formation/energy',
                                                 DATA_QOS)
         self.marker_pub = self.create_publisher(MarkerArray, '/formation/markers', 10)
-        if marker_rate > 0.0:
-            self.create_timer(1.0 / marker_rate, self._publish_markers)
         self.get_logger().info(
             f'monitoring {self.formation.name}: {len(self.formation.vehicles)} vehicles, '
             f'{len(self.formation.edges)} edges')
@@ -82,21 +87,26 @@ class MonitorNode(Node):
                                       f'({self.dropped_poses} so far)',
                                       throttle_duration_sec=1.0)
             return
-        if name != self.formation.leader:
+        if name == self.formation.leader:
+            self.pending = message.header.stamp
+        if self.pending is None:
             return
-        if all(track.known for track in self.tracks.values()):
-            self._publish_energy(message.header.stamp)
+        t = stamp_to_seconds(self.pending)
+        tracks = self.tracks.values()
+        if self.lockstep is None:
+            ready = all(track.known for track in tracks)
+        else:
+            ready = all(track.known and track.stamp >= t for track in tracks)
+        if ready:
+            stamp, self.pending = self.pending, None
+            self._publish_energy(stamp, t)
+            if self.lockstep is not None:
+                self.lockstep.ack(stamp)
 
-    def _positions(self, t):
-        return {name: track.position_at(t) for name, track in self.tracks.items()}
-
-    def _publish_energy(self, stamp):
-        t = stamp_to_seconds(stamp)
+    def _publish_energy(self, stamp, t):
         leader_heading = self.tracks[self.formation.leader].heading
-        positions = self._positions(t)
+        positions = {name: track.position_at(t) for name, track in self.tracks.items()}
         energy = formation_energy(self.formation, positions, leader_heading)
-        # The markers show this instant: no second computation of the same lengths.
-        self.latest = (stamp, positions, energy)
         message = FormationEnergy()
         message.header.stamp = stamp
         message.header.frame_id = 'map'
@@ -109,11 +119,14 @@ class MonitorNode(Node):
                          for e in energy.edges]
         message.dropped_poses = self.dropped_poses
         self.energy_pub.publish(message)
+        if self.marker_period is not None and (
+                self.last_marker is None or t - self.last_marker >= self.marker_period - 1e-9
+                or t < self.last_marker):
+            self.last_marker = t
+            # The markers show this instant: no second computation of the same lengths.
+            self._publish_markers(stamp, t, positions, energy)
 
-    def _publish_markers(self):
-        if self.latest is None:
-            return
-        stamp, positions, energy = self.latest
+    def _publish_markers(self, stamp, t, positions, energy):
         markers = MarkerArray()
         for index, name in enumerate(self.formation.vehicles):
             x, y = positions[name]
@@ -124,11 +137,10 @@ class MonitorNode(Node):
         markers.markers.append(springs_marker(stamp, [
             (positions[e.a], positions[e.b], e.free_length_error / e.desired_length)
             for e in energy.edges]))
-        now = self.get_clock().now()
-        if self.path_points and (self.last_path_marker is None or (
-                now - self.last_path_marker).nanoseconds > PATH_MARKER_PERIOD * 1e9):
+        if self.path_points and (self.last_path_marker is None or not
+                                 0.0 <= t - self.last_path_marker < PATH_MARKER_PERIOD):
             markers.markers.append(path_marker(stamp, self.path_points))
-            self.last_path_marker = now
+            self.last_path_marker = t
         self.marker_pub.publish(markers)
 
 

@@ -52,36 +52,48 @@ def run_node(node_factory, name, args=None):
         The process exit code.
 
     """
+    return run_nodes([(name, node_factory)], name, args)
+
+
+def run_nodes(factories, name, args=None):
+    """
+    Like `run_node`, for several nodes in one process and one executor.
+
+    ``factories`` is a list of (label, factory); an error names the process and the
+    label of the node that refused its input.
+    """
     try:
         rclpy.init(args=args)
     except _rclpy.RCLError as error:
         print(f'{name}: {_one_line(error)}', file=sys.stderr)
         return EXIT_BAD_INPUT
+    nodes = []
     try:
-        node = node_factory()
-    except (ValueError, ParameterException) as error:
-        print(f'{name}: {_one_line(error)}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return EXIT_BAD_INPUT
-    except (KeyboardInterrupt, ExternalShutdownException):
-        rclpy.try_shutdown()
-        return 0
-    try:
-        spin(node)
+        for label, factory in factories:
+            try:
+                nodes.append(factory())
+            except (ValueError, ParameterException) as error:
+                where = name if label == name else f'{name}: {label}'
+                print(f'{where}: {_one_line(error)}', file=sys.stderr)
+                return EXIT_BAD_INPUT
+        spin(*nodes)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        node.destroy_node()
+        for node in nodes:
+            node.destroy_node()
         rclpy.try_shutdown()
     return 0
 
 
-def spin(node, period=0.1):
-    """Spin ``node`` on an EventsExecutor until the context shuts down."""
-    executor = EventsExecutor(context=node.context)
-    executor.add_node(node)
+def spin(*nodes, period=0.1):
+    """Spin ``nodes`` on one EventsExecutor until the context shuts down."""
+    context = nodes[0].context
+    executor = EventsExecutor(context=context)
+    for node in nodes:
+        executor.add_node(node)
     try:
-        while node.context.ok():
+        while context.ok():
             executor.spin_once(timeout_sec=period)
     finally:
         executor.shutdown()

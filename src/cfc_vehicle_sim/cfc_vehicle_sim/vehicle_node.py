@@ -16,6 +16,11 @@ topic is relative to it:
 Time comes only from the node's clock, so with ``use_sim_time`` the model advances with
 ``/clock``. Each timer tick integrates as many fixed steps of 1/update_rate as the clock
 moved since the last one, so a late tick does not slow simulated time down.
+
+With ``lockstep`` (`cfc_vehicle_sim.lockstep`) there is no timer: each ``/clock`` step
+integrates from the previous instant to the new one with the command that answered the
+previous state (stamped with that instant; the step waits for it), publishes, and
+acknowledges the step.
 """
 
 import math
@@ -26,9 +31,12 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
 
 from . import model
 from .conversions import yaw_to_quaternion
+from .lockstep import CLOCK_QOS, CLOCK_TOPIC, declare_lockstep, stamp_to_ns
 from .node_main import run_node
 from .parameters import VehicleParameters
 from .qos import DATA_QOS
@@ -77,7 +85,13 @@ class VehicleSimNode(Node):
         self.odom_pub = self.create_publisher(Odometry, 'odom', DATA_QOS)
         self.state_pub = self.create_publisher(VehicleState, 'vehicle_state', DATA_QOS)
         self.sim_time = None  # the instant of self.state; set by the first tick
-        self.timer = self.create_timer(self.dt, self._on_timer)
+        self.lockstep = declare_lockstep(self)
+        if self.lockstep is None:
+            self.timer = self.create_timer(self.dt, self._on_timer)
+        else:
+            self.command_stamp = None  # [ns] of the latest command
+            self.pending = None  # [ns] of a /clock step waiting for its command
+            self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, CLOCK_QOS)
         self.get_logger().info(
             f'simulating {self.vehicle_name} at {self.update_rate:g} Hz, '
             f'R_min {self.params.min_turning_radius:.3f} m')
@@ -91,7 +105,42 @@ class VehicleSimNode(Node):
                 throttle_duration_sec=1.0)
             return
         self.command = (throttle, steering)
-        self.last_command_time = self.get_clock().now()
+        if self.lockstep is None:
+            self.last_command_time = self.get_clock().now()
+            return
+        # In lockstep the command's own stamp is its time: no race with /clock.
+        self.last_command_time = Time.from_msg(message.header.stamp,
+                                               clock_type=self.get_clock().clock_type)
+        self.command_stamp = max(stamp_to_ns(message.header.stamp), self.command_stamp or 0)
+        self._lockstep_step()
+
+    def _on_clock(self, message):
+        now = stamp_to_ns(message.clock)
+        if self.sim_time is not None and now <= self.sim_time.nanoseconds:
+            if now == self.sim_time.nanoseconds:  # a resent /clock: our ack may be lost
+                self.lockstep.ack(self.sim_time.to_msg())
+            return
+        self.pending = now
+        self._lockstep_step()
+
+    def _lockstep_step(self):
+        """Do the pending /clock step once the command for the previous instant is in."""
+        if self.pending is None:
+            return
+        clock_type = self.get_clock().clock_type
+        if self.sim_time is None:
+            self.sim_time = Time(nanoseconds=self.pending, clock_type=clock_type)
+        else:
+            if self.command_stamp is None or self.command_stamp < self.sim_time.nanoseconds:
+                return
+            steps = int(round((self.pending - self.sim_time.nanoseconds) * 1e-9 / self.dt))
+            for _ in range(max(steps, 1)):
+                self.sim_time += Duration(nanoseconds=int(round(self.dt * 1e9)))
+                self._step()
+            self.sim_time = Time(nanoseconds=self.pending, clock_type=clock_type)
+        self.pending = None
+        self._publish()
+        self.lockstep.ack(self.sim_time.to_msg())
 
     def _on_timer(self):
         now = self.get_clock().now()
