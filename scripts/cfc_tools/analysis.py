@@ -12,9 +12,12 @@ from dataclasses import dataclass, field
 import math
 from pathlib import Path
 
+from cfc_follower.energy import orientation_error
+from cfc_follower.formation import Formation, load_formation
 from cfc_vehicle_sim.conversions import quaternion_to_yaw, stamp_to_seconds
 import numpy as np
 from rosbags.highlevel import AnyReader
+import yaml
 
 ENERGY_TOPIC = '/formation/energy'
 
@@ -157,4 +160,152 @@ def compute_metrics(data, settle_time=30.0):
     distance, a, b = min_separation(data)
     metrics['min_separation'] = distance if math.isfinite(distance) else None
     metrics['min_separation_pair'] = [a, b] if a else None
+    return metrics
+
+
+# -- measures of the seed's claims (cfc-matrix report, cfc-bag compare) ----------------
+
+# Orientation errors are evaluated on a grid of this rate [Hz].
+ORIENTATION_RATE = 10.0
+
+
+def run_formation(bag_folder):
+    """
+    Return the Formation a recorded run used, from its run folder, or None.
+
+    The run folder (the bag's parent) holds ``config.yaml`` with the formation file's
+    path; None when there is no such file or it cannot be read (a bag copied alone).
+    """
+    config = Path(bag_folder).resolve().parent / 'config.yaml'
+    try:
+        with open(config) as handle:
+            formation_file = yaml.safe_load(handle)['formation_file']
+        return load_formation(formation_file)
+    except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
+        return None
+
+
+def start_formation(data):
+    """
+    Return a Formation whose desired places are where the vehicles stood at the start.
+
+    The fallback of `orientation_errors` when the run's formation file is not at hand:
+    the runs start in formation with small spacing errors and no heading error (seed
+    ch. 6), so the shape at the start differs from the desired one by those errors only.
+    """
+    leader = data.poses[data.leader]
+    x0, y0, yaw0 = leader[0, 1:4]
+    cos_yaw, sin_yaw = math.cos(yaw0), math.sin(yaw0)
+    positions = {}
+    for name, series in data.poses.items():
+        dx, dy = series[0, 1] - x0, series[0, 2] - y0
+        positions[name] = (cos_yaw * dx + sin_yaw * dy, -sin_yaw * dx + cos_yaw * dy)
+    return Formation(name='start', leader=data.leader, positions=positions, edges=())
+
+
+def orientation_errors(data, formation=None, rate=ORIENTATION_RATE):
+    """
+    Return the rotation of the formation's shape about the leader over time.
+
+    At every instant of a ``rate`` grid, the vehicles' positions (interpolated from their
+    poses) and the leader's heading (its pose's yaw) give
+    `cfc_follower.energy.orientation_error`: the least-squares angle of the rotation about
+    the leader from the desired offsets, turned by the leader's heading, to the actual
+    ones. The angles are unwrapped, so a shape that turns round keeps growing past pi.
+
+    Parameters
+    ----------
+    data : RunData
+        The run.
+    formation : Formation, optional
+        The run's formation; default: `start_formation` (the shape at the start).
+    rate : float
+        Rate of the grid of instants [Hz].
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        Times since the leader's start [s] and orientation errors [rad].
+
+    """
+    if data.leader not in data.poses or len(data.poses) < 2:
+        return np.zeros(0), np.zeros(0)
+    formation = formation or start_formation(data)
+    names = [formation.leader] + formation.followers
+    start = max(data.poses[name][0, 0] for name in names)
+    end = min(data.poses[name][-1, 0] for name in names)
+    times = np.arange(start, end, 1.0 / rate) if end > start else np.array([start])
+    positions = {name: _interpolate(data.poses[name], times) for name in names}
+    leader = data.poses[formation.leader]
+    heading = np.interp(times, leader[:, 0], np.unwrap(leader[:, 3]))
+    angles = [orientation_error(formation, {name: positions[name][k] for name in names},
+                                heading[k]) for k in range(times.size)]
+    return times - data.start_time, np.unwrap(np.array(angles))
+
+
+def orientation_drift(t, angles, window=20.0):
+    """
+    Return how much the shape's rotation grew over a run [rad].
+
+    The mean of ``|angle|`` over the last ``window`` seconds minus its mean over the first
+    ``window`` seconds after the leader's start (t >= 0). Positive when the shape ends
+    more rotated than it started: it turned away from the leader's heading.
+    """
+    moving = t >= 0.0
+    t, magnitude = t[moving], np.abs(angles[moving])
+    if t.size == 0:
+        return math.nan
+    first = magnitude[t <= t[0] + window]
+    last = magnitude[t >= t[-1] - window]
+    return float(np.mean(last) - np.mean(first))
+
+
+def potential_energy_oscillation(data, settle_time=30.0):
+    """
+    Return the standard deviation of the potential energy after settling [J].
+
+    The population standard deviation of the eq. 4-42 samples from ``settle_time`` after
+    the leader's start to the end: how far the energy swings about its mean. None when no
+    sample is that late.
+    """
+    if data.potential_energy is None:
+        return None
+    settled = data.potential_energy[data.energy_t - data.start_time >= settle_time]
+    return float(np.std(settled)) if settled.size else None
+
+
+def free_length_error_rms(data):
+    """Return the RMS over the edges of DL - |L| at every energy sample [m]."""
+    if data.free_length_errors is None or not data.free_length_errors.size:
+        return np.zeros(0)
+    return np.sqrt(np.mean(data.free_length_errors ** 2, axis=1))
+
+
+def claim_metrics(data, settle_time=30.0, formation=None):
+    """
+    Return `compute_metrics` with the measures the seed's claims need added.
+
+    Added keys: ``potential_energy_std_after_settling`` (`potential_energy_oscillation`),
+    ``potential_energy_settled_fraction`` (mean after settling over the peak),
+    ``orientation_error_max`` and ``orientation_error_final`` [rad] (after the leader's
+    start; `orientation_errors`), ``orientation_error_drift`` [rad] (`orientation_drift`),
+    ``energies_finite`` (every energy sample finite).
+    """
+    metrics = compute_metrics(data, settle_time)
+    metrics['potential_energy_std_after_settling'] = potential_energy_oscillation(
+        data, settle_time)
+    peak = metrics.get('potential_energy_peak')
+    mean = metrics.get('potential_energy_mean_after_settling')
+    metrics['potential_energy_settled_fraction'] = (
+        mean / peak if peak and mean is not None else None)
+    metrics['energies_finite'] = bool(
+        data.potential_energy is not None and data.potential_energy.size
+        and np.all(np.isfinite(data.potential_energy))
+        and np.all(np.isfinite(data.torsional_energy)))
+    t, angles = orientation_errors(data, formation)
+    moving = angles[t >= 0.0]
+    metrics['orientation_error_max'] = float(np.max(np.abs(moving))) if moving.size else None
+    metrics['orientation_error_final'] = float(moving[-1]) if moving.size else None
+    drift = orientation_drift(t, angles) if moving.size else math.nan
+    metrics['orientation_error_drift'] = drift if math.isfinite(drift) else None
     return metrics

@@ -7,11 +7,16 @@ Inspect, repair and plot rosbag2 MCAP bags of cfc runs, without a ROS installati
                                           positions, potential energy, free-length errors
     scripts/cfc-bag metrics BAG [--settle-time S]
                                           the run's metrics as JSON
+    scripts/cfc-bag compare BAG BAG ... [--output DIR] [--labels L ...] [--title T]
+                                          several runs in one figure each: potential
+                                          energy, RMS free-length error, orientation error
     scripts/cfc-bag replay BAG [--rate R] [--clock] [--topics T ...] [--start S]
                                [--duration S]
                                           republish over DDS with the recorded QoS
 
 BAG is a bag folder (with metadata.yaml) or a run folder that holds one in bag/.
+The orientation error needs the run's formation: it is read from the run folder's
+config.yaml; a bag without one takes the shape at its start as the desired shape.
 Exit code 2 on bad input.
 """
 
@@ -22,9 +27,9 @@ import sys
 
 import yaml
 
-from .analysis import compute_metrics, read_run
+from .analysis import compute_metrics, read_run, run_formation
 from .bag import read_summary, recover_bag
-from .plots import plot_run
+from .plots import plot_comparison, plot_run
 
 
 def bag_folder(path):
@@ -58,7 +63,16 @@ def main():
             command.add_argument('--title', default='')
         if name == 'metrics':
             command.add_argument('--settle-time', type=float, default=30.0)
+    command = commands.add_parser('compare')
+    command.add_argument('bags', nargs='+', metavar='BAG')
+    command.add_argument('--output', default='comparison',
+                         help='folder of the figures (default: %(default)s)')
+    command.add_argument('--labels', nargs='+', help='one label per bag (default: the run '
+                         'folder names)')
+    command.add_argument('--title', default='')
     args = parser.parse_args()
+    if args.command == 'compare':
+        return compare(args)
     folder = bag_folder(args.bag)
     if not os.path.isdir(folder):
         print(f'cfc-bag: {args.bag}: no such bag folder', file=sys.stderr)
@@ -112,6 +126,32 @@ def main():
     except (OSError, ValueError, LookupError) as error:
         print(f'cfc-bag: {error}', file=sys.stderr)
         return 2
+
+
+def compare(args):
+    """Draw the comparison figures of ``args.bags``; return the exit code."""
+    folders = [bag_folder(path) for path in args.bags]
+    for path, folder in zip(args.bags, folders):
+        if not os.path.isfile(os.path.join(folder, 'metadata.yaml')):
+            print(f'cfc-bag: {path}: no bag folder with a metadata.yaml', file=sys.stderr)
+            return 2
+    labels = args.labels or [os.path.basename(os.path.dirname(os.path.abspath(folder)))
+                             if os.path.basename(folder) == 'bag'
+                             else os.path.basename(os.path.abspath(folder))
+                             for folder in folders]
+    if len(labels) != len(folders):
+        print(f'cfc-bag: --labels has {len(labels)} labels for {len(folders)} bags',
+              file=sys.stderr)
+        return 2
+    try:
+        runs = [(label, read_run(folder), run_formation(folder))
+                for label, folder in zip(labels, folders)]
+        for path in plot_comparison(runs, args.output, args.title).values():
+            print(path)
+    except (OSError, ValueError, LookupError) as error:
+        print(f'cfc-bag: {error}', file=sys.stderr)
+        return 2
+    return 0
 
 
 if __name__ == '__main__':

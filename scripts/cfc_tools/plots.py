@@ -5,14 +5,22 @@ The figures of a run, drawn from its bag (`analysis.read_run`) with matplotlib.
 - ``potential_energy.png``: the linear-spring energy of eq. 4-42 over time, the
   torsional energy beside it (seed Figs. 6-20 ... 6-23);
 - ``free_length_errors.png``: each edge's DL - |L| over time (seed Figs. 4-10, 4-11).
+
+Comparisons of several runs in one figure (``scripts/cfc-bag compare``, the matrix
+report): the potential energy of each run (seed Figs. 4-8, 4-9, 6-20 ... 6-23), the RMS
+free-length error of each run (Figs. 4-10, 4-11), and the orientation error of each
+run's shape about its leader (the seed's claim about the torsional springs).
 """
 
 import os
 
 import matplotlib
+import numpy as np
+
+from .analysis import free_length_error_rms, orientation_errors
 
 matplotlib.use('Agg')
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt  # noqa: E402, I100
 
 
 def _save(figure, axes, path, xlabel, ylabel, title, columns=1):
@@ -69,4 +77,79 @@ def plot_run(data, folder, title=''):
         paths[stem] = os.path.join(folder, f'{stem}.png')
         function(data, paths[stem], title=f'{title}: {stem.replace("_", " ")}' if title
                  else '')
+    return paths
+
+
+def plot_energy_comparison(runs, path, title=''):
+    """
+    Draw the linear-spring potential energy (eq. 4-42) of several runs in one figure.
+
+    Parameters
+    ----------
+    runs : list of (str, RunData)
+        A label and the data of each run.
+    path : str
+        The PNG file to write.
+    title : str
+        The figure's title.
+
+    """
+    figure, axes = plt.subplots(figsize=(8, 4))
+    for label, data in runs:
+        if data.potential_energy is not None:
+            axes.plot(data.energy_t - data.start_time, data.potential_energy, label=label,
+                      linewidth=1.0)
+    _save(figure, axes, path, 'time since start [s]', 'potential energy (eq. 4-42) [J]',
+          title or 'Potential energy', columns=2)
+
+
+def plot_free_length_error_comparison(runs, path, title=''):
+    """
+    Draw the RMS over the edges of DL - |L| (`analysis.free_length_error_rms`) per run.
+
+    ``runs`` is a list of (label, RunData); the figure goes to ``path``.
+    """
+    figure, axes = plt.subplots(figsize=(8, 4))
+    for label, data in runs:
+        rms = free_length_error_rms(data)
+        if rms.size:
+            axes.plot(data.energy_t - data.start_time, rms, label=label, linewidth=1.0)
+    _save(figure, axes, path, 'time since start [s]',
+          'free-length error, RMS over edges [m]', title or 'Free-length errors', columns=2)
+
+
+def plot_orientation_comparison(runs, path, title=''):
+    """
+    Draw each run's orientation error (`analysis.orientation_errors`) in degrees.
+
+    ``runs`` is a list of (label, RunData, Formation or None); None takes the shape at
+    the start as the desired one. The figure goes to ``path``.
+    """
+    figure, axes = plt.subplots(figsize=(8, 4))
+    for label, data, formation in runs:
+        t, angles = orientation_errors(data, formation)
+        if t.size:
+            axes.plot(t, np.degrees(angles), label=label, linewidth=1.0)
+    _save(figure, axes, path, 'time since start [s]', 'orientation error [deg]',
+          title or "Rotation of the shape about the leader, from the leader's heading",
+          columns=2)
+
+
+def plot_comparison(runs, folder, title=''):
+    """
+    Write the three comparison figures of several runs into ``folder``; return their paths.
+
+    ``runs`` is a list of (label, RunData, Formation or None). The figures are
+    ``potential_energy.png``, ``free_length_errors.png`` and ``orientation_errors.png``.
+    """
+    os.makedirs(folder, exist_ok=True)
+    paths = {stem: os.path.join(folder, f'{stem}.png') for stem in (
+        'potential_energy', 'free_length_errors', 'orientation_errors')}
+    prefix = f'{title}: ' if title else ''
+    plot_energy_comparison([run[:2] for run in runs], paths['potential_energy'],
+                           f'{prefix}potential energy' if title else '')
+    plot_free_length_error_comparison([run[:2] for run in runs], paths['free_length_errors'],
+                                      f'{prefix}free-length errors' if title else '')
+    plot_orientation_comparison(runs, paths['orientation_errors'],
+                                f'{prefix}orientation errors' if title else '')
     return paths
