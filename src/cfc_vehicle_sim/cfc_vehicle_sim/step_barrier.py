@@ -38,7 +38,7 @@ class StepBarrier:
         self.max_lead = int(max_lead)
         self.step = 0
         self._acknowledged = set()
-        self._lagging_done = {name: None for name in self.lagging}  # latest acknowledged
+        self._lagging_done = dict.fromkeys(self.lagging)  # name -> latest acknowledged
 
     @property
     def now_ns(self):

@@ -1,0 +1,207 @@
+"""
+Lockstep simulation: the step barrier, and real lockstep runs started by scripts/cfc-run.
+
+Two lockstep runs of the same experiment must record the same poses, commands and
+energies, and so must the three process layouts (one process per node, per robot, all in
+one): the decoded messages are compared, stamp for stamp.
+"""
+
+import json
+import os
+import subprocess
+
+from cfc_tools.container import read_spec
+from cfc_tools.recorder import clock_stamp, is_hidden
+from cfc_vehicle_sim.step_barrier import StepBarrier
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+import pytest
+from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock
+
+from test_system import experiment_file, RUN
+
+STEP = 10_000_000  # 10 ms [ns]
+
+
+# -- the barrier ---------------------------------------------------------------------------
+
+def test_the_barrier_advances_only_once_every_participant_acknowledged():
+    barrier = StepBarrier(['/a', '/b'], STEP)
+    assert barrier.now_ns == 0 and barrier.missing() == ['/a', '/b']
+    assert barrier.acknowledge('/a', 0)
+    assert not barrier.complete() and barrier.missing() == ['/b']
+    with pytest.raises(RuntimeError, match='/b'):
+        barrier.advance()
+    assert barrier.acknowledge('/b', 0) and barrier.complete()
+    assert barrier.advance() == STEP and barrier.missing() == ['/a', '/b']
+
+
+def test_repeats_old_steps_and_strangers_are_ignored():
+    barrier = StepBarrier(['/a'], STEP)
+    assert barrier.acknowledge('/a', 0)
+    assert not barrier.acknowledge('/a', 0)  # a repeat
+    barrier.advance()
+    assert not barrier.acknowledge('/a', 0)  # the old step
+    assert not barrier.acknowledge('/a', 2 * STEP)  # a step not announced yet
+    assert not barrier.acknowledge('/stranger', STEP)
+    assert barrier.missing() == ['/a']
+
+
+def test_a_lagging_participant_holds_the_clock_at_most_max_lead_steps_ahead():
+    barrier = StepBarrier(['/a'], STEP, lagging=['/recorder'], max_lead=3)
+    barrier.acknowledge('/a', 0)
+    assert barrier.lagging_behind() == ['/recorder']  # it has not recorded step 0
+    barrier.acknowledge('/recorder', 0)
+    steps = 0
+    while True:
+        barrier.acknowledge('/a', barrier.now_ns)
+        if not barrier.complete():
+            break
+        barrier.advance()
+        steps += 1
+    assert steps == 3 and barrier.now_ns == 3 * STEP  # 3 steps ahead of the recorder
+    barrier.acknowledge('/recorder', STEP)
+    assert barrier.complete() and barrier.advance() == 4 * STEP
+
+
+def test_step_instants_are_exact_integers_after_many_steps():
+    barrier = StepBarrier(['/a'], STEP, start_ns=5)
+    for _ in range(100_000):
+        barrier.acknowledge('/a', barrier.now_ns)
+        barrier.advance()
+    assert barrier.now_ns == 5 + 100_000 * STEP
+
+
+@pytest.mark.parametrize('arguments, message', [
+    (([], STEP), 'at least one'), ((['/a', '/a'], STEP), 'distinct'),
+    ((['/a'], 0), 'step'), ((['/a'], STEP, 0, ['/a']), 'lagging'),
+    ((['/a'], STEP, 0, (), 0), 'max_lead')])
+def test_bad_barriers_are_refused(arguments, message):
+    with pytest.raises(ValueError, match=message):
+        StepBarrier(*arguments)
+
+
+def test_the_recorder_reads_the_clock_it_acknowledges_from_the_raw_bytes():
+    message = Clock()
+    message.clock.sec, message.clock.nanosec = 1234, 560_000_000
+    stamp = clock_stamp(serialize_message(message))
+    assert (stamp.sec, stamp.nanosec) == (1234, 560_000_000)
+
+
+def test_hidden_topics_are_not_recorded():
+    assert is_hidden('/_lockstep/ack') and is_hidden('/fibonacci/_action/status')
+    assert not is_hidden('/clock') and not is_hidden('/f1/pose')
+
+
+def test_a_container_spec_must_name_known_nodes(tmp_path):
+    spec = tmp_path / 'nodes.json'
+    spec.write_text(json.dumps([{'executable': 'vehicle_sim',
+                                 'arguments': ['--ros-args', '-r', '__ns:=/f1']}]))
+    assert read_spec(str(spec)) == [('/f1/vehicle_sim', 'vehicle_sim',
+                                     ['--ros-args', '-r', '__ns:=/f1'])]
+    spec.write_text(json.dumps([{'executable': 'rm'}]))
+    with pytest.raises(ValueError, match='node 0: expected executable'):
+        read_spec(str(spec))
+    spec.write_text('[')
+    with pytest.raises(ValueError, match='nodes.json'):
+        read_spec(str(spec))
+
+
+# -- real runs -----------------------------------------------------------------------------
+
+COMPARED = ('pose', 'command', 'energy')
+SIMULATED = 8.0  # [s] per run
+
+
+def recorded(run):
+    """Return {(topic, stamp ns): decoded fields} of the poses, commands and energies."""
+    values = {}
+    with open(run / 'bag' / 'bag_0.mcap', 'rb') as handle:
+        reader = make_reader(handle, decoder_factories=[DecoderFactory()])
+        for _, channel, _, message in reader.iter_decoded_messages():
+            if channel.topic.rsplit('/', 1)[-1] not in COMPARED:
+                continue
+            stamp = message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
+            if channel.topic.endswith('pose'):
+                p, q = message.pose.position, message.pose.orientation
+                fields = (p.x, p.y, q.z, q.w)
+            elif channel.topic.endswith('command'):
+                fields = (message.throttle_force, message.steering_angle)
+            else:
+                fields = (message.potential_energy, message.torsional_energy,
+                          *(e.length for e in message.edges))
+            assert (channel.topic, stamp) not in values, 'one message per topic and step'
+            values[(channel.topic, stamp)] = fields
+    return values
+
+
+@pytest.fixture(scope='module')
+def lockstep_runs(tmp_path_factory):
+    """Four 8 s lockstep runs of the 3-robot wedge: node layout twice, robot, single."""
+    runs = {}
+    for label, layout in (('node', 'node'), ('node again', 'node'), ('robot', 'robot'),
+                          ('single', 'single')):
+        tmp_path = tmp_path_factory.mktemp(layout)
+        path = experiment_file(tmp_path, clock='lockstep', layout=layout,
+                               time_limit=SIMULATED)
+        result = subprocess.run([*RUN, path, '--no-progress'], capture_output=True,
+                                text=True, timeout=240)
+        runs[label] = (result, tmp_path / 'run')
+    return runs
+
+
+@pytest.mark.timeout(900)
+def test_a_lockstep_run_ends_at_its_time_limit_with_every_step_recorded(lockstep_runs):
+    result, run = lockstep_runs['node']
+    assert result.returncode == 0, result.stderr[-3000:]
+    record = json.loads((run / 'run.json').read_text())
+    assert record['status'] == 'time limit'
+    assert record['simulated_time'] == pytest.approx(SIMULATED)
+    assert 'lockstep_clock' in record['nodes']
+    metrics = json.loads((run / 'metrics.json').read_text())
+    counts = metrics['messages_per_topic']
+    steps = int(round(SIMULATED / 0.01)) + 1  # the steps at 0, 0.01, ..., 8 s
+    assert counts['/clock'] == steps
+    for topic in ('/leader/pose', '/f1/odom', '/f2/command', '/formation/energy',
+                  '/f1/formation_force'):
+        assert counts[topic] == steps, topic
+    assert not any(topic.startswith('/_') for topic in counts)
+    print(f'lockstep, 3 robots, one process per node: {record["wall_time"]:.1f} s wall '
+          f'for {SIMULATED:g} s simulated, start-up included')
+
+
+@pytest.mark.timeout(900)
+def test_two_lockstep_runs_record_identical_poses_commands_and_energies(lockstep_runs):
+    first, second = (recorded(lockstep_runs[label][1]) for label in ('node', 'node again'))
+    steps = int(round(SIMULATED / 0.01)) + 1
+    assert len(first) == 7 * steps  # 3 poses, 3 commands and the energy at every step
+    assert first.keys() == second.keys()
+    different = [key for key in first if first[key] != second[key]]
+    assert not different, f'{len(different)} messages differ, first {different[:3]}'
+
+
+@pytest.mark.timeout(900)
+@pytest.mark.parametrize('layout', ['robot', 'single'])
+def test_every_process_layout_gives_the_same_results_in_lockstep(lockstep_runs, layout):
+    result, run = lockstep_runs[layout]
+    assert result.returncode == 0, result.stderr[-3000:]
+    record = json.loads((run / 'run.json').read_text())
+    processes = set(record['nodes'])
+    if layout == 'robot':
+        assert {'leader', 'f1', 'f2', 'formation_monitor'} <= processes
+    else:
+        assert 'nodes' in processes
+    reference = recorded(lockstep_runs['node'][1])
+    values = recorded(run)
+    assert values.keys() == reference.keys()
+    different = [key for key in values if values[key] != reference[key]]
+    assert not different, f'{len(different)} messages differ, first {different[:3]}'
+
+
+def test_lockstep_nodes_refuse_to_run_without_sim_time(tmp_path):
+    vehicle = os.path.join(os.path.dirname(RUN[0]), '..', '.venv', 'bin', 'vehicle_sim')
+    result = subprocess.run([vehicle, '--ros-args', '-p', 'lockstep:=true'],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert 'lockstep needs use_sim_time:=true' in result.stderr
