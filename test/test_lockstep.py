@@ -205,3 +205,24 @@ def test_lockstep_nodes_refuse_to_run_without_sim_time(tmp_path):
                             capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert 'lockstep needs use_sim_time:=true' in result.stderr
+
+
+# -- the scaling benchmark's measures (scripts/benchmark-scaling) ---------------------------
+
+def test_late_steps_count_those_published_over_a_step_late_or_merged():
+    from cfc_tools.bench_scaling import late_fraction
+    stamps = [0, STEP, 2 * STEP, 4 * STEP]  # step 3 merged into the tick of step 4
+    published = [s + 1_000_000 for s in stamps]
+    published[1] += STEP  # 11 ms late
+    late, rate = late_fraction(stamps, published)
+    assert late == pytest.approx(2 / 5) and rate == pytest.approx(4 / 5)
+    assert late_fraction(stamps, stamps) == (pytest.approx(1 / 5), pytest.approx(4 / 5))
+
+
+def test_cpu_share_and_stamps_from_raw_messages():
+    from cfc_tools.bench_scaling import cpu_percent, header_stamp
+    from geometry_msgs.msg import PoseStamped
+    assert cpu_percent([[0, 0.0], [5, 1.0], [15, 4.0]]) == pytest.approx(30.0)
+    message = PoseStamped()
+    message.header.stamp.sec, message.header.stamp.nanosec = 7, 30_000_000
+    assert header_stamp(serialize_message(message)) == 7_030_000_000

@@ -45,7 +45,8 @@ READY_TIMEOUT = 60.0
 # After a node dies the others run on this long [s], so their reaction (braking) is
 # recorded before everything is stopped.
 FAILURE_GRACE = 3.0
-# Resident memory of every process is sampled this often [s] (run.json, "memory").
+# Resident memory and CPU time of every process are sampled this often [s] (run.json,
+# "memory" [s, KiB] and "cpu" [s, CPU s]).
 MEMORY_PERIOD = 5.0
 RECORDER = 'recorder'
 RECORDER_NODE = 'cfc_recorder'
@@ -96,6 +97,7 @@ class Run:
         self._interrupted = False
         self.shm_files = {}
         self.memory = {}
+        self.cpu = {}
         self._last_sample = None
 
     # -- set-up -------------------------------------------------------------------------
@@ -229,6 +231,10 @@ class Run:
             if rss is not None:
                 self.memory.setdefault(process.name, []).append(
                     [round(now - self.started, 1), rss])
+            cpu = _cpu_seconds(process.pid)
+            if cpu is not None:
+                self.cpu.setdefault(process.name, []).append(
+                    [round(now - self.started, 2), round(cpu, 2)])
 
     def _spin(self, seconds):
         end = time.monotonic() + seconds
@@ -426,6 +432,7 @@ class Run:
                 # After the leader: in lockstep it starts driving at the first step.
                 self._call_start(self.clock_client, 'lockstep clock')
             self._drive()
+            self._sample(force=True)
         except Interrupted:
             self.status = 'interrupted'
             message = 'interrupted by a signal'
@@ -469,7 +476,8 @@ class Run:
                   'failures': self.failures,
                   'shutdown_time': round(self.shutdown_time, 3),
                   'removed_shared_memory': self.removed_shm,
-                  'memory': self.memory}
+                  'memory': self.memory, 'cpu': self.cpu,
+                  'clock': self.experiment.clock, 'layout': self.experiment.layout}
         if not os.path.exists(os.path.join(bag, 'metadata.yaml')) and os.path.isdir(bag):
             # The recorder was killed: make a complete bag of what it wrote.
             try:
@@ -527,6 +535,16 @@ def _resident_kib(pid):
     except OSError:
         return None
     return None
+
+
+def _cpu_seconds(pid):
+    """Return the CPU time [s] a process has used (user and system), or None."""
+    try:
+        with open(f'/proc/{pid}/stat') as handle:
+            fields = handle.read().rsplit(')', 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 def _plain(value):
