@@ -281,6 +281,40 @@ def free_length_error_rms(data):
     return np.sqrt(np.mean(data.free_length_errors ** 2, axis=1))
 
 
+def leader_speed(data, smoothing=0.5):
+    """
+    Return the leader's speed over time, from its recorded positions.
+
+    The distance between consecutive poses over their time step, averaged over a moving
+    window of ``smoothing`` seconds. Returns times since the leader's start [s] and
+    speeds [m/s].
+    """
+    poses = data.poses.get(data.leader)
+    if poses is None or len(poses) < 3:
+        return np.zeros(0), np.zeros(0)
+    steps = np.diff(poses[:, 0])
+    keep = steps > 0.0
+    t = 0.5 * (poses[1:, 0] + poses[:-1, 0])[keep]
+    speed = np.hypot(np.diff(poses[:, 1]), np.diff(poses[:, 2]))[keep] / steps[keep]
+    width = max(1, int(round(smoothing / np.median(steps[keep]))))
+    speed = np.convolve(speed, np.ones(width) / width, mode='same')
+    return t - data.start_time, speed
+
+
+def braking_time(data, fraction=0.95):
+    """
+    Return when the leader began its final stop [s since its start], or None.
+
+    The last instant at which the leader's speed (`leader_speed`) was at least
+    ``fraction`` of its top speed: the end of its last stretch at cruise speed, after
+    which the speed profile slows it to rest at the last waypoint.
+    """
+    t, speed = leader_speed(data)
+    if not t.size or not np.max(speed) > 0.0:
+        return None
+    return float(t[np.nonzero(speed >= fraction * np.max(speed))[0][-1]])
+
+
 def claim_metrics(data, settle_time=30.0, formation=None):
     """
     Return `compute_metrics` with the measures the seed's claims need added.
@@ -289,7 +323,11 @@ def claim_metrics(data, settle_time=30.0, formation=None):
     ``potential_energy_settled_fraction`` (mean after settling over the peak),
     ``orientation_error_max`` and ``orientation_error_final`` [rad] (after the leader's
     start; `orientation_errors`), ``orientation_error_drift`` [rad] (`orientation_drift`),
-    ``energies_finite`` (every energy sample finite).
+    ``energies_finite`` (every energy sample finite), and for the cruise (from
+    ``settle_time`` to `braking_time`, the start of the leader's final stop):
+    ``braking_time`` [s], ``potential_energy_peak_before_braking`` [J],
+    ``potential_energy_mean_cruising`` [J] and ``potential_energy_cruise_fraction`` (that
+    mean over that peak).
     """
     metrics = compute_metrics(data, settle_time)
     metrics['potential_energy_std_after_settling'] = potential_energy_oscillation(
@@ -302,6 +340,7 @@ def claim_metrics(data, settle_time=30.0, formation=None):
         data.potential_energy is not None and data.potential_energy.size
         and np.all(np.isfinite(data.potential_energy))
         and np.all(np.isfinite(data.torsional_energy)))
+    metrics.update(_cruise_energy(data, settle_time))
     t, angles = orientation_errors(data, formation)
     moving = angles[t >= 0.0]
     metrics['orientation_error_max'] = float(np.max(np.abs(moving))) if moving.size else None
@@ -309,3 +348,22 @@ def claim_metrics(data, settle_time=30.0, formation=None):
     drift = orientation_drift(t, angles) if moving.size else math.nan
     metrics['orientation_error_drift'] = drift if math.isfinite(drift) else None
     return metrics
+
+
+def _cruise_energy(data, settle_time):
+    braking = braking_time(data)
+    values = {'braking_time': braking, 'potential_energy_peak_before_braking': None,
+              'potential_energy_mean_cruising': None, 'potential_energy_cruise_fraction': None}
+    if data.potential_energy is None or braking is None:
+        return values
+    t = data.energy_t - data.start_time
+    before = data.potential_energy[t <= braking]
+    cruising = data.potential_energy[(t >= settle_time) & (t <= braking)]
+    if before.size:
+        values['potential_energy_peak_before_braking'] = float(np.max(before))
+    if cruising.size:
+        values['potential_energy_mean_cruising'] = float(np.mean(cruising))
+        if np.max(before) > 0.0:
+            values['potential_energy_cruise_fraction'] = float(np.mean(cruising)
+                                                               / np.max(before))
+    return values

@@ -152,9 +152,15 @@ def _degrees(value):
 def claim_settled_energy(results, short=False):
     """Check that on the straight line the mean PE after settling is <= 1 % of its peak."""
     method = ('For every main run on the straight line: the mean of the eq. 4-42 potential '
-              'energy over the samples from the settling time (see below) to the end, '
-              'divided by its peak over the whole run; the claim holds if that '
-              f'is <= {100 * SETTLED_FRACTION:g} % in every such run.')
+              'energy over the samples from the settling time (see below) to the start of '
+              "the leader's final stop, divided by its peak before that stop; the claim "
+              f'holds if that is <= {100 * SETTLED_FRACTION:g} % in every such run. The '
+              "stop begins at the last instant the leader's speed (from its recorded "
+              'positions, averaged over 0.5 s) is at least 95 % of its top speed '
+              '(`analysis.braking_time`): the leader brakes to rest at the end of the line, '
+              'a new disturbance, not part of the settled cruise. The table also gives the '
+              'mean over everything after settling, the stop included, over the peak of the '
+              'whole run.')
     title = 'Straight line: potential energy after settling averages <= 1 % of its peak'
     runs = [r for r in _ok(results) if r.entry['kind'] == 'main'
             and r.entry['trajectory'] == 'straight']
@@ -162,17 +168,23 @@ def claim_settled_energy(results, short=False):
         return Claim(title, NOT_CHECKED, _why_not(short), method)
     rows, worst = [], None
     for run in runs:
-        fraction = run.metrics['potential_energy_settled_fraction']
-        rows.append([run.name, _number(run.metrics['potential_energy_peak']),
-                     _number(run.metrics['potential_energy_mean_after_settling'], 4),
-                     _number(fraction, 2, 100.0)])
-        if fraction is None or worst is None or fraction > worst[0]:
-            worst = (math.inf if fraction is None else fraction, run.name)
+        m = run.metrics
+        fraction = m['potential_energy_cruise_fraction']
+        rows.append([run.name, _number(m['potential_energy_peak_before_braking']),
+                     _number(m['potential_energy_mean_cruising'], 4),
+                     _number(fraction, 2, 100.0), _number(m['settle_time'], 0),
+                     _number(m['braking_time'], 1),
+                     _number(m['potential_energy_settled_fraction'], 2, 100.0)])
+        fraction = math.inf if fraction is None else fraction
+        if worst is None or fraction > worst[0]:
+            worst = (fraction, run.name)
     verdict = PASS if worst[0] <= SETTLED_FRACTION else FAIL
     summary = (f'largest mean/peak {_number(worst[0], 2, 100.0)} % ({worst[1]}), limit '
                f'{100 * SETTLED_FRACTION:g} %, {len(runs)} runs')
     return Claim(title, verdict, summary, method, rows,
-                 ('run', 'PE peak [J]', 'PE mean after settling [J]', 'mean / peak [%]'))
+                 ('run', 'PE peak before the stop [J]', 'PE mean, settled cruise [J]',
+                  'mean / peak [%]', 'from [s]', 'to [s]',
+                  'mean / peak with the stop [%]'))
 
 
 def claim_torsion(results, short=False):
@@ -187,7 +199,8 @@ def claim_torsion(results, short=False):
               'the leader). The claim holds if every test with k_t = 0 reaches a quarter '
               'turn (the shape rotated) and every test with k_t > 0 stays below it.')
     title = 'k_t = 0: the shape rotates about the leader; k_t > 0: its orientation stays bounded'
-    runs = [r for r in _ok(results) if r.entry['kind'] == 'preliminary']
+    runs = [r for r in _ok(results) if r.entry['kind'] == 'preliminary'
+            and r.formation is not None]
     free = [r for r in runs if r.torsional_constant == 0.0]
     held = [r for r in runs if r.torsional_constant > 0.0]
     if short or not free or not held:
