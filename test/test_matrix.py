@@ -13,6 +13,7 @@ this machine (the runner does both).
 """
 
 from dataclasses import replace
+import io
 import json
 import math
 import os
@@ -288,3 +289,23 @@ def test_short_matrix_runs_every_kind_and_reports(tmp_path):
         assert f'| {title} | **PASS** |' in text
     for run in matrix.SHORT_RUNS:
         assert f'| {run} |' in text  # in the metrics table
+
+
+def test_the_progress_table_is_redrawn_in_place_on_a_terminal(tmp_path):
+    runs = matrix.select_runs(matrix.matrix_runs(), ['prelim1', 'prelim2'])
+    jobs = [matrix.Job(run, 'unused.yaml', str(tmp_path)) for run in runs]
+    (tmp_path / 'logs').mkdir()
+    jobs[0].status, jobs[0].started = 'running', 0.0
+    (tmp_path / 'logs' / 'prelim1.log').write_text(
+        'prelim1: t   11.1 s  leader   6.4 %  potential energy   3.4108 J\n')
+    jobs[0]._read_progress()
+    stream = io.StringIO()
+    display = matrix.Display(jobs, stream, tty=True)
+    display.refresh(force=True)
+    display.refresh(force=True)
+    text = stream.getvalue()
+    rows = len(jobs) + 2
+    assert text.count(f'\x1b[{rows}F') == 1  # the second drawing overwrites the first
+    first = text.split(f'\x1b[{rows}F')[0]
+    assert 'prelim1' in first and '11.1' in first and '6 %' in first
+    assert re.search(r'prelim2 +preliminary +pending', first)

@@ -293,6 +293,8 @@ class Run:
             topics += [f'/{name}/pose', f'/{name}/odom', f'/{name}/vehicle_state',
                        f'/{name}/command']
         topics += [f'/{name}/formation_force' for name in formation.followers]
+        if self.experiment.clock == 'lockstep':
+            topics.append(CLOCK_TOPIC)
         return topics
 
     def _wait_until_ready(self):
