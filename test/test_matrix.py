@@ -38,7 +38,7 @@ def formation(name):
 
 
 def synthetic_run(shape, rotation_rate=0.0, leader_turn_rate=0.0, energy=None,
-                  duration=60.0, rate=50.0):
+                  duration=60.0, rate=100.0):
     """
     Return a RunData of a leader driving at 2 m/s and followers on its formation's places.
 
@@ -202,7 +202,19 @@ def test_short_mode_checks_only_what_a_few_seconds_show():
     shape = formation('wedge3')
     runs = [result('wedge3_straight_undamped', synthetic_run(shape), shape)]
     verdicts = [claim.verdict for claim in report.check_claims(runs, short=True)]
-    assert verdicts == [report.NOT_CHECKED] * 4 + [report.PASS, report.PASS]
+    assert verdicts == [report.NOT_CHECKED] * 4 + [report.PASS] * 3
+
+
+def test_recording_check_fails_on_a_run_recorded_below_its_rate_or_with_gaps():
+    shape = formation('wedge3')
+    runs = [result('full', synthetic_run(shape, rate=100.0), shape)]
+    assert report.claim_recording(runs).verdict == report.PASS
+    slow = synthetic_run(shape, rate=40.0)
+    gappy = synthetic_run(shape, rate=100.0)
+    gappy.poses['f2'] = np.delete(gappy.poses['f2'], slice(1000, 1050), axis=0)  # 0.5 s
+    for name, data in (('slow', slow), ('gappy', gappy)):
+        claim = report.claim_recording(runs + [result(name, data, shape)])
+        assert claim.verdict == report.FAIL and name in claim.summary, claim.summary
 
 
 # -- the matrix ------------------------------------------------------------------------
@@ -285,7 +297,8 @@ def test_short_matrix_runs_every_kind_and_reports(tmp_path):
     for figure in figures:
         assert (folder / figure).stat().st_size > 1000, figure
     for title in ('No two vehicles closer than 1 m in any run',
-                  'Every run recorded finite energies'):
+                  'Every run recorded finite energies', 'Evidence: every run recorded its '
+                  'poses at >= 90 Hz, no gap over 0.1 s'):
         assert f'| {title} | **PASS** |' in text
     for run in matrix.SHORT_RUNS:
         assert f'| {run} |' in text  # in the metrics table

@@ -315,6 +315,26 @@ def braking_time(data, fraction=0.95):
     return float(t[np.nonzero(speed >= fraction * np.max(speed))[0][-1]])
 
 
+def pose_recording(data):
+    """
+    Return how completely the vehicles' poses were recorded after the leader's start.
+
+    Returns (lowest rate [Hz], longest gap [s]) over the vehicles: each vehicle's pose
+    count from the leader's start to its last pose over that time, and the longest time
+    between two consecutive poses. The vehicles publish at 100 Hz: a lower rate or a
+    longer gap means poses were lost or published late (a machine too loaded to keep up
+    in real time). (None, None) without poses after the start.
+    """
+    rates, gaps = [], []
+    for series in data.poses.values():
+        t = series[series[:, 0] >= data.start_time, 0]
+        if t.size < 2 or t[-1] <= t[0]:
+            continue
+        rates.append((t.size - 1) / (t[-1] - t[0]))
+        gaps.append(float(np.max(np.diff(t))))
+    return (min(rates), max(gaps)) if rates else (None, None)
+
+
 def claim_metrics(data, settle_time=30.0, formation=None):
     """
     Return `compute_metrics` with the measures the seed's claims need added.
@@ -327,7 +347,8 @@ def claim_metrics(data, settle_time=30.0, formation=None):
     ``settle_time`` to `braking_time`, the start of the leader's final stop):
     ``braking_time`` [s], ``potential_energy_peak_before_braking`` [J],
     ``potential_energy_mean_cruising`` [J] and ``potential_energy_cruise_fraction`` (that
-    mean over that peak).
+    mean over that peak), and ``pose_rate_min`` [Hz] and ``pose_gap_max`` [s]
+    (`pose_recording`).
     """
     metrics = compute_metrics(data, settle_time)
     metrics['potential_energy_std_after_settling'] = potential_energy_oscillation(
@@ -341,6 +362,7 @@ def claim_metrics(data, settle_time=30.0, formation=None):
         and np.all(np.isfinite(data.potential_energy))
         and np.all(np.isfinite(data.torsional_energy)))
     metrics.update(_cruise_energy(data, settle_time))
+    metrics['pose_rate_min'], metrics['pose_gap_max'] = pose_recording(data)
     t, angles = orientation_errors(data, formation)
     moving = angles[t >= 0.0]
     metrics['orientation_error_max'] = float(np.max(np.abs(moving))) if moving.size else None

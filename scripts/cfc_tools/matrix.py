@@ -2,7 +2,7 @@
 The seed's experiments in one command: every run of the matrix, side by side, and a report.
 
     scripts/cfc-matrix [--output DIR] [--jobs N] [--short] [--only NAME ...]
-                       [--clock lockstep|realtime] [--overwrite] [--list]
+                       [--clock lockstep|realtime] [--retries N] [--overwrite] [--list]
 
 The matrix (`matrix_runs`):
 
@@ -23,7 +23,9 @@ status, simulated time and wall time. At the end ``DIR/matrix.json`` records the
 `report.write_report` writes ``DIR/report.md`` and ``DIR/figures/``, and the total wall
 time is printed.
 
-``--short`` runs `SHORT_RUNS` (one run of each kind) for `SHORT_TIME` simulated seconds
+A run that fails is run again up to ``--retries`` times (default 1); the failed
+attempts' folders and logs are kept (``runs/<name>.attempt<N>``) and the report names
+them. ``--short`` runs `SHORT_RUNS` (one run of each kind) for `SHORT_TIME` simulated seconds
 each: the smoke test of CI. Exit codes: 0 every run ended normally (and, with
 ``--short``, the short-mode claims hold); 1 a run failed (or a short-mode claim does
 not hold); 2 bad input; 130 interrupted. Claims of a full matrix are findings, stated in
@@ -234,6 +236,27 @@ class Job:
         self.exit_code = None
         self.simulated_time = None
         self.fraction = None
+        self.message = None
+        self.attempt = 1
+        self.failed_attempts = []
+
+    def keep_failed_attempt(self):
+        """Move this failed attempt's folder and log aside and make the job pending again."""
+        kept = f'{self.folder}.attempt{self.attempt}'
+        log = f'{os.path.splitext(self.log_path)[0]}.attempt{self.attempt}.log'
+        for source, target in ((self.folder, kept), (self.log_path, log)):
+            if os.path.exists(source):
+                os.replace(source, target)
+        top = os.path.dirname(os.path.dirname(self.folder))
+        message = (self.message or '').replace(self.folder + os.sep, kept + os.sep) or None
+        self.failed_attempts.append({
+            'status': self.status, 'exit_code': self.exit_code, 'message': message,
+            'wall_time': round(self.wall_time, 1), 'folder': os.path.relpath(kept, top),
+            'log': os.path.relpath(log, top)})
+        self.attempt += 1
+        self.process = self.started = self.ended = self.exit_code = None
+        self.simulated_time = self.fraction = self.message = None
+        self.status = f'pending #{self.attempt}'
 
     @property
     def wall_time(self):
@@ -254,7 +277,7 @@ class Job:
                 env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                 start_new_session=True)  # Ctrl-C reaches the matrix, which forwards it
         self.started = time.monotonic()
-        self.status = 'running'
+        self.status = 'running' if self.attempt == 1 else f'running #{self.attempt}'
 
     def poll(self):
         """Update the state from the child; return True once it has ended."""
@@ -271,6 +294,9 @@ class Job:
                 record = json.load(handle)
             self.status = record.get('status', 'failed')
             self.simulated_time = record.get('simulated_time')
+            self.message = record.get('message')
+            if self.status == 'completed':
+                self.fraction = 1.0
         except (OSError, ValueError):
             self.status = f'failed (exit {code})'
         if code not in (EXIT_OK, EXIT_INTERRUPTED) and self.status in (
@@ -297,7 +323,8 @@ class Job:
     def record(self):
         """Return the run's entry in ``matrix.json``."""
         entry = asdict(self.run)
-        entry.update(status=self.status, exit_code=self.exit_code,
+        entry.update(status=self.status, exit_code=self.exit_code, attempts=self.attempt,
+                     failed_attempts=self.failed_attempts,
                      wall_time=None if self.wall_time is None else round(self.wall_time, 1),
                      simulated_time=self.simulated_time,
                      folder=os.path.join('runs', self.run.name),
@@ -339,7 +366,7 @@ class Display:
 
     def summary(self):
         done = sum(job.ended is not None for job in self.jobs)
-        running = sum(job.status == 'running' for job in self.jobs)
+        running = sum(job.status.startswith('running') for job in self.jobs)
         failed = sum(job.ended is not None and not job.ok for job in self.jobs)
         return (f'cfc-matrix: {done}/{len(self.jobs)} done, {running} running, {failed} '
                 f'failed; {_clock_text(time.monotonic() - self.started)} elapsed')
@@ -384,19 +411,21 @@ def child_environment():
     return env
 
 
-def run_jobs(jobs, max_jobs, display):
+def run_jobs(jobs, max_jobs, display, retries=0):
     """
     Run the jobs, at most ``max_jobs`` at once, the longest first; return True if interrupted.
 
-    SIGINT or SIGTERM stops the queue and is forwarded to the running runs, which stop
-    their nodes and keep their bags.
+    A run that fails is run again, up to ``retries`` times; each failed attempt's run
+    folder and log are kept beside the next (``<name>.attempt<N>``). SIGINT or SIGTERM
+    stops the queue and is forwarded to the running runs, which stop their nodes and keep
+    their bags.
     """
     interrupted = []
 
     def on_signal(signum, frame):
         interrupted.append(signum)
         for job in jobs:
-            if job.status == 'running' and job.process.poll() is None:
+            if job.ended is None and job.process is not None and job.process.poll() is None:
                 try:
                     job.process.send_signal(signal.SIGINT)
                 except ProcessLookupError:
@@ -419,6 +448,10 @@ def run_jobs(jobs, max_jobs, display):
                 if job.poll():
                     running.remove(job)
                     display.event(job)
+                    if not job.ok and job.attempt <= retries and not interrupted \
+                            and job.exit_code != EXIT_INTERRUPTED:
+                        job.keep_failed_attempt()
+                        queue.insert(0, job)
             if interrupted:
                 for job in queue:
                     job.status = 'not started'
@@ -458,6 +491,10 @@ def _arguments():
                         help='only the runs matching these names (shell patterns)')
     parser.add_argument('--clock', choices=CLOCKS, default='lockstep',
                         help='simulation clock of the runs (default: %(default)s)')
+    parser.add_argument('--retries', type=int, default=1,
+                        help='run a failed run again up to this many times; the failed '
+                             'attempts are kept and named in the report (default: '
+                             '%(default)s)')
     parser.add_argument('--overwrite', action='store_true',
                         help='replace an earlier matrix in the output folder')
     parser.add_argument('--list', action='store_true', help='list the runs and exit')
@@ -475,6 +512,8 @@ def main():
 
     if args.jobs < 1:
         return refuse(f'--jobs must be >= 1, not {args.jobs}')
+    if args.retries < 0:
+        return refuse(f'--retries must be >= 0, not {args.retries}')
     try:
         runs = select_runs(matrix_runs(), args.only, args.short)
     except ValueError as error:
@@ -499,10 +538,11 @@ def main():
     print(f'cfc-matrix: {len(jobs)} runs{" (short)" if args.short else ""}, {args.jobs} at a '
           f'time, clock {clock or "realtime"}; matrix folder {folder}', flush=True)
     display = Display(jobs)
-    interrupted = run_jobs(jobs, args.jobs, display)
+    interrupted = run_jobs(jobs, args.jobs, display, args.retries)
     display.close()
     settings = {'command': ' '.join(['scripts/cfc-matrix'] + sys.argv[1:]),
                 'short': args.short, 'clock': clock or 'realtime', 'jobs': args.jobs,
+                'retries': args.retries,
                 'clock_note': note, 'date': time.strftime('%Y-%m-%d %H:%M:%S'),
                 'runs_wall_time': round(time.monotonic() - started, 1)}
     write_record(folder, jobs, settings)
@@ -516,6 +556,11 @@ def main():
         print(f'  {claim.verdict:11s} {claim.title}: {claim.summary}')
     print(f'cfc-matrix: report {report.path}')
     failed = [job.run.name for job in jobs if job.ended is not None and not job.ok]
+    retried = [f'{job.run.name} ({len(job.failed_attempts)})' for job in jobs
+               if job.failed_attempts]
+    if retried:
+        print(f'cfc-matrix: failed attempts, run again: {", ".join(retried)} (kept as '
+              f'runs/<name>.attempt<N>)', file=sys.stderr)
     if failed:
         print(f'cfc-matrix: {len(failed)} run(s) failed: {", ".join(failed)} (logs in '
               f'{os.path.join(folder, "logs")})', file=sys.stderr)

@@ -27,6 +27,9 @@ PASS, FAIL, NOT_CHECKED = 'PASS', 'FAIL', 'NOT CHECKED'
 SETTLED_FRACTION = 0.01  # straight line: mean PE after settling <= 1 % of the peak
 ROTATED = math.radians(90.0)  # a quarter turn: the followers left their sides
 MIN_SEPARATION = 1.0  # [m]
+# The vehicles publish their poses at 100 Hz; a run recorded below these is degraded.
+MIN_POSE_RATE = 90.0  # [Hz]
+MAX_POSE_GAP = 0.1  # [s]
 ENDED = ('completed', 'time limit')  # how a run that did not fail ends (run.json)
 
 # Seed figures of positions: (trajectory, damping, shape, robots) -> figure number.
@@ -219,8 +222,8 @@ def claim_torsion(results, short=False):
                f'{_degrees(min(largest(held)))} .. {_degrees(max(largest(held)))} deg '
                f'({len(held)} tests); quarter turn {math.degrees(ROTATED):g} deg')
     return Claim(title, verdict, summary, method, rows,
-                 ('test', 'k_t [N m/rad]', 'largest |orientation error| [deg]',
-                  'final [deg]', 'growth: last 20 s - first 20 s of |error| [deg]'))
+                 ('test', 'k_t [N m/rad]', 'largest abs. orientation error [deg]',
+                  'final [deg]', 'growth: mean abs. error, last 20 s - first 20 s [deg]'))
 
 
 def damping_pairs(results):
@@ -242,8 +245,9 @@ def claim_damping(results, short=False):
               'energy over the samples after settling (see below). Runs '
               'are paired when they are alike in all but their dampers (same trajectory, '
               'places, springs and torsional springs; one without dampers acting, one with): '
-              'the 8 main pairs and the preliminary tests 1 -> 5 and 1 -> 6. The claim holds '
-              'if the oscillation is lower with damping in every pair.')
+              'the 8 main pairs, the preliminary tests 1 -> 5 and 1 -> 6, and the '
+              'undamped 3-robot wedge on the racetrack -> test 7 (the same springs, c = '
+              '0.4). The claim holds if the oscillation is lower with damping in every pair.')
     title = "Damping lowers the potential energy's oscillation"
     pairs = damping_pairs(results)
     if short or not pairs:
@@ -296,8 +300,8 @@ def claim_vee_constants(results, short=False):
     summary = f"worse with the wedge's constants in {worse} of {len(pairs)} pairs"
     return Claim(title, verdict, summary, method, rows,
                  ('own constants', "wedge's constants", 'FLE RMS own [m]',
-                  "FLE RMS wedge's [m]", 'largest |orientation error| own [deg]',
-                  "largest |orientation error| wedge's [deg]", 'worse'))
+                  "FLE RMS wedge's [m]", 'largest abs. orientation error own [deg]',
+                  "largest abs. orientation error wedge's [deg]", 'worse'))
 
 
 def claim_separation(results, short=False):
@@ -322,6 +326,32 @@ def claim_finite(results, short=False):
     return _every_run(results, title, method, 'energies_finite', bool,
                       lambda run: 'finite' if run.metrics['energies_finite'] else 'NOT finite',
                       'energies', None)
+
+
+def claim_recording(results, short=False):
+    """Check that every run's poses were recorded at close to their 100 Hz."""
+    method = ('Not a claim of the seed but of the evidence: the claims above are only as good '
+              "as the recording. For every run and vehicle, from the leader's start to the "
+              'end: the number of recorded poses over that time, and the longest time '
+              'between two consecutive poses (`analysis.pose_recording`). The vehicles '
+              f'publish at 100 Hz; the check holds if every vehicle has >= {MIN_POSE_RATE:g} '
+              f'Hz and no gap over {MAX_POSE_GAP:g} s. A run in real time on a machine too '
+              'loaded to keep up (`--clock realtime` with several runs side by side, or '
+              'other work on the machine) fails it; lockstep runs cannot.')
+    title = (f'Evidence: every run recorded its poses at >= {MIN_POSE_RATE:g} Hz, no gap over '
+             f'{MAX_POSE_GAP:g} s')
+    claim = _every_run(
+        results, title, method, 'pose_rate_min',
+        lambda rate: rate is not None and rate >= MIN_POSE_RATE,
+        lambda run: f'{_number(run.metrics["pose_rate_min"], 1)} Hz, longest gap '
+                    f'{_number(run.metrics["pose_gap_max"], 2)} s',
+        'lowest pose rate, longest gap', None)
+    gaps = [r.name for r in _ok(results) if (r.metrics['pose_gap_max'] or 0.0) > MAX_POSE_GAP
+            and (r.metrics['pose_rate_min'] or 0.0) >= MIN_POSE_RATE]
+    if gaps:
+        claim.verdict = FAIL
+        claim.summary += f'; gaps over {MAX_POSE_GAP:g} s in: {", ".join(gaps)}'
+    return claim
 
 
 def _every_run(results, title, method, key, holds, describe, label, pick):
@@ -355,10 +385,10 @@ def _why_not(short):
 
 
 def check_claims(results, short=False):
-    """Return the claims, checked on ``results`` (short mode checks only the last two)."""
+    """Return the claims, checked on ``results`` (short mode checks only the last three)."""
     return [check(results, short) for check in (
         claim_settled_energy, claim_torsion, claim_damping, claim_vee_constants,
-        claim_separation, claim_finite)]
+        claim_separation, claim_finite, claim_recording)]
 
 
 def draw_figures(results, folder):
@@ -470,7 +500,10 @@ def metrics_table(results):
     lines = _table_header(columns)
     for run in results:
         entry, m = run.entry, run.metrics or {}
-        cells = [entry['name'], entry['kind'], entry['status'], _number(entry['wall_time'], 1),
+        status = entry['status']
+        if entry.get('attempts', 1) > 1:
+            status += f' (attempt {entry["attempts"]})'
+        cells = [entry['name'], entry['kind'], status, _number(entry['wall_time'], 1),
                  _number(entry['simulated_time'], 1)]
         if run.metrics is None:
             cells += [f'no data: {run.error}'] + [''] * (len(columns) - 6)
@@ -555,6 +588,16 @@ def render(record, results, claims, figures):
               "the closest two vehicles came; leader XTE: the leader's cross-track error.",
               '']
     lines += metrics_table(results)
+    retried = [(r.entry['name'], attempt) for r in results
+               for attempt in r.entry.get('failed_attempts', [])]
+    if retried:
+        lines += ['', '## Failed attempts, run again', '',
+                  f'`--retries {record.get("retries", "?")}`: these attempts failed and the run '
+                  'was started again; their folders and logs are kept.', '',
+                  '| run | status | exit code | message | folder |', '|---|---|---|---|---|']
+        lines += [f'| {name} | {a["status"]} | {a["exit_code"]} | '
+                  f'{(a["message"] or "").replace("|", "/")} | `{a["folder"]}` |'
+                  for name, a in retried]
     return '\n'.join(lines) + '\n'
 
 
