@@ -322,3 +322,29 @@ def test_the_progress_table_is_redrawn_in_place_on_a_terminal(tmp_path):
     first = text.split(f'\x1b[{rows}F')[0]
     assert 'prelim1' in first and '11.1' in first and '6 %' in first
     assert re.search(r'prelim2 +preliminary +pending', first)
+
+
+def test_resume_keeps_the_runs_that_ended_and_sets_the_others_aside(tmp_path):
+    done, failed, never = matrix.select_runs(matrix.matrix_runs(),
+                                             ['prelim1', 'prelim2', 'prelim3'])
+    entries = []
+    for run, status, code in ((done, 'completed', 0), (failed, 'failed', 1),
+                              (never, 'not started', None)):
+        job = matrix.Job(run, 'unused.yaml', str(tmp_path))
+        job.status, job.exit_code = status, code
+        entries.append(job.record())
+    (tmp_path / 'logs').mkdir()
+    for run in (done, failed):
+        (tmp_path / 'runs' / run.name).mkdir(parents=True)
+        (tmp_path / 'logs' / f'{run.name}.log').write_text('log')
+    (tmp_path / 'runs' / failed.name / 'run.json').write_text(json.dumps(
+        {'status': 'failed', 'message': 'lockstep stalled'}))
+    jobs = [matrix.Job.restored(run, entry, str(tmp_path))
+            for run, entry in zip((done, failed, never), entries)]
+    assert jobs[0].ended is not None and jobs[0].ok
+    assert jobs[1].ended is None and jobs[1].attempt == 2
+    assert jobs[1].failed_attempts[0]['message'] == 'lockstep stalled'
+    assert (tmp_path / 'runs' / f'{failed.name}.attempt1' / 'run.json').is_file()
+    assert not (tmp_path / 'runs' / failed.name).exists()
+    assert (tmp_path / 'logs' / f'{failed.name}.attempt1.log').is_file()
+    assert jobs[2].ended is None and jobs[2].attempt == 1 and not jobs[2].failed_attempts

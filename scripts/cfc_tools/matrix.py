@@ -3,6 +3,7 @@ The seed's experiments in one command: every run of the matrix, side by side, an
 
     scripts/cfc-matrix [--output DIR] [--jobs N] [--short] [--only NAME ...]
                        [--clock lockstep|realtime] [--retries N] [--overwrite] [--list]
+    scripts/cfc-matrix --resume DIR [--jobs N] [--retries N]
 
 The matrix (`matrix_runs`):
 
@@ -25,11 +26,12 @@ time is printed.
 
 A run that fails is run again up to ``--retries`` times (default 1); the failed
 attempts' folders and logs are kept (``runs/<name>.attempt<N>``) and the report names
-them. ``--short`` runs `SHORT_RUNS` (one run of each kind) for `SHORT_TIME` simulated seconds
-each: the smoke test of CI. Exit codes: 0 every run ended normally (and, with
-``--short``, the short-mode claims hold); 1 a run failed (or a short-mode claim does
-not hold); 2 bad input; 130 interrupted. Claims of a full matrix are findings, stated in
-the report; they do not change the exit code.
+them. ``--resume DIR`` runs again the runs of an earlier matrix that did not end
+normally and writes the report anew. ``--short`` runs `SHORT_RUNS` (one run of each
+kind) for `SHORT_TIME` simulated seconds each: the smoke test of CI. Exit codes: 0 every
+run ended normally (and, with ``--short``, the short-mode claims hold); 1 a run failed
+(or a short-mode claim does not hold); 2 bad input; 130 interrupted. Claims of a full
+matrix are findings, stated in the report; they do not change the exit code.
 """
 
 import argparse
@@ -239,6 +241,35 @@ class Job:
         self.message = None
         self.attempt = 1
         self.failed_attempts = []
+        self.previous_wall_time = None
+
+    @classmethod
+    def restored(cls, run, entry, folder):
+        """
+        Return the job of a run recorded in ``matrix.json`` (``--resume``).
+
+        A run that ended normally stays as it was; any other is made pending again, the
+        folder and log of its failed attempt kept aside.
+        """
+        job = cls(run, os.path.join(folder, entry['experiment']), folder)
+        job.status, job.exit_code = entry['status'], entry['exit_code']
+        job.simulated_time = entry['simulated_time']
+        job.attempt = entry.get('attempts', 1)
+        job.failed_attempts = list(entry.get('failed_attempts', []))
+        job.previous_wall_time = entry['wall_time']
+        job.ended = 0.0  # ended before this session
+        if job.ok:
+            job.fraction = 1.0 if job.status == 'completed' else None
+        elif os.path.exists(job.folder):
+            try:
+                with open(os.path.join(job.folder, 'run.json')) as handle:
+                    job.message = json.load(handle).get('message')
+            except (OSError, ValueError):
+                pass
+            job.keep_failed_attempt()
+        else:  # never started (an interrupted matrix)
+            job.ended, job.status = None, 'pending'
+        return job
 
     def keep_failed_attempt(self):
         """Move this failed attempt's folder and log aside and make the job pending again."""
@@ -251,17 +282,18 @@ class Job:
         message = (self.message or '').replace(self.folder + os.sep, kept + os.sep) or None
         self.failed_attempts.append({
             'status': self.status, 'exit_code': self.exit_code, 'message': message,
-            'wall_time': round(self.wall_time, 1), 'folder': os.path.relpath(kept, top),
+            'wall_time': None if self.wall_time is None else round(self.wall_time, 1),
+            'folder': os.path.relpath(kept, top),
             'log': os.path.relpath(log, top)})
         self.attempt += 1
         self.process = self.started = self.ended = self.exit_code = None
-        self.simulated_time = self.fraction = self.message = None
+        self.simulated_time = self.fraction = self.message = self.previous_wall_time = None
         self.status = f'pending #{self.attempt}'
 
     @property
     def wall_time(self):
         if self.started is None:
-            return None
+            return self.previous_wall_time
         return (self.ended or time.monotonic()) - self.started
 
     @property
@@ -432,7 +464,8 @@ def run_jobs(jobs, max_jobs, display, retries=0):
                     pass
 
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    queue = sorted(jobs, key=lambda job: -job.expected_length)
+    queue = sorted((job for job in jobs if job.ended is None),
+                   key=lambda job: -job.expected_length)
     running = []
     env = child_environment()
     try:
@@ -497,6 +530,10 @@ def _arguments():
                              '%(default)s)')
     parser.add_argument('--overwrite', action='store_true',
                         help='replace an earlier matrix in the output folder')
+    parser.add_argument('--resume', metavar='DIR',
+                        help='in the matrix folder DIR, run again the runs that did not end '
+                             'normally (failed, interrupted, not started), keep the others, '
+                             "and write the report anew; DIR's experiment files are used")
     parser.add_argument('--list', action='store_true', help='list the runs and exit')
     return parser.parse_args()
 
@@ -523,35 +560,30 @@ def main():
             print(f'{run.name:34s} {run.kind:11s} {run.formation:22s} {run.trajectory:10s} '
                   f'{"damped" if run.damping else "undamped"}')
         return EXIT_OK
-    clock, note = supported_clock(args.clock)
-    if note:
-        print(f'cfc-matrix: {note}', file=sys.stderr)
-    stem = 'matrix-short' if args.short else 'matrix'
-    folder = os.path.abspath(args.output or os.path.join(
-        TOP, 'runs', f'{stem}-{time.strftime("%Y%m%d-%H%M%S")}'))
     try:
-        prepare_folder(folder, args.overwrite)
-        files = write_experiments(runs, folder, args.short, clock)
+        if args.resume:
+            folder, jobs, settings = _resume(args)
+        else:
+            folder, jobs, settings = _start(args, runs)
     except (OSError, ValueError) as error:
         return refuse(str(error))
-    jobs = [Job(run, files[run.name], folder) for run in runs]
-    print(f'cfc-matrix: {len(jobs)} runs{" (short)" if args.short else ""}, {args.jobs} at a '
-          f'time, clock {clock or "realtime"}; matrix folder {folder}', flush=True)
+    pending = sum(job.ended is None for job in jobs)
+    print(f'cfc-matrix: {len(jobs)} runs{" (short)" if settings["short"] else ""}'
+          f'{f", {pending} to run" if args.resume else ""}, {args.jobs} at a time, clock '
+          f'{settings["clock"]}; matrix folder {folder}', flush=True)
     display = Display(jobs)
     interrupted = run_jobs(jobs, args.jobs, display, args.retries)
     display.close()
-    settings = {'command': ' '.join(['scripts/cfc-matrix'] + sys.argv[1:]),
-                'short': args.short, 'clock': clock or 'realtime', 'jobs': args.jobs,
-                'retries': args.retries,
-                'clock_note': note, 'date': time.strftime('%Y-%m-%d %H:%M:%S'),
-                'runs_wall_time': round(time.monotonic() - started, 1)}
+    session = time.monotonic() - started
+    settings['runs_wall_time'] = round(settings.pop('earlier_runs_wall_time', 0.0) + session, 1)
+    earlier = settings.pop('earlier_wall_time', 0.0)
     write_record(folder, jobs, settings)
 
     from .report import write_report
     print('cfc-matrix: writing the report from the bags', flush=True)
     report = write_report(folder)
     wall_time = time.monotonic() - started
-    write_record(folder, jobs, settings, wall_time)
+    write_record(folder, jobs, settings, earlier + wall_time)
     for claim in report.claims:
         print(f'  {claim.verdict:11s} {claim.title}: {claim.summary}')
     print(f'cfc-matrix: report {report.path}')
@@ -565,12 +597,56 @@ def main():
         print(f'cfc-matrix: {len(failed)} run(s) failed: {", ".join(failed)} (logs in '
               f'{os.path.join(folder, "logs")})', file=sys.stderr)
     print(f'cfc-matrix: wall time {wall_time:.1f} s ({_clock_text(wall_time)}) for '
-          f'{len(jobs)} runs on {os.cpu_count()} cores, --jobs {args.jobs}', flush=True)
+          f'{len(jobs) if not args.resume else pending} runs on {os.cpu_count()} cores, '
+          f'--jobs {args.jobs}', flush=True)
+    if earlier:
+        total = earlier + wall_time
+        print(f'cfc-matrix: with the earlier sessions: {total:.1f} s ({_clock_text(total)})')
     if interrupted:
         return EXIT_INTERRUPTED
     if failed or (args.short and any(claim.verdict == 'FAIL' for claim in report.claims)):
         return EXIT_FAILED
     return EXIT_OK
+
+
+def _start(args, runs):
+    """Make the matrix folder and its experiment files; return (folder, jobs, settings)."""
+    clock, note = supported_clock(args.clock)
+    if note:
+        print(f'cfc-matrix: {note}', file=sys.stderr)
+    stem = 'matrix-short' if args.short else 'matrix'
+    folder = os.path.abspath(args.output or os.path.join(
+        TOP, 'runs', f'{stem}-{time.strftime("%Y%m%d-%H%M%S")}'))
+    prepare_folder(folder, args.overwrite)
+    files = write_experiments(runs, folder, args.short, clock)
+    settings = {'command': ' '.join(['scripts/cfc-matrix'] + sys.argv[1:]),
+                'short': args.short, 'clock': clock or 'realtime', 'jobs': args.jobs,
+                'retries': args.retries, 'clock_note': note,
+                'date': time.strftime('%Y-%m-%d %H:%M:%S')}
+    return folder, [Job(run, files[run.name], folder) for run in runs], settings
+
+
+def _resume(args):
+    """Take up the matrix in ``args.resume``; return (folder, jobs, settings)."""
+    if args.output or args.short or args.only or args.overwrite:
+        raise ValueError('--resume takes the runs and settings of its folder: no --output, '
+                         '--short, --only or --overwrite')
+    folder = os.path.abspath(args.resume)
+    with open(os.path.join(folder, 'matrix.json')) as handle:
+        record = json.load(handle)
+    known = {run.name: run for run in matrix_runs()}
+    for entry in record['runs']:
+        if entry['name'] not in known:
+            raise ValueError(f'{folder}: run {entry["name"]!r} is not in this matrix')
+    jobs = [Job.restored(known[entry['name']], entry, folder) for entry in record['runs']]
+    settings = {key: value for key, value in record.items()
+                if key not in ('runs', 'wall_time', 'runs_wall_time', 'cpu_count')}
+    settings['resumed'] = record.get('resumed', []) + [
+        {'command': ' '.join(['scripts/cfc-matrix'] + sys.argv[1:]),
+         'date': time.strftime('%Y-%m-%d %H:%M:%S'), 'retries': args.retries}]
+    settings['earlier_runs_wall_time'] = record.get('runs_wall_time', 0.0)
+    settings['earlier_wall_time'] = record.get('wall_time', 0.0)
+    return folder, jobs, settings
 
 
 if __name__ == '__main__':

@@ -536,6 +536,9 @@ def render(record, results, claims, figures):
              f'{_number(record.get("runs_wall_time"), 1)} s of wall time'
              + (f'; the whole command, this report included, {record["wall_time"]:.1f} s.'
                 if 'wall_time' in record else '.'), '']
+    for session in record.get('resumed', []):
+        lines += [f'Resumed by `{session["command"]}` on {session["date"]}: the runs that had '
+                  'not ended normally were run again; the wall times above include it.', '']
     if record.get('clock_note'):
         lines += [f'Note: {record["clock_note"]}.', '']
     if short:
