@@ -35,7 +35,7 @@ from cfc_vehicle_sim.conversions import planar_odometry, planar_pose, stamp_to_s
 from cfc_vehicle_sim.lockstep import declare_lockstep
 from cfc_vehicle_sim.node_main import run_node
 from cfc_vehicle_sim.parameters import VehicleParameters
-from cfc_vehicle_sim.qos import DATA_QOS
+from cfc_vehicle_sim.qos import data_qos
 from cfc_vehicle_sim.ros_parameters import (declare_dataclass, declare_required_file,
                                             declare_value)
 from cfc_vehicle_sim.speed_control import SpeedLoopGains
@@ -94,15 +94,17 @@ class FollowerNode(Node):
         self.last_control_time = None
         self.speed = 0.0
 
+        inputs = data_qos(self.lockstep is not None, realtime=10)
+        outputs = data_qos(self.lockstep is not None)
         for name in watched:
             self.create_subscription(
                 PoseStamped, f'/{name}/pose',
-                lambda message, name=name: self._on_neighbour_pose(name, message), 10)
-        self.create_subscription(Odometry, f'/{self.name}/odom', self._on_own_odom, 10)
+                lambda message, name=name: self._on_neighbour_pose(name, message), inputs)
+        self.create_subscription(Odometry, f'/{self.name}/odom', self._on_own_odom, inputs)
         self.command_pub = self.create_publisher(VehicleCommand, f'/{self.name}/command',
-                                                 DATA_QOS)
+                                                 outputs)
         self.force_pub = self.create_publisher(
-            FormationForce, f'/{self.name}/formation_force', DATA_QOS)
+            FormationForce, f'/{self.name}/formation_force', outputs)
         self.get_logger().info(
             f'{self.name} in {self.formation.name}: neighbours '
             f'{", ".join(self.formation.neighbours_of(self.name))}, '

@@ -27,7 +27,7 @@ from cfc_vehicle_sim.conversions import planar_odometry, yaw_to_quaternion
 from cfc_vehicle_sim.lockstep import declare_lockstep
 from cfc_vehicle_sim.node_main import run_node
 from cfc_vehicle_sim.parameters import VehicleParameters
-from cfc_vehicle_sim.qos import DATA_QOS
+from cfc_vehicle_sim.qos import data_qos
 from cfc_vehicle_sim.ros_parameters import (declare_dataclass, declare_required_file,
                                             declare_value)
 from cfc_vehicle_sim.speed_control import SpeedLoopGains
@@ -70,10 +70,12 @@ class LeaderNode(Node):
         self.last_stamp = None
         self.name = self.get_namespace().strip('/') or NODE_NAME
 
-        self.command_pub = self.create_publisher(VehicleCommand, 'command', DATA_QOS)
-        self.progress_pub = self.create_publisher(LeaderProgress, 'progress', DATA_QOS)
+        outputs = data_qos(self.lockstep is not None)
+        self.command_pub = self.create_publisher(VehicleCommand, 'command', outputs)
+        self.progress_pub = self.create_publisher(LeaderProgress, 'progress', outputs)
         self.path_pub = self.create_publisher(Path, 'path', PATH_QOS)
-        self.create_subscription(Odometry, 'odom', self._on_odom, 10)
+        self.create_subscription(Odometry, 'odom', self._on_odom,
+                                 data_qos(self.lockstep is not None, realtime=10))
         self.create_service(Trigger, 'start', self._on_start)
         self.path_pub.publish(self._path_message())
         self.get_logger().info(

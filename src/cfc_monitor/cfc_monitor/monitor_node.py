@@ -26,7 +26,7 @@ from cfc_vehicle_sim.conversions import planar_pose, stamp_to_seconds
 from cfc_vehicle_sim.lockstep import declare_lockstep
 from cfc_vehicle_sim.node_main import run_node
 from cfc_vehicle_sim.parameters import VehicleParameters
-from cfc_vehicle_sim.qos import DATA_QOS
+from cfc_vehicle_sim.qos import data_qos
 from cfc_vehicle_sim.ros_parameters import (declare_dataclass, declare_required_file,
                                             declare_value)
 from geometry_msgs.msg import PoseStamped
@@ -66,11 +66,12 @@ class MonitorNode(Node):
         for name in self.formation.vehicles:
             self.create_subscription(
                 PoseStamped, f'/{name}/pose',
-                lambda message, name=name: self._on_pose(name, message), 10)
+                lambda message, name=name: self._on_pose(name, message),
+                data_qos(self.lockstep is not None, realtime=10))
         self.create_subscription(Path, f'/{self.formation.leader}/path', self._on_path,
                                  PATH_QOS)
         self.energy_pub = self.create_publisher(FormationEnergy, '/formation/energy',
-                                                DATA_QOS)
+                                                data_qos(self.lockstep is not None))
         self.marker_pub = self.create_publisher(MarkerArray, '/formation/markers', 10)
         self.get_logger().info(
             f'monitoring {self.formation.name}: {len(self.formation.vehicles)} vehicles, '

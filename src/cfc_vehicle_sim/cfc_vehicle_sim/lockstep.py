@@ -26,10 +26,15 @@ acknowledges each ``/clock`` it records, and the clock keeps at most ``max_lead`
 ahead of it, so its subscriptions' histories (depth 100) never overflow.
 
 ``/lockstep_clock/start`` (std_srvs/Trigger) starts the clock: the orchestrator calls it
-once every node has matched its inputs (volatile topics drop what is sent before that).
-While a participant has not acknowledged, the clock republishes the current step every
-``resend_period`` of wall time (a ``/clock`` sent before a subscriber matched is lost),
-and names the missing participants in its log every 10 s.
+once every node is on the graph. Each pair of processes matches its endpoints in its own
+time, so a message may be sent before its subscriber has matched: the acknowledgements
+and, in lockstep, the data topics are transient-local (`cfc_vehicle_sim.qos.data_qos`),
+so a late subscriber still gets it, and while a participant has not acknowledged, the
+clock republishes the current step every ``resend_period`` of wall time (a vehicle
+that already did that step acknowledges it again). Without these, about one run in
+five stalled at its first step on a loaded machine. The clock names the missing
+participants in its log every 10 s; the orchestrator gives up after 30 s without
+progress.
 """
 
 import sys
@@ -54,8 +59,11 @@ STEP = 0.01  # [s]
 # effort subscription of rclpy's TimeSource.
 CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
-ACK_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
+# Transient-local: an acknowledgement sent before the clock's subscription matched its
+# publisher (each pair of processes discovers the other in its own time) still arrives.
+ACK_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                     history=HistoryPolicy.KEEP_LAST)
 STALL_REPORT_PERIOD = 10.0  # [s] of wall time
 
 

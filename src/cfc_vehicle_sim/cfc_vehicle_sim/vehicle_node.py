@@ -39,7 +39,7 @@ from .conversions import yaw_to_quaternion
 from .lockstep import CLOCK_QOS, CLOCK_TOPIC, declare_lockstep, stamp_to_ns
 from .node_main import run_node
 from .parameters import VehicleParameters
-from .qos import DATA_QOS
+from .qos import data_qos
 from .ros_parameters import declare_dataclass, declare_value
 
 NODE_NAME = 'vehicle_sim'
@@ -80,12 +80,13 @@ class VehicleSimNode(Node):
         self.applied_throttle = 0.0
         self.steering_rate = 0.0
 
-        self.create_subscription(VehicleCommand, 'command', self._on_command, DATA_QOS)
-        self.pose_pub = self.create_publisher(PoseStamped, 'pose', DATA_QOS)
-        self.odom_pub = self.create_publisher(Odometry, 'odom', DATA_QOS)
-        self.state_pub = self.create_publisher(VehicleState, 'vehicle_state', DATA_QOS)
-        self.sim_time = None  # the instant of self.state; set by the first tick
         self.lockstep = declare_lockstep(self)
+        qos = data_qos(self.lockstep is not None)
+        self.create_subscription(VehicleCommand, 'command', self._on_command, qos)
+        self.pose_pub = self.create_publisher(PoseStamped, 'pose', qos)
+        self.odom_pub = self.create_publisher(Odometry, 'odom', qos)
+        self.state_pub = self.create_publisher(VehicleState, 'vehicle_state', qos)
+        self.sim_time = None  # the instant of self.state; set by the first tick
         if self.lockstep is None:
             self.timer = self.create_timer(self.dt, self._on_timer)
         else:
