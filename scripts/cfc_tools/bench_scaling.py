@@ -21,7 +21,8 @@ simulated time). From its ``run.json`` and its bag alone it measures:
   numbers);
 - ``memory``: the largest resident memory of one process, and the sum [MiB].
 
-Prints a Markdown table, with the targets of issue 9 checked where they apply. Not part
+Prints a Markdown table, then each target of issue 9 that the cases measured, met or
+not and by how much. Not part
 of the test suite: the default grid takes about half an hour on 2 cores.
 """
 
@@ -185,6 +186,44 @@ def table(results):
     return '\n'.join(lines)
 
 
+def _largest_on_time(results, layout):
+    good = [r['vehicles'] for r in results if r['clock'] == 'realtime'
+            and r['layout'] == layout and r['late'] is not None and r['late'] < 0.01]
+    return max(good) if good else None
+
+
+def targets(results):
+    """Return lines that compare the results with the targets of issue 9."""
+    lines = []
+    for layout, wanted in (('node', 10), ('robot', 20), ('single', 50)):
+        measured = [r for r in results if r['clock'] == 'realtime' and r['layout'] == layout]
+        if not measured:
+            continue
+        largest = _largest_on_time(results, layout)
+        verdict = 'met' if largest is not None and largest >= wanted else 'NOT met'
+        lines.append(f'real time, < 1 % late steps, layout {layout}: N >= {wanted} wanted; '
+                     f'largest N measured with < 1 %: {largest or "none"} ({verdict})')
+    for r in results:
+        if r['vehicles'] == 5 and r['clock'] == 'realtime' and r['latency_p99'] is not None:
+            verdict = 'met' if r['latency_p99'] <= 2.0 else \
+                f'NOT met, {r["latency_p99"] - 2.0:.2f} ms over'
+            lines.append(f'pose->command p99 <= 2 ms at N = 5, layout {r["layout"]}: '
+                         f'{r["latency_p99"]:.2f} ms ({verdict})')
+    for layout, wanted in (('node', 10.0), ('single', 30.0)):
+        for r in results:
+            if r['vehicles'] == 5 and r['clock'] == 'lockstep' and r['layout'] == layout:
+                verdict = 'met' if r['rate'] >= wanted else \
+                    f'NOT met, {wanted / r["rate"]:.1f} times too slow'
+                lines.append(f'lockstep, 5 robots, layout {layout}: >= {wanted:g}x wanted; '
+                             f'{r["rate"]:.2f}x ({verdict})')
+    for r in results:
+        if r['vehicles'] == 10 and r['completeness'] is not None:
+            verdict = 'met' if r['completeness'] >= 0.999 else 'NOT met'
+            lines.append(f'recorder completeness >= 99.9 % at N = 10, {r["layout"]} '
+                         f'{r["clock"]}: {100 * r["completeness"]:.3f} % ({verdict})')
+    return lines
+
+
 def machine():
     """Return a one-line description of this machine."""
     model = ''
@@ -235,6 +274,9 @@ def main():
                           f'rate {result["rate"]}, late {result["late"]}', flush=True)
     print()
     print(table(results))
+    print()
+    for line in targets(results):
+        print(line)
     if args.json:
         with open(args.json, 'w') as handle:
             json.dump({'machine': machine(), 'results': results}, handle, indent=2)
