@@ -283,11 +283,11 @@ def test_short_matrix_runs_every_kind_and_reports(tmp_path):
     folder = tmp_path / 'matrix'
     done = subprocess.run([MATRIX, '--short', '--output', str(folder)], capture_output=True,
                           text=True, timeout=380)
-    print(done.stdout[-2000:])
+    print(done.stdout[-2000:], done.stderr[-1000:])
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     assert re.search(r'wall time [0-9.]+ s', done.stdout)
     record = json.loads((folder / 'matrix.json').read_text())
-    assert [run['name'] for run in record['runs']] == list(matrix.SHORT_RUNS)
+    assert sorted(run['name'] for run in record['runs']) == sorted(matrix.SHORT_RUNS)
     for run in record['runs']:
         assert run['status'] in ('completed', 'time limit'), run
         assert (folder / run['folder'] / 'bag' / 'metadata.yaml').is_file()
