@@ -330,7 +330,9 @@ class Job:
             if self.status == 'completed':
                 self.fraction = 1.0
         except (OSError, ValueError):
-            self.status = f'failed (exit {code})'
+            # Stopped before it wrote its record: by the forwarded Ctrl-C, or by bad input.
+            self.status = ('interrupted' if code in (-signal.SIGINT, EXIT_INTERRUPTED)
+                           else f'failed (exit {code})')
         if code not in (EXIT_OK, EXIT_INTERRUPTED) and self.status in (
                 'completed', 'time limit'):
             self.status = f'failed (exit {code})'
@@ -587,7 +589,8 @@ def main():
     for claim in report.claims:
         print(f'  {claim.verdict:11s} {claim.title}: {claim.summary}')
     print(f'cfc-matrix: report {report.path}')
-    failed = [job.run.name for job in jobs if job.ended is not None and not job.ok]
+    failed = [job.run.name for job in jobs if job.ended is not None and not job.ok
+              and not (interrupted and job.status == 'interrupted')]
     retried = [f'{job.run.name} ({len(job.failed_attempts)})' for job in jobs
                if job.failed_attempts]
     if retried:
