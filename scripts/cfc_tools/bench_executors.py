@@ -28,7 +28,11 @@ command line, so a child that later ignores signals still reports. Then half of 
 processes get SIGINT and the other half SIGTERM, and the time each takes to exit is
 measured; one still running after 3 s counts as ignoring the signal and is ended with
 SIGKILL, by its pid, and the Fast DDS shared-memory files it leaves behind are removed.
-Each trial runs on a ROS domain of its own with discovery kept on this machine.
+Each trial runs on a ROS domain of its own with discovery kept on this machine. A trial
+whose processes are not all ready after 15 + 1.5 K s is measured all the same: its
+figures then show what did not work. The CPU that other processes of the machine used
+during a window (``/proc/stat`` minus the trial's own, approximate: the two are
+accounted differently) is reported, with a warning under the table above 20 % of a core.
 
 The table printed at the end is Markdown. Not part of the test suite: it takes about
 35 s per executor and K. Bad input: one line, exit code 2.
