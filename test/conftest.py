@@ -1,13 +1,12 @@
 """Test-wide fixtures: every DDS participant of a test runs on a domain of its own."""
 
 import os
-import sys
 
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-# The tools under scripts/ (recorder, orchestration, analysis) are a package there.
-sys.path.insert(0, os.path.join(TOP, 'scripts'))
+# The tools (cfc_bringup, installed) find config/ and runs/ through CFC_HOME.
+os.environ['CFC_HOME'] = TOP
 
-from cfc_tools.domain import claim_domain  # noqa: E402, I100
+from cfc_bringup.domain import claim_domain  # noqa: E402, I100
 import pytest  # noqa: E402, I100
 
 # Discovery stays on this machine for every participant the tests create, in this process

@@ -4,9 +4,9 @@ import os
 import shutil
 import sys
 
+from cfc_bringup.bag import BagWriter, qos_to_dict, read_summary, recover_bag
+from cfc_bringup.msgdefs import DELIMITER, full_definition, type_hash
 from cfc_msgs.msg import FormationForce
-from cfc_tools.bag import BagWriter, qos_to_dict, read_summary, recover_bag
-from cfc_tools.msgdefs import DELIMITER, full_definition, type_hash
 from helpers.ros_messages import fill_sample
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory

@@ -3,10 +3,10 @@
 import math
 import os
 
-from cfc_follower.controller import ControllerGains, FollowerController
-from cfc_follower.energy import orientation_error
-from cfc_follower.formation import build_formation, generate_formation, load_formation
-from cfc_vehicle_sim.parameters import VehicleParameters
+from cfc_core.controller import ControllerGains, FollowerController
+from cfc_core.energy import orientation_error
+from cfc_core.formation import build_formation, generate_formation, load_formation
+from cfc_core.parameters import VehicleParameters
 from helpers.formation_sim import simulate
 import numpy as np
 import pytest

@@ -3,10 +3,10 @@
 import math
 import os
 
+from cfc_common.conversions import yaw_to_quaternion
+from cfc_core.formation import load_formation
 from cfc_follower.follower_node import FollowerNode
-from cfc_follower.formation import load_formation
 from cfc_msgs.msg import FormationForce, VehicleCommand
-from cfc_vehicle_sim.conversions import yaw_to_quaternion
 from geometry_msgs.msg import PoseStamped
 from helpers.ros_harness import Harness
 from nav_msgs.msg import Odometry
@@ -53,11 +53,11 @@ class FollowerHarness(Harness):
                 x, y = self.places[name]
                 publisher.publish(leader if (leader and name == 'leader')
                                   else self.pose(name, x, y))
-            received = self.follower.dropped_poses
+            received = self.follower.core.dropped_poses
             self.spin_until(lambda: all(
-                r is not None and r.nanoseconds == self.now_ns
-                for r in self.follower.last_receipt.values())
-                or self.follower.dropped_poses > received)
+                r is not None and r == self.now_ns
+                for r in self.follower.core.last_receipt.values())
+                or self.follower.core.dropped_poses > received)
         odom = Odometry()
         x, y = self.places['f1']
         odom.header.stamp = self.stamp()
@@ -101,17 +101,17 @@ def test_stale_neighbours_brake_and_fresh_ones_resume(harness):
     for _ in range(3):
         harness.step(own_offset=(-1.0, 0.0))
     assert harness.commands[-1].throttle_force > 0.0
-    steps = round(harness.follower.stale_timeout / 0.01)
+    steps = round(harness.follower.core.stale_timeout / 0.01)
     assert steps == 45
     for _ in range(steps):  # own odometry only, up to the timeout: still fresh
         command = harness.step(own_offset=(-1.0, 0.0), neighbours=False)
     assert command.throttle_force > 0.0
     command = harness.step(own_offset=(-1.0, 0.0), neighbours=False)
     assert command.throttle_force == -50.0
-    assert harness.follower.stale == ['leader', 'f2']
+    assert harness.follower.core.stale == ('leader', 'f2')
     command = harness.step(own_offset=(-1.0, 0.0))
     assert command.throttle_force > 0.0
-    assert harness.follower.stale == []
+    assert harness.follower.core.stale == ()
 
 
 def test_non_finite_poses_are_dropped_counted_and_never_reach_the_output(harness):
@@ -120,7 +120,7 @@ def test_non_finite_poses_are_dropped_counted_and_never_reach_the_output(harness
     harness.step(leader=bad)
     inf = harness.pose('leader', 0.0, math.inf)
     harness.step(leader=inf)
-    assert harness.follower.dropped_poses == 2
+    assert harness.follower.core.dropped_poses == 2
     for command in harness.commands:
         assert math.isfinite(command.throttle_force) and math.isfinite(command.steering_angle)
     for force in harness.forces:

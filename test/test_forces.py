@@ -3,12 +3,12 @@
 import math
 import os
 
-from cfc_follower.energy import formation_energy, orientation_error
-from cfc_follower.forces import (damper_force, follower_forces, length_rate,
-                                 linear_spring_force, rotate, torsional_angle,
-                                 torsional_spring_force)
-from cfc_follower.formation import load_formation
-from cfc_vehicle_sim.model import rk4_step
+from cfc_core.energy import formation_energy, orientation_error
+from cfc_core.forces import (damper_force, follower_forces, length_rate,
+                             linear_spring_force, rotate, torsional_angle,
+                             torsional_spring_force)
+from cfc_core.formation import load_formation
+from cfc_core.model import rk4_step
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest

@@ -3,7 +3,7 @@
 import math
 import os
 
-from cfc_follower.formation import build_formation, generate_formation, load_formation
+from cfc_core.formation import build_formation, generate_formation, load_formation
 import pytest
 import yaml
 

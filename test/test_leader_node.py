@@ -73,7 +73,7 @@ def test_holds_at_rest_until_started_then_drives(harness):
 
 
 def test_done_once_stopped_at_the_end(harness):
-    harness.leader.started = True
+    harness.leader.core.start()
     send_odom(harness, x=150.0, speed=0.0)
     send_odom(harness, x=150.0, speed=0.0)
     assert harness.progress[-1].done

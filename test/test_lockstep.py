@@ -10,9 +10,9 @@ import json
 import os
 import subprocess
 
-from cfc_tools.container import read_spec
-from cfc_tools.recorder import clock_stamp, is_hidden
-from cfc_vehicle_sim.step_barrier import StepBarrier
+from cfc_bringup.container import read_spec
+from cfc_bringup.recorder import clock_stamp, is_hidden
+from cfc_core.step_barrier import StepBarrier
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import pytest
@@ -211,7 +211,7 @@ def test_lockstep_nodes_refuse_to_run_without_sim_time(tmp_path):
 # -- the scaling benchmark's measures (scripts/benchmark-scaling) ---------------------------
 
 def test_late_steps_count_those_published_over_a_step_late_or_merged():
-    from cfc_tools.bench_scaling import late_fraction
+    from cfc_bringup.bench_scaling import late_fraction
     stamps = [0, STEP, 2 * STEP, 4 * STEP]  # step 3 merged into the tick of step 4
     published = [s + 1_000_000 for s in stamps]
     published[1] += STEP  # 11 ms late
@@ -221,7 +221,7 @@ def test_late_steps_count_those_published_over_a_step_late_or_merged():
 
 
 def test_cpu_share_and_stamps_from_raw_messages():
-    from cfc_tools.bench_scaling import cpu_percent, header_stamp
+    from cfc_bringup.bench_scaling import cpu_percent, header_stamp
     from geometry_msgs.msg import PoseStamped
     assert cpu_percent([[0, 0.0], [5, 1.0], [15, 4.0]]) == pytest.approx(30.0)
     message = PoseStamped()

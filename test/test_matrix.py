@@ -3,7 +3,7 @@ The experiment matrix (scripts/cfc-matrix) and its report.
 
 The claim measures and checks are tested on synthetic runs with known answers. The
 short matrix is then run for real, through the command a user runs: ``cfc-matrix
---short`` does one run of each kind (`cfc_tools.matrix.SHORT_RUNS`: the 3-robot wedge on
+--short`` does one run of each kind (`cfc_bringup.matrix.SHORT_RUNS`: the 3-robot wedge on
 the straight line without damping, the 3-robot vee on the racetrack with damping, the
 5-robot wedge on the racetrack without damping, the 5-robot vee on the straight line
 with damping, preliminary tests 1 (no torsional springs, no dampers) and 7 (both), and
@@ -20,11 +20,11 @@ import os
 import re
 import subprocess
 
-from cfc_follower.formation import load_formation
-from cfc_tools import experiment, matrix, report
-from cfc_tools.analysis import (claim_metrics, orientation_drift, orientation_errors,
-                                potential_energy_oscillation, RunData)
-from cfc_tools.experiment import load_experiment
+from cfc_bringup import experiment, matrix, report
+from cfc_bringup.analysis import (claim_metrics, orientation_drift, orientation_errors,
+                                  potential_energy_oscillation, RunData)
+from cfc_bringup.experiment import load_experiment
+from cfc_core.formation import load_formation
 import numpy as np
 import pytest
 

@@ -2,11 +2,11 @@
 
 import os
 
-from cfc_follower.formation import load_formation
-from cfc_monitor.markers import strain_color
+from cfc_common.conversions import yaw_to_quaternion
+from cfc_common.markers import strain_color
+from cfc_core.formation import load_formation
 from cfc_monitor.monitor_node import MonitorNode
 from cfc_msgs.msg import FormationEnergy
-from cfc_vehicle_sim.conversions import yaw_to_quaternion
 from geometry_msgs.msg import PoseStamped
 from helpers.ros_harness import Harness
 import pytest
@@ -46,8 +46,8 @@ def publish_poses(h, positions, yaw):
         o.x, o.y, o.z, o.w = yaw_to_quaternion(yaw)
         h.pubs[name].publish(message)
         if name != h.formation.leader:
-            h.spin_until(lambda name=name: h.monitor.tracks[name].known
-                         and h.monitor.tracks[name].stamp == h.now_ns * 1e-9)
+            h.spin_until(lambda name=name: h.monitor.core.tracks[name].known
+                         and h.monitor.core.tracks[name].stamp == h.now_ns * 1e-9)
     h.spin_until(lambda: len(h.energies) > count)
     return h.energies[-1]
 

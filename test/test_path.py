@@ -3,9 +3,9 @@
 import math
 import os
 
-from cfc_leader.path import Arc, generate_path, Line, load_path, wrap_angle
-from cfc_leader.waypoints import load_waypoints
-from cfc_vehicle_sim.parameters import VehicleParameters
+from cfc_core.parameters import VehicleParameters
+from cfc_core.path import Arc, generate_path, Line, load_path, wrap_angle
+from cfc_core.waypoints import load_waypoints
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest

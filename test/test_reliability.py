@@ -12,8 +12,8 @@ import subprocess
 import sys
 import time
 
-from cfc_tools.analysis import read_run
-from cfc_tools.bag import read_summary
+from cfc_bringup.analysis import read_run
+from cfc_bringup.bag import read_summary
 import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader

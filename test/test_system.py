@@ -7,10 +7,10 @@ import subprocess
 import sys
 import time
 
-from cfc_follower.energy import formation_energy
-from cfc_follower.formation import load_formation
-from cfc_tools.analysis import read_run
-from cfc_tools.bag import read_summary
+from cfc_bringup.analysis import read_run
+from cfc_bringup.bag import read_summary
+from cfc_core.energy import formation_energy
+from cfc_core.formation import load_formation
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np

@@ -5,13 +5,13 @@ import math
 import os
 import re
 
-from cfc_leader.path import generate_path, load_path
-from cfc_leader.tracking import (
-    curvature_speed_limit, LeaderController, lookahead_distance, lookahead_point,
-    pure_pursuit_steering, PurePursuitGains, SpeedLimits, SpeedProfile)
-from cfc_vehicle_sim import model
-from cfc_vehicle_sim.parameters import VehicleParameters
-from cfc_vehicle_sim.speed_control import SpeedController, SpeedLoopGains
+from cfc_core import model
+from cfc_core.parameters import VehicleParameters
+from cfc_core.path import generate_path, load_path
+from cfc_core.speed_control import SpeedController, SpeedLoopGains
+from cfc_core.tracking import (curvature_speed_limit, LeaderController, lookahead_distance,
+                               lookahead_point, pure_pursuit_steering, PurePursuitGains,
+                               SpeedLimits, SpeedProfile)
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest

@@ -3,8 +3,8 @@
 import dataclasses
 import math
 
-from cfc_vehicle_sim import model
-from cfc_vehicle_sim.parameters import load_vehicle_parameters, VehicleParameters
+from cfc_core import model
+from cfc_core.parameters import load_vehicle_parameters, VehicleParameters
 import numpy as np
 from numpy.testing import assert_allclose
 import pytest

@@ -5,9 +5,9 @@ import os
 import subprocess
 import time
 
+from cfc_core import model
+from cfc_core.parameters import VehicleParameters
 from cfc_msgs.msg import VehicleCommand, VehicleState
-from cfc_vehicle_sim import model
-from cfc_vehicle_sim.parameters import VehicleParameters
 from cfc_vehicle_sim.vehicle_node import VehicleSimNode
 from helpers.ros_harness import Harness
 from nav_msgs.msg import Odometry
@@ -47,10 +47,10 @@ class SimHarness(Harness):
     def send(self, throttle, steering):
         command = VehicleCommand(throttle_force=throttle, steering_angle=steering)
         command.header.stamp = self.stamp()
-        before = (self.vehicle.last_command_time, self.vehicle.dropped_commands)
+        before = (self.vehicle.core.command_ns, self.vehicle.core.dropped_commands)
         self.command_pub.publish(command)
-        self.spin_until(lambda: (self.vehicle.last_command_time,
-                                 self.vehicle.dropped_commands) != before)
+        self.spin_until(lambda: (self.vehicle.core.command_ns,
+                                 self.vehicle.core.dropped_commands) != before)
 
 
 @pytest.fixture
@@ -109,7 +109,7 @@ def test_non_finite_commands_are_dropped_and_counted(sim):
         sim.advance(5)
     state = sim.states[-1]
     assert state.dropped_commands == 3
-    assert sim.vehicle.command == (30.0, 0.1)
+    assert sim.vehicle.core.command == (30.0, 0.1)
     for message in sim.states:
         assert all(math.isfinite(getattr(message, name)) for name in
                    ('speed', 'steering_angle', 'throttle_force', 'friction_force'))

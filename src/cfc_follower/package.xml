@@ -3,14 +3,14 @@
 <package format="3">
   <name>cfc_follower</name>
   <version>0.1.0</version>
-  <description>The formation model, the spring, torsional-spring and damper forces, and the follower's two-loop controller.</description>
+  <description>The follower node: holds its place in the formation through linear springs, torsional springs and dampers.</description>
   <maintainer email="dev@cfc.invalid">cfc developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>cfc_msgs</exec_depend>
-  <exec_depend>cfc_vehicle_sim</exec_depend>
-  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>cfc_core</exec_depend>
+  <exec_depend>cfc_common</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
 

@@ -14,7 +14,8 @@ setup(
     zip_safe=True,
     maintainer='cfc developers',
     maintainer_email='dev@cfc.invalid',
-    description='The formation model, its spring and damper forces, and the follower controller.',
+    description=('The follower node: holds its place in the formation through linear springs, '
+                 'torsional springs and dampers.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

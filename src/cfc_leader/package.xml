@@ -3,16 +3,14 @@
 <package format="3">
   <name>cfc_leader</name>
   <version>0.1.0</version>
-  <description>Path generation from waypoints and the leader vehicle that tracks the path.</description>
+  <description>The leader node: follows the path generated from waypoints (pure pursuit, speed profile).</description>
   <maintainer email="dev@cfc.invalid">cfc developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>cfc_msgs</exec_depend>
-  <exec_depend>cfc_vehicle_sim</exec_depend>
-  <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>cfc_core</exec_depend>
+  <exec_depend>cfc_common</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
 

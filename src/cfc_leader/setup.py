@@ -14,7 +14,8 @@ setup(
     zip_safe=True,
     maintainer='cfc developers',
     maintainer_email='dev@cfc.invalid',
-    description='Path generation from waypoints and the leader vehicle that tracks the path.',
+    description=('The leader node: follows the path generated from waypoints (pure pursuit, speed '
+                 'profile).'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -3,17 +3,16 @@
 <package format="3">
   <name>cfc_monitor</name>
   <version>0.1.0</version>
-  <description>The formation monitor: potential energy, free-length errors and visualization markers.</description>
+  <description>The formation monitor node: potential energy, free-length errors and visualization markers.</description>
   <maintainer email="dev@cfc.invalid">cfc developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>cfc_msgs</exec_depend>
-  <exec_depend>cfc_follower</exec_depend>
-  <exec_depend>cfc_vehicle_sim</exec_depend>
+  <exec_depend>cfc_core</exec_depend>
+  <exec_depend>cfc_common</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -10,11 +10,12 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
     ],
-    install_requires=['setuptools'],
+    install_requires=['setuptools', 'numpy', 'PyYAML'],
     zip_safe=True,
     maintainer='cfc developers',
     maintainer_email='dev@cfc.invalid',
-    description='The formation monitor: potential energy, free-length errors and markers.',
+    description=('The formation monitor node: potential energy, free-length errors and '
+                 'visualization markers.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

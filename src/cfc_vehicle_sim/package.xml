@@ -3,19 +3,17 @@
 <package format="3">
   <name>cfc_vehicle_sim</name>
   <version>0.1.0</version>
-  <description>One dynamics node per vehicle: integrates the front-steered (tricycle) vehicle model from throttle and steering commands.</description>
+  <description>The vehicle simulator: one dynamics node per front-steered (tricycle) vehicle, taking throttle and steering commands.</description>
   <maintainer email="dev@cfc.invalid">cfc developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>cfc_msgs</exec_depend>
-  <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>cfc_core</exec_depend>
+  <exec_depend>cfc_common</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>std_srvs</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -14,12 +14,12 @@ setup(
     zip_safe=True,
     maintainer='cfc developers',
     maintainer_email='dev@cfc.invalid',
-    description='One dynamics node per vehicle: the front-steered (tricycle) vehicle model.',
+    description=('The vehicle simulator: one dynamics node per front-steered (tricycle) vehicle, '
+                 'taking throttle and steering commands.'),
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'vehicle_sim = cfc_vehicle_sim.vehicle_node:main',
-            'lockstep_clock = cfc_vehicle_sim.lockstep:main',
         ],
     },
 )

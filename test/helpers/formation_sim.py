@@ -8,12 +8,12 @@ without DDS. The leader drives a constant steering angle at a ramped speed.
 
 from dataclasses import dataclass, field
 
-from cfc_follower.controller import ControllerGains, FollowerController
-from cfc_follower.energy import formation_energy
-from cfc_follower.forces import follower_forces
-from cfc_vehicle_sim import model
-from cfc_vehicle_sim.parameters import VehicleParameters
-from cfc_vehicle_sim.speed_control import SpeedController, SpeedLoopGains
+from cfc_core import model
+from cfc_core.controller import ControllerGains, FollowerController
+from cfc_core.energy import formation_energy
+from cfc_core.forces import follower_forces
+from cfc_core.parameters import VehicleParameters
+from cfc_core.speed_control import SpeedController, SpeedLoopGains
 import numpy as np
 
 DT = 0.01
@@ -40,7 +40,7 @@ def simulate(formation, seconds, cruise_speed=2.0, leader_steering=0.0, accelera
     Run the formation; ``offsets`` maps followers to initial (dx, dy) errors [m].
 
     The leader drives straight (or at ``leader_steering``) at a ramped speed, or, with
-    ``leader_controller`` (a `cfc_leader.tracking.LeaderController`), along its path.
+    ``leader_controller`` (a `cfc_core.tracking.LeaderController`), along its path.
     """
     params = params or VehicleParameters()
     gains = gains or ControllerGains()

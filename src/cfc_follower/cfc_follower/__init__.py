@@ -1,1 +1,1 @@
-"""The formation model, its spring and damper forces, and the follower controller."""
+"""The follower node of cfc: holds its place in the formation through springs and dampers."""

@@ -1,1 +1,1 @@
-"""Path generation from waypoints and the leader vehicle that tracks the path."""
+"""The leader node of cfc: follows the path generated from waypoints."""

@@ -1,1 +1,1 @@
-"""One dynamics node per vehicle: the front-steered (tricycle) vehicle model."""
+"""The vehicle simulator of cfc: the dynamics node of one front-steered vehicle."""

@@ -1,0 +1,391 @@
+"""
+Time series and metrics of a recorded run, read from its bag alone.
+
+Everything here needs only the bag (any rosbag2 MCAP bag of a cfc run): the vehicles are
+the namespaces that publish ``pose``, the formation's edges come from
+``/formation/energy``, the leader is the namespace that publishes ``progress``. Messages
+are decoded with ``rosbags`` from the schemas stored in the bag, so no ROS installation
+is needed to analyse one.
+"""
+
+from dataclasses import dataclass, field
+import math
+from pathlib import Path
+
+from cfc_common.conversions import quaternion_to_yaw, stamp_to_seconds
+from cfc_core.energy import orientation_error
+from cfc_core.formation import Formation, load_formation
+import numpy as np
+from rosbags.highlevel import AnyReader
+import yaml
+
+ENERGY_TOPIC = '/formation/energy'
+
+
+@dataclass
+class RunData:
+    """Decoded time series of a run; times [s] on the simulation's clock."""
+
+    poses: dict = field(default_factory=dict)  # name -> (N, 4) t, x, y, yaw
+    energy_t: np.ndarray = None
+    potential_energy: np.ndarray = None
+    torsional_energy: np.ndarray = None
+    edge_names: list = field(default_factory=list)  # 'a-b'
+    free_length_errors: np.ndarray = None  # (N, edges)
+    leader: str = None
+    progress: np.ndarray = None  # (N, 5) t, arc_length, fraction, cross_track, done
+    path: np.ndarray = None  # (N, 2) the leader's path
+    start_time: float = 0.0  # the first leader progress stamp (the leader's start)
+    counts: dict = field(default_factory=dict)  # topic -> messages in the bag
+
+    @property
+    def vehicles(self):
+        return list(self.poses)
+
+
+def read_run(bag_folder):
+    """Decode the poses, energy, progress and path of the bag in ``bag_folder``."""
+    data = RunData()
+    poses, energy, progress = {}, [], []
+    with AnyReader([Path(bag_folder)]) as reader:
+        data.counts = {c.topic: c.msgcount for c in reader.connections}
+        wanted = []
+        for connection in reader.connections:
+            parts = connection.topic.strip('/').split('/')
+            if connection.topic == ENERGY_TOPIC or (len(parts) == 2 and (
+                    (parts[1] == 'pose' and connection.msgtype == 'geometry_msgs/msg/PoseStamped')
+                    or (parts[1] == 'progress'
+                        and connection.msgtype == 'cfc_msgs/msg/LeaderProgress')
+                    or (parts[1] == 'path' and connection.msgtype == 'nav_msgs/msg/Path'))):
+                wanted.append(connection)
+        for connection, _, raw in reader.messages(connections=wanted):
+            message = reader.deserialize(raw, connection.msgtype)
+            parts = connection.topic.strip('/').split('/')
+            t = stamp_to_seconds(message.header.stamp)  # every wanted type has a header
+            if connection.topic == ENERGY_TOPIC:
+                if not data.edge_names:
+                    data.edge_names = [f'{e.vehicle_a}-{e.vehicle_b}' for e in message.edges]
+                energy.append([t, message.potential_energy,
+                               message.torsional_energy,
+                               *[e.free_length_error for e in message.edges]])
+            elif parts[1] == 'pose':
+                p = message.pose
+                q = p.orientation
+                poses.setdefault(parts[0], []).append(
+                    [t, p.position.x, p.position.y, quaternion_to_yaw(q.x, q.y, q.z, q.w)])
+            elif parts[1] == 'progress':
+                data.leader = parts[0]
+                progress.append([t, message.arc_length, message.fraction,
+                                 message.cross_track_error, float(message.done)])
+            else:
+                data.path = np.array([[q.pose.position.x, q.pose.position.y]
+                                      for q in message.poses])
+    for name in sorted(poses, key=lambda n: (n != data.leader, n)):
+        data.poses[name] = np.array(sorted(poses[name]))
+    if energy:
+        energy = np.array(sorted(energy))
+        data.energy_t = energy[:, 0]
+        data.potential_energy = energy[:, 1]
+        data.torsional_energy = energy[:, 2]
+        data.free_length_errors = energy[:, 3:]
+    if progress:
+        data.progress = np.array(sorted(progress))
+        data.start_time = _moving_start(data)
+    elif data.poses:
+        data.start_time = min(series[0, 0] for series in data.poses.values())
+    return data
+
+
+def _moving_start(data):
+    """Return the time the leader started to move [s] (the progress began to grow)."""
+    arc = data.progress[:, 1]
+    moving = np.nonzero(arc > arc[0] + 1e-3)[0]
+    return float(data.progress[moving[0] - 1 if moving.size and moving[0] > 0 else 0, 0])
+
+
+def _interpolate(series, times):
+    return np.column_stack([np.interp(times, series[:, 0], series[:, k]) for k in (1, 2)])
+
+
+def min_separation(data):
+    """Return (distance [m], name_a, name_b): the closest two vehicles came."""
+    names = data.vehicles
+    if len(names) < 2:
+        return math.inf, None, None
+    start = max(series[0, 0] for series in data.poses.values())
+    end = min(series[-1, 0] for series in data.poses.values())
+    times = np.arange(start, end, 0.01) if end > start else np.array([start])
+    positions = {name: _interpolate(data.poses[name], times) for name in names}
+    best = (math.inf, None, None)
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            distance = float(np.min(np.hypot(*(positions[a] - positions[b]).T)))
+            best = min(best, (distance, a, b), key=lambda item: item[0])
+    return best
+
+
+def compute_metrics(data, settle_time=30.0):
+    """
+    Return the metrics of a run as a plain dict (for ``metrics.json``).
+
+    "After settling" is from ``settle_time`` seconds after the leader's start to the end.
+    """
+    metrics = {'vehicles': data.vehicles, 'leader': data.leader,
+               'settle_time': settle_time, 'messages_per_topic': data.counts}
+    end = max((series[-1, 0] for series in data.poses.values()), default=data.start_time)
+    metrics['duration'] = float(end - data.start_time)
+    if data.progress is not None:
+        done = np.nonzero(data.progress[:, 4] > 0.5)[0]
+        metrics['leader_done'] = bool(done.size)
+        metrics['leader_done_time'] = (float(data.progress[done[0], 0] - data.start_time)
+                                       if done.size else None)
+        moving = data.progress[data.progress[:, 0] >= data.start_time]
+        metrics['leader_cross_track_rms'] = float(np.sqrt(np.mean(moving[:, 3] ** 2)))
+        metrics['leader_cross_track_max'] = float(np.max(np.abs(moving[:, 3])))
+        metrics['leader_final_fraction'] = float(data.progress[-1, 2])
+    if data.potential_energy is not None:
+        t = data.energy_t - data.start_time
+        settled = t >= settle_time
+        pe = data.potential_energy
+        metrics['potential_energy_peak'] = float(np.max(pe))
+        metrics['potential_energy_final'] = float(pe[-1])
+        metrics['potential_energy_mean_after_settling'] = (
+            float(np.mean(pe[settled])) if settled.any() else None)
+        errors = data.free_length_errors[settled]
+        metrics['free_length_error_rms_after_settling'] = (
+            float(np.sqrt(np.mean(errors ** 2))) if errors.size else None)
+        metrics['free_length_error_max_after_settling'] = (
+            float(np.max(np.abs(errors))) if errors.size else None)
+        metrics['torsional_energy_peak'] = float(np.max(data.torsional_energy))
+    distance, a, b = min_separation(data)
+    metrics['min_separation'] = distance if math.isfinite(distance) else None
+    metrics['min_separation_pair'] = [a, b] if a else None
+    return metrics
+
+
+# -- measures of the seed's claims (cfc-matrix report, cfc-bag compare) ----------------
+
+# Orientation errors are evaluated on a grid of this rate [Hz].
+ORIENTATION_RATE = 10.0
+
+
+def run_formation(bag_folder):
+    """
+    Return the Formation a recorded run used, from its run folder, or None.
+
+    The run folder (the bag's parent) holds ``config.yaml`` with the formation file's
+    path; None when there is no such file or it cannot be read (a bag copied alone).
+    """
+    config = Path(bag_folder).resolve().parent / 'config.yaml'
+    try:
+        with open(config) as handle:
+            formation_file = yaml.safe_load(handle)['formation_file']
+        return load_formation(formation_file)
+    except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
+        return None
+
+
+def start_formation(data):
+    """
+    Return a Formation whose desired places are where the vehicles stood at the start.
+
+    The fallback of `orientation_errors` when the run's formation file is not at hand:
+    the runs start in formation with small spacing errors and no heading error (seed
+    ch. 6), so the shape at the start differs from the desired one by those errors only.
+    """
+    leader = data.poses[data.leader]
+    x0, y0, yaw0 = leader[0, 1:4]
+    cos_yaw, sin_yaw = math.cos(yaw0), math.sin(yaw0)
+    positions = {}
+    for name, series in data.poses.items():
+        dx, dy = series[0, 1] - x0, series[0, 2] - y0
+        positions[name] = (cos_yaw * dx + sin_yaw * dy, -sin_yaw * dx + cos_yaw * dy)
+    return Formation(name='start', leader=data.leader, positions=positions, edges=())
+
+
+def orientation_errors(data, formation=None, rate=ORIENTATION_RATE):
+    """
+    Return the rotation of the formation's shape about the leader over time.
+
+    At every instant of a ``rate`` grid, the vehicles' positions (interpolated from their
+    poses) and the leader's heading (its pose's yaw) give
+    `cfc_core.energy.orientation_error`: the least-squares angle of the rotation about
+    the leader from the desired offsets, turned by the leader's heading, to the actual
+    ones. The angles are unwrapped, so a shape that turns round keeps growing past pi.
+
+    Parameters
+    ----------
+    data : RunData
+        The run.
+    formation : Formation, optional
+        The run's formation; default: `start_formation` (the shape at the start).
+    rate : float
+        Rate of the grid of instants [Hz].
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        Times since the leader's start [s] and orientation errors [rad].
+
+    """
+    if data.leader not in data.poses or len(data.poses) < 2:
+        return np.zeros(0), np.zeros(0)
+    formation = formation or start_formation(data)
+    names = [formation.leader] + formation.followers
+    start = max(data.poses[name][0, 0] for name in names)
+    end = min(data.poses[name][-1, 0] for name in names)
+    times = np.arange(start, end, 1.0 / rate) if end > start else np.array([start])
+    positions = {name: _interpolate(data.poses[name], times) for name in names}
+    leader = data.poses[formation.leader]
+    heading = np.interp(times, leader[:, 0], np.unwrap(leader[:, 3]))
+    angles = [orientation_error(formation, {name: positions[name][k] for name in names},
+                                heading[k]) for k in range(times.size)]
+    return times - data.start_time, np.unwrap(np.array(angles))
+
+
+def orientation_drift(t, angles, window=20.0):
+    """
+    Return how much the shape's rotation grew over a run [rad].
+
+    The mean of ``|angle|`` over the last ``window`` seconds minus its mean over the first
+    ``window`` seconds after the leader's start (t >= 0). Positive when the shape ends
+    more rotated than it started: it turned away from the leader's heading.
+    """
+    moving = t >= 0.0
+    t, magnitude = t[moving], np.abs(angles[moving])
+    if t.size == 0:
+        return math.nan
+    first = magnitude[t <= t[0] + window]
+    last = magnitude[t >= t[-1] - window]
+    return float(np.mean(last) - np.mean(first))
+
+
+def potential_energy_oscillation(data, settle_time=30.0):
+    """
+    Return the standard deviation of the potential energy after settling [J].
+
+    The population standard deviation of the eq. 4-42 samples from ``settle_time`` after
+    the leader's start to the end: how far the energy swings about its mean. None when no
+    sample is that late.
+    """
+    if data.potential_energy is None:
+        return None
+    settled = data.potential_energy[data.energy_t - data.start_time >= settle_time]
+    return float(np.std(settled)) if settled.size else None
+
+
+def free_length_error_rms(data):
+    """Return the RMS over the edges of DL - |L| at every energy sample [m]."""
+    if data.free_length_errors is None or not data.free_length_errors.size:
+        return np.zeros(0)
+    return np.sqrt(np.mean(data.free_length_errors ** 2, axis=1))
+
+
+def leader_speed(data, smoothing=0.5):
+    """
+    Return the leader's speed over time, from its recorded positions.
+
+    The distance between consecutive poses over their time step, averaged over a moving
+    window of ``smoothing`` seconds. Returns times since the leader's start [s] and
+    speeds [m/s].
+    """
+    poses = data.poses.get(data.leader)
+    if poses is None or len(poses) < 3:
+        return np.zeros(0), np.zeros(0)
+    steps = np.diff(poses[:, 0])
+    keep = steps > 0.0
+    t = 0.5 * (poses[1:, 0] + poses[:-1, 0])[keep]
+    speed = np.hypot(np.diff(poses[:, 1]), np.diff(poses[:, 2]))[keep] / steps[keep]
+    width = max(1, int(round(smoothing / np.median(steps[keep]))))
+    speed = np.convolve(speed, np.ones(width) / width, mode='same')
+    return t - data.start_time, speed
+
+
+def braking_time(data, fraction=0.95):
+    """
+    Return when the leader began its final stop [s since its start], or None.
+
+    The last instant at which the leader's speed (`leader_speed`) was at least
+    ``fraction`` of its top speed: the end of its last stretch at cruise speed, after
+    which the speed profile slows it to rest at the last waypoint.
+    """
+    t, speed = leader_speed(data)
+    if not t.size or not np.max(speed) > 0.0:
+        return None
+    return float(t[np.nonzero(speed >= fraction * np.max(speed))[0][-1]])
+
+
+def pose_recording(data):
+    """
+    Return how completely the vehicles' poses were recorded after the leader's start.
+
+    Returns (lowest rate [Hz], longest gap [s]) over the vehicles: each vehicle's pose
+    count from the leader's start to its last pose over that time, and the longest time
+    between two consecutive poses. The vehicles publish at 100 Hz: a lower rate or a
+    longer gap means poses were lost or published late (a machine too loaded to keep up
+    in real time). (None, None) without poses after the start.
+    """
+    rates, gaps = [], []
+    for series in data.poses.values():
+        t = series[series[:, 0] >= data.start_time, 0]
+        if t.size < 2 or t[-1] <= t[0]:
+            continue
+        rates.append((t.size - 1) / (t[-1] - t[0]))
+        gaps.append(float(np.max(np.diff(t))))
+    return (min(rates), max(gaps)) if rates else (None, None)
+
+
+def claim_metrics(data, settle_time=30.0, formation=None):
+    """
+    Return `compute_metrics` with the measures the seed's claims need added.
+
+    Added keys: ``potential_energy_std_after_settling`` (`potential_energy_oscillation`),
+    ``potential_energy_settled_fraction`` (mean after settling over the peak),
+    ``orientation_error_max`` and ``orientation_error_final`` [rad] (after the leader's
+    start; `orientation_errors`), ``orientation_error_drift`` [rad] (`orientation_drift`),
+    ``energies_finite`` (every energy sample finite), and for the cruise (from
+    ``settle_time`` to `braking_time`, the start of the leader's final stop):
+    ``braking_time`` [s], ``potential_energy_peak_before_braking`` [J],
+    ``potential_energy_mean_cruising`` [J] and ``potential_energy_cruise_fraction`` (that
+    mean over that peak), and ``pose_rate_min`` [Hz] and ``pose_gap_max`` [s]
+    (`pose_recording`).
+    """
+    metrics = compute_metrics(data, settle_time)
+    metrics['potential_energy_std_after_settling'] = potential_energy_oscillation(
+        data, settle_time)
+    peak = metrics.get('potential_energy_peak')
+    mean = metrics.get('potential_energy_mean_after_settling')
+    metrics['potential_energy_settled_fraction'] = (
+        mean / peak if peak and mean is not None else None)
+    metrics['energies_finite'] = bool(
+        data.potential_energy is not None and data.potential_energy.size
+        and np.all(np.isfinite(data.potential_energy))
+        and np.all(np.isfinite(data.torsional_energy)))
+    metrics.update(_cruise_energy(data, settle_time))
+    metrics['pose_rate_min'], metrics['pose_gap_max'] = pose_recording(data)
+    t, angles = orientation_errors(data, formation)
+    moving = angles[t >= 0.0]
+    metrics['orientation_error_max'] = float(np.max(np.abs(moving))) if moving.size else None
+    metrics['orientation_error_final'] = float(moving[-1]) if moving.size else None
+    drift = orientation_drift(t, angles) if moving.size else math.nan
+    metrics['orientation_error_drift'] = drift if math.isfinite(drift) else None
+    return metrics
+
+
+def _cruise_energy(data, settle_time):
+    braking = braking_time(data)
+    values = {'braking_time': braking, 'potential_energy_peak_before_braking': None,
+              'potential_energy_mean_cruising': None, 'potential_energy_cruise_fraction': None}
+    if data.potential_energy is None or braking is None:
+        return values
+    t = data.energy_t - data.start_time
+    before = data.potential_energy[t <= braking]
+    cruising = data.potential_energy[(t >= settle_time) & (t <= braking)]
+    if before.size:
+        values['potential_energy_peak_before_braking'] = float(np.max(before))
+    if cruising.size:
+        values['potential_energy_mean_cruising'] = float(np.mean(cruising))
+        if np.max(before) > 0.0:
+            values['potential_energy_cruise_fraction'] = float(np.mean(cruising)
+                                                               / np.max(before))
+    return values

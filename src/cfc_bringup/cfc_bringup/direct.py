@@ -1,0 +1,221 @@
+"""
+The direct engine: one experiment, every node's core in this process, no middleware.
+
+``cfc-run --engine direct`` (or ``engine: direct`` in the experiment) runs the same cores
+the rclpy nodes run (`cfc_core.engine.FormationEngine`, in the order of a lockstep run),
+builds the same messages with the same builders (`cfc_common.messages`,
+`cfc_common.markers`), serializes them to CDR as rclpy does, and writes the run folder
+a ``cfc-run`` over DDS writes: the rosbag2 MCAP bag (the same data topics, types, stamps,
+offered QoS and type hashes as a lockstep run; ``/clock`` at every step; log and publish
+times on the simulated clock), ``config.yaml``, ``metrics.json``, the figures and
+``run.json``. No DDS participant is created: rclpy is used only for its message
+classes and its serializer, which need no context.
+
+The run ends when the leader is done, at the time limit (inclusive, as the lockstep
+clock's ``end_time``), or on SIGINT/SIGTERM (status ``interrupted``, exit 130); the bag
+is closed in every case.
+"""
+
+import os
+import signal
+import sys
+import time
+
+from cfc_common.lockstep import CLOCK_QOS
+from cfc_common.markers import formation_markers
+from cfc_common.messages import (command_message, energy_message, formation_force_message,
+                                 odometry_message, path_message, path_points,
+                                 pose_message, progress_message, time_message,
+                                 vehicle_state_message)
+from cfc_common.qos import LATCHED_QOS, LOCKSTEP_DATA_QOS, MARKER_QOS
+from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC,
+                               formation_force_topic, MARKERS_TOPIC, odom_topic, path_topic,
+                               pose_topic, progress_topic, vehicle_state_topic)
+from cfc_core.engine import EngineSettings, FormationEngine
+from cfc_core.tracking import SpeedLimits
+from cfc_msgs.msg import (FormationEnergy, FormationForce, LeaderProgress, VehicleCommand,
+                          VehicleState)
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock
+from visualization_msgs.msg import MarkerArray
+import yaml
+
+from .bag import BagWriter, qos_to_dict
+from .msgdefs import type_hash
+from .runner import finish_run, ProgressDisplay, write_record
+
+# The bag is flushed at least this often [s, wall], as the recorder does: a killed run
+# loses at most that much.
+FLUSH_PERIOD = 0.25
+
+
+def engine_settings(experiment):
+    """Return the `EngineSettings` of an experiment: what ``cfc-run`` gives the nodes."""
+    return EngineSettings(
+        formation=experiment.formation, path=experiment.path, vehicle=experiment.vehicle,
+        initial_poses=experiment.initial_poses(), damping=experiment.damping,
+        controller=experiment.controller, speed_loop=experiment.speed_loop,
+        speed_limits=SpeedLimits(cruise_speed=experiment.cruise_speed))
+
+
+class _Topics:
+    """The bag's topics of a run, registered once with the nodes' offered QoS."""
+
+    def __init__(self, writer, formation):
+        self.writer = writer
+        data = qos_to_dict(LOCKSTEP_DATA_QOS)
+        self.entries = {}
+
+        def add(topic, cls, qos):
+            type_name = _type_name(cls)
+            self.entries[topic] = writer.add_topic(topic, type_name, [qos],
+                                                   type_hash(type_name))
+
+        add(CLOCK_TOPIC, Clock, qos_to_dict(CLOCK_QOS))
+        leader = formation.leader
+        add(path_topic(leader), Path, qos_to_dict(LATCHED_QOS))
+        add(progress_topic(leader), LeaderProgress, data)
+        for name in formation.vehicles:
+            add(pose_topic(name), PoseStamped, data)
+            add(odom_topic(name), Odometry, data)
+            add(vehicle_state_topic(name), VehicleState, data)
+            add(command_topic(name), VehicleCommand, data)
+        for name in formation.followers:
+            add(formation_force_topic(name), FormationForce, data)
+        add(ENERGY_TOPIC, FormationEnergy, data)
+        add(MARKERS_TOPIC, MarkerArray, qos_to_dict(MARKER_QOS))
+
+    def write(self, topic, message, t_ns):
+        self.writer.write(self.entries[topic], serialize_message(message), t_ns, t_ns)
+
+
+def _type_name(cls):
+    package = cls.__module__.split('.')[0]
+    return f'{package}/msg/{cls.__name__}'
+
+
+def write_step(topics, step, engine, vehicle_names, path_frame):
+    """Write every message of one `EngineStep` to the bag, in the lockstep order."""
+    t = step.t_ns
+    clock = Clock()
+    clock.clock = time_message(t)
+    topics.write(CLOCK_TOPIC, clock, t)
+    for name in vehicle_names:
+        sample = step.vehicles[name]
+        topics.write(pose_topic(name), pose_message(sample), t)
+        topics.write(odom_topic(name), odometry_message(sample, name), t)
+        topics.write(vehicle_state_topic(name), vehicle_state_message(sample, name), t)
+    leader = engine.leader_name
+    topics.write(command_topic(leader), command_message(
+        t, step.leader.throttle_force, step.leader.steering_angle), t)
+    topics.write(progress_topic(leader), progress_message(step.leader, path_frame), t)
+    for name, follower in step.followers.items():
+        topics.write(command_topic(name), command_message(
+            t, follower.throttle_force, follower.steering_angle), t)
+        if follower.forces is not None:
+            topics.write(formation_force_topic(name), formation_force_message(name, follower),
+                         t)
+    if step.monitor is not None:
+        topics.write(ENERGY_TOPIC, energy_message(step.monitor), t)
+        if step.monitor.markers is not None:
+            topics.write(MARKERS_TOPIC, formation_markers(
+                step.monitor, engine.formation, engine.settings.vehicle), t)
+
+
+class DirectRun:
+    """A recorded experiment on the direct engine, from the first step to the figures."""
+
+    def __init__(self, experiment, output, time_limit=None, show_progress=None, log=print):
+        self.experiment = experiment
+        self.output = os.path.abspath(output)
+        self.time_limit = time_limit or experiment.time_limit
+        self.show_progress = sys.stderr.isatty() if show_progress is None else show_progress
+        self.log = log
+        self._interrupted = False
+        # Built before anything is written: a run that cannot build its first step
+        # (ValueError) leaves nothing behind.
+        self.engine = FormationEngine(engine_settings(experiment))
+
+    def _on_signal(self, signum, frame):
+        self._interrupted = True
+
+    def execute(self):
+        """Run the experiment; return the exit code."""
+        started = time.monotonic()
+        previous = {sig: signal.signal(sig, self._on_signal)
+                    for sig in (signal.SIGINT, signal.SIGTERM)}
+        experiment, engine = self.experiment, self.engine
+        with open(os.path.join(self.output, 'config.yaml'), 'w') as handle:
+            resolved = experiment.resolved()
+            resolved.update(output=self.output, time_limit=self.time_limit)
+            yaml.safe_dump(resolved, handle, sort_keys=False)
+        self.log(f'{experiment.name}: {len(experiment.formation.vehicles)} vehicles on the '
+                 f'direct engine; run folder {self.output}')
+        write_record(self.output, {'experiment': experiment.name, 'status': 'running',
+                                   'engine': 'direct', 'pid': os.getpid()})
+        writer = BagWriter(os.path.join(self.output, 'bag'), flush_period=FLUSH_PERIOD,
+                           chunk_size=1024 * 1024)
+        status, message, sim_time = 'failed', None, 0.0
+        display = ProgressDisplay(experiment.name, self.show_progress, self.log)
+        end_ns = int(round(self.time_limit * 1e9))
+        try:
+            topics = _Topics(writer, experiment.formation)
+            path = path_message(experiment.path, 0)
+            topics.write(path_topic(engine.leader_name), path, 0)
+            engine.take_path(path_points(path))
+            vehicles = list(experiment.formation.vehicles)
+            frame = experiment.path.frame_id
+            energy = None
+            next_show = 0.0
+            while True:
+                if self._interrupted:
+                    status, message = 'interrupted', 'interrupted by a signal'
+                    break
+                step = engine.step()
+                write_step(topics, step, engine, vehicles, frame)
+                sim_time = step.t_ns * 1e-9
+                if step.monitor is not None:
+                    energy = step.monitor.energy.potential_energy
+                if step.leader.just_done:
+                    self.log(f'{experiment.name}: leader done: stopped '
+                             f'{step.leader.path_length - step.leader.arc_length:.3f} m '
+                             f'before the last waypoint')
+                if step.leader.done:
+                    status = 'completed'
+                    break
+                if step.t_ns + engine.step_ns > end_ns:
+                    status = 'time limit'
+                    break
+                now = time.monotonic()
+                if now >= next_show:
+                    display.show(sim_time, step.leader.fraction, energy)
+                    next_show = now + 0.1
+        except Exception as error:  # noqa: B902 (the run record says what went wrong)
+            status, message = 'failed', f'{type(error).__name__}: {error}'
+            self.log(f'{experiment.name}: {message}')
+        finally:
+            display.close()
+            writer.close()
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+        wall_time = time.monotonic() - started
+        record = {'experiment': experiment.name, 'status': status, 'message': message,
+                  'wall_time': round(wall_time, 3), 'simulated_time': round(sim_time, 3),
+                  'speed': round(sim_time / wall_time, 2) if wall_time > 0 else None,
+                  'engine': 'direct', 'clock': 'lockstep', 'layout': None,
+                  'pid': os.getpid(), 'peak_memory_kib': _peak_memory_kib()}
+        return finish_run(self.output, experiment, status, message, record, wall_time,
+                          sim_time, self.log)
+
+
+def _peak_memory_kib():
+    try:
+        with open('/proc/self/status') as handle:
+            for line in handle:
+                if line.startswith('VmHWM:'):
+                    return int(line.split()[1])
+    except OSError:
+        return None
+    return None

@@ -1,0 +1,245 @@
+"""
+Experiment files (``config/experiments/*.yaml``): what one recorded run is made of.
+
+::
+
+    name: wedge3_straight          # optional; defaults to the file's stem
+    description: ...               # optional
+    formation: formations/wedge3.yaml      # relative to the experiment file's config/
+    trajectory: trajectories/straight.yaml
+    vehicle: vehicle.yaml          # optional; default config/vehicle.yaml
+    damping: true                  # the dampers act (seed: "with damping")
+    cruise_speed: 2.5              # leader's cruise speed [m/s]
+    time_limit: 150                # stop after this long [s] of simulated time
+    settle_time: 30                # metrics "after settling" start here [s]
+    initial_errors:                # optional start offsets from the desired places [m]
+      f1: [0.3, -0.2]
+    output: runs/wedge3_straight   # optional, relative to the repository; default
+                                   # runs/<name>-<date>-<time>, new for every run
+    controller:                    # optional follower gains (cfc_core.controller)
+      force_gain: 0.7
+    speed_loop:                    # optional speed-loop gains (cfc_core.speed_control)
+      integral_gain: 20.0
+    clock: realtime                # realtime (default, live use) or lockstep: simulated
+                                   # time advances by 10 ms steps once every node has
+                                   # finished the last one, as fast as the machine can,
+                                   # and two runs give identical results
+    layout: node                   # processes: node (one per node, default), robot (one
+                                   # per robot: its controller and its vehicle_sim) or
+                                   # single (every node in one process)
+    engine: ros                    # ros (default): the nodes over DDS; direct: every
+                                   # node's core in one process, no middleware, in
+                                   # lockstep order (cfc_bringup.direct); then clock may
+                                   # only be lockstep and layout is not given
+
+Paths are relative to the folder that holds ``config/`` (the experiment file's parent's
+parent), so the files of a run are found wherever the repository is. `load_experiment`
+validates everything a run needs (formation, waypoints, path against the vehicle's
+turning radius, vehicle parameters) before anything is started.
+"""
+
+from dataclasses import asdict, dataclass, field, fields
+import math
+import os
+import time
+
+from cfc_core.controller import ControllerGains
+from cfc_core.formation import load_formation
+from cfc_core.parameters import load_vehicle_parameters
+from cfc_core.path import load_path
+from cfc_core.speed_control import SpeedLoopGains
+from cfc_core.tracking import SpeedLimits
+from cfc_core.yaml_io import check_keys, load_yaml
+
+_KEYS = {'name', 'description', 'formation', 'trajectory', 'vehicle', 'damping',
+         'cruise_speed', 'time_limit', 'settle_time', 'initial_errors', 'output',
+         'controller', 'speed_loop', 'clock', 'layout', 'engine'}
+CLOCKS = ('realtime', 'lockstep')
+ENGINES = ('ros', 'direct')
+LAYOUTS = ('node', 'robot', 'single')
+# Small spacing errors and no heading error at the start (seed ch. 6), when a file has none.
+DEFAULT_ERROR = 0.3
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A validated experiment: resolved file paths and the loaded models."""
+
+    name: str
+    description: str
+    formation_file: str
+    trajectory_file: str
+    vehicle_file: str
+    damping: bool
+    cruise_speed: float
+    time_limit: float
+    settle_time: float
+    initial_errors: dict
+    output: str
+    controller: object
+    speed_loop: object
+    clock: str
+    layout: str
+    engine: str
+    formation: object = field(repr=False, compare=False)
+    path: object = field(repr=False, compare=False)
+    vehicle: object = field(repr=False, compare=False)
+
+    def resolved(self):
+        """Return the configuration as written to the run folder (plain values)."""
+        values = asdict(self)
+        for key in ('formation', 'path', 'vehicle'):
+            values.pop(key)
+        values['controller'] = asdict(self.controller)
+        values['speed_loop'] = asdict(self.speed_loop)
+        values['vehicle_parameters'] = self.vehicle.as_dict()
+        values['path_length'] = self.path.length
+        return values
+
+    def follower_parameters(self):
+        """Return the followers' gain parameters (``controller.*``, ``speed_loop.*``)."""
+        values = {}
+        for prefix, gains in (('controller', self.controller), ('speed_loop', self.speed_loop)):
+            for key, value in asdict(gains).items():
+                values[f'{prefix}.{key}'] = value
+        return values
+
+    def initial_poses(self):
+        """Return name -> (x, y, yaw): the leader at waypoint 1 facing waypoint 2."""
+        x0, y0, yaw0, _ = self.path.sample(0.0)
+        places = self.formation.world_positions(float(x0), float(y0), float(yaw0))
+        poses = {}
+        for name, (x, y) in places.items():
+            dx, dy = self.initial_errors.get(name, (0.0, 0.0))
+            poses[name] = (x + dx, y + dy, float(yaw0))
+        return poses
+
+
+def _default_errors(formation):
+    # A fixed pattern, different per follower, so runs are repeatable.
+    errors = {}
+    for index, name in enumerate(formation.followers):
+        angle = 2.0 * math.pi * (index * 0.382 + 0.1)
+        errors[name] = (round(DEFAULT_ERROR * math.cos(angle), 3),
+                        round(DEFAULT_ERROR * math.sin(angle), 3))
+    return errors
+
+
+def _number(document, key, default, where, minimum, strict=True):
+    value = document.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not math.isfinite(value):
+        raise ValueError(f'{where}: {key} must be a finite number, not {value!r}')
+    if value < minimum or (strict and value == minimum):
+        raise ValueError(f'{where}: {key} must be {">" if strict else ">="} {minimum:g}, '
+                         f'not {value!r}')
+    return float(value)
+
+
+def _gains(document, key, cls, path):
+    values = document.get(key) or {}
+    check_keys(values, {spec.name for spec in fields(cls)}, f'{path}: {key}')
+    try:
+        return cls(**{k: float(v) if isinstance(v, int) and not isinstance(v, bool) else v
+                      for k, v in values.items()})
+    except ValueError as error:
+        raise ValueError(f'{path}: {key}.{error}') from None
+
+
+def _choice(document, key, choices, path):
+    value = document.get(key, choices[0])
+    if value not in choices:
+        raise ValueError(f'{path}: {key} must be one of {", ".join(choices)}, not {value!r}')
+    return value
+
+
+def load_experiment(path, top=None):
+    """
+    Read and validate an experiment file and everything it names.
+
+    Raises
+    ------
+    ValueError
+        One line naming the file and the field, on any bad input.
+
+    """
+    path = os.path.abspath(path)
+    document = load_yaml(path)
+    if not isinstance(document, dict):
+        raise ValueError(f'{path}: expected a mapping of experiment settings')
+    check_keys(document, _KEYS, path)
+    for key in ('formation', 'trajectory'):
+        if key not in document:
+            raise ValueError(f'{path}: missing key {key!r}')
+    config = os.path.dirname(os.path.dirname(path))
+    top = top or os.path.dirname(config)
+
+    def resolve(key, default=None):
+        value = document.get(key, default)
+        if not isinstance(value, str) or not value:
+            raise ValueError(f'{path}: {key} must be a file path, not {value!r}')
+        return value if os.path.isabs(value) else os.path.join(config, value)
+
+    vehicle_file = resolve('vehicle', 'vehicle.yaml')
+    vehicle = load_vehicle_parameters(vehicle_file)
+    formation_file = resolve('formation')
+    formation = load_formation(formation_file)
+    trajectory_file = resolve('trajectory')
+    trajectory = load_path(trajectory_file, vehicle.min_turning_radius)
+    damping = document.get('damping', True)
+    if not isinstance(damping, bool):
+        raise ValueError(f'{path}: damping must be true or false, not {damping!r}')
+    cruise = _number(document, 'cruise_speed', SpeedLimits().cruise_speed, path, 0.0)
+    try:
+        SpeedLimits(cruise_speed=cruise).check_vehicle(vehicle)
+    except ValueError as error:
+        raise ValueError(f'{path}: cruise_speed: {error}') from None
+    time_limit = _number(document, 'time_limit', 300.0, path, 0.0)
+    settle = _number(document, 'settle_time', 30.0, path, 0.0, strict=False)
+
+    errors = document.get('initial_errors')
+    if errors is None:
+        errors = _default_errors(formation)
+    elif not isinstance(errors, dict):
+        raise ValueError(f'{path}: initial_errors must map followers to [dx, dy]')
+    checked = {}
+    for name, offset in errors.items():
+        if name not in formation.followers:
+            raise ValueError(f'{path}: initial_errors: {name!r} is not a follower of '
+                             f'{formation.name}')
+        if not isinstance(offset, (list, tuple)) or len(offset) != 2 or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                for v in offset):
+            raise ValueError(f'{path}: initial_errors.{name} must be [dx, dy], finite metres')
+        checked[name] = (float(offset[0]), float(offset[1]))
+
+    controller = _gains(document, 'controller', ControllerGains, path)
+    clock = _choice(document, 'clock', CLOCKS, path)
+    layout = _choice(document, 'layout', LAYOUTS, path)
+    engine = _choice(document, 'engine', ENGINES, path)
+    if engine == 'direct':
+        # The direct engine steps in lockstep order, in one process.
+        if 'layout' in document:
+            raise ValueError(f'{path}: layout: the direct engine runs every node in one '
+                             f'process; leave layout out or use engine: ros')
+        if clock == 'realtime' and 'clock' in document:
+            raise ValueError(f'{path}: clock: the direct engine runs in lockstep only, '
+                             f'not realtime')
+        clock, layout = 'lockstep', None
+    speed_loop = _gains(document, 'speed_loop', SpeedLoopGains, path)
+
+    name = document.get('name', os.path.splitext(os.path.basename(path))[0])
+    output = document.get('output')
+    if output is None:
+        # Like ros2 bag record: a new folder per run, so running twice never collides.
+        output = os.path.join('runs', f'{name}-{time.strftime("%Y%m%d-%H%M%S")}')
+    if not isinstance(output, str) or not output:
+        raise ValueError(f'{path}: output must be a folder path, not {output!r}')
+    output = output if os.path.isabs(output) else os.path.join(top, output)
+    return Experiment(
+        name=str(name), description=str(document.get('description', '')),
+        formation_file=formation_file, trajectory_file=trajectory_file,
+        vehicle_file=vehicle_file, damping=damping, cruise_speed=cruise,
+        time_limit=time_limit, settle_time=settle, initial_errors=checked, output=output,
+        controller=controller, speed_loop=speed_loop, clock=clock, layout=layout,
+        engine=engine, formation=formation, path=trajectory, vehicle=vehicle)

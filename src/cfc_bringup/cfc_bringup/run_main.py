@@ -1,0 +1,103 @@
+"""
+Run one recorded formation experiment: every robot its own ROS 2 node and process.
+
+    scripts/cfc-run [EXPERIMENT] [--output DIR] [--overwrite] [--domain-id N]
+                    [--time-limit S] [--engine ros|direct] [--clock realtime|lockstep]
+                    [--layout node|robot|single] [--no-progress]
+
+EXPERIMENT is a file of config/experiments/ (default: wedge3_racetrack.yaml). The run
+folder (default: the experiment's output, else runs/<name>-<date>-<time>) receives the
+bag, the resolved configuration, a log per
+node, metrics.json and the figures. ``--engine direct`` runs every node's core in this
+process without middleware (`cfc_bringup.direct`), in lockstep order. Exit codes: 0 done, 1 a node failed, 2 bad input,
+130 interrupted (the bag is kept in every case).
+"""
+
+import argparse
+import dataclasses
+import os
+import sys
+
+from .domain import FIRST_ID, LAST_ID
+from .direct import DirectRun
+from .experiment import CLOCKS, ENGINES, LAYOUTS, load_experiment
+from .paths import project_root
+from .runner import EXIT_BAD_INPUT, prepare_output, Run
+
+TOP = project_root()
+DEFAULT = os.path.join(TOP, 'config', 'experiments', 'wedge3_racetrack.yaml')
+
+
+def main():
+    parser = argparse.ArgumentParser(
+        prog='cfc-run', description='Run one recorded formation experiment (cfc).',
+        epilog='Exit codes: 0 done, 1 a node failed, 2 bad input, 130 interrupted.')
+    parser.add_argument('experiment', nargs='?', default=DEFAULT,
+                        help='experiment file (default: %(default)s)')
+    parser.add_argument('--output', help="run folder (default: the experiment's output)")
+    parser.add_argument('--overwrite', action='store_true',
+                        help='replace a run folder that already holds a run')
+    parser.add_argument('--domain-id', type=int,
+                        help=f'ROS domain id ({FIRST_ID}..{LAST_ID}; default: a free one)')
+    parser.add_argument('--time-limit', type=float,
+                        help='stop after this many simulated seconds')
+    parser.add_argument('--engine', choices=ENGINES,
+                        help="ros (the nodes over DDS) or direct (every core in this "
+                        "process, lockstep order) (default: the experiment's, else ros)")
+    parser.add_argument('--clock', choices=CLOCKS,
+                        help="realtime or lockstep (default: the experiment's, else realtime)")
+    parser.add_argument('--layout', choices=LAYOUTS,
+                        help="processes: node, robot or single (default: the experiment's, "
+                        'else node)')
+    parser.add_argument('--no-progress', action='store_true',
+                        help='no progress bar, a line every 10 s instead')
+    args = parser.parse_args()
+
+    def refuse(message):
+        print(f'cfc-run: {message}', file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+    if args.domain_id is not None and not FIRST_ID <= args.domain_id <= LAST_ID:
+        return refuse(f'--domain-id {args.domain_id} is out of range '
+                      f'({FIRST_ID}..{LAST_ID})')
+    if args.time_limit is not None and not args.time_limit > 0.0:
+        return refuse(f'--time-limit must be > 0, not {args.time_limit:g}')
+    try:
+        experiment = load_experiment(args.experiment, top=TOP)
+        engine = args.engine or experiment.engine
+        if engine == 'direct':
+            if args.layout:
+                raise ValueError('--layout: the direct engine runs every node in one '
+                                 'process; leave --layout out or use --engine ros')
+            if args.clock == 'realtime':
+                raise ValueError('--clock realtime: the direct engine runs in lockstep only')
+            if args.domain_id is not None:
+                raise ValueError('--domain-id: the direct engine uses no ROS domain')
+            experiment = dataclasses.replace(experiment, engine='direct', clock='lockstep',
+                                             layout=None)
+        else:
+            experiment = dataclasses.replace(
+                experiment, engine='ros', clock=args.clock or experiment.clock,
+                layout=args.layout or experiment.layout)
+        output = os.path.abspath(args.output or experiment.output)
+        log = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
+        show = False if args.no_progress else None
+        if engine == 'direct':
+            # Built first: a run that cannot build its first step writes nothing.
+            run = DirectRun(experiment, output, time_limit=args.time_limit,
+                            show_progress=show, log=log)
+        prepare_output(output, args.overwrite)
+    except ValueError as error:
+        return refuse(str(error))
+    if engine == 'direct':
+        return run.execute()
+    run = Run(experiment, output, domain_id=args.domain_id, time_limit=args.time_limit,
+              show_progress=show, log=log)
+    try:
+        return run.execute()
+    except RuntimeError as error:  # no free domain id
+        return refuse(str(error))
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,591 @@
+"""
+One recorded experiment: start every node as its own process, run, stop, analyse.
+
+`Run` is what ``scripts/cfc-run`` does. In order:
+
+1. Everything the run needs is validated (`experiment.load_experiment`) before anything
+   is written; the run folder is created only then.
+2. The run gets a ROS domain of its own (`domain.claim_domain`) and discovery stays on
+   this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``).
+3. The recorder starts first, then a dynamics node per vehicle, a follower per follower,
+   the monitor and the leader, each a process with its own log in ``logs/``.
+4. A readiness barrier waits until every node has matched its inputs and the recorder
+   records every topic, then calls the leader's ``start`` service.
+5. Progress (simulated time, leader progress, potential energy) is shown until the
+   leader is done, the time limit passes, a node dies, or the user presses Ctrl-C.
+6. Shutdown in order, the recorder last (SIGINT, SIGTERM, SIGKILL on timeouts).
+7. From the bag alone: ``metrics.json`` and the figures. ``run.json`` says how the run
+   ended; the bag is kept in every case.
+"""
+
+import json
+import math
+import os
+import shutil
+import signal
+import sys
+import time
+
+from cfc_common.lockstep import ACK_TOPIC, START_SERVICE
+from cfc_common.topics import CLOCK_TOPIC
+from cfc_msgs.msg import FormationEnergy, LeaderProgress
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from std_srvs.srv import Trigger
+import yaml
+
+from .analysis import compute_metrics, read_run
+from .bag import recover_bag
+from .domain import claim_domain
+from .plots import plot_run
+from .processes import executable, NodeProcess, stop_all
+from .shm import files_of, remove_unused
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+READY_TIMEOUT = 60.0
+# After a node dies the others run on this long [s], so their reaction (braking) is
+# recorded before everything is stopped.
+FAILURE_GRACE = 3.0
+# Resident memory and CPU time of every process are sampled this often [s] (run.json,
+# "memory" [s, KiB] and "cpu" [s, CPU s]).
+MEMORY_PERIOD = 5.0
+RECORDER = 'recorder'
+RECORDER_NODE = 'cfc_recorder'
+# In lockstep, a run whose simulated time stands still this long [s, wall] has stalled.
+STALL_TIMEOUT = 30.0
+
+
+class Interrupted(Exception):
+    """The user asked the run to stop (SIGINT or SIGTERM to the orchestrator)."""
+
+
+def prepare_output(folder, overwrite):
+    """
+    Make an empty run folder; refuse one that already holds a run unless ``overwrite``.
+
+    Raises
+    ------
+    ValueError
+        If the folder holds files and ``overwrite`` is false.
+
+    """
+    if os.path.exists(folder) and os.listdir(folder):
+        if not overwrite:
+            raise ValueError(f'{folder}: output folder already holds a run '
+                             f'(use --overwrite to replace it)')
+        shutil.rmtree(folder)
+    os.makedirs(os.path.join(folder, 'logs'), exist_ok=True)
+
+
+class Run:
+    """A recorded experiment, from start to figures."""
+
+    def __init__(self, experiment, output, domain_id=None, show_progress=None,
+                 time_limit=None, log=print):
+        self.experiment = experiment
+        self.output = os.path.abspath(output)
+        self.requested_domain = domain_id
+        self.time_limit = time_limit or experiment.time_limit
+        self.show_progress = sys.stderr.isatty() if show_progress is None else show_progress
+        self.log = log
+        self.processes = []
+        self.failures = []
+        self.status = 'starting'
+        self.sim_time = 0.0
+        self.progress = None
+        self.energy = None
+        self._interrupted = False
+        self.shm_files = {}
+        self.memory = {}
+        self.cpu = {}
+        self._last_sample = None
+
+    # -- set-up -------------------------------------------------------------------------
+
+    def _env(self):
+        env = dict(os.environ)
+        env['ROS_DOMAIN_ID'] = str(self.domain.domain_id)
+        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        env.pop('ROS_LOCALHOST_ONLY', None)
+        env['PYTHONUNBUFFERED'] = '1'
+        env['RCUTILS_COLORIZED_OUTPUT'] = '0'
+        return env
+
+    def _node(self, name, argv):
+        process = NodeProcess(name, argv, self._env(),
+                              os.path.join(self.output, 'logs', f'{name}.log'))
+        self.processes.append(process)
+        return process
+
+    def _plan(self):
+        experiment = self.experiment
+        formation = experiment.formation
+        lockstep = experiment.clock == 'lockstep'
+        common = ['--params-file', experiment.vehicle_file]
+        if lockstep:
+            common += ['-p', 'use_sim_time:=true', '-p', 'lockstep:=true']
+        recorder = self._node(RECORDER, [
+            sys.executable, '-m', 'cfc_bringup.record_main', os.path.join(self.output, 'bag'),
+            *(['--ros-args', '-p', 'use_sim_time:=true', '-p', 'lockstep:=true']
+              if lockstep else [])])
+        # (robot, executable, ROS arguments) of every node of the formation.
+        nodes = []
+        for name, (x, y, yaw) in experiment.initial_poses().items():
+            nodes.append((name, 'vehicle_sim', [
+                '--ros-args', '-r', f'__ns:=/{name}', *common,
+                '-p', f'initial_x:={x!r}', '-p', f'initial_y:={y!r}',
+                '-p', f'initial_yaw:={yaw!r}']))
+        gains = [arg for key, value in experiment.follower_parameters().items()
+                 for arg in ('-p', f'{key}:={_ros_value(value)}')]
+        for name in formation.followers:
+            nodes.append((name, 'follower', [
+                '--ros-args', '-r', f'__ns:=/{name}', *common,
+                '-p', f'formation_file:={experiment.formation_file}',
+                '-p', f'damping:={str(experiment.damping).lower()}', *gains]))
+        nodes.append((None, 'formation_monitor', [
+            '--ros-args', *common, '-p', f'formation_file:={experiment.formation_file}']))
+        nodes.append((formation.leader, 'leader', [
+            '--ros-args', '-r', f'__ns:=/{formation.leader}', *common,
+            '-p', f'waypoint_file:={experiment.trajectory_file}',
+            '-p', f'speed_profile.cruise_speed:={experiment.cruise_speed!r}']))
+        groups = self._layout(nodes)
+        # Stopped in this order: the clock, the leader, the followers, the monitor, the
+        # vehicles, the recorder last, so it records everything up to the end.
+        self.stop_order = groups + [[recorder]]
+        self.participants = [_node_name(robot, name) for robot, name, _ in nodes]
+        self.clock = None
+        if lockstep:
+            self.clock = self._node('lockstep_clock', [
+                executable('lockstep_clock'), '--ros-args',
+                '-p', f'participants:={json.dumps(self.participants)}',
+                '-p', f'lagging:={json.dumps(["/" + RECORDER_NODE])}',
+                '-p', f'end_time:={self.time_limit!r}'])
+            self.stop_order.insert(0, [self.clock])
+        self.recorder = recorder
+
+    def _layout(self, nodes):
+        """Group the nodes into processes; return the groups in their stopping order."""
+        layout = self.experiment.layout
+        leader = self.experiment.formation.leader
+
+        def order(robot, executable):
+            # leader, followers, monitor, vehicles
+            if executable == 'leader':
+                return 0
+            return {'follower': 1, 'formation_monitor': 2, 'vehicle_sim': 3}[executable]
+
+        if layout == 'node':
+            processes = {}
+            for robot, executable_name, arguments in nodes:
+                name = executable_name if robot is None else f'{robot}.{executable_name}'
+                processes.setdefault(order(robot, executable_name), []).append(self._node(
+                    name, [executable(executable_name), *arguments]))
+            return [processes[key] for key in sorted(processes)]
+        if layout == 'single':
+            return [[self._container('nodes', nodes)]]
+        robots = {}
+        for robot, executable_name, arguments in nodes:
+            robots.setdefault(robot, []).append((robot, executable_name, arguments))
+        groups = [[self._container(leader, robots.pop(leader))]]
+        monitor = robots.pop(None)
+        groups.append([self._container(robot, members) for robot, members in robots.items()])
+        groups.append([self._container('formation_monitor', monitor)])
+        return groups
+
+    def _container(self, name, nodes):
+        spec = os.path.join(self.output, 'logs', f'{name}.nodes.json')
+        with open(spec, 'w') as handle:
+            json.dump([{'executable': executable_name, 'arguments': arguments}
+                       for _, executable_name, arguments in nodes], handle, indent=2)
+        return self._node(name, [sys.executable, '-m', 'cfc_bringup.container', name, spec])
+
+    # -- the run ------------------------------------------------------------------------
+
+    def _on_signal(self, signum, frame):
+        self._interrupted = True
+
+    def _check(self):
+        if self._interrupted:
+            raise Interrupted()
+        for process in self.processes:
+            if process.died():
+                self.failures.append(f'{process.name} exited with code {process.poll()} '
+                                     f'(log: {process.log_path})')
+        if self.failures:
+            raise RuntimeError('; '.join(self.failures))
+
+    def _sample(self, force=False):
+        """Note each process's shared-memory files and resident memory, now and then."""
+        now = time.monotonic()
+        if not force and self._last_sample is not None \
+                and now - self._last_sample < MEMORY_PERIOD:
+            return
+        self._last_sample = now
+        for process in self.processes:
+            if process.pid is None or process.poll() is not None:
+                continue
+            self.shm_files.setdefault(process.name, set()).update(files_of(process.pid))
+            rss = _resident_kib(process.pid)
+            if rss is not None:
+                self.memory.setdefault(process.name, []).append(
+                    [round(now - self.started, 1), rss])
+            cpu = _cpu_seconds(process.pid)
+            if cpu is not None:
+                self.cpu.setdefault(process.name, []).append(
+                    [round(now - self.started, 2), round(cpu, 2)])
+
+    def _spin(self, seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=min(0.05, max(end - time.monotonic(), 0.0)))
+
+    def _missing_inputs(self):
+        """Return what is not matched yet, or an empty list when every node is ready."""
+        node = self.node
+        formation = self.experiment.formation
+        missing = []
+
+        def subscribers(topic):
+            return {(info.node_namespace, info.node_name)
+                    for info in node.get_subscriptions_info_by_topic(topic)}
+
+        for name in formation.vehicles:
+            if node.count_publishers(f'/{name}/pose') == 0:
+                missing.append(f'/{name}/pose has no publisher')
+            if node.count_subscribers(f'/{name}/command') == 0:
+                missing.append(f'/{name}/command has no subscriber')
+            if node.count_publishers(f'/{name}/command') == 0:
+                missing.append(f'/{name}/command has no publisher')
+        for follower in formation.followers:
+            for neighbour in set(formation.neighbours_of(follower)) | {formation.leader}:
+                if (f'/{follower}', 'follower') not in subscribers(f'/{neighbour}/pose'):
+                    missing.append(f'{follower} does not receive /{neighbour}/pose')
+        if node.count_publishers('/formation/energy') == 0:
+            missing.append('/formation/energy has no publisher')
+        recorded = {topic for topic, _ in node.get_topic_names_and_types()
+                    if ('/', 'cfc_recorder') in subscribers(topic)}
+        for topic in self.expected_topics():
+            if topic not in recorded:
+                missing.append(f'the recorder does not record {topic}')
+        if not self.start_client.service_is_ready():
+            missing.append(f'/{formation.leader}/start is not available')
+        if self.clock is not None:
+            if not self.clock_client.service_is_ready():
+                missing.append(f'{START_SERVICE} is not available')
+            acknowledging = {f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+                             for info in node.get_publishers_info_by_topic(ACK_TOPIC)}
+            for name in self.participants + ['/' + RECORDER_NODE]:
+                if name not in acknowledging:
+                    missing.append(f'{name} does not acknowledge steps yet')
+            ticking = subscribers(CLOCK_TOPIC)
+            for name in formation.vehicles:
+                if (f'/{name}', 'vehicle_sim') not in ticking:
+                    missing.append(f'/{name}/vehicle_sim does not receive {CLOCK_TOPIC}')
+        return missing
+
+    def expected_topics(self):
+        formation = self.experiment.formation
+        topics = ['/formation/energy', f'/{formation.leader}/path',
+                  f'/{formation.leader}/progress']
+        for name in formation.vehicles:
+            topics += [f'/{name}/pose', f'/{name}/odom', f'/{name}/vehicle_state',
+                       f'/{name}/command']
+        topics += [f'/{name}/formation_force' for name in formation.followers]
+        if self.experiment.clock == 'lockstep':
+            topics.append(CLOCK_TOPIC)
+        return topics
+
+    def _wait_until_ready(self):
+        deadline = time.monotonic() + READY_TIMEOUT
+        while True:
+            self._check()
+            missing = self._missing_inputs()
+            if not missing:
+                return
+            if time.monotonic() > deadline:
+                raise RuntimeError(f'nodes not ready after {READY_TIMEOUT:g} s: '
+                                   + '; '.join(missing[:5]))
+            self._spin(0.1)
+
+    def _call_start(self, client, what):
+        future = client.call_async(Trigger.Request())
+        deadline = time.monotonic() + 10.0
+        while not future.done():
+            self._check()
+            if time.monotonic() > deadline:
+                raise RuntimeError(f'the {what} did not answer its start service')
+            self._spin(0.05)
+        if not future.result().success:
+            raise RuntimeError(f'the {what} refused to start: {future.result().message}')
+
+    def _on_progress(self, message):
+        self.progress = message
+        t = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+        if self.start_stamp is None:
+            self.start_stamp = t
+        self.sim_time = t - self.start_stamp
+
+    def _on_energy(self, message):
+        self.energy = message.potential_energy
+
+    def _drive(self):
+        display = ProgressDisplay(self.experiment.name, self.show_progress, self.log)
+        last_advance = (time.monotonic(), self.sim_time)
+        try:
+            while True:
+                self._check()
+                self._spin(0.1)
+                if self.sim_time != last_advance[1]:
+                    last_advance = (time.monotonic(), self.sim_time)
+                elif self.clock is not None and \
+                        time.monotonic() - last_advance[0] > STALL_TIMEOUT:
+                    raise RuntimeError(f'lockstep stalled at {self.sim_time:.2f} s for '
+                                       f'{STALL_TIMEOUT:g} s (log: {self.clock.log_path})')
+                self._sample()
+                display.show(self.sim_time, self.progress.fraction if self.progress else 0.0,
+                             self.energy)
+                if self.progress is not None and self.progress.done:
+                    self.status = 'completed'
+                    if self.clock is None:
+                        self._spin(0.5)  # let the final states reach the recorder
+                    return
+                if self.sim_time >= self.time_limit:
+                    self.status = 'time limit'
+                    return
+        finally:
+            display.close()
+
+    def _clean_shared_memory(self):
+        """Remove the shared-memory files of our processes that were killed."""
+        killed = set()
+        for process in self.processes:
+            code = process.poll()
+            if code is not None and code < 0:  # ended by a signal: SIGKILL, SIGSEGV, ...
+                killed |= self.shm_files.get(process.name, set())
+        return remove_unused(killed)
+
+    def _shutdown(self):
+        results = {}
+        for group in self.stop_order:
+            results.update(stop_all(group))
+        return results
+
+    def execute(self):
+        """Run the experiment; return the exit code."""
+        started = self.started = time.monotonic()
+        previous = {sig: signal.signal(sig, self._on_signal)
+                    for sig in (signal.SIGINT, signal.SIGTERM)}
+        self.domain = claim_domain(self.requested_domain)
+        message = None
+        try:
+            self._plan()
+            with open(os.path.join(self.output, 'config.yaml'), 'w') as handle:
+                resolved = self.experiment.resolved()
+                resolved.update(output=self.output, domain_id=self.domain.domain_id,
+                                time_limit=self.time_limit)
+                yaml.safe_dump(resolved, handle, sort_keys=False)
+            self.log(f'{self.experiment.name}: {len(self.experiment.formation.vehicles)} '
+                     f'vehicles on ROS domain {self.domain.domain_id}; run folder {self.output}')
+            self.recorder.start()
+            for group in self.stop_order[:-1][::-1]:
+                for process in group:
+                    process.start()
+            self._write_record({'experiment': self.experiment.name, 'status': 'running',
+                                'domain_id': self.domain.domain_id,
+                                'nodes': {p.name: {'pid': p.pid} for p in self.processes}})
+            self.context = rclpy.Context()
+            rclpy.init(context=self.context, domain_id=self.domain.domain_id,
+                       signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+            self.node = rclpy.create_node('cfc_orchestrator', context=self.context)
+            self.executor = SingleThreadedExecutor(context=self.context)
+            self.executor.add_node(self.node)
+            leader = self.experiment.formation.leader
+            self.start_stamp = None
+            self.node.create_subscription(LeaderProgress, f'/{leader}/progress',
+                                          self._on_progress, 10)
+            self.node.create_subscription(FormationEnergy, '/formation/energy',
+                                          self._on_energy, 10)
+            self.start_client = self.node.create_client(Trigger, f'/{leader}/start')
+            self.clock_client = self.node.create_client(Trigger, START_SERVICE)
+            self._wait_until_ready()
+            self._sample(force=True)
+            self.log(f'{self.experiment.name}: every node ready after '
+                     f'{time.monotonic() - started:.1f} s; starting the leader')
+            self._call_start(self.start_client, 'leader')
+            if self.clock is not None:
+                # After the leader: in lockstep it starts driving at the first step.
+                self._call_start(self.clock_client, 'lockstep clock')
+            self._drive()
+            self._sample(force=True)
+        except Interrupted:
+            self.status = 'interrupted'
+            message = 'interrupted by a signal'
+        except RuntimeError as error:
+            self.status = 'failed'
+            message = str(error)
+            self.log(f'{self.experiment.name}: {message}')
+            if self.failures:
+                # Let the other nodes react (brake to rest) while the recorder records it.
+                try:
+                    self._spin(FAILURE_GRACE)
+                except Exception:  # noqa: B902 (shutting down anyway)
+                    pass
+        finally:
+            if getattr(self, 'context', None) is not None:
+                self.node.destroy_node()
+                rclpy.try_shutdown(context=self.context)
+            stopping = time.monotonic()
+            stopped = self._shutdown()
+            self.shutdown_time = time.monotonic() - stopping
+            self.removed_shm = self._clean_shared_memory()
+            self.domain.release()
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+        return self._finish(stopped, message, time.monotonic() - started)
+
+    def _write_record(self, record):
+        write_record(self.output, record)
+
+    def _finish(self, stopped, message, wall_time):
+        bag = os.path.join(self.output, 'bag')
+        record = {'experiment': self.experiment.name, 'status': self.status,
+                  'message': message, 'wall_time': round(wall_time, 3),
+                  'simulated_time': round(self.sim_time, 3),
+                  'domain_id': self.domain.domain_id,
+                  'nodes': {p.name: {'pid': p.pid, 'stopped': stopped.get(p.name)}
+                            for p in self.processes},
+                  'failures': self.failures,
+                  'shutdown_time': round(self.shutdown_time, 3),
+                  'removed_shared_memory': self.removed_shm,
+                  'memory': self.memory, 'cpu': self.cpu,
+                  'engine': 'ros', 'clock': self.experiment.clock,
+                  'layout': self.experiment.layout}
+        if not os.path.exists(os.path.join(bag, 'metadata.yaml')) and os.path.isdir(bag):
+            # The recorder was killed: make a complete bag of what it wrote.
+            try:
+                recover_bag(bag)
+                record['bag_recovered'] = True
+                self.log(f'{self.experiment.name}: the recorder did not close the bag; '
+                         f'recovered what it wrote')
+            except (OSError, ValueError) as error:
+                record['bag_recovered'] = f'failed: {error}'
+        return finish_run(self.output, self.experiment, self.status, message, record,
+                          wall_time, self.sim_time, self.log)
+
+
+def finish_run(output, experiment, status, message, record, wall_time, sim_time, log):
+    """
+    Analyse the bag of a finished run (metrics.json, figures), write run.json, report.
+
+    Shared by both engines. Returns the exit code of the status.
+    """
+    bag = os.path.join(output, 'bag')
+    if not os.path.exists(os.path.join(bag, 'metadata.yaml')):
+        record['bag'] = 'incomplete: the recorder did not close it (scripts/cfc-bag recover)'
+    else:
+        record['bag'] = bag
+        try:
+            data = read_run(bag)
+            metrics = compute_metrics(data, experiment.settle_time)
+            metrics['status'] = status
+            with open(os.path.join(output, 'metrics.json'), 'w') as handle:
+                json.dump(_plain(metrics), handle, indent=2)
+            plot_run(data, os.path.join(output, 'figures'), experiment.name)
+        except Exception as error:  # noqa: B902 (the run record says what went wrong)
+            record['analysis_error'] = f'{type(error).__name__}: {error}'
+    code = {'completed': EXIT_OK, 'time limit': EXIT_OK,
+            'interrupted': EXIT_INTERRUPTED}.get(status, EXIT_FAILED)
+    record['exit_code'] = code
+    write_record(output, record)
+    summary = f'{experiment.name}: {status}'
+    if message:
+        summary += f': {message}'
+    log(summary + f' ({wall_time:.1f} s wall, {sim_time:.1f} s simulated)')
+    log(f'  bag:     {bag}')
+    if os.path.isdir(os.path.join(output, 'figures')):
+        log(f'  figures: {os.path.join(output, "figures")}')
+    if os.path.exists(os.path.join(output, 'metrics.json')):
+        log(f'  metrics: {os.path.join(output, "metrics.json")}')
+    return code
+
+
+def write_record(output, record):
+    """Write ``run.json`` atomically."""
+    path = os.path.join(output, 'run.json')
+    with open(path + '.tmp', 'w') as handle:
+        json.dump(record, handle, indent=2)
+    os.replace(path + '.tmp', path)
+
+
+class ProgressDisplay:
+    """A progress bar on a terminal (tqdm), else a line every 10 s of wall time."""
+
+    def __init__(self, name, show, log):
+        self.name = name
+        self.log = log
+        self.bar = None
+        self.last_print = time.monotonic()
+        if show:
+            from tqdm import tqdm
+            self.bar = tqdm(total=100, unit='%', bar_format='{l_bar}{bar}| {postfix}',
+                            desc=name, file=sys.stderr)
+
+    @staticmethod
+    def line(name, sim_time, fraction, energy):
+        energy = '-' if energy is None else f'{energy:8.4f} J'
+        return (f'{name}: t {sim_time:6.1f} s  leader {100.0 * fraction:5.1f} %  '
+                f'potential energy {energy}')
+
+    def show(self, sim_time, fraction, energy):
+        text = self.line(self.name, sim_time, fraction, energy)
+        if self.bar is not None:
+            self.bar.n = round(100.0 * fraction, 1)
+            self.bar.set_postfix_str(text.split(': ', 1)[1])
+        elif time.monotonic() - self.last_print >= 10.0:
+            self.log(text)
+            self.last_print = time.monotonic()
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _node_name(robot, executable_name):
+    """Return the fully qualified name of a node of the formation."""
+    return f'/{executable_name}' if robot is None else f'/{robot}/{executable_name}'
+
+
+def _ros_value(value):
+    """Return a parameter value as ``-p name:=value`` takes it (YAML)."""
+    return str(value).lower() if isinstance(value, bool) else repr(value)
+
+
+def _resident_kib(pid):
+    try:
+        with open(f'/proc/{pid}/status') as handle:
+            for line in handle:
+                if line.startswith('VmRSS:'):
+                    return int(line.split()[1])
+    except OSError:
+        return None
+    return None
+
+
+def _cpu_seconds(pid):
+    """Return the CPU time [s] a process has used (user and system), or None."""
+    try:
+        with open(f'/proc/{pid}/stat') as handle:
+            fields = handle.read().rsplit(')', 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def _plain(value):
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value

@@ -1,0 +1,1 @@
+"""What every cfc node shares: main, parameters, QoS, conversions, topics, message builders."""

@@ -1,0 +1,149 @@
+"""
+The messages of cfc, built from the cores' outputs.
+
+One builder per message, used by the nodes and by the direct engine alike, so both
+publish the very same fields.
+
+Every builder takes plain values or a core's output (`cfc_core.vehicle_core`,
+`cfc_core.leader_core`, `cfc_core.follower_core`, `cfc_core.monitor_core`) and stamps
+with the instant it was computed for (integer nanoseconds of the run's clock).
+"""
+
+from builtin_interfaces.msg import Time
+from cfc_msgs.msg import (EdgeForce, EdgeState, FormationEnergy, FormationForce,
+                          LeaderProgress, VehicleCommand, VehicleState)
+from geometry_msgs.msg import PoseStamped, Vector3
+from nav_msgs.msg import Odometry, Path
+
+from .conversions import yaw_to_quaternion
+from .topics import body_frame, WORLD_FRAME
+
+# Spacing of the poses of the published path [m].
+PATH_SPACING = 0.25
+
+
+def time_message(t_ns):
+    """Return builtin_interfaces/Time of integer nanoseconds."""
+    sec, nanosec = divmod(int(t_ns), 1_000_000_000)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def _set_pose(pose, x, y, yaw):
+    pose.position.x, pose.position.y = x, y
+    o = pose.orientation
+    o.x, o.y, o.z, o.w = yaw_to_quaternion(yaw)
+
+
+def pose_message(sample):
+    """Return the geometry_msgs/PoseStamped (frame map) of a `VehicleSample`."""
+    message = PoseStamped()
+    message.header.stamp = time_message(sample.t_ns)
+    message.header.frame_id = WORLD_FRAME
+    _set_pose(message.pose, sample.x, sample.y, sample.yaw)
+    return message
+
+
+def odometry_message(sample, vehicle):
+    """
+    Return the nav_msgs/Odometry of a `VehicleSample` of ``vehicle``.
+
+    Pose in map; twist in the body frame ``<vehicle>/base_link`` (REP-105): forward
+    speed and yaw rate.
+    """
+    message = Odometry()
+    message.header.stamp = time_message(sample.t_ns)
+    message.header.frame_id = WORLD_FRAME
+    message.child_frame_id = body_frame(vehicle)
+    _set_pose(message.pose.pose, sample.x, sample.y, sample.yaw)
+    message.twist.twist.linear.x = sample.speed
+    message.twist.twist.angular.z = sample.yaw_rate
+    return message
+
+
+def vehicle_state_message(sample, vehicle):
+    """Return the cfc_msgs/VehicleState of a `VehicleSample` of ``vehicle``."""
+    message = VehicleState(
+        speed=sample.speed, steering_angle=sample.steering_angle,
+        steering_rate=sample.steering_rate,
+        commanded_throttle_force=sample.commanded_throttle_force,
+        throttle_force=sample.throttle_force, friction_force=sample.friction_force,
+        generalized_mass=sample.generalized_mass,
+        command_timed_out=sample.command_timed_out,
+        dropped_commands=sample.dropped_commands)
+    message.header.stamp = time_message(sample.t_ns)
+    message.header.frame_id = body_frame(vehicle)
+    return message
+
+
+def command_message(t_ns, throttle_force, steering_angle):
+    """Return a cfc_msgs/VehicleCommand [N, rad] stamped with the state it answers."""
+    message = VehicleCommand(throttle_force=float(throttle_force),
+                             steering_angle=float(steering_angle))
+    message.header.stamp = time_message(t_ns)
+    return message
+
+
+def _vector(array):
+    return Vector3(x=float(array[0]), y=float(array[1]), z=0.0)
+
+
+def formation_force_message(follower, step):
+    """Return the cfc_msgs/FormationForce of a following `FollowerStep` of ``follower``."""
+    forces = step.forces
+    message = FormationForce(
+        vehicle=follower,
+        edges=[EdgeForce(neighbour=edge.neighbour,
+                         linear_spring=_vector(edge.linear_spring),
+                         torsional_spring=_vector(edge.torsional_spring),
+                         damper=_vector(edge.damper)) for edge in forces.edges],
+        resultant=_vector(forces.resultant), desired_speed=step.desired_speed,
+        desired_heading=step.desired_heading, dropped_poses=step.dropped_poses)
+    message.header.stamp = time_message(step.t_ns)
+    message.header.frame_id = WORLD_FRAME
+    return message
+
+
+def progress_message(step, frame_id):
+    """Return the cfc_msgs/LeaderProgress of a `LeaderStep` (path frame ``frame_id``)."""
+    message = LeaderProgress(
+        arc_length=step.arc_length, path_length=step.path_length, fraction=step.fraction,
+        cross_track_error=step.cross_track_error, done=step.done)
+    message.header.stamp = time_message(step.t_ns)
+    message.header.frame_id = frame_id
+    return message
+
+
+def path_message(path, t_ns, spacing=PATH_SPACING):
+    """Return the nav_msgs/Path of a `cfc_core.path.Path`, a pose every ``spacing`` m."""
+    message = Path()
+    message.header.frame_id = path.frame_id
+    message.header.stamp = time_message(t_ns)
+    _, xs, ys, headings, _ = path.sample_uniform(spacing)
+    for x, y, heading in zip(xs, ys, headings):
+        pose = PoseStamped()
+        pose.header.frame_id = path.frame_id
+        _set_pose(pose.pose, float(x), float(y), float(heading))
+        message.poses.append(pose)
+    return message
+
+
+def path_points(message):
+    """Return the [(x, y), ...] of a nav_msgs/Path."""
+    return [(p.pose.position.x, p.pose.position.y) for p in message.poses]
+
+
+def energy_message(step):
+    """Return the cfc_msgs/FormationEnergy of a `MonitorStep`."""
+    energy = step.energy
+    message = FormationEnergy(
+        potential_energy=float(energy.potential_energy),
+        torsional_energy=float(energy.torsional_energy),
+        edges=[EdgeState(vehicle_a=e.a, vehicle_b=e.b, length=float(e.length),
+                         desired_length=float(e.desired_length),
+                         free_length_error=float(e.free_length_error),
+                         potential_energy=float(e.potential_energy))
+               for e in energy.edges],
+        dropped_poses=step.dropped_poses)
+    message.header.stamp = time_message(step.t_ns)
+    message.header.frame_id = WORLD_FRAME
+    return message

@@ -1,0 +1,99 @@
+"""
+The one ``main()`` of every cfc node: start-up errors, spinning and shutdown.
+
+Every package's console script calls `run_node`, so the choice of executor and the
+signal handling live here once. The executor is rclpy's EventsExecutor, driven by a
+loop of ``spin_once``: in these wheels its ``spin()`` keeps a core busy and ignores
+SIGINT and SIGTERM, while the ``spin_once`` loop idles and turns both into exceptions
+(shared/ENVIRONMENT.md). It costs about half of what the SingleThreadedExecutor does
+per 100 Hz node: with it on every node, the recorder of a 5-robot run (still on the
+SingleThreadedExecutor, see scripts/cfc_bringup/record_main.py) received 100 % of the
+messages, against 91-99 % when every node ran the SingleThreadedExecutor.
+
+Bad start-up input (a parameter out of range, an unreadable parameter file, an invalid
+configuration) prints one line naming the node and exits with 2; SIGINT and SIGTERM shut
+the node down cleanly with exit code 0.
+"""
+
+import re
+import sys
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+EXIT_BAD_INPUT = 2
+
+
+def _one_line(error):
+    # rcl appends source locations (", at /project/src/...") that mean nothing to a user.
+    text = re.split(r', at /', str(error))[0]
+    return ' '.join(text.split())
+
+
+def run_node(node_factory, name, args=None):
+    """
+    Initialise rclpy, build the node with ``node_factory()``, spin it, shut down.
+
+    Parameters
+    ----------
+    node_factory : callable
+        Returns the node; may raise ValueError or ParameterException on bad input.
+    name : str
+        The executable's name, prefixed to error messages.
+    args : list of str, optional
+        Command-line arguments (``--ros-args ...``); default ``sys.argv``.
+
+    Returns
+    -------
+    int
+        The process exit code.
+
+    """
+    return run_nodes([(name, node_factory)], name, args)
+
+
+def run_nodes(factories, name, args=None):
+    """
+    Like `run_node`, for several nodes in one process and one executor.
+
+    ``factories`` is a list of (label, factory); an error names the process and the
+    label of the node that refused its input.
+    """
+    try:
+        rclpy.init(args=args)
+    except _rclpy.RCLError as error:
+        print(f'{name}: {_one_line(error)}', file=sys.stderr)
+        return EXIT_BAD_INPUT
+    nodes = []
+    try:
+        for label, factory in factories:
+            try:
+                nodes.append(factory())
+            except (ValueError, ParameterException) as error:
+                where = name if label == name else f'{name}: {label}'
+                print(f'{where}: {_one_line(error)}', file=sys.stderr)
+                return EXIT_BAD_INPUT
+        spin(*nodes)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def spin(*nodes, period=0.1):
+    """Spin ``nodes`` on one EventsExecutor until the context shuts down."""
+    context = nodes[0].context
+    executor = EventsExecutor(context=context)
+    for node in nodes:
+        executor.add_node(node)
+    try:
+        while context.ok():
+            executor.spin_once(timeout_sec=period)
+    finally:
+        executor.shutdown()

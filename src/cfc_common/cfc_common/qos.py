@@ -1,0 +1,37 @@
+"""
+The QoS of cfc's 100 Hz data topics (poses, odometry, states, commands, forces, energy).
+
+Reliable, volatile, keep-last 100: one second of messages at 100 Hz stays in the
+publisher's history, so a subscriber (the recorder above all) that is starved of CPU for
+a moment still receives every message. With a depth of 10 the 5-robot soak lost 0.7 %
+of the messages to the recorder on 2 cores.
+
+In lockstep (`cfc_common.lockstep`) the same topics are also transient-local, on
+both sides (`data_qos`): a step waits for its inputs, so a message sent before its
+subscriber had matched, which a volatile topic drops, would stall the run at its first
+step; transient-local hands it to the late subscriber.
+"""
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+LOCKSTEP_DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                               reliability=ReliabilityPolicy.RELIABLE,
+                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def data_qos(lockstep, realtime=DATA_QOS):
+    """Return the QoS of a data topic: ``realtime``, or the transient-local one in lockstep."""
+    return LOCKSTEP_DATA_QOS if lockstep else realtime
+
+
+# Latched: the path, published once, reaches every subscriber that joins later.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Markers: for viewers, at 10 Hz; a late one loses nothing that matters.
+MARKER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                        reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)

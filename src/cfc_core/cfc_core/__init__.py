@@ -1,0 +1,1 @@
+"""The step laws of cfc, free of ROS: vehicle, path, formation, forces, control, node cores."""

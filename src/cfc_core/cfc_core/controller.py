@@ -1,0 +1,174 @@
+"""
+The follower's two-loop controller (SPEC section 5, seed "Velocity and Force Control").
+
+The seed leaves the details open; this is how they are settled here.
+
+Outer loop, force to velocity. The PI law of the seed's second eq. 4-41 is applied to the
+resultant force *vector*: ``v_d = k_p F + k_i integral(F dt)``, a desired velocity
+vector in the world frame. In formation F = 0 and the integral alone carries the
+formation's velocity, so the follower does not stop once in formation (the seed: "the
+integral term ensures that the desired velocity does not become zero"). Because the law
+is the same in every direction, lateral and longitudinal errors are corrected alike.
+
+- Desired heading: the direction of v_d. Below ``heading_hold_speed`` v_d has no reliable
+  direction (at rest, or F and the integral nearly cancelling), so the follower holds its
+  heading: no steering chatter when the force is near zero.
+- Desired speed: ``|v_d| (1 + cos e) / 2``, e the angle from the vehicle's heading to
+  v_d. A front-steered vehicle cannot move sideways or turn in place: the lateral part
+  of v_d is reached by steering, and the speed falls smoothly as e grows, to 0 only for
+  a v_d straight behind. Taking just the component along the heading, max(0, v_d . h),
+  was tried first: a follower whose v_d swung behind it in a sharp turn stopped, could
+  then never turn, and was left behind for good (the 5-robot wedge on a racetrack with
+  90-degree corners lost a follower 96 m behind); with this law it keeps rolling slowly
+  while it steers round.
+- Clamping and anti-windup: |v_d| is limited to ``max_desired_speed`` (below the vehicle's
+  terminal speed, so the throttle is not saturated for long). The integral does not grow
+  while |v_d| is at that limit (conditional integration), nor in the lateral direction
+  while the steering is at its limit and the force pushes further into it; |k_i integral|
+  itself never exceeds ``max_desired_speed``.
+
+Steering: proportional on the heading error, ``phi = k_h wrap(theta_d - theta)``,
+clamped to the steering limit (the vehicle adds its rate limit).
+
+Inner loop: throttle tracks the desired speed with the shared speed loop
+(`cfc_core.speed_control.SpeedController`, its own gains).
+"""
+
+from dataclasses import dataclass, field, fields
+import math
+
+from cfc_core.model import clamp
+from cfc_core.parameters import described
+from cfc_core.speed_control import SpeedController, SpeedLoopGains
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ControllerGains:
+    """Gains and limits of the follower controller; see the module docstring."""
+
+    force_gain: float = field(default=0.7, metadata=described(
+        'k_p of v_d = k_p F + k_i int F dt [m/s per N].', 0.0, 100.0))
+    force_integral_gain: float = field(default=0.25, metadata=described(
+        'k_i of v_d = k_p F + k_i int F dt [m/s per N s].', 0.0, 100.0))
+    heading_gain: float = field(default=1.0, metadata=described(
+        'k_h: steering angle per heading error [rad/rad].', 1e-6, 100.0))
+    max_desired_speed: float = field(default=3.2, metadata=described(
+        'Limit of |v_d| [m/s]; keep it below the terminal speed f_max / (k_d m).',
+        1e-6, 100.0))
+    heading_hold_speed: float = field(default=0.1, metadata=described(
+        'Below this |v_d| [m/s] the follower holds its heading.', 0.0, 100.0))
+
+    def __post_init__(self):
+        for spec in fields(self):
+            value = getattr(self, spec.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f'{spec.name} must be a number, not {value!r}')
+            if not math.isfinite(value):
+                raise ValueError(f'{spec.name} must be finite, not {value!r}')
+            if value < 0.0:
+                raise ValueError(f'{spec.name} must be >= 0, not {value!r}')
+        for name in ('heading_gain', 'max_desired_speed'):
+            if getattr(self, name) <= 0.0:
+                raise ValueError(f'{name} must be > 0, not {getattr(self, name)!r}')
+
+
+@dataclass
+class ControlOutput:
+    """One control step's result; angles [rad], speeds [m/s], forces [N]."""
+
+    throttle_force: float
+    steering_angle: float
+    desired_speed: float
+    desired_heading: float
+    desired_velocity: np.ndarray
+    velocity_saturated: bool
+    steering_saturated: bool
+
+
+def wrap_angle(angle):
+    """Return ``angle`` wrapped to [-pi, pi] [rad]."""
+    return math.remainder(angle, 2.0 * math.pi)
+
+
+class FollowerController:
+    """The outer PI force-to-velocity loop, heading steering and inner speed loop."""
+
+    def __init__(self, gains, vehicle, speed_gains=None):
+        self.gains = gains
+        self.vehicle = vehicle
+        self.speed_loop = SpeedController(speed_gains or SpeedLoopGains(), vehicle)
+        self.integral = np.zeros(2)  # integral of F dt [N s]
+        self._last_steering_saturation = 0.0  # -1, 0 or +1
+
+    def reset(self):
+        """Forget the integral (the formation's carried velocity) and the speed loop's."""
+        self.integral = np.zeros(2)
+        self._last_steering_saturation = 0.0
+        self.speed_loop.reset()
+
+    def update(self, force, heading, speed, dt):
+        """
+        Advance the controller by ``dt`` seconds.
+
+        Parameters
+        ----------
+        force : numpy.ndarray
+            Resultant force on the follower, world frame [N].
+        heading : float
+            The follower's heading [rad].
+        speed : float
+            The follower's speed [m/s].
+        dt : float
+            Time since the last update [s]; 0 integrates nothing.
+
+        Returns
+        -------
+        ControlOutput
+
+        """
+        gains = self.gains
+        force = np.asarray(force, dtype=float)
+        forward = np.array([math.cos(heading), math.sin(heading)])
+        left = np.array([-forward[1], forward[0]])
+
+        step = force * dt
+        # Anti-windup: no lateral integration that drives steering further into its limit.
+        lateral = float(step @ left)
+        if self._last_steering_saturation * lateral > 0.0:
+            step = step - lateral * left
+        candidate = self.integral + step
+        limit = gains.max_desired_speed
+        velocity = gains.force_gain * force + gains.force_integral_gain * candidate
+        if np.hypot(*velocity) > limit and np.hypot(*candidate) > np.hypot(*self.integral):
+            candidate = self.integral  # conditional integration at the speed limit
+            velocity = gains.force_gain * force + gains.force_integral_gain * candidate
+        carried = gains.force_integral_gain * np.hypot(*candidate)
+        if carried > limit:
+            candidate = candidate * (limit / carried)
+        self.integral = candidate
+
+        magnitude = float(np.hypot(*velocity))
+        saturated = magnitude > limit
+        if saturated:
+            velocity = velocity * (limit / magnitude)
+            magnitude = limit
+
+        if magnitude < gains.heading_hold_speed:
+            desired_heading = heading
+        else:
+            desired_heading = math.atan2(velocity[1], velocity[0])
+        if magnitude > 0.0:
+            desired_speed = magnitude * (1.0 + float(velocity @ forward) / magnitude) / 2.0
+        else:
+            desired_speed = 0.0
+
+        max_steer = self.vehicle.max_steering_angle
+        raw_steering = gains.heading_gain * wrap_angle(desired_heading - heading)
+        steering = clamp(raw_steering, -max_steer, max_steer)
+        self._last_steering_saturation = (
+            0.0 if abs(raw_steering) <= max_steer else math.copysign(1.0, raw_steering))
+
+        throttle = self.speed_loop.update(desired_speed, speed, dt)
+        return ControlOutput(throttle, steering, desired_speed, desired_heading, velocity,
+                             saturated, self._last_steering_saturation != 0.0)

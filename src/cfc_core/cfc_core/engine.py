@@ -1,0 +1,136 @@
+"""
+The direct engine's closed loop: every core of a formation stepped in one process.
+
+`FormationEngine` holds a `VehicleCore` per vehicle, the `LeaderCore`, a `FollowerCore`
+per follower and the `MonitorCore`, and runs them one step of ``step_ns`` at a time in
+the order of a lockstep run over DDS (`cfc_bringup.lockstep_clock`):
+
+1. every vehicle integrates from the previous instant to the new one with the command
+   that answered its previous state (at the first step: its initial state);
+2. the leader answers its vehicle's state; every follower, once its own state and its
+   watched poses of the instant are in, answers its own;
+3. the monitor computes the energy at the instant from every pose.
+
+The cores are the ones the rclpy nodes run, with the same parameters, so a direct run
+computes the numbers a lockstep run over DDS does (`test/test_direct.py` compares them
+message for message). Nothing here knows ROS: `step` returns the cores' outputs, and
+the caller (`cfc_bringup.direct`) turns them into messages.
+"""
+
+from dataclasses import dataclass, field
+from typing import NamedTuple, Optional
+
+from .controller import ControllerGains
+from .follower_core import FollowerCore, STALE_TIMEOUT
+from .geometry import transmitted_yaw
+from .leader_core import LeaderCore, LeaderStep
+from .monitor_core import DEFAULT_MARKER_RATE, MonitorCore, MonitorStep
+from .speed_control import SpeedLoopGains
+from .tracking import PurePursuitGains, SpeedLimits
+from .vehicle_core import COMMAND_TIMEOUT, VehicleCore
+
+STEP_NS = 10_000_000  # 10 ms, the lockstep clock's step and the vehicles' update period
+
+
+@dataclass(frozen=True)
+class EngineSettings:
+    """Everything of a run the cores take, with the nodes' defaults."""
+
+    formation: object
+    path: object
+    vehicle: object  # VehicleParameters of every vehicle
+    initial_poses: dict  # name -> (x, y, yaw) [m, m, rad]
+    damping: bool = True
+    controller: ControllerGains = field(default_factory=ControllerGains)
+    speed_loop: SpeedLoopGains = field(default_factory=SpeedLoopGains)  # followers'
+    speed_limits: SpeedLimits = field(default_factory=SpeedLimits)  # the leader's
+    pure_pursuit: PurePursuitGains = field(default_factory=PurePursuitGains)
+    leader_speed_loop: SpeedLoopGains = field(default_factory=SpeedLoopGains)
+    marker_rate: float = DEFAULT_MARKER_RATE
+    command_timeout: float = COMMAND_TIMEOUT
+    stale_timeout: float = STALE_TIMEOUT
+    step_ns: int = STEP_NS
+
+
+class EngineStep(NamedTuple):
+    """The outputs of every core at one instant."""
+
+    t_ns: int
+    vehicles: dict  # name -> VehicleSample
+    leader: LeaderStep
+    followers: dict  # name -> FollowerStep
+    monitor: Optional[MonitorStep]
+
+
+class FormationEngine:
+    """
+    Every core of a formation, stepped together.
+
+    Raises ValueError (from the cores) on settings they refuse, before any step.
+    """
+
+    def __init__(self, settings):
+        formation = settings.formation
+        missing = set(formation.vehicles) - set(settings.initial_poses)
+        if missing:
+            raise ValueError(f'no initial pose for {", ".join(sorted(missing))}')
+        self.settings = settings
+        self.formation = formation
+        self.step_ns = int(settings.step_ns)
+        self.vehicles = {name: VehicleCore(settings.vehicle, *settings.initial_poses[name],
+                                           dt_ns=self.step_ns,
+                                           command_timeout=settings.command_timeout)
+                         for name in formation.vehicles}
+        self.leader_name = formation.leader
+        # A lockstep run starts the leader before the clock: it drives from the start.
+        self.leader = LeaderCore(settings.path, settings.vehicle,
+                                 pursuit_gains=settings.pure_pursuit,
+                                 speed_limits=settings.speed_limits,
+                                 speed_gains=settings.leader_speed_loop, started=True)
+        self.followers = {name: FollowerCore(formation, name, settings.vehicle,
+                                             settings.controller, settings.speed_loop,
+                                             damping=settings.damping,
+                                             stale_timeout=settings.stale_timeout)
+                          for name in formation.followers}
+        self.monitor = MonitorCore(formation, settings.marker_rate)
+        self.t_ns = None  # the instant of the last step
+
+    def take_path(self, points):
+        """Give the monitor the published path's points (as the path topic would)."""
+        self.monitor.take_path(points)
+
+    def step(self):
+        """Advance every core by one step (the first call: the initial instant)."""
+        t_ns = 0 if self.t_ns is None else self.t_ns + self.step_ns
+        samples, headings = {}, {}
+        for name, core in self.vehicles.items():
+            if core.started:
+                core.advance(t_ns)
+            else:
+                core.start(t_ns)
+            sample = samples[name] = core.sample()
+            # The heading as the pose and odometry messages carry it to the other nodes.
+            headings[name] = transmitted_yaw(sample.yaw)
+        self.t_ns = t_ns
+
+        leader_sample = samples[self.leader_name]
+        leader = self.leader.update(t_ns, leader_sample.x, leader_sample.y,
+                                    headings[self.leader_name], leader_sample.speed)
+        self.vehicles[self.leader_name].take_command(t_ns, leader.throttle_force,
+                                                     leader.steering_angle)
+        followers = {}
+        for name, core in self.followers.items():
+            own = samples[name]
+            core.take_own_state(t_ns, own.x, own.y, headings[name], own.speed)
+            for watched in core.watched:
+                sample = samples[watched]
+                core.take_pose(watched, t_ns, sample.x, sample.y, headings[watched])
+            step = core.update(t_ns)
+            self.vehicles[name].take_command(t_ns, step.throttle_force, step.steering_angle)
+            followers[name] = step
+
+        monitor = self.monitor
+        for name, sample in samples.items():
+            monitor.take_pose(name, t_ns, sample.x, sample.y, headings[name])
+        return EngineStep(t_ns, samples, leader, followers, monitor.poll(gated=True))
+

@@ -1,0 +1,371 @@
+"""
+The formation model: vehicles, their desired places, and the springs and dampers between them.
+
+This module is the one owner of the formation (SPEC section 4): the followers compute
+their forces from it, the monitor its energy, the orchestrator the initial poses.
+
+A formation file (YAML) has these keys; units are SI, positions are in the leader's body
+frame (x forward, y left, origin at the leader's rear-axle centre)::
+
+    name: wedge3                      # optional; defaults to the file's stem
+    description: ...                  # optional
+    leader: leader                    # the vehicle that follows the path
+    positions:                        # desired position of every vehicle [m]
+      leader: [0.0, 0.0]              #   the leader's must be [0, 0] (or left out)
+      f1: [-4.330127, 2.5]
+      f2: [-4.330127, -2.5]
+    edges:                            # linear springs (seed 4-29) with dampers (4-41)
+      - {vehicles: [f1, leader], k: 1.0, c: 0.2}
+      - {vehicles: [f1, f2], k: 1.0, c: 0.2, desired_length: 5.0}  # else from positions
+    torsional_springs:                # seed 4-30/4-31; each sits on an edge
+      - {follower: f1, reference: leader, k_t: 3.0}
+
+Every follower needs at least one edge, and the graph must connect every follower to the
+leader. A torsional spring's desired direction is that of its edge in the desired
+formation (follower to reference), turned by the leader's current heading.
+"""
+
+from dataclasses import dataclass, replace
+import math
+import os
+
+from cfc_core.yaml_io import check_keys, load_yaml
+
+_TOP_KEYS = {'name', 'description', 'leader', 'positions', 'edges', 'torsional_springs'}
+_EDGE_KEYS = {'vehicles', 'k', 'c', 'desired_length'}
+_TORSION_KEYS = {'follower', 'reference', 'k_t'}
+
+
+@dataclass(frozen=True)
+class Edge:
+    """
+    A linear spring and a damper between two vehicles.
+
+    Attributes
+    ----------
+    a, b : str
+        The two vehicles; the edge vector L_ab points from ``a`` to ``b``.
+    spring_constant : float
+        k [N/m], >= 0.
+    damping : float
+        c [N s/m], >= 0.
+    desired_length : float
+        DL, the spring's free length [m], > 0.
+
+    """
+
+    a: str
+    b: str
+    spring_constant: float
+    damping: float
+    desired_length: float
+
+    def other(self, name):
+        """Return the vehicle at the other end of the edge from ``name``."""
+        return self.b if name == self.a else self.a
+
+
+@dataclass(frozen=True)
+class TorsionalSpring:
+    """
+    A torsional spring holding the direction of the edge from ``follower`` to ``reference``.
+
+    Attributes
+    ----------
+    follower : str
+        The vehicle the spring pushes.
+    reference : str
+        The vehicle at the other end of its edge.
+    constant : float
+        k_t [N m/rad], >= 0.
+    desired_direction : tuple of float
+        Unit vector from the follower's desired position to the reference's, in the
+        leader's body frame.
+
+    """
+
+    follower: str
+    reference: str
+    constant: float
+    desired_direction: tuple
+
+
+@dataclass(frozen=True)
+class Formation:
+    """
+    A formation: desired positions, the leader, and a graph of springs and dampers.
+
+    Attributes
+    ----------
+    name : str
+        Name of the formation.
+    leader : str
+        The vehicle that follows the path.
+    positions : dict
+        Vehicle name -> (x, y) desired position in the leader's body frame [m], in the
+        file's order; the leader first.
+    edges : tuple of Edge
+        In the file's order.
+    torsional_springs : tuple of TorsionalSpring
+        In the file's order.
+
+    """
+
+    name: str
+    leader: str
+    positions: dict
+    edges: tuple
+    torsional_springs: tuple = ()
+    description: str = ''
+
+    @property
+    def vehicles(self):
+        """Names of all vehicles, the leader first."""
+        return list(self.positions)
+
+    @property
+    def followers(self):
+        """Names of the followers, in the file's order."""
+        return [name for name in self.positions if name != self.leader]
+
+    def edges_of(self, name):
+        """Return the edges that touch vehicle ``name``."""
+        return [edge for edge in self.edges if name in (edge.a, edge.b)]
+
+    def neighbours_of(self, name):
+        """Return the vehicles joined to ``name`` by an edge, in edge order."""
+        return [edge.other(name) for edge in self.edges_of(name)]
+
+    def torsional_springs_of(self, name):
+        """Return the torsional springs that push vehicle ``name``."""
+        return [spring for spring in self.torsional_springs if spring.follower == name]
+
+    def without_damping(self):
+        """Return the same formation with every damper constant set to zero."""
+        return replace(self, edges=tuple(replace(edge, damping=0.0) for edge in self.edges))
+
+    def world_positions(self, leader_x, leader_y, leader_yaw):
+        """Return name -> world (x, y) of every vehicle's desired place [m]."""
+        cos_yaw, sin_yaw = math.cos(leader_yaw), math.sin(leader_yaw)
+        return {name: (leader_x + cos_yaw * x - sin_yaw * y, leader_y + sin_yaw * x + cos_yaw * y)
+                for name, (x, y) in self.positions.items()}
+
+
+def _number(value, where, minimum=0.0, strict=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f'{where} must be a number, not {value!r}')
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f'{where} must be finite, not {value!r}')
+    if value < minimum or (strict and value == minimum):
+        relation = '>' if strict else '>='
+        raise ValueError(f'{where} must be {relation} {minimum:g}, not {value:g}')
+    return value
+
+
+def _require_keys(mapping, keys, where):
+    for key in keys:
+        if key not in mapping:
+            raise ValueError(f'{where}: missing key {key!r}')
+
+
+def _check_vehicles(names, positions, where):
+    for name in names:
+        if name not in positions:
+            raise ValueError(f'{where}: unknown vehicle {name!r} '
+                             f'(known: {", ".join(positions)})')
+
+
+def build_formation(document, source='formation'):
+    """
+    Build and validate a Formation from a parsed formation document (see module doc).
+
+    Parameters
+    ----------
+    document : dict
+        The parsed YAML.
+    source : str
+        Names the document in error messages (a file path).
+
+    Raises
+    ------
+    ValueError
+        One line starting with ``source`` that names the offending key, vehicle or edge.
+
+    """
+    check_keys(document, _TOP_KEYS, source)
+    _require_keys(document, ('leader', 'positions', 'edges'), source)
+    leader = document['leader']
+    if not isinstance(leader, str) or not leader:
+        raise ValueError(f'{source}: leader must be a vehicle name')
+
+    raw_positions = document['positions']
+    if not isinstance(raw_positions, dict) or not raw_positions:
+        raise ValueError(f'{source}: positions must map vehicle names to [x, y]')
+    positions = {leader: (0.0, 0.0)}
+    for name, position in raw_positions.items():
+        where = f'{source}: positions.{name}'
+        if not isinstance(name, str) or not name.replace('_', '').isalnum() \
+                or not name[0].isalpha():
+            raise ValueError(f'{where}: a vehicle name must be letters, digits and _ '
+                             f'starting with a letter (it names a ROS namespace)')
+        if not isinstance(position, (list, tuple)) or len(position) != 2:
+            raise ValueError(f'{where} must be [x, y]')
+        x, y = (_number(value, where, minimum=-math.inf) for value in position)
+        if name == leader:
+            if (x, y) != (0.0, 0.0):
+                raise ValueError(f'{where} must be [0, 0]: positions are in the leader frame')
+            continue
+        positions[name] = (x, y)
+    if len(positions) < 2:
+        raise ValueError(f'{source}: a formation needs at least one follower')
+    by_place = {}
+    for name, place in positions.items():
+        if place in by_place:
+            raise ValueError(f'{source}: positions.{name} is the same place as '
+                             f'{by_place[place]}')
+        by_place[place] = name
+
+    edges = []
+    seen = {}
+    raw_edges = document['edges']
+    if not isinstance(raw_edges, list):
+        raise ValueError(f'{source}: edges must be a list')
+    for index, raw in enumerate(raw_edges, start=1):
+        where = f'{source}: edges[{index}]'
+        check_keys(raw, _EDGE_KEYS, where)
+        _require_keys(raw, ('vehicles', 'k'), where)
+        pair = raw['vehicles']
+        if not isinstance(pair, list) or len(pair) != 2:
+            raise ValueError(f'{where}: vehicles must be a list of two vehicle names')
+        a, b = pair
+        _check_vehicles(pair, positions, where)
+        if a == b:
+            raise ValueError(f'{where}: an edge needs two different vehicles, not {a!r} twice')
+        key = frozenset((a, b))
+        if key in seen:
+            raise ValueError(f'{where}: duplicate edge {a}-{b} (also edges[{seen[key]}])')
+        seen[key] = index
+        spring = _number(raw['k'], f'{where}.k')
+        damping = _number(raw.get('c', 0.0), f'{where}.c')
+        derived = math.dist(positions[a], positions[b])
+        desired = _number(raw.get('desired_length', derived), f'{where}.desired_length',
+                          strict=True)
+        edges.append(Edge(a, b, spring, damping, desired))
+
+    for name in positions:
+        if name != leader and not any(name in (edge.a, edge.b) for edge in edges):
+            raise ValueError(f'{source}: follower {name!r} has no edge')
+    reached, frontier = {leader}, [leader]
+    while frontier:
+        current = frontier.pop()
+        for edge in edges:
+            if current in (edge.a, edge.b) and edge.other(current) not in reached:
+                reached.add(edge.other(current))
+                frontier.append(edge.other(current))
+    unreached = [name for name in positions if name not in reached]
+    if unreached:
+        raise ValueError(f'{source}: follower {unreached[0]!r} is not connected to the leader '
+                         f'by any chain of edges')
+
+    springs = []
+    raw_springs = document.get('torsional_springs') or []
+    if not isinstance(raw_springs, list):
+        raise ValueError(f'{source}: torsional_springs must be a list')
+    seen_springs = set()
+    for index, raw in enumerate(raw_springs, start=1):
+        where = f'{source}: torsional_springs[{index}]'
+        check_keys(raw, _TORSION_KEYS, where)
+        _require_keys(raw, ('follower', 'reference', 'k_t'), where)
+        follower, reference = raw['follower'], raw['reference']
+        _check_vehicles((follower, reference), positions, where)
+        if follower == leader:
+            raise ValueError(f'{where}: the leader {leader!r} follows the path, not a spring')
+        if frozenset((follower, reference)) not in seen:
+            raise ValueError(f'{where}: no edge {follower}-{reference} for the spring to sit on')
+        if (follower, reference) in seen_springs:
+            raise ValueError(f'{where}: duplicate torsional spring {follower}->{reference}')
+        seen_springs.add((follower, reference))
+        constant = _number(raw['k_t'], f'{where}.k_t')
+        dx = positions[reference][0] - positions[follower][0]
+        dy = positions[reference][1] - positions[follower][1]
+        norm = math.hypot(dx, dy)
+        springs.append(TorsionalSpring(follower, reference, constant, (dx / norm, dy / norm)))
+
+    name = document.get('name', os.path.splitext(os.path.basename(source))[0])
+    return Formation(name=str(name), leader=leader, positions=positions, edges=tuple(edges),
+                     torsional_springs=tuple(springs),
+                     description=str(document.get('description', '')))
+
+
+def load_formation(path):
+    """Read and validate a formation file; raise ValueError of one line on bad input."""
+    return build_formation(load_yaml(path), source=str(path))
+
+
+def generate_formation(shape, count, follow_distance=5.0, follow_angle=math.radians(30.0),
+                       spring_constant=None, torsional_constant=None, damping=0.2,
+                       name=None):
+    """
+    Return the seed's wedge or vee for any number of vehicles, as a formation document.
+
+    Followers stand in ranks on two rays from the leader at ``follow_angle`` to its rear
+    axis (wedge) or front axis (vee): rank r holds f(2r-1) on the left ray and f(2r) on
+    the right one, at r times the follow distance (SPEC section 4: 3 robots use rank 1,
+    5 robots ranks 1 and 2). Edges: f1-L, f2-L, f1-f2 in rank 1 and, for every later
+    rank, each follower to the one ahead of it on its ray and the pair across the rank
+    (for 5 robots exactly the seed's 1-L, 2-L, 1-2, 1-3, 2-4, 3-4). Every follower has a
+    torsional spring on its edge toward the leader's side.
+
+    Parameters
+    ----------
+    shape : {'wedge', 'vee'}
+        Followers behind (wedge) or ahead of (vee) the leader.
+    count : int
+        Number of vehicles, the leader included (>= 2).
+    follow_distance : float
+        Distance between neighbours along a ray [m].
+    follow_angle : float
+        Angle of the rays from the leader's axis [rad].
+    spring_constant, torsional_constant, damping : float, optional
+        k [N/m], k_t [N m/rad], c [N s/m]; k and k_t default to the seed's Table 5-2
+        (wedge: 1, 3) or 5-3 (vee: 2, 6).
+    name : str, optional
+        Defaults to ``<shape><count>``.
+
+    Returns
+    -------
+    dict
+        A formation document; `build_formation` turns it into a Formation.
+
+    """
+    if shape not in ('wedge', 'vee'):
+        raise ValueError(f"shape must be 'wedge' or 'vee', not {shape!r}")
+    if isinstance(count, bool) or not isinstance(count, int) or count < 2:
+        raise ValueError(f'count must be an integer >= 2, not {count!r}')
+    stiff = shape == 'vee'
+    spring_constant = (2.0 if stiff else 1.0) if spring_constant is None else spring_constant
+    torsional_constant = (6.0 if stiff else 3.0) if torsional_constant is None \
+        else torsional_constant
+    along = math.cos(follow_angle) * (1.0 if shape == 'vee' else -1.0)
+    across = math.sin(follow_angle)
+    positions = {'leader': [0.0, 0.0]}
+    edges, springs = [], []
+
+    def add_edge(a, b):
+        edges.append({'vehicles': [a, b], 'k': spring_constant, 'c': damping})
+
+    for index in range(1, count):
+        rank = (index + 1) // 2
+        side = 1.0 if index % 2 == 1 else -1.0
+        name_i = f'f{index}'
+        positions[name_i] = [round(rank * follow_distance * along, 9),
+                             round(side * rank * follow_distance * across, 9)]
+        ahead = 'leader' if rank == 1 else f'f{index - 2}'
+        add_edge(name_i, ahead)
+        springs.append({'follower': name_i, 'reference': ahead, 'k_t': torsional_constant})
+        if index % 2 == 0:
+            add_edge(f'f{index - 1}', name_i)
+    # This order is the seed's for 5 robots: 1-L, 2-L, 1-2, 1-3, 2-4, 3-4.
+    return {'name': name or f'{shape}{count}', 'leader': 'leader', 'positions': positions,
+            'edges': edges, 'torsional_springs': springs}

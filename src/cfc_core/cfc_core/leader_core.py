@@ -1,0 +1,95 @@
+"""
+The step law of the leader, free of ROS: start, hold, drive the path, done.
+
+`LeaderCore.update` takes the leader vehicle's state at ``t`` (every odometry message is
+one control step) and returns its command and its progress along the path:
+
+- before `start` it holds the vehicle at rest (brakes while it moves, else no force);
+- once started it drives with `cfc_core.tracking.LeaderController` (pure pursuit, speed
+  profile, speed loop);
+- it is *done* once the controller has finished the path and the vehicle stands still.
+"""
+
+import math
+from typing import NamedTuple
+
+from .tracking import LeaderController
+from .vehicle_core import seconds
+
+
+class LeaderStep(NamedTuple):
+    """The leader's output for one instant: command [N, rad] and progress [m]."""
+
+    t_ns: int
+    throttle_force: float
+    steering_angle: float
+    arc_length: float
+    path_length: float
+    fraction: float
+    cross_track_error: float
+    done: bool
+    just_done: bool  # done at this step for the first time
+
+
+class LeaderCore:
+    """
+    The leader's state: started, done, and its `LeaderController`.
+
+    Parameters
+    ----------
+    path : cfc_core.path.Path
+        The path to follow.
+    vehicle : cfc_core.parameters.VehicleParameters
+        The leader's vehicle.
+    pursuit_gains, speed_limits, speed_gains
+        As `LeaderController` takes them.
+    started : bool
+        Drive at once instead of holding until `start`.
+
+    """
+
+    def __init__(self, path, vehicle, pursuit_gains=None, speed_limits=None,
+                 speed_gains=None, started=False):
+        self.path = path
+        self.vehicle = vehicle
+        self.controller = LeaderController(path, vehicle, pursuit_gains=pursuit_gains,
+                                           speed_limits=speed_limits, speed_gains=speed_gains)
+        self.started = bool(started)
+        self.done = False
+        self.last_t = None  # [s] of the last control step
+
+    def start(self):
+        """Start driving; return False if it was already driving."""
+        was = self.started
+        self.started = True
+        return not was
+
+    def update(self, t_ns, x, y, yaw, speed):
+        """
+        Return the `LeaderStep` for the vehicle's state at ``t_ns``, or None.
+
+        None (and nothing changes) for a non-finite state.
+        """
+        if not all(math.isfinite(value) for value in (x, y, yaw, speed)):
+            return None
+        t = seconds(t_ns)
+        dt = None if self.last_t is None else t - self.last_t
+        self.last_t = t
+        just_done = False
+        if self.started and dt is not None and dt > 0.0:
+            output = self.controller.update(x, y, yaw, speed, dt)
+            throttle, steering = float(output.throttle_force), float(output.steering_angle)
+            arc_length, cross_track = output.arc_length, output.cross_track_error
+            if output.finished and speed <= 0.0 and not self.done:
+                self.done = just_done = True
+        else:
+            # Before the start: hold at rest.
+            throttle = -self.vehicle.max_throttle_force if speed > 0.0 else 0.0
+            steering = 0.0
+            arc_length, _, cross_track = self.path.closest((x, y))
+        length = float(self.path.length)
+        return LeaderStep(
+            t_ns=int(t_ns), throttle_force=throttle, steering_angle=steering,
+            arc_length=float(arc_length), path_length=length,
+            fraction=float(min(max(arc_length / length, 0.0), 1.0)),
+            cross_track_error=float(cross_track), done=self.done, just_done=just_done)

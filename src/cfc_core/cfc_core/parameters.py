@@ -1,0 +1,171 @@
+"""
+Physical parameters of one front-steered vehicle (SPEC section 2, seed Table 5-1).
+
+`VehicleParameters` is the one owner of these numbers: the dynamics node declares its ROS
+parameters from the fields below (description and range included), the orchestrator and
+the tests build it from the same YAML file, and nothing else holds a copy.
+"""
+
+from dataclasses import asdict, dataclass, field, fields
+import math
+
+from .yaml_io import load_yaml
+
+_NOT_IN_SEED = ' (not in the seed: SPEC section 2)'
+
+# Parameters of the dynamics node that are not vehicle parameters; a parameter file may
+# hold them beside the vehicle's.
+NODE_PARAMETERS = ('update_rate', 'command_timeout', 'initial_x', 'initial_y', 'initial_yaw',
+                   'use_sim_time')
+
+
+def described(description, low=None, high=None):
+    """
+    Return dataclass field metadata: a description with units, and an inclusive range.
+
+    `cfc_common.ros_parameters.declare_dataclass` declares each such field as a ROS
+    parameter with this description and range; every parameter dataclass of the
+    project uses it.
+    """
+    return {'description': description, 'range': (low, high)}
+
+
+@dataclass(frozen=True)
+class VehicleParameters:
+    """
+    Parameters of the tricycle model of a front-steered vehicle.
+
+    The reference point is the centre of the rear axle; the centre of mass is half a
+    wheelbase ahead of it. All values are SI.
+    """
+
+    mass: float = field(default=75.0, metadata=described(
+        'Vehicle mass m [kg] (seed Table 5-1).', 1e-3, 1e5))
+    wheelbase: float = field(default=1.0, metadata=described(
+        'Wheelbase L, rear axle to front wheel [m] (seed Table 5-1).', 1e-3, 100.0))
+    max_throttle_force: float = field(default=50.0, metadata=described(
+        'Largest throttle or brake force |f| [N] (seed Table 5-1).', 1e-6, 1e6))
+    max_speed: float = field(default=5.0, metadata=described(
+        'Hard speed limit [m/s] (seed Table 5-1).', 1e-6, 100.0))
+    friction_coefficient: float = field(default=0.2, metadata=described(
+        'Dynamic friction k_d [1/s], viscous: f_friction = k_d m V (seed Table 5-1).',
+        0.0, 100.0))
+    max_steering_angle: float = field(default=math.radians(30.0), metadata=described(
+        'Steering limit phi_max [rad], strictly below pi/2' + _NOT_IN_SEED, 1e-6, 1.5707))
+    max_steering_rate: float = field(default=1.0, metadata=described(
+        'Steering rate limit [rad/s]' + _NOT_IN_SEED, 1e-6, 100.0))
+    body_width: float = field(default=0.6, metadata=described(
+        'Body width W [m], for the default yaw inertia' + _NOT_IN_SEED, 0.0, 100.0))
+    yaw_inertia: float = field(default=0.0, metadata=described(
+        'Yaw inertia Izz about the centre of mass [kg m^2]; 0 derives m (L^2 + W^2) / 12'
+        + _NOT_IN_SEED, 0.0, 1e7))
+    allow_reverse: bool = field(default=False, metadata=described(
+        'Whether a negative throttle force may drive the vehicle backwards; if false, '
+        'braking stops it at rest.'))
+
+    def __post_init__(self):
+        for spec in fields(self):
+            value = getattr(self, spec.name)
+            if spec.type is bool or spec.type == 'bool':
+                if not isinstance(value, bool):
+                    raise ValueError(f'{spec.name} must be true or false, not {value!r}')
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f'{spec.name} must be a number, not {value!r}')
+            if not math.isfinite(value):
+                raise ValueError(f'{spec.name} must be finite, not {value!r}')
+        for name in ('mass', 'wheelbase', 'max_throttle_force', 'max_speed',
+                     'max_steering_angle', 'max_steering_rate'):
+            if getattr(self, name) <= 0.0:
+                raise ValueError(f'{name} must be > 0, not {getattr(self, name)!r}')
+        for name in ('friction_coefficient', 'body_width', 'yaw_inertia'):
+            if getattr(self, name) < 0.0:
+                raise ValueError(f'{name} must be >= 0, not {getattr(self, name)!r}')
+        if self.max_steering_angle >= math.pi / 2:
+            raise ValueError(
+                f'max_steering_angle must be below pi/2 (90 deg), where the model is '
+                f'singular, not {self.max_steering_angle!r} '
+                f'({math.degrees(self.max_steering_angle):.1f} deg)')
+
+    @property
+    def izz(self):
+        """Yaw inertia about the centre of mass [kg m^2]: given, or m (L^2 + W^2) / 12."""
+        if self.yaw_inertia > 0.0:
+            return self.yaw_inertia
+        return self.mass * (self.wheelbase ** 2 + self.body_width ** 2) / 12.0
+
+    @property
+    def min_turning_radius(self):
+        """Radius of the tightest turn of the rear-axle centre, L / tan(phi_max) [m]."""
+        return self.wheelbase / math.tan(self.max_steering_angle)
+
+    @property
+    def terminal_speed(self):
+        """Speed at which full throttle balances friction, f_max / (k_d m) [m/s]."""
+        if self.friction_coefficient == 0.0:
+            return math.inf
+        return self.max_throttle_force / (self.friction_coefficient * self.mass)
+
+    def as_dict(self):
+        """Return the parameters as a plain dict, in field order."""
+        return asdict(self)
+
+    @classmethod
+    def from_mapping(cls, values):
+        """
+        Build from a mapping of field names to values; unknown keys are refused.
+
+        Raises
+        ------
+        ValueError
+            On an unknown key (naming it and the known ones) or an invalid value.
+
+        """
+        known = {spec.name for spec in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f'unknown vehicle parameter {unknown[0]!r} '
+                             f'(known: {", ".join(sorted(known))})')
+        converted = {}
+        for spec in fields(cls):
+            if spec.name in values:
+                value = values[spec.name]
+                # YAML writes 75 for 75.0; accept integers for float fields.
+                if spec.type in (float, 'float') and isinstance(value, int) \
+                        and not isinstance(value, bool):
+                    value = float(value)
+                converted[spec.name] = value
+        return cls(**converted)
+
+
+def load_vehicle_parameters(path, node_name=None):
+    """
+    Read vehicle parameters from a ROS 2 parameter file.
+
+    The file is the one a node takes with ``--params-file``: a block
+    ``<node or /**>: ros__parameters: {...}``. The block of ``node_name`` (e.g.
+    ``/f1/vehicle_sim``) wins over ``/**``. Keys of the node itself (`NODE_PARAMETERS`)
+    are left to the node; any other unknown key is refused, so a typo never passes.
+
+    Raises
+    ------
+    ValueError
+        One line naming the file, on a missing or malformed file or a bad value.
+
+    """
+    document = load_yaml(path)
+    if not isinstance(document, dict):
+        raise ValueError(f'{path}: expected a mapping of node names to ros__parameters')
+    values = {}
+    for key in ('/**', node_name):
+        block = document.get(key) if key else None
+        if block is None:
+            continue
+        if not isinstance(block, dict) or not isinstance(block.get('ros__parameters'), dict):
+            raise ValueError(f'{path}: {key}: expected a ros__parameters mapping')
+        values.update(block['ros__parameters'])
+    try:
+        return VehicleParameters.from_mapping(
+            {key: value for key, value in values.items() if key not in NODE_PARAMETERS})
+    except ValueError as error:
+        raise ValueError(f'{path}: {error}') from None

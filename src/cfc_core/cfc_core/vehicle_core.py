@@ -1,0 +1,160 @@
+"""
+The step law of one vehicle's simulator, free of ROS: take commands, advance to ``t``.
+
+`VehicleCore` holds the state of `cfc_core.model` and integrates it in fixed steps of
+``dt`` with the latest valid command. Time is always passed in (integer nanoseconds),
+never read from a clock, so the same core runs in the ``vehicle_sim`` node (real time
+or lockstep) and in the direct engine (`cfc_core.engine`):
+
+- `take_command` keeps a finite command and the time it counts from; a non-finite one is
+  dropped and counted.
+- `advance` integrates whole steps up to ``t``. In every step the command counts as
+  timed out when it is older than ``command_timeout`` (or there is none yet); the
+  vehicle then brakes with the full force.
+- `sample` gives what the vehicle publishes at its current instant.
+"""
+
+import math
+from typing import NamedTuple
+
+from . import model
+from .parameters import VehicleParameters
+
+NS_PER_S = 1_000_000_000
+# Without a valid command for this long [s], the vehicle brakes to rest.
+COMMAND_TIMEOUT = 0.2
+
+
+def seconds(t_ns):
+    """Return integer nanoseconds as float seconds, as ``sec + nanosec * 1e-9``."""
+    sec, nanosec = divmod(int(t_ns), NS_PER_S)
+    return sec + nanosec * 1e-9
+
+
+class VehicleSample(NamedTuple):
+    """What a vehicle reports at one instant (SI units, map frame, angles in rad)."""
+
+    t_ns: int
+    x: float
+    y: float
+    yaw: float
+    speed: float
+    steering_angle: float
+    yaw_rate: float
+    steering_rate: float
+    commanded_throttle_force: float
+    throttle_force: float
+    friction_force: float
+    generalized_mass: float
+    command_timed_out: bool
+    dropped_commands: int
+
+
+class VehicleCore:
+    """
+    One simulated vehicle: state, held command, command timeout.
+
+    Parameters
+    ----------
+    params : VehicleParameters
+        The vehicle.
+    x, y, yaw : float
+        Initial pose of the rear axle [m, m, rad], map frame; must be finite.
+    dt_ns : int
+        Integration step [ns], > 0.
+    command_timeout : float
+        A command older than this [s] is timed out: the vehicle brakes to rest.
+
+    """
+
+    def __init__(self, params, x, y, yaw, dt_ns, command_timeout):
+        if not isinstance(params, VehicleParameters):
+            raise ValueError('params must be VehicleParameters')
+        if not all(math.isfinite(value) for value in (x, y, yaw)):
+            raise ValueError('initial pose must be finite')
+        if int(dt_ns) <= 0:
+            raise ValueError(f'dt must be > 0 ns, not {dt_ns}')
+        if not command_timeout > 0.0:
+            raise ValueError(f'command_timeout must be > 0 s, not {command_timeout!r}')
+        self.params = params
+        self.state = model.make_state(x=x, y=y, yaw=yaw)
+        self.dt_ns = int(dt_ns)
+        self.dt = self.dt_ns / NS_PER_S
+        self.timeout_ns = int(round(command_timeout * NS_PER_S))
+        self.t_ns = None  # the instant of self.state; None until `start`
+        self.command = (0.0, 0.0)
+        self.command_ns = None  # when the latest valid command counts from
+        self.dropped_commands = 0
+        self.timed_out = True
+        self.throttle_force = 0.0
+        self.steering_rate = 0.0
+
+    @property
+    def started(self):
+        return self.t_ns is not None
+
+    def start(self, t_ns):
+        """Set the instant of the current state to ``t_ns`` (the first step, or a restart)."""
+        self.t_ns = int(t_ns)
+
+    def take_command(self, t_ns, throttle_force, steering_angle):
+        """
+        Hold a command [N, rad] from ``t_ns`` on; return False if it was dropped.
+
+        ``t_ns`` is the command's stamp in lockstep, its time of receipt in real time.
+        """
+        if not (math.isfinite(throttle_force) and math.isfinite(steering_angle)):
+            self.dropped_commands += 1
+            return False
+        self.command = (float(throttle_force), float(steering_angle))
+        self.command_ns = int(t_ns)
+        return True
+
+    def has_command_for(self, t_ns):
+        """Return whether a command of instant ``t_ns`` or later has been taken."""
+        return self.command_ns is not None and self.command_ns >= t_ns
+
+    def advance(self, t_ns, max_steps=None):
+        """
+        Integrate whole steps of ``dt`` from the current instant toward ``t_ns``.
+
+        ``round((t_ns - t) / dt)`` steps are integrated; with ``max_steps``, a larger
+        backlog is cut to the last ``max_steps`` steps (the time before is skipped).
+        Returns (steps integrated, steps skipped); the instant is then ``t_ns`` rounded
+        to whole steps. Before `start`, or for a ``t_ns`` in the past, nothing moves.
+        """
+        if self.t_ns is None or t_ns <= self.t_ns:
+            return 0, 0
+        steps = int(round((t_ns - self.t_ns) / self.dt_ns))
+        skipped = 0
+        if max_steps is not None and steps > max_steps:
+            skipped = steps - max_steps
+            self.t_ns += skipped * self.dt_ns
+            steps = max_steps
+        for _ in range(steps):
+            self.t_ns += self.dt_ns
+            self._step()
+        return steps, skipped
+
+    def _step(self):
+        self.timed_out = (self.command_ns is None
+                          or self.t_ns - self.command_ns > self.timeout_ns)
+        throttle, steering = self.command
+        if self.timed_out:
+            throttle = -self.params.max_throttle_force
+        self.state, self.throttle_force, self.steering_rate = model.step(
+            self.state, throttle, steering, self.dt, self.params)
+
+    def sample(self):
+        """Return the `VehicleSample` of the current instant."""
+        x, y, yaw, speed, steer = (float(value) for value in self.state)
+        params = self.params
+        return VehicleSample(
+            t_ns=self.t_ns, x=x, y=y, yaw=yaw, speed=speed, steering_angle=steer,
+            yaw_rate=speed * math.tan(steer) / params.wheelbase,
+            steering_rate=float(self.steering_rate),
+            commanded_throttle_force=self.command[0],
+            throttle_force=float(self.throttle_force),
+            friction_force=float(model.friction_force(speed, params)),
+            generalized_mass=float(model.generalized_mass(steer, params)),
+            command_timed_out=self.timed_out, dropped_commands=self.dropped_commands)
