@@ -1,13 +1,15 @@
-"""The follower controller, alone and in closed loop with the vehicle model (no DDS)."""
+"""The follower controller, alone and in the closed loop of the direct engine (no DDS)."""
 
 import math
 import os
 
 from cfc_core.controller import ControllerGains, FollowerController
 from cfc_core.energy import orientation_error
+from cfc_core.engine import EngineSettings, FormationEngine
 from cfc_core.formation import build_formation, generate_formation, load_formation
 from cfc_core.parameters import VehicleParameters
-from helpers.formation_sim import simulate
+from cfc_core.path import generate_path
+from cfc_core.tracking import SpeedLimits
 import numpy as np
 import pytest
 
@@ -104,6 +106,35 @@ def test_bad_gains_are_refused(field, value, message):
         ControllerGains(**{field: value})
 
 
+class EngineRun:
+    """What the cores of a direct-engine run output: times [s], states, energies."""
+
+    def __init__(self, formation, seconds, cruise_speed=2.0, offsets=None, damping=True):
+        # A straight road long enough for the run, the leader on the cores' own laws.
+        path = generate_path([(0.0, 0.0), (cruise_speed * seconds + 50.0, 0.0)],
+                             VEHICLE.min_turning_radius)
+        places = formation.world_positions(0.0, 0.0, 0.0)
+        offsets = offsets or {}
+        poses = {name: (x + offsets.get(name, (0.0, 0.0))[0],
+                        y + offsets.get(name, (0.0, 0.0))[1], 0.0)
+                 for name, (x, y) in places.items()}
+        engine = FormationEngine(EngineSettings(
+            formation=formation, path=path, vehicle=VEHICLE, initial_poses=poses,
+            damping=damping, speed_limits=SpeedLimits(cruise_speed=cruise_speed)))
+        self.times, self.free_length_errors = [], []
+        self.states = {name: [] for name in formation.vehicles}
+        for _ in range(int(round(seconds / DT)) + 1):
+            step = engine.step()
+            self.times.append(step.t_ns * 1e-9)
+            for name, sample in step.vehicles.items():
+                self.states[name].append((sample.x, sample.y, sample.yaw, sample.speed))
+            self.free_length_errors.append(
+                [edge.free_length_error for edge in step.monitor.energy.edges])
+
+    def array(self, name):
+        return np.array(self.states[name])
+
+
 def min_separation(run, formation):
     names = formation.vehicles
     return min(np.min(np.hypot(*(run.array(a)[:, :2] - run.array(b)[:, :2]).T))
@@ -114,7 +145,7 @@ def min_separation(run, formation):
 def test_three_robot_wedge_on_a_straight_line_holds_formation(damping):
     formation = load_formation(os.path.join(CONFIG, 'formations', 'wedge3.yaml'))
     offsets = {'f1': (0.4, -0.3), 'f2': (-0.5, 0.3)}
-    run = simulate(formation, 60.0, cruise_speed=2.5, offsets=offsets, damping=damping)
+    run = EngineRun(formation, 60.0, cruise_speed=2.5, offsets=offsets, damping=damping)
     errors = np.array(run.free_length_errors)
     settled = np.array(run.times) >= 30.0
     rms = float(np.sqrt(np.mean(errors[settled] ** 2)))
@@ -148,8 +179,8 @@ def test_without_torsional_springs_the_shape_rotates_about_the_leader():
     start = math.radians(25.0)
     free = build_formation(generate_formation('wedge', 3, torsional_constant=0.0))
     held = build_formation(generate_formation('wedge', 3))
-    free_run = simulate(free, 100.0, offsets=rotated_offsets(free, start))
-    held_run = simulate(held, 100.0, offsets=rotated_offsets(held, start))
+    free_run = EngineRun(free, 100.0, offsets=rotated_offsets(free, start))
+    held_run = EngineRun(held, 100.0, offsets=rotated_offsets(held, start))
     free_errors = np.abs(orientation_errors(free_run, free))
     held_errors = np.abs(orientation_errors(held_run, held))
     print(f'orientation error: k_t = 0 reaches {free_errors.max():.1f} deg; '

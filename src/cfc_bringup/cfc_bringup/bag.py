@@ -58,6 +58,21 @@ def qos_to_dict(qos):
     }
 
 
+def as_discovered(qos):
+    """
+    Return a `qos_to_dict` mapping as a subscriber sees the publisher's offer on the graph.
+
+    rmw reports a discovered endpoint's history as unknown with depth 0, its liveliness
+    as automatic, and a system-default (0) deadline, lifespan or lease as infinite: this
+    is what the recorder writes, so a bag written without DDS writes it too.
+    """
+    def infinite(duration):
+        return _duration(_INFINITE) if duration == {'sec': 0, 'nsec': 0} else duration
+    return dict(qos, history='unknown', depth=0, liveliness='automatic',
+                deadline=infinite(qos['deadline']), lifespan=infinite(qos['lifespan']),
+                liveliness_lease_duration=infinite(qos['liveliness_lease_duration']))
+
+
 class Topic:
     """A recorded topic: name, type, offered QoS (list of dicts), type hash, count."""
 

@@ -42,7 +42,7 @@ from rosgraph_msgs.msg import Clock
 from visualization_msgs.msg import MarkerArray
 import yaml
 
-from .bag import BagWriter, qos_to_dict
+from .bag import as_discovered, BagWriter, qos_to_dict
 from .msgdefs import type_hash
 from .runner import finish_run, ProgressDisplay, write_record
 
@@ -65,7 +65,10 @@ class _Topics:
 
     def __init__(self, writer, formation):
         self.writer = writer
-        data = qos_to_dict(LOCKSTEP_DATA_QOS)
+        def offered(profile):
+            return as_discovered(qos_to_dict(profile))
+
+        data = offered(LOCKSTEP_DATA_QOS)
         self.entries = {}
 
         def add(topic, cls, qos):
@@ -73,9 +76,9 @@ class _Topics:
             self.entries[topic] = writer.add_topic(topic, type_name, [qos],
                                                    type_hash(type_name))
 
-        add(CLOCK_TOPIC, Clock, qos_to_dict(CLOCK_QOS))
+        add(CLOCK_TOPIC, Clock, offered(CLOCK_QOS))
         leader = formation.leader
-        add(path_topic(leader), Path, qos_to_dict(LATCHED_QOS))
+        add(path_topic(leader), Path, offered(LATCHED_QOS))
         add(progress_topic(leader), LeaderProgress, data)
         for name in formation.vehicles:
             add(pose_topic(name), PoseStamped, data)
@@ -85,7 +88,7 @@ class _Topics:
         for name in formation.followers:
             add(formation_force_topic(name), FormationForce, data)
         add(ENERGY_TOPIC, FormationEnergy, data)
-        add(MARKERS_TOPIC, MarkerArray, qos_to_dict(MARKER_QOS))
+        add(MARKERS_TOPIC, MarkerArray, offered(MARKER_QOS))
 
     def write(self, topic, message, t_ns):
         self.writer.write(self.entries[topic], serialize_message(message), t_ns, t_ns)

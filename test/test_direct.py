@@ -1,0 +1,167 @@
+"""
+The direct engine: the cores in one process give the very messages the ROS graph gives.
+
+The same experiment runs in lockstep over DDS (one process per node, started by
+``scripts/cfc-run``) and on the direct engine (``cfc-run --engine direct``); every decoded
+message of every data topic (what the nodes publish: ``/rosout``, ``/parameter_events``
+and ``/clock`` aside) must be identical, stamp for stamp, and so must each topic's type,
+offered QoS and type hash in the bag.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from cfc_bringup.analysis import read_run
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+import pytest
+
+from test_system import CONFIG, experiment_file, RUN
+
+NOT_COMPARED = {'/rosout', '/parameter_events', '/clock'}
+
+
+def _stamp(message):
+    header = message.markers[0].header if hasattr(message, 'markers') else message.header
+    return header.stamp.sec * 10**9 + header.stamp.nanosec
+
+
+def decoded(run):
+    """Return {topic: (type, offered QoS, type hash, [(stamp, repr of message), ...])}."""
+    topics = {}
+    with open(os.path.join(run, 'bag', 'bag_0.mcap'), 'rb') as handle:
+        reader = make_reader(handle, decoder_factories=[DecoderFactory()])
+        for schema, channel, _, message in reader.iter_decoded_messages(
+                log_time_order=False):
+            if channel.topic in NOT_COMPARED:
+                continue
+            entry = topics.setdefault(channel.topic, (
+                schema.name, channel.metadata['offered_qos_profiles'],
+                channel.metadata['topic_type_hash'], []))
+            entry[3].append((_stamp(message), repr(message)))
+    for entry in topics.values():
+        entry[3].sort()
+    return topics
+
+
+def run(path, *args, timeout=600):
+    result = subprocess.run([*RUN, path, '--no-progress', *args], capture_output=True,
+                            text=True, timeout=timeout)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return result
+
+
+def assert_identical(ros, direct):
+    assert sorted(direct) == sorted(ros)
+    for topic, (type_name, qos, type_hash, messages) in ros.items():
+        other = direct[topic]
+        assert other[:3] == (type_name, qos, type_hash), topic
+        assert len(other[3]) == len(messages), topic
+        different = [a for a, b in zip(messages, other[3]) if a != b]
+        assert not different, f'{topic}: {len(different)} messages differ, first {different[0]}'
+
+
+@pytest.mark.timeout(900)
+@pytest.mark.parametrize('formation, trajectory, seconds', [
+    ('wedge3', 'straight', 8.0), ('wedge5', 'racetrack', 20.0)])
+def test_lockstep_over_dds_and_the_direct_engine_record_identical_messages(
+        tmp_path, formation, trajectory, seconds):
+    path = experiment_file(
+        tmp_path, formation=os.path.join(CONFIG, 'formations', f'{formation}.yaml'),
+        trajectory=os.path.join(CONFIG, 'trajectories', f'{trajectory}.yaml'),
+        time_limit=seconds, output=str(tmp_path / 'ros'))
+    run(path, '--clock', 'lockstep')
+    run(path, '--engine', 'direct', '--output', str(tmp_path / 'direct'))
+    ros, direct = decoded(tmp_path / 'ros'), decoded(tmp_path / 'direct')
+    steps = int(round(seconds / 0.01)) + 1
+    assert len(ros['/leader/pose'][3]) == steps
+    assert len(ros['/formation/markers'][3]) == int(seconds * 10) + 1
+    assert_identical(ros, direct)
+    record = json.loads((tmp_path / 'direct' / 'run.json').read_text())
+    assert (record['engine'], record['status']) == ('direct', 'time limit')
+    assert record['simulated_time'] == pytest.approx(seconds)
+    metrics = json.loads((tmp_path / 'direct' / 'metrics.json').read_text())
+    assert metrics['messages_per_topic']['/clock'] == steps
+    assert os.path.isdir(tmp_path / 'direct' / 'figures')
+    print(f'{formation} {trajectory} {seconds:g} s: direct engine {record["wall_time"]:.1f} s '
+          f'wall ({record["speed"]:g}x real time)')
+
+
+PROBE = """
+import os, sys
+from cfc_bringup.direct import DirectRun
+from cfc_bringup.experiment import load_experiment
+from cfc_bringup.runner import prepare_output
+
+def participants():
+    with open('/proc/self/maps') as handle:
+        return sum('/dev/shm/fastrtps' in line for line in handle)
+
+experiment = load_experiment(sys.argv[1])
+prepare_output(sys.argv[2], False)
+code = DirectRun(experiment, sys.argv[2], log=lambda text: None).execute()
+print('direct', code, participants())
+if sys.argv[3] == 'control':
+    import rclpy
+    rclpy.init()
+    node = rclpy.create_node('probe')
+    print('control', participants())
+"""
+
+
+def test_the_direct_engine_creates_no_dds_participant(tmp_path, ros_domain):
+    path = experiment_file(tmp_path, time_limit=1.0)
+    env = ros_domain.env()
+    result = subprocess.run([os.path.join(os.path.dirname(sys.executable), 'python'), '-c',
+                             PROBE, path, str(tmp_path / 'run'), 'control'],
+                            capture_output=True, text=True, timeout=120, env=env)
+    lines = dict(line.split(' ', 1) for line in result.stdout.splitlines()
+                 if line.startswith(('direct', 'control')))
+    assert lines['direct'] == '0 0', result.stderr[-2000:]
+    # The probe is able to see one: a participant maps Fast DDS's shared memory.
+    assert int(lines['control']) > 0
+
+
+def test_sigint_leaves_a_readable_bag_and_exit_130(tmp_path):
+    path = experiment_file(tmp_path, time_limit=300.0,
+                           trajectory=os.path.join(CONFIG, 'trajectories', 'racetrack.yaml'))
+    process = subprocess.Popen([*RUN, path, '--engine', 'direct', '--no-progress'],
+                               stderr=subprocess.PIPE, text=True)
+    for line in process.stderr:
+        if 'on the direct engine' in line:
+            break
+    time.sleep(2.0)
+    process.send_signal(signal.SIGINT)
+    process.communicate(timeout=120)
+    assert process.returncode == 130
+    record = json.loads((tmp_path / 'run' / 'run.json').read_text())
+    assert record['status'] == 'interrupted'
+    data = read_run(tmp_path / 'run' / 'bag')
+    assert len(data.poses['leader']) > 10
+    assert os.path.exists(tmp_path / 'run' / 'bag' / 'metadata.yaml')
+
+
+@pytest.mark.parametrize('settings, arguments, message', [
+    ({}, ['--engine', 'bogus'], "invalid choice: 'bogus'"),
+    ({'engine': 'direct', 'layout': 'single'}, [], 'layout: the direct engine'),
+    ({'engine': 'direct', 'clock': 'realtime'}, [], 'clock: the direct engine'),
+    ({}, ['--engine', 'direct', '--layout', 'robot'], '--layout: the direct engine'),
+    ({}, ['--engine', 'direct', '--clock', 'realtime'], '--clock realtime'),
+    ({'engine': 'warp'}, [], 'engine must be one of ros, direct'),
+    ({'formation': '/nonexistent/wedge.yaml'}, ['--engine', 'direct'], 'cannot read'),
+])
+def test_bad_engine_settings_are_one_line_exit_2_and_write_nothing(
+        tmp_path, settings, arguments, message):
+    path = experiment_file(tmp_path, **settings)
+    result = subprocess.run([*RUN, path, '--no-progress', *arguments], capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    # One line (argparse puts its usage above its own).
+    assert lines[-1].startswith('cfc-run: ') and message in lines[-1], result.stderr
+    assert 'Traceback' not in result.stderr
+    assert not (tmp_path / 'run').exists()
