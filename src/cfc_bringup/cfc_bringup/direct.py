@@ -65,6 +65,7 @@ class _Topics:
 
     def __init__(self, writer, formation):
         self.writer = writer
+
         def offered(profile):
             return as_discovered(qos_to_dict(profile))
 

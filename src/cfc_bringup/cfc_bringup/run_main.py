@@ -7,10 +7,10 @@ Run one recorded formation experiment: every robot its own ROS 2 node and proces
 
 EXPERIMENT is a file of config/experiments/ (default: wedge3_racetrack.yaml). The run
 folder (default: the experiment's output, else runs/<name>-<date>-<time>) receives the
-bag, the resolved configuration, a log per
-node, metrics.json and the figures. ``--engine direct`` runs every node's core in this
-process without middleware (`cfc_bringup.direct`), in lockstep order. Exit codes: 0 done, 1 a node failed, 2 bad input,
-130 interrupted (the bag is kept in every case).
+bag, the resolved configuration, a log per node, metrics.json and the figures.
+``--engine direct`` runs every node's core in this process without middleware
+(`cfc_bringup.direct`), in lockstep order. Exit codes: 0 done, 1 a node failed, 2 bad
+input, 130 interrupted (the bag is kept in every case).
 """
 
 import argparse
@@ -18,8 +18,8 @@ import dataclasses
 import os
 import sys
 
-from .domain import FIRST_ID, LAST_ID
 from .direct import DirectRun
+from .domain import FIRST_ID, LAST_ID
 from .experiment import CLOCKS, ENGINES, LAYOUTS, load_experiment
 from .paths import project_root
 from .runner import EXIT_BAD_INPUT, prepare_output, Run
@@ -42,7 +42,7 @@ def main():
     parser.add_argument('--time-limit', type=float,
                         help='stop after this many simulated seconds')
     parser.add_argument('--engine', choices=ENGINES,
-                        help="ros (the nodes over DDS) or direct (every core in this "
+                        help='ros (the nodes over DDS) or direct (every core in this '
                         "process, lockstep order) (default: the experiment's, else ros)")
     parser.add_argument('--clock', choices=CLOCKS,
                         help="realtime or lockstep (default: the experiment's, else realtime)")

@@ -100,7 +100,7 @@ class FormationEngine:
         self.monitor.take_path(points)
 
     def step(self):
-        """Advance every core by one step (the first call: the initial instant)."""
+        """Advance every core by one step; the first call gives the initial instant."""
         t_ns = 0 if self.t_ns is None else self.t_ns + self.step_ns
         samples, headings = {}, {}
         for name, core in self.vehicles.items():
@@ -133,4 +133,3 @@ class FormationEngine:
         for name, sample in samples.items():
             monitor.take_pose(name, t_ns, sample.x, sample.y, headings[name])
         return EngineStep(t_ns, samples, leader, followers, monitor.poll(gated=True))
-
