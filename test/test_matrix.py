@@ -251,6 +251,16 @@ def test_generated_experiments_validate_and_carry_the_clock(tmp_path):
         assert load_experiment(short[runs[0].name]).time_limit == matrix.SHORT_TIME
 
 
+def test_direct_engine_experiments_name_the_engine_and_no_clock(tmp_path):
+    runs = matrix.matrix_runs()[:2]
+    paths = matrix.write_experiments(runs, str(tmp_path), True, 'lockstep', 'direct')
+    for run in runs:
+        text = open(paths[run.name]).read()
+        assert 'engine: direct' in text and 'clock:' not in text
+        loaded = load_experiment(paths[run.name])
+        assert (loaded.engine, loaded.clock, loaded.layout) == ('direct', 'lockstep', None)
+
+
 def test_a_schema_without_the_clock_key_falls_back_to_real_time(monkeypatch):
     monkeypatch.setattr(experiment, '_KEYS', experiment._KEYS - {'clock'})
     clock, note = matrix.supported_clock('lockstep')
@@ -261,7 +271,9 @@ def test_a_schema_without_the_clock_key_falls_back_to_real_time(monkeypatch):
 @pytest.mark.parametrize('args, message', [
     (['--jobs', '0'], '--jobs must be >= 1'),
     (['--only', 'nosuchrun'], 'no run of the matrix matches'),
-    (['--clock', 'sundial'], 'invalid choice')])
+    (['--clock', 'sundial'], 'invalid choice'),
+    (['--engine', 'warp'], 'invalid choice'),
+    (['--clock', 'realtime'], 'the direct engine runs in lockstep only')])
 def test_bad_input_is_one_line_and_exit_code_2(args, message):
     done = subprocess.run([MATRIX, *args], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2
@@ -287,6 +299,7 @@ def test_short_matrix_runs_every_kind_and_reports(tmp_path):
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     assert re.search(r'wall time [0-9.]+ s', done.stdout)
     record = json.loads((folder / 'matrix.json').read_text())
+    assert record['engine'] == 'direct'
     assert sorted(run['name'] for run in record['runs']) == sorted(matrix.SHORT_RUNS)
     for run in record['runs']:
         assert run['status'] in ('completed', 'time limit'), run

@@ -2,7 +2,8 @@
 The seed's experiments in one command: every run of the matrix, side by side, and a report.
 
     scripts/cfc-matrix [--output DIR] [--jobs N] [--short] [--only NAME ...]
-                       [--clock lockstep|realtime] [--retries N] [--overwrite] [--list]
+                       [--engine direct|ros] [--clock lockstep|realtime] [--retries N]
+                       [--overwrite] [--list]
     scripts/cfc-matrix --resume DIR [--jobs N] [--retries N]
 
 The matrix (`matrix_runs`):
@@ -18,7 +19,11 @@ The matrix (`matrix_runs`):
 
 Each run is an experiment file written to ``DIR/experiments/<name>.yaml`` and run by
 ``python -m cfc_bringup.run_main`` (what ``scripts/cfc-run`` runs) into
-``DIR/runs/<name>/``, at most ``--jobs`` at once; each claims a ROS domain of its own.
+``DIR/runs/<name>/``, at most ``--jobs`` at once (default: one per core). The runs use
+the direct engine by default (``--engine direct``: every node's core in the run's
+process, no middleware, the messages of a lockstep run over DDS); ``--engine ros`` with
+``--clock lockstep|realtime`` runs the nodes over DDS, each run on a ROS domain of its
+own.
 Its output goes to ``DIR/logs/<name>.log``. A table of the matrix shows each run's
 status, simulated time and wall time. At the end ``DIR/matrix.json`` records the runs,
 `report.write_report` writes ``DIR/report.md`` and ``DIR/figures/``, and the total wall
@@ -49,7 +54,7 @@ import time
 import yaml
 
 from . import experiment as experiment_schema
-from .experiment import load_experiment
+from .experiment import ENGINES, load_experiment
 from .paths import project_root
 
 TOP = project_root()
@@ -170,7 +175,7 @@ def supported_clock(requested):
                   'the runs use real time')
 
 
-def experiment_document(run, short=False, clock=None):
+def experiment_document(run, short=False, clock=None, engine='ros'):
     """Return the experiment file's settings of ``run`` (see `cfc_bringup.experiment`)."""
     document = {
         'name': run.name,
@@ -185,12 +190,14 @@ def experiment_document(run, short=False, clock=None):
         'time_limit': SHORT_TIME if short else TIME_LIMITS[run.trajectory],
         'settle_time': SHORT_SETTLE_TIME if short else SETTLE_TIME,
     }
-    if clock is not None:
+    if engine == 'direct':
+        document['engine'] = 'direct'
+    elif clock is not None:
         document['clock'] = clock
     return document
 
 
-def write_experiments(runs, folder, short=False, clock=None):
+def write_experiments(runs, folder, short=False, clock=None, engine='ros'):
     """
     Write one experiment file per run into ``folder``/experiments and validate each.
 
@@ -204,7 +211,8 @@ def write_experiments(runs, folder, short=False, clock=None):
         with open(path, 'w') as handle:
             handle.write('# Written by scripts/cfc-matrix (cfc_bringup.matrix); '
                          'run it alone with scripts/cfc-run.\n')
-            yaml.safe_dump(experiment_document(run, short, clock), handle, sort_keys=False)
+            yaml.safe_dump(experiment_document(run, short, clock, engine), handle,
+                           sort_keys=False)
         load_experiment(path, top=TOP)
         paths[run.name] = path
     return paths
@@ -515,15 +523,19 @@ def _arguments():
         epilog='Exit codes: 0 done, 1 a run failed (with --short: or a short-mode claim '
                'failed), 2 bad input, 130 interrupted.')
     parser.add_argument('--output', help='matrix folder (default: runs/matrix-<date>-<time>)')
-    parser.add_argument('--jobs', type=int, default=2,
-                        help='runs side by side (default: %(default)s)')
+    parser.add_argument('--jobs', type=int, default=os.cpu_count() or 2,
+                        help='runs side by side (default: one per core, %(default)s)')
     parser.add_argument('--short', action='store_true',
                         help=f'one run of each kind, {SHORT_TIME:g} simulated seconds each '
                              f'(the CI smoke test)')
     parser.add_argument('--only', nargs='+', metavar='NAME',
                         help='only the runs matching these names (shell patterns)')
-    parser.add_argument('--clock', choices=CLOCKS, default='lockstep',
-                        help='simulation clock of the runs (default: %(default)s)')
+    parser.add_argument('--engine', choices=ENGINES, default='direct',
+                        help='direct (every core in one process per run) or ros (the nodes '
+                             'over DDS) (default: %(default)s)')
+    parser.add_argument('--clock', choices=CLOCKS,
+                        help='with --engine ros: simulation clock of the runs (default: '
+                             'lockstep); the direct engine runs in lockstep only')
     parser.add_argument('--retries', type=int, default=1,
                         help='run a failed run again up to this many times; the failed '
                              'attempts are kept and named in the report (default: '
@@ -549,6 +561,9 @@ def main():
 
     if args.jobs < 1:
         return refuse(f'--jobs must be >= 1, not {args.jobs}')
+    if args.engine == 'direct' and args.clock == 'realtime':
+        return refuse('--clock realtime: the direct engine runs in lockstep only '
+                      '(use --engine ros for real time)')
     if args.retries < 0:
         return refuse(f'--retries must be >= 0, not {args.retries}')
     try:
@@ -569,8 +584,9 @@ def main():
         return refuse(str(error))
     pending = sum(job.ended is None for job in jobs)
     print(f'cfc-matrix: {len(jobs)} runs{" (short)" if settings["short"] else ""}'
-          f'{f", {pending} to run" if args.resume else ""}, {args.jobs} at a time, clock '
-          f'{settings["clock"]}; matrix folder {folder}', flush=True)
+          f'{f", {pending} to run" if args.resume else ""}, {args.jobs} at a time, engine '
+          f'{settings.get("engine", "ros")}, clock {settings["clock"]}; matrix folder '
+          f'{folder}', flush=True)
     display = Display(jobs)
     interrupted = run_jobs(jobs, args.jobs, display, args.retries)
     display.close()
@@ -612,16 +628,18 @@ def main():
 
 def _start(args, runs):
     """Make the matrix folder and its experiment files; return (folder, jobs, settings)."""
-    clock, note = supported_clock(args.clock)
+    clock, note = supported_clock(args.clock or 'lockstep')
     if note:
         print(f'cfc-matrix: {note}', file=sys.stderr)
     stem = 'matrix-short' if args.short else 'matrix'
     folder = os.path.abspath(args.output or os.path.join(
         TOP, 'runs', f'{stem}-{time.strftime("%Y%m%d-%H%M%S")}'))
     prepare_folder(folder, args.overwrite)
-    files = write_experiments(runs, folder, args.short, clock)
+    files = write_experiments(runs, folder, args.short, clock, args.engine)
     settings = {'command': ' '.join(['scripts/cfc-matrix'] + sys.argv[1:]),
-                'short': args.short, 'clock': clock or 'realtime', 'jobs': args.jobs,
+                'short': args.short, 'engine': args.engine,
+                'clock': 'lockstep' if args.engine == 'direct' else clock or 'realtime',
+                'jobs': args.jobs,
                 'retries': args.retries, 'clock_note': note,
                 'date': time.strftime('%Y-%m-%d %H:%M:%S')}
     return folder, [Job(run, files[run.name], folder) for run in runs], settings

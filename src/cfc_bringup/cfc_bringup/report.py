@@ -531,7 +531,8 @@ def render(record, results, claims, figures):
     lines = [f'# cfc: the seed\'s experiments{" (short)" if short else ""}', '',
              f'Written by `{record.get("command", "scripts/cfc-matrix")}` on '
              f'{record.get("date", "?")}: {len(results)} runs, {record.get("jobs", "?")} '
-             f'side by side on {record.get("cpu_count", "?")} cores, clock '
+             f'side by side on {record.get("cpu_count", "?")} cores, engine '
+             f'`{record.get("engine", "ros")}`, clock '
              f'`{record.get("clock", "realtime")}`. The runs took '
              f'{_number(record.get("runs_wall_time"), 1)} s of wall time'
              + (f'; the whole command, this report included, {record["wall_time"]:.1f} s.'
