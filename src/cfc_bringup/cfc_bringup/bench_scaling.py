@@ -1,9 +1,9 @@
 """
-Scaling benchmark: N robots, three process layouts, real time and lockstep.
+Scaling benchmark: N robots, three process layouts, real time and lockstep; the direct engine.
 
     scripts/benchmark-scaling [--robots 3 5 10 20] [--layouts node robot single]
-                              [--clocks realtime lockstep] [--seconds 20] [--output DIR]
-                              [--json FILE]
+                              [--clocks realtime lockstep] [--direct-robots 5 20 50 100]
+                              [--seconds 20] [--output DIR] [--json FILE]
 
 Each case is a real recorded run through `cfc_bringup.runner` (the wedge of N robots from
 `cfc_core.formation.generate_formation` on the racetrack, for ``--seconds`` of
@@ -21,8 +21,13 @@ simulated time). From its ``run.json`` and its bag alone it measures:
   numbers);
 - ``memory``: the largest resident memory of one process, and the sum [MiB].
 
-Prints a Markdown table, then each target of issue 9 that the cases measured, met or
-not and by how much. Not part
+The direct engine (``--direct-robots``, layout ``direct``: every core in one process,
+full recording) gives ``rate`` as simulated seconds per wall second of its stepping and
+writing (``run.json`` ``speed``), and ``memory`` as its peak resident memory.
+``--robots 0`` or ``--direct-robots 0`` leaves that part out.
+
+Prints a Markdown table, then each target of issues 9 and 13 that the cases measured,
+met or not and by how much. Not part
 of the test suite: the default grid takes about half an hour on 2 cores.
 """
 
@@ -98,6 +103,13 @@ def measure(run):
                 followers.add(parts[0])
     result = {'status': record['status'], 'wall_time': record['wall_time'],
               'simulated_time': record['simulated_time']}
+    if record.get('engine') == 'direct':
+        peak = (record.get('peak_memory_kib') or 0) / 1024.0 or None
+        result.update(rate=record.get('speed'), late=None, latency_p50=None,
+                      latency_p99=None, cpu_mean=None, cpu_max=None, cpu_total=None,
+                      processes=1, memory_max=peak, memory_total=peak, completeness=None,
+                      vehicles=len(poses), layout='direct', clock='lockstep')
+        return result
     if record.get('clock') == 'lockstep' and len(clock) > 1:
         clock = np.array(clock, dtype=np.int64)
         result['rate'] = float((clock[-1, 0] - clock[0, 0]) / (clock[-1, 1] - clock[0, 1]))
@@ -151,12 +163,13 @@ def run_case(folder, robots, layout, clock, seconds, output):
     name = f'wedge{robots}-{layout}-{clock}'
     experiment = os.path.join(experiments, f'{name}.yaml')
     run = os.path.join(output, name)
+    settings = {'engine': 'direct'} if layout == 'direct' else {'clock': clock,
+                                                                 'layout': layout}
     with open(experiment, 'w') as handle:
         yaml.safe_dump({'name': name, 'formation': formation_file,
                         'trajectory': os.path.join(CONFIG, 'trajectories', 'racetrack.yaml'),
                         'vehicle': os.path.join(CONFIG, 'vehicle.yaml'),
-                        'time_limit': seconds, 'clock': clock, 'layout': layout,
-                        'output': run}, handle)
+                        'time_limit': seconds, 'output': run, **settings}, handle)
     code = subprocess.call([sys.executable, '-m', 'cfc_bringup.run_main', experiment,
                             '--overwrite', '--no-progress'],
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -218,6 +231,18 @@ def targets(results):
                     f'NOT met, {wanted / r["rate"]:.1f} times too slow'
                 lines.append(f'lockstep, 5 robots, layout {layout}: >= {wanted:g}x wanted; '
                              f'{r["rate"]:.2f}x ({verdict})')
+    for wanted_robots, wanted in ((5, 30.0), (100, 1.0)):
+        for r in results:
+            if r['layout'] == 'direct' and r['vehicles'] == wanted_robots and r['rate']:
+                verdict = 'met' if r['rate'] >= wanted else \
+                    f'NOT met, {wanted / r["rate"]:.1f} times too slow'
+                lines.append(f'direct engine, {wanted_robots} robots, full recording: '
+                             f'>= {wanted:g}x wanted; {r["rate"]:.2f}x ({verdict})')
+    for r in results:
+        if r['layout'] == 'direct' and r['vehicles'] == 100 and r['memory_max']:
+            verdict = 'met' if r['memory_max'] <= 1024.0 else 'NOT met'
+            lines.append(f'direct engine, 100 robots: peak memory <= 1024 MiB wanted; '
+                         f'{r["memory_max"]:.0f} MiB ({verdict})')
     for r in results:
         if r['vehicles'] == 10 and r['completeness'] is not None:
             verdict = 'met' if r['completeness'] >= 0.999 else 'NOT met'
@@ -248,32 +273,36 @@ def main():
                         choices=['node', 'robot', 'single'])
     parser.add_argument('--clocks', nargs='+', default=['realtime', 'lockstep'],
                         choices=['realtime', 'lockstep'])
+    parser.add_argument('--direct-robots', type=int, nargs='+', default=[5, 20, 50, 100],
+                        help='N of the direct-engine cases (0: none)')
     parser.add_argument('--seconds', type=float, default=20.0,
                         help='simulated seconds per case (default 20)')
     parser.add_argument('--output', default=os.path.join(TOP, 'runs', 'benchmark-scaling'))
     parser.add_argument('--json', help='also write the results to this file')
     args = parser.parse_args()
-    if any(n < 2 for n in args.robots) or not args.seconds > 0.0:
-        print('benchmark-scaling: --robots must be >= 2 and --seconds > 0', file=sys.stderr)
+    robots = [n for n in args.robots if n != 0]
+    direct = [n for n in args.direct_robots if n != 0]
+    if any(n < 2 for n in robots + direct) or not args.seconds > 0.0:
+        print('benchmark-scaling: --robots and --direct-robots must be >= 2 (or 0) and '
+              '--seconds > 0', file=sys.stderr)
         return 2
+    cases = [(n, layout, clock) for n in robots for layout in args.layouts
+             for clock in args.clocks] + [(n, 'direct', 'lockstep') for n in direct]
     print(f'machine: {machine()}', flush=True)
     results = []
     with tempfile.TemporaryDirectory() as folder:
-        for robots in args.robots:
-            for layout in args.layouts:
-                for clock in args.clocks:
-                    started = time.monotonic()
-                    run, code = run_case(folder, robots, layout, clock, args.seconds,
-                                         args.output)
-                    try:
-                        result = measure(run)
-                    except (OSError, ValueError, KeyError) as error:
-                        print(f'N={robots} {layout} {clock}: no result ({error})', flush=True)
-                        continue
-                    result['exit_code'] = code
-                    results.append(result)
-                    print(f'N={robots} {layout} {clock}: {time.monotonic() - started:.0f} s, '
-                          f'rate {result["rate"]}, late {result["late"]}', flush=True)
+        for count, layout, clock in cases:
+            started = time.monotonic()
+            run, code = run_case(folder, count, layout, clock, args.seconds, args.output)
+            try:
+                result = measure(run)
+            except (OSError, ValueError, KeyError) as error:
+                print(f'N={count} {layout} {clock}: no result ({error})', flush=True)
+                continue
+            result['exit_code'] = code
+            results.append(result)
+            print(f'N={count} {layout} {clock}: {time.monotonic() - started:.0f} s, '
+                  f'rate {result["rate"]}, late {result["late"]}', flush=True)
     print()
     print(table(results))
     print()

@@ -4,12 +4,13 @@ The direct engine: one experiment, every node's core in this process, no middlew
 ``cfc-run --engine direct`` (or ``engine: direct`` in the experiment) runs the same cores
 the rclpy nodes run (`cfc_core.engine.FormationEngine`, in the order of a lockstep run),
 builds the same messages with the same builders (`cfc_common.messages`,
-`cfc_common.markers`), serializes them to CDR as rclpy does, and writes the run folder
+`cfc_common.markers`) out of plain classes of the same shape, encodes them to the CDR
+bytes rclpy would write (`cfc_bringup.cdr`), and writes the run folder
 a ``cfc-run`` over DDS writes: the rosbag2 MCAP bag (the same data topics, types, stamps,
 offered QoS and type hashes as a lockstep run; ``/clock`` at every step; log and publish
 times on the simulated clock), ``config.yaml``, ``metrics.json``, the figures and
-``run.json``. No DDS participant is created: rclpy is used only for its message
-classes and its serializer, which need no context.
+``run.json``. No DDS participant is created: rclpy's message classes are read only for
+their fields.
 
 The run ends when the leader is done, at the time limit (inclusive, as the lockstep
 clock's ``end_time``), or on SIGINT/SIGTERM (status ``interrupted``, exit 130); the bag
@@ -23,9 +24,9 @@ import time
 
 from cfc_common.lockstep import CLOCK_QOS
 from cfc_common.markers import formation_markers
-from cfc_common.messages import (command_message, energy_message, formation_force_message,
-                                 odometry_message, path_message, path_points,
-                                 pose_message, progress_message, time_message,
+from cfc_common.messages import (clock_message, command_message, energy_message,
+                                 formation_force_message, MESSAGE_CLASSES, odometry_message,
+                                 path_message, path_points, pose_message, progress_message,
                                  vehicle_state_message)
 from cfc_common.qos import LATCHED_QOS, LOCKSTEP_DATA_QOS, MARKER_QOS
 from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC,
@@ -37,12 +38,12 @@ from cfc_msgs.msg import (FormationEnergy, FormationForce, LeaderProgress, Vehic
                           VehicleState)
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
-from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from visualization_msgs.msg import MarkerArray
 import yaml
 
 from .bag import as_discovered, BagWriter, qos_to_dict
+from .cdr import encoder, plain_types
 from .msgdefs import type_hash
 from .runner import finish_run, ProgressDisplay, write_record
 
@@ -74,8 +75,8 @@ class _Topics:
 
         def add(topic, cls, qos):
             type_name = _type_name(cls)
-            self.entries[topic] = writer.add_topic(topic, type_name, [qos],
-                                                   type_hash(type_name))
+            self.entries[topic] = (writer.add_topic(topic, type_name, [qos],
+                                                    type_hash(type_name)), encoder(cls))
 
         add(CLOCK_TOPIC, Clock, offered(CLOCK_QOS))
         leader = formation.leader
@@ -92,7 +93,8 @@ class _Topics:
         add(MARKERS_TOPIC, MarkerArray, offered(MARKER_QOS))
 
     def write(self, topic, message, t_ns):
-        self.writer.write(self.entries[topic], serialize_message(message), t_ns, t_ns)
+        entry, encode = self.entries[topic]
+        self.writer.write(entry, encode(message), t_ns, t_ns)
 
 
 def _type_name(cls):
@@ -100,32 +102,35 @@ def _type_name(cls):
     return f'{package}/msg/{cls.__name__}'
 
 
-def write_step(topics, step, engine, vehicle_names, path_frame):
+# The builders' message classes for the direct engine: plain ones, encoded by cdr.
+TYPES = plain_types(*MESSAGE_CLASSES)
+
+
+def write_step(topics, step, engine, vehicle_names, path_frame, types=TYPES):
     """Write every message of one `EngineStep` to the bag, in the lockstep order."""
     t = step.t_ns
-    clock = Clock()
-    clock.clock = time_message(t)
-    topics.write(CLOCK_TOPIC, clock, t)
+    write = topics.write
+    write(CLOCK_TOPIC, clock_message(t, types), t)
     for name in vehicle_names:
         sample = step.vehicles[name]
-        topics.write(pose_topic(name), pose_message(sample), t)
-        topics.write(odom_topic(name), odometry_message(sample, name), t)
-        topics.write(vehicle_state_topic(name), vehicle_state_message(sample, name), t)
+        write(pose_topic(name), pose_message(sample, types), t)
+        write(odom_topic(name), odometry_message(sample, name, types), t)
+        write(vehicle_state_topic(name), vehicle_state_message(sample, name, types), t)
     leader = engine.leader_name
-    topics.write(command_topic(leader), command_message(
-        t, step.leader.throttle_force, step.leader.steering_angle), t)
-    topics.write(progress_topic(leader), progress_message(step.leader, path_frame), t)
+    write(command_topic(leader), command_message(
+        t, step.leader.throttle_force, step.leader.steering_angle, types), t)
+    write(progress_topic(leader), progress_message(step.leader, path_frame, types), t)
     for name, follower in step.followers.items():
-        topics.write(command_topic(name), command_message(
-            t, follower.throttle_force, follower.steering_angle), t)
+        write(command_topic(name), command_message(
+            t, follower.throttle_force, follower.steering_angle, types), t)
         if follower.forces is not None:
-            topics.write(formation_force_topic(name), formation_force_message(name, follower),
-                         t)
+            write(formation_force_topic(name), formation_force_message(name, follower, types),
+                  t)
     if step.monitor is not None:
-        topics.write(ENERGY_TOPIC, energy_message(step.monitor), t)
+        write(ENERGY_TOPIC, energy_message(step.monitor, types), t)
         if step.monitor.markers is not None:
-            topics.write(MARKERS_TOPIC, formation_markers(
-                step.monitor, engine.formation, engine.settings.vehicle), t)
+            write(MARKERS_TOPIC, formation_markers(
+                step.monitor, engine.formation, engine.settings.vehicle, types), t)
 
 
 class DirectRun:
@@ -166,7 +171,7 @@ class DirectRun:
         end_ns = int(round(self.time_limit * 1e9))
         try:
             topics = _Topics(writer, experiment.formation)
-            path = path_message(experiment.path, 0)
+            path = path_message(experiment.path, 0, types=TYPES)
             topics.write(path_topic(engine.leader_name), path, 0)
             engine.take_path(path_points(path))
             vehicles = list(experiment.formation.vehicles)

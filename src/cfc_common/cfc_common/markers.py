@@ -1,25 +1,22 @@
 """
 Visualization markers of the formation, for Foxglove or RViz (visualization_msgs).
 
-Pure functions from plain numbers to messages: vehicles as oriented boxes, springs as
-lines coloured by strain, the path as a line strip. Strain is the free-length error over
+Pure functions from plain numbers to messages (built with ``types``, as in
+`cfc_common.messages`): vehicles as oriented boxes, springs as lines coloured by strain,
+the path as a line strip. Strain is the free-length error over
 the desired length; its colour saturates at `STRAIN_FULL_SCALE`.
 """
 
 import math
 
-from geometry_msgs.msg import Point
-from std_msgs.msg import ColorRGBA
-from visualization_msgs.msg import Marker, MarkerArray
-
 from .conversions import yaw_to_quaternion
-from .messages import time_message
+from .messages import ROS, time_message
 from .topics import WORLD_FRAME
 
 STRAIN_FULL_SCALE = 0.2
 
 
-def strain_color(strain):
+def strain_color(strain, types=ROS):
     """
     Return the colour of a spring at ``strain`` = (DL - |L|) / DL.
 
@@ -27,25 +24,25 @@ def strain_color(strain):
     """
     level = min(abs(strain) / STRAIN_FULL_SCALE, 1.0)
     if strain < 0.0:
-        return ColorRGBA(r=level, g=1.0 - level, b=0.0, a=1.0)
-    return ColorRGBA(r=0.0, g=1.0 - level, b=level, a=1.0)
+        return types.ColorRGBA(r=level, g=1.0 - level, b=0.0, a=1.0)
+    return types.ColorRGBA(r=0.0, g=1.0 - level, b=level, a=1.0)
 
 
-def _marker(stamp, namespace, marker_id, marker_type):
-    marker = Marker()
+def _marker(stamp, namespace, marker_id, marker_type, types):
+    marker = types.Marker()
     marker.header.stamp = stamp
     marker.header.frame_id = WORLD_FRAME
     marker.ns = namespace
     marker.id = marker_id
     marker.type = marker_type
-    marker.action = Marker.ADD
+    marker.action = types.Marker.ADD
     marker.pose.orientation.w = 1.0
     return marker
 
 
-def vehicle_marker(stamp, marker_id, name, x, y, yaw, length, width, is_leader):
+def vehicle_marker(stamp, marker_id, name, x, y, yaw, length, width, is_leader, types=ROS):
     """Return a CUBE marker for a vehicle: its body over the wheelbase, rear axle at (x, y)."""
-    marker = _marker(stamp, 'vehicles', marker_id, Marker.CUBE)
+    marker = _marker(stamp, 'vehicles', marker_id, types.Marker.CUBE, types)
     marker.pose.position.x = x + 0.5 * length * math.cos(yaw)
     marker.pose.position.y = y + 0.5 * length * math.sin(yaw)
     marker.pose.position.z = 0.25
@@ -53,55 +50,55 @@ def vehicle_marker(stamp, marker_id, name, x, y, yaw, length, width, is_leader):
     o = marker.pose.orientation
     o.x, o.y, o.z, o.w = q
     marker.scale.x, marker.scale.y, marker.scale.z = length, max(width, 0.1), 0.5
-    marker.color = (ColorRGBA(r=0.9, g=0.2, b=0.6, a=1.0) if is_leader
-                    else ColorRGBA(r=0.95, g=0.8, b=0.1, a=1.0))
+    marker.color = (types.ColorRGBA(r=0.9, g=0.2, b=0.6, a=1.0) if is_leader
+                    else types.ColorRGBA(r=0.95, g=0.8, b=0.1, a=1.0))
     marker.text = name
     return marker
 
 
-def springs_marker(stamp, segments):
+def springs_marker(stamp, segments, types=ROS):
     """
     Return one LINE_LIST marker of every spring.
 
     ``segments`` is a list of ((x_a, y_a), (x_b, y_b), strain).
     """
-    marker = _marker(stamp, 'springs', 0, Marker.LINE_LIST)
+    marker = _marker(stamp, 'springs', 0, types.Marker.LINE_LIST, types)
     marker.scale.x = 0.08
     for (xa, ya), (xb, yb), strain in segments:
-        color = strain_color(strain)
-        marker.points.extend([Point(x=float(xa), y=float(ya), z=0.3),
-                              Point(x=float(xb), y=float(yb), z=0.3)])
+        color = strain_color(strain, types)
+        marker.points.extend([types.Point(x=float(xa), y=float(ya), z=0.3),
+                              types.Point(x=float(xb), y=float(yb), z=0.3)])
         marker.colors.extend([color, color])
     return marker
 
 
-def path_marker(stamp, points):
+def path_marker(stamp, points, types=ROS):
     """Return a LINE_STRIP marker of the path through ``points`` [(x, y), ...]."""
-    marker = _marker(stamp, 'path', 0, Marker.LINE_STRIP)
+    marker = _marker(stamp, 'path', 0, types.Marker.LINE_STRIP, types)
     marker.scale.x = 0.05
-    marker.color = ColorRGBA(r=0.6, g=0.6, b=0.6, a=1.0)
-    marker.points = [Point(x=float(x), y=float(y), z=0.0) for x, y in points]
+    marker.color = types.ColorRGBA(r=0.6, g=0.6, b=0.6, a=1.0)
+    marker.points = [types.Point(x=float(x), y=float(y), z=0.0) for x, y in points]
     return marker
 
 
-def formation_markers(step, formation, vehicle):
+def formation_markers(step, formation, vehicle, types=ROS):
     """
     Return the visualization_msgs/MarkerArray of a `MonitorStep` that carries markers.
 
     Every vehicle's body, every spring coloured by strain, and the path when the frame
     carries it. ``vehicle`` gives the body's size (`VehicleParameters`).
     """
-    stamp = time_message(step.t_ns)
+    stamp = time_message(step.t_ns, types)
     frame = step.markers
-    markers = MarkerArray()
+    markers = types.MarkerArray()
     for index, name in enumerate(formation.vehicles):
         x, y = frame.positions[name]
         markers.markers.append(vehicle_marker(
             stamp, index, name, float(x), float(y), float(frame.headings[name]),
-            vehicle.wheelbase, vehicle.body_width, name == formation.leader))
+            vehicle.wheelbase, vehicle.body_width, name == formation.leader, types))
     markers.markers.append(springs_marker(stamp, [
         (frame.positions[e.a], frame.positions[e.b], e.free_length_error / e.desired_length)
-        for e in step.energy.edges]))
+        for e in step.energy.edges], types))
     if frame.path_points:
-        markers.markers.append(path_marker(stamp, frame.path_points))
+        markers.markers.append(path_marker(stamp, frame.path_points, types))
     return markers
