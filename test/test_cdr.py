@@ -14,8 +14,8 @@ import math
 from cfc_bringup.cdr import encoder, plain_types
 from cfc_common import markers, messages
 from cfc_core.energy import EdgeState, FormationEnergy
-from cfc_core.forces import EdgeForces, FollowerForces
 from cfc_core.follower_core import FollowerStep
+from cfc_core.forces import EdgeForces, FollowerForces
 from cfc_core.formation import build_formation, generate_formation
 from cfc_core.leader_core import LeaderStep
 from cfc_core.monitor_core import MarkerFrame, MonitorStep

@@ -163,8 +163,8 @@ def run_case(folder, robots, layout, clock, seconds, output):
     name = f'wedge{robots}-{layout}-{clock}'
     experiment = os.path.join(experiments, f'{name}.yaml')
     run = os.path.join(output, name)
-    settings = {'engine': 'direct'} if layout == 'direct' else {'clock': clock,
-                                                                 'layout': layout}
+    settings = ({'engine': 'direct'} if layout == 'direct'
+                else {'clock': clock, 'layout': layout})
     with open(experiment, 'w') as handle:
         yaml.safe_dump({'name': name, 'formation': formation_file,
                         'trajectory': os.path.join(CONFIG, 'trajectories', 'racetrack.yaml'),

@@ -101,7 +101,7 @@ def vehicle_state_message(sample, vehicle, types=ROS):
 def command_message(t_ns, throttle_force, steering_angle, types=ROS):
     """Return a cfc_msgs/VehicleCommand [N, rad] stamped with the state it answers."""
     message = types.VehicleCommand(throttle_force=float(throttle_force),
-                             steering_angle=float(steering_angle))
+                                   steering_angle=float(steering_angle))
     message.header.stamp = time_message(t_ns, types)
     return message
 
@@ -116,9 +116,9 @@ def formation_force_message(follower, step, types=ROS):
     message = types.FormationForce(
         vehicle=follower,
         edges=[types.EdgeForce(neighbour=edge.neighbour,
-                         linear_spring=_vector(edge.linear_spring, types),
-                         torsional_spring=_vector(edge.torsional_spring, types),
-                         damper=_vector(edge.damper, types)) for edge in forces.edges],
+                               linear_spring=_vector(edge.linear_spring, types),
+                               torsional_spring=_vector(edge.torsional_spring, types),
+                               damper=_vector(edge.damper, types)) for edge in forces.edges],
         resultant=_vector(forces.resultant, types), desired_speed=step.desired_speed,
         desired_heading=step.desired_heading, dropped_poses=step.dropped_poses)
     message.header.stamp = time_message(step.t_ns, types)
@@ -162,9 +162,9 @@ def energy_message(step, types=ROS):
         potential_energy=float(energy.potential_energy),
         torsional_energy=float(energy.torsional_energy),
         edges=[types.EdgeState(vehicle_a=e.a, vehicle_b=e.b, length=float(e.length),
-                         desired_length=float(e.desired_length),
-                         free_length_error=float(e.free_length_error),
-                         potential_energy=float(e.potential_energy))
+                               desired_length=float(e.desired_length),
+                               free_length_error=float(e.free_length_error),
+                               potential_energy=float(e.potential_energy))
                for e in energy.edges],
         dropped_poses=step.dropped_poses)
     message.header.stamp = time_message(step.t_ns, types)
