@@ -13,9 +13,11 @@ complete bag.
 """
 
 import os
+import struct
 import time
 
 from mcap.reader import make_reader, NonSeekingReader
+from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 import yaml
 
@@ -73,6 +75,52 @@ def as_discovered(qos):
                 liveliness_lease_duration=infinite(qos['liveliness_lease_duration']))
 
 
+_MESSAGE_HEADER = struct.Struct('<BQHIQQ')  # MCAP Message record: opcode, length, fields
+_MESSAGE_OPCODE = 0x05
+
+
+class _FastWriter(Writer):
+    """
+    mcap's Writer with a leaner `add_message` for chunked files.
+
+    mcap 1.6's own builds a record object and writes it field by field (about 5 us per
+    message, a third of a direct run's writing); this writes the same Message record, the
+    same chunk message index entry and the same statistics in one pack. It uses the
+    Writer's private chunk builder and statistics (mcap pinned in requirements.lock);
+    ``test/test_bag.py`` reads every record back with mcap's and rosbags' readers.
+    """
+
+    def add_message(self, channel_id, log_time, data, publish_time, sequence=0):
+        builder = self._Writer__chunk_builder
+        statistics = self._Writer__statistics
+        if statistics.message_count == 0:
+            statistics.message_start_time = log_time
+        elif log_time < statistics.message_start_time:
+            statistics.message_start_time = log_time
+        if log_time > statistics.message_end_time:
+            statistics.message_end_time = log_time
+        statistics.channel_message_counts[channel_id] += 1
+        statistics.message_count += 1
+        if builder.num_messages == 0:
+            builder.message_start_time = log_time
+        elif log_time < builder.message_start_time:
+            builder.message_start_time = log_time
+        if log_time > builder.message_end_time:
+            builder.message_end_time = log_time
+        index = builder.message_indices.get(channel_id)
+        if index is None:
+            index = builder.message_indices[channel_id] = MessageIndex(
+                channel_id=channel_id, records=[])
+        stream = builder.record_writer._buffer
+        index.records.append((log_time, stream.tell()))
+        builder.num_messages += 1
+        stream.write(_MESSAGE_HEADER.pack(_MESSAGE_OPCODE, 22 + len(data), channel_id,
+                                          sequence, log_time, publish_time))
+        stream.write(data)
+        if stream.tell() > self._Writer__chunk_size:
+            self._Writer__finalize_chunk()
+
+
 class Topic:
     """A recorded topic: name, type, offered QoS (list of dicts), type hash, count."""
 
@@ -107,8 +155,8 @@ class BagWriter:
         self.file_name = f'{name}_0.mcap'
         self.path = os.path.join(self.folder, self.file_name)
         self._stream = open(self.path, 'xb')
-        self._writer = Writer(self._stream, chunk_size=chunk_size,
-                              compression=CompressionType.ZSTD)
+        self._writer = _FastWriter(self._stream, chunk_size=chunk_size,
+                                   compression=CompressionType.ZSTD)
         self._writer.start(profile='ros2', library=LIBRARY)
         self.flush_period = flush_period
         self._last_flush = time.monotonic()

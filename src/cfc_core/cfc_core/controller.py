@@ -40,7 +40,6 @@ import math
 from cfc_core.model import clamp
 from cfc_core.parameters import described
 from cfc_core.speed_control import SpeedController, SpeedLoopGains
-import numpy as np
 
 
 @dataclass(frozen=True)
@@ -81,7 +80,7 @@ class ControlOutput:
     steering_angle: float
     desired_speed: float
     desired_heading: float
-    desired_velocity: np.ndarray
+    desired_velocity: tuple  # (x, y) [m/s]
     velocity_saturated: bool
     steering_saturated: bool
 
@@ -98,12 +97,12 @@ class FollowerController:
         self.gains = gains
         self.vehicle = vehicle
         self.speed_loop = SpeedController(speed_gains or SpeedLoopGains(), vehicle)
-        self.integral = np.zeros(2)  # integral of F dt [N s]
+        self.integral = (0.0, 0.0)  # integral of F dt [N s], (x, y)
         self._last_steering_saturation = 0.0  # -1, 0 or +1
 
     def reset(self):
         """Forget the integral (the formation's carried velocity) and the speed loop's."""
-        self.integral = np.zeros(2)
+        self.integral = (0.0, 0.0)
         self._last_steering_saturation = 0.0
         self.speed_loop.reset()
 
@@ -113,8 +112,8 @@ class FollowerController:
 
         Parameters
         ----------
-        force : numpy.ndarray
-            Resultant force on the follower, world frame [N].
+        force : sequence of float
+            Resultant force on the follower (x, y), world frame [N].
         heading : float
             The follower's heading [rad].
         speed : float
@@ -128,38 +127,46 @@ class FollowerController:
 
         """
         gains = self.gains
-        force = np.asarray(force, dtype=float)
-        forward = np.array([math.cos(heading), math.sin(heading)])
-        left = np.array([-forward[1], forward[0]])
+        force_x, force_y = float(force[0]), float(force[1])
+        forward_x, forward_y = math.cos(heading), math.sin(heading)
+        left_x, left_y = -forward_y, forward_x
 
-        step = force * dt
+        step_x, step_y = force_x * dt, force_y * dt
         # Anti-windup: no lateral integration that drives steering further into its limit.
-        lateral = float(step @ left)
+        lateral = step_x * left_x + step_y * left_y
         if self._last_steering_saturation * lateral > 0.0:
-            step = step - lateral * left
-        candidate = self.integral + step
+            step_x, step_y = step_x - lateral * left_x, step_y - lateral * left_y
+        integral_x, integral_y = self.integral
+        candidate_x, candidate_y = integral_x + step_x, integral_y + step_y
         limit = gains.max_desired_speed
-        velocity = gains.force_gain * force + gains.force_integral_gain * candidate
-        if np.hypot(*velocity) > limit and np.hypot(*candidate) > np.hypot(*self.integral):
-            candidate = self.integral  # conditional integration at the speed limit
-            velocity = gains.force_gain * force + gains.force_integral_gain * candidate
-        carried = gains.force_integral_gain * np.hypot(*candidate)
+        k_p, k_i = gains.force_gain, gains.force_integral_gain
+        velocity_x = k_p * force_x + k_i * candidate_x
+        velocity_y = k_p * force_y + k_i * candidate_y
+        if math.hypot(velocity_x, velocity_y) > limit and \
+                math.hypot(candidate_x, candidate_y) > math.hypot(integral_x, integral_y):
+            candidate_x, candidate_y = integral_x, integral_y  # conditional integration
+            velocity_x = k_p * force_x + k_i * candidate_x
+            velocity_y = k_p * force_y + k_i * candidate_y
+        carried = k_i * math.hypot(candidate_x, candidate_y)
         if carried > limit:
-            candidate = candidate * (limit / carried)
-        self.integral = candidate
+            candidate_x, candidate_y = candidate_x * (limit / carried), \
+                candidate_y * (limit / carried)
+        self.integral = (candidate_x, candidate_y)
 
-        magnitude = float(np.hypot(*velocity))
+        magnitude = math.hypot(velocity_x, velocity_y)
         saturated = magnitude > limit
         if saturated:
-            velocity = velocity * (limit / magnitude)
+            velocity_x, velocity_y = velocity_x * (limit / magnitude), \
+                velocity_y * (limit / magnitude)
             magnitude = limit
 
         if magnitude < gains.heading_hold_speed:
             desired_heading = heading
         else:
-            desired_heading = math.atan2(velocity[1], velocity[0])
+            desired_heading = math.atan2(velocity_y, velocity_x)
         if magnitude > 0.0:
-            desired_speed = magnitude * (1.0 + float(velocity @ forward) / magnitude) / 2.0
+            along = velocity_x * forward_x + velocity_y * forward_y
+            desired_speed = magnitude * (1.0 + along / magnitude) / 2.0
         else:
             desired_speed = 0.0
 
@@ -170,5 +177,6 @@ class FollowerController:
             0.0 if abs(raw_steering) <= max_steer else math.copysign(1.0, raw_steering))
 
         throttle = self.speed_loop.update(desired_speed, speed, dt)
-        return ControlOutput(throttle, steering, desired_speed, desired_heading, velocity,
-                             saturated, self._last_steering_saturation != 0.0)
+        return ControlOutput(throttle, steering, desired_speed, desired_heading,
+                             (velocity_x, velocity_y), saturated,
+                             self._last_steering_saturation != 0.0)

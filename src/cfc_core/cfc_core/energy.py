@@ -8,9 +8,8 @@ The formation's stored energy and per-edge state (SPEC section 6, seed eq. 4-42)
 from dataclasses import dataclass
 import math
 
-import numpy as np
 
-from .forces import rotate, torsional_angle
+from .forces import rotate_xy, torsional_angle_xy
 
 
 @dataclass(frozen=True)
@@ -56,8 +55,10 @@ def formation_energy(formation, positions, leader_heading):
                                0.5 * edge.spring_constant * error ** 2))
     torsional = 0.0
     for spring in formation.torsional_springs:
-        vector = np.subtract(positions[spring.reference], positions[spring.follower])
-        angle = torsional_angle(rotate(spring.desired_direction, leader_heading), vector)
+        reference, follower = positions[spring.reference], positions[spring.follower]
+        dx, dy = rotate_xy(spring.desired_direction[0], spring.desired_direction[1],
+                           leader_heading)
+        angle = torsional_angle_xy(dx, dy, reference[0] - follower[0], reference[1] - follower[1])
         torsional += 0.5 * spring.constant * angle ** 2
     return FormationEnergy(sum(edge.potential_energy for edge in edges), torsional,
                            tuple(edges))
@@ -73,11 +74,12 @@ def orientation_error(formation, positions, leader_heading):
     shape points where the leader does; it grows when the shape rotates (seed,
     Preliminary Experiments: without torsional springs).
     """
-    leader = np.asarray(positions[formation.leader], dtype=float)
+    leader_x, leader_y = positions[formation.leader][0], positions[formation.leader][1]
     cross = dot = 0.0
     for name in formation.followers:
-        desired = rotate(np.asarray(formation.positions[name], dtype=float), leader_heading)
-        actual = np.asarray(positions[name], dtype=float) - leader
-        cross += desired[0] * actual[1] - desired[1] * actual[0]
-        dot += desired @ actual
+        place = formation.positions[name]
+        dx, dy = rotate_xy(float(place[0]), float(place[1]), leader_heading)
+        ax, ay = positions[name][0] - leader_x, positions[name][1] - leader_y
+        cross += dx * ay - dy * ax
+        dot += dx * ax + dy * ay
     return math.atan2(cross, dot)

@@ -20,8 +20,6 @@ formation forces (`cfc_core.forces`) and turns them into throttle and steering
 import math
 from typing import NamedTuple, Optional
 
-import numpy as np
-
 from .controller import FollowerController
 from .forces import follower_forces, FollowerForces
 from .pose_track import PoseTrack
@@ -155,8 +153,8 @@ class FollowerCore:
         positions = {name: track.position_at(t) for name, track in self.tracks.items()}
         velocities = {name: track.velocity for name, track in self.tracks.items()}
         # The own velocity is known exactly: the speed along the heading.
-        velocities[self.name] = self.speed * np.array([math.cos(own.heading),
-                                                       math.sin(own.heading)])
+        velocities[self.name] = (self.speed * math.cos(own.heading),
+                                 self.speed * math.sin(own.heading))
         leader_heading = self.tracks[self.leader].heading
         forces = follower_forces(self.formation, self.name, positions, velocities,
                                  leader_heading, damping=self.damping)

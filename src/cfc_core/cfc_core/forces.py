@@ -1,7 +1,8 @@
 """
 The virtual spring and damper forces on a follower (SPEC section 4, seed eq. 4-29 ... 4-43).
 
-Vectors are 2-D numpy arrays in the world frame. For follower i and neighbour j the edge
+Vectors are 2-D, world frame: numpy arrays for the single laws, (x, y) pairs of floats in
+`follower_forces`. For follower i and neighbour j the edge
 vector is L_ij = r_j - r_i, with L_hat = L_ij / |L_ij|. Each law is one function; an
 edge of zero length has no direction, and every law returns zero force for it rather
 than a NaN.
@@ -16,19 +17,62 @@ ZERO = np.zeros(2)
 # Below this edge length [m] the direction L_hat is taken as undefined.
 MIN_LENGTH = 1e-9
 
+# Each law is written once, on plain floats (the edge vector's components ex, ey), so the
+# closed loop pays no numpy overhead on 2-vectors; the public functions below return
+# numpy arrays of the same values.
 
-def _unit(vector):
-    length = math.hypot(vector[0], vector[1])
+
+def rotate_xy(x, y, angle):
+    """Return (x, y) turned counter-clockwise by ``angle`` [rad], as floats."""
+    cos_a, sin_a = math.cos(angle), math.sin(angle)
+    return cos_a * x - sin_a * y, sin_a * x + cos_a * y
+
+
+def _linear(spring_constant, ex, ey, desired_length):
+    length = math.hypot(ex, ey)
     if length < MIN_LENGTH:
-        return None, length
-    return vector / length, length
+        return 0.0, 0.0
+    scale = spring_constant * (length - desired_length) / length
+    return scale * ex, scale * ey
+
+
+def torsional_angle_xy(dx, dy, ex, ey):
+    """Return `torsional_angle` of the direction (dx, dy) and the edge (ex, ey), floats."""
+    length = math.hypot(ex, ey)
+    if length < MIN_LENGTH:
+        return 0.0
+    ux, uy = ex / length, ey / length
+    return math.atan2(dx * uy - dy * ux, dx * ux + dy * uy)
+
+
+def _torsional(torsional_constant, ex, ey, dx, dy):
+    length = math.hypot(ex, ey)
+    if length < MIN_LENGTH:
+        return 0.0, 0.0, 0.0
+    angle = torsional_angle_xy(dx, dy, ex, ey)
+    ux, uy = ex / length, ey / length
+    scale = torsional_constant * angle / length
+    return -scale * uy, scale * ux, angle  # along k_hat x L_hat = (-uy, ux)
+
+
+def _rate(ex, ey, vix, viy, vjx, vjy):
+    length = math.hypot(ex, ey)
+    if length < MIN_LENGTH:
+        return 0.0
+    return (ex * (vjx - vix) + ey * (vjy - viy)) / length
+
+
+def _damper(damping, ex, ey, rate_of_length):
+    length = math.hypot(ex, ey)
+    if length < MIN_LENGTH:
+        return 0.0, 0.0
+    scale = damping * rate_of_length / length
+    return scale * ex, scale * ey
 
 
 def rotate(vector, angle):
     """Return the 2-D ``vector`` turned counter-clockwise by ``angle`` [rad]."""
-    cos_a, sin_a = math.cos(angle), math.sin(angle)
-    return np.array([cos_a * vector[0] - sin_a * vector[1],
-                     sin_a * vector[0] + cos_a * vector[1]])
+    return np.array(rotate_xy(vector[0], vector[1], angle))
 
 
 def linear_spring_force(spring_constant, edge_vector, desired_length):
@@ -48,10 +92,7 @@ def linear_spring_force(spring_constant, edge_vector, desired_length):
         DL_ij [m].
 
     """
-    unit, length = _unit(edge_vector)
-    if unit is None:
-        return ZERO.copy()
-    return spring_constant * (length - desired_length) * unit
+    return np.array(_linear(spring_constant, edge_vector[0], edge_vector[1], desired_length))
 
 
 def torsional_angle(desired_direction, edge_vector):
@@ -69,12 +110,8 @@ def torsional_angle(desired_direction, edge_vector):
         L_ij = r_j - r_i [m].
 
     """
-    unit, _ = _unit(edge_vector)
-    if unit is None:
-        return 0.0
-    cross = desired_direction[0] * unit[1] - desired_direction[1] * unit[0]
-    dot = desired_direction[0] * unit[0] + desired_direction[1] * unit[1]
-    return math.atan2(cross, dot)
+    return torsional_angle_xy(desired_direction[0], desired_direction[1], edge_vector[0],
+                              edge_vector[1])
 
 
 def torsional_spring_force(torsional_constant, edge_vector, desired_direction):
@@ -101,20 +138,15 @@ def torsional_spring_force(torsional_constant, edge_vector, desired_direction):
         The force and dtheta.
 
     """
-    unit, length = _unit(edge_vector)
-    if unit is None:
-        return ZERO.copy(), 0.0
-    angle = torsional_angle(desired_direction, edge_vector)
-    normal = np.array([-unit[1], unit[0]])  # k_hat x L_hat
-    return torsional_constant * angle / length * normal, angle
+    fx, fy, angle = _torsional(torsional_constant, edge_vector[0], edge_vector[1],
+                               desired_direction[0], desired_direction[1])
+    return np.array([fx, fy]), angle
 
 
 def length_rate(edge_vector, velocity_i, velocity_j):
     """Return d|L_ij|/dt = L_hat . (v_j - v_i) [m/s]: positive while i and j separate."""
-    unit, _ = _unit(edge_vector)
-    if unit is None:
-        return 0.0
-    return float(unit @ (np.asarray(velocity_j) - np.asarray(velocity_i)))
+    return _rate(edge_vector[0], edge_vector[1], velocity_i[0], velocity_i[1],
+                 velocity_j[0], velocity_j[1])
 
 
 def damper_force(damping, edge_vector, rate_of_length):
@@ -136,24 +168,22 @@ def damper_force(damping, edge_vector, rate_of_length):
         d|L_ij|/dt [m/s].
 
     """
-    unit, _ = _unit(edge_vector)
-    if unit is None:
-        return ZERO.copy()
-    return damping * rate_of_length * unit
+    return np.array(_damper(damping, edge_vector[0], edge_vector[1], rate_of_length))
 
 
 @dataclass
 class EdgeForces:
-    """The three forces one edge puts on a follower, world frame [N]."""
+    """The three forces one edge puts on a follower, world frame [N], as (x, y) pairs."""
 
     neighbour: str
-    linear_spring: np.ndarray
-    torsional_spring: np.ndarray
-    damper: np.ndarray
+    linear_spring: tuple
+    torsional_spring: tuple
+    damper: tuple
 
     @property
     def total(self):
-        return self.linear_spring + self.torsional_spring + self.damper
+        return (self.linear_spring[0] + self.torsional_spring[0] + self.damper[0],
+                self.linear_spring[1] + self.torsional_spring[1] + self.damper[1])
 
 
 @dataclass
@@ -161,7 +191,7 @@ class FollowerForces:
     """Every edge's forces on one follower and their resultant (eq. 4-36, 4-40, 4-43)."""
 
     edges: list
-    resultant: np.ndarray
+    resultant: tuple  # (x, y) [N]
 
 
 def follower_forces(formation, follower, positions, velocities, leader_heading,
@@ -190,24 +220,26 @@ def follower_forces(formation, follower, positions, velocities, leader_heading,
         One EdgeForces per edge of the follower, in the formation's edge order.
 
     """
-    own = np.asarray(positions[follower], dtype=float)
+    own_x, own_y = positions[follower]
     springs = {spring.reference: spring for spring in formation.torsional_springs_of(follower)}
     edges = []
-    resultant = np.zeros(2)
+    total_x = total_y = 0.0
     for edge in formation.edges_of(follower):
         neighbour = edge.other(follower)
-        vector = np.asarray(positions[neighbour], dtype=float) - own
-        linear = linear_spring_force(edge.spring_constant, vector, edge.desired_length)
-        torsion = ZERO.copy()
+        other_x, other_y = positions[neighbour]
+        ex, ey = other_x - own_x, other_y - own_y
+        linear = _linear(edge.spring_constant, ex, ey, edge.desired_length)
+        torsion = (0.0, 0.0)
         spring = springs.get(neighbour)
         if spring is not None:
-            direction = rotate(spring.desired_direction, leader_heading)
-            torsion, _ = torsional_spring_force(spring.constant, vector, direction)
-        damper = ZERO.copy()
+            dx, dy = rotate_xy(spring.desired_direction[0], spring.desired_direction[1],
+                               leader_heading)
+            torsion = _torsional(spring.constant, ex, ey, dx, dy)[:2]
+        damper = (0.0, 0.0)
         if damping and edge.damping > 0.0:
-            rate = length_rate(vector, velocities[follower], velocities[neighbour])
-            damper = damper_force(edge.damping, vector, rate)
-        forces = EdgeForces(neighbour, linear, torsion, damper)
-        resultant += forces.total
-        edges.append(forces)
-    return FollowerForces(edges, resultant)
+            vi, vj = velocities[follower], velocities[neighbour]
+            damper = _damper(edge.damping, ex, ey, _rate(ex, ey, vi[0], vi[1], vj[0], vj[1]))
+        total_x += linear[0] + torsion[0] + damper[0]
+        total_y += linear[1] + torsion[1] + damper[1]
+        edges.append(EdgeForces(neighbour, linear, torsion, damper))
+    return FollowerForces(edges, (total_x, total_y))

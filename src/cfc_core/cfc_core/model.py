@@ -80,7 +80,7 @@ def vehicle_dynamics(t, x, u, params):
 
     Returns
     -------
-    numpy.ndarray
+    tuple of float
         (x_dot, y_dot, theta_dot, V_dot, phi_dot). V_dot solves
         M V_dot + M'(phi) phi_dot V = f - f_friction.
 
@@ -90,22 +90,28 @@ def vehicle_dynamics(t, x, u, params):
     mass = generalized_mass(steer, params)
     mass_rate = generalized_mass_derivative(steer, params) * steer_rate
     speed_rate = (throttle - friction_force(speed, params) - mass_rate * speed) / mass
-    return np.array([
-        speed * math.cos(yaw),
-        speed * math.sin(yaw),
-        speed * math.tan(steer) / params.wheelbase,
-        speed_rate,
-        steer_rate,
-    ])
+    return (speed * math.cos(yaw), speed * math.sin(yaw),
+            speed * math.tan(steer) / params.wheelbase, speed_rate, steer_rate)
 
 
 def rk4_step(dynamics, t, x, u, dt, params):
-    """Advance ``x`` by one classical fourth-order Runge-Kutta step of ``dt`` seconds."""
+    """
+    Advance ``x`` by one classical fourth-order Runge-Kutta step of ``dt`` seconds.
+
+    ``x`` is a sequence of floats or a numpy array (the result is of the same kind, and
+    so are the states ``dynamics`` is called with); ``dynamics(t, x, u, params)`` returns
+    a sequence of the same length. The arithmetic runs element by element on floats:
+    the vehicle's five states are too few for numpy's per-call cost to pay.
+    """
+    kind = np.array if isinstance(x, np.ndarray) else list
+    half = dt / 2.0
     k1 = dynamics(t, x, u, params)
-    k2 = dynamics(t + dt / 2.0, x + dt / 2.0 * k1, u, params)
-    k3 = dynamics(t + dt / 2.0, x + dt / 2.0 * k2, u, params)
-    k4 = dynamics(t + dt, x + dt * k3, u, params)
-    return x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    k2 = dynamics(t + half, kind([a + half * b for a, b in zip(x, k1)]), u, params)
+    k3 = dynamics(t + half, kind([a + half * b for a, b in zip(x, k2)]), u, params)
+    k4 = dynamics(t + dt, kind([a + dt * b for a, b in zip(x, k3)]), u, params)
+    sixth = dt / 6.0
+    return kind([a + sixth * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                 for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)])
 
 
 def clamp(value, low, high):
@@ -159,7 +165,7 @@ def step(x, throttle_command, steering_command, dt, params, t=0.0):
 
     Parameters
     ----------
-    x : numpy.ndarray
+    x : list of float or numpy.ndarray
         State (x, y, theta, V, phi) at the start of the step.
     throttle_command : float
         Commanded throttle force [N]; negative brakes. Clamped to the force limit.
@@ -175,9 +181,9 @@ def step(x, throttle_command, steering_command, dt, params, t=0.0):
 
     Returns
     -------
-    (numpy.ndarray, float, float)
-        The state at the end of the step, the force that acted [N], and the steering
-        rate that acted [rad/s].
+    (list or numpy.ndarray, float, float)
+        The state at the end of the step (of the kind of ``x``), the force that acted
+        [N], and the steering rate that acted [rad/s].
 
     """
     throttle = effective_throttle(saturate_throttle(throttle_command, params), x[SPEED], params)

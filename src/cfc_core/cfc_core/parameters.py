@@ -7,6 +7,7 @@ the tests build it from the same YAML file, and nothing else holds a copy.
 """
 
 from dataclasses import asdict, dataclass, field, fields
+from functools import cached_property
 import math
 
 from .yaml_io import load_yaml
@@ -87,7 +88,7 @@ class VehicleParameters:
                 f'singular, not {self.max_steering_angle!r} '
                 f'({math.degrees(self.max_steering_angle):.1f} deg)')
 
-    @property
+    @cached_property  # read four times per integration step
     def izz(self):
         """Yaw inertia about the centre of mass [kg m^2]: given, or m (L^2 + W^2) / 12."""
         if self.yaw_inertia > 0.0:

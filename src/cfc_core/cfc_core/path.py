@@ -24,6 +24,7 @@ counter-clockwise from x; curvature is 1/m, positive for a left (counter-clockwi
 ``s`` is the arc length along the path from waypoint 1 [m].
 """
 
+import bisect
 from dataclasses import dataclass
 import math
 
@@ -47,6 +48,8 @@ DEFAULT_SEARCH_AHEAD = 5.0
 
 def wrap_angle(angle):
     """Return ``angle`` [rad] wrapped to [-pi, pi), elementwise for arrays."""
+    if isinstance(angle, float):
+        return (angle + math.pi) % TWO_PI - math.pi
     return (np.asarray(angle) + math.pi) % TWO_PI - math.pi
 
 
@@ -102,8 +105,11 @@ class Line:
 
         ``t`` runs from 0 at ``start`` to `length` at ``end``.
         """
-        t = np.asarray(t, dtype=float)
         heading = self.heading
+        if isinstance(t, float):
+            return (self.start[0] + t * math.cos(heading),
+                    self.start[1] + t * math.sin(heading), heading)
+        t = np.asarray(t, dtype=float)
         return (self.start[0] + t * math.cos(heading), self.start[1] + t * math.sin(heading),
                 np.full_like(t, heading))
 
@@ -214,6 +220,11 @@ class Arc:
 
         ``t`` runs from 0 at the first point to `length` at the last.
         """
+        if isinstance(t, float):
+            angle = self.start_angle + self.direction * t / self.radius
+            return (self.center[0] + self.radius * math.cos(angle),
+                    self.center[1] + self.radius * math.sin(angle),
+                    wrap_angle(angle + self.direction * math.pi / 2.0))
         angle = self.start_angle + self.direction * np.asarray(t, dtype=float) / self.radius
         x, y = self._point_at_angle(angle)
         return x, y, wrap_angle(angle + self.direction * math.pi / 2.0)
@@ -297,6 +308,7 @@ class Path:
         lengths = np.array([segment.length for segment in self.segments])
         self.segment_starts = np.concatenate(([0.0], np.cumsum(lengths)[:-1]))
         self.segment_starts.setflags(write=False)
+        self._starts = self.segment_starts.tolist()  # for scalar lookups (bisect)
         self.length = float(np.sum(lengths))
 
     @property
@@ -311,6 +323,9 @@ class Path:
 
     def segment_index(self, s):
         """Return the index of the segment that holds arc length ``s`` [m] (arrays too)."""
+        if isinstance(s, float):
+            return min(max(bisect.bisect_right(self._starts, s) - 1, 0),
+                       len(self.segments) - 1)
         index = np.searchsorted(self.segment_starts, s, side='right') - 1
         return np.clip(index, 0, len(self.segments) - 1)
 
@@ -336,6 +351,17 @@ class Path:
             If ``s`` is not finite.
 
         """
+        if isinstance(s, (float, int)) and not isinstance(s, bool):
+            # One point (a controller's step): plain floats, no numpy per-call cost.
+            s = float(s)
+            if not math.isfinite(s):
+                raise ValueError('arc length s must be finite')
+            clamped = min(max(s, 0.0), self.length)
+            number = self.segment_index(clamped)
+            segment = self.segments[number]
+            x, y, heading = segment.evaluate(min(clamped - self._starts[number],
+                                                 segment.length))
+            return float(x), float(y), float(heading), float(segment.curvature)
         s = np.asarray(s, dtype=float)
         if not np.all(np.isfinite(s)):
             raise ValueError('arc length s must be finite')

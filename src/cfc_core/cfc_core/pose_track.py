@@ -10,8 +10,6 @@ time.
 
 import math
 
-import numpy as np
-
 # Move a position at most this far in time [s], forward or back.
 MAX_EXTRAPOLATION = 0.1
 # A coordinate beyond this [m] is not a vehicle but a broken or hostile message.
@@ -19,13 +17,17 @@ MAX_COORDINATE = 1e6
 
 
 class PoseTrack:
-    """Position [m], heading [rad] and estimated velocity [m/s] of one vehicle, world frame."""
+    """
+    Position [m], heading [rad] and estimated velocity [m/s] of one vehicle, world frame.
+
+    Positions and velocities are (x, y) pairs of floats.
+    """
 
     def __init__(self):
         self.stamp = None  # [s] of the latest pose
         self.position = None
         self.heading = None
-        self.velocity = np.zeros(2)
+        self.velocity = (0.0, 0.0)
 
     @property
     def known(self):
@@ -38,17 +40,19 @@ class PoseTrack:
         Returns False, and changes nothing, for a pose with a non-finite value or a
         coordinate beyond MAX_COORDINATE.
         """
-        if not all(math.isfinite(value) for value in (stamp, x, y, heading)) \
-                or abs(x) > MAX_COORDINATE or abs(y) > MAX_COORDINATE:
+        if not (math.isfinite(stamp) and math.isfinite(x) and math.isfinite(y)
+                and math.isfinite(heading)) or abs(x) > MAX_COORDINATE \
+                or abs(y) > MAX_COORDINATE:
             return False
-        position = np.array([x, y])
+        position = (float(x), float(y))
         if self.stamp is not None:
             dt = stamp - self.stamp
             if dt <= 0.0:
                 # Same or older stamp (a repeat): take the pose, keep the velocity.
                 self.position, self.heading = position, heading
                 return True
-            self.velocity = (position - self.position) / dt
+            self.velocity = ((position[0] - self.position[0]) / dt,
+                             (position[1] - self.position[1]) / dt)
         self.stamp, self.position, self.heading = stamp, position, heading
         return True
 
@@ -60,4 +64,7 @@ class PoseTrack:
         so positions of different sources are compared at one instant.
         """
         shift = min(max(stamp - self.stamp, -MAX_EXTRAPOLATION), MAX_EXTRAPOLATION)
-        return self.position + self.velocity * shift
+        if shift == 0.0:
+            return self.position
+        return (self.position[0] + self.velocity[0] * shift,
+                self.position[1] + self.velocity[1] * shift)

@@ -28,6 +28,7 @@ Frames and units: positions and the path are in the path's frame (``map``) [m], 
 angles [rad] positive left.
 """
 
+import bisect
 from dataclasses import dataclass, field
 import math
 
@@ -340,6 +341,13 @@ class SpeedProfile:
         # dV/dt = V dV/ds, per interval, assigned to the interval's start.
         slope = np.diff(speed ** 2) / (2.0 * step)
         self.accelerations = np.append(slope, 0.0)
+        # The same tables as lists, for one point at a time (a controller's step).
+        self._table = (s.tolist(), speed.tolist(), self.accelerations.tolist())
+
+    def _index(self, arc_length):
+        arc_lengths = self._table[0]
+        return min(max(bisect.bisect_right(arc_lengths, arc_length) - 1, 0),
+                   len(arc_lengths) - 1)
 
     def desired_speed(self, arc_length):
         """
@@ -347,6 +355,15 @@ class SpeedProfile:
 
         Before the start it is the start speed; at and after the end, 0.
         """
+        if isinstance(arc_length, float):
+            if arc_length >= self.length:
+                return 0.0
+            arc_lengths, speeds, _ = self._table
+            if arc_length <= arc_lengths[0]:
+                return speeds[0]
+            i = self._index(arc_length)
+            slope = (speeds[i + 1] - speeds[i]) / (arc_lengths[i + 1] - arc_lengths[i])
+            return slope * (arc_length - arc_lengths[i]) + speeds[i]  # as np.interp
         arc_length = np.asarray(arc_length, dtype=float)
         speed = np.interp(arc_length, self.arc_lengths, self.speeds)
         speed = np.where(arc_length >= self.length, 0.0, speed)
@@ -354,6 +371,8 @@ class SpeedProfile:
 
     def desired_acceleration(self, arc_length):
         """Return dV_d/dt = V_d dV_d/ds [m/s^2] at ``arc_length`` [m]; 0 past the end."""
+        if isinstance(arc_length, float):
+            return 0.0 if arc_length >= self.length else self._table[2][self._index(arc_length)]
         index = np.searchsorted(self.arc_lengths, arc_length, side='right') - 1
         index = np.clip(index, 0, len(self.arc_lengths) - 1)
         acceleration = np.where(np.asarray(arc_length) >= self.length, 0.0,

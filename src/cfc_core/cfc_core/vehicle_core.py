@@ -77,7 +77,7 @@ class VehicleCore:
         if not command_timeout > 0.0:
             raise ValueError(f'command_timeout must be > 0 s, not {command_timeout!r}')
         self.params = params
-        self.state = model.make_state(x=x, y=y, yaw=yaw)
+        self.state = model.make_state(x=x, y=y, yaw=yaw).tolist()  # floats: fast steps
         self.dt_ns = int(dt_ns)
         self.dt = self.dt_ns / NS_PER_S
         self.timeout_ns = int(round(command_timeout * NS_PER_S))
@@ -147,7 +147,7 @@ class VehicleCore:
 
     def sample(self):
         """Return the `VehicleSample` of the current instant."""
-        x, y, yaw, speed, steer = (float(value) for value in self.state)
+        x, y, yaw, speed, steer = self.state
         params = self.params
         return VehicleSample(
             t_ns=self.t_ns, x=x, y=y, yaw=yaw, speed=speed, steering_angle=steer,
