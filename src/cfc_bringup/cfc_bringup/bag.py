@@ -17,6 +17,7 @@ import struct
 import time
 
 from mcap.reader import make_reader, NonSeekingReader
+from mcap.opcode import Opcode
 from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 import yaml
@@ -34,6 +35,9 @@ _DURABILITY = {0: 'system_default', 1: 'transient_local', 2: 'volatile', 3: 'unk
 _LIVELINESS = {0: 'system_default', 1: 'automatic', 3: 'manual_by_topic', 4: 'unknown',
                5: 'best_available'}
 _INFINITE = 0x7FFFFFFFFFFFFFFF
+# The clock is read every this many messages to decide on a flush: often enough at any
+# rate cfc writes (a few hundred messages per 10 ms step at most), cheaper than each time.
+FLUSH_CHECK_EVERY = 16
 
 
 def _duration(nanoseconds):
@@ -79,13 +83,25 @@ _MESSAGE_HEADER = struct.Struct('<BQHIQQ')  # MCAP Message record: opcode, lengt
 _MESSAGE_OPCODE = 0x05
 
 
+class _PackedIndex(MessageIndex):
+    """A chunk's message index for one channel, written in one pack (not two per entry)."""
+
+    def write(self, stream):
+        stream.start_record(Opcode.MESSAGE_INDEX)
+        stream.write2(self.channel_id)
+        stream.write4(len(self.records) * 16)
+        flat = [value for entry in self.records for value in entry]
+        stream.write(struct.pack(f'<{len(flat)}Q', *flat))
+        stream.finish_record()
+
+
 class _FastWriter(Writer):
     """
     mcap's Writer with a leaner `add_message` for chunked files.
 
     mcap 1.6's own builds a record object and writes it field by field (about 5 us per
     message, a third of a direct run's writing); this writes the same Message record, the
-    same chunk message index entry and the same statistics in one pack. It uses the
+    same chunk message index entry (`_PackedIndex`) and the same statistics in one pack. It uses the
     Writer's private chunk builder and statistics (mcap pinned in requirements.lock);
     ``test/test_bag.py`` reads every record back with mcap's and rosbags' readers.
     """
@@ -109,7 +125,7 @@ class _FastWriter(Writer):
             builder.message_end_time = log_time
         index = builder.message_indices.get(channel_id)
         if index is None:
-            index = builder.message_indices[channel_id] = MessageIndex(
+            index = builder.message_indices[channel_id] = _PackedIndex(
                 channel_id=channel_id, records=[])
         stream = builder.record_writer._buffer
         index.records.append((log_time, stream.tell()))
@@ -118,6 +134,40 @@ class _FastWriter(Writer):
                                           sequence, log_time, publish_time))
         stream.write(data)
         if stream.tell() > self._Writer__chunk_size:
+            self._Writer__finalize_chunk()
+
+    def add_batch(self, batch, log_time, publish_time):
+        """Add ``batch``, a list of (channel id, sequence, data), all of one instant."""
+        builder = self._Writer__chunk_builder
+        statistics = self._Writer__statistics
+        if statistics.message_count == 0:
+            statistics.message_start_time = log_time
+        elif log_time < statistics.message_start_time:
+            statistics.message_start_time = log_time
+        if log_time > statistics.message_end_time:
+            statistics.message_end_time = log_time
+        statistics.message_count += len(batch)
+        if builder.num_messages == 0:
+            builder.message_start_time = log_time
+        elif log_time < builder.message_start_time:
+            builder.message_start_time = log_time
+        if log_time > builder.message_end_time:
+            builder.message_end_time = log_time
+        builder.num_messages += len(batch)
+        counts = statistics.channel_message_counts
+        indices = builder.message_indices
+        stream = builder.record_writer._buffer
+        write, tell, pack = stream.write, stream.tell, _MESSAGE_HEADER.pack
+        for channel_id, sequence, data in batch:
+            counts[channel_id] += 1
+            index = indices.get(channel_id)
+            if index is None:
+                index = indices[channel_id] = _PackedIndex(channel_id=channel_id, records=[])
+            index.records.append((log_time, tell()))
+            write(pack(_MESSAGE_OPCODE, 22 + len(data), channel_id, sequence, log_time,
+                       publish_time))
+            write(data)
+        if tell() > self._Writer__chunk_size:
             self._Writer__finalize_chunk()
 
 
@@ -160,6 +210,7 @@ class BagWriter:
         self._writer.start(profile='ros2', library=LIBRARY)
         self.flush_period = flush_period
         self._last_flush = time.monotonic()
+        self._since_check = 0
         self._schemas = {}
         self.topics = {}
         self.start_time = None
@@ -185,15 +236,39 @@ class BagWriter:
 
     def write(self, topic, data, log_time, publish_time):
         """Write one serialized (CDR) message; times in nanoseconds."""
-        self._writer.add_message(channel_id=topic.channel_id, log_time=log_time, data=data,
-                                 publish_time=publish_time, sequence=topic.count)
+        self._writer.add_message(topic.channel_id, log_time, data, publish_time, topic.count)
         topic.count += 1
         if self.start_time is None:
             self.start_time = self.end_time = log_time
-        self.start_time = min(self.start_time, log_time)
-        self.end_time = max(self.end_time, log_time)
-        now = time.monotonic()
-        if now - self._last_flush >= self.flush_period:
+        elif log_time < self.start_time:
+            self.start_time = log_time
+        elif log_time > self.end_time:
+            self.end_time = log_time
+        self._since_check += 1
+        if self._since_check >= FLUSH_CHECK_EVERY:
+            self._since_check = 0
+            if time.monotonic() - self._last_flush >= self.flush_period:
+                self.flush()
+
+    def write_batch(self, messages, log_time, publish_time):
+        """
+        Write ``messages``, a list of (topic, data), all of one instant [ns].
+
+        What `write` does for each, with the bookkeeping done once per batch (the direct
+        engine writes a step's messages so).
+        """
+        batch = []
+        for topic, data in messages:
+            batch.append((topic.channel_id, topic.count, data))
+            topic.count += 1
+        self._writer.add_batch(batch, log_time, publish_time)
+        if self.start_time is None:
+            self.start_time = self.end_time = log_time
+        elif log_time < self.start_time:
+            self.start_time = log_time
+        elif log_time > self.end_time:
+            self.end_time = log_time
+        if time.monotonic() - self._last_flush >= self.flush_period:
             self.flush()
 
     def flush(self):

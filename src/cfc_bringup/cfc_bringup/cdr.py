@@ -42,13 +42,25 @@ def _fields(cls):
     return list(cls.get_fields_and_field_types().items())
 
 
-def _plain_default(value):
+_ZERO_TUPLES = {}
+
+
+def _zeros(count, code):
+    """Return the one shared tuple of ``count`` zeros of struct ``code``."""
+    return _ZERO_TUPLES.setdefault((count, code), (0.0 if code in 'fd' else 0,) * count)
+
+
+def _plain_default(value, type_text):
     if isinstance(value, (list, tuple)):
         return list(value)
     if isinstance(value, array.array):
         return bytes(value) if value.typecode == 'B' else list(value)
     if hasattr(value, 'tolist'):  # a numpy array of a fixed-size array field
-        return tuple(value.tolist())
+        values = tuple(value.tolist())
+        fixed = _ARRAY.match(type_text)
+        if fixed and fixed.group(1) in _PRIMITIVES and not any(values):
+            return _zeros(len(values), _PRIMITIVES[fixed.group(1)][0])
+        return values
     return value
 
 
@@ -75,7 +87,7 @@ class _Types:
             if _SEQUENCE.match(type_text) or _ARRAY.match(type_text) \
                     or type_text in _PRIMITIVES or type_text == 'string' \
                     or _BOUNDED_STRING.match(type_text):
-                value = _plain_default(getattr(default, name))
+                value = _plain_default(getattr(default, name), type_text)
                 if isinstance(value, list):
                     lines.append(f'    self.{name} = list({name}) if {name} is not None else []')
                 else:
@@ -127,15 +139,23 @@ class _Writer:
         self.values = []
         self.counter = 0
         self.mod, self.res = 8, 0
+        self.structs = {}  # struct codes -> name in the encoder's scope
+        self.constants = {}  # name -> value in the encoder's scope
 
     def name(self, stem):
         self.counter += 1
         return f'_{stem}{self.counter}'
 
+    def struct(self, codes):
+        """Return the name of a precompiled ``struct.Struct`` of ``codes`` in the scope."""
+        name = self.structs.setdefault(codes, f'_struct{len(self.structs)}')
+        return name
+
     def flush(self, indent):
         if self.formats:
             values = ', '.join(self.values)
-            self.lines.append(f'{indent}out += _pack("<{"".join(self.formats)}", {values})')
+            pack = self.struct('<' + ''.join(self.formats))
+            self.lines.append(f'{indent}out += {pack}.pack({values})')
             self.formats, self.values = [], []
 
     def unknown(self):
@@ -165,11 +185,8 @@ class _Writer:
     def string(self, expression, indent):
         self.align(4, indent)
         self.flush(indent)
-        text = self.name('s')
-        self.lines.append(f'{indent}{text} = {expression}.encode()')
-        self.lines.append(f'{indent}out += _pack("<I", len({text}) + 1)')
-        self.lines.append(f'{indent}out += {text}')
-        self.lines.append(f'{indent}out += b"\\0"')
+        # Frame ids and names repeat: their encoding is cached.
+        self.lines.append(f'{indent}out += _STRINGS.get({expression}) or _string({expression})')
         self.unknown()
 
     def field(self, type_text, expression, indent):
@@ -191,6 +208,21 @@ class _Writer:
             else:
                 self.flush(indent)
                 self.lines.append(f'{indent}{items} = {expression}')
+            if fixed and element in _PRIMITIVES and element != 'uint8':
+                # A fixed array (a covariance): its default is packed once.
+                code, size = _PRIMITIVES[element]
+                count = int(fixed.group(2))
+                self.align(size, indent)
+                self.flush(indent)
+                default = self.name('default')
+                self.constants[default] = _zeros(count, code)
+                self.constants[default + '_bytes'] = struct.pack(f'<{count}{code}',
+                                                                 *self.constants[default])
+                pack = self.struct(f'<{count}{code}')
+                self.lines.append(f'{indent}out += {default}_bytes if {items} is {default} '
+                                  f'else {pack}.pack(*{items})')
+                self.advance(size * count)
+                return
             if element in _PRIMITIVES:
                 code, size = _PRIMITIVES[element]
                 if sequence:
@@ -228,6 +260,16 @@ class _Writer:
 
 
 _ENCODERS = {}
+_STRINGS = {}  # text -> its CDR encoding, for the strings that repeat (at most _MAX_STRINGS)
+_MAX_STRINGS = 4096
+
+
+def _string(text):
+    data = text.encode()
+    data = struct.pack('<I', len(data) + 1) + data + b'\0'
+    if len(_STRINGS) < _MAX_STRINGS:
+        _STRINGS[text] = data
+    return data
 
 
 def encoder(cls):
@@ -245,7 +287,10 @@ def encoder(cls):
         writer.flush('    ')
         source = ('def encode(m):\n    out = bytearray(b"\\x00\\x01\\x00\\x00")\n'
                   + '\n'.join(writer.lines) + '\n    return bytes(out)\n')
-        scope = {'_pack': struct.pack, '_ZEROS': bytes(8)}
+        scope = {'_pack': struct.pack, '_ZEROS': bytes(8), '_STRINGS': _STRINGS,
+                 '_string': _string}
+        scope.update({name: struct.Struct(codes) for codes, name in writer.structs.items()})
+        scope.update(writer.constants)
         exec(compile(source, f'<cdr {cls.__name__}>', 'exec'), scope)  # noqa: S102
         _ENCODERS[key] = scope['encode']
     return _ENCODERS[key]

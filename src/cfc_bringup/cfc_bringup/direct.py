@@ -66,6 +66,7 @@ class _Topics:
 
     def __init__(self, writer, formation):
         self.writer = writer
+        self.pending = []
 
         def offered(profile):
             return as_discovered(qos_to_dict(profile))
@@ -93,8 +94,14 @@ class _Topics:
         add(MARKERS_TOPIC, MarkerArray, offered(MARKER_QOS))
 
     def write(self, topic, message, t_ns):
+        """Encode ``message``; it goes to the bag with the rest of its step (`flush`)."""
         entry, encode = self.entries[topic]
-        self.writer.write(entry, encode(message), t_ns, t_ns)
+        self.pending.append((entry, encode(message)))
+
+    def flush(self, t_ns):
+        """Write the messages of the instant ``t_ns`` (log and publish time)."""
+        self.writer.write_batch(self.pending, t_ns, t_ns)
+        self.pending = []
 
 
 def _type_name(cls):
@@ -131,6 +138,7 @@ def write_step(topics, step, engine, vehicle_names, path_frame, types=TYPES):
         if step.monitor.markers is not None:
             write(MARKERS_TOPIC, formation_markers(
                 step.monitor, engine.formation, engine.settings.vehicle, types), t)
+    topics.flush(t)
 
 
 class DirectRun:
@@ -173,6 +181,7 @@ class DirectRun:
             topics = _Topics(writer, experiment.formation)
             path = path_message(experiment.path, 0, types=TYPES)
             topics.write(path_topic(engine.leader_name), path, 0)
+            topics.flush(0)
             engine.take_path(path_points(path))
             vehicles = list(experiment.formation.vehicles)
             frame = experiment.path.frame_id

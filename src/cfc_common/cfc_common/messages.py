@@ -15,10 +15,11 @@ with the instant it was computed for (integer nanoseconds of the run's clock).
 from builtin_interfaces.msg import Time
 from cfc_msgs.msg import (EdgeForce, EdgeState, FormationEnergy, FormationForce,
                           LeaderProgress, VehicleCommand, VehicleState)
-from geometry_msgs.msg import Point, PoseStamped, Vector3
+from geometry_msgs.msg import (Point, Pose, PoseStamped, PoseWithCovariance, Quaternion, Twist,
+                               TwistWithCovariance, Vector3)
 from nav_msgs.msg import Odometry, Path
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import ColorRGBA
+from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from .conversions import yaw_to_quaternion
@@ -28,8 +29,9 @@ from .topics import body_frame, WORLD_FRAME
 PATH_SPACING = 0.25
 # Every message class a builder of cfc_common uses.
 MESSAGE_CLASSES = (Clock, ColorRGBA, EdgeForce, EdgeState, FormationEnergy, FormationForce,
-                   LeaderProgress, Marker, MarkerArray, Odometry, Path, Point, PoseStamped,
-                   Time, Vector3, VehicleCommand, VehicleState)
+                   Header, LeaderProgress, Marker, MarkerArray, Odometry, Path, Point, Pose,
+                   PoseStamped, PoseWithCovariance, Quaternion, Time, Twist,
+                   TwistWithCovariance, Vector3, VehicleCommand, VehicleState)
 
 
 class ROS:
@@ -51,19 +53,20 @@ def clock_message(t_ns, types=ROS):
     return types.Clock(clock=time_message(t_ns, types))
 
 
-def _set_pose(pose, x, y, yaw):
-    pose.position.x, pose.position.y = x, y
-    o = pose.orientation
-    o.x, o.y, o.z, o.w = yaw_to_quaternion(yaw)
+def _header(t_ns, frame_id, types):
+    return types.Header(stamp=time_message(t_ns, types), frame_id=frame_id)
+
+
+def _pose(x, y, yaw, types):
+    qx, qy, qz, qw = yaw_to_quaternion(yaw)
+    return types.Pose(position=types.Point(x=x, y=y, z=0.0),
+                      orientation=types.Quaternion(x=qx, y=qy, z=qz, w=qw))
 
 
 def pose_message(sample, types=ROS):
     """Return the geometry_msgs/PoseStamped (frame map) of a `VehicleSample`."""
-    message = types.PoseStamped()
-    message.header.stamp = time_message(sample.t_ns, types)
-    message.header.frame_id = WORLD_FRAME
-    _set_pose(message.pose, sample.x, sample.y, sample.yaw)
-    return message
+    return types.PoseStamped(header=_header(sample.t_ns, WORLD_FRAME, types),
+                             pose=_pose(sample.x, sample.y, sample.yaw, types))
 
 
 def odometry_message(sample, vehicle, types=ROS):
@@ -73,14 +76,12 @@ def odometry_message(sample, vehicle, types=ROS):
     Pose in map; twist in the body frame ``<vehicle>/base_link`` (REP-105): forward
     speed and yaw rate.
     """
-    message = types.Odometry()
-    message.header.stamp = time_message(sample.t_ns, types)
-    message.header.frame_id = WORLD_FRAME
-    message.child_frame_id = body_frame(vehicle)
-    _set_pose(message.pose.pose, sample.x, sample.y, sample.yaw)
-    message.twist.twist.linear.x = sample.speed
-    message.twist.twist.angular.z = sample.yaw_rate
-    return message
+    twist = types.Twist(linear=types.Vector3(x=sample.speed, y=0.0, z=0.0),
+                        angular=types.Vector3(x=0.0, y=0.0, z=sample.yaw_rate))
+    return types.Odometry(
+        header=_header(sample.t_ns, WORLD_FRAME, types), child_frame_id=body_frame(vehicle),
+        pose=types.PoseWithCovariance(pose=_pose(sample.x, sample.y, sample.yaw, types)),
+        twist=types.TwistWithCovariance(twist=twist))
 
 
 def vehicle_state_message(sample, vehicle, types=ROS):
@@ -92,18 +93,16 @@ def vehicle_state_message(sample, vehicle, types=ROS):
         throttle_force=sample.throttle_force, friction_force=sample.friction_force,
         generalized_mass=sample.generalized_mass,
         command_timed_out=sample.command_timed_out,
-        dropped_commands=sample.dropped_commands)
-    message.header.stamp = time_message(sample.t_ns, types)
-    message.header.frame_id = body_frame(vehicle)
+        dropped_commands=sample.dropped_commands,
+        header=_header(sample.t_ns, body_frame(vehicle), types))
     return message
 
 
 def command_message(t_ns, throttle_force, steering_angle, types=ROS):
     """Return a cfc_msgs/VehicleCommand [N, rad] stamped with the state it answers."""
-    message = types.VehicleCommand(throttle_force=float(throttle_force),
-                                   steering_angle=float(steering_angle))
-    message.header.stamp = time_message(t_ns, types)
-    return message
+    return types.VehicleCommand(header=types.Header(stamp=time_message(t_ns, types)),
+                                throttle_force=float(throttle_force),
+                                steering_angle=float(steering_angle))
 
 
 def _vector(array, types=ROS):
@@ -120,9 +119,8 @@ def formation_force_message(follower, step, types=ROS):
                                torsional_spring=_vector(edge.torsional_spring, types),
                                damper=_vector(edge.damper, types)) for edge in forces.edges],
         resultant=_vector(forces.resultant, types), desired_speed=step.desired_speed,
-        desired_heading=step.desired_heading, dropped_poses=step.dropped_poses)
-    message.header.stamp = time_message(step.t_ns, types)
-    message.header.frame_id = WORLD_FRAME
+        desired_heading=step.desired_heading, dropped_poses=step.dropped_poses,
+        header=_header(step.t_ns, WORLD_FRAME, types))
     return message
 
 
@@ -130,9 +128,8 @@ def progress_message(step, frame_id, types=ROS):
     """Return the cfc_msgs/LeaderProgress of a `LeaderStep` (path frame ``frame_id``)."""
     message = types.LeaderProgress(
         arc_length=step.arc_length, path_length=step.path_length, fraction=step.fraction,
-        cross_track_error=step.cross_track_error, done=step.done)
-    message.header.stamp = time_message(step.t_ns, types)
-    message.header.frame_id = frame_id
+        cross_track_error=step.cross_track_error, done=step.done,
+        header=_header(step.t_ns, frame_id, types))
     return message
 
 
@@ -143,10 +140,9 @@ def path_message(path, t_ns, spacing=PATH_SPACING, types=ROS):
     message.header.stamp = time_message(t_ns, types)
     _, xs, ys, headings, _ = path.sample_uniform(spacing)
     for x, y, heading in zip(xs, ys, headings):
-        pose = types.PoseStamped()
-        pose.header.frame_id = path.frame_id
-        _set_pose(pose.pose, float(x), float(y), float(heading))
-        message.poses.append(pose)
+        message.poses.append(types.PoseStamped(
+            header=types.Header(frame_id=path.frame_id),
+            pose=_pose(float(x), float(y), float(heading), types)))
     return message
 
 
@@ -166,7 +162,5 @@ def energy_message(step, types=ROS):
                                free_length_error=float(e.free_length_error),
                                potential_energy=float(e.potential_energy))
                for e in energy.edges],
-        dropped_poses=step.dropped_poses)
-    message.header.stamp = time_message(step.t_ns, types)
-    message.header.frame_id = WORLD_FRAME
+        dropped_poses=step.dropped_poses, header=_header(step.t_ns, WORLD_FRAME, types))
     return message
