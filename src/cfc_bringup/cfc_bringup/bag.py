@@ -16,8 +16,8 @@ import os
 import struct
 import time
 
-from mcap.reader import make_reader, NonSeekingReader
 from mcap.opcode import Opcode
+from mcap.reader import make_reader, NonSeekingReader
 from mcap.records import MessageIndex
 from mcap.writer import CompressionType, Writer
 import yaml
@@ -101,9 +101,10 @@ class _FastWriter(Writer):
 
     mcap 1.6's own builds a record object and writes it field by field (about 5 us per
     message, a third of a direct run's writing); this writes the same Message record, the
-    same chunk message index entry (`_PackedIndex`) and the same statistics in one pack. It uses the
-    Writer's private chunk builder and statistics (mcap pinned in requirements.lock);
-    ``test/test_bag.py`` reads every record back with mcap's and rosbags' readers.
+    same chunk message index entry (`_PackedIndex`) and the same statistics in one pack.
+    It uses the Writer's private chunk builder and statistics (mcap pinned in
+    requirements.lock); ``test/test_bag.py`` reads every record back with mcap's and
+    rosbags' readers.
     """
 
     def add_message(self, channel_id, log_time, data, publish_time, sequence=0):

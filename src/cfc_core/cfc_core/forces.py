@@ -221,7 +221,7 @@ def follower_forces(formation, follower, positions, velocities, leader_heading,
 
     """
     own_x, own_y = positions[follower]
-    springs = {spring.reference: spring for spring in formation.torsional_springs_of(follower)}
+    springs = formation.springs_by_reference(follower)
     edges = []
     total_x = total_y = 0.0
     for edge in formation.edges_of(follower):

@@ -26,6 +26,7 @@ formation (follower to reference), turned by the leader's current heading.
 """
 
 from dataclasses import dataclass, replace
+from functools import cached_property
 import math
 import os
 
@@ -128,9 +129,27 @@ class Formation:
         """Names of the followers, in the file's order."""
         return [name for name in self.positions if name != self.leader]
 
+    @cached_property
+    def _edges_by_vehicle(self):
+        edges = {name: [] for name in self.positions}
+        for edge in self.edges:
+            for name in (edge.a, edge.b):
+                edges.setdefault(name, []).append(edge)
+        return {name: tuple(found) for name, found in edges.items()}
+
+    @cached_property
+    def _springs_by_follower(self):
+        springs = {}
+        for spring in self.torsional_springs:
+            springs.setdefault(spring.follower, {})[spring.reference] = spring
+        return springs
+
+    # The graph is looked up once per vehicle (the formation is frozen): a controller
+    # asks at every step, and a scan of every edge would cost O(N) per vehicle.
+
     def edges_of(self, name):
-        """Return the edges that touch vehicle ``name``."""
-        return [edge for edge in self.edges if name in (edge.a, edge.b)]
+        """Return the edges that touch vehicle ``name``, in edge order (a tuple)."""
+        return self._edges_by_vehicle.get(name, ())
 
     def neighbours_of(self, name):
         """Return the vehicles joined to ``name`` by an edge, in edge order."""
@@ -138,7 +157,11 @@ class Formation:
 
     def torsional_springs_of(self, name):
         """Return the torsional springs that push vehicle ``name``."""
-        return [spring for spring in self.torsional_springs if spring.follower == name]
+        return list(self._springs_by_follower.get(name, {}).values())
+
+    def springs_by_reference(self, name):
+        """Return reference vehicle -> torsional spring, of the springs that push ``name``."""
+        return self._springs_by_follower.get(name, {})
 
     def without_damping(self):
         """Return the same formation with every damper constant set to zero."""
