@@ -35,9 +35,6 @@ _DURABILITY = {0: 'system_default', 1: 'transient_local', 2: 'volatile', 3: 'unk
 _LIVELINESS = {0: 'system_default', 1: 'automatic', 3: 'manual_by_topic', 4: 'unknown',
                5: 'best_available'}
 _INFINITE = 0x7FFFFFFFFFFFFFFF
-# The clock is read every this many messages to decide on a flush: often enough at any
-# rate cfc writes (a few hundred messages per 10 ms step at most), cheaper than each time.
-FLUSH_CHECK_EVERY = 16
 
 
 def _duration(nanoseconds):
@@ -108,34 +105,8 @@ class _FastWriter(Writer):
     """
 
     def add_message(self, channel_id, log_time, data, publish_time, sequence=0):
-        builder = self._Writer__chunk_builder
-        statistics = self._Writer__statistics
-        if statistics.message_count == 0:
-            statistics.message_start_time = log_time
-        elif log_time < statistics.message_start_time:
-            statistics.message_start_time = log_time
-        if log_time > statistics.message_end_time:
-            statistics.message_end_time = log_time
-        statistics.channel_message_counts[channel_id] += 1
-        statistics.message_count += 1
-        if builder.num_messages == 0:
-            builder.message_start_time = log_time
-        elif log_time < builder.message_start_time:
-            builder.message_start_time = log_time
-        if log_time > builder.message_end_time:
-            builder.message_end_time = log_time
-        index = builder.message_indices.get(channel_id)
-        if index is None:
-            index = builder.message_indices[channel_id] = _PackedIndex(
-                channel_id=channel_id, records=[])
-        stream = builder.record_writer._buffer
-        index.records.append((log_time, stream.tell()))
-        builder.num_messages += 1
-        stream.write(_MESSAGE_HEADER.pack(_MESSAGE_OPCODE, 22 + len(data), channel_id,
-                                          sequence, log_time, publish_time))
-        stream.write(data)
-        if stream.tell() > self._Writer__chunk_size:
-            self._Writer__finalize_chunk()
+        """Add one message (mcap's signature)."""
+        self.add_batch([(channel_id, sequence, data)], log_time, publish_time)
 
     def add_batch(self, batch, log_time, publish_time):
         """Add ``batch``, a list of (channel id, sequence, data), all of one instant."""
@@ -211,7 +182,6 @@ class BagWriter:
         self._writer.start(profile='ros2', library=LIBRARY)
         self.flush_period = flush_period
         self._last_flush = time.monotonic()
-        self._since_check = 0
         self._schemas = {}
         self.topics = {}
         self.start_time = None
@@ -237,19 +207,7 @@ class BagWriter:
 
     def write(self, topic, data, log_time, publish_time):
         """Write one serialized (CDR) message; times in nanoseconds."""
-        self._writer.add_message(topic.channel_id, log_time, data, publish_time, topic.count)
-        topic.count += 1
-        if self.start_time is None:
-            self.start_time = self.end_time = log_time
-        elif log_time < self.start_time:
-            self.start_time = log_time
-        elif log_time > self.end_time:
-            self.end_time = log_time
-        self._since_check += 1
-        if self._since_check >= FLUSH_CHECK_EVERY:
-            self._since_check = 0
-            if time.monotonic() - self._last_flush >= self.flush_period:
-                self.flush()
+        self.write_batch([(topic, data)], log_time, publish_time)
 
     def write_batch(self, messages, log_time, publish_time):
         """
