@@ -151,8 +151,13 @@ node = rclpy.create_node('rogue')
 commands = node.create_publisher(VehicleCommand, '/f1/command', 10)
 poses = node.create_publisher(PoseStamped, '/f2/pose', 10)
 end = time.monotonic() + 5.0
-while node.count_subscribers('/f1/command') < 2 and time.monotonic() < end:
+# Every subscriber of what the rogue sends: the vehicle and the recorder take /f1/command,
+# the follower f1, the monitor and the recorder /f2/pose. Each pair of participants then
+# matches in its own time: a moment more.
+while (node.count_subscribers('/f1/command') < 2 or node.count_subscribers('/f2/pose') < 3) \
+        and time.monotonic() < end:
     time.sleep(0.05)
+time.sleep(0.3)
 bad = [math.nan, math.inf, -math.inf, 1e308]
 for k in range(100):
     value = bad[k % 4]

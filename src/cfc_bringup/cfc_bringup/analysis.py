@@ -13,13 +13,12 @@ import math
 from pathlib import Path
 
 from cfc_common.conversions import quaternion_to_yaw, stamp_to_seconds
+from cfc_common.topics import ENERGY_TOPIC
 from cfc_core.energy import orientation_error
 from cfc_core.formation import Formation, load_formation
 import numpy as np
 from rosbags.highlevel import AnyReader
 import yaml
-
-ENERGY_TOPIC = '/formation/energy'
 
 
 @dataclass

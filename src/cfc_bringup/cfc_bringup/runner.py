@@ -27,7 +27,8 @@ import sys
 import time
 
 from cfc_common.lockstep import ACK_TOPIC, START_SERVICE
-from cfc_common.topics import CLOCK_TOPIC
+from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC, MARKERS_TOPIC,
+                               pose_topic, progress_topic, run_topics, start_service)
 from cfc_msgs.msg import FormationEnergy, LeaderProgress
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -250,25 +251,26 @@ class Run:
                     for info in node.get_subscriptions_info_by_topic(topic)}
 
         for name in formation.vehicles:
-            if node.count_publishers(f'/{name}/pose') == 0:
-                missing.append(f'/{name}/pose has no publisher')
-            if node.count_subscribers(f'/{name}/command') == 0:
-                missing.append(f'/{name}/command has no subscriber')
-            if node.count_publishers(f'/{name}/command') == 0:
-                missing.append(f'/{name}/command has no publisher')
+            pose, command = pose_topic(name), command_topic(name)
+            if node.count_publishers(pose) == 0:
+                missing.append(f'{pose} has no publisher')
+            if node.count_subscribers(command) == 0:
+                missing.append(f'{command} has no subscriber')
+            if node.count_publishers(command) == 0:
+                missing.append(f'{command} has no publisher')
         for follower in formation.followers:
             for neighbour in set(formation.neighbours_of(follower)) | {formation.leader}:
-                if (f'/{follower}', 'follower') not in subscribers(f'/{neighbour}/pose'):
-                    missing.append(f'{follower} does not receive /{neighbour}/pose')
-        if node.count_publishers('/formation/energy') == 0:
-            missing.append('/formation/energy has no publisher')
+                if (f'/{follower}', 'follower') not in subscribers(pose_topic(neighbour)):
+                    missing.append(f'{follower} does not receive {pose_topic(neighbour)}')
+        if node.count_publishers(ENERGY_TOPIC) == 0:
+            missing.append(f'{ENERGY_TOPIC} has no publisher')
         recorded = {topic for topic, _ in node.get_topic_names_and_types()
                     if ('/', 'cfc_recorder') in subscribers(topic)}
         for topic in self.expected_topics():
             if topic not in recorded:
                 missing.append(f'the recorder does not record {topic}')
         if not self.start_client.service_is_ready():
-            missing.append(f'/{formation.leader}/start is not available')
+            missing.append(f'{start_service(formation.leader)} is not available')
         if self.clock is not None:
             if not self.clock_client.service_is_ready():
                 missing.append(f'{START_SERVICE} is not available')
@@ -285,12 +287,8 @@ class Run:
 
     def expected_topics(self):
         formation = self.experiment.formation
-        topics = ['/formation/energy', f'/{formation.leader}/path',
-                  f'/{formation.leader}/progress']
-        for name in formation.vehicles:
-            topics += [f'/{name}/pose', f'/{name}/odom', f'/{name}/vehicle_state',
-                       f'/{name}/command']
-        topics += [f'/{name}/formation_force' for name in formation.followers]
+        # Every data topic but the markers, which go out only every 0.1 s.
+        topics = [topic for topic in run_topics(formation) if topic != MARKERS_TOPIC]
         if self.experiment.clock == 'lockstep':
             topics.append(CLOCK_TOPIC)
         return topics
@@ -401,11 +399,11 @@ class Run:
             self.executor.add_node(self.node)
             leader = self.experiment.formation.leader
             self.start_stamp = None
-            self.node.create_subscription(LeaderProgress, f'/{leader}/progress',
+            self.node.create_subscription(LeaderProgress, progress_topic(leader),
                                           self._on_progress, 10)
-            self.node.create_subscription(FormationEnergy, '/formation/energy',
+            self.node.create_subscription(FormationEnergy, ENERGY_TOPIC,
                                           self._on_energy, 10)
-            self.start_client = self.node.create_client(Trigger, f'/{leader}/start')
+            self.start_client = self.node.create_client(Trigger, start_service(leader))
             self.clock_client = self.node.create_client(Trigger, START_SERVICE)
             self._wait_until_ready()
             self._sample(force=True)

@@ -42,20 +42,25 @@ def make_state(x=0.0, y=0.0, yaw=0.0, speed=0.0, steering_angle=0.0):
     return np.array([x, y, yaw, speed, steering_angle], dtype=float)
 
 
+def _mass_terms(tan_phi, params):
+    """Return (M(phi), dM/dphi) from tan(phi): M = m + a t^2, M' = 2 a t (1 + t^2)."""
+    a = params.mass / 4.0 + params.izz / params.wheelbase ** 2
+    square = tan_phi * tan_phi
+    return params.mass + a * square, 2.0 * a * tan_phi * (1.0 + square)
+
+
 def generalized_mass(steering_angle, params):
     """
     Return M(phi) = m + m tan^2(phi) / 4 + Izz tan^2(phi) / L^2 [kg] (seed eq. 4-14).
 
     The kinetic energy of the vehicle is 1/2 M(phi) V^2.
     """
-    tan2 = math.tan(steering_angle) ** 2
-    return params.mass * (1.0 + tan2 / 4.0) + params.izz * tan2 / params.wheelbase ** 2
+    return _mass_terms(math.tan(steering_angle), params)[0]
 
 
 def generalized_mass_derivative(steering_angle, params):
     """Return dM/dphi = (m/2 + 2 Izz / L^2) tan(phi) / cos^2(phi) [kg/rad]."""
-    return ((params.mass / 2.0 + 2.0 * params.izz / params.wheelbase ** 2)
-            * math.tan(steering_angle) / math.cos(steering_angle) ** 2)
+    return _mass_terms(math.tan(steering_angle), params)[1]
 
 
 def friction_force(speed, params):
@@ -87,11 +92,12 @@ def vehicle_dynamics(t, x, u, params):
     """
     yaw, speed, steer = x[YAW], x[SPEED], x[STEER]
     throttle, steer_rate = u
-    mass = generalized_mass(steer, params)
-    mass_rate = generalized_mass_derivative(steer, params) * steer_rate
-    speed_rate = (throttle - friction_force(speed, params) - mass_rate * speed) / mass
-    return (speed * math.cos(yaw), speed * math.sin(yaw),
-            speed * math.tan(steer) / params.wheelbase, speed_rate, steer_rate)
+    tan_phi = math.tan(steer)
+    mass, mass_derivative = _mass_terms(tan_phi, params)
+    speed_rate = (throttle - friction_force(speed, params)
+                  - mass_derivative * steer_rate * speed) / mass
+    return (speed * math.cos(yaw), speed * math.sin(yaw), speed * tan_phi / params.wheelbase,
+            speed_rate, steer_rate)
 
 
 def rk4_step(dynamics, t, x, u, dt, params):
