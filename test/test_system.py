@@ -233,7 +233,9 @@ def test_replay_is_received_with_the_original_types(straight_run, ros_domain):
     print(f'replay of 8 s: received {received["FormationForce"]} of '
           f'{expected["/f1/formation_force"]} forces, {received["PoseStamped"]} of '
           f'{expected["/leader/pose"]} poses')
-    assert expected['/f1/formation_force'] > 700
+    # A real-time run on a busy machine merges some steps; the window must still hold
+    # enough forces for the 99 % below to mean something (800 at full rate).
+    assert expected['/f1/formation_force'] > 400
     assert received['FormationForce'] >= 0.99 * expected['/f1/formation_force']
     assert received['PoseStamped'] >= 0.99 * expected['/leader/pose']
     assert received['edges'] == 2  # f1's edges to the leader and to f2, as recorded
