@@ -28,7 +28,7 @@ from cfc_common.messages import (clock_message, command_message, energy_message,
                                  formation_force_message, MESSAGE_CLASSES, odometry_message,
                                  path_message, path_points, pose_message, progress_message,
                                  vehicle_state_message)
-from cfc_common.qos import LATCHED_QOS, LOCKSTEP_DATA_QOS, MARKER_QOS
+from cfc_common.qos import LATCHED_QOS, LOCKSTEP_DATA_QOS
 from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC,
                                formation_force_topic, MARKERS_TOPIC, odom_topic, path_topic,
                                pose_topic, progress_topic, vehicle_state_topic)
@@ -91,7 +91,7 @@ class _Topics:
         for name in formation.followers:
             add(formation_force_topic(name), FormationForce, data)
         add(ENERGY_TOPIC, FormationEnergy, data)
-        add(MARKERS_TOPIC, MarkerArray, offered(MARKER_QOS))
+        add(MARKERS_TOPIC, MarkerArray, data)  # in lockstep: as the data topics
 
     def write(self, topic, message, t_ns):
         """Encode ``message``; it goes to the bag with the rest of its step (`flush`)."""

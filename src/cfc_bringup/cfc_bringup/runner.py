@@ -27,7 +27,7 @@ import sys
 import time
 
 from cfc_common.lockstep import ACK_TOPIC, START_SERVICE
-from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC, MARKERS_TOPIC,
+from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC, path_topic,
                                pose_topic, progress_topic, run_topics, start_service)
 from cfc_msgs.msg import FormationEnergy, LeaderProgress
 import rclpy
@@ -264,6 +264,10 @@ class Run:
                     missing.append(f'{follower} does not receive {pose_topic(neighbour)}')
         if node.count_publishers(ENERGY_TOPIC) == 0:
             missing.append(f'{ENERGY_TOPIC} has no publisher')
+        # The monitor draws the path from its first markers on: it must have the latched
+        # path before the first step (in lockstep the markers are compared run to run).
+        if ('/', 'formation_monitor') not in subscribers(path_topic(formation.leader)):
+            missing.append(f'the monitor does not receive {path_topic(formation.leader)}')
         recorded = {topic for topic, _ in node.get_topic_names_and_types()
                     if ('/', 'cfc_recorder') in subscribers(topic)}
         for topic in self.expected_topics():
@@ -287,8 +291,7 @@ class Run:
 
     def expected_topics(self):
         formation = self.experiment.formation
-        # Every data topic but the markers, which go out only every 0.1 s.
-        topics = [topic for topic in run_topics(formation) if topic != MARKERS_TOPIC]
+        topics = run_topics(formation)
         if self.experiment.clock == 'lockstep':
             topics.append(CLOCK_TOPIC)
         return topics

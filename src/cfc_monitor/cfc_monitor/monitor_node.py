@@ -61,7 +61,8 @@ class MonitorNode(Node):
                                  LATCHED_QOS)
         self.energy_pub = self.create_publisher(FormationEnergy, ENERGY_TOPIC,
                                                 data_qos(self.lockstep is not None))
-        self.marker_pub = self.create_publisher(MarkerArray, MARKERS_TOPIC, MARKER_QOS)
+        self.marker_pub = self.create_publisher(
+            MarkerArray, MARKERS_TOPIC, data_qos(self.lockstep is not None, realtime=MARKER_QOS))
         self.get_logger().info(
             f'monitoring {self.formation.name}: {len(self.formation.vehicles)} vehicles, '
             f'{len(self.formation.edges)} edges')
