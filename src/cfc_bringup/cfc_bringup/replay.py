@@ -4,7 +4,8 @@ Republish a bag over DDS, like ``ros2 bag play``: recorded timing, QoS and paylo
 Messages go out as recorded (serialized CDR, no decoding) on publishers with the QoS
 their publishers offered when they were recorded, at ``rate`` times the recorded pace;
 with ``clock``, ``/clock`` carries the recorded log time before each message, so nodes
-with ``use_sim_time`` follow the replay.
+with ``use_sim_time`` follow the replay. Publishing starts once every replayed topic has
+a subscriber, or after `MATCH_WAIT` seconds.
 """
 
 import importlib
@@ -17,6 +18,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 import yaml
 
+MATCH_WAIT = 5.0  # [s]
+REPLAY_DEPTH = 100
 _RELIABILITY = {'reliable': ReliabilityPolicy.RELIABLE,
                 'best_effort': ReliabilityPolicy.BEST_EFFORT}
 _DURABILITY = {'transient_local': DurabilityPolicy.TRANSIENT_LOCAL,
@@ -28,7 +31,10 @@ def recorded_qos(profiles):
     if not profiles:
         return QoSProfile(depth=10)
     first = profiles[0]
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(int(first.get('depth', 10)), 10),
+    # A history of a second at 100 Hz, whatever the bag says (rosbag2 writes depth 0 for
+    # what it saw on the graph): a slow subscriber of a reliable topic loses nothing.
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST,
+                      depth=max(int(first.get('depth', 10)), REPLAY_DEPTH),
                       reliability=_RELIABILITY.get(first.get('reliability'),
                                                    ReliabilityPolicy.RELIABLE),
                       durability=_DURABILITY.get(first.get('durability'),
@@ -67,7 +73,13 @@ def replay(folder, rate=1.0, clock=False, topics=None, context=None, start=0.0,
             publishers[name] = node.create_publisher(
                 _message_class(meta['type']), name, recorded_qos(meta['offered_qos_profiles']))
             sent[name] = 0
-        time.sleep(1.0)  # let subscribers match, as ros2 bag play waits a moment too
+        # Let subscribers match (a volatile topic drops what is sent before): until every
+        # topic has one, for MATCH_WAIT seconds at most, then a moment more.
+        deadline = time.monotonic() + MATCH_WAIT
+        while time.monotonic() < deadline and any(
+                publisher.get_subscription_count() == 0 for publisher in publishers.values()):
+            time.sleep(0.05)
+        time.sleep(0.5)
         first = info['starting_time']['nanoseconds_since_epoch']
         window_start = first + int(start * 1e9)
         window_end = None if duration is None else window_start + int(duration * 1e9)

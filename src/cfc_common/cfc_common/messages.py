@@ -2,7 +2,10 @@
 The messages of cfc, built from the cores' outputs.
 
 One builder per message, used by the nodes and by the direct engine alike, so both
-publish the very same fields. Every builder takes ``types``, the namespace of message
+publish the very same fields. A builder makes the message with its defaults and sets
+the fields that carry something: for rclpy's classes that is three times cheaper than
+passing nested messages to the constructors (which check every keyword), and the nodes
+publish these at 100 Hz. Every builder takes ``types``, the namespace of message
 classes it builds with: `ROS` (rclpy's classes, the default, what the nodes publish) or
 the direct engine's plain classes of the same shape (`cfc_bringup.cdr.plain_types`),
 which serialize to the same bytes without rclpy's per-message cost.
@@ -15,11 +18,10 @@ with the instant it was computed for (integer nanoseconds of the run's clock).
 from builtin_interfaces.msg import Time
 from cfc_msgs.msg import (EdgeForce, EdgeState, FormationEnergy, FormationForce,
                           LeaderProgress, VehicleCommand, VehicleState)
-from geometry_msgs.msg import (Point, Pose, PoseStamped, PoseWithCovariance, Quaternion, Twist,
-                               TwistWithCovariance, Vector3)
+from geometry_msgs.msg import Point, PoseStamped, Vector3
 from nav_msgs.msg import Odometry, Path
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import ColorRGBA, Header
+from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from .conversions import yaw_to_quaternion
@@ -29,9 +31,8 @@ from .topics import body_frame, WORLD_FRAME
 PATH_SPACING = 0.25
 # Every message class a builder of cfc_common uses.
 MESSAGE_CLASSES = (Clock, ColorRGBA, EdgeForce, EdgeState, FormationEnergy, FormationForce,
-                   Header, LeaderProgress, Marker, MarkerArray, Odometry, Path, Point, Pose,
-                   PoseStamped, PoseWithCovariance, Quaternion, Time, Twist,
-                   TwistWithCovariance, Vector3, VehicleCommand, VehicleState)
+                   LeaderProgress, Marker, MarkerArray, Odometry, Path, Point, PoseStamped,
+                   Time, Vector3, VehicleCommand, VehicleState)
 
 
 class ROS:
@@ -53,20 +54,19 @@ def clock_message(t_ns, types=ROS):
     return types.Clock(clock=time_message(t_ns, types))
 
 
-def _header(t_ns, frame_id, types):
-    return types.Header(stamp=time_message(t_ns, types), frame_id=frame_id)
-
-
-def _pose(x, y, yaw, types):
-    qx, qy, qz, qw = yaw_to_quaternion(yaw)
-    return types.Pose(position=types.Point(x=x, y=y, z=0.0),
-                      orientation=types.Quaternion(x=qx, y=qy, z=qz, w=qw))
+def _set_pose(pose, x, y, yaw):
+    pose.position.x, pose.position.y = x, y
+    o = pose.orientation
+    o.x, o.y, o.z, o.w = yaw_to_quaternion(yaw)
 
 
 def pose_message(sample, types=ROS):
     """Return the geometry_msgs/PoseStamped (frame map) of a `VehicleSample`."""
-    return types.PoseStamped(header=_header(sample.t_ns, WORLD_FRAME, types),
-                             pose=_pose(sample.x, sample.y, sample.yaw, types))
+    message = types.PoseStamped()
+    message.header.stamp = time_message(sample.t_ns, types)
+    message.header.frame_id = WORLD_FRAME
+    _set_pose(message.pose, sample.x, sample.y, sample.yaw)
+    return message
 
 
 def odometry_message(sample, vehicle, types=ROS):
@@ -76,12 +76,14 @@ def odometry_message(sample, vehicle, types=ROS):
     Pose in map; twist in the body frame ``<vehicle>/base_link`` (REP-105): forward
     speed and yaw rate.
     """
-    twist = types.Twist(linear=types.Vector3(x=sample.speed, y=0.0, z=0.0),
-                        angular=types.Vector3(x=0.0, y=0.0, z=sample.yaw_rate))
-    return types.Odometry(
-        header=_header(sample.t_ns, WORLD_FRAME, types), child_frame_id=body_frame(vehicle),
-        pose=types.PoseWithCovariance(pose=_pose(sample.x, sample.y, sample.yaw, types)),
-        twist=types.TwistWithCovariance(twist=twist))
+    message = types.Odometry()
+    message.header.stamp = time_message(sample.t_ns, types)
+    message.header.frame_id = WORLD_FRAME
+    message.child_frame_id = body_frame(vehicle)
+    _set_pose(message.pose.pose, sample.x, sample.y, sample.yaw)
+    message.twist.twist.linear.x = sample.speed
+    message.twist.twist.angular.z = sample.yaw_rate
+    return message
 
 
 def vehicle_state_message(sample, vehicle, types=ROS):
@@ -93,16 +95,18 @@ def vehicle_state_message(sample, vehicle, types=ROS):
         throttle_force=sample.throttle_force, friction_force=sample.friction_force,
         generalized_mass=sample.generalized_mass,
         command_timed_out=sample.command_timed_out,
-        dropped_commands=sample.dropped_commands,
-        header=_header(sample.t_ns, body_frame(vehicle), types))
+        dropped_commands=sample.dropped_commands)
+    message.header.stamp = time_message(sample.t_ns, types)
+    message.header.frame_id = body_frame(vehicle)
     return message
 
 
 def command_message(t_ns, throttle_force, steering_angle, types=ROS):
     """Return a cfc_msgs/VehicleCommand [N, rad] stamped with the state it answers."""
-    return types.VehicleCommand(header=types.Header(stamp=time_message(t_ns, types)),
-                                throttle_force=float(throttle_force),
-                                steering_angle=float(steering_angle))
+    message = types.VehicleCommand(throttle_force=float(throttle_force),
+                                   steering_angle=float(steering_angle))
+    message.header.stamp = time_message(t_ns, types)
+    return message
 
 
 def _vector(array, types=ROS):
@@ -119,8 +123,9 @@ def formation_force_message(follower, step, types=ROS):
                                torsional_spring=_vector(edge.torsional_spring, types),
                                damper=_vector(edge.damper, types)) for edge in forces.edges],
         resultant=_vector(forces.resultant, types), desired_speed=step.desired_speed,
-        desired_heading=step.desired_heading, dropped_poses=step.dropped_poses,
-        header=_header(step.t_ns, WORLD_FRAME, types))
+        desired_heading=step.desired_heading, dropped_poses=step.dropped_poses)
+    message.header.stamp = time_message(step.t_ns, types)
+    message.header.frame_id = WORLD_FRAME
     return message
 
 
@@ -128,8 +133,9 @@ def progress_message(step, frame_id, types=ROS):
     """Return the cfc_msgs/LeaderProgress of a `LeaderStep` (path frame ``frame_id``)."""
     message = types.LeaderProgress(
         arc_length=step.arc_length, path_length=step.path_length, fraction=step.fraction,
-        cross_track_error=step.cross_track_error, done=step.done,
-        header=_header(step.t_ns, frame_id, types))
+        cross_track_error=step.cross_track_error, done=step.done)
+    message.header.stamp = time_message(step.t_ns, types)
+    message.header.frame_id = frame_id
     return message
 
 
@@ -140,9 +146,10 @@ def path_message(path, t_ns, spacing=PATH_SPACING, types=ROS):
     message.header.stamp = time_message(t_ns, types)
     _, xs, ys, headings, _ = path.sample_uniform(spacing)
     for x, y, heading in zip(xs, ys, headings):
-        message.poses.append(types.PoseStamped(
-            header=types.Header(frame_id=path.frame_id),
-            pose=_pose(float(x), float(y), float(heading), types)))
+        pose = types.PoseStamped()
+        pose.header.frame_id = path.frame_id
+        _set_pose(pose.pose, float(x), float(y), float(heading))
+        message.poses.append(pose)
     return message
 
 
@@ -162,5 +169,7 @@ def energy_message(step, types=ROS):
                                free_length_error=float(e.free_length_error),
                                potential_energy=float(e.potential_energy))
                for e in energy.edges],
-        dropped_poses=step.dropped_poses, header=_header(step.t_ns, WORLD_FRAME, types))
+        dropped_poses=step.dropped_poses)
+    message.header.stamp = time_message(step.t_ns, types)
+    message.header.frame_id = WORLD_FRAME
     return message
