@@ -1,5 +1,5 @@
 # A node's acknowledgement that it has finished one lockstep simulation step
-# (cfc_vehicle_sim.lockstep): its inputs of that instant were taken and its outputs
+# (cfc_bringup.lockstep_clock): its inputs of that instant were taken and its outputs
 # published. The lockstep clock publishes the next /clock only when every participant
 # has acknowledged the current one. Topic: /_lockstep/ack (hidden, not recorded).
 
