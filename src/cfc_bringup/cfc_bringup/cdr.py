@@ -16,9 +16,10 @@ checks every message cfc publishes, byte for byte, against ``serialize_message``
 """
 
 import array
-import importlib
 import re
 import struct
+
+from .msgdefs import message_class
 
 # rosidl's Python type names -> (struct code, size)
 _PRIMITIVES = {
@@ -30,12 +31,6 @@ _PRIMITIVES = {
 _SEQUENCE = re.compile(r'^sequence<([^,>]+)(?:, *\d+)?>$')
 _ARRAY = re.compile(r'^(.+)\[(\d+)\]$')
 _BOUNDED_STRING = re.compile(r'^string<=\d+$')
-
-
-def message_class(type_name):
-    """Return the rclpy class of ``pkg/Type`` or ``pkg/msg/Type``."""
-    parts = type_name.split('/')
-    return getattr(importlib.import_module(f'{parts[0]}.msg'), parts[-1])
 
 
 def _fields(cls):

@@ -44,7 +44,7 @@ import yaml
 
 from .bag import as_discovered, BagWriter, qos_to_dict
 from .cdr import encoder, plain_types
-from .msgdefs import type_hash
+from .msgdefs import type_hash, type_name_of
 from .runner import finish_run, ProgressDisplay, write_record
 
 # The bag is flushed at least this often [s, wall], as the recorder does: a killed run
@@ -75,7 +75,7 @@ class _Topics:
         self.entries = {}
 
         def add(topic, cls, qos):
-            type_name = _type_name(cls)
+            type_name = type_name_of(cls)
             self.entries[topic] = (writer.add_topic(topic, type_name, [qos],
                                                     type_hash(type_name)), encoder(cls))
 
@@ -102,11 +102,6 @@ class _Topics:
         """Write the messages of the instant ``t_ns`` (log and publish time)."""
         self.writer.write_batch(self.pending, t_ns, t_ns)
         self.pending = []
-
-
-def _type_name(cls):
-    package = cls.__module__.split('.')[0]
-    return f'{package}/msg/{cls.__name__}'
 
 
 # The builders' message classes for the direct engine: plain ones, encoded by cdr.

@@ -6,6 +6,7 @@ the type's .msg text, then for each dependency, depth first and in sorted order,
 of 80 ``=``, a line ``MSG: <pkg>/<Type>`` as the field names it, and that type's text.
 """
 
+import importlib
 import json
 import os
 import re
@@ -90,3 +91,14 @@ def type_hash(type_name):
                     if entry['type_name'] == type_name:
                         return entry['hash_string']
     raise LookupError(f'no type hash of {type_name} installed')
+
+
+def message_class(type_name):
+    """Return the Python class of ``pkg/Type`` or ``pkg/msg/Type``."""
+    parts = type_name.split('/')
+    return getattr(importlib.import_module(f'{parts[0]}.msg'), parts[-1])
+
+
+def type_name_of(cls):
+    """Return the ``pkg/msg/Type`` name of a message class (rclpy's)."""
+    return f'{cls.__module__.split(".")[0]}/msg/{cls.__name__}'

@@ -14,7 +14,6 @@ With the ``lockstep`` parameter the recorder is a lagging participant of a locks
 so the clock never runs so far ahead that the recorder's histories overflow.
 """
 
-import importlib
 import struct
 
 from builtin_interfaces.msg import Time
@@ -25,14 +24,9 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .bag import qos_to_dict
+from .msgdefs import message_class
 
 NODE_NAME = 'cfc_recorder'
-
-
-def message_class(type_name):
-    """Return the Python class of a ``pkg/msg/Type`` name."""
-    package, _, name = type_name.split('/')
-    return getattr(importlib.import_module(f'{package}.msg'), name)
 
 
 def adapted_qos(profiles, depth=100):

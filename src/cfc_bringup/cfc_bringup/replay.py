@@ -8,7 +8,6 @@ with ``use_sim_time`` follow the replay. Publishing starts once every replayed t
 a subscriber, or after `MATCH_WAIT` seconds.
 """
 
-import importlib
 import os
 import time
 
@@ -17,6 +16,8 @@ import rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 import yaml
+
+from .msgdefs import message_class
 
 MATCH_WAIT = 5.0  # [s]
 REPLAY_DEPTH = 100
@@ -39,11 +40,6 @@ def recorded_qos(profiles):
                                                    ReliabilityPolicy.RELIABLE),
                       durability=_DURABILITY.get(first.get('durability'),
                                                  DurabilityPolicy.VOLATILE))
-
-
-def _message_class(type_name):
-    package, _, name = type_name.split('/')
-    return getattr(importlib.import_module(f'{package}.msg'), name)
 
 
 def replay(folder, rate=1.0, clock=False, topics=None, context=None, start=0.0,
@@ -71,7 +67,7 @@ def replay(folder, rate=1.0, clock=False, topics=None, context=None, start=0.0,
             if (topics and name not in topics) or (clock and name == '/clock'):
                 continue
             publishers[name] = node.create_publisher(
-                _message_class(meta['type']), name, recorded_qos(meta['offered_qos_profiles']))
+                message_class(meta['type']), name, recorded_qos(meta['offered_qos_profiles']))
             sent[name] = 0
         # Let subscribers match (a volatile topic drops what is sent before): until every
         # topic has one, for MATCH_WAIT seconds at most, then a moment more.
