@@ -104,10 +104,8 @@ class FormationEngine:
         t_ns = 0 if self.t_ns is None else self.t_ns + self.step_ns
         samples, headings = {}, {}
         for name, core in self.vehicles.items():
-            if core.started:
-                core.advance(t_ns)
-            else:
-                core.start(t_ns)
+            # Every vehicle took its command of the last instant in the last step.
+            core.lockstep_to(t_ns)
             sample = samples[name] = core.sample()
             # The heading as the pose and odometry messages carry it to the other nodes.
             headings[name] = transmitted_yaw(sample.yaw)

@@ -12,6 +12,11 @@ or lockstep) and in the direct engine (`cfc_core.engine`):
   timed out when it is older than ``command_timeout`` (or there is none yet); the
   vehicle then brakes with the full force.
 - `sample` gives what the vehicle publishes at its current instant.
+
+The two ways of stepping are rules of the core too: `follow_clock` (real time: a clock
+tick, any number of steps, a clock that went back restarts) and `lockstep_to` (one
+lockstep step, once the command that answered the current state is in), used by the
+``vehicle_sim`` node and the direct engine alike.
 """
 
 import math
@@ -23,6 +28,9 @@ from .parameters import VehicleParameters
 NS_PER_S = 1_000_000_000
 # Without a valid command for this long [s], the vehicle brakes to rest.
 COMMAND_TIMEOUT = 0.2
+# In real time a stalled process catches up at most this many steps at once; beyond,
+# time is skipped.
+MAX_CATCH_UP_STEPS = 100
 
 
 def seconds(t_ns):
@@ -135,6 +143,38 @@ class VehicleCore:
             self.t_ns += self.dt_ns
             self._step()
         return steps, skipped
+
+    def follow_clock(self, t_ns, max_steps=MAX_CATCH_UP_STEPS):
+        """
+        Take a real-time clock tick at ``t_ns``; return (publish, steps skipped).
+
+        The first tick starts the vehicle there and publishes its initial state; a
+        clock that went back (a restarted ``/clock``) starts again from it, publishing
+        nothing; otherwise the whole steps since the last tick are integrated (at most
+        ``max_steps``) and published if there was one.
+        """
+        if not self.started or t_ns < self.t_ns:
+            first = not self.started
+            self.start(t_ns)
+            return first, 0
+        steps, skipped = self.advance(t_ns, max_steps=max_steps)
+        return steps > 0, skipped
+
+    def lockstep_to(self, t_ns):
+        """
+        Do the lockstep step to ``t_ns``; return False (nothing done) to wait for input.
+
+        The first step starts the vehicle at ``t_ns``; every later one integrates from
+        the current instant with the command that answered it, so it waits until a
+        command of the current instant has been taken.
+        """
+        if not self.started:
+            self.start(t_ns)
+            return True
+        if not self.has_command_for(self.t_ns):
+            return False
+        self.advance(t_ns)
+        return True
 
     def _step(self):
         self.timed_out = (self.command_ns is None

@@ -36,7 +36,7 @@ from cfc_common.ros_parameters import declare_dataclass, declare_value
 from cfc_common.topics import (CLOCK_TOPIC, command_topic, odom_topic, pose_topic,
                                vehicle_state_topic)
 from cfc_core.parameters import VehicleParameters
-from cfc_core.vehicle_core import COMMAND_TIMEOUT, VehicleCore
+from cfc_core.vehicle_core import COMMAND_TIMEOUT, MAX_CATCH_UP_STEPS, VehicleCore
 from cfc_msgs.msg import VehicleCommand, VehicleState
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
@@ -44,8 +44,6 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 NODE_NAME = 'vehicle_sim'
-# A stalled process catches up at most this many steps at once; beyond, time is skipped.
-MAX_CATCH_UP_STEPS = 100
 
 
 class VehicleSimNode(Node):
@@ -110,36 +108,19 @@ class VehicleSimNode(Node):
 
     def _lockstep_step(self):
         """Do the pending /clock step once the command for the previous instant is in."""
-        core = self.core
-        if self.pending is None:
+        if self.pending is None or not self.core.lockstep_to(self.pending):
             return
-        if not core.started:
-            core.start(self.pending)
-        elif not core.has_command_for(core.t_ns):
-            return
-        else:
-            core.advance(self.pending)
         self.pending = None
         self._publish()
-        self.lockstep.ack(time_message(core.t_ns))
+        self.lockstep.ack(time_message(self.core.t_ns))
 
     def _on_timer(self):
-        now = self.get_clock().now().nanoseconds
-        core = self.core
-        if not core.started or now < core.t_ns:
-            # First tick (with use_sim_time: the first /clock): publish the initial state.
-            # A clock that went back (a restarted /clock) starts again from now.
-            first = not core.started
-            core.start(now)
-            if first:
-                self._publish()
-            return
-        steps, skipped = core.advance(now, max_steps=MAX_CATCH_UP_STEPS)
+        publish, skipped = self.core.follow_clock(self.get_clock().now().nanoseconds)
         if skipped:
             self.get_logger().warning(
-                f'{(steps + skipped) * core.dt:.3f} s since the last step: skipping all but '
-                f'{MAX_CATCH_UP_STEPS} steps', throttle_duration_sec=5.0)
-        if steps:
+                f'{(skipped + MAX_CATCH_UP_STEPS) * self.core.dt:.3f} s since the last '
+                f'step: skipping all but {MAX_CATCH_UP_STEPS} steps', throttle_duration_sec=5.0)
+        if publish:
             self._publish()
 
     def _publish(self):
