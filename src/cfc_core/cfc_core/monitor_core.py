@@ -55,7 +55,7 @@ class MonitorCore:
 
     """
 
-    def __init__(self, formation, marker_rate=10.0):
+    def __init__(self, formation, marker_rate=DEFAULT_MARKER_RATE):
         if not marker_rate >= 0.0:
             raise ValueError(f'marker_rate must be >= 0 Hz, not {marker_rate!r}')
         self.formation = formation

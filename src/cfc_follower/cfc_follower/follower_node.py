@@ -92,8 +92,9 @@ class FollowerNode(Node):
             f'({self.core.dropped_poses} so far)', throttle_duration_sec=1.0)
 
     def _on_neighbour_pose(self, name, message):
-        if not self.core.take_pose(name, *pose_of(message),
-                                   receipt_ns=self.get_clock().now().nanoseconds):
+        # Staleness is judged in real time only: in lockstep the step waits for its poses.
+        receipt = None if self.lockstep is not None else self.get_clock().now().nanoseconds
+        if not self.core.take_pose(name, *pose_of(message), receipt_ns=receipt):
             self._dropped(name)
         elif self.pending is not None:
             self._lockstep_step()
