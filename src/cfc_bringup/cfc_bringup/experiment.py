@@ -153,6 +153,25 @@ def _choice(document, key, choices, path):
     return value
 
 
+def run_mode(engine, clock, layout, names):
+    """
+    Return (engine, clock, layout) of a run, refusing what the direct engine cannot do.
+
+    ``clock`` and ``layout`` are None where they were not given; ``names`` says how the
+    two settings are called where they were given (in a file, on the command line), for
+    the one-line error. The direct engine steps in lockstep order in one process: it
+    takes no layout and no real-time clock.
+    """
+    if engine == 'direct':
+        if layout is not None:
+            raise ValueError(f'{names["layout"]}: the direct engine runs every node in one '
+                             f'process; leave it out or use the ros engine')
+        if clock == 'realtime':
+            raise ValueError(f'{names["clock"]}: the direct engine runs in lockstep only')
+        return 'direct', 'lockstep', None
+    return 'ros', clock or CLOCKS[0], layout or LAYOUTS[0]
+
+
 def load_experiment(path, top=None):
     """
     Read and validate an experiment file and everything it names.
@@ -216,16 +235,10 @@ def load_experiment(path, top=None):
     controller = _gains(document, 'controller', ControllerGains, path)
     clock = _choice(document, 'clock', CLOCKS, path)
     layout = _choice(document, 'layout', LAYOUTS, path)
-    engine = _choice(document, 'engine', ENGINES, path)
-    if engine == 'direct':
-        # The direct engine steps in lockstep order, in one process.
-        if 'layout' in document:
-            raise ValueError(f'{path}: layout: the direct engine runs every node in one '
-                             f'process; leave layout out or use engine: ros')
-        if clock == 'realtime' and 'clock' in document:
-            raise ValueError(f'{path}: clock: the direct engine runs in lockstep only, '
-                             f'not realtime')
-        clock, layout = 'lockstep', None
+    engine, clock, layout = run_mode(
+        _choice(document, 'engine', ENGINES, path), clock if 'clock' in document else None,
+        layout if 'layout' in document else None,
+        {'clock': f'{path}: clock', 'layout': f'{path}: layout'})
     speed_loop = _gains(document, 'speed_loop', SpeedLoopGains, path)
 
     name = document.get('name', os.path.splitext(os.path.basename(path))[0])

@@ -20,7 +20,7 @@ import sys
 
 from .direct import DirectRun
 from .domain import FIRST_ID, LAST_ID
-from .experiment import CLOCKS, ENGINES, LAYOUTS, load_experiment
+from .experiment import CLOCKS, ENGINES, LAYOUTS, load_experiment, run_mode
 from .paths import project_root
 from .runner import EXIT_BAD_INPUT, prepare_output, Run
 
@@ -65,20 +65,16 @@ def main():
     try:
         experiment = load_experiment(args.experiment, top=TOP)
         engine = args.engine or experiment.engine
-        if engine == 'direct':
-            if args.layout:
-                raise ValueError('--layout: the direct engine runs every node in one '
-                                 'process; leave --layout out or use --engine ros')
-            if args.clock == 'realtime':
-                raise ValueError('--clock realtime: the direct engine runs in lockstep only')
-            if args.domain_id is not None:
-                raise ValueError('--domain-id: the direct engine uses no ROS domain')
-            experiment = dataclasses.replace(experiment, engine='direct', clock='lockstep',
-                                             layout=None)
-        else:
-            experiment = dataclasses.replace(
-                experiment, engine='ros', clock=args.clock or experiment.clock,
-                layout=args.layout or experiment.layout)
+        if engine == 'direct' and args.domain_id is not None:
+            raise ValueError('--domain-id: the direct engine uses no ROS domain')
+        # The file's layout goes with its own engine; with --engine direct its clock is
+        # replaced by lockstep, as before.
+        engine, clock, layout = run_mode(
+            engine, args.clock or (experiment.clock if engine == 'ros' else None),
+            args.layout or (experiment.layout if engine == experiment.engine else None),
+            {'clock': f'--clock {args.clock}', 'layout': '--layout'})
+        experiment = dataclasses.replace(experiment, engine=engine, clock=clock,
+                                         layout=layout)
         output = os.path.abspath(args.output or experiment.output)
         log = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
         show = False if args.no_progress else None
