@@ -94,19 +94,16 @@ class _PackedIndex(MessageIndex):
 
 class _FastWriter(Writer):
     """
-    mcap's Writer with a leaner `add_message` for chunked files.
+    mcap's Writer with `add_batch`, a leaner `add_message` for chunked files.
 
-    mcap 1.6's own builds a record object and writes it field by field (about 5 us per
-    message, a third of a direct run's writing); this writes the same Message record, the
-    same chunk message index entry (`_PackedIndex`) and the same statistics in one pack.
+    mcap 1.6's `add_message` builds a record object and writes it field by field (about
+    5 us per message, a third of a direct run's writing); `add_batch` writes the same
+    Message records, the same chunk message index entries (`_PackedIndex`) and the same
+    statistics, each in one pack, for several messages of one instant.
     It uses the Writer's private chunk builder and statistics (mcap pinned in
     requirements.lock); ``test/test_bag.py`` reads every record back with mcap's and
     rosbags' readers.
     """
-
-    def add_message(self, channel_id, log_time, data, publish_time, sequence=0):
-        """Add one message (mcap's signature)."""
-        self.add_batch([(channel_id, sequence, data)], log_time, publish_time)
 
     def add_batch(self, batch, log_time, publish_time):
         """Add ``batch``, a list of (channel id, sequence, data), all of one instant."""
