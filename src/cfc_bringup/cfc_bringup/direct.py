@@ -34,6 +34,7 @@ from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC,
                                pose_topic, progress_topic, vehicle_state_topic)
 from cfc_core.engine import EngineSettings, FormationEngine
 from cfc_core.tracking import SpeedLimits
+from cfc_core.vehicle_core import seconds
 from cfc_msgs.msg import (FormationEnergy, FormationForce, LeaderProgress, VehicleCommand,
                           VehicleState)
 from geometry_msgs.msg import PoseStamped
@@ -188,7 +189,7 @@ class DirectRun:
                     break
                 step = engine.step()
                 write_step(topics, step, engine, vehicles, frame)
-                sim_time = step.t_ns * 1e-9
+                sim_time = seconds(step.t_ns)
                 if step.monitor is not None:
                     energy = step.monitor.energy.potential_energy
                 if step.leader.just_done:

@@ -11,6 +11,7 @@ a subscriber, or after `MATCH_WAIT` seconds.
 import os
 import time
 
+from cfc_common.messages import clock_message
 from mcap.reader import make_reader
 import rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -95,10 +96,7 @@ def replay(folder, rate=1.0, clock=False, topics=None, context=None, start=0.0,
                     if delay > 0:
                         time.sleep(delay)
                     if clock_pub is not None:
-                        stamp = Clock()
-                        stamp.clock.sec, stamp.clock.nanosec = divmod(message.log_time,
-                                                                      1_000_000_000)
-                        clock_pub.publish(stamp)
+                        clock_pub.publish(clock_message(message.log_time))
                     publisher.publish(message.data)
                     sent[channel.topic] += 1
         time.sleep(0.5)  # reliable messages still on their way

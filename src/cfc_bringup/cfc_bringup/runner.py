@@ -26,6 +26,7 @@ import signal
 import sys
 import time
 
+from cfc_common.conversions import stamp_to_seconds
 from cfc_common.lockstep import ACK_TOPIC, START_SERVICE
 from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC, path_topic,
                                pose_topic, progress_topic, run_topics, start_service)
@@ -321,7 +322,7 @@ class Run:
 
     def _on_progress(self, message):
         self.progress = message
-        t = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+        t = stamp_to_seconds(message.header.stamp)
         if self.start_stamp is None:
             self.start_stamp = t
         self.sim_time = t - self.start_stamp
