@@ -33,8 +33,8 @@ from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC,
                                formation_force_topic, MARKERS_TOPIC, odom_topic, path_topic,
                                pose_topic, progress_topic, vehicle_state_topic)
 from cfc_core.engine import EngineSettings, FormationEngine
+from cfc_core.timebase import seconds
 from cfc_core.tracking import SpeedLimits
-from cfc_core.vehicle_core import seconds
 from cfc_msgs.msg import (FormationEnergy, FormationForce, LeaderProgress, VehicleCommand,
                           VehicleState)
 from geometry_msgs.msg import PoseStamped

@@ -23,7 +23,7 @@ from typing import NamedTuple, Optional
 from .controller import FollowerController
 from .forces import follower_forces, FollowerForces
 from .pose_track import PoseTrack
-from .vehicle_core import NS_PER_S, seconds
+from .timebase import NS_PER_S, seconds
 
 # A neighbour pose older than this [s] makes the follower brake. It is judged at each
 # control step (10 ms), so the follower brakes before a pose is 0.5 s old: a dead

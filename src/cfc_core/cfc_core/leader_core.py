@@ -13,8 +13,8 @@ one control step) and returns its command and its progress along the path:
 import math
 from typing import NamedTuple
 
+from .timebase import seconds
 from .tracking import LeaderController
-from .vehicle_core import seconds
 
 
 class LeaderStep(NamedTuple):

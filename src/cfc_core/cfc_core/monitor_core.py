@@ -18,7 +18,7 @@ from typing import NamedTuple, Optional
 
 from .energy import formation_energy, FormationEnergy
 from .pose_track import PoseTrack
-from .vehicle_core import seconds
+from .timebase import seconds
 
 DEFAULT_MARKER_RATE = 10.0  # [Hz] of simulated time
 # The path marker is sent this often [s].

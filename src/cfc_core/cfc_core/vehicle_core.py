@@ -24,19 +24,13 @@ from typing import NamedTuple
 
 from . import model
 from .parameters import VehicleParameters
+from .timebase import NS_PER_S
 
-NS_PER_S = 1_000_000_000
 # Without a valid command for this long [s], the vehicle brakes to rest.
 COMMAND_TIMEOUT = 0.2
 # In real time a stalled process catches up at most this many steps at once; beyond,
 # time is skipped.
 MAX_CATCH_UP_STEPS = 100
-
-
-def seconds(t_ns):
-    """Return integer nanoseconds as float seconds, as ``sec + nanosec * 1e-9``."""
-    sec, nanosec = divmod(int(t_ns), NS_PER_S)
-    return sec + nanosec * 1e-9
 
 
 class VehicleSample(NamedTuple):
