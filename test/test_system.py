@@ -191,8 +191,14 @@ def test_recorded_energy_agrees_with_the_recorded_poses(straight_run):
     data = read_run(str(run / 'bag'))
     formation = load_formation(os.path.join(CONFIG, 'formations', 'wedge3.yaml'))
     differences = []
+    # In real time the recorder may match a publisher a moment after the monitor did:
+    # compare where every vehicle's poses are in the bag (interpolation, not clamping).
+    recorded = (max(s[0, 0] for s in data.poses.values()),
+                min(s[-1, 0] for s in data.poses.values()))
     for k in range(0, len(data.energy_t), 25):
         t = data.energy_t[k]
+        if not recorded[0] <= t <= recorded[1]:
+            continue
         positions = {n: (np.interp(t, s[:, 0], s[:, 1]), np.interp(t, s[:, 0], s[:, 2]))
                      for n, s in data.poses.items()}
         leader = data.poses['leader']
