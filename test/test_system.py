@@ -193,9 +193,9 @@ def test_recorded_energy_agrees_with_the_recorded_poses(straight_run):
     differences = []
     # In real time the recorder may match a publisher a moment after the monitor did:
     # compare where every vehicle's poses are in the bag (interpolation, not clamping),
-    # from half a second on (the monitor's first energies extrapolate tracks that hold a
-    # single pose, with no velocity yet).
-    recorded = (max(s[0, 0] for s in data.poses.values()) + 0.5,
+    # and not in the monitor's first half second (its first energies extrapolate tracks
+    # that hold a single pose, with no velocity yet).
+    recorded = (max([s[0, 0] for s in data.poses.values()] + [data.energy_t[0] + 0.5]),
                 min(s[-1, 0] for s in data.poses.values()))
     for k in range(0, len(data.energy_t), 25):
         t = data.energy_t[k]
