@@ -14,8 +14,10 @@ complete bag.
 
 import os
 import struct
+import tempfile
 import time
 
+from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.reader import make_reader, NonSeekingReader
 from mcap.records import MessageIndex
@@ -92,6 +94,52 @@ class _PackedIndex(MessageIndex):
         stream.finish_record()
 
 
+class _RawRecord:
+    """An already serialized record, written as it is (`_SpilledChunkIndex`)."""
+
+    def __init__(self, data):
+        self.data = data
+
+    def write(self, stream):
+        stream.write(self.data)
+
+
+class _SpilledChunkIndex:
+    """
+    The Writer's list of chunk indices, kept in an unnamed file instead of in memory.
+
+    mcap's Writer holds one ChunkIndex object (with a dict over the chunk's channels) per
+    chunk until `finish` writes them into the summary: a recorder that closes a chunk
+    every flush period or every ``chunk_size`` bytes grew by that much for as long as it
+    ran. Here each index is serialized when its chunk is written (the same bytes `finish`
+    would write) and appended to a file with no name in the bag folder, which the kernel
+    removes when it is closed or the process dies; `finish` reads them back in order.
+    """
+
+    def __init__(self, folder):
+        self._file = tempfile.TemporaryFile(dir=folder)
+        self._builder = RecordBuilder()
+        self.count = 0
+
+    def append(self, chunk_index):
+        chunk_index.write(self._builder)
+        self._file.write(self._builder.end())
+        self.count += 1
+
+    def __len__(self):
+        return self.count
+
+    def __iter__(self):
+        self._file.seek(0)
+        data = self._file.read()
+        self._file.seek(0, os.SEEK_END)
+        if data:
+            yield _RawRecord(data)
+
+    def close(self):
+        self._file.close()
+
+
 class _FastWriter(Writer):
     """
     mcap's Writer with `add_batch`, a leaner `add_message` for chunked files.
@@ -102,8 +150,60 @@ class _FastWriter(Writer):
     statistics, each in one pack, for several messages of one instant.
     It uses the Writer's private chunk builder and statistics (mcap pinned in
     requirements.lock); ``test/test_bag.py`` reads every record back with mcap's and
-    rosbags' readers.
+    rosbags' readers. With ``index_folder`` the chunk indices wait for the summary in a
+    file there (`_SpilledChunkIndex`), not in memory.
     """
+
+    def __init__(self, stream, index_folder=None, **kwargs):
+        super().__init__(stream, **kwargs)
+        self.spilled_index = None
+        if index_folder is not None:
+            self.spilled_index = self._Writer__chunk_indices = _SpilledChunkIndex(index_folder)
+
+    def finish(self):
+        super().finish()
+        if self.spilled_index is not None:
+            self.spilled_index.close()
+
+    def add_records(self, channel_id, first_sequence, records):
+        """
+        Add ``records``, a list of (log time, publish time, data) of one channel.
+
+        What `add_batch` does, for messages of one channel that each have their own times
+        (what a recorder takes from one subscription in one go); sequences count from
+        ``first_sequence``.
+        """
+        builder = self._Writer__chunk_builder
+        statistics = self._Writer__statistics
+        first_log = min(record[0] for record in records)
+        last_log = max(record[0] for record in records)
+        if statistics.message_count == 0 or first_log < statistics.message_start_time:
+            statistics.message_start_time = first_log
+        if last_log > statistics.message_end_time:
+            statistics.message_end_time = last_log
+        statistics.message_count += len(records)
+        statistics.channel_message_counts[channel_id] += len(records)
+        if builder.num_messages == 0 or first_log < builder.message_start_time:
+            builder.message_start_time = first_log
+        if last_log > builder.message_end_time:
+            builder.message_end_time = last_log
+        builder.num_messages += len(records)
+        index = builder.message_indices.get(channel_id)
+        if index is None:
+            index = builder.message_indices[channel_id] = _PackedIndex(
+                channel_id=channel_id, records=[])
+        entries = index.records
+        stream = builder.record_writer._buffer
+        write, tell, pack = stream.write, stream.tell, _MESSAGE_HEADER.pack
+        sequence = first_sequence
+        for log_time, publish_time, data in records:
+            entries.append((log_time, tell()))
+            write(pack(_MESSAGE_OPCODE, 22 + len(data), channel_id, sequence, log_time,
+                       publish_time))
+            write(data)
+            sequence += 1
+        if tell() > self._Writer__chunk_size:
+            self._Writer__finalize_chunk()
 
     def add_batch(self, batch, log_time, publish_time):
         """Add ``batch``, a list of (channel id, sequence, data), all of one instant."""
@@ -174,8 +274,8 @@ class BagWriter:
         self.file_name = f'{name}_0.mcap'
         self.path = os.path.join(self.folder, self.file_name)
         self._stream = open(self.path, 'xb')
-        self._writer = _FastWriter(self._stream, chunk_size=chunk_size,
-                                   compression=CompressionType.ZSTD)
+        self._writer = _FastWriter(self._stream, index_folder=self.folder,
+                                   chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile='ros2', library=LIBRARY)
         self.flush_period = flush_period
         self._last_flush = time.monotonic()
@@ -224,6 +324,26 @@ class BagWriter:
             self.start_time = log_time
         elif log_time > self.end_time:
             self.end_time = log_time
+        if time.monotonic() - self._last_flush >= self.flush_period:
+            self.flush()
+
+    def write_records(self, topic, records):
+        """
+        Write ``records``, a list of (log time, publish time, data) of one topic [ns].
+
+        What `write` does for each, with the bookkeeping done once (the recorder writes
+        what it takes from one subscription in one go so).
+        """
+        if not records:
+            return
+        self._writer.add_records(topic.channel_id, topic.count, records)
+        topic.count += len(records)
+        first = min(record[0] for record in records)
+        last = max(record[0] for record in records)
+        if self.start_time is None or first < self.start_time:
+            self.start_time = first
+        if self.end_time is None or last > self.end_time:
+            self.end_time = last
         if time.monotonic() - self._last_flush >= self.flush_period:
             self.flush()
 
