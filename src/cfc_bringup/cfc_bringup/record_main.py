@@ -35,10 +35,11 @@ def main():
     node = None
     try:
         node = Recorder(writer)
-        # The SingleThreadedExecutor: rclpy's EventsExecutor (7.1.6) never calls a
-        # callback that takes the message info, which holds the source timestamp and
-        # the sequence number the completeness is measured with.
-        rclpy.spin(node)
+        # Its own loop (recorder.RecorderLoop), not an executor: the SingleThreadedExecutor
+        # spent most of its time building wait sets, and rclpy's EventsExecutor (7.1.6)
+        # never calls a callback that takes the message info, which holds the source
+        # timestamp and the sequence number the completeness is measured with.
+        node.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -12,16 +12,29 @@ that starts with ``_``, such as ``/_lockstep/ack``) are left out, as ``--all`` d
 With the ``lockstep`` parameter the recorder is a lagging participant of a lockstep run
 (`cfc_common.lockstep`): after writing each ``/clock`` it acknowledges that step,
 so the clock never runs so far ahead that the recorder's histories overflow.
+
+`RecorderLoop` spins it (``Recorder.spin``): rclpy's executors build a new wait set and
+a task for every message, most of the recorder's time; the loop keeps one wait set and,
+after each wait, takes every message waiting on each ready subscription and writes them
+in one go. Any executor can still spin a `Recorder` (the subscriptions' callbacks record
+one message each), only slower.
 """
 
 import struct
+import time
 
 from builtin_interfaces.msg import Time
 from cfc_common.lockstep import Acknowledger
 from cfc_common.topics import CLOCK_TOPIC
 from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerGuardCondition
+from rclpy.subscription import Subscription
+from rclpy.utilities import timeout_sec_to_nsec
+from rclpy.waitable import NumberOfEntities
 
 from .bag import qos_to_dict
 from .msgdefs import message_class
@@ -51,6 +64,16 @@ def clock_stamp(data):
     return Time(sec=sec, nanosec=nanosec)
 
 
+class Recording:
+    """One recorded topic: its subscription, its bag topic and its sequence number range."""
+
+    def __init__(self, subscription, entry, sequence, acknowledge):
+        self.subscription = subscription
+        self.entry = entry
+        self.sequence = sequence  # [first, last] publication sequence number seen
+        self.acknowledge = acknowledge  # a lockstep /clock: acknowledge each one
+
+
 class Recorder(Node):
     """Subscribes to every topic that has a publisher and writes it to ``writer``."""
 
@@ -58,6 +81,7 @@ class Recorder(Node):
         super().__init__(NODE_NAME, **kwargs)
         self.writer = writer
         self.subscriptions_by_topic = {}
+        self.recordings = []
         self.skipped = set()
         self.sequences = {}  # topic -> [first, last] publication sequence number seen
         self.multi_publisher = set()
@@ -95,28 +119,51 @@ class Recorder(Node):
                 self.get_logger().error(f'not recording {topic}: {error}')
                 self.skipped.add(topic)
                 continue
-            self.subscriptions_by_topic[topic] = self.create_subscription(
-                cls, topic, self._callback(entry), adapted_qos(
+            recording = Recording(None, entry, self.sequences.setdefault(topic, [None, None]),
+                                  self.lockstep is not None and topic == CLOCK_TOPIC)
+            recording.subscription = self.create_subscription(
+                cls, topic, self._callback(recording), adapted_qos(
                     [p.qos_profile for p in publishers]), raw=True)
+            self.subscriptions_by_topic[topic] = recording.subscription
+            self.recordings.append(recording)
             self.get_logger().info(f'recording {topic} [{type_name}]')
 
-    def _callback(self, entry):
+    def _callback(self, recording):
+        """Return the subscription's callback: one message, for rclpy's executors."""
         clock = self.get_clock()
-        writer = self.writer
-        sequence = self.sequences.setdefault(entry.name, [None, None])
-        acknowledge = self.lockstep is not None and entry.name == CLOCK_TOPIC
 
         def on_message(data, info):
-            writer.write(entry, data, clock.now().nanoseconds, info['source_timestamp'])
-            if acknowledge:
-                self.lockstep.ack(clock_stamp(data))
-            number = info['publication_sequence_number']
-            if number is not None:
-                if sequence[0] is None or number < sequence[0]:
-                    sequence[0] = number
-                if sequence[1] is None or number > sequence[1]:
-                    sequence[1] = number
+            self.store(recording, [(clock.now().nanoseconds, info['source_timestamp'], data)],
+                       [info['publication_sequence_number']])
         return on_message
+
+    def store(self, recording, records, numbers):
+        """
+        Write ``records`` of ``recording``: (log time [ns], source time [ns], CDR bytes).
+
+        ``numbers`` are their publication sequence numbers (None where unknown).
+        """
+        self.writer.write_records(recording.entry, records)
+        if recording.acknowledge:
+            for _, _, data in records:
+                self.lockstep.ack(clock_stamp(data))
+        numbers = [number for number in numbers if number is not None]
+        if numbers:
+            sequence = recording.sequence
+            first, last = min(numbers), max(numbers)
+            if sequence[0] is None or first < sequence[0]:
+                sequence[0] = first
+            if sequence[1] is None or last > sequence[1]:
+                sequence[1] = last
+
+    def spin(self):
+        """Record until shutdown (KeyboardInterrupt, ExternalShutdownException)."""
+        loop = RecorderLoop(self)
+        try:
+            while True:
+                loop.spin_once(loop.event_period)
+        finally:
+            loop.destroy()
 
     def completeness(self):
         """
@@ -136,3 +183,153 @@ class Recorder(Node):
             result[topic] = {'received': received, 'sent': sent,
                              'completeness': received / sent}
         return result
+
+
+class RecorderLoop:
+    """
+    Spins a `Recorder`: wait once, then take every message of each ready subscription.
+
+    One wait set lives as long as the node's entities stay the same (it is built again
+    when a timer, discovery, adds one); each wait re-adds the handles, which rcl needs.
+    A recorded subscription is drained, up to ``drain_limit`` messages at a time, the
+    messages taken written with `Recorder.store` in one go, each with the node's clock
+    at its take as log time; the node's other subscriptions (the time source's
+    ``/clock``) come first, so that clock is current. Timers and services (the
+    parameter services) run as rclpy's executor runs them. Event handlers (incompatible
+    QoS warnings) are polled every ``event_period`` [s] of wall time. The SIGINT guard
+    condition wakes the wait: SIGINT surfaces as KeyboardInterrupt, SIGTERM (the context
+    shut down) as ExternalShutdownException, as with ``rclpy.spin``.
+    """
+
+    def __init__(self, node, drain_limit=200, event_period=0.2):
+        self.node = node
+        self.context = node.context
+        self.drain_limit = drain_limit
+        self.event_period = event_period
+        self._sigint = SignalHandlerGuardCondition(self.context)
+        self._clock = node.get_clock().handle
+        self._next_events = time.monotonic()
+        self._shape = None
+        self._build()
+
+    def _entities(self):
+        node = self.node
+        return (list(node.subscriptions), list(node.timers), list(node.services),
+                list(node.waitables), list(node.clients), list(node.guards))
+
+    def _build(self):
+        subscriptions, timers, services, waitables, clients, guards = self._entities()
+        if clients or guards:
+            raise ValueError('RecorderLoop serves no clients or guard conditions')
+        self._shape = (len(subscriptions), len(timers), len(services), len(waitables))
+        recorded = {r.subscription.handle.pointer: r for r in self.node.recordings}
+        others = [s for s in subscriptions if s.handle.pointer not in recorded]
+        ordered = others + [r.subscription for r in self.node.recordings]
+        self._subscription_handles = [s.handle for s in ordered]
+        self._take = {}
+        for sub in others:
+            self._take[sub.handle.pointer] = self._taker(sub)
+        for pointer, recording in recorded.items():
+            self._take[pointer] = self._drainer(recording)
+        self._timers = {t.handle.pointer: t for t in timers}
+        self._services = {s.handle.pointer: s for s in services}
+        self._wait_set = _rclpy.WaitSet(len(ordered), 1, len(timers), 0, len(services), 0,
+                                        self.context.handle)
+        self._waitables = waitables
+        counts = NumberOfEntities()
+        for waitable in waitables:
+            counts += waitable.get_num_entities()
+        self._event_set = _rclpy.WaitSet(
+            counts.num_subscriptions, counts.num_guard_conditions, counts.num_timers,
+            counts.num_clients, counts.num_services, counts.num_events, self.context.handle)
+
+    def _drainer(self, recording):
+        take = recording.subscription.handle.take_message
+        msg_type = recording.subscription.msg_type
+        now = self._clock.get_now
+        store = self.node.store
+        limit = self.drain_limit
+
+        def drain():
+            records = []
+            numbers = []
+            while len(records) < limit:
+                taken = take(msg_type, True)
+                if taken is None:
+                    break
+                data, info = taken
+                records.append((now().nanoseconds, info['source_timestamp'], data))
+                numbers.append(info['publication_sequence_number'])
+            if records:
+                store(recording, records, numbers)
+        return drain
+
+    def _taker(self, sub):
+        with_info = sub._callback_type is Subscription.CallbackType.WithMessageInfo
+
+        def take():
+            for _ in range(self.drain_limit):
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                if taken is None:
+                    return
+                _run(sub.callback(*taken) if with_info else sub.callback(taken[0]))
+        return take
+
+    def spin_once(self, timeout_sec=None):
+        """Wait up to ``timeout_sec`` (None: for ever) for work and do all that is ready."""
+        wait_set = self._wait_set
+        wait_set.clear_entities()
+        for handle in self._subscription_handles:
+            wait_set.add_subscription(handle)
+        for timer in self._timers.values():
+            wait_set.add_timer(timer.handle)
+        for service in self._services.values():
+            wait_set.add_service(service.handle)
+        wait_set.add_guard_condition(self._sigint.handle)
+        wait_set.wait(timeout_sec_to_nsec(timeout_sec))
+        if not self.context.ok():
+            raise ExternalShutdownException()
+        take = self._take
+        for pointer in wait_set.get_ready_entities('subscription'):
+            take[pointer]()
+        for pointer in wait_set.get_ready_entities('service'):
+            service = self._services[pointer]
+            request, header = service.handle.service_take_request(service.srv_type.Request)
+            if header is not None:
+                service.send_response(service.callback(request, service.srv_type.Response()),
+                                      header)
+        timers_ran = False
+        for pointer in wait_set.get_ready_entities('timer'):
+            timer = self._timers[pointer]
+            if timer.handle.is_timer_ready():
+                timer.handle.call_timer()
+                _run(timer.callback())
+                timers_ran = True
+        if time.monotonic() >= self._next_events:
+            self._next_events = time.monotonic() + self.event_period
+            self._poll_events()
+        if timers_ran and self._shape != tuple(len(e) for e in self._entities()[:4]):
+            self._build()
+
+    def _poll_events(self):
+        event_set = self._event_set
+        event_set.clear_entities()
+        for waitable in self._waitables:
+            waitable.add_to_wait_set(event_set)
+        event_set.wait(0)
+        for waitable in self._waitables:
+            if waitable.is_ready(event_set):
+                _run(waitable.execute(waitable.take_data()))
+
+    def destroy(self):
+        self._sigint.destroy()
+
+
+def _run(result):
+    """Run a callback's coroutine to its end (one that never suspends); ignore others."""
+    if hasattr(result, 'send'):
+        try:
+            result.send(None)
+        except StopIteration:
+            return
+        result.close()
