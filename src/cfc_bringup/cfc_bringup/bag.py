@@ -279,6 +279,7 @@ class BagWriter:
         self._writer.start(profile='ros2', library=LIBRARY)
         self.flush_period = flush_period
         self._last_flush = time.monotonic()
+        self._pending = False  # messages written since the last flush
         self._schemas = {}
         self.topics = {}
         self.start_time = None
@@ -318,6 +319,7 @@ class BagWriter:
             batch.append((topic.channel_id, topic.count, data))
             topic.count += 1
         self._writer.add_batch(batch, log_time, publish_time)
+        self._pending = True
         if self.start_time is None:
             self.start_time = self.end_time = log_time
         elif log_time < self.start_time:
@@ -337,6 +339,7 @@ class BagWriter:
         if not records:
             return
         self._writer.add_records(topic.channel_id, topic.count, records)
+        self._pending = True
         topic.count += len(records)
         first = min(record[0] for record in records)
         last = max(record[0] for record in records)
@@ -351,6 +354,17 @@ class BagWriter:
         """Write the open chunk to the file now."""
         self._writer.flush()
         self._last_flush = time.monotonic()
+        self._pending = False
+
+    def flush_if_due(self):
+        """
+        Flush if a message has waited ``flush_period`` or more; for an idle writer.
+
+        A write flushes when the period is over, so when the messages stop, the last
+        ones wait for this (the recorder calls it after every wait).
+        """
+        if self._pending and time.monotonic() - self._last_flush >= self.flush_period:
+            self.flush()
 
     def metadata(self):
         """Return the ``rosbag2_bagfile_information`` mapping of what was written."""
