@@ -25,6 +25,7 @@ import time
 
 from builtin_interfaces.msg import Time
 from cfc_common.lockstep import Acknowledger
+from cfc_common.ros_parameters import declare_value
 from cfc_common.topics import CLOCK_TOPIC
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
@@ -40,6 +41,7 @@ from .bag import qos_to_dict
 from .msgdefs import message_class
 
 NODE_NAME = 'cfc_recorder'
+DEPTH = 1000
 
 
 def adapted_qos(profiles, depth=100):
@@ -87,6 +89,10 @@ class Recorder(Node):
         self.multi_publisher = set()
         self.declare_parameter('lockstep', False)
         self.lockstep = Acknowledger(self) if self.get_parameter('lockstep').value else None
+        self.depth = declare_value(
+            self, 'depth', DEPTH, 'History depth of every recording subscription: the '
+            'messages of one topic that wait for the recorder while it is off the CPU.',
+            (1, 100_000))
         self.discover()
         # Discovery runs on wall time even with use_sim_time: topics appear before /clock.
         self.create_timer(discovery_period, self.discover,
@@ -123,7 +129,7 @@ class Recorder(Node):
                                   self.lockstep is not None and topic == CLOCK_TOPIC)
             recording.subscription = self.create_subscription(
                 cls, topic, self._callback(recording), adapted_qos(
-                    [p.qos_profile for p in publishers]), raw=True)
+                    [p.qos_profile for p in publishers], self.depth), raw=True)
             self.subscriptions_by_topic[topic] = recording.subscription
             self.recordings.append(recording)
             self.get_logger().info(f'recording {topic} [{type_name}]')
@@ -196,7 +202,8 @@ class RecorderLoop:
     at its take as log time; the node's other subscriptions (the time source's
     ``/clock``) come first, so that clock is current. Timers and services (the
     parameter services) run as rclpy's executor runs them. Event handlers (incompatible
-    QoS warnings) are polled every ``event_period`` [s] of wall time. The SIGINT guard
+    QoS warnings) are polled every ``event_period`` [s] of wall time, and the bag is
+    flushed when its flush period is over even if no message came. The SIGINT guard
     condition wakes the wait: SIGINT surfaces as KeyboardInterrupt, SIGTERM (the context
     shut down) as ExternalShutdownException, as with ``rclpy.spin``.
     """
@@ -305,6 +312,7 @@ class RecorderLoop:
                 timer.handle.call_timer()
                 _run(timer.callback())
                 timers_ran = True
+        self.node.writer.flush_if_due()
         if time.monotonic() >= self._next_events:
             self._next_events = time.monotonic() + self.event_period
             self._poll_events()
