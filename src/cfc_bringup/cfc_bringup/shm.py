@@ -14,7 +14,9 @@ What one Fast DDS participant (2.14, the wheels' version) keeps in ``/dev/shm``:
 
 (A ``_sl`` file is made and unlinked while a port opens.) A participant that exits
 cleanly removes all of these, except the ports and semaphores a killed peer still
-counted as open; one killed with SIGKILL leaves them all behind (about 0.6 MB).
+counted as open; one killed with SIGKILL leaves them all behind (about 0.6 MB). A peer
+that lives on removes some of a dead participant's files (its segment, its ports on
+exit), never its own ports that the dead one counted, nor their semaphores.
 
 The orchestrator notes which files each of its processes maps or holds open while it
 runs (`files_of`), and after the run passes those of the processes that were killed to
