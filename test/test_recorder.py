@@ -25,9 +25,10 @@ from cfc_msgs.msg import StepAck
 from geometry_msgs.msg import PoseStamped
 from mcap.reader import make_reader
 import pytest
-from rcl_interfaces.srv import GetParameters
+from rcl_interfaces.srv import GetParameters, SetParameters
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.highlevel import AnyReader
@@ -230,6 +231,19 @@ def test_the_loop_answers_the_parameter_services(tmp_path, ros_domain):
         run.spin_until(client.service_is_ready)
         future = client.call_async(GetParameters.Request(names=['depth', 'lockstep']))
         run.spin_until(future.done)
+        # use_sim_time on and off: the time source adds, then destroys, a subscription
+        # the loop must stop waiting on; the recording goes on.
+        setter = run.probe.create_client(SetParameters, '/cfc_recorder/set_parameters')
+        for value in (True, False):
+            done = setter.call_async(SetParameters.Request(parameters=[
+                Parameter('use_sim_time', value=value).to_parameter_msg()]))
+            run.spin_until(done.done)
+            assert done.result().results[0].successful
+        poses = run.probe.create_publisher(PoseStamped, '/after', 10)
+        run.spin_until(lambda: '/after' in run.recorder.subscriptions_by_topic and
+                       poses.get_subscription_count() == 1)
+        poses.publish(PoseStamped())
+        run.spin_until(lambda: run.writer.topics['/after'].count == 1)
     finally:
         run.close()
     values = future.result().values

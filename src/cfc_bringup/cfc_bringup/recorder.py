@@ -196,7 +196,8 @@ class RecorderLoop:
     Spins a `Recorder`: wait once, then take every message of each ready subscription.
 
     One wait set lives as long as the node's entities stay the same (it is built again
-    when a timer, discovery, adds one); each wait re-adds the handles, which rcl needs.
+    when a timer or a service callback, discovery or a parameter change, adds or removes
+    one); each wait re-adds the handles, which rcl needs.
     A recorded subscription is drained, up to ``drain_limit`` messages at a time, the
     messages taken written with `Recorder.store` in one go, each with the node's clock
     at its take as log time; the node's other subscriptions (the time source's
@@ -224,11 +225,14 @@ class RecorderLoop:
         return (list(node.subscriptions), list(node.timers), list(node.services),
                 list(node.waitables), list(node.clients), list(node.guards))
 
+    def _identity(self):
+        return tuple(id(entity) for entities in self._entities() for entity in entities)
+
     def _build(self):
         subscriptions, timers, services, waitables, clients, guards = self._entities()
         if clients or guards:
             raise ValueError('RecorderLoop serves no clients or guard conditions')
-        self._shape = (len(subscriptions), len(timers), len(services), len(waitables))
+        self._shape = self._identity()
         recorded = {r.subscription.handle.pointer: r for r in self.node.recordings}
         others = [s for s in subscriptions if s.handle.pointer not in recorded]
         ordered = others + [r.subscription for r in self.node.recordings]
@@ -299,24 +303,25 @@ class RecorderLoop:
         take = self._take
         for pointer in wait_set.get_ready_entities('subscription'):
             take[pointer]()
+        callbacks_ran = False  # a timer or a service may add or remove entities
         for pointer in wait_set.get_ready_entities('service'):
+            callbacks_ran = True
             service = self._services[pointer]
             request, header = service.handle.service_take_request(service.srv_type.Request)
             if header is not None:
                 service.send_response(service.callback(request, service.srv_type.Response()),
                                       header)
-        timers_ran = False
         for pointer in wait_set.get_ready_entities('timer'):
             timer = self._timers[pointer]
             if timer.handle.is_timer_ready():
                 timer.handle.call_timer()
                 _run(timer.callback())
-                timers_ran = True
+                callbacks_ran = True
         self.node.writer.flush_if_due()
         if time.monotonic() >= self._next_events:
             self._next_events = time.monotonic() + self.event_period
             self._poll_events()
-        if timers_ran and self._shape != tuple(len(e) for e in self._entities()[:4]):
+        if callbacks_ran and self._shape != self._identity():
             self._build()
 
     def _poll_events(self):
