@@ -41,7 +41,8 @@ def follower_step(edges):
         resultant=np.array([4.5, -1.5]))
     return FollowerStep(t_ns=10_000_000, throttle_force=3.0, steering_angle=0.2,
                         forces=forces, desired_speed=2.5, desired_heading=-0.3,
-                        dropped_poses=7, stale=(), stale_before=None, non_finite=False)
+                        dropped_poses=7, stale=(), stale_before=None, non_finite=False,
+                        diagnostics=True)
 
 
 def energy_step(names, markers_on):
@@ -63,7 +64,6 @@ PATH = generate_path([(0.0, 0.0), (30.0, 0.0), (30.0, 30.0)], 1.8)
 
 CASES = {
     'clock': lambda t: messages.clock_message(1_500_000_000, t),
-    'pose': lambda t: messages.pose_message(SAMPLE, t),
     'odometry': lambda t: messages.odometry_message(SAMPLE, 'f1', t),
     'odometry, long name': lambda t: messages.odometry_message(SAMPLE, 'follower_12', t),
     'vehicle state': lambda t: messages.vehicle_state_message(SAMPLE, 'leader', t),
@@ -74,7 +74,7 @@ CASES = {
         'f12', follower_step(['leader', 'f1', 'f123']), t),
     'forces, no edge': lambda t: messages.formation_force_message('f1', follower_step([]), t),
     'progress': lambda t: messages.progress_message(LeaderStep(
-        40_000_000, 1.0, 0.1, 12.5, 100.0, 0.125, -0.02, False, False), 'map', t),
+        40_000_000, 1.0, 0.1, 12.5, 100.0, 0.125, -0.02, False, False, True), 'map', t),
     'path': lambda t: messages.path_message(PATH, 0, types=t),
     'energy': lambda t: messages.energy_message(energy_step(
         [('leader', 'f1'), ('f1', 'f2'), ('leader', 'f2')], False), t),
@@ -111,7 +111,8 @@ def test_plain_classes_have_the_fields_defaults_and_constants_of_rclpy():
 
 def test_a_non_finite_value_is_encoded_as_rclpy_does():
     sample = SAMPLE._replace(x=math.inf, y=math.nan)
-    ros = messages.pose_message(sample)
-    decoded = deserialize_message(encoder(type(ros))(messages.pose_message(sample, PLAIN)),
-                                  type(ros))
-    assert decoded.pose.position.x == math.inf and math.isnan(decoded.pose.position.y)
+    ros = messages.odometry_message(sample, 'f1')
+    decoded = deserialize_message(
+        encoder(type(ros))(messages.odometry_message(sample, 'f1', PLAIN)), type(ros))
+    position = decoded.pose.pose.position
+    assert position.x == math.inf and math.isnan(position.y)

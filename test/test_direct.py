@@ -78,8 +78,14 @@ def test_lockstep_over_dds_and_the_direct_engine_record_identical_messages(
     run(path, '--engine', 'direct', '--output', str(tmp_path / 'direct'))
     ros, direct = decoded(tmp_path / 'ros'), decoded(tmp_path / 'direct')
     steps = int(round(seconds / 0.01)) + 1
-    assert len(ros['/leader/pose'][3]) == steps
-    assert len(ros['/formation/markers'][3]) == int(seconds * 10) + 1
+    # One state message per vehicle per step; the diagnostics at 10 Hz from the first.
+    diagnostics = int(seconds * 10) + 1
+    for name in ('leader', 'f1', 'f2'):
+        assert len(ros[f'/{name}/odom'][3]) == steps
+        assert len(ros[f'/{name}/vehicle_state'][3]) == diagnostics
+    assert len(ros['/formation/markers'][3]) == diagnostics
+    assert len(ros['/leader/progress'][3]) == diagnostics
+    assert not any(topic.endswith('/pose') for topic in ros)
     assert_identical(ros, direct)
     record = json.loads((tmp_path / 'direct' / 'run.json').read_text())
     assert (record['engine'], record['status']) == ('direct', 'time limit')

@@ -1,13 +1,11 @@
-"""The follower node in-process: poses in, commands and force diagnostics out, staleness."""
+"""The follower node in-process: states in, commands and force diagnostics out, staleness."""
 
 import math
 import os
 
-from cfc_common.conversions import yaw_to_quaternion
 from cfc_core.formation import load_formation
 from cfc_follower.follower_node import FollowerNode
 from cfc_msgs.msg import FormationForce, VehicleCommand
-from geometry_msgs.msg import PoseStamped
 from helpers.ros_harness import Harness
 from nav_msgs.msg import Odometry
 import pytest
@@ -25,9 +23,10 @@ class FollowerHarness(Harness):
         self.follower = self.add(FollowerNode(
             context=self.context, namespace=name, parameter_overrides=[
                 Parameter('use_sim_time', value=True),
+                Parameter('diagnostics_rate', value=100.0),
                 Parameter('formation_file', value=WEDGE3)]))
-        self.pose_pubs = {n: self.probe.create_publisher(PoseStamped, f'/{n}/pose', 10)
-                          for n in ('leader', 'f2')}
+        self.state_pubs = {n: self.probe.create_publisher(Odometry, f'/{n}/odom', 10)
+                           for n in ('leader', 'f2')}
         self.odom_pub = self.probe.create_publisher(Odometry, f'/{name}/odom', 10)
         self.commands = self.collect(VehicleCommand, f'/{name}/command')
         self.forces = self.collect(FormationForce, f'/{name}/formation_force')
@@ -35,33 +34,21 @@ class FollowerHarness(Harness):
                         and self.probe.count_publishers('/f1/command') > 0)
         self.places = load_formation(WEDGE3).world_positions(10.0, 0.0, 0.0)
 
-    def pose(self, name, x, y, yaw=0.0):
-        message = PoseStamped()
-        message.header.stamp = self.stamp()
-        message.header.frame_id = 'map'
-        message.pose.position.x, message.pose.position.y = x, y
-        q = yaw_to_quaternion(yaw)
-        o = message.pose.orientation
-        o.x, o.y, o.z, o.w = q
-        return message
-
     def step(self, dt_ms=10, own_offset=(0.0, 0.0), neighbours=True, leader=None):
-        """Advance the clock, publish the neighbours' poses and the own odometry."""
+        """Advance the clock, publish the neighbours' states and the own odometry."""
         self.set_clock(self.now_ns + dt_ms * 1_000_000)
         if neighbours:
-            for name, publisher in self.pose_pubs.items():
+            for name, publisher in self.state_pubs.items():
                 x, y = self.places[name]
                 publisher.publish(leader if (leader and name == 'leader')
-                                  else self.pose(name, x, y))
+                                  else self.odometry(name, x, y))
             received = self.follower.core.dropped_poses
             self.spin_until(lambda: all(
                 r is not None and r == self.now_ns
                 for r in self.follower.core.last_receipt.values())
                 or self.follower.core.dropped_poses > received)
-        odom = Odometry()
         x, y = self.places['f1']
-        odom.header.stamp = self.stamp()
-        odom.pose.pose = self.pose('f1', x + own_offset[0], y + own_offset[1]).pose
+        odom = self.odometry('f1', x + own_offset[0], y + own_offset[1])
         count = len(self.commands)
         self.odom_pub.publish(odom)
         self.spin_until(lambda: len(self.commands) > count)
@@ -97,6 +84,26 @@ def test_behind_its_place_it_is_pulled_forward(harness):
     assert spring.x > 0.0  # the stretched spring to the leader pulls forward
 
 
+def test_dampers_take_the_neighbours_measured_speed_not_pose_differences(harness):
+    harness.step()
+    # In place, at rest, then the leader reports 1 m/s forward without having moved: a
+    # velocity estimated from its poses would be zero, the measured one is not.
+
+    def dampers(**step):
+        harness.step(**step)
+        harness.spin_until(lambda: harness.forces and
+                           harness.forces[-1].header.stamp == harness.stamp())
+        return {e.neighbour: e.damper for e in harness.forces[-1].edges}
+
+    still = dampers()
+    assert still['leader'].x == 0.0 and still['f2'].x == 0.0
+    x, y = harness.places['leader']
+    damper = dampers(leader=harness.odometry('leader', x, y, speed=1.0))
+    # The leader is ahead: the edge to it lengthens, its damper pulls f1 forward.
+    assert damper['leader'].x > 0.0
+    assert (damper['f2'].x, damper['f2'].y) == (0.0, 0.0)
+
+
 def test_stale_neighbours_brake_and_fresh_ones_resume(harness):
     for _ in range(3):
         harness.step(own_offset=(-1.0, 0.0))
@@ -116,9 +123,9 @@ def test_stale_neighbours_brake_and_fresh_ones_resume(harness):
 
 def test_non_finite_poses_are_dropped_counted_and_never_reach_the_output(harness):
     harness.step()
-    bad = harness.pose('leader', math.nan, 0.0)
+    bad = harness.odometry('leader', math.nan, 0.0)
     harness.step(leader=bad)
-    inf = harness.pose('leader', 0.0, math.inf)
+    inf = harness.odometry('leader', 0.0, math.inf)
     harness.step(leader=inf)
     assert harness.follower.core.dropped_poses == 2
     for command in harness.commands:

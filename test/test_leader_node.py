@@ -16,22 +16,28 @@ TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 STRAIGHT = os.path.join(TOP, 'config', 'trajectories', 'straight.yaml')
 
 
-@pytest.fixture
-def harness(ros_domain):
-    h = Harness(ros_domain)
+def leader_harness(domain, diagnostics_rate):
+    h = Harness(domain)
     h.leader = h.add(LeaderNode(context=h.context, namespace='leader', parameter_overrides=[
-        Parameter('use_sim_time', value=True), Parameter('waypoint_file', value=STRAIGHT)]))
+        Parameter('use_sim_time', value=True), Parameter('waypoint_file', value=STRAIGHT),
+        Parameter('diagnostics_rate', value=diagnostics_rate)]))
     h.commands = h.collect(VehicleCommand, '/leader/command')
     h.progress = h.collect(LeaderProgress, '/leader/progress')
     h.odom_pub = h.probe.create_publisher(Odometry, '/leader/odom', 10)
     h.start = h.probe.create_client(Trigger, '/leader/start')
     h.spin_until(lambda: h.probe.count_subscribers('/leader/odom') > 0
                  and h.start.service_is_ready())
+    return h
+
+
+@pytest.fixture
+def harness(ros_domain):
+    h = leader_harness(ros_domain, 100.0)  # the progress at every step
     yield h
     h.close()
 
 
-def send_odom(h, x=0.0, speed=0.0):
+def send_odom(h, x=0.0, speed=0.0, progress=True):
     h.set_clock(h.now_ns + 10_000_000)
     odom = Odometry()
     odom.header.stamp = h.stamp()
@@ -40,7 +46,8 @@ def send_odom(h, x=0.0, speed=0.0):
     odom.twist.twist.linear.x = speed
     count = len(h.commands)
     h.odom_pub.publish(odom)
-    h.spin_until(lambda: len(h.commands) > count and len(h.progress) >= len(h.commands))
+    h.spin_until(lambda: len(h.commands) > count
+                 and (len(h.progress) >= len(h.commands) or not progress))
     return h.commands[-1]
 
 
@@ -92,3 +99,21 @@ def test_refuses_a_waypoint_file_inside_the_turning_circle(ros_domain):
             LeaderNode(context=context)
     finally:
         rclpy.try_shutdown(context=context)
+
+
+def test_without_diagnostics_the_progress_is_sent_only_when_done(ros_domain):
+    h = leader_harness(ros_domain, 0.0)
+    try:
+        h.leader.core.start()
+        for _ in range(5):
+            send_odom(h, x=150.0, speed=0.5, progress=False)
+        send_odom(h, x=150.0, speed=0.0, progress=False)
+        h.spin_until(lambda: h.progress)
+        for _ in range(5):
+            send_odom(h, x=150.0, speed=0.0, progress=False)
+        h.spin_for(0.1)
+        assert len(h.commands) == 11
+        assert [(p.done, p.header.stamp) for p in h.progress] == [
+            (True, h.commands[5].header.stamp)]
+    finally:
+        h.close()

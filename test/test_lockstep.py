@@ -1,7 +1,7 @@
 """
 Lockstep simulation: the step barrier, and real lockstep runs started by scripts/cfc-run.
 
-Two lockstep runs of the same experiment must record the same poses, commands and
+Two lockstep runs of the same experiment must record the same states, commands and
 energies, and so must the three process layouts (one process per node, per robot, all in
 one): the decoded messages are compared, stamp for stamp.
 """
@@ -91,7 +91,7 @@ def test_the_recorder_reads_the_clock_it_acknowledges_from_the_raw_bytes():
 
 def test_hidden_topics_are_not_recorded():
     assert is_hidden('/_lockstep/ack') and is_hidden('/fibonacci/_action/status')
-    assert not is_hidden('/clock') and not is_hidden('/f1/pose')
+    assert not is_hidden('/clock') and not is_hidden('/f1/odom')
 
 
 def test_a_container_spec_must_name_known_nodes(tmp_path):
@@ -110,12 +110,14 @@ def test_a_container_spec_must_name_known_nodes(tmp_path):
 
 # -- real runs -----------------------------------------------------------------------------
 
-COMPARED = ('pose', 'command', 'energy')
+COMPARED = ('odom', 'command', 'energy', 'formation_force')
 SIMULATED = 8.0  # [s] per run
+STEPS = int(round(SIMULATED / 0.01)) + 1  # the steps at 0, 0.01, ..., 8 s
+DIAGNOSTICS = int(SIMULATED * 10) + 1  # at 10 Hz from the first step
 
 
 def recorded(run):
-    """Return {(topic, stamp ns): decoded fields} of the poses, commands and energies."""
+    """Return {(topic, stamp ns): decoded fields} of the states, commands, energies, forces."""
     values = {}
     with open(run / 'bag' / 'bag_0.mcap', 'rb') as handle:
         reader = make_reader(handle, decoder_factories=[DecoderFactory()])
@@ -123,11 +125,14 @@ def recorded(run):
             if channel.topic.rsplit('/', 1)[-1] not in COMPARED:
                 continue
             stamp = message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
-            if channel.topic.endswith('pose'):
-                p, q = message.pose.position, message.pose.orientation
-                fields = (p.x, p.y, q.z, q.w)
+            if channel.topic.endswith('odom'):
+                p, q = message.pose.pose.position, message.pose.pose.orientation
+                fields = (p.x, p.y, q.z, q.w, message.twist.twist.linear.x)
             elif channel.topic.endswith('command'):
                 fields = (message.throttle_force, message.steering_angle)
+            elif channel.topic.endswith('formation_force'):
+                fields = (message.resultant.x, message.resultant.y,
+                          *(e.damper.x for e in message.edges))
             else:
                 fields = (message.potential_energy, message.torsional_energy,
                           *(e.length for e in message.edges))
@@ -161,22 +166,23 @@ def test_a_lockstep_run_ends_at_its_time_limit_with_every_step_recorded(lockstep
     assert 'lockstep_clock' in record['nodes']
     metrics = json.loads((run / 'metrics.json').read_text())
     counts = metrics['messages_per_topic']
-    steps = int(round(SIMULATED / 0.01)) + 1  # the steps at 0, 0.01, ..., 8 s
     # A step that waited over resend_period (start-up on a loaded machine) is sent again.
-    assert counts['/clock'] >= steps
-    for topic in ('/leader/pose', '/f1/odom', '/f2/command', '/formation/energy',
-                  '/f1/formation_force'):
-        assert counts[topic] == steps, topic
+    assert counts['/clock'] >= STEPS
+    for topic in ('/leader/odom', '/f1/odom', '/f2/command', '/formation/energy'):
+        assert counts[topic] == STEPS, topic
+    for topic in ('/f1/formation_force', '/f2/vehicle_state', '/leader/progress',
+                  '/formation/markers'):
+        assert counts[topic] == DIAGNOSTICS, topic
     assert not any(topic.startswith('/_') for topic in counts)
     print(f'lockstep, 3 robots, one process per node: {record["wall_time"]:.1f} s wall '
           f'for {SIMULATED:g} s simulated, start-up included')
 
 
 @pytest.mark.timeout(900)
-def test_two_lockstep_runs_record_identical_poses_commands_and_energies(lockstep_runs):
+def test_two_lockstep_runs_record_identical_states_commands_and_energies(lockstep_runs):
     first, second = (recorded(lockstep_runs[label][1]) for label in ('node', 'node again'))
-    steps = int(round(SIMULATED / 0.01)) + 1
-    assert len(first) == 7 * steps  # 3 poses, 3 commands and the energy at every step
+    # 3 states, 3 commands and the energy at every step; 2 followers' forces at 10 Hz
+    assert len(first) == 7 * STEPS + 2 * DIAGNOSTICS
     assert first.keys() == second.keys()
     different = [key for key in first if first[key] != second[key]]
     assert not different, f'{len(different)} messages differ, first {different[:3]}'
@@ -200,12 +206,39 @@ def test_every_process_layout_gives_the_same_results_in_lockstep(lockstep_runs, 
     assert not different, f'{len(different)} messages differ, first {different[:3]}'
 
 
-def test_lockstep_nodes_refuse_to_run_without_sim_time(tmp_path):
-    vehicle = os.path.join(os.path.dirname(RUN[0]), '..', '.venv', 'bin', 'vehicle_sim')
-    result = subprocess.run([vehicle, '--ros-args', '-p', 'lockstep:=true'],
-                            capture_output=True, text=True, timeout=60)
-    assert result.returncode == 2
-    assert 'lockstep needs use_sim_time:=true' in result.stderr
+def test_in_lockstep_only_the_vehicle_receives_clock_and_only_the_monitor_acknowledges(
+        ros_domain):
+    from cfc_common.lockstep import ACK_TOPIC
+    from cfc_follower.follower_node import FollowerNode
+    from cfc_leader.leader_node import LeaderNode
+    from cfc_monitor.monitor_node import MonitorNode
+    from cfc_vehicle_sim.vehicle_node import VehicleSimNode
+    from helpers.ros_harness import Harness
+    from rclpy.parameter import Parameter
+
+    config = os.path.join(os.path.dirname(RUN[0]), '..', 'config')
+    formation = Parameter('formation_file', value=os.path.join(config, 'formations',
+                                                                'wedge3.yaml'))
+    lockstep = Parameter('lockstep', value=True)
+    h = Harness(ros_domain)
+    try:
+        h.add(VehicleSimNode(context=h.context, namespace='f1', parameter_overrides=[lockstep]))
+        h.add(FollowerNode(context=h.context, namespace='f1',
+                           parameter_overrides=[lockstep, formation]))
+        h.add(LeaderNode(context=h.context, namespace='leader', parameter_overrides=[
+            lockstep, Parameter('waypoint_file', value=os.path.join(
+                config, 'trajectories', 'straight.yaml'))]))
+        h.add(MonitorNode(context=h.context, parameter_overrides=[lockstep, formation]))
+
+        def names(infos):
+            return sorted(f'{i.node_namespace.rstrip("/")}/{i.node_name}' for i in infos)
+
+        h.spin_for(0.3)
+        clock = names(h.probe.get_subscriptions_info_by_topic('/clock'))
+        ack = names(h.probe.get_publishers_info_by_topic(ACK_TOPIC))
+        assert clock == ['/f1/vehicle_sim'] and ack == ['/formation_monitor']
+    finally:
+        h.close()
 
 
 # -- the scaling benchmark's measures (scripts/benchmark-scaling) ---------------------------

@@ -1,14 +1,13 @@
-"""The monitor node in-process: poses in, the formation's energy and markers out."""
+"""The monitor node in-process: states in, the formation's energy and markers out."""
 
 import os
 
-from cfc_common.conversions import yaw_to_quaternion
 from cfc_common.markers import strain_color
 from cfc_core.formation import load_formation
 from cfc_monitor.monitor_node import MonitorNode
 from cfc_msgs.msg import FormationEnergy
-from geometry_msgs.msg import PoseStamped
 from helpers.ros_harness import Harness
+from nav_msgs.msg import Odometry
 import pytest
 from rclpy.parameter import Parameter
 from visualization_msgs.msg import Marker, MarkerArray
@@ -22,13 +21,13 @@ def harness(ros_domain):
     h = Harness(ros_domain)
     h.monitor = h.add(MonitorNode(context=h.context, parameter_overrides=[
         Parameter('use_sim_time', value=True), Parameter('formation_file', value=WEDGE5),
-        Parameter('marker_rate', value=100.0)]))
+        Parameter('diagnostics_rate', value=100.0)]))
     h.energies = h.collect(FormationEnergy, '/formation/energy')
     h.markers = h.collect(MarkerArray, '/formation/markers')
     h.formation = load_formation(WEDGE5)
-    h.pubs = {n: h.probe.create_publisher(PoseStamped, f'/{n}/pose', 10)
+    h.pubs = {n: h.probe.create_publisher(Odometry, f'/{n}/odom', 10)
               for n in h.formation.vehicles}
-    h.spin_until(lambda: all(h.probe.count_subscribers(f'/{n}/pose') > 0 for n in h.pubs))
+    h.spin_until(lambda: all(h.probe.count_subscribers(f'/{n}/odom') > 0 for n in h.pubs))
     yield h
     h.close()
 
@@ -36,15 +35,9 @@ def harness(ros_domain):
 def publish_poses(h, positions, yaw):
     count = len(h.energies)
     h.set_clock(h.now_ns + 10_000_000)
-    # Followers first: the leader's pose triggers the computation.
+    # Followers first: the leader's state triggers the computation.
     for name in [*h.formation.followers, h.formation.leader]:
-        message = PoseStamped()
-        message.header.stamp = h.stamp()
-        message.header.frame_id = 'map'
-        message.pose.position.x, message.pose.position.y = positions[name]
-        o = message.pose.orientation
-        o.x, o.y, o.z, o.w = yaw_to_quaternion(yaw)
-        h.pubs[name].publish(message)
+        h.pubs[name].publish(h.odometry(name, *positions[name], yaw))
         if name != h.formation.leader:
             h.spin_until(lambda name=name: h.monitor.core.tracks[name].known
                          and h.monitor.core.tracks[name].stamp == h.now_ns * 1e-9)

@@ -35,7 +35,12 @@ def stamp(message):
 
 
 def kill_after_start(tmp_path, node, delay=3.0, **settings):
-    """Run the wedge on the straight line and SIGKILL ``node`` ``delay`` s after the start."""
+    """
+    Run the wedge on the straight line and SIGKILL ``node`` ``delay`` s after the start.
+
+    The diagnostics go out at every step, so the vehicle states show each step.
+    """
+    settings.setdefault('diagnostics_rate', 100)
     path = experiment_file(tmp_path, **settings)
     process = start_and_wait_for_the_leader(path)
     try:
@@ -60,11 +65,11 @@ def test_sigkill_of_the_recorder_is_reported_and_the_bag_recovered(tmp_path):
     assert record['bag_recovered'] is True
     bag = tmp_path / 'run' / 'bag'
     assert (bag / 'metadata.yaml').exists()
-    poses = messages(bag, '/leader/pose')
-    lost = killed_at - poses[-1][0] * 1e-9  # real-time run: log times are wall times
+    states = messages(bag, '/leader/odom')
+    lost = killed_at - states[-1][0] * 1e-9  # real-time run: log times are wall times
     print(f'recorder killed: the last {lost:.3f} s before the kill were lost '
-          f'({len(poses)} leader poses kept)')
-    assert lost <= 0.5
+          f'({len(states)} leader states kept)')
+    assert 0.0 <= lost <= 0.5
     assert all(not alive(node['pid']) for node in record['nodes'].values())
     assert (tmp_path / 'run' / 'metrics.json').exists()  # analysed from the recovered bag
 
@@ -78,11 +83,18 @@ def test_sigkill_of_a_controller_brakes_its_vehicle_to_rest(tmp_path, node, depe
     code, record, killed_at = kill_after_start(tmp_path, node)
     assert code == 1 and f'{node} exited with code -9' in record['message']
     assert all(not alive(n['pid']) for n in record['nodes'].values())
-    states = messages(tmp_path / 'run' / 'bag', f'/{dependent}/vehicle_state')
-    timed_out = [stamp(m) for _, m in states if m.command_timed_out and stamp(m) > killed_at - 1]
-    detected = timed_out[0] - killed_at
-    print(f'{node} killed: {dependent} braking after {detected:.3f} s')
-    assert detected <= 0.5
+    bag = tmp_path / 'run' / 'bag'
+    states = messages(bag, f'/{dependent}/vehicle_state')
+    last_command = stamp(messages(bag, f'/{dependent}/command')[-1][1])
+    timed_out = [stamp(m) for _, m in states if m.command_timed_out
+                 and stamp(m) > last_command]
+    detected = timed_out[0] - last_command
+    print(f'{node} killed: {dependent} braking {detected:.3f} s after its last command')
+    # The vehicle times out a command received over command_timeout (0.2 s) ago, checked
+    # at every 10 ms step; received no earlier than it was stamped.
+    assert 0.2 < detected <= 0.5
+    assert all(not m.command_timed_out for _, m in states
+               if stamp(m) <= last_command + 0.2 and stamp(m) > 1.0)
     assert states[-1][1].speed == 0.0
     assert states[-1][1].command_timed_out
     assert record['removed_shared_memory'], 'the killed participant left no files?'
@@ -94,19 +106,22 @@ def test_sigkill_of_a_vehicle_makes_its_neighbours_brake(tmp_path):
     code, record, _ = kill_after_start(tmp_path, 'f1.vehicle_sim')
     assert code == 1 and 'f1.vehicle_sim exited with code -9' in record['message']
     bag = tmp_path / 'run' / 'bag'
-    last_pose = stamp(messages(bag, '/f1/pose')[-1][1])
+    last_state = stamp(messages(bag, '/f1/odom')[-1][1])
     commands = messages(bag, '/f2/command')
-    braking = [stamp(m) for _, m in commands if stamp(m) > last_pose and m.throttle_force == -50.0]
-    detected = braking[0] - last_pose
-    print(f'f1 vehicle killed: f2 braking {detected:.3f} s after the last pose of f1')
-    assert detected <= 0.5
+    braking = [stamp(m) for _, m in commands
+               if stamp(m) > last_state and m.throttle_force == -50.0]
+    detected = braking[0] - last_state
+    print(f'f1 vehicle killed: f2 braking {detected:.3f} s after the last state of f1')
+    # Stale after stale_timeout (0.45 s) without a state, judged at every 10 ms step; the
+    # last state was received no earlier than it was stamped.
+    assert 0.45 < detected <= 0.7
     assert messages(bag, '/f2/vehicle_state')[-1][1].speed < 0.5
     assert all(m.throttle_force == -50.0 for _, m in commands if stamp(m) > braking[0])
 
 
 @pytest.mark.timeout(150)
 def test_hostile_messages_are_dropped_or_clamped_and_counted(tmp_path, ros_domain):
-    path = experiment_file(tmp_path, time_limit=12)
+    path = experiment_file(tmp_path, time_limit=12, diagnostics_rate=100)
     process = start_and_wait_for_the_leader(path)
     try:
         record = json.loads((tmp_path / 'run' / 'run.json').read_text())
@@ -121,15 +136,19 @@ def test_hostile_messages_are_dropped_or_clamped_and_counted(tmp_path, ros_domai
             process.kill()
     bag = tmp_path / 'run' / 'bag'
     states = messages(bag, '/f1/vehicle_state')
-    assert states[-1][1].dropped_commands >= 40  # the NaN and inf commands
-    assert max(m.throttle_force for _, m in states) <= 50.0  # 1e308 was clamped
+    # Every one of the rogue's 100 commands reached the vehicle (reliable, in order, sent
+    # once its publisher had matched the vehicle): the 75 NaN and inf ones were dropped,
+    # so the 25 of 1e308 in between were taken, and clamped.
+    assert states[-1][1].dropped_commands == 75
+    assert max(m.throttle_force for _, m in states) <= 50.0
     assert max(abs(m.steering_angle) for _, m in states) <= math.radians(30.0) + 1e-12
-    assert messages(bag, '/f1/formation_force')[-1][1].dropped_poses >= 40
-    assert messages(bag, '/formation/energy')[-1][1].dropped_poses >= 40
+    # Its 100 states of f2 (75 non-finite, 25 at x = 1e300) were all dropped.
+    assert messages(bag, '/f1/formation_force')[-1][1].dropped_poses == 100
+    assert messages(bag, '/formation/energy')[-1][1].dropped_poses == 100
     # Nothing the nodes published is non-finite.
     data = read_run(str(bag))
     for name, series in data.poses.items():
-        if name != 'f2':  # /f2/pose also holds the rogue's own messages
+        if name != 'f2':  # /f2/odom also holds the rogue's own messages
             assert np.isfinite(series).all(), name
     assert np.isfinite(data.potential_energy).all()
     for vehicle in ('leader', 'f1', 'f2'):
@@ -145,28 +164,28 @@ ROGUE = """
 import math, time
 import rclpy
 from cfc_msgs.msg import VehicleCommand
-from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
 rclpy.init()
 node = rclpy.create_node('rogue')
 commands = node.create_publisher(VehicleCommand, '/f1/command', 10)
-poses = node.create_publisher(PoseStamped, '/f2/pose', 10)
-end = time.monotonic() + 5.0
-# Every subscriber of what the rogue sends: the vehicle and the recorder take /f1/command,
-# the follower f1, the monitor and the recorder /f2/pose. Each pair of participants then
-# matches in its own time: a moment more.
-while (node.count_subscribers('/f1/command') < 2 or node.count_subscribers('/f2/pose') < 3) \
+states = node.create_publisher(Odometry, '/f2/odom', 10)
+end = time.monotonic() + 20.0
+# Until the publishers have matched every subscriber (not only seen it on the graph): the
+# vehicle and the recorder take /f1/command; the followers f1 and f2, the monitor and the
+# recorder /f2/odom.
+while (commands.get_subscription_count() < 2 or states.get_subscription_count() < 4) \\
         and time.monotonic() < end:
     time.sleep(0.05)
-time.sleep(0.3)
+assert time.monotonic() < end, 'the rogue never matched its subscribers'
 bad = [math.nan, math.inf, -math.inf, 1e308]
 for k in range(100):
     value = bad[k % 4]
     commands.publish(VehicleCommand(throttle_force=value, steering_angle=value))
-    pose = PoseStamped()
-    pose.header.stamp = node.get_clock().now().to_msg()
-    pose.pose.position.x = value if value != 1e308 else 1e300
-    pose.pose.orientation.w = 1.0
-    poses.publish(pose)
+    state = Odometry()
+    state.header.stamp = node.get_clock().now().to_msg()
+    state.pose.pose.position.x = value if value != 1e308 else 1e300
+    state.pose.pose.orientation.w = 1.0
+    states.publish(state)
     time.sleep(0.02)
 time.sleep(0.5)
 node.destroy_node()
@@ -189,12 +208,19 @@ def test_two_runs_side_by_side_do_not_see_each_other(tmp_path):
     assert records[0]['domain_id'] != records[1]['domain_id']
     for folder, _ in runs:
         info = yaml.safe_load((folder / 'run' / 'bag' / 'metadata.yaml').read_text())
-        completeness = json.loads(info['rosbag2_bagfile_information']['custom_data'][
-            'cfc_recorder_completeness'])
-        # Each topic had one publisher: the other run's nodes never joined.
-        for topic in ('/leader/pose', '/f1/pose', '/f2/command', '/formation/energy'):
-            assert topic in completeness, topic
-        assert read_summary(str(folder / 'run' / 'bag'))['/leader/progress'] > 500
+        bag_info = info['rosbag2_bagfile_information']
+        completeness = json.loads(bag_info['custom_data']['cfc_recorder_completeness'])
+        offered = {t['topic_metadata']['name']: t['topic_metadata']['offered_qos_profiles']
+                   for t in bag_info['topics_with_message_count']}
+        counts = read_summary(str(folder / 'run' / 'bag'))
+        # Each topic had one publisher, and every message of it is in this run's bag:
+        # the other run's nodes never joined (two publishers would interleave their
+        # sequence numbers, and the counts would not add up).
+        for topic in ('/leader/odom', '/f1/odom', '/f2/command', '/formation/energy'):
+            assert len(offered[topic]) == 1, topic
+            entry = completeness[topic]
+            assert entry['received'] == entry['sent'] == counts[topic], (topic, entry)
+            assert entry['sent'] > 500, (topic, entry)
 
 
 def write(tmp_path, name, text):

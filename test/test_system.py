@@ -84,7 +84,7 @@ def test_three_robot_wedge_straight_line_recorded_run(straight_run):
     assert counts == {topic: count for topic, count in metrics['messages_per_topic'].items()
                       if topic in counts}
     for vehicle in ('leader', 'f1', 'f2'):
-        for topic in ('pose', 'odom', 'vehicle_state', 'command'):
+        for topic in ('odom', 'command'):
             assert counts[f'/{vehicle}/{topic}'] > 3000, (vehicle, topic)
     for topic in ('/f1/formation_force', '/f2/formation_force', '/formation/energy',
                   '/leader/progress', '/formation/markers'):
@@ -122,7 +122,7 @@ def test_sigint_mid_run_stops_everything_and_keeps_the_bag(tmp_path):
     assert record['shutdown_time'] < 10.0
     assert all(not alive(node['pid']) for node in record['nodes'].values())
     assert (run / 'bag' / 'metadata.yaml').exists()
-    assert read_summary(str(run / 'bag'))['/leader/pose'] > 100
+    assert read_summary(str(run / 'bag'))['/leader/odom'] > 100
 
 
 @pytest.mark.parametrize('arguments, message', [
@@ -178,7 +178,7 @@ def test_recorder_completeness_from_publication_sequence_numbers(straight_run):
     info = yaml.safe_load((run / 'bag' / 'metadata.yaml').read_text())
     completeness = json.loads(
         info['rosbag2_bagfile_information']['custom_data']['cfc_recorder_completeness'])
-    for topic in ('/leader/pose', '/f1/pose', '/f2/odom', '/f1/command', '/formation/energy'):
+    for topic in ('/leader/odom', '/f1/odom', '/f2/odom', '/f1/command', '/formation/energy'):
         assert completeness[topic]['sent'] > 3000, topic
     worst = min(value['completeness'] for value in completeness.values())
     print(f'recorder completeness: worst topic {100 * worst:.3f} % over '
@@ -223,7 +223,7 @@ def test_replay_is_received_with_the_original_types(straight_run, ros_domain):
         result = subprocess.run(
             [os.path.join(TOP, 'scripts', 'cfc-bag'), 'replay', str(run / 'bag'),
              '--start', '20', '--duration', '8', '--topics', '/f1/formation_force',
-             '/leader/pose'], env=ros_domain.env(), capture_output=True, text=True,
+             '/leader/odom'], env=ros_domain.env(), capture_output=True, text=True,
             timeout=120)
         assert result.returncode == 0, result.stderr
         received = json.loads(process.stdout.readline())
@@ -234,18 +234,18 @@ def test_replay_is_received_with_the_original_types(straight_run, ros_domain):
     first = info['rosbag2_bagfile_information']['starting_time']['nanoseconds_since_epoch']
     window = (first + 20_000_000_000, first + 28_000_000_000)
     with open(next((run / 'bag').glob('*.mcap')), 'rb') as handle:
-        expected = {'/f1/formation_force': 0, '/leader/pose': 0}
+        expected = {'/f1/formation_force': 0, '/leader/odom': 0}
         for _, channel, message in make_reader(handle).iter_messages(topics=list(expected)):
             if window[0] <= message.log_time < window[1]:
                 expected[channel.topic] += 1
     print(f'replay of 8 s: received {received["FormationForce"]} of '
-          f'{expected["/f1/formation_force"]} forces, {received["PoseStamped"]} of '
-          f'{expected["/leader/pose"]} poses')
+          f'{expected["/f1/formation_force"]} forces, {received["Odometry"]} of '
+          f'{expected["/leader/odom"]} states')
     # A real-time run on a busy machine merges some steps; the window must still hold
-    # enough forces for the 99 % below to mean something (800 at full rate).
-    assert expected['/f1/formation_force'] > 400
+    # enough states for the 99 % below to mean something (800 at full rate).
+    assert expected['/leader/odom'] > 400 and expected['/f1/formation_force'] > 40
     assert received['FormationForce'] >= 0.99 * expected['/f1/formation_force']
-    assert received['PoseStamped'] >= 0.99 * expected['/leader/pose']
+    assert received['Odometry'] >= 0.99 * expected['/leader/odom']
     assert received['edges'] == 2  # f1's edges to the leader and to f2, as recorded
 
 
@@ -253,22 +253,22 @@ RECEIVER = """
 import json, sys, time
 import rclpy
 from cfc_msgs.msg import FormationForce
-from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
 rclpy.init()
 node = rclpy.create_node('replay_receiver')
-got = {'FormationForce': 0, 'PoseStamped': 0, 'edges': 0}
+got = {'FormationForce': 0, 'Odometry': 0, 'edges': 0}
 def force(message):
     got['FormationForce'] += 1
     got['edges'] = len(message.edges)
-def pose(message):
-    got['PoseStamped'] += 1
+def state(message):
+    got['Odometry'] += 1
 node.create_subscription(FormationForce, '/f1/formation_force', force, 1000)
-node.create_subscription(PoseStamped, '/leader/pose', pose, 1000)
+node.create_subscription(Odometry, '/leader/odom', state, 1000)
 print('READY', flush=True)
 last, start = None, time.monotonic()
 while time.monotonic() - start < 100:
     rclpy.spin_once(node, timeout_sec=0.1)
-    total = got['FormationForce'] + got['PoseStamped']
+    total = got['FormationForce'] + got['Odometry']
     if total and total == last and time.monotonic() - changed > 2.0:
         break
     if total != last:
@@ -293,4 +293,4 @@ def test_a_node_that_dies_is_named_and_the_exit_code_says_so(tmp_path):
     assert record['status'] == 'failed'
     assert 'f2.follower exited with code -9' in record['message']
     assert all(not alive(node['pid']) for node in record['nodes'].values())
-    assert read_summary(str(tmp_path / 'run' / 'bag'))['/leader/pose'] > 100
+    assert read_summary(str(tmp_path / 'run' / 'bag'))['/leader/odom'] > 100

@@ -25,6 +25,8 @@ class SimHarness(Harness):
 
     def __init__(self, domain, **overrides):
         super().__init__(domain)
+        overrides.setdefault('diagnostics_rate', 100.0)  # the vehicle state at every step
+        self.every_step = overrides['diagnostics_rate'] == 100.0
         parameters = [Parameter('use_sim_time', value=True)]
         parameters += [Parameter(name, value=value) for name, value in overrides.items()]
         self.vehicle = self.add(VehicleSimNode(context=self.context, namespace='f1',
@@ -41,7 +43,7 @@ class SimHarness(Harness):
         for _ in range(steps):
             counts = (len(self.states), len(self.odoms))
             self.set_clock(self.now_ns + STEP_NS)
-            self.spin_until(lambda: len(self.states) > counts[0]
+            self.spin_until(lambda: (len(self.states) > counts[0] or not self.every_step)
                             and len(self.odoms) > counts[1])
 
     def send(self, throttle, steering):
@@ -125,6 +127,20 @@ def test_out_of_range_commands_are_clamped(sim):
     assert state.steering_angle == pytest.approx(-math.radians(30.0))
 
 
+def test_odometry_at_every_step_and_the_vehicle_state_at_the_diagnostics_rate(ros_domain):
+    sim = SimHarness(ros_domain, diagnostics_rate=10.0)
+    try:
+        sim.advance(30)
+        sim.spin_until(lambda: len(sim.states) == 4)  # 0, 0.1, 0.2, 0.3 s
+        sim.spin_for(0.1)
+        assert [rclpy.time.Time.from_msg(o.header.stamp).nanoseconds for o in sim.odoms] \
+            == [STEP_NS * k for k in range(1, 32)]
+        assert [rclpy.time.Time.from_msg(s.header.stamp).nanoseconds for s in sim.states] \
+            == [STEP_NS * k for k in (1, 11, 21, 31)]
+    finally:
+        sim.close()
+
+
 def test_invalid_parameters_are_refused_at_start(ros_domain):
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=ros_domain.domain_id)
@@ -141,14 +157,17 @@ def test_invalid_parameters_are_refused_at_start(ros_domain):
         rclpy.try_shutdown(context=context)
 
 
-def test_executable_refuses_bad_parameters_with_one_line_and_exit_2(ros_domain):
+@pytest.mark.parametrize('parameter', [
+    'max_speed:=-3.0', 'diagnostics_rate:=100.5', 'diagnostics_rate:=-1.0',
+    'diagnostics_rate:=fast'])
+def test_executable_refuses_bad_parameters_with_one_line_and_exit_2(ros_domain, parameter):
     executable = os.path.join(TOP, '.venv', 'bin', 'vehicle_sim')
     result = subprocess.run(
-        [executable, '--ros-args', '-p', 'max_speed:=-3.0'], env=ros_domain.env(),
+        [executable, '--ros-args', '-p', parameter], env=ros_domain.env(),
         capture_output=True, text=True, timeout=30)
     assert result.returncode == 2
     assert result.stderr.startswith('vehicle_sim: ')
-    assert 'max_speed' in result.stderr
+    assert parameter.split(':=')[0] in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
 
 

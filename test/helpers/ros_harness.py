@@ -2,6 +2,8 @@
 
 import time
 
+from cfc_common.conversions import yaw_to_quaternion
+from nav_msgs.msg import Odometry
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rosgraph_msgs.msg import Clock
@@ -49,6 +51,19 @@ class Harness:
 
     def stamp(self):
         return rclpy.time.Time(nanoseconds=self.now_ns).to_msg()
+
+    def odometry(self, name, x, y, yaw=0.0, speed=0.0):
+        """Return the nav_msgs/Odometry of vehicle ``name`` now, as a vehicle sends it."""
+        message = Odometry()
+        message.header.stamp = self.stamp()
+        message.header.frame_id = 'map'
+        message.child_frame_id = f'{name}/base_link'
+        pose = message.pose.pose
+        pose.position.x, pose.position.y = x, y
+        o = pose.orientation
+        o.x, o.y, o.z, o.w = yaw_to_quaternion(yaw)
+        message.twist.twist.linear.x = speed
+        return message
 
     def close(self):
         self.executor.shutdown()

@@ -2,8 +2,11 @@
 Time series and metrics of a recorded run, read from its bag alone.
 
 Everything here needs only the bag (any rosbag2 MCAP bag of a cfc run): the vehicles are
-the namespaces that publish ``pose``, the formation's edges come from
-``/formation/energy``, the leader is the namespace that publishes ``progress``. Messages
+the namespaces that publish ``odom`` (nav_msgs/Odometry: pose and forward speed; a bag
+recorded before the vehicles' one state message, with a ``pose`` topic
+(geometry_msgs/PoseStamped) and no ``odom``, is read from its poses), the formation's
+edges come from ``/formation/energy``, the leader is the namespace with a ``progress``
+topic (cfc_msgs/LeaderProgress, a diagnostic: sent at the diagnostics rate). Messages
 are decoded with ``rosbags`` from the schemas stored in the bag, so no ROS installation
 is needed to analyse one.
 """
@@ -26,6 +29,7 @@ class RunData:
     """Decoded time series of a run; times [s] on the simulation's clock."""
 
     poses: dict = field(default_factory=dict)  # name -> (N, 4) t, x, y, yaw
+    speeds: dict = field(default_factory=dict)  # name -> (N, 2) t, forward speed (odom)
     energy_t: np.ndarray = None
     potential_energy: np.ndarray = None
     torsional_energy: np.ndarray = None
@@ -34,7 +38,7 @@ class RunData:
     leader: str = None
     progress: np.ndarray = None  # (N, 5) t, arc_length, fraction, cross_track, done
     path: np.ndarray = None  # (N, 2) the leader's path
-    start_time: float = 0.0  # the first leader progress stamp (the leader's start)
+    start_time: float = 0.0  # the leader's start (`_moving_start`)
     counts: dict = field(default_factory=dict)  # topic -> messages in the bag
 
     @property
@@ -43,19 +47,18 @@ class RunData:
 
 
 def read_run(bag_folder):
-    """Decode the poses, energy, progress and path of the bag in ``bag_folder``."""
+    """Decode the states, energy, progress and path of the bag in ``bag_folder``."""
     data = RunData()
-    poses, energy, progress = {}, [], []
+    odometry, old_poses, energy, progress = {}, {}, [], []
     with AnyReader([Path(bag_folder)]) as reader:
         data.counts = {c.topic: c.msgcount for c in reader.connections}
         wanted = []
         for connection in reader.connections:
             parts = connection.topic.strip('/').split('/')
-            if connection.topic == ENERGY_TOPIC or (len(parts) == 2 and (
-                    (parts[1] == 'pose' and connection.msgtype == 'geometry_msgs/msg/PoseStamped')
-                    or (parts[1] == 'progress'
-                        and connection.msgtype == 'cfc_msgs/msg/LeaderProgress')
-                    or (parts[1] == 'path' and connection.msgtype == 'nav_msgs/msg/Path'))):
+            kind = parts[1] if len(parts) == 2 else None
+            if (kind, connection.msgtype) == ('progress', 'cfc_msgs/msg/LeaderProgress'):
+                data.leader = parts[0]
+            if connection.topic == ENERGY_TOPIC or (kind, connection.msgtype) in _READ:
                 wanted.append(connection)
         for connection, _, raw in reader.messages(connections=wanted):
             message = reader.deserialize(raw, connection.msgtype)
@@ -67,20 +70,30 @@ def read_run(bag_folder):
                 energy.append([t, message.potential_energy,
                                message.torsional_energy,
                                *[e.free_length_error for e in message.edges]])
+            elif parts[1] == 'odom':
+                p = message.pose.pose
+                q = p.orientation
+                odometry.setdefault(parts[0], []).append(
+                    [t, p.position.x, p.position.y, quaternion_to_yaw(q.x, q.y, q.z, q.w),
+                     message.twist.twist.linear.x])
             elif parts[1] == 'pose':
                 p = message.pose
                 q = p.orientation
-                poses.setdefault(parts[0], []).append(
+                old_poses.setdefault(parts[0], []).append(
                     [t, p.position.x, p.position.y, quaternion_to_yaw(q.x, q.y, q.z, q.w)])
             elif parts[1] == 'progress':
-                data.leader = parts[0]
                 progress.append([t, message.arc_length, message.fraction,
                                  message.cross_track_error, float(message.done)])
             else:
                 data.path = np.array([[q.pose.position.x, q.pose.position.y]
                                       for q in message.poses])
-    for name in sorted(poses, key=lambda n: (n != data.leader, n)):
-        data.poses[name] = np.array(sorted(poses[name]))
+    for name in sorted(set(odometry) | set(old_poses), key=lambda n: (n != data.leader, n)):
+        if name in odometry:
+            series = np.array(sorted(odometry[name]))
+            data.poses[name] = series[:, :4]
+            data.speeds[name] = series[:, [0, 4]]
+        else:
+            data.poses[name] = np.array(sorted(old_poses[name]))
     if energy:
         energy = np.array(sorted(energy))
         data.energy_t = energy[:, 0]
@@ -89,17 +102,33 @@ def read_run(bag_folder):
         data.free_length_errors = energy[:, 3:]
     if progress:
         data.progress = np.array(sorted(progress))
-        data.start_time = _moving_start(data)
-    elif data.poses:
-        data.start_time = min(series[0, 0] for series in data.poses.values())
+    data.start_time = _moving_start(data)
     return data
 
 
+# (topic's last name part, type) of what `read_run` decodes, besides the energy.
+_READ = {('odom', 'nav_msgs/msg/Odometry'), ('pose', 'geometry_msgs/msg/PoseStamped'),
+         ('progress', 'cfc_msgs/msg/LeaderProgress'), ('path', 'nav_msgs/msg/Path')}
+
+
 def _moving_start(data):
-    """Return the time the leader started to move [s] (the progress began to grow)."""
-    arc = data.progress[:, 1]
-    moving = np.nonzero(arc > arc[0] + 1e-3)[0]
-    return float(data.progress[moving[0] - 1 if moving.size and moving[0] > 0 else 0, 0])
+    """
+    Return the time the leader started to move [s]: the last instant before it did.
+
+    From the leader's measured speed (its odometry, every step) when the bag has it,
+    else from its progress (the arc length began to grow), else the first pose.
+    """
+    speeds = data.speeds.get(data.leader)
+    if speeds is not None and len(speeds):
+        moving = np.nonzero(speeds[:, 1] > 0.0)[0]
+        return float(speeds[moving[0] - 1 if moving.size and moving[0] > 0 else 0, 0])
+    if data.progress is not None:
+        arc = data.progress[:, 1]
+        moving = np.nonzero(arc > arc[0] + 1e-3)[0]
+        return float(data.progress[moving[0] - 1 if moving.size and moving[0] > 0 else 0, 0])
+    if data.poses:
+        return min(series[0, 0] for series in data.poses.values())
+    return 0.0
 
 
 def _interpolate(series, times):
@@ -282,12 +311,16 @@ def free_length_error_rms(data):
 
 def leader_speed(data, smoothing=0.5):
     """
-    Return the leader's speed over time, from its recorded positions.
+    Return the leader's speed over time: measured, or from its recorded positions.
 
-    The distance between consecutive poses over their time step, averaged over a moving
+    The speed its odometry carries when the bag has it; else (an older bag) the
+    distance between consecutive poses over their time step, averaged over a moving
     window of ``smoothing`` seconds. Returns times since the leader's start [s] and
     speeds [m/s].
     """
+    speeds = data.speeds.get(data.leader)
+    if speeds is not None and len(speeds) >= 3:
+        return speeds[:, 0] - data.start_time, speeds[:, 1]
     poses = data.poses.get(data.leader)
     if poses is None or len(poses) < 3:
         return np.zeros(0), np.zeros(0)

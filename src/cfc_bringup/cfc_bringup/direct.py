@@ -26,18 +26,17 @@ from cfc_common.lockstep import CLOCK_QOS
 from cfc_common.markers import formation_markers
 from cfc_common.messages import (clock_message, command_message, energy_message,
                                  formation_force_message, MESSAGE_CLASSES, odometry_message,
-                                 path_message, path_points, pose_message, progress_message,
+                                 path_message, path_points, progress_message,
                                  vehicle_state_message)
 from cfc_common.qos import LATCHED_QOS, LOCKSTEP_DATA_QOS
 from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC,
                                formation_force_topic, MARKERS_TOPIC, odom_topic, path_topic,
-                               pose_topic, progress_topic, vehicle_state_topic)
+                               progress_topic, vehicle_state_topic)
 from cfc_core.engine import EngineSettings, FormationEngine
 from cfc_core.timebase import seconds
 from cfc_core.tracking import SpeedLimits
 from cfc_msgs.msg import (FormationEnergy, FormationForce, LeaderProgress, VehicleCommand,
                           VehicleState)
-from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rosgraph_msgs.msg import Clock
 from visualization_msgs.msg import MarkerArray
@@ -59,7 +58,8 @@ def engine_settings(experiment):
         formation=experiment.formation, path=experiment.path, vehicle=experiment.vehicle,
         initial_poses=experiment.initial_poses(), damping=experiment.damping,
         controller=experiment.controller, speed_loop=experiment.speed_loop,
-        speed_limits=SpeedLimits(cruise_speed=experiment.cruise_speed))
+        speed_limits=SpeedLimits(cruise_speed=experiment.cruise_speed),
+        diagnostics_rate=experiment.diagnostics_rate)
 
 
 class _Topics:
@@ -85,7 +85,6 @@ class _Topics:
         add(path_topic(leader), Path, offered(LATCHED_QOS))
         add(progress_topic(leader), LeaderProgress, data)
         for name in formation.vehicles:
-            add(pose_topic(name), PoseStamped, data)
             add(odom_topic(name), Odometry, data)
             add(vehicle_state_topic(name), VehicleState, data)
             add(command_topic(name), VehicleCommand, data)
@@ -116,17 +115,18 @@ def write_step(topics, step, engine, vehicle_names, path_frame, types=TYPES):
     write(CLOCK_TOPIC, clock_message(t, types), t)
     for name in vehicle_names:
         sample = step.vehicles[name]
-        write(pose_topic(name), pose_message(sample, types), t)
         write(odom_topic(name), odometry_message(sample, name, types), t)
-        write(vehicle_state_topic(name), vehicle_state_message(sample, name, types), t)
+        if name in step.vehicle_diagnostics:
+            write(vehicle_state_topic(name), vehicle_state_message(sample, name, types), t)
     leader = engine.leader_name
     write(command_topic(leader), command_message(
         t, step.leader.throttle_force, step.leader.steering_angle, types), t)
-    write(progress_topic(leader), progress_message(step.leader, path_frame, types), t)
+    if step.leader.diagnostics:
+        write(progress_topic(leader), progress_message(step.leader, path_frame, types), t)
     for name, follower in step.followers.items():
         write(command_topic(name), command_message(
             t, follower.throttle_force, follower.steering_angle, types), t)
-        if follower.forces is not None:
+        if follower.diagnostics:
             write(formation_force_topic(name), formation_force_message(name, follower, types),
                   t)
     if step.monitor is not None:

@@ -31,6 +31,9 @@ Experiment files (``config/experiments/*.yaml``): what one recorded run is made 
                                    # node's core in one process, no middleware, in
                                    # lockstep order (cfc_bringup.direct); then clock may
                                    # only be lockstep and layout is not given
+    diagnostics_rate: 10           # [Hz] of the diagnostic topics (vehicle_state,
+                                   # formation_force, progress, markers), in [0, 100];
+                                   # 0: none, 100: every step (cfc_core.diagnostics)
 
 Paths are relative to the folder that holds ``config/`` (the experiment file's parent's
 parent), so the files of a run are found wherever the repository is. `load_experiment`
@@ -44,6 +47,7 @@ import os
 import time
 
 from cfc_core.controller import ControllerGains
+from cfc_core.diagnostics import check_rate, DEFAULT_DIAGNOSTICS_RATE
 from cfc_core.formation import load_formation
 from cfc_core.parameters import load_vehicle_parameters
 from cfc_core.path import load_path
@@ -53,7 +57,7 @@ from cfc_core.yaml_io import check_keys, load_yaml
 
 _KEYS = {'name', 'description', 'formation', 'trajectory', 'vehicle', 'damping',
          'cruise_speed', 'time_limit', 'settle_time', 'initial_errors', 'output',
-         'controller', 'speed_loop', 'clock', 'layout', 'engine'}
+         'controller', 'speed_loop', 'clock', 'layout', 'engine', 'diagnostics_rate'}
 CLOCKS = ('realtime', 'lockstep')
 ENGINES = ('ros', 'direct')
 LAYOUTS = ('node', 'robot', 'single')
@@ -81,6 +85,7 @@ class Experiment:
     clock: str
     layout: str
     engine: str
+    diagnostics_rate: float
     formation: object = field(repr=False, compare=False)
     path: object = field(repr=False, compare=False)
     vehicle: object = field(repr=False, compare=False)
@@ -240,6 +245,11 @@ def load_experiment(path, top=None):
         layout if 'layout' in document else None,
         {'clock': f'{path}: clock', 'layout': f'{path}: layout'})
     speed_loop = _gains(document, 'speed_loop', SpeedLoopGains, path)
+    try:
+        diagnostics_rate = check_rate(document.get('diagnostics_rate',
+                                                   DEFAULT_DIAGNOSTICS_RATE))
+    except ValueError as error:
+        raise ValueError(f'{path}: {error}') from None
 
     name = document.get('name', os.path.splitext(os.path.basename(path))[0])
     output = document.get('output')
@@ -255,4 +265,5 @@ def load_experiment(path, top=None):
         vehicle_file=vehicle_file, damping=damping, cruise_speed=cruise,
         time_limit=time_limit, settle_time=settle, initial_errors=checked, output=output,
         controller=controller, speed_loop=speed_loop, clock=clock, layout=layout,
-        engine=engine, formation=formation, path=trajectory, vehicle=vehicle)
+        engine=engine, diagnostics_rate=diagnostics_rate,
+        formation=formation, path=trajectory, vehicle=vehicle)

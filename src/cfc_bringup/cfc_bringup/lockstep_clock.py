@@ -4,37 +4,42 @@ Lockstep simulation: a clock node advances ``/clock`` one step at a time, on ack
 In real time every node runs on its own timer or reacts to messages as they come, and a
 loaded machine delivers some of them late. In lockstep (an experiment's
 ``clock: lockstep``) the ``lockstep_clock`` node publishes ``/clock`` one 10 ms step at a
-time, and announces step k + 1 only when every participant has acknowledged step k on
-``/_lockstep/ack`` (`cfc_msgs/StepAck`, a hidden topic: not recorded, like
-``ros2 bag record --all`` leaves hidden topics out). Within a step data flows one way,
-so nothing waits on itself:
+time, and announces step k + 1 only when step k is done. Within a step data flows one
+way, so nothing waits on itself:
 
-1. each ``vehicle_sim`` integrates from the previous instant to the new one with the
-   command that answered its previous state (it waits for that command if it is not
-   there yet), publishes pose, odometry and state stamped with the new instant, and
-   acknowledges;
+1. each ``vehicle_sim`` (the only nodes of the formation that receive ``/clock``)
+   integrates from the previous instant to the new one with the command that answered
+   its previous state (it waits for that command if it is not there yet) and publishes
+   its odometry stamped with the new instant;
 2. each follower, on its own odometry, waits for its neighbours' and the leader's
-   poses of the same instant, publishes its command and forces, and acknowledges; the
-   leader does the same on its odometry alone;
-3. the monitor, on the leader's pose, waits for every vehicle's pose of that instant,
-   publishes the energy, and acknowledges.
+   odometry of the same instant and publishes its command; the leader does the same on
+   its odometry alone;
+3. the monitor, on the leader's odometry, waits for every vehicle's odometry of that
+   instant, publishes the energy, and acknowledges the instant on ``/_lockstep/ack``
+   (`cfc_msgs/StepAck`, a hidden topic: not recorded, as ``ros2 bag record --all``
+   leaves hidden topics out).
 
-Every node runs with ``use_sim_time`` and takes each step's instant from the message
-stamps, so two lockstep runs publish the same numbers, whatever the machine's load or
-the process layout. The recorder is a *lagging* participant (`step_barrier`): it
-acknowledges each ``/clock`` it records, and the clock keeps at most ``max_lead`` steps
-ahead of it, so its subscriptions' histories (depth 100) never overflow.
+The monitor's acknowledgement is the only one the barrier needs: it means every vehicle
+has published the instant, so announcing the next one cannot make a vehicle skip a
+step, and a vehicle that has the next ``/clock`` before its command waits for the
+command. The followers and the leader acknowledge nothing; no node but the vehicles and
+the recorder subscribes to ``/clock`` (the nodes run without ``use_sim_time``: they take
+each step's instant from the stamps), so a step costs one ``/clock``, one
+acknowledgement and the data itself. Two lockstep runs publish the same numbers,
+whatever the machine's load or the process layout. The recorder is a *lagging*
+participant (`step_barrier`): it acknowledges each ``/clock`` it records, and the clock
+keeps at most ``max_lead`` steps ahead of it, so its subscriptions' histories (depth 100)
+never overflow.
 
 ``/lockstep_clock/start`` (std_srvs/Trigger) starts the clock: the orchestrator calls it
 once every node is on the graph. Each pair of processes matches its endpoints in its own
 time, so a message may be sent before its subscriber has matched: the acknowledgements
-and, in lockstep, the data topics are transient-local (`cfc_common.qos.data_qos`),
-so a late subscriber still gets it, and while a participant has not acknowledged, the
-clock republishes the current step every ``resend_period`` of wall time (a vehicle
-that already did that step acknowledges it again). Without these, about one run in
-five stalled at its first step on a loaded machine. The clock names the missing
-participants in its log every 10 s; the orchestrator gives up after 30 s without
-progress.
+and, in lockstep, the data topics are transient-local (`cfc_common.qos.data_qos`), so a
+late subscriber still gets it, and while the step is not acknowledged the clock
+republishes it every ``resend_period`` of wall time (a vehicle that already did that
+step ignores it). Without these, about one run in five stalled at its first step on a
+loaded machine. The clock names the missing participants in its log every 10 s; the
+orchestrator gives up after 30 s without progress.
 """
 
 import sys

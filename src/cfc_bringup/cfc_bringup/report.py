@@ -27,7 +27,8 @@ PASS, FAIL, NOT_CHECKED = 'PASS', 'FAIL', 'NOT CHECKED'
 SETTLED_FRACTION = 0.01  # straight line: mean PE after settling <= 1 % of the peak
 ROTATED = math.radians(90.0)  # a quarter turn: the followers left their sides
 MIN_SEPARATION = 1.0  # [m]
-# The vehicles publish their poses at 100 Hz; a run recorded below these is degraded.
+# The vehicles publish their state (odometry: pose and speed) at 100 Hz; a run recorded
+# below these is degraded.
 MIN_POSE_RATE = 90.0  # [Hz]
 MAX_POSE_GAP = 0.1  # [s]
 ENDED = ('completed', 'time limit')  # how a run that did not fail ends (run.json)
@@ -333,7 +334,8 @@ def claim_recording(results, short=False):
     method = ('Not a claim of the seed but of the evidence: the claims above are only as good '
               "as the recording. For every run and vehicle, from the leader's start to the "
               'end: the number of recorded poses over that time, and the longest time '
-              'between two consecutive poses (`analysis.pose_recording`). The vehicles '
+              'between two consecutive poses (`analysis.pose_recording`; a pose is a '
+              "vehicle's odometry message, its one state message per step). The vehicles "
               f'publish at 100 Hz; the check holds if every vehicle has >= {MIN_POSE_RATE:g} '
               f'Hz and no gap over {MAX_POSE_GAP:g} s. A run in real time on a machine too '
               'loaded to keep up (`--clock realtime` with several runs side by side, or '

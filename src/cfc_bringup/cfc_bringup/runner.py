@@ -28,8 +28,8 @@ import time
 
 from cfc_common.conversions import stamp_to_seconds
 from cfc_common.lockstep import ACK_TOPIC, START_SERVICE
-from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC, path_topic,
-                               pose_topic, progress_topic, run_topics, start_service)
+from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC, odom_topic,
+                               path_topic, progress_topic, run_topics, start_service)
 from cfc_msgs.msg import FormationEnergy, LeaderProgress
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -123,9 +123,12 @@ class Run:
         experiment = self.experiment
         formation = experiment.formation
         lockstep = experiment.clock == 'lockstep'
-        common = ['--params-file', experiment.vehicle_file]
+        common = ['--params-file', experiment.vehicle_file,
+                  '-p', f'diagnostics_rate:={experiment.diagnostics_rate!r}']
         if lockstep:
-            common += ['-p', 'use_sim_time:=true', '-p', 'lockstep:=true']
+            # No use_sim_time: a node in lockstep takes its time from its inputs' stamps,
+            # and only the vehicles and the recorder receive /clock.
+            common += ['-p', 'lockstep:=true']
         recorder = self._node(RECORDER, [
             sys.executable, '-m', 'cfc_bringup.record_main', os.path.join(self.output, 'bag'),
             *(['--ros-args', '-p', 'use_sim_time:=true', '-p', 'lockstep:=true']
@@ -154,7 +157,9 @@ class Run:
         # Stopped in this order: the clock, the leader, the followers, the monitor, the
         # vehicles, the recorder last, so it records everything up to the end.
         self.stop_order = groups + [[recorder]]
-        self.participants = [_node_name(robot, name) for robot, name, _ in nodes]
+        # The monitor's acknowledgement of an instant says every vehicle has done it: the
+        # one participant of the barrier (cfc_bringup.lockstep_clock).
+        self.participants = [_node_name(None, 'formation_monitor')]
         self.clock = None
         if lockstep:
             self.clock = self._node('lockstep_clock', [
@@ -252,17 +257,17 @@ class Run:
                     for info in node.get_subscriptions_info_by_topic(topic)}
 
         for name in formation.vehicles:
-            pose, command = pose_topic(name), command_topic(name)
-            if node.count_publishers(pose) == 0:
-                missing.append(f'{pose} has no publisher')
+            odom, command = odom_topic(name), command_topic(name)
+            if node.count_publishers(odom) == 0:
+                missing.append(f'{odom} has no publisher')
             if node.count_subscribers(command) == 0:
                 missing.append(f'{command} has no subscriber')
             if node.count_publishers(command) == 0:
                 missing.append(f'{command} has no publisher')
         for follower in formation.followers:
             for neighbour in set(formation.neighbours_of(follower)) | {formation.leader}:
-                if (f'/{follower}', 'follower') not in subscribers(pose_topic(neighbour)):
-                    missing.append(f'{follower} does not receive {pose_topic(neighbour)}')
+                if (f'/{follower}', 'follower') not in subscribers(odom_topic(neighbour)):
+                    missing.append(f'{follower} does not receive {odom_topic(neighbour)}')
         if node.count_publishers(ENERGY_TOPIC) == 0:
             missing.append(f'{ENERGY_TOPIC} has no publisher')
         # The monitor draws the path from its first markers on: it must have the latched
@@ -320,15 +325,21 @@ class Run:
         if not future.result().success:
             raise RuntimeError(f'the {what} refused to start: {future.result().message}')
 
-    def _on_progress(self, message):
-        self.progress = message
-        t = stamp_to_seconds(message.header.stamp)
+    def _note_time(self, stamp):
+        # The simulated time shown and limited: from the first stamp seen, progress (a
+        # diagnostic, at diagnostics_rate) or energy (every step).
+        t = stamp_to_seconds(stamp)
         if self.start_stamp is None:
             self.start_stamp = t
-        self.sim_time = t - self.start_stamp
+        self.sim_time = max(self.sim_time, t - self.start_stamp)
+
+    def _on_progress(self, message):
+        self.progress = message
+        self._note_time(message.header.stamp)
 
     def _on_energy(self, message):
         self.energy = message.potential_energy
+        self._note_time(message.header.stamp)
 
     def _drive(self):
         display = ProgressDisplay(self.experiment.name, self.show_progress, self.log)

@@ -2,7 +2,10 @@
 What a node needs to take part in a lockstep run: topic names, QoS, the acknowledgement.
 
 The design of lockstep is in `cfc_bringup.lockstep_clock`; the bookkeeping is the
-ROS-free `cfc_core.step_barrier`.
+ROS-free `cfc_core.step_barrier`. Only the nodes whose acknowledgement tells the clock
+something it cannot know otherwise send one: the monitor (its energy at an instant
+needs every vehicle's state of that instant) and the recorder (how far it has
+recorded).
 """
 
 from cfc_msgs.msg import StepAck
@@ -38,16 +41,12 @@ class Acknowledger:
 
 def declare_lockstep(node):
     """
-    Declare the ``lockstep`` parameter; return an `Acknowledger` if it is true, else None.
+    Declare the ``lockstep`` parameter and return its value.
 
-    A node in lockstep must also run with ``use_sim_time``: it is refused otherwise.
+    A node in lockstep takes each step's instant from the stamps of its inputs, so it
+    needs no ``use_sim_time`` (which would make rclpy subscribe it to ``/clock``).
     """
-    enabled = declare_value(
+    return declare_value(
         node, 'lockstep', False,
-        'Take part in a lockstep simulation (cfc_common.lockstep): wait for the '
-        "step's inputs, acknowledge each step on /_lockstep/ack. Needs use_sim_time.")
-    if not enabled:
-        return None
-    if not node.get_parameter('use_sim_time').value:
-        raise ValueError('lockstep needs use_sim_time:=true')
-    return Acknowledger(node)
+        'Take part in a lockstep simulation (cfc_bringup.lockstep_clock): wait for '
+        "each step's inputs, time from their stamps.")

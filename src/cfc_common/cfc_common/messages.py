@@ -60,15 +60,6 @@ def _set_pose(pose, x, y, yaw):
     o.x, o.y, o.z, o.w = yaw_to_quaternion(yaw)
 
 
-def pose_message(sample, types=ROS):
-    """Return the geometry_msgs/PoseStamped (frame map) of a `VehicleSample`."""
-    message = types.PoseStamped()
-    message.header.stamp = time_message(sample.t_ns, types)
-    message.header.frame_id = WORLD_FRAME
-    _set_pose(message.pose, sample.x, sample.y, sample.yaw)
-    return message
-
-
 def odometry_message(sample, vehicle, types=ROS):
     """
     Return the nav_msgs/Odometry of a `VehicleSample` of ``vehicle``.

@@ -8,6 +8,7 @@ builds the dataclass from the values the node was given (its ``__post_init__`` v
 
 from dataclasses import fields, MISSING
 
+from cfc_core.diagnostics import DEFAULT_DIAGNOSTICS_RATE, MAX_DIAGNOSTICS_RATE
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
 
@@ -74,3 +75,11 @@ def declare_required_file(node, name, description):
     if not value:
         raise ValueError(f'parameter {name} is required')
     return value
+
+
+def declare_diagnostics_rate(node):
+    """Declare ``diagnostics_rate`` (`cfc_core.diagnostics`) and return it [Hz]."""
+    return declare_value(
+        node, 'diagnostics_rate', DEFAULT_DIAGNOSTICS_RATE,
+        'Rate of the diagnostic messages [Hz] of simulated time; 0: none, 100: every step.',
+        (0.0, MAX_DIAGNOSTICS_RATE))

@@ -1,7 +1,7 @@
 """
 The names of cfc's topics, services and frames, written once.
 
-Every vehicle's name is its namespace: ``/<v>/pose``, ``/<v>/command``, ... The nodes,
+Every vehicle's name is its namespace: ``/<v>/odom``, ``/<v>/command``, ... The nodes,
 the direct engine, the orchestrator and the bag analysis all take the names from here.
 """
 
@@ -14,10 +14,6 @@ CLOCK_TOPIC = '/clock'
 def body_frame(vehicle):
     """Return the body frame of ``vehicle`` (REP-105 ``base_link`` in its namespace)."""
     return f'{vehicle}/base_link'
-
-
-def pose_topic(vehicle):
-    return f'/{vehicle}/pose'
 
 
 def odom_topic(vehicle):
@@ -53,7 +49,6 @@ def run_topics(formation):
     leader = formation.leader
     topics = [ENERGY_TOPIC, MARKERS_TOPIC, path_topic(leader), progress_topic(leader)]
     for name in formation.vehicles:
-        topics += [pose_topic(name), odom_topic(name), vehicle_state_topic(name),
-                   command_topic(name)]
+        topics += [odom_topic(name), vehicle_state_topic(name), command_topic(name)]
     topics += [formation_force_topic(name) for name in formation.followers]
     return topics

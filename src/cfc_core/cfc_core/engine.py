@@ -9,7 +9,9 @@ the order of a lockstep run over DDS (`cfc_bringup.lockstep_clock`):
    that answered its previous state (at the first step: its initial state);
 2. the leader answers its vehicle's state; every follower, once its own state and its
    watched poses of the instant are in, answers its own;
-3. the monitor computes the energy at the instant from every pose.
+3. the monitor computes the energy at the instant from every vehicle's state.
+
+Each core also says which of its diagnostic messages are due (`cfc_core.diagnostics`).
 
 The cores are the ones the rclpy nodes run, with the same parameters, so a direct run
 computes the numbers a lockstep run over DDS does (`test/test_direct.py` compares them
@@ -21,10 +23,11 @@ from dataclasses import dataclass, field
 from typing import NamedTuple, Optional
 
 from .controller import ControllerGains
+from .diagnostics import DEFAULT_DIAGNOSTICS_RATE
 from .follower_core import FollowerCore, STALE_TIMEOUT
 from .geometry import transmitted_yaw
 from .leader_core import LeaderCore, LeaderStep
-from .monitor_core import DEFAULT_MARKER_RATE, MonitorCore, MonitorStep
+from .monitor_core import MonitorCore, MonitorStep
 from .speed_control import SpeedLoopGains
 from .tracking import PurePursuitGains, SpeedLimits
 from .vehicle_core import COMMAND_TIMEOUT, VehicleCore
@@ -46,7 +49,7 @@ class EngineSettings:
     speed_limits: SpeedLimits = field(default_factory=SpeedLimits)  # the leader's
     pure_pursuit: PurePursuitGains = field(default_factory=PurePursuitGains)
     leader_speed_loop: SpeedLoopGains = field(default_factory=SpeedLoopGains)
-    marker_rate: float = DEFAULT_MARKER_RATE
+    diagnostics_rate: float = DEFAULT_DIAGNOSTICS_RATE
     command_timeout: float = COMMAND_TIMEOUT
     stale_timeout: float = STALE_TIMEOUT
     step_ns: int = STEP_NS
@@ -57,6 +60,7 @@ class EngineStep(NamedTuple):
 
     t_ns: int
     vehicles: dict  # name -> VehicleSample
+    vehicle_diagnostics: frozenset  # the vehicles whose state (`VehicleState`) is due
     leader: LeaderStep
     followers: dict  # name -> FollowerStep
     monitor: Optional[MonitorStep]
@@ -77,22 +81,26 @@ class FormationEngine:
         self.settings = settings
         self.formation = formation
         self.step_ns = int(settings.step_ns)
+        rate = settings.diagnostics_rate
         self.vehicles = {name: VehicleCore(settings.vehicle, *settings.initial_poses[name],
                                            dt_ns=self.step_ns,
-                                           command_timeout=settings.command_timeout)
+                                           command_timeout=settings.command_timeout,
+                                           diagnostics_rate=rate)
                          for name in formation.vehicles}
         self.leader_name = formation.leader
         # A lockstep run starts the leader before the clock: it drives from the start.
         self.leader = LeaderCore(settings.path, settings.vehicle,
                                  pursuit_gains=settings.pure_pursuit,
                                  speed_limits=settings.speed_limits,
-                                 speed_gains=settings.leader_speed_loop, started=True)
+                                 speed_gains=settings.leader_speed_loop, started=True,
+                                 diagnostics_rate=rate)
         self.followers = {name: FollowerCore(formation, name, settings.vehicle,
                                              settings.controller, settings.speed_loop,
                                              damping=settings.damping,
-                                             stale_timeout=settings.stale_timeout)
+                                             stale_timeout=settings.stale_timeout,
+                                             diagnostics_rate=rate)
                           for name in formation.followers}
-        self.monitor = MonitorCore(formation, settings.marker_rate)
+        self.monitor = MonitorCore(formation, rate)
         self.t_ns = None  # the instant of the last step
 
     def take_path(self, points):
@@ -102,12 +110,14 @@ class FormationEngine:
     def step(self):
         """Advance every core by one step; the first call gives the initial instant."""
         t_ns = 0 if self.t_ns is None else self.t_ns + self.step_ns
-        samples, headings = {}, {}
+        samples, headings, diagnostics = {}, {}, []
         for name, core in self.vehicles.items():
             # Every vehicle took its command of the last instant in the last step.
             core.lockstep_to(t_ns)
             sample = samples[name] = core.sample()
-            # The heading as the pose and odometry messages carry it to the other nodes.
+            if core.diagnostics_due():
+                diagnostics.append(name)
+            # The heading as the odometry message carries it to the other nodes.
             headings[name] = transmitted_yaw(sample.yaw)
         self.t_ns = t_ns
 
@@ -118,16 +128,16 @@ class FormationEngine:
                                                      leader.steering_angle)
         followers = {}
         for name, core in self.followers.items():
-            own = samples[name]
-            core.take_own_state(t_ns, own.x, own.y, headings[name], own.speed)
-            for watched in core.watched:
+            for watched in (name, *core.watched):
                 sample = samples[watched]
-                core.take_pose(watched, t_ns, sample.x, sample.y, headings[watched])
+                core.take_state(watched, t_ns, sample.x, sample.y, headings[watched],
+                                sample.speed)
             step = core.update(t_ns)
             self.vehicles[name].take_command(t_ns, step.throttle_force, step.steering_angle)
             followers[name] = step
 
         monitor = self.monitor
         for name, sample in samples.items():
-            monitor.take_pose(name, t_ns, sample.x, sample.y, headings[name])
-        return EngineStep(t_ns, samples, leader, followers, monitor.poll(gated=True))
+            monitor.take_state(name, t_ns, sample.x, sample.y, headings[name], sample.speed)
+        return EngineStep(t_ns, samples, frozenset(diagnostics), leader, followers,
+                          monitor.poll(gated=True))

@@ -1,26 +1,29 @@
 """
-The step law of one follower, free of ROS: neighbours' poses in, a command out.
+The step law of one follower, free of ROS: neighbours' states in, a command out.
 
-`FollowerCore` keeps the latest pose of the follower itself, of its neighbours and of
-the leader (`cfc_core.pose_track.PoseTrack`, which drops non-finite or implausible
-poses and counts them) and, at each of its own states (`update`), computes the
-formation forces (`cfc_core.forces`) and turns them into throttle and steering
-(`cfc_core.controller.FollowerController`):
+`FollowerCore` keeps the latest state (pose and speed, from each vehicle's odometry) of
+the follower itself, of its neighbours and of the leader (`cfc_core.pose_track.PoseTrack`,
+which drops non-finite or implausible states and counts them) and, at each of its own
+states (`update`), computes the formation forces (`cfc_core.forces`) and turns them into
+throttle and steering (`cfc_core.controller.FollowerController`):
 
-- *readiness*: `ready(t)` says whether every watched pose of instant ``t`` is in (the
-  lockstep gate, and the direct engine's order);
-- *staleness*: with ``now`` given (real time), a watched vehicle whose pose was last
+- *readiness*: `ready(t)` says whether every watched state of instant ``t`` is in (the
+  lockstep gate, and the direct engine's order); gated (no ``now``), the step computes
+  with the states of exactly ``t`` (a neighbour's next state may already be in);
+- *staleness*: with ``now`` given (real time), a watched vehicle whose state was last
   received more than ``stale_timeout`` before ``now`` (or never) makes the follower brake
   to rest; without ``now`` (lockstep, direct engine) inputs are gated and never stale;
-- *velocities*: the own velocity is the measured speed along the heading; a neighbour's
-  is its `PoseTrack` estimate;
-- *non-finite fallback*: a non-finite control output resets the controller and brakes.
+- *velocities*: every vehicle's velocity, its own and its neighbours', is its measured
+  speed along its heading (the dampers' relative velocities);
+- *non-finite fallback*: a non-finite control output resets the controller and brakes;
+- *diagnostics*: a step says whether its formation forces are due (`diagnostics`).
 """
 
 import math
 from typing import NamedTuple, Optional
 
 from .controller import FollowerController
+from .diagnostics import DEFAULT_DIAGNOSTICS_RATE, Pacer
 from .forces import follower_forces, FollowerForces
 from .pose_track import PoseTrack
 from .timebase import NS_PER_S, seconds
@@ -45,6 +48,7 @@ class FollowerStep(NamedTuple):
     stale: tuple  # names whose poses are stale (empty when following)
     stale_before: Optional[tuple]  # the same at the previous step; None before the first
     non_finite: bool  # the control output was not finite: braking
+    diagnostics: bool  # the formation forces are due (`cfc_core.diagnostics`)
 
 
 def staleness_message(before, stale, stale_timeout):
@@ -79,11 +83,14 @@ class FollowerCore:
         Whether the dampers act.
     stale_timeout : float
         [s], see the module docstring.
+    diagnostics_rate : float
+        [Hz] of the formation forces, `cfc_core.diagnostics`.
 
     """
 
     def __init__(self, formation, name, vehicle, controller_gains, speed_gains=None,
-                 damping=True, stale_timeout=STALE_TIMEOUT):
+                 damping=True, stale_timeout=STALE_TIMEOUT,
+                 diagnostics_rate=DEFAULT_DIAGNOSTICS_RATE):
         if name not in formation.followers:
             raise ValueError(f'{name or "(no namespace)"} is not a follower of formation '
                              f'{formation.name} (followers: {", ".join(formation.followers)})')
@@ -93,6 +100,7 @@ class FollowerCore:
         self.damping = bool(damping)
         self.stale_timeout = float(stale_timeout)
         self.controller = FollowerController(controller_gains, vehicle, speed_gains)
+        self.pacer = Pacer(diagnostics_rate)
         self.leader = formation.leader
         self.watched = tuple(dict.fromkeys(formation.neighbours_of(name) + [self.leader]))
         self.tracks = {vehicle_name: PoseTrack() for vehicle_name in (name, *self.watched)}
@@ -102,30 +110,26 @@ class FollowerCore:
         self.last_control_time = None  # [s]
         self.speed = 0.0
 
-    def take_pose(self, name, stamp_ns, x, y, yaw, receipt_ns=None):
+    def take_state(self, name, stamp_ns, x, y, yaw, speed, receipt_ns=None):
         """
-        Take a watched vehicle's pose at ``stamp_ns``; return False if it was dropped.
+        Take a vehicle's state at ``stamp_ns``; return False if it was dropped.
 
-        ``receipt_ns`` is when it arrived, for staleness (real time only).
+        ``name`` is a watched vehicle or the follower itself; ``speed`` [m/s] is along
+        the heading. ``receipt_ns`` is when it arrived, for staleness (real time only).
         """
-        if not self.tracks[name].update(seconds(stamp_ns), x, y, yaw):
+        if not self.tracks[name].update(seconds(stamp_ns), x, y, yaw, speed):
             self.dropped_poses += 1
             return False
-        if receipt_ns is not None and name in self.last_receipt:
+        if name == self.name:
+            self.speed = float(speed)
+        elif receipt_ns is not None:
             self.last_receipt[name] = int(receipt_ns)
         return True
 
-    def take_own_state(self, stamp_ns, x, y, yaw, speed):
-        """Take the follower's own pose and speed [m/s]; return False if dropped."""
-        if not math.isfinite(speed) or not self.take_pose(self.name, stamp_ns, x, y, yaw):
-            return False
-        self.speed = float(speed)
-        return True
-
     def ready(self, t_ns):
-        """Return whether every pose (own and watched) of instant ``t_ns`` is in."""
+        """Return whether every state (own and watched) of instant ``t_ns`` is in."""
         t = seconds(t_ns)
-        return all(track.known and track.stamp >= t for track in self.tracks.values())
+        return all(track.at(t) is not None for track in self.tracks.values())
 
     def stale_neighbours(self, now_ns):
         """Return the watched names not received within ``stale_timeout`` of ``now_ns``."""
@@ -147,25 +151,28 @@ class FollowerCore:
         brake = -self.vehicle.max_throttle_force
         if stale:
             return FollowerStep(int(t_ns), brake, 0.0, None, 0.0, 0.0, self.dropped_poses,
-                                stale, before, False)
+                                stale, before, False, False)
 
-        own = self.tracks[self.name]
-        positions = {name: track.position_at(t) for name, track in self.tracks.items()}
-        velocities = {name: track.velocity for name, track in self.tracks.items()}
-        # The own velocity is known exactly: the speed along the heading.
-        velocities[self.name] = (self.speed * math.cos(own.heading),
-                                 self.speed * math.sin(own.heading))
-        leader_heading = self.tracks[self.leader].heading
+        if now_ns is None:  # gated: the states of this very instant
+            states = {name: track.at(t) for name, track in self.tracks.items()}
+            positions = {name: state[0] for name, state in states.items()}
+            headings = {name: state[1] for name, state in states.items()}
+            velocities = {name: state[2] for name, state in states.items()}
+        else:
+            positions = {name: track.position_at(t) for name, track in self.tracks.items()}
+            headings = {name: track.heading for name, track in self.tracks.items()}
+            velocities = {name: track.velocity for name, track in self.tracks.items()}
         forces = follower_forces(self.formation, self.name, positions, velocities,
-                                 leader_heading, damping=self.damping)
-        output = self.controller.update(forces.resultant, own.heading, self.speed, dt)
+                                 headings[self.leader], damping=self.damping)
+        output = self.controller.update(forces.resultant, headings[self.name], self.speed,
+                                        dt)
         values = (output.throttle_force, output.steering_angle, output.desired_speed,
                   output.desired_heading, *forces.resultant)
         if not all(math.isfinite(value) for value in values):
             self.controller.reset()
             return FollowerStep(int(t_ns), brake, 0.0, None, 0.0, 0.0, self.dropped_poses,
-                                stale, before, True)
+                                stale, before, True, False)
         return FollowerStep(int(t_ns), float(output.throttle_force),
                             float(output.steering_angle), forces,
                             float(output.desired_speed), float(output.desired_heading),
-                            self.dropped_poses, stale, before, False)
+                            self.dropped_poses, stale, before, False, self.pacer.due(t_ns))

@@ -7,12 +7,16 @@ one control step) and returns its command and its progress along the path:
 - before `start` it holds the vehicle at rest (brakes while it moves, else no force);
 - once started it drives with `cfc_core.tracking.LeaderController` (pure pursuit, speed
   profile, speed loop);
-- it is *done* once the controller has finished the path and the vehicle stands still.
+- it is *done* once the controller has finished the path and the vehicle stands still;
+- its progress is a diagnostic (`cfc_core.diagnostics`): a step says whether it is due
+  (`diagnostics`), at ``diagnostics_rate`` and, whatever the rate, at the step the leader
+  becomes done, the event an orchestrator ends a run on.
 """
 
 import math
 from typing import NamedTuple
 
+from .diagnostics import DEFAULT_DIAGNOSTICS_RATE, Pacer
 from .timebase import seconds
 from .tracking import LeaderController
 
@@ -29,6 +33,7 @@ class LeaderStep(NamedTuple):
     cross_track_error: float
     done: bool
     just_done: bool  # done at this step for the first time
+    diagnostics: bool  # the progress is due
 
 
 class LeaderCore:
@@ -45,15 +50,19 @@ class LeaderCore:
         As `LeaderController` takes them.
     started : bool
         Drive at once instead of holding until `start`.
+    diagnostics_rate : float
+        [Hz] of the progress, `cfc_core.diagnostics`.
 
     """
 
     def __init__(self, path, vehicle, pursuit_gains=None, speed_limits=None,
-                 speed_gains=None, started=False):
+                 speed_gains=None, started=False,
+                 diagnostics_rate=DEFAULT_DIAGNOSTICS_RATE):
         self.path = path
         self.vehicle = vehicle
         self.controller = LeaderController(path, vehicle, pursuit_gains=pursuit_gains,
                                            speed_limits=speed_limits, speed_gains=speed_gains)
+        self.pacer = Pacer(diagnostics_rate)
         self.started = bool(started)
         self.done = False
         self.last_t = None  # [s] of the last control step
@@ -92,4 +101,5 @@ class LeaderCore:
             t_ns=int(t_ns), throttle_force=throttle, steering_angle=steering,
             arc_length=float(arc_length), path_length=length,
             fraction=float(min(max(arc_length / length, 0.0), 1.0)),
-            cross_track_error=float(cross_track), done=self.done, just_done=just_done)
+            cross_track_error=float(cross_track), done=self.done, just_done=just_done,
+            diagnostics=self.pacer.due(t_ns) or just_done)

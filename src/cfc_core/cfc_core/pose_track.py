@@ -1,11 +1,17 @@
 """
-The latest pose of one vehicle as seen by another, with its velocity estimated.
+The latest state of one vehicle as seen by another: pose and measured velocity.
 
-Poses of different vehicles arrive with slightly different stamps; `PoseTrack` estimates
-each vehicle's velocity from its own consecutive poses (so stamps of one source are
-always compared with each other) and moves its position a little way, forward or back,
-to the instant a controller needs, so an edge is measured between positions of the same
-time.
+Every vehicle publishes its pose and its speed (odometry) in one message. In this
+front-steered model the rear axle, the pose's point, moves along the heading, so its
+velocity is the speed along the heading: measured, not estimated by differencing poses.
+States of different vehicles arrive with slightly different stamps in real time;
+`PoseTrack` moves a position a little way, forward or back along that velocity, to the
+instant a controller needs, so an edge is measured between positions of the same time.
+
+In lockstep a neighbour may already have sent its state of the next step while a
+follower still computes the current one (the clock waits for the monitor, not for the
+followers); so a track also keeps the state before its latest, and `at` gives the one
+of an exact instant.
 """
 
 import math
@@ -18,7 +24,7 @@ MAX_COORDINATE = 1e6
 
 class PoseTrack:
     """
-    Position [m], heading [rad] and estimated velocity [m/s] of one vehicle, world frame.
+    Position [m], heading [rad] and velocity [m/s] of one vehicle, world frame.
 
     Positions and velocities are (x, y) pairs of floats.
     """
@@ -28,33 +34,41 @@ class PoseTrack:
         self.position = None
         self.heading = None
         self.velocity = (0.0, 0.0)
+        self.earlier = None  # (stamp, position, heading, velocity) before the latest
 
     @property
     def known(self):
         return self.stamp is not None
 
-    def update(self, stamp, x, y, heading):
+    def update(self, stamp, x, y, heading, speed):
         """
-        Take a new pose (stamp [s], x [m], y [m], heading [rad]).
+        Take a new state (stamp [s], x [m], y [m], heading [rad], speed [m/s]).
 
-        Returns False, and changes nothing, for a pose with a non-finite value or a
-        coordinate beyond MAX_COORDINATE.
+        Returns False, and changes nothing, for a state with a non-finite value or a
+        coordinate beyond MAX_COORDINATE. An older stamp than the latest (a repeat)
+        replaces the state but not the stamp.
         """
         if not (math.isfinite(stamp) and math.isfinite(x) and math.isfinite(y)
-                and math.isfinite(heading)) or abs(x) > MAX_COORDINATE \
-                or abs(y) > MAX_COORDINATE:
+                and math.isfinite(heading) and math.isfinite(speed)) \
+                or abs(x) > MAX_COORDINATE or abs(y) > MAX_COORDINATE:
             return False
-        position = (float(x), float(y))
-        if self.stamp is not None:
-            dt = stamp - self.stamp
-            if dt <= 0.0:
-                # Same or older stamp (a repeat): take the pose, keep the velocity.
-                self.position, self.heading = position, heading
-                return True
-            self.velocity = ((position[0] - self.position[0]) / dt,
-                             (position[1] - self.position[1]) / dt)
-        self.stamp, self.position, self.heading = stamp, position, heading
+        if self.stamp is not None and stamp > self.stamp:
+            self.earlier = (self.stamp, self.position, self.heading, self.velocity)
+        self.position = (float(x), float(y))
+        self.heading = heading
+        self.velocity = (speed * math.cos(heading), speed * math.sin(heading))
+        if self.stamp is None or stamp > self.stamp:
+            self.stamp = stamp
         return True
+
+    def at(self, stamp):
+        """Return (position, heading, velocity) of the state of instant ``stamp``, or None."""
+        if stamp == self.stamp:
+            return self.position, self.heading, self.velocity
+        earlier = self.earlier
+        if earlier is not None and earlier[0] == stamp:
+            return earlier[1:]
+        return None
 
     def position_at(self, stamp):
         """

@@ -11,7 +11,9 @@ or lockstep) and in the direct engine (`cfc_core.engine`):
 - `advance` integrates whole steps up to ``t``. In every step the command counts as
   timed out when it is older than ``command_timeout`` (or there is none yet); the
   vehicle then brakes with the full force.
-- `sample` gives what the vehicle publishes at its current instant.
+- `sample` gives what the vehicle publishes at its current instant: its state (pose,
+  speed, yaw rate: the odometry) at every step, the rest (forces, steering) when
+  `diagnostics_due` says so (`cfc_core.diagnostics`).
 
 The two ways of stepping are rules of the core too: `follow_clock` (real time: a clock
 tick, any number of steps, a clock that went back restarts) and `lockstep_to` (one
@@ -23,6 +25,7 @@ import math
 from typing import NamedTuple
 
 from . import model
+from .diagnostics import DEFAULT_DIAGNOSTICS_RATE, Pacer
 from .parameters import VehicleParameters
 from .timebase import NS_PER_S
 
@@ -66,10 +69,13 @@ class VehicleCore:
         Integration step [ns], > 0.
     command_timeout : float
         A command older than this [s] is timed out: the vehicle brakes to rest.
+    diagnostics_rate : float
+        [Hz] of the vehicle state beyond the odometry, `cfc_core.diagnostics`.
 
     """
 
-    def __init__(self, params, x, y, yaw, dt_ns, command_timeout):
+    def __init__(self, params, x, y, yaw, dt_ns, command_timeout,
+                 diagnostics_rate=DEFAULT_DIAGNOSTICS_RATE):
         if not isinstance(params, VehicleParameters):
             raise ValueError('params must be VehicleParameters')
         if not all(math.isfinite(value) for value in (x, y, yaw)):
@@ -79,6 +85,7 @@ class VehicleCore:
         if not command_timeout > 0.0:
             raise ValueError(f'command_timeout must be > 0 s, not {command_timeout!r}')
         self.params = params
+        self.pacer = Pacer(diagnostics_rate)
         self.state = model.make_state(x=x, y=y, yaw=yaw).tolist()  # floats: fast steps
         self.dt_ns = int(dt_ns)
         self.dt = self.dt_ns / NS_PER_S
@@ -178,6 +185,10 @@ class VehicleCore:
             throttle = -self.params.max_throttle_force
         self.state, self.throttle_force, self.steering_rate = model.step(
             self.state, throttle, steering, self.dt, self.params)
+
+    def diagnostics_due(self):
+        """Return whether the vehicle state (beyond the odometry) is due at this instant."""
+        return self.pacer.due(self.t_ns)
 
     def sample(self):
         """Return the `VehicleSample` of the current instant."""

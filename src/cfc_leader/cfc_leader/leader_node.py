@@ -9,16 +9,18 @@ The leader's name is the node's namespace (``/leader/leader`` drives ``leader``)
  in        ``/<l>/odom``              nav_msgs/Odometry, from its vehicle (pose, speed)
  out       ``/<l>/command``           cfc_msgs/VehicleCommand, reliable, depth 100
  out       ``/<l>/path``              nav_msgs/Path, reliable, transient local (latched)
- out       ``/<l>/progress``          cfc_msgs/LeaderProgress, reliable, depth 100
+ out       ``/<l>/progress``          cfc_msgs/LeaderProgress, reliable, depth 100,
+                                      at ``diagnostics_rate`` and when done
  service   ``/<l>/start``             std_srvs/Trigger: begin driving
 ========  =========================  ==============================================
 
 An adapter around `cfc_core.leader_core.LeaderCore`. Until ``start`` is called (or with
 ``autostart``) the leader holds its vehicle at rest, so an orchestrator can start it
 once every node has matched its inputs. Every odometry message is one control step at
-its stamp. The vehicle's own pose (``pose``) comes from its dynamics node. With
-``lockstep`` (`cfc_bringup.lockstep_clock`) each step is acknowledged once its command
-is out.
+its stamp. The progress is a diagnostic (`cfc_core.diagnostics`), sent also at the step
+the leader is done. With ``lockstep`` (`cfc_bringup.lockstep_clock`) it sends no
+acknowledgement (its vehicle waits for the command), and the path is stamped at the
+run's start, 0.
 """
 
 from cfc_common.conversions import odometry_of
@@ -26,8 +28,8 @@ from cfc_common.lockstep import declare_lockstep
 from cfc_common.messages import command_message, path_message, progress_message
 from cfc_common.node_main import run_node
 from cfc_common.qos import data_qos, LATCHED_QOS
-from cfc_common.ros_parameters import (declare_dataclass, declare_required_file,
-                                       declare_value)
+from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
+                                       declare_required_file, declare_value)
 from cfc_common.topics import command_topic, odom_topic, path_topic, progress_topic, \
     start_service
 from cfc_core.leader_core import LeaderCore
@@ -61,19 +63,20 @@ class LeaderNode(Node):
             pursuit_gains=declare_dataclass(self, PurePursuitGains, prefix='pure_pursuit.'),
             speed_limits=limits,
             speed_gains=declare_dataclass(self, SpeedLoopGains, prefix='speed_loop.'),
-            started=autostart)
+            started=autostart, diagnostics_rate=declare_diagnostics_rate(self))
         self.name = self.get_namespace().strip('/') or NODE_NAME
 
-        outputs = data_qos(self.lockstep is not None)
+        outputs = data_qos(self.lockstep)
         self.command_pub = self.create_publisher(VehicleCommand, command_topic(self.name),
                                                  outputs)
         self.progress_pub = self.create_publisher(LeaderProgress, progress_topic(self.name),
                                                   outputs)
         self.path_pub = self.create_publisher(Path, path_topic(self.name), LATCHED_QOS)
         self.create_subscription(Odometry, odom_topic(self.name), self._on_odom,
-                                 data_qos(self.lockstep is not None, realtime=10))
+                                 data_qos(self.lockstep, realtime=10))
         self.create_service(Trigger, start_service(self.name), self._on_start)
-        self.path_pub.publish(path_message(self.path, self.get_clock().now().nanoseconds))
+        self.path_pub.publish(path_message(
+            self.path, 0 if self.lockstep else self.get_clock().now().nanoseconds))
         self.get_logger().info(
             f'path {self.path.name or waypoint_file}: {self.path.length:.1f} m, cruise '
             f'{limits.cruise_speed:g} m/s; '
@@ -98,9 +101,8 @@ class LeaderNode(Node):
                                    f'before the last waypoint')
         self.command_pub.publish(command_message(step.t_ns, step.throttle_force,
                                                  step.steering_angle))
-        self.progress_pub.publish(progress_message(step, self.path.frame_id))
-        if self.lockstep is not None:
-            self.lockstep.ack(message.header.stamp)
+        if step.diagnostics:
+            self.progress_pub.publish(progress_message(step, self.path.frame_id))
 
 
 def main(args=None):

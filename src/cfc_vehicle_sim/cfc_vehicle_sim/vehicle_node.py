@@ -1,16 +1,20 @@
 """
-The dynamics node of one vehicle: commands in, pose, odometry and vehicle state out.
+The dynamics node of one vehicle: commands in, odometry and vehicle state out.
 
 The vehicle's name is the node's namespace (``/f1/vehicle_sim`` simulates ``f1``):
 
-========  ==========================  ====  ============================================
- dir       topic                       type  notes
-========  ==========================  ====  ============================================
- in        ``/<v>/command``            cfc_msgs/VehicleCommand       reliable, depth 100
- out       ``/<v>/pose``               geometry_msgs/PoseStamped     reliable, depth 100
- out       ``/<v>/odom``               nav_msgs/Odometry             reliable, depth 100
- out       ``/<v>/vehicle_state``      cfc_msgs/VehicleState         reliable, depth 100
-========  ==========================  ====  ============================================
+========  ==========================  =============================  ===================
+ dir       topic                       type                           when
+========  ==========================  =============================  ===================
+ in        ``/<v>/command``            cfc_msgs/VehicleCommand
+ out       ``/<v>/odom``               nav_msgs/Odometry              every step
+ out       ``/<v>/vehicle_state``      cfc_msgs/VehicleState          ``diagnostics_rate``
+========  ==========================  =============================  ===================
+
+All reliable, depth 100. The odometry is the vehicle's one state message: pose in
+``map``, forward speed and yaw rate in ``<v>/base_link``; it is all the followers, the
+leader, the monitor and the recorder need. The vehicle state (forces, steering) is a
+diagnostic (`cfc_core.diagnostics`).
 
 An adapter around `cfc_core.vehicle_core.VehicleCore`: the command callback stores, a
 step advances the core to the node's time, the node publishes the core's sample. Time
@@ -20,25 +24,24 @@ moved since the last one, so a late tick does not slow simulated time down.
 
 With ``lockstep`` (`cfc_bringup.lockstep_clock`) there is no timer: each ``/clock`` step
 integrates from the previous instant to the new one with the command that answered the
-previous state (stamped with that instant; the step waits for it), publishes, and
-acknowledges the step.
+previous state (stamped with that instant; the step waits for it) and publishes. It
+sends no acknowledgement: the monitor's, which waits for every vehicle's odometry of the
+instant, says the step is done.
 """
 
 import sys
 
 from cfc_common.conversions import stamp_to_ns
 from cfc_common.lockstep import CLOCK_QOS, declare_lockstep
-from cfc_common.messages import (odometry_message, pose_message, time_message,
-                                 vehicle_state_message)
+from cfc_common.messages import odometry_message, vehicle_state_message
 from cfc_common.node_main import run_node
 from cfc_common.qos import data_qos
-from cfc_common.ros_parameters import declare_dataclass, declare_value
-from cfc_common.topics import (CLOCK_TOPIC, command_topic, odom_topic, pose_topic,
-                               vehicle_state_topic)
+from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
+                                       declare_value)
+from cfc_common.topics import CLOCK_TOPIC, command_topic, odom_topic, vehicle_state_topic
 from cfc_core.parameters import VehicleParameters
 from cfc_core.vehicle_core import COMMAND_TIMEOUT, MAX_CATCH_UP_STEPS, VehicleCore
 from cfc_msgs.msg import VehicleCommand, VehicleState
-from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -65,17 +68,17 @@ class VehicleSimNode(Node):
             x=declare_value(self, 'initial_x', 0.0, 'Initial x of the rear axle [m], map.'),
             y=declare_value(self, 'initial_y', 0.0, 'Initial y of the rear axle [m], map.'),
             yaw=declare_value(self, 'initial_yaw', 0.0, 'Initial heading [rad], map.'),
-            dt_ns=int(round(1e9 / update_rate)), command_timeout=command_timeout)
+            dt_ns=int(round(1e9 / update_rate)), command_timeout=command_timeout,
+            diagnostics_rate=declare_diagnostics_rate(self))
 
         self.lockstep = declare_lockstep(self)
-        qos = data_qos(self.lockstep is not None)
+        qos = data_qos(self.lockstep)
         self.create_subscription(VehicleCommand, command_topic(self.name), self._on_command,
                                  qos)
-        self.pose_pub = self.create_publisher(PoseStamped, pose_topic(self.name), qos)
         self.odom_pub = self.create_publisher(Odometry, odom_topic(self.name), qos)
         self.state_pub = self.create_publisher(VehicleState, vehicle_state_topic(self.name),
                                                qos)
-        if self.lockstep is None:
+        if not self.lockstep:
             self.create_timer(self.core.dt, self._on_timer)
         else:
             self.pending = None  # [ns] of a /clock step waiting for its command
@@ -86,23 +89,21 @@ class VehicleSimNode(Node):
 
     def _on_command(self, message):
         # In lockstep the command's own stamp is its time: no race with /clock.
-        t_ns = (self.get_clock().now().nanoseconds if self.lockstep is None
-                else stamp_to_ns(message.header.stamp))
+        t_ns = (stamp_to_ns(message.header.stamp) if self.lockstep
+                else self.get_clock().now().nanoseconds)
         if not self.core.take_command(t_ns, message.throttle_force, message.steering_angle):
             self.get_logger().warning(
                 f'dropped a command with a non-finite field '
                 f'({self.core.dropped_commands} so far)', throttle_duration_sec=1.0)
             return
-        if self.lockstep is not None:
+        if self.lockstep:
             self._lockstep_step()
 
     def _on_clock(self, message):
         now = stamp_to_ns(message.clock)
         core = self.core
         if core.started and now <= core.t_ns:
-            if now == core.t_ns:  # a resent /clock: our ack may be lost
-                self.lockstep.ack(message.clock)
-            return
+            return  # a resent /clock of a step already done
         self.pending = now
         self._lockstep_step()
 
@@ -112,7 +113,6 @@ class VehicleSimNode(Node):
             return
         self.pending = None
         self._publish()
-        self.lockstep.ack(time_message(self.core.t_ns))
 
     def _on_timer(self):
         publish, skipped = self.core.follow_clock(self.get_clock().now().nanoseconds)
@@ -125,9 +125,9 @@ class VehicleSimNode(Node):
 
     def _publish(self):
         sample = self.core.sample()
-        self.pose_pub.publish(pose_message(sample))
         self.odom_pub.publish(odometry_message(sample, self.name))
-        self.state_pub.publish(vehicle_state_message(sample, self.name))
+        if self.core.diagnostics_due():
+            self.state_pub.publish(vehicle_state_message(sample, self.name))
 
 
 def main(args=None):
