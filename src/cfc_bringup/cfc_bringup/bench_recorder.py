@@ -59,12 +59,13 @@ def topic_types(count, kind):
 
 # --- the publisher process ---------------------------------------------------------
 
-def publish(topics, types, rate, warmup, seconds, linger):
+def publish(topics, types, rate, measure_at, seconds, linger):
     """
     Publish raw messages on ``topics`` at ``rate`` [1/s] in total; print a JSON report.
 
-    The report has the wall times [ns] of the measured window and, per topic, the number
-    of messages published before it, in it, and in all.
+    The measured window starts at the wall time ``measure_at`` [s] (the same for every
+    publisher process) and lasts ``seconds``. The report has its wall times [ns] and,
+    per topic, the number of messages published before it, in it, and in all.
     """
     import rclpy
     from cfc_common.qos import DATA_QOS
@@ -84,7 +85,7 @@ def publish(topics, types, rate, warmup, seconds, linger):
     per_topic = rate / len(topics)
     counts = [0] * len(topics)
     start = time.monotonic()
-    measure_from = start + warmup
+    measure_from = start + (measure_at - time.time())
     end = measure_from + seconds
     before = None
     window = {}
@@ -207,18 +208,19 @@ def run(args):
         env=env, stdout=recorder_log, stderr=subprocess.STDOUT)
     time.sleep(args.recorder_start)
     publishers = []
+    measure_at = time.time() + args.warmup + 1.0  # 1 s: the publishers' start-up
     for group in groups:
         rate = args.rate * len(group) / args.topics
         command = [sys.executable, '-m', 'cfc_bringup.bench_recorder', '--publish',
-                   '--rate', repr(rate), '--warmup', repr(args.warmup),
+                   '--rate', repr(rate), '--measure-at', repr(measure_at),
                    '--seconds', repr(seconds), '--topic-list',
                    ','.join(topics[i] for i in group), '--type-list',
                    ','.join(types[i] for i in group)]
         publishers.append(subprocess.Popen(command, env=env, stdout=subprocess.PIPE,
                                            text=True))
     samples = []  # (t [s] from the window's start, rss [KiB], cpu [s])
+    measure_from = time.monotonic() + (measure_at - time.time())
     start = time.monotonic()
-    measure_from = start + args.warmup
     window_cpu = [None, None]
     try:
         next_sample = start
@@ -293,6 +295,8 @@ def run(args):
               f'{max(r for _, r in rss) / 1024:.1f} MiB, end {rss[-1][1] / 1024:.1f} MiB; '
               f'growth {growth:+.0f} KiB/min ({100 * growth / base:+.3f} %/min, least squares '
               f'from t = {steady[0][0] if steady else 0:.0f} s)')
+        if seconds < 120:
+            print('  (a short run: that is start-up growth; --minutes 30 for the memory check)')
     print(f'load average at the end: {load}; recorder exit code {recorder.returncode}')
     if args.keep:
         shutil.copy(os.path.join(workdir, 'recorder.log'), args.keep)
@@ -310,7 +314,7 @@ def main(argv=None):
     parser.add_argument('--publishers', type=int, default=2,
                         help='publisher processes (default 2)')
     parser.add_argument('--type', choices=['odometry', 'pose', 'mixed'], default='odometry',
-                        help='message type (default odometry: 720 bytes)')
+                        help='message type (default odometry: about 700 bytes serialised)')
     parser.add_argument('--seconds', type=float, default=20,
                         help='measured duration [s] (default 20)')
     parser.add_argument('--minutes', type=float, default=0,
@@ -327,13 +331,14 @@ def main(argv=None):
                         help='arguments passed on to cfc_bringup.record_main (last)')
     # The publisher process (internal).
     parser.add_argument('--publish', action='store_true', help=argparse.SUPPRESS)
+    parser.add_argument('--measure-at', type=float, help=argparse.SUPPRESS)
     parser.add_argument('--topic-list', help=argparse.SUPPRESS)
     parser.add_argument('--type-list', help=argparse.SUPPRESS)
     parser.add_argument('--linger', type=float, default=1.0, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.publish:
         publish(args.topic_list.split(','), args.type_list.split(','), args.rate,
-                args.warmup, args.seconds, args.linger)
+                args.measure_at, args.seconds, args.linger)
         return 0
     if args.rate <= 0 or args.topics < 1 or args.publishers < 1:
         parser.error('--rate, --topics and --publishers must be positive')
