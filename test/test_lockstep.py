@@ -217,8 +217,8 @@ def test_in_lockstep_only_the_vehicle_receives_clock_and_only_the_monitor_acknow
     from rclpy.parameter import Parameter
 
     config = os.path.join(os.path.dirname(RUN[0]), '..', 'config')
-    formation = Parameter('formation_file', value=os.path.join(config, 'formations',
-                                                                'wedge3.yaml'))
+    formation = Parameter('formation_file',
+                          value=os.path.join(config, 'formations', 'wedge3.yaml'))
     lockstep = Parameter('lockstep', value=True)
     h = Harness(ros_domain)
     try:

@@ -11,11 +11,11 @@ simulated time). From its ``run.json`` and its bag alone it measures:
 
 - ``rate``: real time: the vehicles' mean rate of published steps [Hz] (100 is full
   rate); lockstep: simulated seconds per wall second, from the ``/clock`` messages;
-- ``late``: real time: the fraction of 10 ms steps whose pose was published more than
+- ``late``: real time: the fraction of 10 ms steps whose odometry was published more than
   one step (10 ms) after the step's instant, or not at all (a late tick integrates
   several steps and publishes once);
 - ``CPU``: per process, mean and max [% of one core], and the total, from /proc;
-- ``latency``: pose->command, the source timestamp of a follower's command minus that
+- ``latency``: state->command, the source timestamp of a follower's command minus that
   of its own odometry of the same stamp, p50 and p99 [ms];
 - ``complete``: the recorder's lowest completeness over the topics (DDS sequence
   numbers);
@@ -26,7 +26,7 @@ full recording) gives ``rate`` as simulated seconds per wall second of its stepp
 writing (``run.json`` ``speed``), and ``memory`` as its peak resident memory.
 ``--robots 0`` or ``--direct-robots 0`` leaves that part out.
 
-Prints a Markdown table, then each target of issues 9 and 13 that the cases measured,
+Prints a Markdown table, then each target of issues 13 and 14 that the cases measured,
 met or not and by how much. Not part
 of the test suite: the default grid takes about half an hour on 2 cores.
 """
@@ -89,14 +89,14 @@ def measure(run):
     record = json.load(open(os.path.join(run, 'run.json')))
     config = yaml.safe_load(open(os.path.join(run, 'config.yaml')))
     followers = set()
-    poses, odom, commands, clock = {}, {}, {}, []
+    odom, commands, clock = {}, {}, []
     with open(os.path.join(run, 'bag', 'bag_0.mcap'), 'rb') as handle:
         for _, channel, message in make_reader(handle).iter_messages():
             parts = channel.topic.strip('/').split('/')
             if channel.topic == '/clock':
                 clock.append((header_stamp(message.data), message.publish_time))
-            elif len(parts) == 2 and parts[1] in ('pose', 'odom', 'command'):
-                table = {'pose': poses, 'odom': odom, 'command': commands}[parts[1]]
+            elif len(parts) == 2 and parts[1] in ('odom', 'command'):
+                table = {'odom': odom, 'command': commands}[parts[1]]
                 table.setdefault(parts[0], []).append(
                     (header_stamp(message.data), message.publish_time))
             elif len(parts) == 2 and parts[1] == 'formation_force':
@@ -108,7 +108,7 @@ def measure(run):
         result.update(rate=record.get('speed'), late=None, latency_p50=None,
                       latency_p99=None, cpu_mean=None, cpu_max=None, cpu_total=None,
                       processes=1, memory_max=peak, memory_total=peak, completeness=None,
-                      vehicles=len(poses), layout='direct', clock='lockstep')
+                      vehicles=len(odom), layout='direct', clock='lockstep')
         return result
     if record.get('clock') == 'lockstep' and len(clock) > 1:
         clock = np.array(clock, dtype=np.int64)
@@ -116,7 +116,7 @@ def measure(run):
         result['late'] = None
     else:
         lates, rates = [], []
-        for series in poses.values():
+        for series in odom.values():
             series = np.array(series, dtype=np.int64)
             late, published = late_fraction(series[:, 0], series[:, 1])
             lates.append(late)
@@ -146,7 +146,7 @@ def measure(run):
     completeness = json.loads(custom) if custom else {}
     result['completeness'] = min((v['completeness'] for v in completeness.values()),
                                  default=None)
-    result['vehicles'] = len(poses)
+    result['vehicles'] = len(odom)
     result['layout'] = config.get('layout', 'node')
     result['clock'] = config.get('clock', 'realtime')
     return result
@@ -208,9 +208,9 @@ def _largest_on_time(results, layout):
 
 
 def targets(results):
-    """Return lines that compare the results with the targets of issue 9."""
+    """Return lines that compare the results with the targets of issues 13 and 14."""
     lines = []
-    for layout, wanted in (('node', 10), ('robot', 20), ('single', 50)):
+    for layout, wanted in (('node', 10), ('robot', 20), ('single', 30)):
         measured = [r for r in results if r['clock'] == 'realtime' and r['layout'] == layout]
         if not measured:
             continue
@@ -222,9 +222,9 @@ def targets(results):
         if r['vehicles'] == 5 and r['clock'] == 'realtime' and r['latency_p99'] is not None:
             verdict = 'met' if r['latency_p99'] <= 2.0 else \
                 f'NOT met, {r["latency_p99"] - 2.0:.2f} ms over'
-            lines.append(f'pose->command p99 <= 2 ms at N = 5, layout {r["layout"]}: '
+            lines.append(f'state->command p99 <= 2 ms at N = 5, layout {r["layout"]}: '
                          f'{r["latency_p99"]:.2f} ms ({verdict})')
-    for layout, wanted in (('node', 10.0), ('single', 30.0)):
+    for layout, wanted in (('node', 4.0), ('single', 8.0)):
         for r in results:
             if r['vehicles'] == 5 and r['clock'] == 'lockstep' and r['layout'] == layout:
                 verdict = 'met' if r['rate'] >= wanted else \

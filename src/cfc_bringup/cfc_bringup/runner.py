@@ -312,6 +312,8 @@ class Run:
             if time.monotonic() > deadline:
                 raise RuntimeError(f'nodes not ready after {READY_TIMEOUT:g} s: '
                                    + '; '.join(missing[:5]))
+            # The shared-memory files of a node killed before the start are known too.
+            self._sample()
             self._spin(0.1)
 
     def _call_start(self, client, what):
