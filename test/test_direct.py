@@ -171,3 +171,14 @@ def test_bad_engine_settings_are_one_line_exit_2_and_write_nothing(
     assert lines[-1].startswith('cfc-run: ') and message in lines[-1], result.stderr
     assert 'Traceback' not in result.stderr
     assert not (tmp_path / 'run').exists()
+
+
+def test_the_wedge_settles_on_the_straight_line(tmp_path):
+    # The system test's experiment in lockstep order: the law alone, no machine timing.
+    path = experiment_file(tmp_path, time_limit=45, settle_time=30)
+    run(path, '--engine', 'direct')
+    metrics = json.loads((tmp_path / 'run' / 'metrics.json').read_text())
+    rms = metrics['free_length_error_rms_after_settling']
+    print(f'direct engine, wedge3 straight: free-length error RMS after 30 s {rms:.5f} m')
+    assert rms <= 0.01
+    assert metrics['min_separation'] >= 4.0

@@ -77,18 +77,23 @@ def test_three_robot_wedge_straight_line_recorded_run(straight_run):
     print(f'multi-process wedge3 straight: free-length error RMS after 30 s '
           f'{metrics["free_length_error_rms_after_settling"]:.4f} m, min separation '
           f'{metrics["min_separation"]:.2f} m, PE peak {metrics["potential_energy_peak"]:.3f} J')
-    assert metrics['free_length_error_rms_after_settling'] <= 0.10
-    assert metrics['min_separation'] >= 1.0
+    # The same experiment settles to 0.003 m in lockstep (test_direct); in real time on a
+    # busy machine late inputs cost some of that, not ten times.
+    assert metrics['free_length_error_rms_after_settling'] <= 0.03
+    assert metrics['min_separation'] >= 4.0  # the wedge's closest pair is 5 m apart
     assert metrics['duration'] >= 40.0
     counts = read_summary(str(run / 'bag'))
     assert counts == {topic: count for topic, count in metrics['messages_per_topic'].items()
                       if topic in counts}
-    for vehicle in ('leader', 'f1', 'f2'):
-        for topic in ('odom', 'command'):
-            assert counts[f'/{vehicle}/{topic}'] > 3000, (vehicle, topic)
-    for topic in ('/f1/formation_force', '/f2/formation_force', '/formation/energy',
-                  '/leader/progress', '/formation/markers'):
-        assert counts[topic] > 100, topic
+    assert_stepping_laws(run / 'bag', ('leader', 'f1', 'f2'), ('f1', 'f2'))
+    # The monitor answers every leader state; the other diagnostics at about 10 Hz.
+    leader = stamps_of(run / 'bag', '/leader/odom')
+    energies = stamps_of(run / 'bag', '/formation/energy')
+    assert set(energies) <= set(leader)
+    assert len(energies) >= 0.99 * len([s for s in leader if energies[0] <= s <= energies[-1]])
+    for topic in ('/f1/formation_force', '/f2/formation_force', '/leader/progress',
+                  '/formation/markers'):
+        assert counts[topic] >= 0.5 * (leader[-1] - leader[0]) * 1e-9 * 10, topic
     assert counts['/leader/path'] == 1  # latched, recorded although published first
     for figure in ('positions', 'potential_energy', 'free_length_errors'):
         assert (run / 'figures' / f'{figure}.png').stat().st_size > 10_000
@@ -98,6 +103,41 @@ def test_three_robot_wedge_straight_line_recorded_run(straight_run):
         assert {c.msgtype for c in reader.connections} >= {
             'cfc_msgs/msg/FormationEnergy', 'cfc_msgs/msg/VehicleCommand',
             'nav_msgs/msg/Odometry', 'visualization_msgs/msg/MarkerArray'}
+
+
+def stamps_of(bag, topic):
+    """Return the header stamps [ns] of one topic's messages, in the bag's order."""
+    with open(next(bag.glob('*.mcap')), 'rb') as handle:
+        reader = make_reader(handle, decoder_factories=[DecoderFactory()])
+        return [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+                for _, _, _, m in reader.iter_decoded_messages(topics=[topic])]
+
+
+def assert_stepping_laws(bag, vehicles, followers, step=10_000_000, period=100_000_000):
+    """
+    Check what a real-time run guarantees whatever the machine's load.
+
+    A vehicle integrates whole 10 ms steps: its states are on its 10 ms grid, in order,
+    and span the run. Its vehicle state (a diagnostic) goes out with a state, at least
+    one diagnostics period after the last. A follower answers every state of its own:
+    each command carries the stamp of one, and (but for those its queue of 10 lost on a
+    busy machine) every state from its first command to its last has one.
+    """
+    for name in vehicles:
+        states = stamps_of(bag, f'/{name}/odom')
+        assert len(states) > 3000, name
+        assert all(b > a and (b - a) % step == 0 for a, b in zip(states, states[1:])), name
+        diagnostics = stamps_of(bag, f'/{name}/vehicle_state')
+        assert set(diagnostics) <= set(states), name
+        gaps = np.diff(diagnostics)
+        assert gaps.min() >= period - 1000, name
+        # Each is the first state at least a period after the last: a period and a tick.
+        assert len(diagnostics) >= 0.5 * (states[-1] - states[0]) / period, name
+        if name in followers:
+            commands = stamps_of(bag, f'/{name}/command')
+            assert set(commands) <= set(states) and commands == sorted(commands), name
+            answered = [s for s in states if commands[0] <= s <= commands[-1]]
+            assert len(commands) >= 0.99 * len(answered), name
 
 
 @pytest.mark.timeout(120)

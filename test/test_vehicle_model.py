@@ -208,3 +208,22 @@ def test_config_file_holds_the_defaults(tmp_path):
         load_vehicle_parameters(str(bad))
     with pytest.raises(ValueError, match='cannot read'):
         load_vehicle_parameters(str(tmp_path / 'missing.yaml'))
+
+
+def test_real_time_ticks_keep_the_vehicle_on_its_grid_of_whole_steps():
+    from cfc_core.vehicle_core import VehicleCore
+    step = 10_000_000
+    core = VehicleCore(VehicleParameters(), 0.0, 0.0, 0.0, dt_ns=step, command_timeout=0.2)
+    start = 1_000_000_123
+    assert core.follow_clock(start) == (True, 0)
+    # Jittery ticks: 9.6 ms rounds up to a step, ahead of the clock; the tick 0.3 ms later
+    # is early (no step), not a clock that went back; a 25 ms gap is three steps.
+    instants = []
+    for tick in (9_600_000, 9_900_000, 19_800_000, 44_700_000, 45_000_000):
+        publish, skipped = core.follow_clock(start + tick)
+        if publish:
+            instants.append(core.t_ns - start)
+        assert skipped == 0
+    assert instants == [step, 2 * step, 4 * step]
+    # A clock that went back by more than a step (a restarted /clock) starts again there.
+    assert core.follow_clock(start) == (False, 0) and core.t_ns == start

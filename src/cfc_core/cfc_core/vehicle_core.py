@@ -150,11 +150,14 @@ class VehicleCore:
         Take a real-time clock tick at ``t_ns``; return (publish, steps skipped).
 
         The first tick starts the vehicle there and publishes its initial state; a
-        clock that went back (a restarted ``/clock``) starts again from it, publishing
-        nothing; otherwise the whole steps since the last tick are integrated (at most
-        ``max_steps``) and published if there was one.
+        clock that went back by more than a step (a restarted ``/clock``) starts again
+        from it, publishing nothing; otherwise the whole steps since the last tick are
+        integrated (at most ``max_steps``) and published if there was one. Steps are
+        rounded to the nearest, so the vehicle's instant may be up to half a step ahead
+        of the clock: a tick before it is early, not a clock that went back, and the
+        instants stay on the grid of whole steps from the first.
         """
-        if not self.started or t_ns < self.t_ns:
+        if not self.started or t_ns < self.t_ns - self.dt_ns:
             first = not self.started
             self.start(t_ns)
             return first, 0
