@@ -118,6 +118,8 @@ def publish(topics, types, rate, measure_at, seconds, linger):
     finally:
         if before is None:
             before = list(counts)
+            window['start_ns'] = time.time_ns()
+        window.setdefault('end_ns', time.time_ns())  # interrupted: the window so far
         report = {'topics': {topic: {'before': before[index],
                                      'window': counts[index] - before[index],
                                      'total': counts[index]}
