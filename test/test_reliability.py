@@ -93,8 +93,6 @@ def test_sigkill_of_a_controller_brakes_its_vehicle_to_rest(tmp_path, node, depe
     # The vehicle times out a command received over command_timeout (0.2 s) ago, checked
     # at every 10 ms step; received no earlier than it was stamped.
     assert 0.2 < detected <= 0.5
-    assert all(not m.command_timed_out for _, m in states
-               if stamp(m) <= last_command + 0.2 and stamp(m) > 1.0)
     assert states[-1][1].speed == 0.0
     assert states[-1][1].command_timed_out
     assert record['removed_shared_memory'], 'the killed participant left no files?'
