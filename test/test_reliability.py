@@ -30,8 +30,9 @@ def messages(bag, topic):
                 for c, t, raw in reader.messages(connections=connections)]
 
 
-def stamp(message):
-    return message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+def stamp_ns(message):
+    # Integer nanoseconds: seconds since 1970 as a float lose a quarter of a microsecond.
+    return message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
 
 
 def kill_after_start(tmp_path, node, delay=3.0, **settings):
@@ -85,14 +86,16 @@ def test_sigkill_of_a_controller_brakes_its_vehicle_to_rest(tmp_path, node, depe
     assert all(not alive(n['pid']) for n in record['nodes'].values())
     bag = tmp_path / 'run' / 'bag'
     states = messages(bag, f'/{dependent}/vehicle_state')
-    last_command = stamp(messages(bag, f'/{dependent}/command')[-1][1])
-    timed_out = [stamp(m) for _, m in states if m.command_timed_out
-                 and stamp(m) > last_command]
-    detected = timed_out[0] - last_command
+    last_command = stamp_ns(messages(bag, f'/{dependent}/command')[-1][1])
+    timed_out = [stamp_ns(m) for _, m in states if m.command_timed_out
+                 and stamp_ns(m) > last_command]
+    detected = (timed_out[0] - last_command) * 1e-9
     print(f'{node} killed: {dependent} braking {detected:.3f} s after its last command')
-    # The vehicle times out a command received over command_timeout (0.2 s) ago, checked
-    # at every 10 ms step; received no earlier than it was stamped.
-    assert 0.2 < detected <= 0.5
+    # The vehicle times out a command received over command_timeout (0.2 s) before one of
+    # its 10 ms steps; the command carries the stamp of one of them (the state it
+    # answered), and a step's instant leads the wall clock by under half a step.
+    gap = timed_out[0] - last_command
+    assert 200_000_000 <= gap <= 500_000_000 and gap % 10_000_000 == 0
     assert states[-1][1].speed == 0.0
     assert states[-1][1].command_timed_out
     assert record['removed_shared_memory'], 'the killed participant left no files?'
@@ -104,17 +107,17 @@ def test_sigkill_of_a_vehicle_makes_its_neighbours_brake(tmp_path):
     code, record, _ = kill_after_start(tmp_path, 'f1.vehicle_sim')
     assert code == 1 and 'f1.vehicle_sim exited with code -9' in record['message']
     bag = tmp_path / 'run' / 'bag'
-    last_state = stamp(messages(bag, '/f1/odom')[-1][1])
+    last_state = stamp_ns(messages(bag, '/f1/odom')[-1][1])
     commands = messages(bag, '/f2/command')
-    braking = [stamp(m) for _, m in commands
-               if stamp(m) > last_state and m.throttle_force == -50.0]
-    detected = braking[0] - last_state
+    braking = [stamp_ns(m) for _, m in commands
+               if stamp_ns(m) > last_state and m.throttle_force == -50.0]
+    detected = (braking[0] - last_state) * 1e-9
     print(f'f1 vehicle killed: f2 braking {detected:.3f} s after the last state of f1')
     # Stale after stale_timeout (0.45 s) without a state, judged at every 10 ms step; the
-    # last state was received no earlier than it was stamped.
-    assert 0.45 < detected <= 0.7
+    # stamps of f1 and f2 each lead the wall clock by under half a step.
+    assert 440_000_000 < braking[0] - last_state <= 700_000_000
     assert messages(bag, '/f2/vehicle_state')[-1][1].speed < 0.5
-    assert all(m.throttle_force == -50.0 for _, m in commands if stamp(m) > braking[0])
+    assert all(m.throttle_force == -50.0 for _, m in commands if stamp_ns(m) > braking[0])
 
 
 @pytest.mark.timeout(150)
