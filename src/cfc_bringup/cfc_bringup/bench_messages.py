@@ -27,8 +27,15 @@ def _cpu():
 
 
 def cases():
-    """Return [(name, message class, build())]: the builders the nodes publish with."""
+    """
+    Return [(name, message class, build(), raw, read(message))].
+
+    The builders the nodes publish with; ``raw`` subscriptions take the serialized
+    bytes, and ``read`` is what the subscriber does with a message.
+    """
     from cfc_common import messages
+    from cfc_common.conversions import odometry_of
+    from cfc_common.odometry_wire import odometry_of_cdr, OdometryWriter
     from cfc_core.follower_core import FollowerStep
     from cfc_core.forces import EdgeForces, FollowerForces
     from cfc_core.vehicle_core import VehicleSample
@@ -49,15 +56,25 @@ def cases():
         message.pose.position.x, message.pose.position.y = sample.x, sample.y
         return message
 
+    def odometry():
+        return messages.odometry_message(sample, 'f1')
+
+    def ignore(message):
+        return None
+
     return [
-        ('geometry_msgs/PoseStamped', PoseStamped, pose),
-        ('nav_msgs/Odometry', Odometry, lambda: messages.odometry_message(sample, 'f1')),
+        ('geometry_msgs/PoseStamped', PoseStamped, pose, False, ignore),
+        ('nav_msgs/Odometry, read by odometry_of', Odometry, odometry, False, odometry_of),
+        ('nav_msgs/Odometry, taken raw, read by odometry_of_cdr', Odometry, odometry, True,
+         odometry_of_cdr),
+        ('nav_msgs/Odometry, OdometryWriter bytes, taken raw (what the nodes do)', Odometry,
+         lambda writer=OdometryWriter('f1'): writer(sample), True, odometry_of_cdr),
         ('cfc_msgs/VehicleState', VehicleState,
-         lambda: messages.vehicle_state_message(sample, 'f1')),
+         lambda: messages.vehicle_state_message(sample, 'f1'), False, ignore),
         ('cfc_msgs/VehicleCommand', VehicleCommand,
-         lambda: messages.command_message(sample.t_ns, 1.0, 0.1)),
+         lambda: messages.command_message(sample.t_ns, 1.0, 0.1), False, ignore),
         ('cfc_msgs/FormationForce (2 edges)', FormationForce,
-         lambda: messages.formation_force_message('f1', step)),
+         lambda: messages.formation_force_message('f1', step), False, ignore),
     ]
 
 
@@ -75,15 +92,16 @@ def measure(count, repeats):
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     results = []
     try:
-        for index, (name, cls, build) in enumerate(cases()):
+        for index, (name, cls, build, raw, read) in enumerate(cases()):
             received = [0]
 
-            def on_message(message, received=received):
+            def on_message(message, received=received, read=read):
+                read(message)
                 received[0] += 1
 
             topic = f'/bench/m{index}'
             publisher = node.create_publisher(cls, topic, qos)
-            node.create_subscription(cls, topic, on_message, qos)
+            node.create_subscription(cls, topic, on_message, qos, raw=raw)
             deadline = time.monotonic() + 5.0
             while publisher.get_subscription_count() < 1 and time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.01)

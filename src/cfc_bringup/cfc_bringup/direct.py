@@ -25,9 +25,9 @@ import time
 from cfc_common.lockstep import CLOCK_QOS
 from cfc_common.markers import formation_markers
 from cfc_common.messages import (clock_message, command_message, energy_message,
-                                 formation_force_message, MESSAGE_CLASSES, odometry_message,
-                                 path_message, path_points, progress_message,
-                                 vehicle_state_message)
+                                 formation_force_message, MESSAGE_CLASSES, path_message,
+                                 path_points, progress_message, vehicle_state_message)
+from cfc_common.odometry_wire import OdometryWriter
 from cfc_common.qos import LATCHED_QOS, LOCKSTEP_DATA_QOS
 from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC,
                                formation_force_topic, MARKERS_TOPIC, odom_topic, path_topic,
@@ -98,6 +98,10 @@ class _Topics:
         entry, encode = self.entries[topic]
         self.pending.append((entry, encode(message)))
 
+    def write_serialized(self, topic, data):
+        """Queue the CDR bytes ``data`` of a message of ``topic``, as `write` does."""
+        self.pending.append((self.entries[topic][0], data))
+
     def flush(self, t_ns):
         """Write the messages of the instant ``t_ns`` (log and publish time)."""
         self.writer.write_batch(self.pending, t_ns, t_ns)
@@ -108,14 +112,19 @@ class _Topics:
 TYPES = plain_types(*MESSAGE_CLASSES)
 
 
-def write_step(topics, step, engine, vehicle_names, path_frame, types=TYPES):
-    """Write every message of one `EngineStep` to the bag, in the lockstep order."""
+def write_step(topics, step, engine, odometry_writers, path_frame, types=TYPES):
+    """
+    Write every message of one `EngineStep` to the bag, in the lockstep order.
+
+    ``odometry_writers`` maps each vehicle to its `OdometryWriter`: the bytes its node
+    publishes.
+    """
     t = step.t_ns
     write = topics.write
     write(CLOCK_TOPIC, clock_message(t, types), t)
-    for name in vehicle_names:
+    for name, write_odometry in odometry_writers.items():
         sample = step.vehicles[name]
-        write(odom_topic(name), odometry_message(sample, name, types), t)
+        topics.write_serialized(odom_topic(name), write_odometry(sample))
         if name in step.vehicle_diagnostics:
             write(vehicle_state_topic(name), vehicle_state_message(sample, name, types), t)
     leader = engine.leader_name
@@ -179,7 +188,7 @@ class DirectRun:
             topics.write(path_topic(engine.leader_name), path, 0)
             topics.flush(0)
             engine.take_path(path_points(path))
-            vehicles = list(experiment.formation.vehicles)
+            vehicles = {name: OdometryWriter(name) for name in experiment.formation.vehicles}
             frame = experiment.path.frame_id
             energy = None
             next_show = 0.0

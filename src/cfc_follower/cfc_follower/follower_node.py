@@ -14,8 +14,8 @@ The follower's name is the node's namespace (``/f1/follower`` drives ``f1``):
 ========  ===============================  ============================  ==================
 
 All reliable, depth 100. An adapter around `cfc_core.follower_core.FollowerCore`: the
-state callbacks store (the dampers take each neighbour's measured speed from its
-odometry), every own odometry message is one control step at its stamp, so the command
+state callbacks store (the odometry taken as its CDR bytes and read by
+`cfc_common.odometry_wire`; the dampers take each neighbour's measured speed), every own odometry message is one control step at its stamp, so the command
 answers the newest state at once and the controller's time is the simulation's.
 Staleness is judged on the node's clock: a neighbour or leader state older than
 ``stale_timeout`` makes the follower brake to rest, said once in the log; control resumes
@@ -29,10 +29,10 @@ extrapolated, and the result does not depend on delivery order. It sends no
 acknowledgement: the vehicle waits for its command before its next step.
 """
 
-from cfc_common.conversions import odometry_of
 from cfc_common.lockstep import declare_lockstep
 from cfc_common.messages import command_message, formation_force_message
 from cfc_common.node_main import run_node
+from cfc_common.odometry_wire import odometry_of_cdr
 from cfc_common.qos import data_qos
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
                                        declare_required_file, declare_value)
@@ -77,8 +77,10 @@ class FollowerNode(Node):
         for name in self.core.watched:
             self.create_subscription(
                 Odometry, odom_topic(name),
-                lambda message, name=name: self._on_neighbour_state(name, message), inputs)
-        self.create_subscription(Odometry, odom_topic(self.name), self._on_own_odom, inputs)
+                lambda message, name=name: self._on_neighbour_state(name, message), inputs,
+                raw=True)
+        self.create_subscription(Odometry, odom_topic(self.name), self._on_own_odom, inputs,
+                                 raw=True)
         self.command_pub = self.create_publisher(VehicleCommand, command_topic(self.name),
                                                  outputs)
         self.force_pub = self.create_publisher(
@@ -96,13 +98,13 @@ class FollowerNode(Node):
     def _on_neighbour_state(self, name, message):
         # Staleness is judged in real time only: in lockstep the step waits for its inputs.
         receipt = None if self.lockstep else self.get_clock().now().nanoseconds
-        if not self.core.take_state(name, *odometry_of(message), receipt_ns=receipt):
+        if not self.core.take_state(name, *odometry_of_cdr(message), receipt_ns=receipt):
             self._dropped(name)
         elif self.pending is not None:
             self._lockstep_step()
 
     def _on_own_odom(self, message):
-        state = odometry_of(message)
+        state = odometry_of_cdr(message)
         if not self.core.take_state(self.name, *state):
             self._dropped(self.name)
             return

@@ -16,17 +16,17 @@ The leader's name is the node's namespace (``/leader/leader`` drives ``leader``)
 
 An adapter around `cfc_core.leader_core.LeaderCore`. Until ``start`` is called (or with
 ``autostart``) the leader holds its vehicle at rest, so an orchestrator can start it
-once every node has matched its inputs. Every odometry message is one control step at
-its stamp. The progress is a diagnostic (`cfc_core.diagnostics`), sent also at the step
+once every node has matched its inputs. Every odometry message (taken as its CDR bytes,
+`cfc_common.odometry_wire`) is one control step at its stamp. The progress is a diagnostic (`cfc_core.diagnostics`), sent also at the step
 the leader is done. With ``lockstep`` (`cfc_bringup.lockstep_clock`) it sends no
 acknowledgement (its vehicle waits for the command), and the path is stamped at the
 run's start, 0.
 """
 
-from cfc_common.conversions import odometry_of
 from cfc_common.lockstep import declare_lockstep
 from cfc_common.messages import command_message, path_message, progress_message
 from cfc_common.node_main import run_node
+from cfc_common.odometry_wire import odometry_of_cdr
 from cfc_common.qos import data_qos, LATCHED_QOS
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
                                        declare_required_file, declare_value)
@@ -73,7 +73,7 @@ class LeaderNode(Node):
                                                   outputs)
         self.path_pub = self.create_publisher(Path, path_topic(self.name), LATCHED_QOS)
         self.create_subscription(Odometry, odom_topic(self.name), self._on_odom,
-                                 data_qos(self.lockstep, realtime=10))
+                                 data_qos(self.lockstep, realtime=10), raw=True)
         self.create_service(Trigger, start_service(self.name), self._on_start)
         self.path_pub.publish(path_message(
             self.path, 0 if self.lockstep else self.get_clock().now().nanoseconds))
@@ -91,7 +91,7 @@ class LeaderNode(Node):
         return response
 
     def _on_odom(self, message):
-        step = self.core.update(*odometry_of(message))
+        step = self.core.update(*odometry_of_cdr(message))
         if step is None:
             self.get_logger().warning('dropped a non-finite odometry message',
                                       throttle_duration_sec=1.0)

@@ -11,8 +11,8 @@ The formation monitor: every vehicle's state in, the formation's energy and mark
                                         at ``diagnostics_rate``
 ========  ===========================  ==============================================
 
-An adapter around `cfc_core.monitor_core.MonitorCore`: the energy is computed once per
-leader state, from every vehicle's pose moved along its measured velocity to that
+An adapter around `cfc_core.monitor_core.MonitorCore` (the odometry taken as its CDR
+bytes, `cfc_common.odometry_wire`): the energy is computed once per leader state, from every vehicle's pose moved along its measured velocity to that
 state's stamp; markers are a diagnostic (`cfc_core.diagnostics`, judged on the stamps, so
 the same in real time and in lockstep), the path marker once a second. With
 ``lockstep`` (`cfc_bringup.lockstep_clock`) the energy at a leader state waits until
@@ -21,11 +21,11 @@ lockstep clock's one acknowledgement per step, since the monitor having every st
 the instant means every vehicle has done its step.
 """
 
-from cfc_common.conversions import odometry_of
 from cfc_common.lockstep import Acknowledger, declare_lockstep
 from cfc_common.markers import formation_markers
 from cfc_common.messages import energy_message, path_points, time_message
 from cfc_common.node_main import run_node
+from cfc_common.odometry_wire import odometry_of_cdr
 from cfc_common.qos import data_qos, LATCHED_QOS, MARKER_QOS
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
                                        declare_required_file)
@@ -56,7 +56,7 @@ class MonitorNode(Node):
             self.create_subscription(
                 Odometry, odom_topic(name),
                 lambda message, name=name: self._on_state(name, message),
-                data_qos(lockstep, realtime=10))
+                data_qos(lockstep, realtime=10), raw=True)
         self.create_subscription(Path, path_topic(self.formation.leader), self._on_path,
                                  LATCHED_QOS)
         self.energy_pub = self.create_publisher(FormationEnergy, ENERGY_TOPIC,
@@ -71,7 +71,7 @@ class MonitorNode(Node):
         self.core.take_path(path_points(message))
 
     def _on_state(self, name, message):
-        if not self.core.take_state(name, *odometry_of(message)):
+        if not self.core.take_state(name, *odometry_of_cdr(message)):
             self.get_logger().warning(f'dropped a non-finite or implausible state of {name} '
                                       f'({self.core.dropped_poses} so far)',
                                       throttle_duration_sec=1.0)

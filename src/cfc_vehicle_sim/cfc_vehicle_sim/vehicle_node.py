@@ -13,8 +13,9 @@ The vehicle's name is the node's namespace (``/f1/vehicle_sim`` simulates ``f1``
 
 All reliable, depth 100. The odometry is the vehicle's one state message: pose in
 ``map``, forward speed and yaw rate in ``<v>/base_link``; it is all the followers, the
-leader, the monitor and the recorder need. The vehicle state (forces, steering) is a
-diagnostic (`cfc_core.diagnostics`).
+leader, the monitor and the recorder need, published as its CDR bytes
+(`cfc_common.odometry_wire`). The vehicle state (forces, steering) is a diagnostic
+(`cfc_core.diagnostics`).
 
 An adapter around `cfc_core.vehicle_core.VehicleCore`: the command callback stores, a
 step advances the core to the node's time, the node publishes the core's sample. Time
@@ -33,8 +34,9 @@ import sys
 
 from cfc_common.conversions import stamp_to_ns
 from cfc_common.lockstep import CLOCK_QOS, declare_lockstep
-from cfc_common.messages import odometry_message, vehicle_state_message
+from cfc_common.messages import vehicle_state_message
 from cfc_common.node_main import run_node
+from cfc_common.odometry_wire import OdometryWriter
 from cfc_common.qos import data_qos
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
                                        declare_value)
@@ -76,6 +78,7 @@ class VehicleSimNode(Node):
         self.create_subscription(VehicleCommand, command_topic(self.name), self._on_command,
                                  qos)
         self.odom_pub = self.create_publisher(Odometry, odom_topic(self.name), qos)
+        self.write_odometry = OdometryWriter(self.name)
         self.state_pub = self.create_publisher(VehicleState, vehicle_state_topic(self.name),
                                                qos)
         if not self.lockstep:
@@ -125,7 +128,7 @@ class VehicleSimNode(Node):
 
     def _publish(self):
         sample = self.core.sample()
-        self.odom_pub.publish(odometry_message(sample, self.name))
+        self.odom_pub.publish(self.write_odometry(sample))
         if self.core.diagnostics_due():
             self.state_pub.publish(vehicle_state_message(sample, self.name))
 

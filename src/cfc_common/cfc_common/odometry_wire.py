@@ -1,0 +1,89 @@
+"""
+The vehicles' state message, nav_msgs/Odometry, written and read as CDR bytes.
+
+Each vehicle publishes its odometry at every step, and four or five nodes take each one
+(its controller, its neighbours' followers, the monitor, the recorder). rclpy builds and
+serializes every field of it, the two covariance arrays of 36 doubles included, and
+builds them all again for every subscriber: about 70 us of CPU per message and
+subscriber here (`scripts/benchmark-messages`). The vehicles publish the bytes of the
+message (`OdometryWriter`, a raw publish) and the nodes take them raw and read the five
+numbers they need (`odometry_of_cdr`), about 30 us in all. The bytes are those of
+rclpy's serialization (XCDR1, little endian; `test/test_odometry_wire.py` compares them
+for every field), so any ROS 2 subscriber, ``ros2 topic echo`` or a bag reader sees an
+ordinary nav_msgs/Odometry: pose in ``map``, twist in ``<v>/base_link``, covariances 0.
+"""
+
+import struct
+
+from cfc_core.geometry import quaternion_to_yaw, yaw_to_quaternion
+
+from .topics import body_frame, WORLD_FRAME
+
+_ENCAPSULATION = b'\x00\x01\x00\x00'  # CDR, little endian
+_STAMP_LE = struct.Struct('<iI')
+_POSE_LE = struct.Struct('<7d')
+_TWIST_LE = struct.Struct('<6d')
+_READ = {order: (struct.Struct(order + 'iIII'), struct.Struct(order + 'I'),
+                 struct.Struct(order + '7d'), struct.Struct(order + 'd'))
+         for order in '<>'}
+_COVARIANCE = 36 * 8
+
+
+def _string(text, offset):
+    """Return the CDR bytes of a string at ``offset`` (of the payload) and the new offset."""
+    data = text.encode() + b'\x00'
+    pad = -offset % 4
+    return b'\x00' * pad + struct.pack('<I', len(data)) + data, offset + pad + 4 + len(data)
+
+
+def _layout(frame_id, child_frame_id):
+    """Return (template bytes, offset of the pose, offset of the twist) of the payload."""
+    head = b'\x00' * 8  # the stamp
+    text, offset = _string(frame_id, 8)
+    head += text
+    text, offset = _string(child_frame_id, offset)
+    head += text
+    pad = -offset % 8
+    head += b'\x00' * pad
+    pose = offset + pad
+    twist = pose + 7 * 8 + _COVARIANCE
+    size = twist + 6 * 8 + _COVARIANCE
+    return bytearray(_ENCAPSULATION + head + b'\x00' * (size - len(head))), pose, twist
+
+
+class OdometryWriter:
+    """The CDR bytes of one vehicle's nav_msgs/Odometry, from its `VehicleSample`."""
+
+    def __init__(self, vehicle):
+        self._template, self._pose, self._twist = _layout(WORLD_FRAME, body_frame(vehicle))
+
+    def __call__(self, sample):
+        """Return the serialized odometry of ``sample`` (see `messages.odometry_message`)."""
+        data = self._template
+        sec, nanosec = divmod(int(sample.t_ns), 1_000_000_000)
+        _STAMP_LE.pack_into(data, 4, sec, nanosec)
+        qx, qy, qz, qw = yaw_to_quaternion(sample.yaw)
+        _POSE_LE.pack_into(data, 4 + self._pose, sample.x, sample.y, 0.0, qx, qy, qz, qw)
+        _TWIST_LE.pack_into(data, 4 + self._twist, sample.speed, 0.0, 0.0, 0.0, 0.0,
+                            sample.yaw_rate)
+        return bytes(data)
+
+
+def odometry_of_cdr(data):
+    """
+    Return (t [ns], x [m], y [m], yaw [rad], forward speed [m/s]) of serialized odometry.
+
+    What `cfc_common.conversions.odometry_of` returns for the decoded message. Offsets
+    follow XCDR1: after the 4-byte encapsulation header, each primitive aligned to its
+    size from there; either byte order.
+    """
+    order = '<' if data[1] & 1 else '>'  # encapsulation CDR_LE = 0x0001, CDR_BE = 0x0000
+    stamp, length, pose, double = _READ[order]
+    sec, nanosec, frame_length, _ = stamp.unpack_from(data, 4)
+    offset = 12 + frame_length  # past the stamp, frame_id's length and characters
+    offset += -offset % 4
+    offset += 4 + length.unpack_from(data, 4 + offset)[0]  # child_frame_id
+    offset += -offset % 8
+    x, y, _, qx, qy, qz, qw = pose.unpack_from(data, 4 + offset)
+    speed = double.unpack_from(data, 4 + offset + 7 * 8 + _COVARIANCE)[0]
+    return sec * 1_000_000_000 + nanosec, x, y, quaternion_to_yaw(qx, qy, qz, qw), speed

@@ -1,0 +1,59 @@
+"""The vehicles' odometry as CDR bytes: the same bytes as rclpy's, the same numbers back."""
+
+import math
+import random
+import struct
+
+from cfc_common.conversions import odometry_of
+from cfc_common.messages import odometry_message
+from cfc_common.odometry_wire import odometry_of_cdr, OdometryWriter
+from cfc_core.vehicle_core import VehicleSample
+from nav_msgs.msg import Odometry
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+
+
+def samples(count, seed):
+    generator = random.Random(seed)
+    for _ in range(count):
+        yield VehicleSample(
+            t_ns=generator.randrange(0, 2**31 * 10**9), x=generator.uniform(-1e4, 1e4),
+            y=generator.uniform(-1e4, 1e4), yaw=generator.uniform(-math.pi, math.pi),
+            speed=generator.uniform(-3.0, 3.0), steering_angle=0.1,
+            yaw_rate=generator.uniform(-1.0, 1.0), steering_rate=0.0,
+            commanded_throttle_force=0.0, throttle_force=0.0, friction_force=0.0,
+            generalized_mass=1.0, command_timed_out=False, dropped_commands=0)
+
+
+# Names of every length modulo 8: the strings shift the alignment of what follows.
+@pytest.mark.parametrize('vehicle', ['f', 'f1', 'f12', 'lead', 'f1234', 'leader', 'f123456',
+                                     'follower', 'follower_12'])
+def test_the_bytes_are_rclpys_and_read_back_to_the_same_numbers(vehicle):
+    write = OdometryWriter(vehicle)
+    for sample in samples(40, vehicle):
+        data = write(sample)
+        message = odometry_message(sample, vehicle)
+        expected = serialize_message(message)
+        assert len(data) == len(expected)
+        assert deserialize_message(data, Odometry) == message
+        # rclpy leaves its padding bytes as it found them; the writer writes zeros.
+        assert all(data[i] == 0 for i, (a, b) in enumerate(zip(data, expected)) if a != b)
+        assert odometry_of_cdr(data) == odometry_of(message)
+        assert odometry_of_cdr(expected) == odometry_of(message)
+
+
+def test_non_finite_values_survive_the_round_trip():
+    sample = next(samples(1, 'x'))._replace(x=math.nan, y=math.inf, speed=-math.inf)
+    t_ns, x, y, _, speed = odometry_of_cdr(OdometryWriter('f1')(sample))
+    assert t_ns == sample.t_ns and math.isnan(x) and y == math.inf and speed == -math.inf
+
+
+def test_big_endian_bytes_are_read_too():
+    # frame 'map', child 'f1/base_link': the layout of a big-endian writer.
+    payload = struct.pack('>iII', 12, 345, 4) + b'map\x00' + struct.pack('>I', 13) \
+        + b'f1/base_link\x00' + b'\x00' * 7  # to offset 40, a multiple of 8
+    payload += struct.pack('>7d', 1.5, -2.5, 0.0, 0.0, 0.0, math.sin(0.25), math.cos(0.25))
+    payload += b'\x00' * 288 + struct.pack('>d', 1.75) + b'\x00' * (5 * 8 + 288)
+    t_ns, x, y, yaw, speed = odometry_of_cdr(b'\x00\x00\x00\x00' + payload)
+    assert (t_ns, x, y, speed) == (12_000_000_345, 1.5, -2.5, 1.75)
+    assert yaw == pytest.approx(0.5)
