@@ -15,13 +15,13 @@ The follower's name is the node's namespace (``/f1/follower`` drives ``f1``):
 
 All reliable, depth 100. An adapter around `cfc_core.follower_core.FollowerCore`: the
 state callbacks store (the odometry taken as its CDR bytes and read by
-`cfc_common.odometry_wire`; the dampers take each neighbour's measured speed), every own odometry message is one control step at its stamp, so the command
-answers the newest state at once and the controller's time is the simulation's.
-Staleness is judged on the node's clock: a neighbour or leader state older than
-``stale_timeout`` makes the follower brake to rest, said once in the log; control resumes
-when states return. A QoS deadline would measure wall time, which in a lockstep run
-faster than real time is not the simulation's time. The formation forces are a
-diagnostic (`cfc_core.diagnostics`).
+`cfc_common.odometry_wire`; the dampers take each neighbour's measured speed), every own
+odometry message is one control step at its stamp, so the command answers the newest
+state at once and the controller's time is the simulation's. Staleness is judged on the
+node's clock: a neighbour or leader state older than ``stale_timeout`` makes the
+follower brake to rest, said once in the log; control resumes when states return. A QoS
+deadline would measure wall time, which in a lockstep run faster than real time is not
+the simulation's time. The formation forces are a diagnostic (`cfc_core.diagnostics`).
 
 With ``lockstep`` (`cfc_bringup.lockstep_clock`) the step at an own odometry stamp waits
 until every watched state of that instant is in: the states are never stale or

@@ -17,10 +17,10 @@ The leader's name is the node's namespace (``/leader/leader`` drives ``leader``)
 An adapter around `cfc_core.leader_core.LeaderCore`. Until ``start`` is called (or with
 ``autostart``) the leader holds its vehicle at rest, so an orchestrator can start it
 once every node has matched its inputs. Every odometry message (taken as its CDR bytes,
-`cfc_common.odometry_wire`) is one control step at its stamp. The progress is a diagnostic (`cfc_core.diagnostics`), sent also at the step
-the leader is done. With ``lockstep`` (`cfc_bringup.lockstep_clock`) it sends no
-acknowledgement (its vehicle waits for the command), and the path is stamped at the
-run's start, 0.
+`cfc_common.odometry_wire`) is one control step at its stamp. The progress is a
+diagnostic (`cfc_core.diagnostics`), sent also at the step the leader is done. With
+``lockstep`` (`cfc_bringup.lockstep_clock`) it sends no acknowledgement (its vehicle
+waits for the command), and the path is stamped at the run's start, 0.
 """
 
 from cfc_common.lockstep import declare_lockstep

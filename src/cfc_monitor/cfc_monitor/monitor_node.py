@@ -12,13 +12,14 @@ The formation monitor: every vehicle's state in, the formation's energy and mark
 ========  ===========================  ==============================================
 
 An adapter around `cfc_core.monitor_core.MonitorCore` (the odometry taken as its CDR
-bytes, `cfc_common.odometry_wire`): the energy is computed once per leader state, from every vehicle's pose moved along its measured velocity to that
-state's stamp; markers are a diagnostic (`cfc_core.diagnostics`, judged on the stamps, so
-the same in real time and in lockstep), the path marker once a second. With
-``lockstep`` (`cfc_bringup.lockstep_clock`) the energy at a leader state waits until
-every vehicle's state of that instant is in, and the step is then acknowledged: the
-lockstep clock's one acknowledgement per step, since the monitor having every state of
-the instant means every vehicle has done its step.
+bytes, `cfc_common.odometry_wire`): the energy is computed once per leader state, from
+every vehicle's pose moved along its measured velocity to that state's stamp; markers
+are a diagnostic (`cfc_core.diagnostics`, judged on the stamps, so the same in real time
+and in lockstep), the path marker once a second. With ``lockstep``
+(`cfc_bringup.lockstep_clock`) the energy at a leader state waits until every vehicle's
+state of that instant is in, and the step is then acknowledged: the lockstep clock's one
+acknowledgement per step, since the monitor having every state of the instant means
+every vehicle has done its step.
 """
 
 from cfc_common.lockstep import Acknowledger, declare_lockstep
