@@ -207,10 +207,19 @@ class RecorderLoop:
     flushed when its flush period is over even if no message came. The SIGINT guard
     condition wakes the wait: SIGINT surfaces as KeyboardInterrupt, SIGTERM (the context
     shut down) as ExternalShutdownException, as with ``rclpy.spin``.
+
+    A wait starts at least ``batch_period`` [s] after the last one did: a run's topics
+    each bring 100 messages a second at their own instants, and woken for each, the
+    loop spent more on waking than on recording (the recorder of a 10-robot run took
+    21 % of a core for 2,300 messages a second). Batched, a wait takes what came in the
+    meantime; a message waits that much longer to be written, well within the
+    subscriptions' depth and the lockstep clock's lead.
     """
 
-    def __init__(self, node, drain_limit=200, event_period=0.2):
+    def __init__(self, node, drain_limit=200, event_period=0.2, batch_period=0.005):
         self.node = node
+        self.batch_period = batch_period
+        self._last_wait = time.monotonic() - batch_period
         self.context = node.context
         self.drain_limit = drain_limit
         self.event_period = event_period
@@ -288,6 +297,10 @@ class RecorderLoop:
 
     def spin_once(self, timeout_sec=None):
         """Wait up to ``timeout_sec`` (None: for ever) for work and do all that is ready."""
+        pause = self._last_wait + self.batch_period - time.monotonic()
+        if pause > 0.0:
+            time.sleep(pause)
+        self._last_wait = time.monotonic()
         wait_set = self._wait_set
         wait_set.clear_entities()
         for handle in self._subscription_handles:
