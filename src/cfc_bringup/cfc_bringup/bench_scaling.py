@@ -11,8 +11,9 @@ simulated time). From its ``run.json`` and its bag alone it measures:
 
 - ``rate``: real time: the vehicles' mean rate of published steps [Hz] (100 is full
   rate); lockstep: simulated seconds per wall second, from the ``/clock`` messages;
-- ``late``: real time: the fraction of 10 ms steps whose odometry was published more than
-  one step (10 ms) after the step's instant, or not at all (a late tick integrates
+- ``late``: real time: the fraction of 10 ms steps of the run (from the leader's start,
+  `analysis.read_run`, for the case's simulated seconds) whose odometry was published
+  more than one step (10 ms) after the step's instant, or not at all (a late tick integrates
   several steps and publishes once);
 - ``CPU``: per process, mean and max [% of one core], and the total, from /proc;
 - ``latency``: state->command, the source timestamp of a follower's command minus that
@@ -45,6 +46,7 @@ from cfc_core.formation import generate_formation
 import numpy as np
 import yaml
 
+from .analysis import read_run
 from .paths import project_root
 
 TOP = project_root()
@@ -115,13 +117,20 @@ def measure(run):
         result['rate'] = float((clock[-1, 0] - clock[0, 0]) / (clock[-1, 1] - clock[0, 1]))
         result['late'] = None
     else:
-        lates, rates = [], []
+        start = int(read_run(os.path.join(run, 'bag')).start_time * 1e9)
+        window = (start, start + int(round(config['time_limit'] * 1e9)))
+        lates, rates, whole = [], [], []
         for series in odom.values():
             series = np.array(series, dtype=np.int64)
+            whole.append(late_fraction(series[:, 0], series[:, 1])[0])
+            series = series[(series[:, 0] >= window[0]) & (series[:, 0] <= window[1])]
             late, published = late_fraction(series[:, 0], series[:, 1])
             lates.append(late)
             rates.append(100.0 * published)
         result['late'] = float(np.mean(lates)) if lates else None
+        # The same over the whole recording: the start-up (the nodes discovering each
+        # other while the vehicles already step) and the stop merge more steps.
+        result['late_recording'] = float(np.mean(whole)) if whole else None
         result['rate'] = float(np.mean(rates)) if rates else None
     latencies = []
     for name in followers:
@@ -182,14 +191,17 @@ def _cell(value, pattern):
 
 def table(results):
     """Return the results as a Markdown table."""
-    lines = ['| N | layout | clock | processes | rate | late steps | CPU mean / max / total '
-             '[% core] | pose->command p50 / p99 [ms] | recorder completeness | memory '
-             'max / total [MiB] | status |',
+    lines = ['| N | layout | clock | processes | rate | late steps (run / whole recording) '
+             '| CPU mean / max / total [% core] | state->command p50 / p99 [ms] | recorder '
+             'completeness | memory max / total [MiB] | status |',
              '|---|---|---|---|---|---|---|---|---|---|---|']
     for r in results:
         rate = (_cell(r['rate'], '{:.2f}x') if r['clock'] == 'lockstep'
                 else _cell(r['rate'], '{:.1f} Hz'))
         late = _cell(None if r['late'] is None else 100 * r['late'], '{:.2f} %')
+        if r.get('late_recording') is not None:
+            late += f' / {100 * r["late_recording"]:.2f} %'
+
         lines.append(
             f'| {r["vehicles"]} | {r["layout"]} | {r["clock"]} | {r["processes"]} | {rate} '
             f'| {late} | {_cell(r["cpu_mean"], "{:.0f}")} / {_cell(r["cpu_max"], "{:.0f}")}'

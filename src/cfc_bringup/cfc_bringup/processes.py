@@ -15,11 +15,12 @@ import time
 class NodeProcess:
     """One node's process: its name, command line and log file."""
 
-    def __init__(self, name, argv, env, log_path):
+    def __init__(self, name, argv, env, log_path, niceness=0):
         self.name = name
         self.argv = argv
         self.env = env
         self.log_path = log_path
+        self.niceness = niceness  # added to the orchestrator's: > 0 yields the CPU
         self.process = None
         self.stopping = False
 
@@ -29,6 +30,12 @@ class NodeProcess:
                                         stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                         start_new_session=True)
         log.close()
+        if self.niceness:
+            try:
+                os.setpriority(os.PRIO_PROCESS, self.process.pid,
+                               os.getpriority(os.PRIO_PROCESS, 0) + self.niceness)
+            except OSError:
+                pass  # no lower priority, then: the run does not depend on it
         return self
 
     @property

@@ -53,6 +53,10 @@ FAILURE_GRACE = 3.0
 MEMORY_PERIOD = 5.0
 RECORDER = 'recorder'
 RECORDER_NODE = 'cfc_recorder'
+# Nice values added to the recorder's and, in real time, the monitor's processes: the
+# vehicles and controllers run first when the cores are busy.
+RECORDER_NICENESS = 10
+MONITOR_NICENESS = 5
 # In lockstep, a run whose simulated time stands still this long [s, wall] has stalled.
 STALL_TIMEOUT = 30.0
 
@@ -113,9 +117,9 @@ class Run:
         env['RCUTILS_COLORIZED_OUTPUT'] = '0'
         return env
 
-    def _node(self, name, argv):
+    def _node(self, name, argv, niceness=0):
         process = NodeProcess(name, argv, self._env(),
-                              os.path.join(self.output, 'logs', f'{name}.log'))
+                              os.path.join(self.output, 'logs', f'{name}.log'), niceness)
         self.processes.append(process)
         return process
 
@@ -129,10 +133,12 @@ class Run:
             # No use_sim_time: a node in lockstep takes its time from its inputs' stamps,
             # and only the vehicles and the recorder receive /clock.
             common += ['-p', 'lockstep:=true']
+        # The recorder yields the CPU to the nodes (RECORDER_NICENESS): what it takes
+        # late waits in its subscriptions' histories, a vehicle's late step is lost.
         recorder = self._node(RECORDER, [
             sys.executable, '-m', 'cfc_bringup.record_main', os.path.join(self.output, 'bag'),
             *(['--ros-args', '-p', 'use_sim_time:=true', '-p', 'lockstep:=true']
-              if lockstep else [])])
+              if lockstep else [])], niceness=RECORDER_NICENESS)
         # (robot, executable, ROS arguments) of every node of the formation.
         nodes = []
         for name, (x, y, yaw) in experiment.initial_poses().items():
@@ -186,7 +192,8 @@ class Run:
             for robot, executable_name, arguments in nodes:
                 name = executable_name if robot is None else f'{robot}.{executable_name}'
                 processes.setdefault(order(robot, executable_name), []).append(self._node(
-                    name, [executable(executable_name), *arguments]))
+                    name, [executable(executable_name), *arguments],
+                    niceness=self._niceness(executable_name)))
             return [processes[key] for key in sorted(processes)]
         if layout == 'single':
             return [[self._container('nodes', nodes)]]
@@ -196,15 +203,24 @@ class Run:
         groups = [[self._container(leader, robots.pop(leader))]]
         monitor = robots.pop(None)
         groups.append([self._container(robot, members) for robot, members in robots.items()])
-        groups.append([self._container('formation_monitor', monitor)])
+        groups.append([self._container('formation_monitor', monitor,
+                                       niceness=self._niceness('formation_monitor'))])
         return groups
 
-    def _container(self, name, nodes):
+    def _niceness(self, executable_name):
+        # In real time the monitor's energy is recorded, not used by the loop: it yields
+        # the CPU to the vehicles and controllers. In lockstep each step waits for it.
+        if executable_name == 'formation_monitor' and self.experiment.clock == 'realtime':
+            return MONITOR_NICENESS
+        return 0
+
+    def _container(self, name, nodes, niceness=0):
         spec = os.path.join(self.output, 'logs', f'{name}.nodes.json')
         with open(spec, 'w') as handle:
             json.dump([{'executable': executable_name, 'arguments': arguments}
                        for _, executable_name, arguments in nodes], handle, indent=2)
-        return self._node(name, [sys.executable, '-m', 'cfc_bringup.container', name, spec])
+        return self._node(name, [sys.executable, '-m', 'cfc_bringup.container', name, spec],
+                          niceness=niceness)
 
     # -- the run ------------------------------------------------------------------------
 
