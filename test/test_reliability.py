@@ -239,6 +239,12 @@ def vehicle_text(change=lambda text: text):
 
 
 BAD = {
+    'diagnostics rate over 100 Hz': (
+        lambda t: {'diagnostics_rate': 150},
+        r'x.yaml: diagnostics_rate must be a number in \[0, 100\] Hz, not 150'),
+    'diagnostics rate not a number': (
+        lambda t: {'diagnostics_rate': 'fast'},
+        r"x.yaml: diagnostics_rate must be a number in \[0, 100\] Hz, not 'fast'"),
     'missing formation file': (
         lambda t: {'formation': str(t / 'nowhere.yaml')}, 'nowhere.yaml: cannot read'),
     'malformed formation YAML': (
