@@ -88,7 +88,7 @@ def test_three_robot_wedge_straight_line_recorded_run(straight_run):
     assert_stepping_laws(run / 'bag', ('leader', 'f1', 'f2'), ('f1', 'f2'))
     # The monitor answers every leader state; the other diagnostics at about 10 Hz.
     leader = stamps_of(run / 'bag', '/leader/odom')
-    energies = stamps_of(run / 'bag', '/formation/energy')
+    energies = [e for e in stamps_of(run / 'bag', '/formation/energy') if e >= leader[0]]
     assert set(energies) <= set(leader)
     assert len(energies) >= 0.99 * len([s for s in leader if energies[0] <= s <= energies[-1]])
     for topic in ('/f1/formation_force', '/f2/formation_force', '/leader/progress',
@@ -118,7 +118,8 @@ def assert_stepping_laws(bag, vehicles, followers, step=10_000_000, period=100_0
     Check what a real-time run guarantees whatever the machine's load.
 
     A vehicle integrates whole 10 ms steps: its states are on its 10 ms grid, in order,
-    and span the run. Its vehicle state (a diagnostic) goes out with a state, at least
+    and span the run. (Everything is compared from the vehicle's first recorded state:
+    the recorder may match its odometry a moment after the other nodes did.) Its vehicle state (a diagnostic) goes out with a state, at least
     one diagnostics period after the last. A follower answers every state of its own:
     each command carries the stamp of one, and (but for those its queue of 10 lost on a
     busy machine) every state from its first command to its last has one.
@@ -127,14 +128,16 @@ def assert_stepping_laws(bag, vehicles, followers, step=10_000_000, period=100_0
         states = stamps_of(bag, f'/{name}/odom')
         assert len(states) > 3000, name
         assert all(b > a and (b - a) % step == 0 for a, b in zip(states, states[1:])), name
-        diagnostics = stamps_of(bag, f'/{name}/vehicle_state')
+        diagnostics = [d for d in stamps_of(bag, f'/{name}/vehicle_state') if d >= states[0]]
         assert set(diagnostics) <= set(states), name
         gaps = np.diff(diagnostics)
         assert gaps.min() >= period - 1000, name
         # Each is the first state at least a period after the last: a period and a tick.
         assert len(diagnostics) >= 0.5 * (states[-1] - states[0]) / period, name
         if name in followers:
-            commands = stamps_of(bag, f'/{name}/command')
+            # From the first state recorded: the recorder may match a vehicle's
+            # odometry a moment after its follower did.
+            commands = [c for c in stamps_of(bag, f'/{name}/command') if c >= states[0]]
             assert set(commands) <= set(states) and commands == sorted(commands), name
             answered = [s for s in states if commands[0] <= s <= commands[-1]]
             assert len(commands) >= 0.99 * len(answered), name

@@ -56,13 +56,13 @@ def staleness_message(before, stale, stale_timeout):
     if before is not None and tuple(before) == tuple(stale):
         return None
     if stale and before is None:
-        return 'info', f'waiting for poses of {", ".join(stale)}: holding at rest'
+        return 'info', f'waiting for the states of {", ".join(stale)}: holding at rest'
     if stale:
-        return 'warning', (f'no pose from {", ".join(stale)} for over {stale_timeout:g} s: '
+        return 'warning', (f'no state from {", ".join(stale)} for over {stale_timeout:g} s: '
                            f'braking to rest')
     if before is None:
-        return 'info', 'poses of every neighbour received: following'
-    return 'info', f'poses from {", ".join(before)} again: following'
+        return 'info', 'states of every neighbour received: following'
+    return 'info', f'states from {", ".join(before)} again: following'
 
 
 class FollowerCore:
