@@ -119,10 +119,11 @@ def assert_stepping_laws(bag, vehicles, followers, step=10_000_000, period=100_0
 
     A vehicle integrates whole 10 ms steps: its states are on its 10 ms grid, in order,
     and span the run. (Everything is compared from the vehicle's first recorded state:
-    the recorder may match its odometry a moment after the other nodes did.) Its vehicle state (a diagnostic) goes out with a state, at least
-    one diagnostics period after the last. A follower answers every state of its own:
-    each command carries the stamp of one, and (but for those its queue of 10 lost on a
-    busy machine) every state from its first command to its last has one.
+    the recorder may match its odometry a moment after the other nodes did.) Its vehicle
+    state (a diagnostic) goes out with a state, at least one diagnostics period after
+    the last. A follower answers every state of its own: each command carries the stamp
+    of one, and (but for those its queue of 10 lost on a busy machine) every state from
+    its first command to its last has one.
     """
     for name in vehicles:
         states = stamps_of(bag, f'/{name}/odom')
