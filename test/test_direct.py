@@ -182,3 +182,18 @@ def test_the_wedge_settles_on_the_straight_line(tmp_path):
     print(f'direct engine, wedge3 straight: free-length error RMS after 30 s {rms:.5f} m')
     assert rms <= 0.01
     assert metrics['min_separation'] >= 4.0
+
+
+def test_without_diagnostics_only_states_commands_energy_and_clock_are_recorded(tmp_path):
+    path = experiment_file(tmp_path, time_limit=5, diagnostics_rate=0)
+    run(path, '--engine', 'direct')
+    metrics = json.loads((tmp_path / 'run' / 'metrics.json').read_text())
+    counts = metrics['messages_per_topic']
+    steps = 501
+    assert {topic: count for topic, count in counts.items() if count} == {
+        '/clock': steps, '/leader/path': 1, '/formation/energy': steps,
+        **{f'/{name}/{kind}': steps for name in ('leader', 'f1', 'f2')
+           for kind in ('odom', 'command')}}
+    # The analysis still finds the leader (its progress topic, with no message) and
+    # its start (its measured speed).
+    assert metrics['leader'] == 'leader' and metrics['vehicles'] == ['leader', 'f1', 'f2']
