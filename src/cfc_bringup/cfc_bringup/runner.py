@@ -53,10 +53,11 @@ FAILURE_GRACE = 3.0
 MEMORY_PERIOD = 5.0
 RECORDER = 'recorder'
 RECORDER_NODE = 'cfc_recorder'
-# Nice values added to the recorder's and, in real time, the monitor's processes: the
-# vehicles and controllers run first when the cores are busy.
+# Added to the recorder's nice value: the nodes run first when the cores are busy (what
+# the recorder takes late waits in its subscriptions' histories). Not the monitor's: in
+# real time it computes the energy from its neighbours' latest states, and a monitor
+# that lags computes it from stale ones (seen beside two busy loops at +5).
 RECORDER_NICENESS = 10
-MONITOR_NICENESS = 5
 # In lockstep, a run whose simulated time stands still this long [s, wall] has stalled.
 STALL_TIMEOUT = 30.0
 
@@ -192,8 +193,7 @@ class Run:
             for robot, executable_name, arguments in nodes:
                 name = executable_name if robot is None else f'{robot}.{executable_name}'
                 processes.setdefault(order(robot, executable_name), []).append(self._node(
-                    name, [executable(executable_name), *arguments],
-                    niceness=self._niceness(executable_name)))
+                    name, [executable(executable_name), *arguments]))
             return [processes[key] for key in sorted(processes)]
         if layout == 'single':
             return [[self._container('nodes', nodes)]]
@@ -203,24 +203,15 @@ class Run:
         groups = [[self._container(leader, robots.pop(leader))]]
         monitor = robots.pop(None)
         groups.append([self._container(robot, members) for robot, members in robots.items()])
-        groups.append([self._container('formation_monitor', monitor,
-                                       niceness=self._niceness('formation_monitor'))])
+        groups.append([self._container('formation_monitor', monitor)])
         return groups
 
-    def _niceness(self, executable_name):
-        # In real time the monitor's energy is recorded, not used by the loop: it yields
-        # the CPU to the vehicles and controllers. In lockstep each step waits for it.
-        if executable_name == 'formation_monitor' and self.experiment.clock == 'realtime':
-            return MONITOR_NICENESS
-        return 0
-
-    def _container(self, name, nodes, niceness=0):
+    def _container(self, name, nodes):
         spec = os.path.join(self.output, 'logs', f'{name}.nodes.json')
         with open(spec, 'w') as handle:
             json.dump([{'executable': executable_name, 'arguments': arguments}
                        for _, executable_name, arguments in nodes], handle, indent=2)
-        return self._node(name, [sys.executable, '-m', 'cfc_bringup.container', name, spec],
-                          niceness=niceness)
+        return self._node(name, [sys.executable, '-m', 'cfc_bringup.container', name, spec])
 
     # -- the run ------------------------------------------------------------------------
 
