@@ -1,8 +1,8 @@
 """
-The direct engine's message path: plain classes and generated CDR encoders.
+The message path of the nodes and the direct engine: plain classes, generated encoders.
 
 Every message a builder of cfc_common makes is built twice, with rclpy's classes and with
-the plain ones of `cfc_bringup.cdr`; the generated encoder's bytes must be as long as
+the plain ones of `cfc_common.cdr`; the generated encoder's bytes must be as long as
 ``rclpy.serialization.serialize_message``'s, equal to them except in padding (rclpy leaves
 its padding bytes uninitialised; the encoder writes zeros), and decode with rclpy to the
 same rclpy message: odd and empty strings (alignment after them), empty and long sequences,
@@ -11,8 +11,8 @@ float32 colours.
 
 import math
 
-from cfc_bringup.cdr import encoder, plain_types
 from cfc_common import markers, messages
+from cfc_common.cdr import encoder
 from cfc_core.energy import EdgeState, FormationEnergy
 from cfc_core.follower_core import FollowerStep
 from cfc_core.forces import EdgeForces, FollowerForces
@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
-PLAIN = plain_types(*messages.MESSAGE_CLASSES)
+PLAIN = messages.PLAIN
 SAMPLE = VehicleSample(t_ns=12_345_678_901, x=1.25, y=-3.5, yaw=0.7, speed=2.4,
                        steering_angle=-0.1, yaw_rate=0.03, steering_rate=0.5,
                        commanded_throttle_force=12.0, throttle_force=11.5,
@@ -64,6 +64,7 @@ PATH = generate_path([(0.0, 0.0), (30.0, 0.0), (30.0, 30.0)], 1.8)
 
 CASES = {
     'clock': lambda t: messages.clock_message(1_500_000_000, t),
+    'step acknowledgement': lambda t: messages.step_ack(20_000_000, '/formation_monitor', t),
     'odometry': lambda t: messages.odometry_message(SAMPLE, 'f1', t),
     'odometry, long name': lambda t: messages.odometry_message(SAMPLE, 'follower_12', t),
     'vehicle state': lambda t: messages.vehicle_state_message(SAMPLE, 'leader', t),

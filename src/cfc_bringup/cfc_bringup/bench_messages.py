@@ -121,8 +121,9 @@ def measure(count, repeats):
                 cost = (_cpu() - start) / count
                 best = cost if best is None else min(best, cost)
                 build_best = build_cost if build_best is None else min(build_best, build_cost)
-            results.append((name, best * 1e6, build_best * 1e6,
-                            len(serialize_message(build()))))
+            sample = build()
+            size = len(sample) if isinstance(sample, bytes) else len(serialize_message(sample))
+            results.append((name, best * 1e6, build_best * 1e6, size))
     finally:
         executor.shutdown()
         node.destroy_node()

@@ -5,7 +5,7 @@ The direct engine: one experiment, every node's core in this process, no middlew
 the rclpy nodes run (`cfc_core.engine.FormationEngine`, in the order of a lockstep run),
 builds the same messages with the same builders (`cfc_common.messages`,
 `cfc_common.markers`) out of plain classes of the same shape, encodes them to the CDR
-bytes rclpy would write (`cfc_bringup.cdr`), and writes the run folder
+bytes rclpy would write (`cfc_common.cdr`), and writes the run folder
 a ``cfc-run`` over DDS writes: the rosbag2 MCAP bag (the same data topics, types, stamps,
 offered QoS and type hashes as a lockstep run; ``/clock`` at every step; log and publish
 times on the simulated clock), ``config.yaml``, ``metrics.json``, the figures and
@@ -22,11 +22,12 @@ import signal
 import sys
 import time
 
+from cfc_common.cdr import encoder
 from cfc_common.lockstep import CLOCK_QOS
 from cfc_common.markers import formation_markers
 from cfc_common.messages import (clock_message, command_message, energy_message,
-                                 formation_force_message, MESSAGE_CLASSES, path_message,
-                                 path_points, progress_message, vehicle_state_message)
+                                 formation_force_message, path_message, path_points, PLAIN,
+                                 progress_message, vehicle_state_message)
 from cfc_common.odometry_wire import OdometryWriter
 from cfc_common.qos import LATCHED_QOS, LOCKSTEP_DATA_QOS
 from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC,
@@ -43,7 +44,6 @@ from visualization_msgs.msg import MarkerArray
 import yaml
 
 from .bag import as_discovered, BagWriter, qos_to_dict
-from .cdr import encoder, plain_types
 from .msgdefs import type_hash, type_name_of
 from .runner import finish_run, ProgressDisplay, write_record
 
@@ -109,7 +109,7 @@ class _Topics:
 
 
 # The builders' message classes for the direct engine: plain ones, encoded by cdr.
-TYPES = plain_types(*MESSAGE_CLASSES)
+TYPES = PLAIN
 
 
 def write_step(topics, step, engine, odometry_writers, path_frame, types=TYPES):

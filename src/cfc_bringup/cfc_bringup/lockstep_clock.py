@@ -47,7 +47,7 @@ import time
 
 from cfc_common.conversions import stamp_to_ns
 from cfc_common.lockstep import ACK_QOS, ACK_TOPIC, CLOCK_QOS, STEP
-from cfc_common.messages import clock_message
+from cfc_common.messages import clock_message, PLAIN, serialized
 from cfc_common.node_main import run_node
 from cfc_common.ros_parameters import declare_value
 from cfc_common.topics import CLOCK_TOPIC
@@ -102,7 +102,7 @@ class LockstepClock(Node):
             f'lockstep over {len(participants)} nodes, step {step:g} s; waiting for start')
 
     def _publish(self):
-        self.clock_pub.publish(clock_message(self.barrier.now_ns))
+        self.clock_pub.publish(serialized(clock_message(self.barrier.now_ns, PLAIN)))
 
     def _on_start(self, request, response):
         if not self.running:

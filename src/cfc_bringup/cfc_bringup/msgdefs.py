@@ -6,11 +6,12 @@ the type's .msg text, then for each dependency, depth first and in sorted order,
 of 80 ``=``, a line ``MSG: <pkg>/<Type>`` as the field names it, and that type's text.
 """
 
-import importlib
 import json
 import os
 import re
 import sys
+
+from cfc_common import cdr
 
 _FIELD_TYPE = re.compile(r'(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+')
 _PRIMITIVES = {'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16',
@@ -93,10 +94,7 @@ def type_hash(type_name):
     raise LookupError(f'no type hash of {type_name} installed')
 
 
-def message_class(type_name):
-    """Return the Python class of ``pkg/Type`` or ``pkg/msg/Type``."""
-    parts = type_name.split('/')
-    return getattr(importlib.import_module(f'{parts[0]}.msg'), parts[-1])
+message_class = cdr.message_class  # the Python class of ``pkg/Type`` or ``pkg/msg/Type``
 
 
 def type_name_of(cls):

@@ -24,6 +24,7 @@ import struct
 import time
 
 from builtin_interfaces.msg import Time
+from cfc_common.conversions import stamp_to_ns
 from cfc_common.lockstep import Acknowledger
 from cfc_common.ros_parameters import declare_value
 from cfc_common.topics import CLOCK_TOPIC
@@ -152,7 +153,7 @@ class Recorder(Node):
         self.writer.write_records(recording.entry, records)
         if recording.acknowledge:
             for _, _, data in records:
-                self.lockstep.ack(clock_stamp(data))
+                self.lockstep.ack(stamp_to_ns(clock_stamp(data)))
         numbers = [number for number in numbers if number is not None]
         if numbers:
             sequence = recording.sequence

@@ -11,6 +11,7 @@ recorded).
 from cfc_msgs.msg import StepAck
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from .messages import PLAIN, serialized, step_ack
 from .ros_parameters import declare_value
 
 ACK_TOPIC = '/_lockstep/ack'
@@ -28,15 +29,15 @@ ACK_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
 
 
 class Acknowledger:
-    """Publishes a node's `StepAck` for each step it has finished."""
+    """Publishes a node's `StepAck` for each step it has finished (as bytes)."""
 
     def __init__(self, node):
         self.name = node.get_fully_qualified_name()
         self._publisher = node.create_publisher(StepAck, ACK_TOPIC, ACK_QOS)
 
-    def ack(self, stamp):
-        """Acknowledge the step at ``stamp`` (builtin_interfaces/Time)."""
-        self._publisher.publish(StepAck(stamp=stamp, node=self.name))
+    def ack(self, t_ns):
+        """Acknowledge the step at ``t_ns`` [ns]."""
+        self._publisher.publish(serialized(step_ack(t_ns, self.name, PLAIN)))
 
 
 def declare_lockstep(node):

@@ -3,12 +3,11 @@ The messages of cfc, built from the cores' outputs.
 
 One builder per message, used by the nodes and by the direct engine alike, so both
 publish the very same fields. A builder makes the message with its defaults and sets
-the fields that carry something: for rclpy's classes that is three times cheaper than
-passing nested messages to the constructors (which check every keyword), and the nodes
-publish these at 100 Hz. Every builder takes ``types``, the namespace of message
-classes it builds with: `ROS` (rclpy's classes, the default, what the nodes publish) or
-the direct engine's plain classes of the same shape (`cfc_bringup.cdr.plain_types`),
-which serialize to the same bytes without rclpy's per-message cost.
+the fields that carry something. Every builder takes ``types``, the namespace of
+message classes it builds with: `ROS` (rclpy's classes, the default) or `PLAIN`, plain
+classes of the same shape (`cfc_common.cdr.plain_types`) that `serialized` turns into
+the bytes rclpy would send, without rclpy's per-message cost: what the nodes publish at
+100 Hz (a raw publish) and what the direct engine writes to its bag.
 
 Every builder takes plain values or a core's output (`cfc_core.vehicle_core`,
 `cfc_core.leader_core`, `cfc_core.follower_core`, `cfc_core.monitor_core`) and stamps
@@ -17,13 +16,14 @@ with the instant it was computed for (integer nanoseconds of the run's clock).
 
 from builtin_interfaces.msg import Time
 from cfc_msgs.msg import (EdgeForce, EdgeState, FormationEnergy, FormationForce,
-                          LeaderProgress, VehicleCommand, VehicleState)
+                          LeaderProgress, StepAck, VehicleCommand, VehicleState)
 from geometry_msgs.msg import Point, PoseStamped, Vector3
 from nav_msgs.msg import Odometry, Path
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
+from .cdr import encoder, plain_types
 from .conversions import yaw_to_quaternion
 from .topics import body_frame, WORLD_FRAME
 
@@ -32,7 +32,7 @@ PATH_SPACING = 0.25
 # Every message class a builder of cfc_common uses.
 MESSAGE_CLASSES = (Clock, ColorRGBA, EdgeForce, EdgeState, FormationEnergy, FormationForce,
                    LeaderProgress, Marker, MarkerArray, Odometry, Path, Point, PoseStamped,
-                   Time, Vector3, VehicleCommand, VehicleState)
+                   StepAck, Time, Vector3, VehicleCommand, VehicleState)
 
 
 class ROS:
@@ -41,6 +41,20 @@ class ROS:
 
 for _cls in MESSAGE_CLASSES:
     setattr(ROS, _cls.__name__, _cls)
+
+# The plain classes of the same shape, for `serialized`.
+PLAIN = plain_types(*MESSAGE_CLASSES)
+
+
+def serialized(message):
+    """Return the CDR bytes of a message built on `PLAIN` (or rclpy's), as rclpy writes them."""
+    return encoder(type(message).ros_class if hasattr(type(message), 'ros_class')
+                   else type(message))(message)
+
+
+def step_ack(t_ns, node, types=ROS):
+    """Return the cfc_msgs/StepAck of ``node`` (its fully qualified name) for step ``t_ns``."""
+    return types.StepAck(stamp=time_message(t_ns, types), node=node)
 
 
 def time_message(t_ns, types=ROS):

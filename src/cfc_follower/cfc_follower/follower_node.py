@@ -30,7 +30,7 @@ acknowledgement: the vehicle waits for its command before its next step.
 """
 
 from cfc_common.lockstep import declare_lockstep
-from cfc_common.messages import command_message, formation_force_message
+from cfc_common.messages import command_message, formation_force_message, PLAIN, serialized
 from cfc_common.node_main import run_node
 from cfc_common.odometry_wire import odometry_of_cdr
 from cfc_common.qos import data_qos
@@ -131,10 +131,10 @@ class FollowerNode(Node):
         if step.non_finite:
             self.get_logger().error('non-finite control output: braking',
                                     throttle_duration_sec=1.0)
-        self.command_pub.publish(command_message(t_ns, step.throttle_force,
-                                                 step.steering_angle))
+        self.command_pub.publish(serialized(command_message(
+            t_ns, step.throttle_force, step.steering_angle, PLAIN)))
         if step.diagnostics:
-            self.force_pub.publish(formation_force_message(self.name, step))
+            self.force_pub.publish(serialized(formation_force_message(self.name, step, PLAIN)))
 
 
 def main(args=None):

@@ -24,7 +24,8 @@ waits for the command), and the path is stamped at the run's start, 0.
 """
 
 from cfc_common.lockstep import declare_lockstep
-from cfc_common.messages import command_message, path_message, progress_message
+from cfc_common.messages import (command_message, path_message, PLAIN, progress_message,
+                                 serialized)
 from cfc_common.node_main import run_node
 from cfc_common.odometry_wire import odometry_of_cdr
 from cfc_common.qos import data_qos, LATCHED_QOS
@@ -99,10 +100,11 @@ class LeaderNode(Node):
         if step.just_done:
             self.get_logger().info(f'done: stopped {step.path_length - step.arc_length:.3f} m '
                                    f'before the last waypoint')
-        self.command_pub.publish(command_message(step.t_ns, step.throttle_force,
-                                                 step.steering_angle))
+        self.command_pub.publish(serialized(command_message(
+            step.t_ns, step.throttle_force, step.steering_angle, PLAIN)))
         if step.diagnostics:
-            self.progress_pub.publish(progress_message(step, self.path.frame_id))
+            self.progress_pub.publish(serialized(progress_message(step, self.path.frame_id,
+                                                                  PLAIN)))
 
 
 def main(args=None):

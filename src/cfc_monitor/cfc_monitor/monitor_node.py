@@ -24,7 +24,7 @@ every vehicle has done its step.
 
 from cfc_common.lockstep import Acknowledger, declare_lockstep
 from cfc_common.markers import formation_markers
-from cfc_common.messages import energy_message, path_points, time_message
+from cfc_common.messages import energy_message, path_points, PLAIN, serialized
 from cfc_common.node_main import run_node
 from cfc_common.odometry_wire import odometry_of_cdr
 from cfc_common.qos import data_qos, LATCHED_QOS, MARKER_QOS
@@ -80,11 +80,12 @@ class MonitorNode(Node):
         step = self.core.poll(gated=self.acknowledger is not None)
         if step is None:
             return
-        self.energy_pub.publish(energy_message(step))
+        self.energy_pub.publish(serialized(energy_message(step, PLAIN)))
         if step.markers is not None:
-            self.marker_pub.publish(formation_markers(step, self.formation, self.vehicle))
+            self.marker_pub.publish(serialized(
+                formation_markers(step, self.formation, self.vehicle, PLAIN)))
         if self.acknowledger is not None:
-            self.acknowledger.ack(time_message(step.t_ns))
+            self.acknowledger.ack(step.t_ns)
 
 
 def main(args=None):

@@ -34,7 +34,7 @@ import sys
 
 from cfc_common.conversions import stamp_to_ns
 from cfc_common.lockstep import CLOCK_QOS, declare_lockstep
-from cfc_common.messages import vehicle_state_message
+from cfc_common.messages import PLAIN, serialized, vehicle_state_message
 from cfc_common.node_main import run_node
 from cfc_common.odometry_wire import OdometryWriter
 from cfc_common.qos import data_qos
@@ -130,7 +130,7 @@ class VehicleSimNode(Node):
         sample = self.core.sample()
         self.odom_pub.publish(self.write_odometry(sample))
         if self.core.diagnostics_due():
-            self.state_pub.publish(vehicle_state_message(sample, self.name))
+            self.state_pub.publish(serialized(vehicle_state_message(sample, self.name, PLAIN)))
 
 
 def main(args=None):

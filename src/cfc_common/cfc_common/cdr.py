@@ -1,13 +1,15 @@
 """
-Plain message classes and their CDR encoders, for writing bags without rclpy's objects.
+Plain message classes and their CDR encoders: messages as bytes without rclpy's objects.
 
-The direct engine builds its messages with the builders the nodes use
-(`cfc_common.messages`, `cfc_common.markers`), but constructing rclpy message objects and
-serializing them with ``rclpy.serialization.serialize_message`` costs 10 to 30 us per
-message, most of a direct run's time. `plain_types` returns, for rclpy message classes,
-plain classes of the same shape (same fields, defaults and constants, ``__slots__``, no
-type checks), and `encoder` a CDR encoder per type, generated as Python source from the
-type's fields (as rosidl's type support describes them) into ``struct.pack`` calls.
+The nodes and the direct engine build their messages with the same builders
+(`cfc_common.messages`, `cfc_common.markers`), but constructing rclpy message objects
+and converting them for rclpy's serializer costs 10 to 30 us per message, most of a
+direct run's time and of a node's publish (`scripts/benchmark-messages`): the nodes
+publish the encoders' bytes (a raw publish) and the direct engine writes them to its
+bag. `plain_types` returns, for rclpy message classes, plain classes of the same shape
+(same fields, defaults and constants, ``__slots__``, no type checks), and `encoder` a
+CDR encoder per type, generated as Python source from the type's fields (as rosidl's
+type support describes them) into ``struct.pack`` calls.
 
 The bytes are those rclpy writes: little-endian CDR (encapsulation ``00 01 00 00``),
 primitives aligned to their size from the start of the payload, strings as a uint32
@@ -16,10 +18,9 @@ checks every message cfc publishes, byte for byte, against ``serialize_message``
 """
 
 import array
+import importlib
 import re
 import struct
-
-from .msgdefs import message_class
 
 # rosidl's Python type names -> (struct code, size)
 _PRIMITIVES = {
@@ -31,6 +32,12 @@ _PRIMITIVES = {
 _SEQUENCE = re.compile(r'^sequence<([^,>]+)(?:, *\d+)?>$')
 _ARRAY = re.compile(r'^(.+)\[(\d+)\]$')
 _BOUNDED_STRING = re.compile(r'^string<=\d+$')
+
+
+def message_class(type_name):
+    """Return the rclpy message class of ``pkg/Type`` or ``pkg/msg/Type``."""
+    parts = type_name.split('/')
+    return getattr(importlib.import_module(f'{parts[0]}.msg'), parts[-1])
 
 
 def _fields(cls):
@@ -97,7 +104,7 @@ class _Types:
         source = f'def __init__(self{arguments}):\n' + ('\n'.join(lines) or '    pass') + '\n'
         exec(compile(source, f'<plain {cls.__name__}>', 'exec'), scope)  # noqa: S102
         attributes = {'__slots__': tuple(names), '__init__': scope['__init__'],
-                      '__module__': 'cfc_bringup.cdr', 'ros_class': cls}
+                      '__module__': 'cfc_common.cdr', 'ros_class': cls}
         attributes.update({key: value for key, value in vars(cls).items()
                            if key.isupper() and isinstance(value, (int, float, str))})
         return type(cls.__name__, (), attributes)
