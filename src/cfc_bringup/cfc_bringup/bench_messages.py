@@ -34,6 +34,7 @@ def cases():
     bytes, and ``read`` is what the subscriber does with a message.
     """
     from cfc_common import messages
+    from cfc_common.messages import PLAIN
     from cfc_common.conversions import odometry_of
     from cfc_common.odometry_wire import odometry_of_cdr, OdometryWriter
     from cfc_core.follower_core import FollowerStep
@@ -73,8 +74,14 @@ def cases():
          lambda: messages.vehicle_state_message(sample, 'f1'), False, ignore),
         ('cfc_msgs/VehicleCommand', VehicleCommand,
          lambda: messages.command_message(sample.t_ns, 1.0, 0.1), False, ignore),
+        ('cfc_msgs/VehicleCommand as bytes (what the nodes publish)', VehicleCommand,
+         lambda: messages.serialized(messages.command_message(sample.t_ns, 1.0, 0.1, PLAIN)),
+         False, ignore),
         ('cfc_msgs/FormationForce (2 edges)', FormationForce,
          lambda: messages.formation_force_message('f1', step), False, ignore),
+        ('cfc_msgs/FormationForce (2 edges) as bytes (what the nodes publish)', FormationForce,
+         lambda: messages.serialized(messages.formation_force_message('f1', step, PLAIN)),
+         False, ignore),
     ]
 
 
