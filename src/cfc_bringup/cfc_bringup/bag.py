@@ -142,12 +142,12 @@ class _SpilledChunkIndex:
 
 class _FastWriter(Writer):
     """
-    mcap's Writer with `add_batch`, a leaner `add_message` for chunked files.
+    mcap's Writer with `add_messages`, a leaner `add_message` for chunked files.
 
     mcap 1.6's `add_message` builds a record object and writes it field by field (about
-    5 us per message, a third of a direct run's writing); `add_batch` writes the same
+    5 us per message, a third of a direct run's writing); `add_messages` writes the same
     Message records, the same chunk message index entries (`_PackedIndex`) and the same
-    statistics, each in one pack, for several messages of one instant.
+    statistics, each in one pack, for several messages at once.
     It uses the Writer's private chunk builder and statistics (mcap pinned in
     requirements.lock); ``test/test_bag.py`` reads every record back with mcap's and
     rosbags' readers. With ``index_folder`` the chunk indices wait for the summary in a
@@ -165,69 +165,31 @@ class _FastWriter(Writer):
         if self.spilled_index is not None:
             self.spilled_index.close()
 
-    def add_records(self, channel_id, first_sequence, records):
+    def add_messages(self, messages, first_log, last_log):
         """
-        Add ``records``, a list of (log time, publish time, data) of one channel.
+        Add ``messages``, a list of (channel id, sequence, log time, publish time, data).
 
-        What `add_batch` does, for messages of one channel that each have their own times
-        (what a recorder takes from one subscription in one go); sequences count from
-        ``first_sequence``.
+        ``first_log`` and ``last_log`` are the least and greatest of their log times [ns]:
+        a direct step's messages share one, a recorder's take from one subscription has
+        one each.
         """
         builder = self._Writer__chunk_builder
         statistics = self._Writer__statistics
-        first_log = min(record[0] for record in records)
-        last_log = max(record[0] for record in records)
         if statistics.message_count == 0 or first_log < statistics.message_start_time:
             statistics.message_start_time = first_log
         if last_log > statistics.message_end_time:
             statistics.message_end_time = last_log
-        statistics.message_count += len(records)
-        statistics.channel_message_counts[channel_id] += len(records)
+        statistics.message_count += len(messages)
         if builder.num_messages == 0 or first_log < builder.message_start_time:
             builder.message_start_time = first_log
         if last_log > builder.message_end_time:
             builder.message_end_time = last_log
-        builder.num_messages += len(records)
-        index = builder.message_indices.get(channel_id)
-        if index is None:
-            index = builder.message_indices[channel_id] = _PackedIndex(
-                channel_id=channel_id, records=[])
-        entries = index.records
-        stream = builder.record_writer._buffer
-        write, tell, pack = stream.write, stream.tell, _MESSAGE_HEADER.pack
-        sequence = first_sequence
-        for log_time, publish_time, data in records:
-            entries.append((log_time, tell()))
-            write(pack(_MESSAGE_OPCODE, 22 + len(data), channel_id, sequence, log_time,
-                       publish_time))
-            write(data)
-            sequence += 1
-        if tell() > self._Writer__chunk_size:
-            self._Writer__finalize_chunk()
-
-    def add_batch(self, batch, log_time, publish_time):
-        """Add ``batch``, a list of (channel id, sequence, data), all of one instant."""
-        builder = self._Writer__chunk_builder
-        statistics = self._Writer__statistics
-        if statistics.message_count == 0:
-            statistics.message_start_time = log_time
-        elif log_time < statistics.message_start_time:
-            statistics.message_start_time = log_time
-        if log_time > statistics.message_end_time:
-            statistics.message_end_time = log_time
-        statistics.message_count += len(batch)
-        if builder.num_messages == 0:
-            builder.message_start_time = log_time
-        elif log_time < builder.message_start_time:
-            builder.message_start_time = log_time
-        if log_time > builder.message_end_time:
-            builder.message_end_time = log_time
-        builder.num_messages += len(batch)
+        builder.num_messages += len(messages)
         counts = statistics.channel_message_counts
         indices = builder.message_indices
         stream = builder.record_writer._buffer
         write, tell, pack = stream.write, stream.tell, _MESSAGE_HEADER.pack
-        for channel_id, sequence, data in batch:
+        for channel_id, sequence, log_time, publish_time, data in messages:
             counts[channel_id] += 1
             index = indices.get(channel_id)
             if index is None:
@@ -316,18 +278,9 @@ class BagWriter:
         """
         batch = []
         for topic, data in messages:
-            batch.append((topic.channel_id, topic.count, data))
+            batch.append((topic.channel_id, topic.count, log_time, publish_time, data))
             topic.count += 1
-        self._writer.add_batch(batch, log_time, publish_time)
-        self._pending = True
-        if self.start_time is None:
-            self.start_time = self.end_time = log_time
-        elif log_time < self.start_time:
-            self.start_time = log_time
-        elif log_time > self.end_time:
-            self.end_time = log_time
-        if time.monotonic() - self._last_flush >= self.flush_period:
-            self.flush()
+        self._add(batch, log_time, log_time)
 
     def write_records(self, topic, records):
         """
@@ -338,15 +291,19 @@ class BagWriter:
         """
         if not records:
             return
-        self._writer.add_records(topic.channel_id, topic.count, records)
-        self._pending = True
+        channel, first_sequence = topic.channel_id, topic.count
         topic.count += len(records)
-        first = min(record[0] for record in records)
-        last = max(record[0] for record in records)
-        if self.start_time is None or first < self.start_time:
-            self.start_time = first
-        if self.end_time is None or last > self.end_time:
-            self.end_time = last
+        self._add([(channel, first_sequence + k, log_time, publish_time, data)
+                   for k, (log_time, publish_time, data) in enumerate(records)],
+                  min(record[0] for record in records), max(record[0] for record in records))
+
+    def _add(self, messages, first_log, last_log):
+        self._writer.add_messages(messages, first_log, last_log)
+        self._pending = True
+        if self.start_time is None or first_log < self.start_time:
+            self.start_time = first_log
+        if self.end_time is None or last_log > self.end_time:
+            self.end_time = last_log
         if time.monotonic() - self._last_flush >= self.flush_period:
             self.flush()
 
