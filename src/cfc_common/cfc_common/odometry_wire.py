@@ -7,7 +7,7 @@ serializes every field of it, the two covariance arrays of 36 doubles included, 
 builds them all again for every subscriber: about 70 us of CPU per message and
 subscriber here (`scripts/benchmark-messages`). The vehicles publish the bytes of the
 message (`OdometryWriter`, a raw publish) and the nodes take them raw and read the five
-numbers they need (`odometry_of_cdr`), about 30 us in all. The bytes are those of
+numbers they need (`odometry_of_cdr`), about 13 us in all. The bytes are those of
 rclpy's serialization (XCDR1, little endian; `test/test_odometry_wire.py` compares them
 for every field), so any ROS 2 subscriber, ``ros2 topic echo`` or a bag reader sees an
 ordinary nav_msgs/Odometry: pose in ``map``, twist in ``<v>/base_link``, covariances 0.
@@ -16,10 +16,10 @@ ordinary nav_msgs/Odometry: pose in ``map``, twist in ``<v>/base_link``, covaria
 import struct
 
 from cfc_core.geometry import quaternion_to_yaw, yaw_to_quaternion
+from cfc_core.vehicle_core import VehicleSample
 
-from .topics import body_frame, WORLD_FRAME
+from .messages import odometry_message, PLAIN, serialized
 
-_ENCAPSULATION = b'\x00\x01\x00\x00'  # CDR, little endian
 _STAMP_LE = struct.Struct('<iI')
 _POSE_LE = struct.Struct('<7d')
 _TWIST_LE = struct.Struct('<6d')
@@ -27,35 +27,28 @@ _READ = {order: (struct.Struct(order + 'iIII'), struct.Struct(order + 'I'),
                  struct.Struct(order + '7d'), struct.Struct(order + 'd'))
          for order in '<>'}
 _COVARIANCE = 36 * 8
-
-
-def _string(text, offset):
-    """Return the CDR bytes of a string at ``offset`` (of the payload) and the new offset."""
-    data = text.encode() + b'\x00'
-    pad = -offset % 4
-    return b'\x00' * pad + struct.pack('<I', len(data)) + data, offset + pad + 4 + len(data)
-
-
-def _layout(frame_id, child_frame_id):
-    """Return (template bytes, offset of the pose, offset of the twist) of the payload."""
-    head = b'\x00' * 8  # the stamp
-    text, offset = _string(frame_id, 8)
-    head += text
-    text, offset = _string(child_frame_id, offset)
-    head += text
-    pad = -offset % 8
-    head += b'\x00' * pad
-    pose = offset + pad
-    twist = pose + 7 * 8 + _COVARIANCE
-    size = twist + 6 * 8 + _COVARIANCE
-    return bytearray(_ENCAPSULATION + head + b'\x00' * (size - len(head))), pose, twist
+# From the twist (linear, angular: 6 doubles) and its covariance to the end of the
+# message, and from the pose (position, orientation: 7 doubles) and its covariance to
+# the twist: fixed sizes, after the two strings of variable length.
+_TWIST_TO_END = 6 * 8 + _COVARIANCE
+_POSE_TO_TWIST = 7 * 8 + _COVARIANCE
 
 
 class OdometryWriter:
-    """The CDR bytes of one vehicle's nav_msgs/Odometry, from its `VehicleSample`."""
+    """
+    The CDR bytes of one vehicle's nav_msgs/Odometry, from its `VehicleSample`.
+
+    The message's bytes come once from its builder and the generated encoder
+    (`messages.odometry_message`, `cdr`); each sample then only writes its stamp, pose
+    and twist over them, where the fixed-size tail after the frame names puts them.
+    """
 
     def __init__(self, vehicle):
-        self._template, self._pose, self._twist = _layout(WORLD_FRAME, body_frame(vehicle))
+        at_rest = VehicleSample(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                                False, 0)
+        self._template = bytearray(serialized(odometry_message(at_rest, vehicle, PLAIN)))
+        self._twist = len(self._template) - _TWIST_TO_END
+        self._pose = self._twist - _POSE_TO_TWIST
 
     def __call__(self, sample):
         """Return the serialized odometry of ``sample`` (see `messages.odometry_message`)."""
@@ -63,8 +56,8 @@ class OdometryWriter:
         sec, nanosec = divmod(int(sample.t_ns), 1_000_000_000)
         _STAMP_LE.pack_into(data, 4, sec, nanosec)
         qx, qy, qz, qw = yaw_to_quaternion(sample.yaw)
-        _POSE_LE.pack_into(data, 4 + self._pose, sample.x, sample.y, 0.0, qx, qy, qz, qw)
-        _TWIST_LE.pack_into(data, 4 + self._twist, sample.speed, 0.0, 0.0, 0.0, 0.0,
+        _POSE_LE.pack_into(data, self._pose, sample.x, sample.y, 0.0, qx, qy, qz, qw)
+        _TWIST_LE.pack_into(data, self._twist, sample.speed, 0.0, 0.0, 0.0, 0.0,
                             sample.yaw_rate)
         return bytes(data)
 
