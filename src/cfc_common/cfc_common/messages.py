@@ -46,10 +46,16 @@ for _cls in MESSAGE_CLASSES:
 PLAIN = plain_types(*MESSAGE_CLASSES)
 
 
+_ENCODERS = {}  # message class (plain or rclpy's) -> its `cdr.encoder`
+
+
 def serialized(message):
     """Return the CDR bytes of a message built on `PLAIN` (or rclpy's), as rclpy writes them."""
-    return encoder(type(message).ros_class if hasattr(type(message), 'ros_class')
-                   else type(message))(message)
+    encode = _ENCODERS.get(type(message))
+    if encode is None:
+        cls = type(message)
+        encode = _ENCODERS[cls] = encoder(getattr(cls, 'ros_class', cls))
+    return encode(message)
 
 
 def step_ack(t_ns, node, types=ROS):
