@@ -2,7 +2,7 @@
 
 from cfc_core.geometry import quaternion_to_yaw, yaw_to_quaternion
 
-__all__ = ['odometry_of', 'pose_of', 'quaternion_to_yaw', 'stamp_to_ns', 'stamp_to_seconds',
+__all__ = ['odometry_of', 'quaternion_to_yaw', 'stamp_to_ns', 'stamp_to_seconds',
            'yaw_to_quaternion']
 
 
@@ -14,13 +14,6 @@ def stamp_to_seconds(stamp):
 def stamp_to_ns(stamp):
     """Return a builtin_interfaces/Time as integer nanoseconds."""
     return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
-def pose_of(pose_stamped):
-    """Return (t [ns], x [m], y [m], yaw [rad]) of a geometry_msgs/PoseStamped."""
-    q = pose_stamped.pose.orientation
-    return (stamp_to_ns(pose_stamped.header.stamp), pose_stamped.pose.position.x,
-            pose_stamped.pose.position.y, quaternion_to_yaw(q.x, q.y, q.z, q.w))
 
 
 def odometry_of(odometry):
