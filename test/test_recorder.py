@@ -91,6 +91,19 @@ def stop(process, sig):
     return process.returncode, err
 
 
+def record_burst(folder, env, sig, settle=0.0):
+    """Record the PUBLISHER's burst, wait ``settle`` s, stop the recorder with ``sig``."""
+    recorder = start_recorder(folder, env)
+    try:
+        publisher = subprocess.run([sys.executable, '-c', PUBLISHER], env=env,
+                                   capture_output=True, text=True, timeout=120)
+        time.sleep(settle)
+    finally:
+        code, err = stop(recorder, sig)
+    assert publisher.returncode == 0, publisher.stderr
+    return code, err
+
+
 def bag_info(folder):
     with open(folder / 'metadata.yaml') as handle:
         return yaml.safe_load(handle)['rosbag2_bagfile_information']
@@ -99,15 +112,8 @@ def bag_info(folder):
 @pytest.mark.timeout(180)
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_every_message_of_a_burst_is_recorded_and_counted(tmp_path, ros_domain, sig):
-    env = ros_domain.env()
     folder = tmp_path / 'bag'
-    recorder = start_recorder(folder, env)
-    try:
-        publisher = subprocess.run([sys.executable, '-c', PUBLISHER], env=env,
-                                   capture_output=True, text=True, timeout=120)
-    finally:
-        code, err = stop(recorder, sig)
-    assert publisher.returncode == 0, publisher.stderr
+    code, err = record_burst(folder, ros_domain.env(), sig)
     assert code == 0, err
     info = bag_info(folder)
     counts = {t['topic_metadata']['name']: t['message_count']
@@ -136,16 +142,9 @@ def test_every_message_of_a_burst_is_recorded_and_counted(tmp_path, ros_domain, 
 
 @pytest.mark.timeout(180)
 def test_a_killed_recorder_leaves_a_bag_that_is_recovered(tmp_path, ros_domain):
-    env = ros_domain.env()
     folder = tmp_path / 'bag'
-    recorder = start_recorder(folder, env)
-    try:
-        publisher = subprocess.run([sys.executable, '-c', PUBLISHER], env=env,
-                                   capture_output=True, text=True, timeout=120)
-        time.sleep(1.0)  # more than the flush period: everything is in the file
-    finally:
-        stop(recorder, signal.SIGKILL)
-    assert publisher.returncode == 0, publisher.stderr
+    # Killed over a flush period after the burst: everything is in the file.
+    record_burst(folder, ros_domain.env(), signal.SIGKILL, settle=1.0)
     assert not (folder / 'metadata.yaml').exists()
     assert os.listdir(folder) == ['bag_0.mcap']  # the chunk index file has no name
     info = recover_bag(str(folder))
