@@ -22,12 +22,11 @@ import signal
 import sys
 import time
 
-from cfc_common.cdr import encoder
 from cfc_common.lockstep import CLOCK_QOS
 from cfc_common.markers import formation_markers
 from cfc_common.messages import (clock_message, command_message, energy_message,
                                  formation_force_message, path_message, path_points, PLAIN,
-                                 progress_message, vehicle_state_message)
+                                 progress_message, serialized, vehicle_state_message)
 from cfc_common.odometry_wire import OdometryWriter
 from cfc_common.qos import LATCHED_QOS, LOCKSTEP_DATA_QOS
 from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC,
@@ -77,8 +76,8 @@ class _Topics:
 
         def add(topic, cls, qos):
             type_name = type_name_of(cls)
-            self.entries[topic] = (writer.add_topic(topic, type_name, [qos],
-                                                    type_hash(type_name)), encoder(cls))
+            self.entries[topic] = writer.add_topic(topic, type_name, [qos],
+                                                   type_hash(type_name))
 
         add(CLOCK_TOPIC, Clock, offered(CLOCK_QOS))
         leader = formation.leader
@@ -93,14 +92,13 @@ class _Topics:
         add(ENERGY_TOPIC, FormationEnergy, data)
         add(MARKERS_TOPIC, MarkerArray, data)  # in lockstep: as the data topics
 
-    def write(self, topic, message, t_ns):
+    def write(self, topic, message):
         """Encode ``message``; it goes to the bag with the rest of its step (`flush`)."""
-        entry, encode = self.entries[topic]
-        self.pending.append((entry, encode(message)))
+        self.pending.append((self.entries[topic], serialized(message)))
 
     def write_serialized(self, topic, data):
         """Queue the CDR bytes ``data`` of a message of ``topic``, as `write` does."""
-        self.pending.append((self.entries[topic][0], data))
+        self.pending.append((self.entries[topic], data))
 
     def flush(self, t_ns):
         """Write the messages of the instant ``t_ns`` (log and publish time)."""
@@ -108,11 +106,7 @@ class _Topics:
         self.pending = []
 
 
-# The builders' message classes for the direct engine: plain ones, encoded by cdr.
-TYPES = PLAIN
-
-
-def write_step(topics, step, engine, odometry_writers, path_frame, types=TYPES):
+def write_step(topics, step, engine, odometry_writers, path_frame, types=PLAIN):
     """
     Write every message of one `EngineStep` to the bag, in the lockstep order.
 
@@ -121,28 +115,27 @@ def write_step(topics, step, engine, odometry_writers, path_frame, types=TYPES):
     """
     t = step.t_ns
     write = topics.write
-    write(CLOCK_TOPIC, clock_message(t, types), t)
+    write(CLOCK_TOPIC, clock_message(t, types))
     for name, write_odometry in odometry_writers.items():
         sample = step.vehicles[name]
         topics.write_serialized(odom_topic(name), write_odometry(sample))
         if name in step.vehicle_diagnostics:
-            write(vehicle_state_topic(name), vehicle_state_message(sample, name, types), t)
+            write(vehicle_state_topic(name), vehicle_state_message(sample, name, types))
     leader = engine.leader_name
     write(command_topic(leader), command_message(
-        t, step.leader.throttle_force, step.leader.steering_angle, types), t)
+        t, step.leader.throttle_force, step.leader.steering_angle, types))
     if step.leader.diagnostics:
-        write(progress_topic(leader), progress_message(step.leader, path_frame, types), t)
+        write(progress_topic(leader), progress_message(step.leader, path_frame, types))
     for name, follower in step.followers.items():
         write(command_topic(name), command_message(
-            t, follower.throttle_force, follower.steering_angle, types), t)
+            t, follower.throttle_force, follower.steering_angle, types))
         if follower.diagnostics:
-            write(formation_force_topic(name), formation_force_message(name, follower, types),
-                  t)
+            write(formation_force_topic(name), formation_force_message(name, follower, types))
     if step.monitor is not None:
-        write(ENERGY_TOPIC, energy_message(step.monitor, types), t)
+        write(ENERGY_TOPIC, energy_message(step.monitor, types))
         if step.monitor.markers is not None:
             write(MARKERS_TOPIC, formation_markers(
-                step.monitor, engine.formation, engine.settings.vehicle, types), t)
+                step.monitor, engine.formation, engine.settings.vehicle, types))
     topics.flush(t)
 
 
@@ -184,8 +177,8 @@ class DirectRun:
         end_ns = int(round(self.time_limit * 1e9))
         try:
             topics = _Topics(writer, experiment.formation)
-            path = path_message(experiment.path, 0, types=TYPES)
-            topics.write(path_topic(engine.leader_name), path, 0)
+            path = path_message(experiment.path, 0, types=PLAIN)
+            topics.write(path_topic(engine.leader_name), path)
             topics.flush(0)
             engine.take_path(path_points(path))
             vehicles = {name: OdometryWriter(name) for name in experiment.formation.vehicles}
