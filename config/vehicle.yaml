@@ -12,5 +12,6 @@
     max_steering_angle: 0.5235987755982988  # [rad] 30 deg, SPEC (Fig. 5-1 has no number)
     max_steering_rate: 1.0           # [rad/s] SPEC: phi must be continuous
     body_width: 0.6                  # [m] W, SPEC: for Izz = m (L^2 + W^2) / 12
+    body_overhang: 0.1               # [m] body beyond each axle (clearance; not in seed)
     yaw_inertia: 0.0                 # [kg m^2] 0 derives Izz from m, L and W (SPEC)
     allow_reverse: false             # braking stops the vehicle at rest (SPEC)

@@ -40,11 +40,18 @@ def _marker(stamp, namespace, marker_id, marker_type, types):
     return marker
 
 
-def vehicle_marker(stamp, marker_id, name, x, y, yaw, length, width, is_leader, types=ROS):
-    """Return a CUBE marker for a vehicle: its body over the wheelbase, rear axle at (x, y)."""
+def vehicle_marker(stamp, marker_id, name, x, y, yaw, vehicle, is_leader, types=ROS):
+    """
+    Return a CUBE marker for a vehicle: its body (`cfc_core.body`), rear axle at (x, y).
+
+    ``vehicle`` (`VehicleParameters`) gives the body: centred half a wheelbase ahead of
+    the rear axle, wheelbase + 2 overhang long, body_width wide.
+    """
     marker = _marker(stamp, 'vehicles', marker_id, types.Marker.CUBE, types)
-    marker.pose.position.x = x + 0.5 * length * math.cos(yaw)
-    marker.pose.position.y = y + 0.5 * length * math.sin(yaw)
+    length = vehicle.wheelbase + 2.0 * vehicle.body_overhang
+    width = vehicle.body_width
+    marker.pose.position.x = x + 0.5 * vehicle.wheelbase * math.cos(yaw)
+    marker.pose.position.y = y + 0.5 * vehicle.wheelbase * math.sin(yaw)
     marker.pose.position.z = 0.25
     q = yaw_to_quaternion(yaw)
     o = marker.pose.orientation
@@ -95,7 +102,7 @@ def formation_markers(step, formation, vehicle, types=ROS):
         x, y = frame.positions[name]
         markers.markers.append(vehicle_marker(
             stamp, index, name, float(x), float(y), float(frame.headings[name]),
-            vehicle.wheelbase, vehicle.body_width, name == formation.leader, types))
+            vehicle, name == formation.leader, types))
     markers.markers.append(springs_marker(stamp, [
         (frame.positions[e.a], frame.positions[e.b], e.free_length_error / e.desired_length)
         for e in step.energy.edges], types))

@@ -56,7 +56,12 @@ class VehicleParameters:
     max_steering_rate: float = field(default=1.0, metadata=described(
         'Steering rate limit [rad/s]' + _NOT_IN_SEED, 1e-6, 100.0))
     body_width: float = field(default=0.6, metadata=described(
-        'Body width W [m], for the default yaw inertia' + _NOT_IN_SEED, 0.0, 100.0))
+        'Body width W [m], for the default yaw inertia and the body clearance'
+        + _NOT_IN_SEED, 0.0, 100.0))
+    body_overhang: float = field(default=0.1, metadata=described(
+        'How far the body reaches beyond each axle, behind the rear and ahead of the front '
+        '[m]: the body is L + 2 overhang long, for the body clearance (cfc_core.body; not in '
+        'the seed, whose "length" 1 m is the wheelbase)', 0.0, 100.0))
     yaw_inertia: float = field(default=0.0, metadata=described(
         'Yaw inertia Izz about the centre of mass [kg m^2]; 0 derives m (L^2 + W^2) / 12'
         + _NOT_IN_SEED, 0.0, 1e7))
@@ -79,7 +84,7 @@ class VehicleParameters:
                      'max_steering_angle', 'max_steering_rate'):
             if getattr(self, name) <= 0.0:
                 raise ValueError(f'{name} must be > 0, not {getattr(self, name)!r}')
-        for name in ('friction_coefficient', 'body_width', 'yaw_inertia'):
+        for name in ('friction_coefficient', 'body_width', 'body_overhang', 'yaw_inertia'):
             if getattr(self, name) < 0.0:
                 raise ValueError(f'{name} must be >= 0, not {getattr(self, name)!r}')
         if self.max_steering_angle >= math.pi / 2:

@@ -1,0 +1,66 @@
+"""The vehicles' bodies (cfc_core.body): their corners and the clearance between two."""
+
+import math
+
+from cfc_core.body import body_corners, clearance
+from cfc_core.parameters import VehicleParameters
+import numpy as np
+import pytest
+
+# Wheelbase 1 m, width 0.6 m, overhang 0.1 m: the body runs from x = -0.1 to 1.1.
+VEHICLE = VehicleParameters(wheelbase=1.0, body_width=0.6, body_overhang=0.1)
+
+
+def test_corners_span_the_overhangs_and_the_width():
+    corners = body_corners(0.0, 0.0, 0.0, VEHICLE)
+    np.testing.assert_allclose(corners, [[-0.1, -0.3], [1.1, -0.3], [1.1, 0.3], [-0.1, 0.3]])
+    turned = body_corners(2.0, 1.0, math.pi / 2, VEHICLE)
+    np.testing.assert_allclose(turned, [[2.3, 0.9], [2.3, 2.1], [1.7, 2.1], [1.7, 0.9]],
+                               atol=1e-12)
+
+
+def test_corners_of_many_poses_at_once():
+    x = np.array([0.0, 1.0, 2.0])
+    corners = body_corners(x, np.zeros(3), np.zeros(3), VEHICLE)
+    assert corners.shape == (3, 4, 2)
+    np.testing.assert_allclose(corners[:, 0, 0], x - 0.1)
+
+
+@pytest.mark.parametrize('dx, dy, expected', [
+    (5.0, 0.0, 5.0 - 1.2),    # in line: front of the one behind to the back of the other
+    (0.0, 2.0, 2.0 - 0.6),    # side by side
+    (3.0, 3.0, math.hypot(3.0 - 1.2, 3.0 - 0.6)),  # diagonal: corner to corner
+    (1.2, 0.0, 0.0),          # in line, just touching
+    (1.1, 0.0, -0.1),         # in line, overlapping by 0.1 m
+    (0.0, 0.5, -0.1),         # side by side, overlapping by 0.1 m
+    (0.0, 0.0, -0.6),         # on top of each other: the shorter way out is sideways
+])
+def test_clearance_of_parallel_bodies(dx, dy, expected):
+    a = body_corners(0.0, 0.0, 0.0, VEHICLE)
+    b = body_corners(dx, dy, 0.0, VEHICLE)
+    assert float(clearance(a, b)) == pytest.approx(expected, abs=1e-12)
+    assert float(clearance(b, a)) == pytest.approx(expected, abs=1e-12)
+
+
+def test_clearance_of_crossing_bodies_counts_a_corner_against_an_edge():
+    # b turned 90 deg, its rear right corner 0.25 m ahead of a's front edge.
+    a = body_corners(0.0, 0.0, 0.0, VEHICLE)
+    b = body_corners(1.1 + 0.25 + 0.3, 0.1 + 0.1, math.pi / 2, VEHICLE)
+    assert float(clearance(a, b)) == pytest.approx(0.25, abs=1e-12)
+
+
+def test_reference_points_apart_while_bodies_touch():
+    # The issue's case: rear-axle centres 1.1 m apart in line, bodies overlapping.
+    a = body_corners(0.0, 0.0, 0.0, VEHICLE)
+    b = body_corners(1.1, 0.0, 0.0, VEHICLE)
+    assert float(clearance(a, b)) < 0.0
+
+
+def test_clearance_is_continuous_through_contact():
+    a = body_corners(0.0, 0.0, 0.0, VEHICLE)
+    dx = np.linspace(1.0, 1.4, 401)
+    b = body_corners(dx, np.zeros_like(dx), np.full_like(dx, 0.3), VEHICLE)
+    gaps = clearance(np.broadcast_to(a, b.shape), b)
+    assert np.all(np.diff(gaps) > 0.0)  # moving away: the clearance only grows
+    assert np.max(np.abs(np.diff(gaps))) < 0.01  # no jump at contact
+    assert gaps[0] < 0.0 < gaps[-1]
