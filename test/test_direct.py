@@ -16,6 +16,7 @@ import sys
 import time
 
 from cfc_bringup.analysis import read_run
+from cfc_bringup.settling import SHAPE_TOLERANCE
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import pytest
@@ -175,12 +176,16 @@ def test_bad_engine_settings_are_one_line_exit_2_and_write_nothing(
 
 def test_the_wedge_settles_on_the_straight_line(tmp_path):
     # The system test's experiment in lockstep order: the law alone, no machine timing.
-    path = experiment_file(tmp_path, time_limit=45, settle_time=30)
+    path = experiment_file(tmp_path, time_limit=45)
     run(path, '--engine', 'direct')
     metrics = json.loads((tmp_path / 'run' / 'metrics.json').read_text())
-    rms = metrics['free_length_error_rms_after_settling']
-    print(f'direct engine, wedge3 straight: free-length error RMS after 30 s {rms:.5f} m')
-    assert rms <= 0.01
+    rms = metrics['free_length_error_rms_cruise']
+    print(f'direct engine, wedge3 straight: settled at {metrics["settling_time"]:.2f} s, '
+          f'free-length error RMS over the cruise {rms:.5f} m')
+    # Settled (by the one rule) well before the time limit, and held within 1 % of the
+    # 5 m lengths from then on.
+    assert 0.0 < metrics['settling_time'] <= 30.0
+    assert rms <= SHAPE_TOLERANCE * 5.0
     assert metrics['min_separation'] >= 4.0
 
 

@@ -4,7 +4,7 @@ import math
 import os
 
 from cfc_core.controller import ControllerGains, FollowerController
-from cfc_core.energy import orientation_error
+from cfc_core.energy import orientation_error, ORIENTATION_HELD, ORIENTATION_ROTATED
 from cfc_core.engine import EngineSettings, FormationEngine
 from cfc_core.formation import build_formation, generate_formation, load_formation
 from cfc_core.parameters import VehicleParameters
@@ -185,8 +185,8 @@ def test_without_torsional_springs_the_shape_rotates_about_the_leader():
     held_errors = np.abs(orientation_errors(held_run, held))
     print(f'orientation error: k_t = 0 reaches {free_errors.max():.1f} deg; '
           f'k_t = 3 after 40 s at most {held_errors[40:].max():.1f} deg')
-    assert free_errors.max() > 90.0
-    assert held_errors[40:].max() < 10.0
+    assert free_errors.max() > math.degrees(ORIENTATION_ROTATED)
+    assert held_errors[40:].max() < math.degrees(ORIENTATION_HELD)
     # Either way the linear springs keep the distances.
     for run in (free_run, held_run):
         assert np.abs(np.array(run.free_length_errors)[3000:]).max() < 0.5

@@ -1,8 +1,8 @@
 """
 The experiment matrix (scripts/cfc-matrix) and its report.
 
-The claim measures and checks are tested on synthetic runs with known answers. The
-short matrix is then run for real, through the command a user runs: ``cfc-matrix
+The claim measures and checks are tested on synthetic runs in test_claims.py. The
+short matrix is run here for real, through the command a user runs: ``cfc-matrix
 --short`` does one run of each kind (`cfc_bringup.matrix.SHORT_RUNS`: the 3-robot wedge on
 the straight line without damping, the 3-robot vee on the racetrack with damping, the
 5-robot wedge on the racetrack without damping, the 5-robot vee on the straight line
@@ -12,209 +12,21 @@ each, two side by side. Each run claims a ROS domain of its own and keeps discov
 this machine (the runner does both).
 """
 
-from dataclasses import replace
 import io
 import json
-import math
 import os
 import re
+import shutil
 import subprocess
+import sys
 
-from cfc_bringup import experiment, matrix, report
-from cfc_bringup.analysis import (claim_metrics, orientation_drift, orientation_errors,
-                                  potential_energy_oscillation, RunData)
+from cfc_bringup import experiment, matrix
 from cfc_bringup.experiment import load_experiment
-from cfc_core.formation import load_formation
-import numpy as np
 import pytest
 
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 MATRIX = os.path.join(TOP, 'scripts', 'cfc-matrix')
 FORMATIONS = os.path.join(TOP, 'config', 'formations')
-
-
-def formation(name):
-    return load_formation(os.path.join(FORMATIONS, f'{name}.yaml'))
-
-
-def synthetic_run(shape, rotation_rate=0.0, leader_turn_rate=0.0, energy=None,
-                  duration=60.0, rate=100.0):
-    """
-    Return a RunData of a leader driving at 2 m/s and followers on its formation's places.
-
-    The followers' places turn with the leader's heading (``leader_turn_rate`` [rad/s])
-    and, on top of that, rotate about the leader at ``rotation_rate`` [rad/s].
-    ``energy`` is a function of time giving the potential energy [J].
-    """
-    t = np.arange(0.0, duration, 1.0 / rate)
-    heading = leader_turn_rate * t
-    leader_xy = np.column_stack([np.cumsum(2.0 * np.cos(heading)) / rate,
-                                 np.cumsum(2.0 * np.sin(heading)) / rate])
-    poses = {shape.leader: np.column_stack([t, leader_xy, heading])}
-    for name in shape.followers:
-        x, y = shape.positions[name]
-        turn = heading + rotation_rate * t
-        poses[name] = np.column_stack([
-            t, leader_xy[:, 0] + np.cos(turn) * x - np.sin(turn) * y,
-            leader_xy[:, 1] + np.sin(turn) * x + np.cos(turn) * y, heading])
-    energy = energy or (lambda time: 0.0 * time)
-    potential = np.asarray(energy(t), dtype=float)
-    return RunData(poses=poses, energy_t=t, potential_energy=potential,
-                   torsional_energy=np.zeros_like(t), edge_names=['f1-leader'],
-                   free_length_errors=np.sqrt(2.0 * potential)[:, None],
-                   leader=shape.leader, start_time=0.0)
-
-
-def result(name, data, model, **entry):
-    values = {'name': name, 'kind': 'main', 'status': 'completed', 'trajectory': 'straight',
-              'damping': False, 'shape': 'wedge', 'robots': 3, 'test': None,
-              'wall_time': 1.0, 'simulated_time': 1.0}
-    values.update(entry)
-    return report.RunResult(values, data, model, claim_metrics(data, 30.0, model))
-
-
-# -- the measures ----------------------------------------------------------------------
-
-@pytest.mark.parametrize('turn_rate', [0.0, 0.2])
-def test_a_shape_that_keeps_its_places_has_no_orientation_error(turn_rate):
-    shape = formation('wedge3')
-    t, angles = orientation_errors(synthetic_run(shape, leader_turn_rate=turn_rate), shape)
-    assert t.size > 100
-    np.testing.assert_allclose(angles, 0.0, atol=1e-9)
-
-
-def test_a_rotating_shape_has_a_growing_orientation_error_past_half_a_turn():
-    shape = formation('wedge5')
-    rate = math.radians(6.0)  # 360 deg in 60 s
-    t, angles = orientation_errors(synthetic_run(shape, rotation_rate=rate), shape)
-    np.testing.assert_allclose(angles, rate * t, atol=1e-6)
-    assert angles[-1] > 1.9 * math.pi  # unwrapped: it keeps growing past pi
-    assert orientation_drift(t, angles) == pytest.approx(rate * 40.0, rel=0.01)
-
-
-def test_without_the_formation_file_the_start_shape_is_the_reference():
-    shape = formation('vee3')
-    data = synthetic_run(shape, rotation_rate=0.05, leader_turn_rate=0.1)
-    t, with_file = orientation_errors(data, shape)
-    _, from_start = orientation_errors(data)
-    np.testing.assert_allclose(from_start, with_file, atol=1e-6)
-
-
-def test_energy_oscillation_is_the_standard_deviation_after_settling():
-    shape = formation('wedge3')
-    constant = synthetic_run(shape, energy=lambda t: np.where(t < 30.0, 5.0, 0.2))
-    assert potential_energy_oscillation(constant, 30.0) == pytest.approx(0.0, abs=1e-12)
-    swinging = synthetic_run(shape, energy=lambda t: 1.0 + 0.5 * np.sin(2.0 * np.pi * t / 5.0))
-    assert potential_energy_oscillation(swinging, 30.0) == pytest.approx(
-        0.5 / math.sqrt(2.0), rel=0.01)
-
-
-# -- the claims ------------------------------------------------------------------------
-
-@pytest.mark.parametrize('settled, verdict', [(0.05, report.PASS), (0.5, report.FAIL)])
-def test_settled_energy_claim_holds_only_when_the_settled_energy_is_small(settled, verdict):
-    shape = formation('wedge3')
-    # A peak of 10 J in the first seconds, then a constant: 0.5 % or 5 % of the peak.
-    data = synthetic_run(shape, energy=lambda t: np.where(t < 5.0, 10.0 * t / 5.0,
-                                                          np.where(t < 30.0, 1.0, settled)))
-    claim = report.claim_settled_energy([result('wedge3_straight_undamped', data, shape)])
-    assert claim.verdict == verdict, claim.summary
-    assert f'{100 * settled / np.max(data.potential_energy):.2f} %' in claim.summary
-
-
-def test_the_leaders_final_stop_is_not_part_of_the_settled_cruise():
-    shape = formation('wedge3')
-    data = synthetic_run(shape, energy=lambda t: np.where(
-        t < 5.0, 10.0, np.where(t < 52.0, 0.01, 5.0)))
-    # The leader brakes from 2 m/s to rest over its last 10 s; the energy rises after.
-    leader = data.poses['leader']
-    t = leader[:, 0]
-    speed = np.where(t < 50.0, 2.0, 2.0 * (60.0 - t) / 10.0)
-    leader[:, 1] = np.concatenate([[0.0], np.cumsum(speed[1:] * np.diff(t))])
-    metrics = claim_metrics(data, 30.0, shape)
-    assert metrics['braking_time'] == pytest.approx(50.0, abs=1.0)
-    assert metrics['potential_energy_cruise_fraction'] == pytest.approx(0.001, rel=0.01)
-    assert metrics['potential_energy_settled_fraction'] > 0.1
-    claim = report.claim_settled_energy([result('wedge3_straight_damped', data, shape)])
-    assert claim.verdict == report.PASS, claim.summary
-
-
-@pytest.mark.parametrize('free_rate, held_rate, verdict', [
-    (math.radians(3.0), 0.0, report.PASS),     # k_t = 0 turns 180 deg, k_t > 0 holds
-    (0.0, 0.0, report.FAIL),                   # k_t = 0 does not turn: no rotation seen
-    (math.radians(3.0), math.radians(3.0), report.FAIL)])  # k_t > 0 turns too
-def test_torsion_claim_compares_rotating_and_held_shapes(free_rate, held_rate, verdict):
-    runs = []
-    for test, rate in ((1, free_rate), (3, held_rate)):
-        shape = formation(f'prelim{test}')
-        runs.append(result(f'prelim{test}', synthetic_run(shape, rotation_rate=rate), shape,
-                           kind='preliminary', test=test, trajectory='racetrack'))
-    claim = report.claim_torsion(runs)
-    assert claim.verdict == verdict, claim.summary
-
-
-@pytest.mark.parametrize('damped_amplitude, verdict', [(0.1, report.PASS),
-                                                       (0.8, report.FAIL)])
-def test_damping_claim_pairs_runs_alike_but_for_their_dampers(damped_amplitude, verdict):
-    shape = formation('wedge3')
-
-    def swinging(amplitude):
-        return synthetic_run(shape, energy=lambda t: 1.0 + amplitude * np.sin(t))
-
-    runs = [result('wedge3_straight_undamped', swinging(0.5), shape),
-            result('wedge3_straight_damped', swinging(damped_amplitude), shape, damping=True),
-            # Other springs: not a pair of either.
-            result('vee3_straight_damped', swinging(0.9), formation('vee3'), damping=True,
-                   shape='vee')]
-    pairs = report.damping_pairs(runs)
-    assert [(a.name, b.name) for a, b in pairs] == [('wedge3_straight_undamped',
-                                                     'wedge3_straight_damped')]
-    claim = report.claim_damping(runs)
-    assert claim.verdict == verdict, claim.summary
-
-
-def test_vee_constants_claim_compares_free_length_errors():
-    own, weak = formation('vee3'), formation('vee3_wedge_constants')
-    settings = {'damping': True, 'shape': 'vee', 'trajectory': 'racetrack'}
-    runs = [result('vee3_racetrack_damped', synthetic_run(
-                own, energy=lambda t: 0.01 + 0.0 * t), own, **settings),
-            result('vee3_wedge_constants_racetrack', synthetic_run(
-                weak, energy=lambda t: 0.5 + 0.0 * t), weak, kind='constants', **settings)]
-    assert report.claim_vee_constants(runs).verdict == report.PASS
-    runs[0], runs[1] = (replace(runs[0], metrics=dict(runs[0].metrics)),
-                        replace(runs[1], metrics=dict(runs[1].metrics)))
-    runs[1].metrics['free_length_error_rms_after_settling'] = 0.0
-    assert report.claim_vee_constants(runs).verdict == report.FAIL
-
-
-def test_separation_claim_fails_when_two_vehicles_come_within_a_metre():
-    shape = formation('wedge3')
-    near = synthetic_run(shape)
-    near.poses['f2'] = near.poses['f1'].copy()
-    near.poses['f2'][:, 2] += 0.5
-    runs = [result('far', synthetic_run(shape), shape), result('near', near, shape)]
-    claim = report.claim_separation(runs)
-    assert claim.verdict == report.FAIL and 'near' in claim.summary
-    assert report.claim_separation(runs[:1]).verdict == report.PASS
-
-
-def test_short_mode_checks_only_what_a_few_seconds_show():
-    shape = formation('wedge3')
-    runs = [result('wedge3_straight_undamped', synthetic_run(shape), shape)]
-    verdicts = [claim.verdict for claim in report.check_claims(runs, short=True)]
-    assert verdicts == [report.NOT_CHECKED] * 4 + [report.PASS] * 3
-
-
-def test_recording_check_fails_on_a_run_recorded_below_its_rate_or_with_gaps():
-    shape = formation('wedge3')
-    runs = [result('full', synthetic_run(shape, rate=100.0), shape)]
-    assert report.claim_recording(runs).verdict == report.PASS
-    slow = synthetic_run(shape, rate=40.0)
-    gappy = synthetic_run(shape, rate=100.0)
-    gappy.poses['f2'] = np.delete(gappy.poses['f2'], slice(1000, 1050), axis=0)  # 0.5 s
-    for name, data in (('slow', slow), ('gappy', gappy)):
-        claim = report.claim_recording(runs + [result(name, data, shape)])
-        assert claim.verdict == report.FAIL and name in claim.summary, claim.summary
 
 
 # -- the matrix ------------------------------------------------------------------------
@@ -309,12 +121,38 @@ def test_short_matrix_runs_every_kind_and_reports(tmp_path):
     assert len(figures) >= len(matrix.SHORT_RUNS)
     for figure in figures:
         assert (folder / figure).stat().st_size > 1000, figure
-    for title in ('No two vehicles closer than 1 m in any run',
+    for title in ("No two vehicles' bodies closer than 0.5 m in any run",
                   'Every run recorded finite energies', 'Evidence: every run recorded its '
                   'poses at >= 90 Hz, no gap over 0.1 s'):
         assert f'| {title} | **PASS** |' in text
     for run in matrix.SHORT_RUNS:
         assert f'| {run} |' in text  # in the metrics table
+    assert 'settled at the first instant' in text  # the settling rule is written out
+
+    # A bag gone and a bag corrupted: the report is still written, the claims that need
+    # those runs are INCOMPLETE and name them.
+    gone, corrupt = 'prelim1', 'vee3_racetrack_damped'
+    shutil.rmtree(folder / 'runs' / gone / 'bag')
+    for mcap in (folder / 'runs' / corrupt / 'bag').glob('*.mcap'):
+        mcap.write_bytes(b'\x89MCAP0\r\n' + b'\0' * 64)
+    done = subprocess.run([sys.executable, '-m', 'cfc_bringup.report', str(folder)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    text = (folder / 'report.md').read_text()
+    assert "| No two vehicles' bodies closer than 0.5 m in any run | **INCOMPLETE** |" in text
+    assert f'{gone} (no complete bag: runs/{gone}/bag)' in text
+    assert f'{corrupt} (bag unreadable: runs/{corrupt}/bag' in text
+    assert f'used {len(matrix.SHORT_RUNS) - 2} of {len(matrix.SHORT_RUNS)} runs' in text
+
+
+def test_the_report_of_a_folder_that_is_not_a_matrix_is_refused_in_one_line(tmp_path):
+    for setup in (lambda: None, lambda: (tmp_path / 'matrix.json').write_text('[1, 2]')):
+        setup()
+        done = subprocess.run([sys.executable, '-m', 'cfc_bringup.report', str(tmp_path)],
+                              capture_output=True, text=True, timeout=120)
+        assert done.returncode == 2
+        assert 'not a matrix folder' in done.stderr and 'Traceback' not in done.stderr
+        assert len(done.stderr.strip().splitlines()) == 1
 
 
 def test_the_progress_table_is_redrawn_in_place_on_a_terminal(tmp_path):

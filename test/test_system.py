@@ -9,6 +9,7 @@ import time
 
 from cfc_bringup.analysis import read_run
 from cfc_bringup.bag import read_summary
+from cfc_bringup.settling import SHAPE_TOLERANCE
 from cfc_core.energy import formation_energy
 from cfc_core.formation import load_formation
 from mcap.reader import make_reader
@@ -60,7 +61,7 @@ def alive(pid):
 def straight_run(tmp_path_factory):
     """One 45 s recorded run of the 3-robot wedge on the straight line, shared."""
     tmp_path = tmp_path_factory.mktemp('straight')
-    path = experiment_file(tmp_path, time_limit=45, settle_time=30)
+    path = experiment_file(tmp_path, time_limit=45)
     result = subprocess.run([*RUN, path, '--no-progress'], capture_output=True, text=True,
                             timeout=280)
     return result, tmp_path / 'run'
@@ -74,12 +75,14 @@ def test_three_robot_wedge_straight_line_recorded_run(straight_run):
     assert record['status'] == 'time limit' and record['failures'] == []
     assert all(not alive(node['pid']) for node in record['nodes'].values())
     metrics = json.loads((run / 'metrics.json').read_text())
-    print(f'multi-process wedge3 straight: free-length error RMS after 30 s '
-          f'{metrics["free_length_error_rms_after_settling"]:.4f} m, min separation '
+    print(f'multi-process wedge3 straight: settled at {metrics["settling_time"]} s, '
+          f'free-length error RMS over the cruise '
+          f'{metrics["free_length_error_rms_cruise"]:.4f} m, min separation '
           f'{metrics["min_separation"]:.2f} m, PE peak {metrics["potential_energy_peak"]:.3f} J')
-    # The same experiment settles to 0.003 m in lockstep (test_direct); in real time on a
-    # busy machine late inputs cost some of that, not ten times.
-    assert metrics['free_length_error_rms_after_settling'] <= 0.03
+    # The same experiment settles within 1 % of its 5 m lengths in lockstep (test_direct);
+    # in real time on a busy machine late inputs cost some of that, not the settling.
+    assert 0.0 < metrics['settling_time'] <= 35.0
+    assert metrics['free_length_error_rms_cruise'] <= SHAPE_TOLERANCE * 5.0
     assert metrics['min_separation'] >= 4.0  # the wedge's closest pair is 5 m apart
     assert metrics['duration'] >= 40.0
     counts = read_summary(str(run / 'bag'))

@@ -8,4 +8,3 @@ vehicle: vehicle.yaml
 damping: true
 cruise_speed: 2.5        # [m/s] leader cruise, below the terminal speed 3.33 m/s
 time_limit: 240          # [s] simulated; the leader needs about 135 s
-settle_time: 30          # [s] metrics "after settling" start here

@@ -6,4 +6,3 @@ trajectory: trajectories/straight.yaml
 damping: true
 cruise_speed: 2.5
 time_limit: 120
-settle_time: 30

@@ -17,11 +17,15 @@ from pathlib import Path
 
 from cfc_common.conversions import quaternion_to_yaw, stamp_to_seconds
 from cfc_common.topics import ENERGY_TOPIC
+from cfc_core.body import body_corners, clearance
 from cfc_core.energy import orientation_error
 from cfc_core.formation import Formation, load_formation
+from cfc_core.parameters import VehicleParameters
 import numpy as np
 from rosbags.highlevel import AnyReader
 import yaml
+
+from .settling import cruise_window, detrended, SHAPE_TOLERANCE
 
 
 @dataclass
@@ -34,7 +38,9 @@ class RunData:
     potential_energy: np.ndarray = None
     torsional_energy: np.ndarray = None
     edge_names: list = field(default_factory=list)  # 'a-b'
+    desired_lengths: np.ndarray = None  # (edges,) DL of each edge [m]
     free_length_errors: np.ndarray = None  # (N, edges)
+    edge_energies: np.ndarray = None  # (N, edges) each spring's potential energy [J]
     leader: str = None
     progress: np.ndarray = None  # (N, 5) t, arc_length, fraction, cross_track, done
     path: np.ndarray = None  # (N, 2) the leader's path
@@ -67,9 +73,11 @@ def read_run(bag_folder):
             if connection.topic == ENERGY_TOPIC:
                 if not data.edge_names:
                     data.edge_names = [f'{e.vehicle_a}-{e.vehicle_b}' for e in message.edges]
+                    data.desired_lengths = np.array([e.desired_length for e in message.edges])
                 energy.append([t, message.potential_energy,
                                message.torsional_energy,
-                               *[e.free_length_error for e in message.edges]])
+                               *[e.free_length_error for e in message.edges],
+                               *[e.potential_energy for e in message.edges]])
             elif parts[1] == 'odom':
                 p = message.pose.pose
                 q = p.orientation
@@ -99,7 +107,9 @@ def read_run(bag_folder):
         data.energy_t = energy[:, 0]
         data.potential_energy = energy[:, 1]
         data.torsional_energy = energy[:, 2]
-        data.free_length_errors = energy[:, 3:]
+        edges = len(data.edge_names)
+        data.free_length_errors = energy[:, 3:3 + edges]
+        data.edge_energies = energy[:, 3 + edges:3 + 2 * edges]
     if progress:
         data.progress = np.array(sorted(progress))
     data.start_time = _moving_start(data)
@@ -135,14 +145,18 @@ def _interpolate(series, times):
     return np.column_stack([np.interp(times, series[:, 0], series[:, k]) for k in (1, 2)])
 
 
+def _grid(data, names, rate=100.0):
+    start = max(data.poses[name][0, 0] for name in names)
+    end = min(data.poses[name][-1, 0] for name in names)
+    return np.arange(start, end, 1.0 / rate) if end > start else np.array([start])
+
+
 def min_separation(data):
-    """Return (distance [m], name_a, name_b): the closest two vehicles came."""
+    """Return (distance [m], name_a, name_b): the closest two reference points came."""
     names = data.vehicles
     if len(names) < 2:
         return math.inf, None, None
-    start = max(series[0, 0] for series in data.poses.values())
-    end = min(series[-1, 0] for series in data.poses.values())
-    times = np.arange(start, end, 0.01) if end > start else np.array([start])
+    times = _grid(data, names)
     positions = {name: _interpolate(data.poses[name], times) for name in names}
     best = (math.inf, None, None)
     for i, a in enumerate(names):
@@ -152,14 +166,95 @@ def min_separation(data):
     return best
 
 
-def compute_metrics(data, settle_time=30.0):
+def min_body_clearance(data, vehicle):
+    """
+    Return (clearance [m], name_a, name_b, t [s since the start]): the bodies' closest.
+
+    The bodies are the rectangles of ``vehicle`` (`cfc_core.body`) at the recorded poses,
+    interpolated on a common 100 Hz grid (the heading unwrapped); negative when two
+    overlap (minus the depth).
+    """
+    names = data.vehicles
+    if len(names) < 2:
+        return math.inf, None, None, None
+    times = _grid(data, names)
+    corners = {}
+    for name in names:
+        series = data.poses[name]
+        x, y = _interpolate(series, times).T
+        yaw = np.interp(times, series[:, 0], np.unwrap(series[:, 3]))
+        corners[name] = body_corners(x, y, yaw, vehicle)
+    best = (math.inf, None, None, None)
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            gaps = clearance(corners[a], corners[b])
+            k = int(np.argmin(gaps))
+            if gaps[k] < best[0]:
+                best = (float(gaps[k]), a, b, float(times[k] - data.start_time))
+    return best
+
+
+def mean_desired_length(data):
+    """Return the mean desired length of the formation's edges [m] (nan without edges)."""
+    if data.desired_lengths is None or not data.desired_lengths.size:
+        return math.nan
+    return float(np.mean(data.desired_lengths))
+
+
+def strain_energy(data, strain=SHAPE_TOLERANCE):
+    """
+    Return the springs' potential energy with every edge stretched by ``strain`` [J].
+
+    sum of k (strain DL)^2 / 2 over the edges: the energy scale of a shape held within
+    that fraction of its lengths. Each k is read back from the bag, where each edge's
+    energy is k (DL - |L|)^2 / 2 (eq. 4-29), at its largest free-length error.
+    """
+    if data.edge_energies is None or not data.edge_energies.size:
+        return math.nan
+    total = 0.0
+    for k in range(data.desired_lengths.size):
+        errors = data.free_length_errors[:, k]
+        j = int(np.argmax(np.abs(errors)))
+        if errors[j] == 0.0:
+            continue  # never stretched: its constant is unknown, and so is its share
+        constant = 2.0 * data.edge_energies[j, k] / errors[j] ** 2
+        total += 0.5 * constant * (strain * data.desired_lengths[k]) ** 2
+    return total
+
+
+def run_window(data):
+    """Return the run's `settling.CruiseWindow` (the one window of every settled measure)."""
+    t = data.energy_t - data.start_time if data.energy_t is not None else np.zeros(0)
+    braking = braking_time(data)
+    end = braking if braking is not None else (float(t[-1]) if t.size else 0.0)
+    return cruise_window(t, free_length_error_rms(data), end, mean_desired_length(data))
+
+
+def energy_oscillation(data, window):
+    """
+    Return the RMS of the detrended potential energy over the cruise window [J], or None.
+
+    `settling.detrended`: the eq. 4-42 energy less its 5 s moving mean, so that what is
+    measured is the swing about the slowly changing deformation a corner forces.
+    """
+    if data.potential_energy is None or not window.settled:
+        return None
+    grid, residual = detrended(data.energy_t - data.start_time, data.potential_energy)
+    inside = window.contains(grid)
+    return float(np.sqrt(np.mean(residual[inside] ** 2))) if inside.any() else None
+
+
+def compute_metrics(data, vehicle=None):
     """
     Return the metrics of a run as a plain dict (for ``metrics.json``).
 
-    "After settling" is from ``settle_time`` seconds after the leader's start to the end.
+    "Cruise" is the run's window (`run_window`): from its measured settling time to the
+    start of the leader's final stop. ``vehicle`` (`VehicleParameters`, default the
+    defaults) gives the bodies for the clearance.
     """
+    vehicle = vehicle or VehicleParameters()
     metrics = {'vehicles': data.vehicles, 'leader': data.leader,
-               'settle_time': settle_time, 'messages_per_topic': data.counts}
+               'messages_per_topic': data.counts}
     end = max((series[-1, 0] for series in data.poses.values()), default=data.start_time)
     metrics['duration'] = float(end - data.start_time)
     if data.progress is not None:
@@ -172,23 +267,38 @@ def compute_metrics(data, settle_time=30.0):
         metrics['leader_cross_track_max'] = float(np.max(np.abs(moving[:, 3])))
         metrics['leader_final_fraction'] = float(data.progress[-1, 2])
     if data.potential_energy is not None:
-        t = data.energy_t - data.start_time
-        settled = t >= settle_time
+        window = run_window(data)
+        cruise = window.contains(data.energy_t - data.start_time)
         pe = data.potential_energy
+        metrics['settling_time'] = window.start
+        metrics['cruise_end'] = window.end
+        metrics['cruise_level'] = _finite(window.level)
+        metrics['settling_limit'] = _finite(window.limit)
         metrics['potential_energy_peak'] = float(np.max(pe))
         metrics['potential_energy_final'] = float(pe[-1])
-        metrics['potential_energy_mean_after_settling'] = (
-            float(np.mean(pe[settled])) if settled.any() else None)
-        errors = data.free_length_errors[settled]
-        metrics['free_length_error_rms_after_settling'] = (
+        metrics['potential_energy_mean_cruise'] = (
+            float(np.mean(pe[cruise])) if cruise.any() else None)
+        metrics['potential_energy_oscillation_cruise'] = energy_oscillation(data, window)
+        errors = data.free_length_errors[cruise]
+        metrics['free_length_error_rms_cruise'] = (
             float(np.sqrt(np.mean(errors ** 2))) if errors.size else None)
-        metrics['free_length_error_max_after_settling'] = (
+        metrics['free_length_error_max_cruise'] = (
             float(np.max(np.abs(errors))) if errors.size else None)
         metrics['torsional_energy_peak'] = float(np.max(data.torsional_energy))
     distance, a, b = min_separation(data)
     metrics['min_separation'] = distance if math.isfinite(distance) else None
     metrics['min_separation_pair'] = [a, b] if a else None
+    gap, a, b, when = min_body_clearance(data, vehicle)
+    metrics['min_body_clearance'] = gap if math.isfinite(gap) else None
+    metrics['min_body_clearance_pair'] = [a, b] if a else None
+    metrics['min_body_clearance_time'] = when
+    metrics['body'] = {'wheelbase': vehicle.wheelbase, 'body_width': vehicle.body_width,
+                       'body_overhang': vehicle.body_overhang}
     return metrics
+
+
+def _finite(value):
+    return float(value) if value is not None and math.isfinite(value) else None
 
 
 # -- measures of the seed's claims (cfc-matrix report, cfc-bag compare) ----------------
@@ -209,6 +319,23 @@ def run_formation(bag_folder):
         with open(config) as handle:
             formation_file = yaml.safe_load(handle)['formation_file']
         return load_formation(formation_file)
+    except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
+        return None
+
+
+def run_vehicle(bag_folder):
+    """
+    Return the VehicleParameters a recorded run used, from its run folder, or None.
+
+    From ``vehicle_parameters`` in the run folder's ``config.yaml`` (a run recorded
+    before the body overhang existed gets its default); None when there is no such file
+    or it cannot be read.
+    """
+    config = Path(bag_folder).resolve().parent / 'config.yaml'
+    try:
+        with open(config) as handle:
+            values = yaml.safe_load(handle)['vehicle_parameters']
+        return VehicleParameters(**values)
     except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
         return None
 
@@ -288,20 +415,6 @@ def orientation_drift(t, angles, window=20.0):
     return float(np.mean(last) - np.mean(first))
 
 
-def potential_energy_oscillation(data, settle_time=30.0):
-    """
-    Return the standard deviation of the potential energy after settling [J].
-
-    The population standard deviation of the eq. 4-42 samples from ``settle_time`` after
-    the leader's start to the end: how far the energy swings about its mean. None when no
-    sample is that late.
-    """
-    if data.potential_energy is None:
-        return None
-    settled = data.potential_energy[data.energy_t - data.start_time >= settle_time]
-    return float(np.std(settled)) if settled.size else None
-
-
 def free_length_error_rms(data):
     """Return the RMS over the edges of DL - |L| at every energy sample [m]."""
     if data.free_length_errors is None or not data.free_length_errors.size:
@@ -367,57 +480,34 @@ def pose_recording(data):
     return (min(rates), max(gaps)) if rates else (None, None)
 
 
-def claim_metrics(data, settle_time=30.0, formation=None):
+def claim_metrics(data, formation=None, vehicle=None):
     """
     Return `compute_metrics` with the measures the seed's claims need added.
 
-    Added keys: ``potential_energy_std_after_settling`` (`potential_energy_oscillation`),
-    ``potential_energy_settled_fraction`` (mean after settling over the peak),
-    ``orientation_error_max`` and ``orientation_error_final`` [rad] (after the leader's
-    start; `orientation_errors`), ``orientation_error_drift`` [rad] (`orientation_drift`),
-    ``energies_finite`` (every energy sample finite), and for the cruise (from
-    ``settle_time`` to `braking_time`, the start of the leader's final stop):
-    ``braking_time`` [s], ``potential_energy_peak_before_braking`` [J],
-    ``potential_energy_mean_cruising`` [J] and ``potential_energy_cruise_fraction`` (that
-    mean over that peak), and ``pose_rate_min`` [Hz] and ``pose_gap_max`` [s]
-    (`pose_recording`).
+    Added keys: ``energies_finite`` (every energy sample finite), ``strain_energy``
+    (`strain_energy`: the energy of a shape held within `SHAPE_TOLERANCE`),
+    ``mean_desired_length`` [m], ``pose_rate_min`` [Hz] and ``pose_gap_max`` [s]
+    (`pose_recording`), ``orientation_error_max`` and ``orientation_error_final`` [rad]
+    (after the leader's start; `orientation_errors`), ``orientation_error_max_cruise``
+    [rad] (in the cruise window) and ``orientation_error_drift`` [rad]
+    (`orientation_drift`); the orientation keys are None when the poses give no
+    orientation errors.
     """
-    metrics = compute_metrics(data, settle_time)
-    metrics['potential_energy_std_after_settling'] = potential_energy_oscillation(
-        data, settle_time)
-    peak = metrics.get('potential_energy_peak')
-    mean = metrics.get('potential_energy_mean_after_settling')
-    metrics['potential_energy_settled_fraction'] = (
-        mean / peak if peak and mean is not None else None)
+    metrics = compute_metrics(data, vehicle)
     metrics['energies_finite'] = bool(
         data.potential_energy is not None and data.potential_energy.size
         and np.all(np.isfinite(data.potential_energy))
         and np.all(np.isfinite(data.torsional_energy)))
-    metrics.update(_cruise_energy(data, settle_time))
+    metrics['strain_energy'] = _finite(strain_energy(data))
+    metrics['mean_desired_length'] = _finite(mean_desired_length(data))
     metrics['pose_rate_min'], metrics['pose_gap_max'] = pose_recording(data)
     t, angles = orientation_errors(data, formation)
     moving = angles[t >= 0.0]
     metrics['orientation_error_max'] = float(np.max(np.abs(moving))) if moving.size else None
     metrics['orientation_error_final'] = float(moving[-1]) if moving.size else None
+    cruise = run_window(data).contains(t) if data.potential_energy is not None else t < 0
+    metrics['orientation_error_max_cruise'] = (
+        float(np.max(np.abs(angles[cruise]))) if cruise.any() else None)
     drift = orientation_drift(t, angles) if moving.size else math.nan
     metrics['orientation_error_drift'] = drift if math.isfinite(drift) else None
     return metrics
-
-
-def _cruise_energy(data, settle_time):
-    braking = braking_time(data)
-    values = {'braking_time': braking, 'potential_energy_peak_before_braking': None,
-              'potential_energy_mean_cruising': None, 'potential_energy_cruise_fraction': None}
-    if data.potential_energy is None or braking is None:
-        return values
-    t = data.energy_t - data.start_time
-    before = data.potential_energy[t <= braking]
-    cruising = data.potential_energy[(t >= settle_time) & (t <= braking)]
-    if before.size:
-        values['potential_energy_peak_before_braking'] = float(np.max(before))
-    if cruising.size:
-        values['potential_energy_mean_cruising'] = float(np.mean(cruising))
-        if np.max(before) > 0.0:
-            values['potential_energy_cruise_fraction'] = float(np.mean(cruising)
-                                                               / np.max(before))
-    return values

@@ -5,8 +5,8 @@ Inspect, repair and plot rosbag2 MCAP bags of cfc runs, without a ROS installati
     scripts/cfc-bag recover BAG           complete a bag whose recorder was killed
     scripts/cfc-bag plot BAG [--output DIR] [--title T]
                                           positions, potential energy, free-length errors
-    scripts/cfc-bag metrics BAG [--settle-time S]
-                                          the run's metrics as JSON
+    scripts/cfc-bag metrics BAG [--vehicle FILE]
+                                          the run's metrics as JSON (settling measured)
     scripts/cfc-bag compare BAG BAG ... [--output DIR] [--labels L ...] [--title T]
                                           several runs in one figure each: potential
                                           energy, RMS free-length error, orientation error
@@ -16,7 +16,9 @@ Inspect, repair and plot rosbag2 MCAP bags of cfc runs, without a ROS installati
 
 BAG is a bag folder (with metadata.yaml) or a run folder that holds one in bag/.
 The orientation error needs the run's formation: it is read from the run folder's
-config.yaml; a bag without one takes the shape at its start as the desired shape.
+config.yaml; a bag without one takes the shape at its start as the desired shape. The
+body clearance needs the vehicle's size: from --vehicle (a vehicle parameter file), else
+the run folder's config.yaml, else the defaults (config/vehicle.yaml's values).
 Exit code 2 on bad input.
 """
 
@@ -25,9 +27,10 @@ import json
 import os
 import sys
 
+from cfc_core.parameters import load_vehicle_parameters
 import yaml
 
-from .analysis import compute_metrics, read_run, run_formation
+from .analysis import compute_metrics, read_run, run_formation, run_vehicle
 from .bag import read_summary, recover_bag
 from .plots import plot_comparison, plot_run
 
@@ -62,7 +65,9 @@ def main():
                                  'figures)')
             command.add_argument('--title', default='')
         if name == 'metrics':
-            command.add_argument('--settle-time', type=float, default=30.0)
+            command.add_argument('--vehicle', metavar='FILE',
+                                 help='vehicle parameter file for the bodies (default: the '
+                                      "run folder's, else the defaults)")
     command = commands.add_parser('compare')
     command.add_argument('bags', nargs='+', metavar='BAG')
     command.add_argument('--output', default='comparison',
@@ -116,7 +121,11 @@ def main():
             return 0
         data = read_run(folder)
         if args.command == 'metrics':
-            print(json.dumps(compute_metrics(data, args.settle_time), indent=2, default=str))
+            if args.vehicle:
+                vehicle = load_vehicle_parameters(args.vehicle)
+            else:
+                vehicle = run_vehicle(folder)
+            print(json.dumps(compute_metrics(data, vehicle), indent=2, default=str))
             return 0
         output = args.output or os.path.join(os.path.dirname(os.path.abspath(folder)),
                                              'figures')

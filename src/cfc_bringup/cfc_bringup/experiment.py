@@ -11,7 +11,6 @@ Experiment files (``config/experiments/*.yaml``): what one recorded run is made 
     damping: true                  # the dampers act (seed: "with damping")
     cruise_speed: 2.5              # leader's cruise speed [m/s]
     time_limit: 150                # stop after this long [s] of simulated time
-    settle_time: 30                # metrics "after settling" start here [s]
     initial_errors:                # optional start offsets from the desired places [m]
       f1: [0.3, -0.2]
     output: runs/wedge3_straight   # optional, relative to the repository; default
@@ -56,7 +55,7 @@ from cfc_core.tracking import SpeedLimits
 from cfc_core.yaml_io import check_keys, load_yaml
 
 _KEYS = {'name', 'description', 'formation', 'trajectory', 'vehicle', 'damping',
-         'cruise_speed', 'time_limit', 'settle_time', 'initial_errors', 'output',
+         'cruise_speed', 'time_limit', 'initial_errors', 'output',
          'controller', 'speed_loop', 'clock', 'layout', 'engine', 'diagnostics_rate'}
 CLOCKS = ('realtime', 'lockstep')
 ENGINES = ('ros', 'direct')
@@ -77,7 +76,6 @@ class Experiment:
     damping: bool
     cruise_speed: float
     time_limit: float
-    settle_time: float
     initial_errors: dict
     output: str
     controller: object
@@ -130,13 +128,13 @@ def _default_errors(formation):
     return errors
 
 
-def _number(document, key, default, where, minimum, strict=True):
+def _number(document, key, default, where, minimum):
     value = document.get(key, default)
     if isinstance(value, bool) or not isinstance(value, (int, float)) \
             or not math.isfinite(value):
         raise ValueError(f'{where}: {key} must be a finite number, not {value!r}')
-    if value < minimum or (strict and value == minimum):
-        raise ValueError(f'{where}: {key} must be {">" if strict else ">="} {minimum:g}, '
+    if value <= minimum:
+        raise ValueError(f'{where}: {key} must be > {minimum:g}, '
                          f'not {value!r}')
     return float(value)
 
@@ -191,6 +189,9 @@ def load_experiment(path, top=None):
     document = load_yaml(path)
     if not isinstance(document, dict):
         raise ValueError(f'{path}: expected a mapping of experiment settings')
+    if 'settle_time' in document:
+        raise ValueError(f"{path}: settle_time is no longer a key: each run's settling time "
+                         f'is measured from its free-length error (README, "Metrics")')
     check_keys(document, _KEYS, path)
     for key in ('formation', 'trajectory'):
         if key not in document:
@@ -219,7 +220,6 @@ def load_experiment(path, top=None):
     except ValueError as error:
         raise ValueError(f'{path}: cruise_speed: {error}') from None
     time_limit = _number(document, 'time_limit', 300.0, path, 0.0)
-    settle = _number(document, 'settle_time', 30.0, path, 0.0, strict=False)
 
     errors = document.get('initial_errors')
     if errors is None:
@@ -263,7 +263,7 @@ def load_experiment(path, top=None):
         name=str(name), description=str(document.get('description', '')),
         formation_file=formation_file, trajectory_file=trajectory_file,
         vehicle_file=vehicle_file, damping=damping, cruise_speed=cruise,
-        time_limit=time_limit, settle_time=settle, initial_errors=checked, output=output,
+        time_limit=time_limit, initial_errors=checked, output=output,
         controller=controller, speed_loop=speed_loop, clock=clock, layout=layout,
         engine=engine, diagnostics_rate=diagnostics_rate,
         formation=formation, path=trajectory, vehicle=vehicle)

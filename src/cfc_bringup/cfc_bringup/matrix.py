@@ -3,7 +3,7 @@ The seed's experiments in one command: every run of the matrix, side by side, an
 
     scripts/cfc-matrix [--output DIR] [--jobs N] [--short] [--only NAME ...]
                        [--engine direct|ros] [--clock lockstep|realtime] [--retries N]
-                       [--overwrite] [--list]
+                       [--safety-margin M] [--overwrite] [--list]
     scripts/cfc-matrix --resume DIR [--jobs N] [--retries N]
 
 The matrix (`matrix_runs`):
@@ -43,6 +43,7 @@ import argparse
 from dataclasses import asdict, dataclass
 import fnmatch
 import json
+import math
 import os
 import re
 import shutil
@@ -54,6 +55,7 @@ import time
 import yaml
 
 from . import experiment as experiment_schema
+from .claims import SAFETY_MARGIN
 from .experiment import ENGINES, load_experiment
 from .paths import project_root
 
@@ -68,9 +70,7 @@ PRELIMINARY_TRAJECTORY = 'racetrack'
 CRUISE_SPEED = 2.5  # [m/s], as config/experiments/: below the terminal speed 3.33 m/s
 # Simulated seconds; the leader is done after about 68 s (straight) and 138 s (racetrack).
 TIME_LIMITS = {'straight': 120.0, 'racetrack': 240.0}
-SETTLE_TIME = 30.0  # [s] after the leader's start: "after settling" begins
 SHORT_TIME = 4.0  # [s] simulated per run with --short
-SHORT_SETTLE_TIME = 2.0
 # One run of each kind: both trajectories, both shapes and sizes, with and without
 # damping, a preliminary test without torsional springs and dampers and one with both,
 # and a vee with the wedge's constants.
@@ -188,7 +188,6 @@ def experiment_document(run, short=False, clock=None, engine='ros'):
         'damping': run.damping,
         'cruise_speed': CRUISE_SPEED,
         'time_limit': SHORT_TIME if short else TIME_LIMITS[run.trajectory],
-        'settle_time': SHORT_SETTLE_TIME if short else SETTLE_TIME,
     }
     if engine == 'direct':
         document['engine'] = 'direct'
@@ -540,6 +539,9 @@ def _arguments():
                         help='run a failed run again up to this many times; the failed '
                              'attempts are kept and named in the report (default: '
                              '%(default)s)')
+    parser.add_argument('--safety-margin', type=float, default=SAFETY_MARGIN, metavar='M',
+                        help="the collision claim's least clearance between two vehicles' "
+                             'bodies [m] (default: %(default)s)')
     parser.add_argument('--overwrite', action='store_true',
                         help='replace an earlier matrix in the output folder')
     parser.add_argument('--resume', metavar='DIR',
@@ -566,6 +568,8 @@ def main():
                       '(use --engine ros for real time)')
     if args.retries < 0:
         return refuse(f'--retries must be >= 0, not {args.retries}')
+    if not (math.isfinite(args.safety_margin) and args.safety_margin >= 0.0):
+        return refuse(f'--safety-margin must be a number >= 0, not {args.safety_margin}')
     try:
         runs = select_runs(matrix_runs(), args.only, args.short)
     except ValueError as error:
@@ -601,7 +605,7 @@ def main():
     wall_time = time.monotonic() - started
     write_record(folder, jobs, settings, earlier + wall_time)
     for claim in report.claims:
-        print(f'  {claim.verdict:11s} {claim.title}: {claim.summary}')
+        print(f'  {claim.verdict:12s} {claim.title}: {claim.summary}')
     print(f'cfc-matrix: report {report.path}')
     failed = [job.run.name for job in jobs if job.ended is not None and not job.ok
               and not (interrupted and job.status == 'interrupted')]
@@ -641,6 +645,7 @@ def _start(args, runs):
                 'clock': 'lockstep' if args.engine == 'direct' else clock or 'realtime',
                 'jobs': args.jobs,
                 'retries': args.retries, 'clock_note': note,
+                'safety_margin': args.safety_margin,
                 'date': time.strftime('%Y-%m-%d %H:%M:%S')}
     return folder, [Job(run, files[run.name], folder) for run in runs], settings
 

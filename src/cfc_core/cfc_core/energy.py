@@ -11,6 +11,11 @@ import math
 
 from .forces import rotate_xy, torsional_angle_xy
 
+# Bounds on `orientation_error` that tell a shape the torsional springs hold from one
+# they let turn; the closed-loop tests and the matrix report both judge by them.
+ORIENTATION_HELD = math.radians(10.0)  # held: the shape stays within this of its place
+ORIENTATION_ROTATED = math.radians(90.0)  # rotated: a quarter turn, off its sides
+
 
 @dataclass(frozen=True)
 class EdgeState:

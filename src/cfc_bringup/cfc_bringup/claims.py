@@ -1,0 +1,507 @@
+"""
+The seed's claims, checked on the runs of a matrix (`report`).
+
+Every claim says which runs it needs, uses those it can read and names the others: a
+needed run that failed or whose bag cannot be read makes the claim INCOMPLETE, never a
+pass on what is left. Every "settled" measure uses the run's one cruise window
+(`settling.RULE`). A claim that compares two runs, or a run with a bound, gives the
+effect with its 95 % block-bootstrap interval (`uncertainty`) and says PASS only when the
+interval is beyond the bound, FAIL when it is beyond it the other way, and INCONCLUSIVE
+when the interval contains it.
+
+Verdicts: PASS, FAIL, INCONCLUSIVE, INCOMPLETE, NOT CHECKED (short mode, or none of the
+runs it needs is in the matrix).
+"""
+
+from dataclasses import dataclass, field
+from functools import cached_property
+import math
+
+from cfc_core.energy import ORIENTATION_HELD, ORIENTATION_ROTATED
+
+from . import uncertainty
+from .analysis import free_length_error_rms, run_window
+from .settling import detrended, RULE, SHAPE_TOLERANCE
+from .uncertainty import FAIL, INCONCLUSIVE, PASS
+
+INCOMPLETE, NOT_CHECKED = 'INCOMPLETE', 'NOT CHECKED'
+SAFETY_MARGIN = 0.5  # [m] default least clearance between two bodies
+SHAPE_LOST = 0.10  # the shape is lost beyond a 10 % free-length error RMS ...
+TURNED_ROUND = math.pi  # ... or once it turned half round the leader
+# The vehicles publish their state (odometry: pose and speed) at 100 Hz; a run recorded
+# below these is degraded.
+MIN_POSE_RATE = 90.0  # [Hz]
+MAX_POSE_GAP = 0.1  # [s]
+ENDED = ('completed', 'time limit')  # how a run that did not fail ends (run.json)
+
+
+@dataclass
+class RunResult:
+    """One run of the matrix as the report sees it: its entry, data and metrics."""
+
+    entry: dict
+    data: object = None
+    formation: object = None
+    metrics: dict = None
+    error: str = None
+
+    @property
+    def name(self):
+        return self.entry['name']
+
+    @property
+    def usable(self):
+        """Whether the run ended normally and its bag was read."""
+        return self.metrics is not None and self.entry['status'] in ENDED
+
+    @property
+    def why_not(self):
+        """Why the run cannot be used (None if it can)."""
+        if self.usable:
+            return None
+        if self.entry['status'] not in ENDED:
+            return f'the run {self.entry["status"]}'
+        return self.error or 'no data'
+
+    @property
+    def torsional_constant(self):
+        springs = self.formation.torsional_springs if self.formation else ()
+        return max((spring.constant for spring in springs), default=0.0)
+
+    @property
+    def damping_constant(self):
+        """Return the largest damper constant acting in the run [N s/m] (0 without dampers)."""
+        if not self.entry['damping'] or self.formation is None:
+            return 0.0
+        return max((edge.damping for edge in self.formation.edges), default=0.0)
+
+    def springs(self):
+        """Return what the run's springs are, dampers aside (for pairing runs)."""
+        formation = self.formation
+        return (self.entry['trajectory'], tuple(formation.positions.items()),
+                tuple((e.a, e.b, e.spring_constant) for e in formation.edges),
+                tuple((s.follower, s.reference, s.constant)
+                      for s in formation.torsional_springs))
+
+    @cached_property
+    def window(self):
+        """Return the run's cruise window, by `analysis.run_window`."""
+        return run_window(self.data)
+
+
+@dataclass
+class Claim:
+    """A claim of the seed, checked: verdict, a line of numbers, a table, the method."""
+
+    title: str
+    verdict: str
+    summary: str
+    method: str
+    rows: list = field(default_factory=list)
+    columns: tuple = ()
+    used: int = 0
+    needed: int = 0
+
+
+def _number(value, digits=3, scale=1.0):
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return '-'
+    return f'{value * scale:.{digits}f}'
+
+
+def _degrees(value):
+    return _number(value, 1, 180.0 / math.pi)
+
+
+def _why_not(short):
+    return ('needs the full runs (short mode: a few seconds each)' if short
+            else 'the runs it needs are not in this matrix')
+
+
+def _checked(title, method, needed, verdict, summary, rows, columns):
+    """
+    Return the Claim with the runs it needed accounted for.
+
+    ``needed`` lists the RunResults the claim needs; any that cannot be used makes the
+    verdict INCOMPLETE (the partial verdict stays in the summary) and is named.
+    """
+    missing = [run for run in needed if not run.usable]
+    used = len(needed) - len(missing)
+    summary = f'{summary}; used {used} of {len(needed)} runs'
+    if missing:
+        summary += (f'; INCOMPLETE (on the usable runs: {verdict}), not usable: '
+                    + ', '.join(f'{run.name} ({run.why_not})' for run in missing))
+        verdict = INCOMPLETE
+    return Claim(title, verdict, summary, method, rows, columns, used, len(needed))
+
+
+def _grid_values(data, values, window, start=None, end=None):
+    """Return ``values`` (at the energy samples) on the bootstrap grid over the window."""
+    t = data.energy_t - data.start_time
+    return uncertainty.on_grid(t, values, window.start if start is None else start,
+                               window.end if end is None else end)
+
+
+def settled_energy_estimate(run):
+    """Return the `Estimate` of the mean potential energy over the run's cruise window."""
+    window = run.window
+    if not window.settled:
+        return None
+    return uncertainty.bootstrap(uncertainty.mean,
+                                 _grid_values(run.data, run.data.potential_energy, window))
+
+
+def claim_settled_energy(results, short=False):
+    """Check that on the straight line the settled energy is at most a 1 % strain's."""
+    tolerance = f'{100 * SHAPE_TOLERANCE:g} %'
+    method = ('For every main run on the straight line: the mean of the eq. 4-42 potential '
+              'energy over the cruise window, with its 95 % block-bootstrap interval, '
+              'against the energy of the same springs with every edge stretched by '
+              f'{tolerance} of its desired length (sum of k ({SHAPE_TOLERANCE:g} DL)^2 / 2; '
+              'each k read back from the bag): "tends toward zero" means down to the '
+              f'energy of a shape held within {tolerance}. The peak is not the scale: it is '
+              'the start transient, set by the chosen initial errors. PASS for a run when the '
+              'interval is below that energy, FAIL when above it or when the run never '
+              f'settled. The window: {RULE}.')
+    title = (f'Straight line: the settled potential energy is at most that of a shape held '
+             f'within {tolerance}')
+    needed = [r for r in results if r.entry['kind'] == 'main'
+              and r.entry['trajectory'] == 'straight']
+    if short or not needed:
+        return Claim(title, NOT_CHECKED, _why_not(short), method)
+    rows, verdicts = [], []
+    for run in (r for r in needed if r.usable):
+        m = run.metrics
+        estimate = settled_energy_estimate(run)
+        limit = m['strain_energy']
+        verdict = (FAIL if estimate is None or limit is None
+                   else uncertainty.below(estimate, limit))
+        verdicts.append(verdict)
+        rows.append([run.name, _number(m['settling_time'], 1), _number(m['cruise_end'], 1),
+                     estimate.text(5) if estimate else 'did not settle',
+                     _number(limit, 5), _number(m['potential_energy_peak']), verdict])
+    verdict = uncertainty.combine(verdicts)
+    summary = (f'{verdicts.count(PASS)} PASS, {verdicts.count(FAIL)} FAIL, '
+               f'{verdicts.count(INCONCLUSIVE)} INCONCLUSIVE')
+    return _checked(title, method, needed, verdict, summary, rows,
+                    ('run', 'settled at [s]', 'stop at [s]',
+                     'PE mean, cruise [J] [95 % interval]', f'PE at {tolerance} strain [J]',
+                     'PE peak (start) [J]', 'verdict'))
+
+
+def claim_torsion(results, short=False):
+    """Check that the shape rotates with k_t = 0 and is held with k_t > 0 (the tests' bounds)."""
+    held, rotated = math.degrees(ORIENTATION_HELD), math.degrees(ORIENTATION_ROTATED)
+    method = ('For every preliminary test (Tables 4-1, 4-2; the 3-robot wedge): the '
+              'orientation error is the rotation about the leader that best maps the '
+              "desired offsets of the followers, turned by the leader's heading, onto "
+              'their actual offsets (least squares, `cfc_core.energy.orientation_error`'
+              '), evaluated at 10 Hz from the recorded poses and unwrapped. The bounds are '
+              "the closed-loop tests' (`cfc_core.energy.ORIENTATION_HELD` and "
+              '`ORIENTATION_ROTATED`): a test with k_t = 0 must reach '
+              f'{rotated:g} deg after the start (the shape rotated off its sides); a test '
+              f'with k_t > 0 must stay within {held:g} deg over its cruise window (held). A '
+              'test whose poses give no orientation error, or that never settled, fails '
+              'the claim. The table also gives the growth of the error (mean |error| over the '
+              'last 20 s less over the first 20 s after the start). The tests run on the '
+              "racetrack, whose corners swing the shape; the tests' bounds are for a shape "
+              f'that is held, not one that lags a turn. The window: {RULE}.')
+    title = 'k_t = 0: the shape rotates about the leader; k_t > 0: its orientation is held'
+    needed = [r for r in results if r.entry['kind'] == 'preliminary']
+    if short or not needed:
+        return Claim(title, NOT_CHECKED, _why_not(short), method)
+    rows, verdicts = [], []
+    for run in (r for r in needed if r.usable):
+        m = run.metrics
+        free = run.torsional_constant == 0.0
+        if run.formation is None:
+            verdict, why = FAIL, 'formation unknown'
+        elif free:
+            value = m['orientation_error_max']
+            verdict = FAIL if value is None else (PASS if value >= ORIENTATION_ROTATED
+                                                  else FAIL)
+            why = 'no orientation data' if value is None else (
+                f'reached {_degrees(value)} deg, needs {rotated:g}')
+        else:
+            value = m['orientation_error_max_cruise']
+            verdict = FAIL if value is None else (PASS if value < ORIENTATION_HELD else FAIL)
+            why = ('no orientation data or never settled' if value is None
+                   else f'{_degrees(value)} deg in the cruise, bound {held:g}')
+        verdicts.append(verdict)
+        rows.append([run.name, f'{run.torsional_constant:g}',
+                     _degrees(m['orientation_error_max']),
+                     _degrees(m['orientation_error_max_cruise']),
+                     _degrees(m['orientation_error_drift']),
+                     f'>= {rotated:g}' if free else f'< {held:g} (cruise)', why, verdict])
+    verdict = uncertainty.combine(verdicts)
+    summary = (f'{verdicts.count(PASS)} of {len(verdicts)} tests within their bounds '
+               f'(k_t = 0: reach {rotated:g} deg; k_t > 0: within {held:g} deg)')
+    return _checked(title, method, needed, verdict, summary, rows,
+                    ('test', 'k_t [N m/rad]', 'largest abs. error [deg]',
+                     'largest in the cruise [deg]', 'growth [deg]', 'bound [deg]', 'found',
+                     'verdict'))
+
+
+def damping_pairs(results):
+    """Return (without, with) pairs of runs alike in all but their dampers."""
+    runs = [r for r in results if r.formation is not None]
+    pairs = []
+    for without in runs:
+        if without.damping_constant > 0.0:
+            continue
+        for damped in runs:
+            if damped.damping_constant > 0.0 and damped.springs() == without.springs():
+                pairs.append((without, damped))
+    return pairs
+
+
+def oscillation_ratio(without, damped):
+    """
+    Return the `Estimate` of the damped run's energy oscillation over the undamped one's.
+
+    Both over the same window (the later settling to the earlier stop), the oscillation
+    the RMS of the detrended energy (`settling.detrended`), the two resampled with the
+    same blocks. None if either never settled or they share no window.
+    """
+    first, second = without.window, damped.window
+    if not (first.settled and second.settled):
+        return None
+    start, end = max(first.start, second.start), min(first.end, second.end)
+    if end - start < 2.0 * uncertainty.BLOCK:
+        return None
+    residuals = []
+    for run in (without, damped):
+        grid, residual = detrended(run.data.energy_t - run.data.start_time,
+                                   run.data.potential_energy)
+        residuals.append(uncertainty.on_grid(grid, residual, start, end))
+    return uncertainty.bootstrap(
+        lambda a, b: uncertainty.rms(b) / uncertainty.rms(a), *residuals)
+
+
+def claim_damping(results, short=False):
+    """Check that damping lowers the potential energy's oscillation, beyond its uncertainty."""
+    method = ('Runs are paired when they are alike in all but their dampers (same '
+              'trajectory, places, springs and torsional springs; one without dampers '
+              'acting, one with): the 8 main pairs, the preliminary tests 1 -> 5 and 1 -> 6, '
+              'and the undamped 3-robot wedge on the racetrack -> test 7 (the same springs, '
+              'c = 0.4). The oscillation of a run is the RMS of its eq. 4-42 potential energy '
+              "less the energy's 5 s moving mean (`settling.detrended`), over the window the "
+              'pair shares (the later settling time to the earlier start of the final stop). '
+              "Detrended, because the racetrack's corners deform the shape by force over "
+              'several seconds, which is no oscillation and which dampers on the relative '
+              'velocities are not meant to remove; the energy rather than the decay rate of '
+              'the free-length error after a disturbance, because the only disturbance in '
+              "these runs is the start, which overlaps the leader's acceleration. The effect "
+              'is the ratio with / without, with its 95 % paired block-bootstrap interval '
+              f'({uncertainty.BLOCK:g} s blocks, {uncertainty.RESAMPLES} resamples): PASS when '
+              'the whole interval is below 1, FAIL when above, INCONCLUSIVE otherwise; the '
+              f'claim passes when every pair does. The window: {RULE}.')
+    title = "Damping lowers the potential energy's oscillation"
+    pairs = damping_pairs(results)
+    if short or not pairs:
+        return Claim(title, NOT_CHECKED, _why_not(short), method)
+    rows, verdicts = [], []
+    for without, damped in pairs:
+        if not (without.usable and damped.usable):
+            continue
+        estimate = oscillation_ratio(without, damped)
+        verdict = INCONCLUSIVE if estimate is None else uncertainty.below(estimate, 1.0)
+        verdicts.append(verdict)
+        rows.append([without.name, damped.name,
+                     _number(without.metrics['potential_energy_oscillation_cruise'], 4),
+                     _number(damped.metrics['potential_energy_oscillation_cruise'], 4),
+                     estimate.text(3) if estimate else 'no common settled window', verdict])
+    verdict = uncertainty.combine(verdicts)
+    summary = (f'{len(pairs)} pairs: {verdicts.count(PASS)} PASS, {verdicts.count(FAIL)} '
+               f'FAIL, {verdicts.count(INCONCLUSIVE)} INCONCLUSIVE')
+    needed = list({id(r): r for pair in pairs for r in pair}.values())
+    return _checked(title, method, needed, verdict, summary, rows,
+                    ('without dampers', 'with dampers', 'oscillation without [J]',
+                     'oscillation with [J]', 'ratio with / without [95 % interval]',
+                     'verdict'))
+
+
+def shape_error(run):
+    """Return the `Estimate` of the free-length error RMS over the run's cruise window [m]."""
+    window = run.window
+    if not window.settled:
+        return None
+    errors = free_length_error_rms(run.data)
+    return uncertainty.bootstrap(uncertainty.rms, _grid_values(run.data, errors, window))
+
+
+def shape_lost(run):
+    """
+    Return (verdict, estimate, reason): whether ``run`` could not maintain its shape.
+
+    PASS (lost) when its cruise free-length error RMS is above `SHAPE_LOST` of the mean
+    desired length beyond its interval, or the shape turned `TURNED_ROUND` about the
+    leader in the cruise; FAIL (kept) when the interval is below it and it did not turn
+    round; INCONCLUSIVE otherwise.
+    """
+    m = run.metrics
+    estimate = shape_error(run)
+    limit = SHAPE_LOST * (m['mean_desired_length'] or math.nan)
+    turned = m['orientation_error_max_cruise']
+    if turned is not None and turned >= TURNED_ROUND:
+        return PASS, estimate, f'turned {_degrees(turned)} deg about the leader'
+    if estimate is None:
+        return INCONCLUSIVE, None, 'never settled'
+    verdict = uncertainty.above(estimate, limit)
+    return verdict, estimate, f'FLE RMS {estimate.text(3)} m against {_number(limit, 3)} m'
+
+
+def claim_vee_constants(results, short=False):
+    """Check that the vee could not maintain its shape with the wedge's constants."""
+    lost = f'{100 * SHAPE_LOST:g} %'
+    method = ("Each vee run with the wedge's constants (Table 5-2) is compared with the vee "
+              'of the same size on the same trajectory with its own constants (Table 5-3), '
+              'both with damping. A run "could not maintain the shape" when, over its cruise '
+              'window, the RMS free-length error DL - |L| over all edges (a measure of the '
+              'shape that does not depend on the spring constants, unlike the energy) is '
+              f'above {lost} of the mean desired length beyond its 95 % block-bootstrap '
+              'interval, or the shape turned half round the leader (orientation error '
+              f'{math.degrees(TURNED_ROUND):g} deg: no lag in a corner does that). It kept '
+              'the shape when the interval is below that and it did not turn round. A pair '
+              "PASSES when the wedge's constants lost the shape and the vee's own kept it, "
+              'FAILS when either is the other way, and is INCONCLUSIVE otherwise. The table '
+              "also gives the ratio of the two runs' errors over their common window. The "
+              f'window: {RULE}.')
+    title = "The vee needs the stiffer constants (with the wedge's it cannot keep its shape)"
+    by_name = {r.name: r for r in results}
+    pairs, needed = [], []
+    for run in results:
+        if run.entry['kind'] == 'constants':
+            own_name = f'vee{run.entry["robots"]}_{run.entry["trajectory"]}_damped'
+            own = by_name.get(own_name) or RunResult(
+                {'name': own_name, 'status': 'not in this matrix', 'damping': True,
+                 'kind': 'main', 'trajectory': run.entry['trajectory']})
+            pairs.append((own, run))
+            needed += [own, run]
+    if short or not pairs:
+        return Claim(title, NOT_CHECKED, _why_not(short), method)
+    rows, verdicts = [], []
+    for own, weak in pairs:
+        if not (own.usable and weak.usable):
+            continue
+        weak_lost, _, weak_why = shape_lost(weak)
+        own_lost, _, own_why = shape_lost(own)
+        own_kept = {PASS: FAIL, FAIL: PASS}.get(own_lost, INCONCLUSIVE)
+        verdict = uncertainty.combine([weak_lost, own_kept])
+        verdicts.append(verdict)
+        ratio = _error_ratio(own, weak)
+        rows.append([own.name, weak.name, own_why, weak_why,
+                     ratio.text(2) if ratio else '-', verdict])
+    verdict = uncertainty.combine(verdicts)
+    summary = (f'{len(pairs)} pairs: {verdicts.count(PASS)} PASS, {verdicts.count(FAIL)} '
+               f'FAIL, {verdicts.count(INCONCLUSIVE)} INCONCLUSIVE')
+    return _checked(title, method, list({id(r): r for r in needed}.values()), verdict,
+                    summary, rows,
+                    ('own constants', "wedge's constants", 'own: shape', "wedge's: shape",
+                     "FLE RMS wedge's / own [95 % interval]", 'verdict'))
+
+
+def _error_ratio(own, weak):
+    first, second = own.window, weak.window
+    if not (first.settled and second.settled):
+        return None
+    start, end = max(first.start, second.start), min(first.end, second.end)
+    if end - start < 2.0 * uncertainty.BLOCK:
+        return None
+    series = [_grid_values(run.data, free_length_error_rms(run.data), None, start, end)
+              for run in (own, weak)]
+    return uncertainty.bootstrap(lambda a, b: uncertainty.rms(b) / uncertainty.rms(a), *series)
+
+
+def claim_clearance(results, short=False, safety_margin=SAFETY_MARGIN):
+    """Check that no two vehicles' bodies came closer than the safety margin in any run."""
+    method = ('For every run: the smallest clearance between the bodies of any two vehicles '
+              '(`cfc_core.body`: rectangles from body_overhang behind the rear axle to '
+              "body_overhang ahead of the front one, body_width wide, from the run's vehicle "
+              'parameters), their poses interpolated on a common 100 Hz grid over the whole '
+              'recording (`analysis.min_body_clearance`); negative when they overlap. The '
+              f'claim holds if it is >= the safety margin ({safety_margin:g} m; '
+              '`--safety-margin`) in every run. The table also gives the closest approach of '
+              'the reference points (the rear-axle centres).')
+    title = f"No two vehicles' bodies closer than {safety_margin:g} m in any run"
+    needed = list(results)
+    if not needed:
+        return Claim(title, NOT_CHECKED, 'no runs', method)
+    rows, failing = [], []
+    for run in (r for r in needed if r.usable):
+        m = run.metrics
+        gap = m['min_body_clearance']
+        holds = gap is not None and gap >= safety_margin
+        if not holds:
+            failing.append(run.name)
+        rows.append([run.name, _number(gap, 2),
+                     '-'.join(m['min_body_clearance_pair'] or []),
+                     _number(m['min_body_clearance_time'], 1), _number(m['min_separation'], 2),
+                     PASS if holds else FAIL])
+    gaps = [row[1] for row in rows if row[1] != '-']
+    summary = f'holds in {len(rows) - len(failing)} of {len(rows)} runs'
+    if gaps:
+        summary += f'; least clearance {min(gaps, key=float)} m'
+    if failing:
+        summary += f'; not in: {", ".join(failing)}'
+    return _checked(title, method, needed, FAIL if failing else PASS, summary, rows,
+                    ('run', 'least body clearance [m]', 'pair', 'at [s]',
+                     'closest reference points [m]', 'verdict'))
+
+
+def claim_finite(results, short=False):
+    """Check that every run recorded finite potential and torsional energies."""
+    method = ('For every run: the bag holds /formation/energy samples and every potential '
+              'and torsional energy in them is finite.')
+    title = 'Every run recorded finite energies'
+    return _every_run(results, title, method, lambda m: m['energies_finite'],
+                      lambda m: 'finite' if m['energies_finite'] else 'NOT finite', 'energies')
+
+
+def claim_recording(results, short=False):
+    """Check that every run's poses were recorded at close to their 100 Hz."""
+    method = ('Not a claim of the seed but of the evidence: the claims above are only as good '
+              "as the recording. For every run and vehicle, from the leader's start to the "
+              'end: the number of recorded poses over that time, and the longest time '
+              'between two consecutive poses (`analysis.pose_recording`; a pose is a '
+              "vehicle's odometry message, its one state message per step). The vehicles "
+              f'publish at 100 Hz; the check holds if every vehicle has >= {MIN_POSE_RATE:g} '
+              f'Hz and no gap over {MAX_POSE_GAP:g} s. A run in real time on a machine too '
+              'loaded to keep up (`--clock realtime` with several runs side by side, or '
+              'other work on the machine) fails it; lockstep runs cannot.')
+    title = (f'Evidence: every run recorded its poses at >= {MIN_POSE_RATE:g} Hz, no gap over '
+             f'{MAX_POSE_GAP:g} s')
+
+    def holds(m):
+        return (m['pose_rate_min'] is not None and m['pose_rate_min'] >= MIN_POSE_RATE
+                and (m['pose_gap_max'] or 0.0) <= MAX_POSE_GAP)
+
+    return _every_run(results, title, method, holds,
+                      lambda m: f'{_number(m["pose_rate_min"], 1)} Hz, longest gap '
+                                f'{_number(m["pose_gap_max"], 2)} s',
+                      'lowest pose rate, longest gap')
+
+
+def _every_run(results, title, method, holds, describe, label):
+    needed = list(results)
+    if not needed:
+        return Claim(title, NOT_CHECKED, 'no runs', method)
+    rows, failing = [], []
+    for run in (r for r in needed if r.usable):
+        ok = bool(holds(run.metrics))
+        rows.append([run.name, describe(run.metrics), PASS if ok else FAIL])
+        if not ok:
+            failing.append(run.name)
+    summary = f'holds in {len(rows) - len(failing)} of {len(rows)} runs'
+    if failing:
+        summary += f'; not in: {", ".join(failing)}'
+    return _checked(title, method, needed, FAIL if failing else PASS, summary, rows,
+                    ('run', label, 'verdict'))
+
+
+def check_claims(results, short=False, safety_margin=SAFETY_MARGIN):
+    """Return the claims, checked on ``results`` (short mode checks only the last three)."""
+    claims = [check(results, short) for check in (
+        claim_settled_energy, claim_torsion, claim_damping, claim_vee_constants)]
+    claims.append(claim_clearance(results, short, safety_margin))
+    return claims + [claim_finite(results, short), claim_recording(results, short)]

@@ -1,0 +1,415 @@
+"""
+The measures of the seed's claims and their verdicts, on synthetic runs with known answers.
+
+`cfc_bringup.settling` (the one settling rule), `cfc_bringup.uncertainty` (block bootstrap
+and verdicts), `cfc_bringup.analysis` (the run's measures) and `cfc_bringup.claims`:
+each measure at its edges (a near tie, bodies that touch while their reference points
+are apart, a run without orientation data, a run that cannot be read).
+"""
+
+import math
+import os
+
+from cfc_bringup import claims, uncertainty
+from cfc_bringup.analysis import (claim_metrics, min_body_clearance, orientation_drift,
+                                  orientation_errors, run_window, RunData, strain_energy)
+from cfc_bringup.claims import INCOMPLETE, NOT_CHECKED, RunResult
+from cfc_bringup.settling import cruise_window, detrended
+from cfc_bringup.uncertainty import Estimate, FAIL, INCONCLUSIVE, PASS
+from cfc_core.formation import load_formation
+from cfc_core.parameters import VehicleParameters
+import numpy as np
+import pytest
+
+TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+FORMATIONS = os.path.join(TOP, 'config', 'formations')
+VEHICLE = VehicleParameters()  # wheelbase 1 m, width 0.6 m, overhang 0.1 m
+DESIRED = 5.0  # [m] the one edge's desired length in the synthetic runs
+SPRING = 1.0  # [N/m] its spring constant
+
+
+def formation(name):
+    return load_formation(os.path.join(FORMATIONS, f'{name}.yaml'))
+
+
+def noise(duration, rate, seed, smoothing=0.2):
+    """Return smooth random noise of unit standard deviation on a ``rate`` grid."""
+    rng = np.random.default_rng(seed)
+    white = rng.standard_normal(int(round(duration * rate)))
+    width = max(1, int(smoothing * rate))
+    smooth = np.convolve(white, np.ones(width) / width, mode='same')
+    return smooth / np.std(smooth)
+
+
+def synthetic_run(shape, rotation_rate=0.0, leader_turn_rate=0.0, error=None, energy=None,
+                  duration=60.0, rate=100.0, stop=0.0):
+    """
+    Return a RunData of a leader driving at 2 m/s and followers on its formation's places.
+
+    The followers' places turn with the leader's heading (``leader_turn_rate`` [rad/s])
+    and, on top of that, rotate about the leader at ``rotation_rate`` [rad/s]. One edge
+    (DL = 5 m, k = 1 N/m) has the free-length error ``error(t)`` [m], or the one whose
+    energy is ``energy(t)`` [J]. With ``stop`` > 0 the leader brakes to rest over the
+    last ``stop`` seconds.
+    """
+    t = np.arange(0.0, duration, 1.0 / rate)
+    speed = np.where(t < duration - stop, 2.0, 2.0 * (duration - t) / max(stop, 1e-9))
+    heading = leader_turn_rate * t
+    step = speed / rate
+    leader_xy = np.column_stack([np.cumsum(step * np.cos(heading)),
+                                 np.cumsum(step * np.sin(heading))])
+    poses = {shape.leader: np.column_stack([t, leader_xy, heading])}
+    for name in shape.followers:
+        x, y = shape.positions[name]
+        turn = heading + rotation_rate * t
+        poses[name] = np.column_stack([
+            t, leader_xy[:, 0] + np.cos(turn) * x - np.sin(turn) * y,
+            leader_xy[:, 1] + np.sin(turn) * x + np.cos(turn) * y, heading])
+    if energy is not None:
+        errors = np.sqrt(2.0 * np.asarray(energy(t), dtype=float) / SPRING)
+    else:
+        errors = np.asarray((error or (lambda time: 0.0 * time))(t), dtype=float)
+        errors = np.broadcast_to(errors, t.shape).copy()
+    potential = 0.5 * SPRING * errors ** 2
+    return RunData(poses=poses, energy_t=t, potential_energy=potential,
+                   torsional_energy=np.zeros_like(t), edge_names=['f1-leader'],
+                   desired_lengths=np.array([DESIRED]), free_length_errors=errors[:, None],
+                   edge_energies=potential[:, None], leader=shape.leader, start_time=0.0)
+
+
+def result(name, data, model, **entry):
+    values = {'name': name, 'kind': 'main', 'status': 'completed', 'trajectory': 'straight',
+              'damping': False, 'shape': 'wedge', 'robots': 3, 'test': None,
+              'wall_time': 1.0, 'simulated_time': 1.0}
+    values.update(entry)
+    return RunResult(values, data, model, claim_metrics(data, model, VEHICLE))
+
+
+def failed(name, **entry):
+    values = {'name': name, 'kind': 'main', 'status': 'failed (exit 1)',
+              'trajectory': 'straight', 'damping': False, 'shape': 'wedge', 'robots': 3,
+              'test': None, 'wall_time': 1.0, 'simulated_time': None}
+    values.update(entry)
+    return RunResult(values, error='no complete bag: runs/x/bag')
+
+
+def decaying(level=0.01, start=1.0, tau=5.0):
+    return lambda t: level + start * np.exp(-t / tau)
+
+
+# -- the settling rule -------------------------------------------------------------------
+
+def test_settling_time_of_an_exponential_decay_is_where_it_enters_the_band():
+    t = np.arange(0.0, 60.0, 0.01)
+    window = cruise_window(t, decaying()(t), 60.0, DESIRED)
+    # The level is the median over the second half, at 45 s; the limit that plus
+    # max(50 % of it, 1 % of 5 m); the error falls below it for good at 5 ln(1 / excess).
+    level = 0.01 + math.exp(-45.0 / 5.0)
+    assert window.level == pytest.approx(level, rel=1e-4)
+    assert window.limit == pytest.approx(level + 0.05, rel=1e-4)
+    assert window.start == pytest.approx(-5.0 * math.log(level + 0.05 - 0.01), abs=0.011)
+    assert window.end == 60.0
+
+
+def test_an_error_below_the_cruise_level_is_no_transient():
+    t = np.arange(0.0, 60.0, 0.01)
+    error = np.where(t < 10.0, 0.0, 0.5)  # in formation at first, then a forced 0.5 m
+    assert cruise_window(t, error, 60.0, DESIRED).start == 0.0
+
+
+def test_settling_needs_the_error_to_stay_in_the_band_for_the_hold_time():
+    t = np.arange(0.0, 60.0, 0.01)
+    # Within the band for 4 s at a time only, then for good from 30 s.
+    error = np.where((t < 30.0) & (t % 5.0 > 4.0), 1.0, 0.0)
+    assert cruise_window(t, error, 60.0, DESIRED).start == pytest.approx(30.0, abs=0.011)
+    never = np.where(t % 5.0 > 4.0, 1.0, 0.0)
+    window = cruise_window(t, never, 60.0, DESIRED)
+    assert window.start is None and not window.settled
+    assert not window.contains(t).any()
+
+
+def test_the_leaders_final_stop_closes_the_window():
+    shape = formation('wedge3')
+    data = synthetic_run(shape, error=lambda t: np.where(t < 52.0, 0.01, 1.0), stop=10.0)
+    window = run_window(data)
+    assert window.end == pytest.approx(50.5, abs=0.6)  # 95 % of top speed
+    metrics = claim_metrics(data, shape, VEHICLE)
+    assert metrics['free_length_error_max_cruise'] == pytest.approx(0.01)
+    assert metrics['potential_energy_final'] == pytest.approx(0.5)
+
+
+def test_detrending_removes_a_slow_deformation_and_keeps_the_swing():
+    t = np.arange(0.0, 100.0, 0.01)
+    slow = 2.0 * np.sin(2.0 * np.pi * t / 40.0)  # a 40 s deformation, as a corner's
+    swing = 0.1 * np.sin(2.0 * np.pi * t / 1.0)  # a 1 s oscillation
+    grid, residual = detrended(t, slow + swing)
+    assert grid[0] == pytest.approx(2.5) and grid[-1] == pytest.approx(97.49, abs=0.02)
+    # A 5 s mean takes all of the 1 s swing's mean (none) and keeps sinc(5 / 40) of the
+    # deformation: what is left is the swing and 1 - sinc of the deformation.
+    kept = math.sin(math.pi * 5.0 / 40.0) / (math.pi * 5.0 / 40.0)
+    expected = math.sqrt((2.0 * (1.0 - kept)) ** 2 / 2.0 + 0.1 ** 2 / 2.0)
+    assert np.sqrt(np.mean(residual ** 2)) == pytest.approx(expected, rel=0.01)
+
+
+# -- statistics --------------------------------------------------------------------------
+
+def test_a_constant_has_no_uncertainty():
+    estimate = uncertainty.bootstrap(uncertainty.mean, np.full(600, 0.25))
+    assert (estimate.value, estimate.low, estimate.high) == (0.25, 0.25, 0.25)
+
+
+def test_the_interval_of_a_noisy_mean_contains_it_and_shrinks_with_the_window():
+    short = uncertainty.bootstrap(uncertainty.mean, 3.0 + noise(30.0, 20.0, 1))
+    long = uncertainty.bootstrap(uncertainty.mean, 3.0 + noise(600.0, 20.0, 2))
+    for estimate in (short, long):
+        assert estimate.low < 3.0 < estimate.high
+    assert long.high - long.low < 0.5 * (short.high - short.low)
+
+
+def test_block_resamples_keep_blocks_together():
+    indices = uncertainty.block_indices(1000, rate=20.0, block=5.0, resamples=50)
+    assert indices.shape == (50, 1000)
+    steps = np.diff(indices, axis=1)
+    assert np.mean((steps == 1) | (steps == -999)) > 0.98  # jumps only between blocks
+
+
+@pytest.mark.parametrize('low, high, below, above', [
+    (0.1, 0.2, PASS, FAIL), (0.8, 1.2, INCONCLUSIVE, INCONCLUSIVE), (1.1, 1.3, FAIL, PASS),
+    (math.nan, math.nan, INCONCLUSIVE, INCONCLUSIVE)])
+def test_verdicts_need_the_whole_interval_beyond_the_bound(low, high, below, above):
+    estimate = Estimate(0.5 * (low + high), low, high)
+    assert uncertainty.below(estimate, 1.0) == below
+    assert uncertainty.above(estimate, 1.0) == above
+
+
+def test_one_verdict_of_many():
+    assert uncertainty.combine([PASS, PASS]) == PASS
+    assert uncertainty.combine([PASS, INCONCLUSIVE]) == INCONCLUSIVE
+    assert uncertainty.combine([INCONCLUSIVE, FAIL, PASS]) == FAIL
+    assert uncertainty.combine([]) == INCONCLUSIVE
+
+
+# -- the run's measures ------------------------------------------------------------------
+
+@pytest.mark.parametrize('turn_rate', [0.0, 0.2])
+def test_a_shape_that_keeps_its_places_has_no_orientation_error(turn_rate):
+    shape = formation('wedge3')
+    t, angles = orientation_errors(synthetic_run(shape, leader_turn_rate=turn_rate), shape)
+    assert t.size > 100
+    np.testing.assert_allclose(angles, 0.0, atol=1e-9)
+
+
+def test_a_rotating_shape_has_a_growing_orientation_error_past_half_a_turn():
+    shape = formation('wedge5')
+    rate = math.radians(6.0)  # 360 deg in 60 s
+    t, angles = orientation_errors(synthetic_run(shape, rotation_rate=rate), shape)
+    np.testing.assert_allclose(angles, rate * t, atol=1e-6)
+    assert angles[-1] > 1.9 * math.pi  # unwrapped: it keeps growing past pi
+    assert orientation_drift(t, angles) == pytest.approx(rate * 40.0, rel=0.01)
+
+
+def test_without_the_formation_file_the_start_shape_is_the_reference():
+    shape = formation('vee3')
+    data = synthetic_run(shape, rotation_rate=0.05, leader_turn_rate=0.1)
+    t, with_file = orientation_errors(data, shape)
+    _, from_start = orientation_errors(data)
+    np.testing.assert_allclose(from_start, with_file, atol=1e-6)
+
+
+def test_the_strain_energy_is_read_back_from_the_edges_energies():
+    data = synthetic_run(formation('wedge3'), error=decaying())
+    # k (0.01 DL)^2 / 2 with k = 1 N/m, DL = 5 m
+    assert strain_energy(data) == pytest.approx(0.5 * SPRING * (0.01 * DESIRED) ** 2)
+    assert strain_energy(data, 0.1) == pytest.approx(0.5 * SPRING * (0.1 * DESIRED) ** 2)
+
+
+def in_line(gap, shape=None):
+    """Return a wedge run whose f1 drives right behind the leader, ``gap`` apart."""
+    shape = shape or formation('wedge3')
+    data = synthetic_run(shape)
+    data.poses['f1'] = data.poses['leader'].copy()
+    data.poses['f1'][:, 1] -= gap
+    return data
+
+
+def test_bodies_touch_while_their_reference_points_are_a_wheelbase_and_more_apart():
+    clearance, a, b, _ = min_body_clearance(in_line(1.1), VEHICLE)
+    assert {a, b} == {'leader', 'f1'}
+    assert clearance == pytest.approx(1.1 - 1.2, abs=1e-9)  # body 1.2 m long: 0.1 m overlap
+    metrics = claim_metrics(in_line(1.1), None, VEHICLE)
+    assert metrics['min_separation'] == pytest.approx(1.1, abs=1e-9)
+    assert metrics['min_body_clearance'] < 0.0
+
+
+# -- the claims --------------------------------------------------------------------------
+
+@pytest.mark.parametrize('settled, verdict', [(0.01, PASS), (0.2, FAIL)])
+def test_settled_energy_claim_compares_with_the_energy_of_a_1_percent_strain(settled, verdict):
+    shape = formation('wedge3')
+    data = synthetic_run(shape, error=decaying(level=settled))
+    claim = claims.claim_settled_energy([result('wedge3_straight_undamped', data, shape)])
+    assert claim.verdict == verdict, claim.summary
+    assert 'used 1 of 1 runs' in claim.summary
+
+
+def test_settled_energy_near_the_bound_is_inconclusive():
+    shape = formation('wedge3')
+    bound = 0.5 * SPRING * (0.01 * DESIRED) ** 2
+    data = synthetic_run(shape, energy=lambda t: bound * (1.0 + 0.5 * noise(60.0, 100.0, 3)
+                                                          ** 2 - 0.5))
+    claim = claims.claim_settled_energy([result('wedge3_straight_undamped', data, shape)])
+    assert claim.verdict == INCONCLUSIVE, claim.summary
+
+
+def test_a_run_that_never_settles_fails_the_settled_energy_claim():
+    shape = formation('wedge3')
+    data = synthetic_run(shape, error=lambda t: np.where(t % 5.0 > 4.0, 1.0, 0.0))
+    claim = claims.claim_settled_energy([result('wedge3_straight_undamped', data, shape)])
+    assert claim.verdict == FAIL and 'did not settle' in str(claim.rows)
+
+
+@pytest.mark.parametrize('free_rate, held_rate, verdict', [
+    (math.radians(3.0), 0.0, PASS),     # k_t = 0 turns 180 deg, k_t > 0 holds
+    (0.0, 0.0, FAIL),                   # k_t = 0 does not turn: no rotation seen
+    (math.radians(3.0), math.radians(0.5), FAIL)])  # k_t > 0 turns 30 deg: not held
+def test_torsion_claim_uses_the_tests_bounds(free_rate, held_rate, verdict):
+    runs = []
+    for test, rate in ((1, free_rate), (3, held_rate)):
+        shape = formation(f'prelim{test}')
+        runs.append(result(f'prelim{test}', synthetic_run(shape, rotation_rate=rate), shape,
+                           kind='preliminary', test=test, trajectory='racetrack'))
+    claim = claims.claim_torsion(runs)
+    assert claim.verdict == verdict, claim.summary
+
+
+def test_a_held_shape_without_orientation_data_fails_the_torsion_claim():
+    free, held = formation('prelim1'), formation('prelim3')
+    blind = synthetic_run(held)
+    blind.poses = {held.leader: blind.poses[held.leader]}  # the followers' poses are gone
+    runs = [result('prelim1', synthetic_run(free, rotation_rate=math.radians(3.0)), free,
+                   kind='preliminary', test=1, trajectory='racetrack'),
+            result('prelim3', blind, held, kind='preliminary', test=3,
+                   trajectory='racetrack')]
+    assert runs[1].metrics['orientation_error_max_cruise'] is None
+    claim = claims.claim_torsion(runs)
+    assert claim.verdict == FAIL, claim.summary
+    assert 'no orientation data' in str(claim.rows)
+
+
+def damping_runs(undamped, damped):
+    shape = formation('wedge3')
+    return [result('wedge3_straight_undamped', synthetic_run(shape, energy=undamped), shape),
+            result('wedge3_straight_damped', synthetic_run(shape, energy=damped), shape,
+                   damping=True),
+            # Other springs: not a pair of either.
+            result('vee3_straight_damped', synthetic_run(shape, energy=undamped),
+                   formation('vee3'), damping=True, shape='vee')]
+
+
+def swinging(amplitude, seed):
+    return lambda t: 3.0 + amplitude * noise(60.0, 100.0, seed)
+
+
+@pytest.mark.parametrize('damped_amplitude, verdict', [(0.1, PASS), (0.8, FAIL),
+                                                       (0.3 * 0.995, INCONCLUSIVE)])
+def test_damping_claim_needs_the_effect_beyond_its_uncertainty(damped_amplitude, verdict):
+    runs = damping_runs(swinging(0.3, 4), swinging(damped_amplitude, 5))
+    pairs = claims.damping_pairs(runs)
+    assert [(a.name, b.name) for a, b in pairs] == [('wedge3_straight_undamped',
+                                                     'wedge3_straight_damped')]
+    claim = claims.claim_damping(runs)
+    assert claim.verdict == verdict, claim.summary
+    assert 'used 2 of 2 runs' in claim.summary
+
+
+def test_damping_is_measured_on_the_swing_not_on_a_slow_deformation():
+    # The damped run swings less but carries a large slow deformation (a corner's).
+    def undamped(t):
+        return 3.0 + 0.3 * noise(60.0, 100.0, 6)
+
+    def damped(t):
+        return 3.0 + 0.8 * np.sin(2.0 * np.pi * t / 30.0) + 0.1 * noise(60.0, 100.0, 7)
+
+    claim = claims.claim_damping(damping_runs(undamped, damped))
+    assert claim.verdict == PASS, claim.summary
+
+
+def vee_runs(own_error, weak_error, weak_rotation=0.0):
+    own, weak = formation('vee3'), formation('vee3_wedge_constants')
+    settings = {'damping': True, 'shape': 'vee', 'trajectory': 'racetrack'}
+    return [result('vee3_racetrack_damped', synthetic_run(own, error=own_error), own,
+                   **settings),
+            result('vee3_wedge_constants_racetrack',
+                   synthetic_run(weak, error=weak_error, rotation_rate=weak_rotation), weak,
+                   kind='constants', **settings)]
+
+
+def constant(value):
+    return lambda t: value + 0.0 * t
+
+
+@pytest.mark.parametrize('weak_error, rotation, verdict', [
+    (constant(1.0), 0.0, PASS),     # 20 % of the 5 m: lost
+    (constant(0.1), 0.0, FAIL),     # 2 %: kept the shape
+    (lambda t: 0.49 + 0.1 * noise(60.0, 100.0, 8), 0.0, INCONCLUSIVE),  # RMS at 10 %
+    (constant(0.1), math.radians(8.0), PASS)])  # lengths kept, but it turned round
+def test_vee_claim_compares_with_a_stated_criterion(weak_error, rotation, verdict):
+    claim = claims.claim_vee_constants(vee_runs(constant(0.05), weak_error, rotation))
+    assert claim.verdict == verdict, claim.summary
+
+
+def test_vee_claim_fails_when_the_own_constants_lose_the_shape_too():
+    claim = claims.claim_vee_constants(vee_runs(constant(1.0), constant(1.0)))
+    assert claim.verdict == FAIL, claim.summary
+
+
+def test_a_needed_run_that_failed_makes_the_claim_incomplete_and_is_named():
+    shape = formation('wedge3')
+    good = result('wedge3_straight_undamped', synthetic_run(shape, error=decaying()), shape)
+    broken = failed('wedge3_straight_damped', damping=True)
+    claim = claims.claim_settled_energy([good, broken])
+    assert claim.verdict == INCOMPLETE
+    assert 'used 1 of 2 runs' in claim.summary and 'wedge3_straight_damped' in claim.summary
+    assert 'on the usable runs: PASS' in claim.summary
+    for check in (claims.claim_finite, claims.claim_recording, claims.claim_clearance):
+        claim = check([good, broken])
+        assert claim.verdict == INCOMPLETE and 'wedge3_straight_damped' in claim.summary
+
+
+def test_a_vee_without_its_partner_in_the_matrix_is_incomplete():
+    runs = vee_runs(constant(0.05), constant(1.0))[1:]
+    claim = claims.claim_vee_constants(runs)
+    assert claim.verdict == INCOMPLETE and 'not in this matrix' in claim.summary
+
+
+def test_clearance_claim_fails_when_bodies_touch_though_reference_points_are_apart():
+    shape = formation('wedge3')
+    runs = [result('far', synthetic_run(shape), shape), result('near', in_line(1.1), shape)]
+    claim = claims.claim_clearance(runs)
+    assert claim.verdict == FAIL and 'near' in claim.summary
+    assert claim.rows[1][:2] == ['near', '-0.10'] and claim.rows[1][2] == 'leader-f1'
+    assert claim.rows[1][4] == '1.10'  # the reference points' distance
+    assert claims.claim_clearance(runs[:1]).verdict == PASS
+    # 2 m in line: 0.8 m between the bodies; a 1 m margin fails it, 0.5 m does not.
+    apart = [result('apart', in_line(2.0), shape)]
+    assert claims.claim_clearance(apart).verdict == PASS
+    assert claims.claim_clearance(apart, safety_margin=1.0).verdict == FAIL
+
+
+def test_short_mode_checks_only_what_a_few_seconds_show():
+    shape = formation('wedge3')
+    runs = [result('wedge3_straight_undamped', synthetic_run(shape), shape)]
+    verdicts = [claim.verdict for claim in claims.check_claims(runs, short=True)]
+    assert verdicts == [NOT_CHECKED] * 4 + [PASS] * 3
+
+
+def test_recording_check_fails_on_a_run_recorded_below_its_rate_or_with_gaps():
+    shape = formation('wedge3')
+    runs = [result('full', synthetic_run(shape, rate=100.0), shape)]
+    assert claims.claim_recording(runs).verdict == PASS
+    slow = synthetic_run(shape, rate=40.0)
+    gappy = synthetic_run(shape, rate=100.0)
+    gappy.poses['f2'] = np.delete(gappy.poses['f2'], slice(1000, 1050), axis=0)  # 0.5 s
+    for name, data in (('slow', slow), ('gappy', gappy)):
+        claim = claims.claim_recording(runs + [result(name, data, shape)])
+        assert claim.verdict == FAIL and name in claim.summary, claim.summary
