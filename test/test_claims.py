@@ -1,8 +1,8 @@
 """
 The measures of the seed's claims and their verdicts, on synthetic runs with known answers.
 
-`cfc_bringup.settling` (the one settling rule), `cfc_bringup.uncertainty` (block bootstrap
-and verdicts), `cfc_bringup.analysis` (the run's measures) and `cfc_bringup.claims`:
+`cfc_bringup.settling` (the one settling rule), `cfc_bringup.uncertainty` (intervals over
+seeds and verdicts), `cfc_bringup.analysis` (the run's measures) and `cfc_bringup.claims`:
 each measure at its edges (a near tie, bodies that touch while their reference points
 are apart, a run without orientation data, a run that cannot be read).
 """
@@ -85,6 +85,12 @@ def result(name, data, model, **entry):
     return RunResult(values, data, model, claim_metrics(data, model, VEHICLE))
 
 
+def seeds(name, make, model, count=3, **entry):
+    """Return the runs of ``name`` with seeds 1 .. count, ``make(seed)`` their RunData."""
+    return [result(name if seed == 1 else f'{name}_seed{seed}', make(seed), model,
+                   seed=seed, base=name, **entry) for seed in range(1, count + 1)]
+
+
 def failed(name, **entry):
     values = {'name': name, 'kind': 'main', 'status': 'failed (exit 1)',
               'trajectory': 'straight', 'damping': False, 'shape': 'wedge', 'robots': 3,
@@ -151,33 +157,40 @@ def test_detrending_removes_a_slow_deformation_and_keeps_the_swing():
     assert np.sqrt(np.mean(residual ** 2)) == pytest.approx(expected, rel=0.01)
 
 
-# -- statistics --------------------------------------------------------------------------
+# -- uncertainty over seeds ---------------------------------------------------------
 
-def test_a_constant_has_no_uncertainty():
-    estimate = uncertainty.bootstrap(uncertainty.mean, np.full(600, 0.25))
-    assert (estimate.value, estimate.low, estimate.high) == (0.25, 0.25, 0.25)
-
-
-def test_the_interval_of_a_noisy_mean_contains_it_and_shrinks_with_the_window():
-    short = uncertainty.bootstrap(uncertainty.mean, 3.0 + noise(30.0, 20.0, 1))
-    long = uncertainty.bootstrap(uncertainty.mean, 3.0 + noise(600.0, 20.0, 2))
-    for estimate in (short, long):
-        assert estimate.low < 3.0 < estimate.high
-    assert long.high - long.low < 0.5 * (short.high - short.low)
+@pytest.mark.parametrize('dof, quantile', [(1, 12.7062), (2, 4.3027), (4, 2.7764),
+                                           (10, 2.2281), (30, 2.0423)])
+def test_t_quantiles_are_the_tables(dof, quantile):
+    assert uncertainty.t_quantile(0.975, dof) == pytest.approx(quantile, abs=1e-4)
+    assert uncertainty.t_quantile(0.025, dof) == pytest.approx(-quantile, abs=1e-4)
 
 
-def test_block_resamples_keep_blocks_together():
-    indices = uncertainty.block_indices(1000, rate=20.0, block=5.0, resamples=50)
-    assert indices.shape == (50, 1000)
-    steps = np.diff(indices, axis=1)
-    assert np.mean((steps == 1) | (steps == -999)) > 0.98  # jumps only between blocks
+def test_runs_that_agree_have_no_spread_and_one_run_has_no_interval():
+    same = uncertainty.over_runs([0.25, 0.25, 0.25])
+    assert (same.value, same.low, same.high, same.n) == pytest.approx((0.25, 0.25, 0.25, 3))
+    one = uncertainty.over_runs([0.25])
+    assert one.value == 0.25 and math.isnan(one.low) and math.isnan(one.high)
+    assert uncertainty.below(one, 1.0) == INCONCLUSIVE
+
+
+def test_positive_measures_are_averaged_on_the_log_scale():
+    ratios = uncertainty.over_runs([0.5, 2.0])
+    assert ratios.value == pytest.approx(1.0)  # the geometric mean
+    # log 0.5 and log 2: mean 0, sample std sqrt(2) ln 2, t(0.975, 1) = 12.706
+    half = 12.7062 * math.sqrt(2.0) * math.log(2.0) / math.sqrt(2.0)
+    assert ratios.low == pytest.approx(math.exp(-half), rel=1e-4)
+    assert ratios.high == pytest.approx(math.exp(half), rel=1e-4)
+    signed = uncertainty.over_runs([-1.0, 1.0, 3.0])
+    assert signed.value == pytest.approx(1.0)
+    assert signed.high - signed.value == pytest.approx(4.3027 * 2.0 / math.sqrt(3.0), rel=1e-4)
 
 
 @pytest.mark.parametrize('low, high, below, above', [
     (0.1, 0.2, PASS, FAIL), (0.8, 1.2, INCONCLUSIVE, INCONCLUSIVE), (1.1, 1.3, FAIL, PASS),
     (math.nan, math.nan, INCONCLUSIVE, INCONCLUSIVE)])
 def test_verdicts_need_the_whole_interval_beyond_the_bound(low, high, below, above):
-    estimate = Estimate(0.5 * (low + high), low, high)
+    estimate = Estimate(0.5 * (low + high), low, high, 3)
     assert uncertainty.below(estimate, 1.0) == below
     assert uncertainty.above(estimate, 1.0) == above
 
@@ -252,15 +265,6 @@ def test_settled_energy_claim_compares_with_the_energy_of_a_1_percent_strain(set
     assert 'used 1 of 1 runs' in claim.summary
 
 
-def test_settled_energy_near_the_bound_is_inconclusive():
-    shape = formation('wedge3')
-    bound = 0.5 * SPRING * (0.01 * DESIRED) ** 2
-    data = synthetic_run(shape, energy=lambda t: bound * (1.0 + 0.5 * noise(60.0, 100.0, 3)
-                                                          ** 2 - 0.5))
-    claim = claims.claim_settled_energy([result('wedge3_straight_undamped', data, shape)])
-    assert claim.verdict == INCONCLUSIVE, claim.summary
-
-
 def test_a_run_that_never_settles_fails_the_settled_energy_claim():
     shape = formation('wedge3')
     data = synthetic_run(shape, error=lambda t: np.where(t % 5.0 > 4.0, 1.0, 0.0))
@@ -297,65 +301,87 @@ def test_a_held_shape_without_orientation_data_fails_the_torsion_claim():
 
 
 def damping_runs(undamped, damped):
+    """Return a pair's runs in three seeds: ``undamped(seed)``, ``damped(seed)`` energies."""
     shape = formation('wedge3')
-    return [result('wedge3_straight_undamped', synthetic_run(shape, energy=undamped), shape),
-            result('wedge3_straight_damped', synthetic_run(shape, energy=damped), shape,
-                   damping=True),
+
+    def make(energy):
+        return lambda seed: synthetic_run(shape, energy=energy(seed))
+
+    return (seeds('wedge3_straight_undamped', make(undamped), shape)
+            + seeds('wedge3_straight_damped', make(damped), shape, damping=True)
             # Other springs: not a pair of either.
-            result('vee3_straight_damped', synthetic_run(shape, energy=undamped),
-                   formation('vee3'), damping=True, shape='vee')]
+            + seeds('vee3_straight_damped', make(undamped), formation('vee3'), damping=True,
+                    shape='vee'))
 
 
-def swinging(amplitude, seed):
-    return lambda t: 3.0 + amplitude * noise(60.0, 100.0, seed)
+def swinging(amplitude, offset=0):
+    return lambda seed: (lambda t: 3.0 + amplitude * noise(60.0, 100.0, seed + offset))
 
 
 @pytest.mark.parametrize('damped_amplitude, verdict', [(0.1, PASS), (0.8, FAIL),
                                                        (0.3 * 0.995, INCONCLUSIVE)])
-def test_damping_claim_needs_the_effect_beyond_its_uncertainty(damped_amplitude, verdict):
-    runs = damping_runs(swinging(0.3, 4), swinging(damped_amplitude, 5))
+def test_damping_claim_needs_the_effect_beyond_its_spread_over_the_seeds(damped_amplitude,
+                                                                         verdict):
+    runs = damping_runs(swinging(0.3), swinging(damped_amplitude, offset=10))
     pairs = claims.damping_pairs(runs)
     assert [(a.name, b.name) for a, b in pairs] == [('wedge3_straight_undamped',
                                                      'wedge3_straight_damped')]
     claim = claims.claim_damping(runs)
     assert claim.verdict == verdict, claim.summary
-    assert 'used 2 of 2 runs' in claim.summary
+    assert 'used 6 of 6 runs' in claim.summary
 
 
 def test_damping_is_measured_on_the_swing_not_on_a_slow_deformation():
     # The damped run swings less but carries a large slow deformation (a corner's).
-    def undamped(t):
-        return 3.0 + 0.3 * noise(60.0, 100.0, 6)
+    def undamped(seed):
+        return lambda t: 3.0 + 0.3 * noise(60.0, 100.0, seed)
 
-    def damped(t):
-        return 3.0 + 0.8 * np.sin(2.0 * np.pi * t / 30.0) + 0.1 * noise(60.0, 100.0, 7)
+    def damped(seed):
+        return lambda t: (3.0 + 0.8 * np.sin(2.0 * np.pi * t / 30.0)
+                          + 0.1 * noise(60.0, 100.0, seed + 10))
 
     claim = claims.claim_damping(damping_runs(undamped, damped))
     assert claim.verdict == PASS, claim.summary
 
 
+def test_a_seed_missing_from_a_pair_makes_the_damping_claim_incomplete():
+    runs = damping_runs(swinging(0.3), swinging(0.1, offset=10))
+    runs = [run for run in runs if run.name != 'wedge3_straight_damped_seed3']
+    claim = claims.claim_damping(runs)
+    assert claim.verdict == INCOMPLETE
+    assert 'wedge3_straight_damped_seed3 (not in this matrix)' in claim.summary
+
+
 def vee_runs(own_error, weak_error, weak_rotation=0.0):
+    """Return the pair's runs in three seeds; the errors are functions of the seed."""
     own, weak = formation('vee3'), formation('vee3_wedge_constants')
     settings = {'damping': True, 'shape': 'vee', 'trajectory': 'racetrack'}
-    return [result('vee3_racetrack_damped', synthetic_run(own, error=own_error), own,
-                   **settings),
-            result('vee3_wedge_constants_racetrack',
-                   synthetic_run(weak, error=weak_error, rotation_rate=weak_rotation), weak,
-                   kind='constants', **settings)]
+    return (seeds('vee3_racetrack_damped',
+                  lambda seed: synthetic_run(own, error=own_error(seed)), own, **settings)
+            + seeds('vee3_wedge_constants_racetrack',
+                    lambda seed: synthetic_run(weak, error=weak_error(seed),
+                                               rotation_rate=weak_rotation), weak,
+                    kind='constants', **settings))
 
 
 def constant(value):
-    return lambda t: value + 0.0 * t
+    return lambda seed: (lambda t: value + 0.0 * t)
+
+
+def near_bound(seed):
+    # RMS within a few % of the 0.5 m bound, a different side for different seeds.
+    return lambda t: 0.5 * (1.0 + 0.03 * (seed - 2)) + 0.0 * t
 
 
 @pytest.mark.parametrize('weak_error, rotation, verdict', [
     (constant(1.0), 0.0, PASS),     # 20 % of the 5 m: lost
     (constant(0.1), 0.0, FAIL),     # 2 %: kept the shape
-    (lambda t: 0.49 + 0.1 * noise(60.0, 100.0, 8), 0.0, INCONCLUSIVE),  # RMS at 10 %
+    (near_bound, 0.0, INCONCLUSIVE),  # at the 10 %
     (constant(0.1), math.radians(8.0), PASS)])  # lengths kept, but it turned round
 def test_vee_claim_compares_with_a_stated_criterion(weak_error, rotation, verdict):
     claim = claims.claim_vee_constants(vee_runs(constant(0.05), weak_error, rotation))
     assert claim.verdict == verdict, claim.summary
+    assert 'used 6 of 6 runs' in claim.summary
 
 
 def test_vee_claim_fails_when_the_own_constants_lose_the_shape_too():
@@ -377,7 +403,8 @@ def test_a_needed_run_that_failed_makes_the_claim_incomplete_and_is_named():
 
 
 def test_a_vee_without_its_partner_in_the_matrix_is_incomplete():
-    runs = vee_runs(constant(0.05), constant(1.0))[1:]
+    runs = [run for run in vee_runs(constant(0.05), constant(1.0))
+            if run.base != 'vee3_racetrack_damped']
     claim = claims.claim_vee_constants(runs)
     assert claim.verdict == INCOMPLETE and 'not in this matrix' in claim.summary
 

@@ -14,6 +14,7 @@ this machine (the runner does both).
 
 import io
 import json
+import math
 import os
 import re
 import shutil
@@ -32,7 +33,7 @@ FORMATIONS = os.path.join(TOP, 'config', 'formations')
 # -- the matrix ------------------------------------------------------------------------
 
 def test_the_matrix_is_the_seeds_sixteen_runs_eight_tests_and_the_vee_controls():
-    runs = matrix.matrix_runs()
+    runs = matrix.matrix_runs(1)
     assert len({run.name for run in runs}) == len(runs) == 16 + 8 + 4
     main = {(r.trajectory, r.shape, r.robots, r.damping) for r in runs if r.kind == 'main'}
     assert len(main) == 16
@@ -50,8 +51,24 @@ def test_the_short_matrix_has_one_run_of_each_kind():
         assert {getattr(r, attribute) for r in runs} == every, attribute
 
 
-def test_generated_experiments_validate_and_carry_the_clock(tmp_path):
+def test_every_run_is_repeated_with_other_initial_errors(tmp_path):
     runs = matrix.matrix_runs()
+    assert len(runs) == 28 * matrix.SEEDS
+    first = {run.name: run for run in runs if run.seed == 1}
+    for run in runs:
+        assert run.base in first
+        assert run.name == (run.base if run.seed == 1 else f'{run.base}_seed{run.seed}')
+    chosen = [run for run in runs if run.base == 'vee5_racetrack_damped']
+    paths = matrix.write_experiments(chosen, str(tmp_path))
+    starts = [load_experiment(paths[run.name]).initial_errors for run in chosen]
+    assert len({tuple(sorted(errors.items())) for errors in starts}) == matrix.SEEDS
+    for errors in starts:  # the same distance from their places, other directions
+        for dx, dy in errors.values():
+            assert math.hypot(dx, dy) == pytest.approx(experiment.DEFAULT_ERROR, abs=2e-3)
+
+
+def test_generated_experiments_validate_and_carry_the_clock(tmp_path):
+    runs = matrix.matrix_runs(1)
     paths = matrix.write_experiments(runs, str(tmp_path), short=False, clock=None)
     for run in runs:
         loaded = load_experiment(paths[run.name])
@@ -82,6 +99,8 @@ def test_a_schema_without_the_clock_key_falls_back_to_real_time(monkeypatch):
 
 @pytest.mark.parametrize('args, message', [
     (['--jobs', '0'], '--jobs must be >= 1'),
+    (['--seeds', '0'], '--seeds must be >= 1'),
+    (['--safety-margin', '-1'], '--safety-margin must be a number >= 0'),
     (['--only', 'nosuchrun'], 'no run of the matrix matches'),
     (['--clock', 'sundial'], 'invalid choice'),
     (['--engine', 'warp'], 'invalid choice'),

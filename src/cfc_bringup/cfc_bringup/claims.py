@@ -4,10 +4,11 @@ The seed's claims, checked on the runs of a matrix (`report`).
 Every claim says which runs it needs, uses those it can read and names the others: a
 needed run that failed or whose bag cannot be read makes the claim INCOMPLETE, never a
 pass on what is left. Every "settled" measure uses the run's one cruise window
-(`settling.RULE`). A claim that compares two runs, or a run with a bound, gives the
-effect with its 95 % block-bootstrap interval (`uncertainty`) and says PASS only when the
-interval is beyond the bound, FAIL when it is beyond it the other way, and INCONCLUSIVE
-when the interval contains it.
+(`settling.RULE`, which the report states once, above the claims). A claim that
+compares runs gives the effect in each seed (the runs alike but for their initial errors)
+and its mean with the 95 % interval over the seeds (`uncertainty`), and says PASS only
+when the interval is beyond the bound, FAIL when it is beyond it the other way, and
+INCONCLUSIVE when the interval contains it.
 
 Verdicts: PASS, FAIL, INCONCLUSIVE, INCOMPLETE, NOT CHECKED (short mode, or none of the
 runs it needs is in the matrix).
@@ -18,10 +19,11 @@ from functools import cached_property
 import math
 
 from cfc_core.energy import ORIENTATION_HELD, ORIENTATION_ROTATED
+import numpy as np
 
 from . import uncertainty
-from .analysis import free_length_error_rms, run_window
-from .settling import detrended, RULE, SHAPE_TOLERANCE
+from .analysis import run_window
+from .settling import detrended, SHAPE_TOLERANCE
 from .uncertainty import FAIL, INCONCLUSIVE, PASS
 
 INCOMPLETE, NOT_CHECKED = 'INCOMPLETE', 'NOT CHECKED'
@@ -59,9 +61,20 @@ class RunResult:
         """Why the run cannot be used (None if it can)."""
         if self.usable:
             return None
-        if self.entry['status'] not in ENDED:
-            return f'the run {self.entry["status"]}'
+        status = self.entry['status']
+        if status not in ENDED:
+            return status if status.startswith('not ') else f'the run {status}'
         return self.error or 'no data'
+
+    @property
+    def seed(self):
+        """Return which initial errors the run started with (1: the experiments' default)."""
+        return self.entry.get('seed', 1)
+
+    @property
+    def base(self):
+        """Return the name of the run's seed-1 run (its own for seed 1)."""
+        return self.entry.get('base') or self.name
 
     @property
     def torsional_constant(self):
@@ -135,34 +148,17 @@ def _checked(title, method, needed, verdict, summary, rows, columns):
     return Claim(title, verdict, summary, method, rows, columns, used, len(needed))
 
 
-def _grid_values(data, values, window, start=None, end=None):
-    """Return ``values`` (at the energy samples) on the bootstrap grid over the window."""
-    t = data.energy_t - data.start_time
-    return uncertainty.on_grid(t, values, window.start if start is None else start,
-                               window.end if end is None else end)
-
-
-def settled_energy_estimate(run):
-    """Return the `Estimate` of the mean potential energy over the run's cruise window."""
-    window = run.window
-    if not window.settled:
-        return None
-    return uncertainty.bootstrap(uncertainty.mean,
-                                 _grid_values(run.data, run.data.potential_energy, window))
-
-
 def claim_settled_energy(results, short=False):
     """Check that on the straight line the settled energy is at most a 1 % strain's."""
     tolerance = f'{100 * SHAPE_TOLERANCE:g} %'
-    method = ('For every main run on the straight line: the mean of the eq. 4-42 potential '
-              'energy over the cruise window, with its 95 % block-bootstrap interval, '
-              'against the energy of the same springs with every edge stretched by '
-              f'{tolerance} of its desired length (sum of k ({SHAPE_TOLERANCE:g} DL)^2 / 2; '
-              'each k read back from the bag): "tends toward zero" means down to the '
-              f'energy of a shape held within {tolerance}. The peak is not the scale: it is '
-              'the start transient, set by the chosen initial errors. PASS for a run when the '
-              'interval is below that energy, FAIL when above it or when the run never '
-              f'settled. The window: {RULE}.')
+    method = ('For every main run on the straight line, each seed: the mean of the eq. 4-42 '
+              'potential energy over the cruise window, against the energy of the same '
+              f'springs with every edge stretched by {tolerance} of its desired length (sum '
+              f'of k ({SHAPE_TOLERANCE:g} DL)^2 / 2; each k read back from the bag): "tends '
+              'toward zero" means down to the energy of a shape held within '
+              f'{tolerance}. The peak is not the scale: it is the start transient, set by '
+              'the chosen initial errors. PASS for a run when its mean is below that '
+              'energy; FAIL when above it or when the run never settled.')
     title = (f'Straight line: the settled potential energy is at most that of a shape held '
              f'within {tolerance}')
     needed = [r for r in results if r.entry['kind'] == 'main'
@@ -172,28 +168,24 @@ def claim_settled_energy(results, short=False):
     rows, verdicts = [], []
     for run in (r for r in needed if r.usable):
         m = run.metrics
-        estimate = settled_energy_estimate(run)
-        limit = m['strain_energy']
-        verdict = (FAIL if estimate is None or limit is None
-                   else uncertainty.below(estimate, limit))
+        mean, limit = m['potential_energy_mean_cruise'], m['strain_energy']
+        verdict = PASS if mean is not None and limit is not None and mean <= limit else FAIL
         verdicts.append(verdict)
         rows.append([run.name, _number(m['settling_time'], 1), _number(m['cruise_end'], 1),
-                     estimate.text(5) if estimate else 'did not settle',
+                     _number(mean, 5) if mean is not None else 'did not settle',
                      _number(limit, 5), _number(m['potential_energy_peak']), verdict])
     verdict = uncertainty.combine(verdicts)
-    summary = (f'{verdicts.count(PASS)} PASS, {verdicts.count(FAIL)} FAIL, '
-               f'{verdicts.count(INCONCLUSIVE)} INCONCLUSIVE')
+    summary = f'{verdicts.count(PASS)} of {len(verdicts)} runs within the bound'
     return _checked(title, method, needed, verdict, summary, rows,
-                    ('run', 'settled at [s]', 'stop at [s]',
-                     'PE mean, cruise [J] [95 % interval]', f'PE at {tolerance} strain [J]',
-                     'PE peak (start) [J]', 'verdict'))
+                    ('run', 'settled at [s]', 'stop at [s]', 'PE mean, cruise [J]',
+                     f'PE at {tolerance} strain [J]', 'PE peak (start) [J]', 'verdict'))
 
 
 def claim_torsion(results, short=False):
     """Check that the shape rotates with k_t = 0 and is held with k_t > 0 (the tests' bounds)."""
     held, rotated = math.degrees(ORIENTATION_HELD), math.degrees(ORIENTATION_ROTATED)
-    method = ('For every preliminary test (Tables 4-1, 4-2; the 3-robot wedge): the '
-              'orientation error is the rotation about the leader that best maps the '
+    method = ('For every preliminary test (Tables 4-1, 4-2; the 3-robot wedge), each seed: '
+              'the orientation error is the rotation about the leader that best maps the '
               "desired offsets of the followers, turned by the leader's heading, onto "
               'their actual offsets (least squares, `cfc_core.energy.orientation_error`'
               '), evaluated at 10 Hz from the recorded poses and unwrapped. The bounds are '
@@ -205,7 +197,7 @@ def claim_torsion(results, short=False):
               'the claim. The table also gives the growth of the error (mean |error| over the '
               'last 20 s less over the first 20 s after the start). The tests run on the '
               "racetrack, whose corners swing the shape; the tests' bounds are for a shape "
-              f'that is held, not one that lags a turn. The window: {RULE}.')
+              'that is held, not one that lags a turn.')
     title = 'k_t = 0: the shape rotates about the leader; k_t > 0: its orientation is held'
     needed = [r for r in results if r.entry['kind'] == 'preliminary']
     if short or not needed:
@@ -234,17 +226,37 @@ def claim_torsion(results, short=False):
                      _degrees(m['orientation_error_drift']),
                      f'>= {rotated:g}' if free else f'< {held:g} (cruise)', why, verdict])
     verdict = uncertainty.combine(verdicts)
-    summary = (f'{verdicts.count(PASS)} of {len(verdicts)} tests within their bounds '
+    summary = (f'{verdicts.count(PASS)} of {len(verdicts)} runs within their bounds '
                f'(k_t = 0: reach {rotated:g} deg; k_t > 0: within {held:g} deg)')
     return _checked(title, method, needed, verdict, summary, rows,
-                    ('test', 'k_t [N m/rad]', 'largest abs. error [deg]',
+                    ('run', 'k_t [N m/rad]', 'largest abs. error [deg]',
                      'largest in the cruise [deg]', 'growth [deg]', 'bound [deg]', 'found',
                      'verdict'))
 
 
+def replicates(results):
+    """Return base name -> its runs, one per seed, in the order of their seeds."""
+    groups = {}
+    for run in sorted(results, key=lambda r: r.seed):
+        groups.setdefault(run.base, []).append(run)
+    return groups
+
+
+def _paired(first, second, groups):
+    """Return [(a, b)] of the runs of ``first`` and ``second`` with the same seed, and all."""
+    mine = {run.seed: run for run in groups.get(first.base, [first])}
+    theirs = {run.seed: run for run in groups.get(second.base, [second])}
+    seeds = sorted(set(mine) | set(theirs))
+    missing = [RunResult({'name': f'{base}_seed{seed}', 'status': 'not in this matrix'})
+               for seed in seeds for base, runs in ((first.base, mine), (second.base, theirs))
+               if seed not in runs]
+    pairs = [(mine[seed], theirs[seed]) for seed in seeds if seed in mine and seed in theirs]
+    return pairs, list(mine.values()) + list(theirs.values()) + missing
+
+
 def damping_pairs(results):
-    """Return (without, with) pairs of runs alike in all but their dampers."""
-    runs = [r for r in results if r.formation is not None]
+    """Return (without, with) pairs of runs (seed 1) alike in all but their dampers."""
+    runs = [r for r in results if r.formation is not None and r.seed == 1]
     pairs = []
     for without in runs:
         if without.damping_constant > 0.0:
@@ -257,29 +269,30 @@ def damping_pairs(results):
 
 def oscillation_ratio(without, damped):
     """
-    Return the `Estimate` of the damped run's energy oscillation over the undamped one's.
+    Return the damped run's energy oscillation over the undamped one's, or None.
 
-    Both over the same window (the later settling to the earlier stop), the oscillation
-    the RMS of the detrended energy (`settling.detrended`), the two resampled with the
-    same blocks. None if either never settled or they share no window.
+    Both over the window they share (the later settling to the earlier stop), the
+    oscillation the RMS of the detrended energy (`settling.detrended`). None if either
+    never settled or they share no window.
     """
     first, second = without.window, damped.window
-    if not (first.settled and second.settled):
+    if not (first.settled and second.settled) or min(first.end, second.end) <= max(
+            first.start, second.start):
         return None
     start, end = max(first.start, second.start), min(first.end, second.end)
-    if end - start < 2.0 * uncertainty.BLOCK:
-        return None
-    residuals = []
+    values = []
     for run in (without, damped):
         grid, residual = detrended(run.data.energy_t - run.data.start_time,
                                    run.data.potential_energy)
-        residuals.append(uncertainty.on_grid(grid, residual, start, end))
-    return uncertainty.bootstrap(
-        lambda a, b: uncertainty.rms(b) / uncertainty.rms(a), *residuals)
+        inside = (grid >= start) & (grid <= end)
+        if not inside.any():
+            return None
+        values.append(math.sqrt(float(np.mean(residual[inside] ** 2))))
+    return values[1] / values[0] if values[0] > 0.0 else None
 
 
 def claim_damping(results, short=False):
-    """Check that damping lowers the potential energy's oscillation, beyond its uncertainty."""
+    """Check that damping lowers the potential energy's oscillation, beyond its spread."""
     method = ('Runs are paired when they are alike in all but their dampers (same '
               'trajectory, places, springs and torsional springs; one without dampers '
               'acting, one with): the 8 main pairs, the preliminary tests 1 -> 5 and 1 -> 6, '
@@ -292,63 +305,63 @@ def claim_damping(results, short=False):
               'velocities are not meant to remove; the energy rather than the decay rate of '
               'the free-length error after a disturbance, because the only disturbance in '
               "these runs is the start, which overlaps the leader's acceleration. The effect "
-              'is the ratio with / without, with its 95 % paired block-bootstrap interval '
-              f'({uncertainty.BLOCK:g} s blocks, {uncertainty.RESAMPLES} resamples): PASS when '
-              'the whole interval is below 1, FAIL when above, INCONCLUSIVE otherwise; the '
-              f'claim passes when every pair does. The window: {RULE}.')
+              'of a pair is the ratio with / without in each seed (the same initial errors on '
+              'both sides), and its geometric mean over the seeds with the 95 % Student t '
+              'interval: PASS when the whole interval is below 1, FAIL when above, '
+              'INCONCLUSIVE otherwise; the claim passes when every pair does.')
     title = "Damping lowers the potential energy's oscillation"
     pairs = damping_pairs(results)
     if short or not pairs:
         return Claim(title, NOT_CHECKED, _why_not(short), method)
-    rows, verdicts = [], []
+    groups = replicates(results)
+    rows, verdicts, needed = [], [], []
     for without, damped in pairs:
-        if not (without.usable and damped.usable):
-            continue
-        estimate = oscillation_ratio(without, damped)
-        verdict = INCONCLUSIVE if estimate is None else uncertainty.below(estimate, 1.0)
+        seeded, runs = _paired(without, damped, groups)
+        needed += runs
+        usable = [(a, b) for a, b in seeded if a.usable and b.usable]
+        ratios = [oscillation_ratio(a, b) for a, b in usable]
+        estimate = uncertainty.over_runs(ratios)
+        verdict = uncertainty.below(estimate, 1.0)
         verdicts.append(verdict)
-        rows.append([without.name, damped.name,
-                     _number(without.metrics['potential_energy_oscillation_cruise'], 4),
-                     _number(damped.metrics['potential_energy_oscillation_cruise'], 4),
-                     estimate.text(3) if estimate else 'no common settled window', verdict])
+        rows.append([without.name, damped.name, ', '.join(_number(r, 3) for r in ratios),
+                     estimate.text(3), verdict])
     verdict = uncertainty.combine(verdicts)
     summary = (f'{len(pairs)} pairs: {verdicts.count(PASS)} PASS, {verdicts.count(FAIL)} '
                f'FAIL, {verdicts.count(INCONCLUSIVE)} INCONCLUSIVE')
-    needed = list({id(r): r for pair in pairs for r in pair}.values())
-    return _checked(title, method, needed, verdict, summary, rows,
-                    ('without dampers', 'with dampers', 'oscillation without [J]',
-                     'oscillation with [J]', 'ratio with / without [95 % interval]',
-                     'verdict'))
+    return _checked(title, method, _unique(needed), verdict, summary, rows,
+                    ('without dampers', 'with dampers', 'ratio with / without, per seed',
+                     'mean [95 % interval]', 'verdict'))
 
 
-def shape_error(run):
-    """Return the `Estimate` of the free-length error RMS over the run's cruise window [m]."""
-    window = run.window
-    if not window.settled:
-        return None
-    errors = free_length_error_rms(run.data)
-    return uncertainty.bootstrap(uncertainty.rms, _grid_values(run.data, errors, window))
+def _unique(runs):
+    return list({run.name: run for run in runs}.values())
 
 
-def shape_lost(run):
+def shape_lost(runs):
     """
-    Return (verdict, estimate, reason): whether ``run`` could not maintain its shape.
+    Return (verdict, estimate, reason): whether the seeds of a run lost their shape.
 
-    PASS (lost) when its cruise free-length error RMS is above `SHAPE_LOST` of the mean
-    desired length beyond its interval, or the shape turned `TURNED_ROUND` about the
-    leader in the cruise; FAIL (kept) when the interval is below it and it did not turn
-    round; INCONCLUSIVE otherwise.
+    PASS (lost) when every seed turned `TURNED_ROUND` about the leader after the start, or
+    their cruise free-length error RMS over `SHAPE_LOST` of the mean desired length is
+    above 1 beyond its interval; FAIL (kept) when that is below 1 beyond its interval and
+    no seed turned round; INCONCLUSIVE otherwise.
     """
-    m = run.metrics
-    estimate = shape_error(run)
-    limit = SHAPE_LOST * (m['mean_desired_length'] or math.nan)
-    turned = m['orientation_error_max_cruise']
-    if turned is not None and turned >= TURNED_ROUND:
-        return PASS, estimate, f'turned {_degrees(turned)} deg about the leader'
-    if estimate is None:
-        return INCONCLUSIVE, None, 'never settled'
-    verdict = uncertainty.above(estimate, limit)
-    return verdict, estimate, f'FLE RMS {estimate.text(3)} m against {_number(limit, 3)} m'
+    turned = [run.metrics['orientation_error_max'] or 0.0 for run in runs]
+    if runs and all(angle >= TURNED_ROUND for angle in turned):
+        return PASS, None, f'turned {_degrees(min(turned))} deg or more about the leader'
+    relative = [None if run.metrics['free_length_error_rms_cruise'] is None else
+                run.metrics['free_length_error_rms_cruise']
+                / (SHAPE_LOST * run.metrics['mean_desired_length']) for run in runs]
+    estimate = uncertainty.over_runs(relative)
+    verdict = uncertainty.above(estimate, 1.0)
+    reason = f'FLE RMS / bound {estimate.text(2)}'
+    if any(angle >= TURNED_ROUND for angle in turned):
+        reason += '; some seeds turned round'
+        verdict = PASS if verdict == PASS else INCONCLUSIVE
+    if None in relative:
+        reason += '; some seeds never settled'
+        verdict = INCONCLUSIVE if verdict == FAIL else verdict
+    return verdict, estimate, reason
 
 
 def claim_vee_constants(results, short=False):
@@ -356,61 +369,49 @@ def claim_vee_constants(results, short=False):
     lost = f'{100 * SHAPE_LOST:g} %'
     method = ("Each vee run with the wedge's constants (Table 5-2) is compared with the vee "
               'of the same size on the same trajectory with its own constants (Table 5-3), '
-              'both with damping. A run "could not maintain the shape" when, over its cruise '
-              'window, the RMS free-length error DL - |L| over all edges (a measure of the '
-              'shape that does not depend on the spring constants, unlike the energy) is '
-              f'above {lost} of the mean desired length beyond its 95 % block-bootstrap '
-              'interval, or the shape turned half round the leader (orientation error '
-              f'{math.degrees(TURNED_ROUND):g} deg: no lag in a corner does that). It kept '
-              'the shape when the interval is below that and it did not turn round. A pair '
+              'both with damping, seed by seed. A run "could not maintain the shape" when, '
+              'over its cruise window, the RMS free-length error DL - |L| over all edges (a '
+              'measure of the shape that does not depend on the spring constants, unlike the '
+              f'energy) is above {lost} of the mean desired length: its ratio to that bound, '
+              'geometric mean over the seeds with the 95 % Student t interval, above 1 beyond '
+              'the interval; or when every seed turned half round the leader at some time '
+              f'after the start (orientation error {math.degrees(TURNED_ROUND):g} deg: no '
+              'lag in a corner does that, and a shape that did was lost, whatever it '
+              'settled into). It '
+              'kept the shape when the interval is below 1 and no seed turned round. A pair '
               "PASSES when the wedge's constants lost the shape and the vee's own kept it, "
-              'FAILS when either is the other way, and is INCONCLUSIVE otherwise. The table '
-              "also gives the ratio of the two runs' errors over their common window. The "
-              f'window: {RULE}.')
+              'FAILS when either is the other way, and is INCONCLUSIVE otherwise.')
     title = "The vee needs the stiffer constants (with the wedge's it cannot keep its shape)"
     by_name = {r.name: r for r in results}
-    pairs, needed = [], []
+    groups = replicates(results)
+    pairs = []
     for run in results:
-        if run.entry['kind'] == 'constants':
+        if run.entry['kind'] == 'constants' and run.seed == 1:
             own_name = f'vee{run.entry["robots"]}_{run.entry["trajectory"]}_damped'
             own = by_name.get(own_name) or RunResult(
-                {'name': own_name, 'status': 'not in this matrix', 'damping': True,
-                 'kind': 'main', 'trajectory': run.entry['trajectory']})
+                {'name': own_name, 'status': 'not in this matrix'})
             pairs.append((own, run))
-            needed += [own, run]
     if short or not pairs:
         return Claim(title, NOT_CHECKED, _why_not(short), method)
-    rows, verdicts = [], []
+    rows, verdicts, needed = [], [], []
     for own, weak in pairs:
-        if not (own.usable and weak.usable):
+        seeded, runs = _paired(own, weak, groups)
+        needed += runs
+        usable = [(a, b) for a, b in seeded if a.usable and b.usable]
+        if not usable:
             continue
-        weak_lost, _, weak_why = shape_lost(weak)
-        own_lost, _, own_why = shape_lost(own)
+        weak_lost, _, weak_why = shape_lost([b for _, b in usable])
+        own_lost, _, own_why = shape_lost([a for a, _ in usable])
         own_kept = {PASS: FAIL, FAIL: PASS}.get(own_lost, INCONCLUSIVE)
         verdict = uncertainty.combine([weak_lost, own_kept])
         verdicts.append(verdict)
-        ratio = _error_ratio(own, weak)
-        rows.append([own.name, weak.name, own_why, weak_why,
-                     ratio.text(2) if ratio else '-', verdict])
+        rows.append([own.name, weak.name, own_why, weak_why, verdict])
     verdict = uncertainty.combine(verdicts)
     summary = (f'{len(pairs)} pairs: {verdicts.count(PASS)} PASS, {verdicts.count(FAIL)} '
                f'FAIL, {verdicts.count(INCONCLUSIVE)} INCONCLUSIVE')
-    return _checked(title, method, list({id(r): r for r in needed}.values()), verdict,
-                    summary, rows,
+    return _checked(title, method, _unique(needed), verdict, summary, rows,
                     ('own constants', "wedge's constants", 'own: shape', "wedge's: shape",
-                     "FLE RMS wedge's / own [95 % interval]", 'verdict'))
-
-
-def _error_ratio(own, weak):
-    first, second = own.window, weak.window
-    if not (first.settled and second.settled):
-        return None
-    start, end = max(first.start, second.start), min(first.end, second.end)
-    if end - start < 2.0 * uncertainty.BLOCK:
-        return None
-    series = [_grid_values(run.data, free_length_error_rms(run.data), None, start, end)
-              for run in (own, weak)]
-    return uncertainty.bootstrap(lambda a, b: uncertainty.rms(b) / uncertainty.rms(a), *series)
+                     'verdict'))
 
 
 def claim_clearance(results, short=False, safety_margin=SAFETY_MARGIN):

@@ -118,11 +118,18 @@ class Experiment:
         return poses
 
 
-def _default_errors(formation):
-    # A fixed pattern, different per follower, so runs are repeatable.
+def seeded_errors(formation, seed=1):
+    """
+    Return follower -> (dx, dy): start offsets of DEFAULT_ERROR metres, one pattern per seed.
+
+    Seed 1 is the default of an experiment without ``initial_errors``: a fixed pattern of
+    directions, different per follower. Another seed turns each follower's direction by
+    a multiple of the golden angle, so that the seeds of one experiment start the same
+    distance from their places in other directions (the matrix's repetitions).
+    """
     errors = {}
     for index, name in enumerate(formation.followers):
-        angle = 2.0 * math.pi * (index * 0.382 + 0.1)
+        angle = 2.0 * math.pi * (index * 0.382 + 0.1 + 0.618 * (seed - 1) * (index + 1))
         errors[name] = (round(DEFAULT_ERROR * math.cos(angle), 3),
                         round(DEFAULT_ERROR * math.sin(angle), 3))
     return errors
@@ -223,7 +230,7 @@ def load_experiment(path, top=None):
 
     errors = document.get('initial_errors')
     if errors is None:
-        errors = _default_errors(formation)
+        errors = seeded_errors(formation)
     elif not isinstance(errors, dict):
         raise ValueError(f'{path}: initial_errors must map followers to [dx, dy]')
     checked = {}

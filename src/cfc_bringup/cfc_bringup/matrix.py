@@ -1,7 +1,7 @@
 """
 The seed's experiments in one command: every run of the matrix, side by side, and a report.
 
-    scripts/cfc-matrix [--output DIR] [--jobs N] [--short] [--only NAME ...]
+    scripts/cfc-matrix [--output DIR] [--jobs N] [--short] [--only NAME ...] [--seeds N]
                        [--engine direct|ros] [--clock lockstep|realtime] [--retries N]
                        [--safety-margin M] [--overwrite] [--list]
     scripts/cfc-matrix --resume DIR [--jobs N] [--retries N]
@@ -15,7 +15,12 @@ The matrix (`matrix_runs`):
 - constants (4 runs, not in the seed): the vee of 3 and 5 robots with the wedge's
   constants (``config/formations/vee*_wedge_constants.yaml``) on both trajectories, with
   damping, beside the vee with its own: the seed's claim that the vee needs the stiffer
-  constants.
+  constants;
+- and each of those again with other initial errors (``--seeds N``, default 3: the run
+  ``<name>`` starts with the experiments' default errors, ``<name>_seed2`` ... with
+  `experiment.seeded_errors`, the same 0.3 m in other directions), so that the claims
+  that compare runs can give the spread of their effect over the runs' only source of
+  variation.
 
 Each run is an experiment file written to ``DIR/experiments/<name>.yaml`` and run by
 ``python -m cfc_bringup.run_main`` (what ``scripts/cfc-run`` runs) into
@@ -40,7 +45,7 @@ matrix are findings, stated in the report; they do not change the exit code.
 """
 
 import argparse
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 import fnmatch
 import json
 import math
@@ -52,11 +57,12 @@ import subprocess
 import sys
 import time
 
+from cfc_core.formation import load_formation
 import yaml
 
 from . import experiment as experiment_schema
 from .claims import SAFETY_MARGIN
-from .experiment import ENGINES, load_experiment
+from .experiment import ENGINES, load_experiment, seeded_errors
 from .paths import project_root
 
 TOP = project_root()
@@ -71,6 +77,7 @@ CRUISE_SPEED = 2.5  # [m/s], as config/experiments/: below the terminal speed 3.
 # Simulated seconds; the leader is done after about 68 s (straight) and 138 s (racetrack).
 TIME_LIMITS = {'straight': 120.0, 'racetrack': 240.0}
 SHORT_TIME = 4.0  # [s] simulated per run with --short
+SEEDS = 3  # runs of each experiment, with different initial errors
 # One run of each kind: both trajectories, both shapes and sizes, with and without
 # damping, a preliminary test without torsional springs and dampers and one with both,
 # and a vee with the wedge's constants.
@@ -108,6 +115,10 @@ class MatrixRun:
         ``table 4-2``.
     test : int or None
         The preliminary test's number (Tables 4-1, 4-2).
+    seed : int
+        Which initial errors (`experiment.seeded_errors`): 1 the default.
+    base : str
+        The name of the run with seed 1 (the same as ``name`` for it).
 
     """
 
@@ -120,10 +131,22 @@ class MatrixRun:
     robots: int
     constants: str
     test: int = None
+    seed: int = 1
+    base: str = None
+
+    def __post_init__(self):
+        if self.base is None:
+            object.__setattr__(self, 'base', self.name)
 
 
-def matrix_runs():
-    """Return every run of the matrix, in the order of the seed's figures."""
+def matrix_runs(seeds=SEEDS):
+    """Return every run of the matrix, in the order of the seed's figures, then its seeds."""
+    runs = _seed_runs()
+    return runs + [replace(run, name=f'{run.name}_seed{seed}', seed=seed)
+                   for seed in range(2, seeds + 1) for run in runs]
+
+
+def _seed_runs():
     runs = []
     for trajectory in TRAJECTORIES:
         for damping in (False, True):
@@ -189,6 +212,10 @@ def experiment_document(run, short=False, clock=None, engine='ros'):
         'cruise_speed': CRUISE_SPEED,
         'time_limit': SHORT_TIME if short else TIME_LIMITS[run.trajectory],
     }
+    if run.seed != 1:
+        formation = load_formation(document['formation'])
+        document['initial_errors'] = {name: list(offset) for name, offset in
+                                      seeded_errors(formation, run.seed).items()}
     if engine == 'direct':
         document['engine'] = 'direct'
     elif clock is not None:
@@ -529,6 +556,10 @@ def _arguments():
                              f'(the CI smoke test)')
     parser.add_argument('--only', nargs='+', metavar='NAME',
                         help='only the runs matching these names (shell patterns)')
+    parser.add_argument('--seeds', type=int, default=SEEDS, metavar='N',
+                        help='runs of each experiment with different initial errors, for '
+                             'the spread of the compared claims (default: %(default)s; '
+                             'with --short: 1)')
     parser.add_argument('--engine', choices=ENGINES, default='direct',
                         help='direct (every core in one process per run) or ros (the nodes '
                              'over DDS) (default: %(default)s)')
@@ -568,10 +599,12 @@ def main():
                       '(use --engine ros for real time)')
     if args.retries < 0:
         return refuse(f'--retries must be >= 0, not {args.retries}')
+    if args.seeds < 1:
+        return refuse(f'--seeds must be >= 1, not {args.seeds}')
     if not (math.isfinite(args.safety_margin) and args.safety_margin >= 0.0):
         return refuse(f'--safety-margin must be a number >= 0, not {args.safety_margin}')
     try:
-        runs = select_runs(matrix_runs(), args.only, args.short)
+        runs = select_runs(matrix_runs(1 if args.short else args.seeds), args.only, args.short)
     except ValueError as error:
         return refuse(str(error))
     if args.list:
@@ -646,6 +679,7 @@ def _start(args, runs):
                 'jobs': args.jobs,
                 'retries': args.retries, 'clock_note': note,
                 'safety_margin': args.safety_margin,
+                'seeds': 1 if args.short else args.seeds,
                 'date': time.strftime('%Y-%m-%d %H:%M:%S')}
     return folder, [Job(run, files[run.name], folder) for run in runs], settings
 
@@ -658,7 +692,7 @@ def _resume(args):
     folder = os.path.abspath(args.resume)
     with open(os.path.join(folder, 'matrix.json')) as handle:
         record = json.load(handle)
-    known = {run.name: run for run in matrix_runs()}
+    known = {run.name: run for run in matrix_runs(record.get('seeds', 1))}
     for entry in record['runs']:
         if entry['name'] not in known:
             raise ValueError(f'{folder}: run {entry["name"]!r} is not in this matrix')

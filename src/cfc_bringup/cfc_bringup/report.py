@@ -14,6 +14,7 @@ that need the run are INCOMPLETE and name it.
 """
 
 import argparse
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 import json
 import math
@@ -54,37 +55,47 @@ class Report:
     figures: list
 
 
-def load_results(folder):
+def load_results(folder, jobs=None):
     """
     Read ``matrix.json`` and every run's bag; return (matrix record, [RunResult]).
 
     Each run's formation comes from its experiment file (written before the run, so known
     even for a run that failed), else from its run folder. A run whose bag is missing or
-    cannot be read keeps its error, which the claims that need it name.
+    cannot be read keeps its error, which the claims that need it name. The bags are read
+    ``jobs`` at a time (default: one per core).
     """
     with open(os.path.join(folder, 'matrix.json')) as handle:
         record = json.load(handle)
     if not isinstance(record, dict) or not isinstance(record.get('runs'), list):
         raise ValueError('matrix.json: not a matrix record (no list of runs)')
-    results = []
     for entry in record['runs']:
-        result = RunResult(entry)
-        run_folder = os.path.join(folder, entry['folder'])
-        bag = os.path.join(run_folder, 'bag')
-        result.formation = _experiment_formation(folder, entry) or run_formation(bag)
-        if not os.path.isfile(os.path.join(bag, 'metadata.yaml')):
-            result.error = f'no complete bag: {os.path.relpath(bag, folder)}'
-            results.append(result)
-            continue
-        try:
-            result.data = read_run(bag)
-            result.metrics = claim_metrics(result.data, result.formation, run_vehicle(bag))
-        except Exception as error:  # noqa: B902 (a corrupt bag raises what its reader does)
-            result.data = None
-            result.error = (f'bag unreadable: {os.path.relpath(bag, folder)} '
-                            f'({type(error).__name__}: {error})')
-        results.append(result)
+        if not isinstance(entry, dict) or not {'name', 'folder', 'status'} <= set(entry):
+            raise ValueError('matrix.json: a run without its name, folder and status')
+    jobs = jobs or os.cpu_count() or 1
+    if jobs > 1 and len(record['runs']) > 1:
+        with ProcessPoolExecutor(jobs) as pool:
+            results = list(pool.map(_load_run, [folder] * len(record['runs']),
+                                    record['runs']))
+    else:
+        results = [_load_run(folder, entry) for entry in record['runs']]
     return record, results
+
+
+def _load_run(folder, entry):
+    result = RunResult(entry)
+    bag = os.path.join(folder, entry['folder'], 'bag')
+    result.formation = _experiment_formation(folder, entry) or run_formation(bag)
+    if not os.path.isfile(os.path.join(bag, 'metadata.yaml')):
+        result.error = f'no complete bag: {os.path.relpath(bag, folder)}'
+        return result
+    try:
+        result.data = read_run(bag)
+        result.metrics = claim_metrics(result.data, result.formation, run_vehicle(bag))
+    except Exception as error:  # noqa: B902 (a corrupt bag raises what its reader does)
+        result.data = None
+        result.error = (f'bag unreadable: {os.path.relpath(bag, folder)} '
+                        f'({type(error).__name__}: {error})')
+    return result
 
 
 def _experiment_formation(folder, entry):
@@ -113,7 +124,7 @@ def _degrees(value):
 def draw_figures(results, folder):
     """Draw the report's figures into ``folder``; return [(file name, caption)]."""
     os.makedirs(folder, exist_ok=True)
-    ok = _ok(results)
+    ok = [run for run in _ok(results) if run.seed == 1]  # the other seeds are in the tables
     figures = []
 
     def save(name, caption, draw):
@@ -266,11 +277,21 @@ def render(record, results, claims, figures):
                   'seconds each. Only the claims that make sense for a few seconds are '
                   'checked; the others need the full matrix (`scripts/cfc-matrix`).', '']
     lines += ["Every number and figure below comes from the runs' bags (`runs/<run>/bag`), "
-              "the runs' `config.yaml` giving the formation and the settling time; the "
-              'figures are drawn by the code of `scripts/cfc-bag plot` and '
-              '`scripts/cfc-bag compare`, and the command under each figure redraws it. '
-              "Run it from this folder with the repository's `scripts/` on the path.", '',
+              "each run's experiment file giving its formation and its `config.yaml` its "
+              'vehicle parameters; the figures are drawn by the code of `scripts/cfc-bag '
+              'plot` and `scripts/cfc-bag compare`, and the command under each figure '
+              "redraws it. Run it from this folder with the repository's `scripts/` on the "
+              'path.', '',
               '## Claims of the seed', '',
+              f"**Settling**, one rule for every run and claim: {RULE}. Each run's settling "
+              'time and window are in the metrics table below.', '',
+              '**Verdicts**: PASS or FAIL when the measure, with its 95 % interval over the '
+              'seeds where it compares runs, is beyond its bound one way or the other; '
+              'INCONCLUSIVE when the interval contains the bound; INCOMPLETE when a run the '
+              'claim needs failed or its bag cannot be read (named; the verdict on the rest '
+              'is given, not taken); NOT CHECKED when the matrix holds none of the runs it '
+              'needs, or in short mode. Each claim says how many runs it used of how many it '
+              'needs.', '',
               '| claim | result | numbers |', '|---|---|---|']
     lines += [f'| {c.title} | **{c.verdict}** | {c.summary} |' for c in claims]
     for claim in claims:

@@ -1,16 +1,17 @@
 """
-Uncertainty of a measure over a time window, and verdicts that respect it.
+Uncertainty of a measure over repeated runs, and verdicts that respect it.
 
-The samples of a run are not independent (a follower's error at one instant says much
-about the next), so the uncertainty of a mean or an RMS over a window is estimated by
-the circular block bootstrap (Politis and Romano 1992): the window is cut into blocks
-longer than the signal's memory, resampled with replacement, and the statistic
-recomputed on every resample; the percentiles of those give the interval. Two runs of a
-pair are resampled with the same blocks (they drive the same path at the same times), so
-what they share cancels in their ratio.
+The runs are deterministic: a run's only source of variation is its initial state, the
+small spacing errors it starts with (seed ch. 6). So a measure's uncertainty is its
+spread over runs alike in all but those errors (the matrix's seeds,
+`cfc_bringup.matrix`): the Student t interval of the mean over the n runs. The samples
+within one run are not replicates (one trajectory, every instant tied to the last), and
+resampling blocks of a window whose transient decays misstates it: on the straight
+line's damping pairs the block bootstrap's percentile and basic intervals did not even
+agree on which side of the estimate the uncertainty lies.
 
-Free of ROS; numpy only. The generator is seeded: a report is the same every time it is
-written from the same bags.
+A positive measure (a ratio, an RMS) is averaged on the log scale, so its interval stays
+positive and a ratio and its inverse get mirrored intervals. Free of ROS; numpy only.
 """
 
 from dataclasses import dataclass
@@ -19,79 +20,111 @@ import math
 import numpy as np
 
 PASS, FAIL, INCONCLUSIVE = 'PASS', 'FAIL', 'INCONCLUSIVE'
-BLOCK = 5.0  # [s] bootstrap block: longer than a follower's response to a corner
-RATE = 20.0  # [Hz] grid the windows are resampled on for the bootstrap
-RESAMPLES = 1000
 CONFIDENCE = 0.95
-SEED = 20261215
 
 
 @dataclass(frozen=True)
 class Estimate:
-    """A measure over a window with its bootstrap interval (``low`` .. ``high``)."""
+    """A measure over n runs: its mean and the interval ``low`` .. ``high``."""
 
     value: float
     low: float
     high: float
+    n: int
 
     def text(self, digits=3, scale=1.0):
         """Return 'value [low, high]' with ``digits`` decimals, times ``scale``."""
         if not math.isfinite(self.value):
             return '-'
+        if not (math.isfinite(self.low) and math.isfinite(self.high)):
+            return f'{self.value * scale:.{digits}f} [one run]'
         return (f'{self.value * scale:.{digits}f} [{self.low * scale:.{digits}f}, '
                 f'{self.high * scale:.{digits}f}]')
 
 
-def on_grid(t, values, start, end, rate=RATE):
-    """Return ``values`` (sampled at times ``t``) interpolated on a grid over [start, end]."""
-    grid = np.arange(start, end, 1.0 / rate)
-    return np.interp(grid, t, values)
-
-
-def block_indices(n, rate=RATE, block=BLOCK, resamples=RESAMPLES, seed=SEED):
+def t_quantile(probability, dof):
     """
-    Return (resamples, m) indices into a series of ``n`` samples: circular block resamples.
+    Return the ``probability`` quantile of Student's t with ``dof`` degrees of freedom.
 
-    Each resample is ceil(n / b) blocks of b = ``block`` * ``rate`` consecutive samples
-    (wrapping round the end) from uniformly drawn starts, cut to n samples.
+    By bisection on its distribution function (the regularised incomplete beta function
+    by its continued fraction), to 1e-10; numpy has no t distribution and this is all
+    the intervals need.
     """
-    length = max(1, min(n, int(round(block * rate))))
-    count = math.ceil(n / length)
-    rng = np.random.default_rng(seed)
-    starts = rng.integers(0, n, size=(resamples, count))
-    indices = (starts[:, :, None] + np.arange(length)) % n
-    return indices.reshape(resamples, count * length)[:, :n]
+    if dof <= 0:
+        return math.nan
+    low, high = -1e3, 1e3
+    for _ in range(200):
+        middle = 0.5 * (low + high)
+        if _t_cdf(middle, dof) < probability:
+            low = middle
+        else:
+            high = middle
+        if high - low < 1e-10:
+            break
+    return 0.5 * (low + high)
 
 
-def bootstrap(statistic, *series, rate=RATE, block=BLOCK):
+def _t_cdf(t, dof):
+    x = dof / (dof + t * t)
+    tail = 0.5 * _incomplete_beta(0.5 * dof, 0.5, x)
+    return 1.0 - tail if t > 0 else tail
+
+
+def _incomplete_beta(a, b, x):
+    """Return the regularised incomplete beta function I_x(a, b) (Numerical Recipes, 6.4)."""
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    front = math.exp(math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b)
+                     + a * math.log(x) + b * math.log1p(-x))
+    if x < (a + 1.0) / (a + b + 2.0):
+        return front * _beta_fraction(a, b, x) / a
+    return 1.0 - front * _beta_fraction(b, a, 1.0 - x) / b
+
+
+def _beta_fraction(a, b, x):
+    tiny = 1e-300
+    c, d = 1.0, 1.0 - (a + b) * x / (a + 1.0)
+    d = 1.0 / (d if abs(d) > tiny else tiny)
+    result = d
+    for m in range(1, 300):
+        for numerator in (m * (b - m) * x / ((a + 2 * m - 1) * (a + 2 * m)),
+                          -(a + m) * (a + b + m) * x / ((a + 2 * m) * (a + 2 * m + 1))):
+            d = 1.0 + numerator * d
+            d = 1.0 / (d if abs(d) > tiny else tiny)
+            c = 1.0 + numerator / c
+            c = c if abs(c) > tiny else tiny
+            result *= c * d
+        if abs(c * d - 1.0) < 1e-15:
+            break
+    return result
+
+
+def over_runs(values):
     """
-    Return the `Estimate` of ``statistic(*series)``; the series resampled with the same blocks.
+    Return the `Estimate` of a measure from its values in n runs alike but for their start.
 
-    ``statistic`` takes arrays whose last axis is time (it is called on the series and on
-    a (resamples, n) stack of each) and returns one value per row.
+    The mean and its Student t interval at `CONFIDENCE`; on the log scale when every value
+    is positive (the geometric mean). With one run the interval is unknown (nan).
     """
-    series = [np.asarray(s, dtype=float) for s in series]
-    value = float(statistic(*(s[None, :] for s in series))[0])
-    if series[0].size < 2:
-        return Estimate(value, math.nan, math.nan)
-    indices = block_indices(series[0].size, rate, block)
-    values = statistic(*(s[indices] for s in series))
-    values = values[np.isfinite(values)]
-    if values.size < 0.9 * len(indices):
-        return Estimate(value, math.nan, math.nan)
-    tail = 100.0 * (1.0 - CONFIDENCE) / 2.0
-    low, high = np.percentile(values, [tail, 100.0 - tail])
-    return Estimate(value, float(low), float(high))
-
-
-def rms(values):
-    """Root mean square along the last axis."""
-    return np.sqrt(np.mean(np.square(values), axis=-1))
-
-
-def mean(values):
-    """Mean along the last axis."""
-    return np.mean(values, axis=-1)
+    values = np.asarray([v for v in values if v is not None and math.isfinite(v)],
+                        dtype=float)
+    if values.size == 0:
+        return Estimate(math.nan, math.nan, math.nan, 0)
+    positive = bool(np.all(values > 0.0))
+    scaled = np.log(values) if positive else values
+    centre = float(np.mean(scaled))
+    if values.size < 2:
+        low = high = math.nan
+    else:
+        half = (t_quantile(0.5 + CONFIDENCE / 2.0, values.size - 1)
+                * float(np.std(scaled, ddof=1)) / math.sqrt(values.size))
+        low, high = centre - half, centre + half
+    if positive:
+        centre, low, high = (math.exp(v) if math.isfinite(v) else v
+                             for v in (centre, low, high))
+    return Estimate(centre, low, high, int(values.size))
 
 
 def below(estimate, threshold):
