@@ -116,14 +116,16 @@ class Claim:
     needed: int = 0
 
 
-def _number(value, digits=3, scale=1.0):
+def number_text(value, digits=3, scale=1.0):
+    """Return ``value`` times ``scale`` with ``digits`` decimals, '-' if None or not finite."""
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return '-'
     return f'{value * scale:.{digits}f}'
 
 
-def _degrees(value):
-    return _number(value, 1, 180.0 / math.pi)
+def degrees_text(value):
+    """Return an angle [rad] in degrees with one decimal, '-' if None."""
+    return number_text(value, 1, 180.0 / math.pi)
 
 
 def _why_not(short):
@@ -171,9 +173,9 @@ def claim_settled_energy(results, short=False):
         mean, limit = m['potential_energy_mean_cruise'], m['strain_energy']
         verdict = PASS if mean is not None and limit is not None and mean <= limit else FAIL
         verdicts.append(verdict)
-        rows.append([run.name, _number(m['settling_time'], 1), _number(m['cruise_end'], 1),
-                     _number(mean, 5) if mean is not None else 'did not settle',
-                     _number(limit, 5), _number(m['potential_energy_peak']), verdict])
+        rows.append([run.name, number_text(m['settling_time'], 1), number_text(m['cruise_end'], 1),
+                     number_text(mean, 5) if mean is not None else 'did not settle',
+                     number_text(limit, 5), number_text(m['potential_energy_peak']), verdict])
     verdict = uncertainty.combine(verdicts)
     summary = f'{verdicts.count(PASS)} of {len(verdicts)} runs within the bound'
     return _checked(title, method, needed, verdict, summary, rows,
@@ -213,17 +215,17 @@ def claim_torsion(results, short=False):
             verdict = FAIL if value is None else (PASS if value >= ORIENTATION_ROTATED
                                                   else FAIL)
             why = 'no orientation data' if value is None else (
-                f'reached {_degrees(value)} deg, needs {rotated:g}')
+                f'reached {degrees_text(value)} deg, needs {rotated:g}')
         else:
             value = m['orientation_error_max_cruise']
             verdict = FAIL if value is None else (PASS if value < ORIENTATION_HELD else FAIL)
             why = ('no orientation data or never settled' if value is None
-                   else f'{_degrees(value)} deg in the cruise, bound {held:g}')
+                   else f'{degrees_text(value)} deg in the cruise, bound {held:g}')
         verdicts.append(verdict)
         rows.append([run.name, f'{run.torsional_constant:g}',
-                     _degrees(m['orientation_error_max']),
-                     _degrees(m['orientation_error_max_cruise']),
-                     _degrees(m['orientation_error_drift']),
+                     degrees_text(m['orientation_error_max']),
+                     degrees_text(m['orientation_error_max_cruise']),
+                     degrees_text(m['orientation_error_drift']),
                      f'>= {rotated:g}' if free else f'< {held:g} (cruise)', why, verdict])
     verdict = uncertainty.combine(verdicts)
     summary = (f'{verdicts.count(PASS)} of {len(verdicts)} runs within their bounds '
@@ -323,7 +325,7 @@ def claim_damping(results, short=False):
         estimate = uncertainty.over_runs(ratios)
         verdict = uncertainty.below(estimate, 1.0)
         verdicts.append(verdict)
-        rows.append([without.name, damped.name, ', '.join(_number(r, 3) for r in ratios),
+        rows.append([without.name, damped.name, ', '.join(number_text(r, 3) for r in ratios),
                      estimate.text(3), verdict])
     verdict = uncertainty.combine(verdicts)
     summary = (f'{len(pairs)} pairs: {verdicts.count(PASS)} PASS, {verdicts.count(FAIL)} '
@@ -348,7 +350,7 @@ def shape_lost(runs):
     """
     turned = [run.metrics['orientation_error_max'] or 0.0 for run in runs]
     if runs and all(angle >= TURNED_ROUND for angle in turned):
-        return PASS, None, f'turned {_degrees(min(turned))} deg or more about the leader'
+        return PASS, None, f'turned {degrees_text(min(turned))} deg or more about the leader'
     relative = [None if run.metrics['free_length_error_rms_cruise'] is None else
                 run.metrics['free_length_error_rms_cruise']
                 / (SHAPE_LOST * run.metrics['mean_desired_length']) for run in runs]
@@ -435,9 +437,10 @@ def claim_clearance(results, short=False, safety_margin=SAFETY_MARGIN):
         holds = gap is not None and gap >= safety_margin
         if not holds:
             failing.append(run.name)
-        rows.append([run.name, _number(gap, 2),
+        rows.append([run.name, number_text(gap, 2),
                      '-'.join(m['min_body_clearance_pair'] or []),
-                     _number(m['min_body_clearance_time'], 1), _number(m['min_separation'], 2),
+                     number_text(m['min_body_clearance_time'], 1),
+                     number_text(m['min_separation'], 2),
                      PASS if holds else FAIL])
     gaps = [row[1] for row in rows if row[1] != '-']
     summary = f'holds in {len(rows) - len(failing)} of {len(rows)} runs'
@@ -478,8 +481,8 @@ def claim_recording(results, short=False):
                 and (m['pose_gap_max'] or 0.0) <= MAX_POSE_GAP)
 
     return _every_run(results, title, method, holds,
-                      lambda m: f'{_number(m["pose_rate_min"], 1)} Hz, longest gap '
-                                f'{_number(m["pose_gap_max"], 2)} s',
+                      lambda m: f'{number_text(m["pose_rate_min"], 1)} Hz, longest gap '
+                                f'{number_text(m["pose_gap_max"], 2)} s',
                       'lowest pose rate, longest gap')
 
 

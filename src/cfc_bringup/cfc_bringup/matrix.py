@@ -415,7 +415,7 @@ class Display:
     Off a terminal a line is printed when a run starts or ends, and the table at the end.
     """
 
-    HEADER = f'{"run":34s} {"kind":11s} {"status":14s} {"sim [s]":>8s} {"leader":>7s} ' \
+    HEADER = f'{"run":36s} {"kind":11s} {"status":14s} {"sim [s]":>8s} {"leader":>7s} ' \
              f'{"wall":>6s}'
 
     def __init__(self, jobs, stream=sys.stdout, tty=None):
@@ -429,7 +429,7 @@ class Display:
     def row(self, job):
         sim = '-' if job.simulated_time is None else f'{job.simulated_time:.1f}'
         leader = '-' if job.fraction is None else f'{100.0 * job.fraction:.0f} %'
-        return (f'{job.run.name:34s} {job.run.kind:11s} {job.status:14s} {sim:>8s} '
+        return (f'{job.run.name:36s} {job.run.kind:11s} {job.status:14s} {sim:>8s} '
                 f'{leader:>7s} {_clock_text(job.wall_time):>6s}')
 
     def summary(self):
@@ -460,7 +460,7 @@ class Display:
             self.refresh(force=True)
             return
         index = self.jobs.index(job) + 1
-        text = self.row(job) if job.ended is not None else f'{job.run.name:34s} started'
+        text = self.row(job) if job.ended is not None else f'{job.run.name:36s} started'
         print(f'[{index:2d}/{len(self.jobs)}] {text}', file=self.stream, flush=True)
 
     def close(self):
@@ -609,7 +609,7 @@ def main():
         return refuse(str(error))
     if args.list:
         for run in runs:
-            print(f'{run.name:34s} {run.kind:11s} {run.formation:22s} {run.trajectory:10s} '
+            print(f'{run.name:36s} {run.kind:11s} {run.formation:22s} {run.trajectory:10s} '
                   f'{"damped" if run.damping else "undamped"}')
         return EXIT_OK
     try:

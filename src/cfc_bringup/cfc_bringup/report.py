@@ -25,7 +25,7 @@ from cfc_core.formation import load_formation
 import yaml
 
 from .analysis import claim_metrics, read_run, run_formation, run_vehicle
-from .claims import check_claims, RunResult, SAFETY_MARGIN
+from .claims import check_claims, degrees_text, number_text, RunResult, SAFETY_MARGIN
 from .plots import (plot_energy_comparison, plot_free_length_error_comparison,
                     plot_orientation_comparison, plot_positions)
 from .settling import RULE
@@ -109,16 +109,6 @@ def _experiment_formation(folder, entry):
 def _ok(results):
     """Return the runs that ended normally and whose bag could be read."""
     return [r for r in results if r.usable]
-
-
-def _number(value, digits=3, scale=1.0):
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return '-'
-    return f'{value * scale:.{digits}f}'
-
-
-def _degrees(value):
-    return _number(value, 1, 180.0 / math.pi)
 
 
 def draw_figures(results, folder):
@@ -233,20 +223,20 @@ def metrics_table(results):
         status = entry['status']
         if entry.get('attempts', 1) > 1:
             status += f' (attempt {entry["attempts"]})'
-        cells = [entry['name'], entry['kind'], status, _number(entry['wall_time'], 1),
-                 _number(entry['simulated_time'], 1)]
+        cells = [entry['name'], entry['kind'], status, number_text(entry['wall_time'], 1),
+                 number_text(entry['simulated_time'], 1)]
         if run.metrics is None:
             cells += [f'no data: {run.error}'] + [''] * (len(columns) - 6)
         else:
-            cells += [_number(m.get('settling_time'), 1), _number(m.get('cruise_end'), 1),
-                      _number(m.get('potential_energy_peak')),
-                      _number(m.get('potential_energy_mean_cruise'), 4),
-                      _number(m.get('potential_energy_oscillation_cruise'), 4),
-                      _number(m.get('free_length_error_rms_cruise')),
-                      _degrees(m.get('orientation_error_max')),
-                      _number(m.get('min_body_clearance'), 2),
-                      _number(m.get('min_separation'), 2),
-                      _number(m.get('leader_cross_track_rms'))]
+            cells += [number_text(m.get('settling_time'), 1), number_text(m.get('cruise_end'), 1),
+                      number_text(m.get('potential_energy_peak')),
+                      number_text(m.get('potential_energy_mean_cruise'), 4),
+                      number_text(m.get('potential_energy_oscillation_cruise'), 4),
+                      number_text(m.get('free_length_error_rms_cruise')),
+                      degrees_text(m.get('orientation_error_max')),
+                      number_text(m.get('min_body_clearance'), 2),
+                      number_text(m.get('min_separation'), 2),
+                      number_text(m.get('leader_cross_track_rms'))]
         lines.append('| ' + ' | '.join(cells) + ' |')
     return lines
 
@@ -264,7 +254,7 @@ def render(record, results, claims, figures):
              f'side by side on {record.get("cpu_count", "?")} cores, engine '
              f'`{record.get("engine", "ros")}`, clock '
              f'`{record.get("clock", "realtime")}`. The runs took '
-             f'{_number(record.get("runs_wall_time"), 1)} s of wall time'
+             f'{number_text(record.get("runs_wall_time"), 1)} s of wall time'
              + (f'; the whole command, this report included, {record["wall_time"]:.1f} s.'
                 if 'wall_time' in record else '.'), '']
     for session in record.get('resumed', []):
