@@ -66,7 +66,8 @@ def read_run(bag_folder):
                 data.leader = parts[0]
             if connection.topic == ENERGY_TOPIC or (kind, connection.msgtype) in _READ:
                 wanted.append(connection)
-        for connection, _, raw in reader.messages(connections=wanted):
+        # (rosbags reads every message when given no connections)
+        for connection, _, raw in reader.messages(connections=wanted) if wanted else ():
             message = reader.deserialize(raw, connection.msgtype)
             parts = connection.topic.strip('/').split('/')
             t = stamp_to_seconds(message.header.stamp)  # every wanted type has a header

@@ -7,6 +7,10 @@ Inspect, repair and plot rosbag2 MCAP bags of cfc runs, without a ROS installati
                                           positions, potential energy, free-length errors
     scripts/cfc-bag metrics BAG [--vehicle FILE]
                                           the run's metrics as JSON (settling measured)
+    scripts/cfc-bag animate BAG [-o FILE] [--fps F] [--speed S] [--title T]
+                                          the run as a GIF (or an MP4, with ffmpeg):
+                                          bodies, springs coloured by their stretch,
+                                          the path, the time (default BAG/../animation.gif)
     scripts/cfc-bag compare BAG BAG ... [--output DIR] [--labels L ...] [--title T]
                                           several runs in one figure each: potential
                                           energy, RMS free-length error, orientation error
@@ -47,7 +51,7 @@ def main():
     parser = argparse.ArgumentParser(prog='cfc-bag',
                                      description=__doc__.strip().splitlines()[0])
     commands = parser.add_subparsers(dest='command', required=True)
-    for name in ('info', 'recover', 'plot', 'metrics', 'replay'):
+    for name in ('info', 'recover', 'plot', 'metrics', 'replay', 'animate'):
         command = commands.add_parser(name)
         command.add_argument('bag')
         if name == 'replay':
@@ -63,6 +67,14 @@ def main():
         if name == 'plot':
             command.add_argument('--output', help='folder of the figures (default: BAG/../'
                                  'figures)')
+            command.add_argument('--title', default='')
+        if name == 'animate':
+            command.add_argument('-o', '--output', metavar='FILE',
+                                 help='.gif or .mp4 (default: BAG/../animation.gif)')
+            command.add_argument('--fps', type=float, default=10.0,
+                                 help='frames per second (default: %(default)s)')
+            command.add_argument('--speed', type=float, default=4.0,
+                                 help='simulated seconds per second (default: %(default)s)')
             command.add_argument('--title', default='')
         if name == 'metrics':
             command.add_argument('--vehicle', metavar='FILE',
@@ -120,6 +132,20 @@ def main():
             print(f'replayed {sum(sent.values())} messages on {len(sent)} topics')
             return 0
         data = read_run(folder)
+        if args.command == 'animate':
+            from .animation import animate, AnimationError, progress_bar
+            output = args.output or os.path.join(os.path.dirname(os.path.abspath(folder)),
+                                                 'animation.gif')
+            try:
+                frames = animate(data, output, run_vehicle(folder), args.fps, args.speed,
+                                 args.title or os.path.basename(
+                                     os.path.dirname(os.path.abspath(folder))),
+                                 progress_bar())
+            except AnimationError as error:
+                print(f'cfc-bag: {error}', file=sys.stderr)
+                return 2
+            print(f'{output} ({frames} frames)')
+            return 0
         if args.command == 'metrics':
             if args.vehicle:
                 vehicle = load_vehicle_parameters(args.vehicle)
