@@ -1,37 +1,50 @@
 """
-scripts/cfc-bag animate: a recorded run as a GIF, from its bag alone.
+Seeing a run: scripts/cfc-bag animate (a GIF from the bag alone), the Foxglove layout.
 
 A real run (the 3-robot wedge for 4 s on the direct engine, through cfc-run) is
-animated through the command a user runs; the frames are counted and looked at.
+animated through the command a user runs; the frames are counted and looked at. The
+layout in config/foxglove/ must name topics and fields that such a run records.
 """
 
+import json
 import os
+import re
 import subprocess
 
 from cfc_bringup.analysis import read_run
 from cfc_bringup.animation import frame_times
 import numpy as np
 from PIL import Image
+import pytest
+from rosbags.highlevel import AnyReader
 
 from test_bag import write_sample_bag
 from test_system import experiment_file, RUN
 
-BAG = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'scripts',
-                   'cfc-bag')
+TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BAG = os.path.join(TOP, 'scripts', 'cfc-bag')
+LAYOUT = os.path.join(TOP, 'config', 'foxglove', 'cfc.json')
 
 
-def test_animate_renders_every_frame_of_a_run(tmp_path):
+@pytest.fixture(scope='module')
+def run_folder(tmp_path_factory):
+    """Record a 4 s run of the 3-robot wedge on the direct engine; return its folder."""
+    tmp_path = tmp_path_factory.mktemp('seen')
     done = subprocess.run([*RUN, experiment_file(tmp_path, time_limit=4), '--engine',
                            'direct', '--no-progress'], capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 0, done.stderr
+    return tmp_path / 'run'
+
+
+def test_animate_renders_every_frame_of_a_run(run_folder, tmp_path):
     gif = tmp_path / 'run.gif'
-    done = subprocess.run([BAG, 'animate', str(tmp_path / 'run'), '-o', str(gif),
+    done = subprocess.run([BAG, 'animate', str(run_folder), '-o', str(gif),
                            '--fps', '5', '--speed', '1'], capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 0, done.stderr
     assert 'animate: ' in done.stderr  # the progress, a line per tenth off a terminal
-    data = read_run(str(tmp_path / 'run' / 'bag'))
+    data = read_run(str(run_folder / 'bag'))
     frames = frame_times(data, 5.0, 1.0)
     with Image.open(gif) as movie:
         assert movie.n_frames == frames.size  # one frame per 0.2 s of the 4 s run
@@ -56,3 +69,32 @@ def test_animate_refuses_a_bag_without_poses_and_an_unknown_format(tmp_path):
         assert message in done.stderr and 'Traceback' not in done.stderr
         assert len(done.stderr.strip().splitlines()) == 1
     assert not (tmp_path / 'animation.gif').exists()
+
+
+def test_the_foxglove_layout_shows_what_a_run_records(run_folder):
+    with open(LAYOUT) as handle:
+        layout = json.load(handle)
+    panels = layout['configById']
+    scene = next(config for key, config in panels.items() if key.startswith('3D!'))
+    assert scene['followTf'] == 'map'
+    with AnyReader([run_folder / 'bag']) as reader:
+        topics = {c.topic: c for c in reader.connections}
+        energy = topics['/formation/energy']
+        message = reader.deserialize(next(reader.messages([energy]))[2], energy.msgtype)
+    for topic in scene['topics']:
+        # the odometry of followers a 3-robot run does not have (the layout serves 5)
+        assert topic in topics or re.fullmatch(r'/f[3-9]/odom', topic), topic
+    plotted = [path['value'] for key, config in panels.items() if key.startswith('Plot!')
+               for path in config['paths']]
+    assert plotted
+    for path in plotted:
+        topic, _, fields = path.partition('.')
+        assert topic in topics, path
+        value = message
+        for field in fields.split('.'):
+            name = field.removesuffix('[:]')
+            value = getattr(value, name)
+            if field.endswith('[:]'):
+                assert len(value) == 3  # the wedge's three edges
+                value = value[0]
+        assert isinstance(value, float), path
