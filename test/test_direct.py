@@ -20,15 +20,33 @@ from cfc_bringup.settling import SHAPE_TOLERANCE
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import pytest
-
 from test_system import CONFIG, experiment_file, RUN
+import yaml
 
 NOT_COMPARED = {'/rosout', '/parameter_events', '/clock'}
+# ROS 2 Jazzy's type hash of tf2_msgs/msg/TFMessage (geometry2), as a real installation has it.
+TF_MESSAGE_HASH = 'RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087'
 
 
 def _stamp(message):
-    header = message.markers[0].header if hasattr(message, 'markers') else message.header
+    if hasattr(message, 'markers'):
+        header = message.markers[0].header
+    elif hasattr(message, 'transforms'):
+        header = message.transforms[0].header
+    else:
+        header = message.header
     return header.stamp.sec * 10**9 + header.stamp.nanosec
+
+
+def _profiles(metadata):
+    """
+    Return a topic's offered QoS profiles, each once.
+
+    A topic with several publishers (/tf: one per vehicle, all alike) lists those the
+    recorder had discovered when it subscribed, which depends on discovery's timing.
+    """
+    return sorted({json.dumps(profile, sort_keys=True)
+                   for profile in yaml.safe_load(metadata)})
 
 
 def decoded(run):
@@ -41,7 +59,7 @@ def decoded(run):
             if channel.topic in NOT_COMPARED:
                 continue
             entry = topics.setdefault(channel.topic, (
-                schema.name, channel.metadata['offered_qos_profiles'],
+                schema.name, _profiles(channel.metadata['offered_qos_profiles']),
                 channel.metadata['topic_type_hash'], []))
             entry[3].append((_stamp(message), repr(message)))
     for entry in topics.values():
@@ -87,6 +105,11 @@ def test_lockstep_over_dds_and_the_direct_engine_record_identical_messages(
     assert len(ros['/formation/markers'][3]) == diagnostics
     assert len(ros['/leader/progress'][3]) == diagnostics
     assert not any(topic.endswith('/pose') for topic in ros)
+    # Every vehicle's map -> <v>/base_link on /tf at 50 Hz from the first step, with the
+    # type hash of a real ROS 2 Jazzy installation's tf2_msgs/msg/TFMessage.
+    assert len(ros['/tf'][3]) == 3 * (int(seconds * 50) + 1) if formation == 'wedge3' \
+        else len(ros['/tf'][3]) == 5 * (int(seconds * 50) + 1)
+    assert ros['/tf'][2] == TF_MESSAGE_HASH
     assert_identical(ros, direct)
     record = json.loads((tmp_path / 'direct' / 'run.json').read_text())
     assert (record['engine'], record['status']) == ('direct', 'time limit')

@@ -26,12 +26,13 @@ from cfc_common.lockstep import CLOCK_QOS
 from cfc_common.markers import formation_markers
 from cfc_common.messages import (clock_message, command_message, energy_message,
                                  formation_force_message, path_message, path_points, PLAIN,
-                                 progress_message, serialized, vehicle_state_message)
+                                 progress_message, serialized, transform_message,
+                                 vehicle_state_message)
 from cfc_common.odometry_wire import OdometryWriter
 from cfc_common.qos import LATCHED_QOS, LOCKSTEP_DATA_QOS
 from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC,
                                formation_force_topic, MARKERS_TOPIC, odom_topic, path_topic,
-                               progress_topic, vehicle_state_topic)
+                               progress_topic, TF_TOPIC, vehicle_state_topic)
 from cfc_core.engine import EngineSettings, FormationEngine
 from cfc_core.timebase import seconds
 from cfc_core.tracking import SpeedLimits
@@ -39,6 +40,7 @@ from cfc_msgs.msg import (FormationEnergy, FormationForce, LeaderProgress, Vehic
                           VehicleState)
 from nav_msgs.msg import Odometry, Path
 from rosgraph_msgs.msg import Clock
+from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 import yaml
 
@@ -58,7 +60,7 @@ def engine_settings(experiment):
         initial_poses=experiment.initial_poses(), damping=experiment.damping,
         controller=experiment.controller, speed_loop=experiment.speed_loop,
         speed_limits=SpeedLimits(cruise_speed=experiment.cruise_speed),
-        diagnostics_rate=experiment.diagnostics_rate)
+        diagnostics_rate=experiment.diagnostics_rate, tf_rate=experiment.tf_rate)
 
 
 class _Topics:
@@ -83,6 +85,9 @@ class _Topics:
         leader = formation.leader
         add(path_topic(leader), Path, offered(LATCHED_QOS))
         add(progress_topic(leader), LeaderProgress, data)
+        # One publisher per vehicle, all with the same QoS (a bag lists the profiles the
+        # recorder saw, which on a live graph depends on discovery: one is what it means).
+        add(TF_TOPIC, TFMessage, data)
         for name in formation.vehicles:
             add(odom_topic(name), Odometry, data)
             add(vehicle_state_topic(name), VehicleState, data)
@@ -121,6 +126,8 @@ def write_step(topics, step, engine, odometry_writers, path_frame, types=PLAIN):
         topics.write_serialized(odom_topic(name), write_odometry(sample))
         if name in step.vehicle_diagnostics:
             write(vehicle_state_topic(name), vehicle_state_message(sample, name, types))
+        if name in step.vehicle_transforms:
+            write(TF_TOPIC, transform_message(sample, name, types))
     leader = engine.leader_name
     write(command_topic(leader), command_message(
         t, step.leader.throttle_force, step.leader.steering_angle, types))

@@ -33,6 +33,8 @@ Experiment files (``config/experiments/*.yaml``): what one recorded run is made 
     diagnostics_rate: 10           # [Hz] of the diagnostic topics (vehicle_state,
                                    # formation_force, progress, markers), in [0, 100];
                                    # 0: none, 100: every step (cfc_core.diagnostics)
+    tf_rate: 50                    # [Hz] of each vehicle's map -> <v>/base_link on /tf,
+                                   # in [0, 100]
 
 Paths are relative to the folder that holds ``config/`` (the experiment file's parent's
 parent), so the files of a run are found wherever the repository is. `load_experiment`
@@ -46,7 +48,7 @@ import os
 import time
 
 from cfc_core.controller import ControllerGains
-from cfc_core.diagnostics import check_rate, DEFAULT_DIAGNOSTICS_RATE
+from cfc_core.diagnostics import check_rate, DEFAULT_DIAGNOSTICS_RATE, DEFAULT_TF_RATE
 from cfc_core.formation import load_formation
 from cfc_core.parameters import load_vehicle_parameters
 from cfc_core.path import load_path
@@ -56,7 +58,8 @@ from cfc_core.yaml_io import check_keys, load_yaml
 
 _KEYS = {'name', 'description', 'formation', 'trajectory', 'vehicle', 'damping',
          'cruise_speed', 'time_limit', 'initial_errors', 'output',
-         'controller', 'speed_loop', 'clock', 'layout', 'engine', 'diagnostics_rate'}
+         'controller', 'speed_loop', 'clock', 'layout', 'engine', 'diagnostics_rate',
+         'tf_rate'}
 CLOCKS = ('realtime', 'lockstep')
 ENGINES = ('ros', 'direct')
 LAYOUTS = ('node', 'robot', 'single')
@@ -84,6 +87,7 @@ class Experiment:
     layout: str
     engine: str
     diagnostics_rate: float
+    tf_rate: float
     formation: object = field(repr=False, compare=False)
     path: object = field(repr=False, compare=False)
     vehicle: object = field(repr=False, compare=False)
@@ -255,6 +259,7 @@ def load_experiment(path, top=None):
     try:
         diagnostics_rate = check_rate(document.get('diagnostics_rate',
                                                    DEFAULT_DIAGNOSTICS_RATE))
+        tf_rate = check_rate(document.get('tf_rate', DEFAULT_TF_RATE), 'tf_rate')
     except ValueError as error:
         raise ValueError(f'{path}: {error}') from None
 
@@ -272,5 +277,5 @@ def load_experiment(path, top=None):
         vehicle_file=vehicle_file, damping=damping, cruise_speed=cruise,
         time_limit=time_limit, initial_errors=checked, output=output,
         controller=controller, speed_loop=speed_loop, clock=clock, layout=layout,
-        engine=engine, diagnostics_rate=diagnostics_rate,
+        engine=engine, diagnostics_rate=diagnostics_rate, tf_rate=tf_rate,
         formation=formation, path=trajectory, vehicle=vehicle)

@@ -146,7 +146,7 @@ class Run:
             nodes.append((name, 'vehicle_sim', [
                 '--ros-args', '-r', f'__ns:=/{name}', *common,
                 '-p', f'initial_x:={x!r}', '-p', f'initial_y:={y!r}',
-                '-p', f'initial_yaw:={yaw!r}']))
+                '-p', f'initial_yaw:={yaw!r}', '-p', f'tf_rate:={experiment.tf_rate!r}']))
         gains = [arg for key, value in experiment.follower_parameters().items()
                  for arg in ('-p', f'{key}:={_ros_value(value)}')]
         for name in formation.followers:

@@ -17,10 +17,11 @@ with the instant it was computed for (integer nanoseconds of the run's clock).
 from builtin_interfaces.msg import Time
 from cfc_msgs.msg import (EdgeForce, EdgeState, FormationEnergy, FormationForce,
                           LeaderProgress, StepAck, VehicleCommand, VehicleState)
-from geometry_msgs.msg import Point, PoseStamped, Vector3
+from geometry_msgs.msg import Point, PoseStamped, TransformStamped, Vector3
 from nav_msgs.msg import Odometry, Path
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import ColorRGBA
+from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import Marker, MarkerArray
 
 from .cdr import encoder, plain_types
@@ -32,7 +33,8 @@ PATH_SPACING = 0.25
 # Every message class a builder of cfc_common uses.
 MESSAGE_CLASSES = (Clock, ColorRGBA, EdgeForce, EdgeState, FormationEnergy, FormationForce,
                    LeaderProgress, Marker, MarkerArray, Odometry, Path, Point, PoseStamped,
-                   StepAck, Time, Vector3, VehicleCommand, VehicleState)
+                   StepAck, TFMessage, Time, TransformStamped, Vector3, VehicleCommand,
+                   VehicleState)
 
 
 class ROS:
@@ -95,6 +97,24 @@ def odometry_message(sample, vehicle, types=ROS):
     message.twist.twist.linear.x = sample.speed
     message.twist.twist.angular.z = sample.yaw_rate
     return message
+
+
+def transform_message(sample, vehicle, types=ROS):
+    """
+    Return the tf2_msgs/TFMessage of a `VehicleSample`: map -> ``<vehicle>/base_link``.
+
+    REP-105: the body frame's origin at the rear axle's centre, x forward, as the
+    odometry's pose.
+    """
+    transform = types.TransformStamped()
+    transform.header.stamp = time_message(sample.t_ns, types)
+    transform.header.frame_id = WORLD_FRAME
+    transform.child_frame_id = body_frame(vehicle)
+    transform.transform.translation.x = sample.x
+    transform.transform.translation.y = sample.y
+    rotation = transform.transform.rotation
+    rotation.x, rotation.y, rotation.z, rotation.w = yaw_to_quaternion(sample.yaw)
+    return types.TFMessage(transforms=[transform])
 
 
 def vehicle_state_message(sample, vehicle, types=ROS):

@@ -8,7 +8,7 @@ builds the dataclass from the values the node was given (its ``__post_init__`` v
 
 from dataclasses import fields, MISSING
 
-from cfc_core.diagnostics import DEFAULT_DIAGNOSTICS_RATE, MAX_DIAGNOSTICS_RATE
+from cfc_core.diagnostics import DEFAULT_DIAGNOSTICS_RATE, DEFAULT_TF_RATE, MAX_DIAGNOSTICS_RATE
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 
 
@@ -75,6 +75,14 @@ def declare_required_file(node, name, description):
     if not value:
         raise ValueError(f'parameter {name} is required')
     return value
+
+
+def declare_tf_rate(node):
+    """Declare ``tf_rate`` (the vehicle's transform on /tf) and return it [Hz]."""
+    return declare_value(
+        node, 'tf_rate', DEFAULT_TF_RATE,
+        'Rate of map -> <v>/base_link on /tf [Hz] of simulated time; 0: none, 100: every '
+        'step.', (0.0, MAX_DIAGNOSTICS_RATE))
 
 
 def declare_diagnostics_rate(node):

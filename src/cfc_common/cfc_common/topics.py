@@ -9,6 +9,7 @@ WORLD_FRAME = 'map'
 ENERGY_TOPIC = '/formation/energy'
 MARKERS_TOPIC = '/formation/markers'
 CLOCK_TOPIC = '/clock'
+TF_TOPIC = '/tf'  # every vehicle's map -> <v>/base_link (REP-105)
 
 
 def body_frame(vehicle):

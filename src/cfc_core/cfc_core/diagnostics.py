@@ -14,16 +14,17 @@ import math
 from .timebase import NS_PER_S
 
 DEFAULT_DIAGNOSTICS_RATE = 10.0  # [Hz] of simulated time
+DEFAULT_TF_RATE = 50.0  # [Hz] of each vehicle's transform on /tf (REP-105)
 MAX_DIAGNOSTICS_RATE = 100.0  # [Hz]: every step of a 100 Hz run
 # Stamps in real time are a little irregular: an instant this close to the period counts.
 _TOLERANCE_NS = 1_000
 
 
-def check_rate(rate):
-    """Return ``rate`` as a float, or raise ValueError if it is not in [0, 100] Hz."""
+def check_rate(rate, name='diagnostics_rate'):
+    """Return ``rate`` as a float, or raise ValueError (naming ``name``) if not in [0, 100] Hz."""
     if isinstance(rate, bool) or not isinstance(rate, (int, float)) \
             or not math.isfinite(rate) or not 0.0 <= rate <= MAX_DIAGNOSTICS_RATE:
-        raise ValueError(f'diagnostics_rate must be a number in [0, {MAX_DIAGNOSTICS_RATE:g}] '
+        raise ValueError(f'{name} must be a number in [0, {MAX_DIAGNOSTICS_RATE:g}] '
                          f'Hz, not {rate!r}')
     return float(rate)
 
@@ -37,8 +38,8 @@ class Pacer:
     due instant says it is due again, so a step may ask more than once.
     """
 
-    def __init__(self, rate=DEFAULT_DIAGNOSTICS_RATE):
-        rate = check_rate(rate)
+    def __init__(self, rate=DEFAULT_DIAGNOSTICS_RATE, name='diagnostics_rate'):
+        rate = check_rate(rate, name)
         self.rate = rate
         self.period_ns = int(round(NS_PER_S / rate)) if rate > 0.0 else None
         self.last_ns = None

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple, Optional
 
 from .controller import ControllerGains
-from .diagnostics import DEFAULT_DIAGNOSTICS_RATE
+from .diagnostics import DEFAULT_DIAGNOSTICS_RATE, DEFAULT_TF_RATE
 from .follower_core import FollowerCore, STALE_TIMEOUT
 from .geometry import transmitted_yaw
 from .leader_core import LeaderCore, LeaderStep
@@ -50,6 +50,7 @@ class EngineSettings:
     pure_pursuit: PurePursuitGains = field(default_factory=PurePursuitGains)
     leader_speed_loop: SpeedLoopGains = field(default_factory=SpeedLoopGains)
     diagnostics_rate: float = DEFAULT_DIAGNOSTICS_RATE
+    tf_rate: float = DEFAULT_TF_RATE
     command_timeout: float = COMMAND_TIMEOUT
     stale_timeout: float = STALE_TIMEOUT
     step_ns: int = STEP_NS
@@ -61,6 +62,7 @@ class EngineStep(NamedTuple):
     t_ns: int
     vehicles: dict  # name -> VehicleSample
     vehicle_diagnostics: frozenset  # the vehicles whose state (`VehicleState`) is due
+    vehicle_transforms: frozenset  # the vehicles whose transform on /tf is due
     leader: LeaderStep
     followers: dict  # name -> FollowerStep
     monitor: Optional[MonitorStep]
@@ -85,7 +87,8 @@ class FormationEngine:
         self.vehicles = {name: VehicleCore(settings.vehicle, *settings.initial_poses[name],
                                            dt_ns=self.step_ns,
                                            command_timeout=settings.command_timeout,
-                                           diagnostics_rate=rate)
+                                           diagnostics_rate=rate,
+                                           tf_rate=settings.tf_rate)
                          for name in formation.vehicles}
         self.leader_name = formation.leader
         # A lockstep run starts the leader before the clock: it drives from the start.
@@ -110,13 +113,15 @@ class FormationEngine:
     def step(self):
         """Advance every core by one step; the first call gives the initial instant."""
         t_ns = 0 if self.t_ns is None else self.t_ns + self.step_ns
-        samples, headings, diagnostics = {}, {}, []
+        samples, headings, diagnostics, transforms = {}, {}, [], []
         for name, core in self.vehicles.items():
             # Every vehicle took its command of the last instant in the last step.
             core.lockstep_to(t_ns)
             sample = samples[name] = core.sample()
             if core.diagnostics_due():
                 diagnostics.append(name)
+            if core.tf_due():
+                transforms.append(name)
             # The heading as the odometry message carries it to the other nodes.
             headings[name] = transmitted_yaw(sample.yaw)
         self.t_ns = t_ns
@@ -139,5 +144,5 @@ class FormationEngine:
         monitor = self.monitor
         for name, sample in samples.items():
             monitor.take_state(name, t_ns, sample.x, sample.y, headings[name], sample.speed)
-        return EngineStep(t_ns, samples, frozenset(diagnostics), leader, followers,
-                          monitor.poll(gated=True))
+        return EngineStep(t_ns, samples, frozenset(diagnostics), frozenset(transforms),
+                          leader, followers, monitor.poll(gated=True))

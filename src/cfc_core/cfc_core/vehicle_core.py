@@ -25,7 +25,7 @@ import math
 from typing import NamedTuple
 
 from . import model
-from .diagnostics import DEFAULT_DIAGNOSTICS_RATE, Pacer
+from .diagnostics import DEFAULT_DIAGNOSTICS_RATE, DEFAULT_TF_RATE, Pacer
 from .parameters import VehicleParameters
 from .timebase import NS_PER_S
 
@@ -71,11 +71,13 @@ class VehicleCore:
         A command older than this [s] is timed out: the vehicle brakes to rest.
     diagnostics_rate : float
         [Hz] of the vehicle state beyond the odometry, `cfc_core.diagnostics`.
+    tf_rate : float
+        [Hz] of the vehicle's transform on /tf (`tf_due`), paced the same way.
 
     """
 
     def __init__(self, params, x, y, yaw, dt_ns, command_timeout,
-                 diagnostics_rate=DEFAULT_DIAGNOSTICS_RATE):
+                 diagnostics_rate=DEFAULT_DIAGNOSTICS_RATE, tf_rate=DEFAULT_TF_RATE):
         if not isinstance(params, VehicleParameters):
             raise ValueError('params must be VehicleParameters')
         if not all(math.isfinite(value) for value in (x, y, yaw)):
@@ -86,6 +88,7 @@ class VehicleCore:
             raise ValueError(f'command_timeout must be > 0 s, not {command_timeout!r}')
         self.params = params
         self.pacer = Pacer(diagnostics_rate)
+        self.tf_pacer = Pacer(tf_rate, 'tf_rate')
         self.state = model.make_state(x=x, y=y, yaw=yaw).tolist()  # floats: fast steps
         self.dt_ns = int(dt_ns)
         self.dt = self.dt_ns / NS_PER_S
@@ -192,6 +195,10 @@ class VehicleCore:
     def diagnostics_due(self):
         """Return whether the vehicle state (beyond the odometry) is due at this instant."""
         return self.pacer.due(self.t_ns)
+
+    def tf_due(self):
+        """Return whether the transform map -> <v>/base_link is due at this instant."""
+        return self.tf_pacer.due(self.t_ns)
 
     def sample(self):
         """Return the `VehicleSample` of the current instant."""

@@ -9,13 +9,15 @@ The vehicle's name is the node's namespace (``/f1/vehicle_sim`` simulates ``f1``
  in        ``/<v>/command``            cfc_msgs/VehicleCommand
  out       ``/<v>/odom``               nav_msgs/Odometry              every step
  out       ``/<v>/vehicle_state``      cfc_msgs/VehicleState          ``diagnostics_rate``
+ out       ``/tf``                     tf2_msgs/TFMessage             ``tf_rate`` (50 Hz)
 ========  ==========================  =============================  ===================
 
 All reliable, depth 100. The odometry is the vehicle's one state message: pose in
 ``map``, forward speed and yaw rate in ``<v>/base_link``; it is all the followers, the
 leader, the monitor and the recorder need, published as its CDR bytes
 (`cfc_common.odometry_wire`). The vehicle state (forces, steering) is a diagnostic
-(`cfc_core.diagnostics`).
+(`cfc_core.diagnostics`). On ``/tf`` the same pose is the transform ``map`` ->
+``<v>/base_link`` (REP-105), for RViz, Foxglove and tf2 listeners.
 
 An adapter around `cfc_core.vehicle_core.VehicleCore`: the command callback stores, a
 step advances the core to the node's time, the node publishes the core's sample. Time
@@ -34,19 +36,22 @@ import sys
 
 from cfc_common.conversions import stamp_to_ns
 from cfc_common.lockstep import CLOCK_QOS, declare_lockstep
-from cfc_common.messages import PLAIN, serialized, vehicle_state_message
+from cfc_common.messages import (PLAIN, serialized, transform_message,
+                                 vehicle_state_message)
 from cfc_common.node_main import run_node
 from cfc_common.odometry_wire import OdometryWriter
 from cfc_common.qos import data_qos
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
-                                       declare_value)
-from cfc_common.topics import CLOCK_TOPIC, command_topic, odom_topic, vehicle_state_topic
+                                       declare_tf_rate, declare_value)
+from cfc_common.topics import (CLOCK_TOPIC, command_topic, odom_topic, TF_TOPIC,
+                               vehicle_state_topic)
 from cfc_core.parameters import VehicleParameters
 from cfc_core.vehicle_core import COMMAND_TIMEOUT, MAX_CATCH_UP_STEPS, VehicleCore
 from cfc_msgs.msg import VehicleCommand, VehicleState
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from tf2_msgs.msg import TFMessage
 
 NODE_NAME = 'vehicle_sim'
 
@@ -71,7 +76,7 @@ class VehicleSimNode(Node):
             y=declare_value(self, 'initial_y', 0.0, 'Initial y of the rear axle [m], map.'),
             yaw=declare_value(self, 'initial_yaw', 0.0, 'Initial heading [rad], map.'),
             dt_ns=int(round(1e9 / update_rate)), command_timeout=command_timeout,
-            diagnostics_rate=declare_diagnostics_rate(self))
+            diagnostics_rate=declare_diagnostics_rate(self), tf_rate=declare_tf_rate(self))
 
         self.lockstep = declare_lockstep(self)
         qos = data_qos(self.lockstep)
@@ -81,6 +86,8 @@ class VehicleSimNode(Node):
         self.write_odometry = OdometryWriter(self.name)
         self.state_pub = self.create_publisher(VehicleState, vehicle_state_topic(self.name),
                                                qos)
+        # reliable, volatile, depth 100: tf2_ros's DynamicBroadcasterQoS
+        self.tf_pub = self.create_publisher(TFMessage, TF_TOPIC, qos)
         if not self.lockstep:
             self.create_timer(self.core.dt, self._on_timer)
         else:
@@ -131,6 +138,8 @@ class VehicleSimNode(Node):
         self.odom_pub.publish(self.write_odometry(sample))
         if self.core.diagnostics_due():
             self.state_pub.publish(serialized(vehicle_state_message(sample, self.name, PLAIN)))
+        if self.core.tf_due():
+            self.tf_pub.publish(serialized(transform_message(sample, self.name, PLAIN)))
 
 
 def main(args=None):
