@@ -213,7 +213,7 @@ def test_the_wedge_settles_on_the_straight_line(tmp_path):
 
 
 def test_without_diagnostics_only_states_commands_energy_and_clock_are_recorded(tmp_path):
-    path = experiment_file(tmp_path, time_limit=5, diagnostics_rate=0)
+    path = experiment_file(tmp_path, time_limit=5, diagnostics_rate=0, tf_rate=0)
     run(path, '--engine', 'direct')
     metrics = json.loads((tmp_path / 'run' / 'metrics.json').read_text())
     counts = metrics['messages_per_topic']

@@ -249,6 +249,10 @@ BAD = {
     'diagnostics rate over 100 Hz': (
         lambda t: {'diagnostics_rate': 150},
         r'x.yaml: diagnostics_rate must be a number in \[0, 100\] Hz, not 150'),
+    'tf rate over 100 Hz': (
+        lambda t: {'tf_rate': 150}, r'x.yaml: tf_rate must be a number in \[0, 100\] Hz, not 150'),
+    'settle_time, no longer a key': (
+        lambda t: {'settle_time': 30}, r'x.yaml: settle_time is no longer a key'),
     'diagnostics rate not a number': (
         lambda t: {'diagnostics_rate': 'fast'},
         r"x.yaml: diagnostics_rate must be a number in \[0, 100\] Hz, not 'fast'"),
