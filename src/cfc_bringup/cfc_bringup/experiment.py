@@ -35,6 +35,8 @@ Experiment files (``config/experiments/*.yaml``): what one recorded run is made 
                                    # 0: none, 100: every step (cfc_core.diagnostics)
     tf_rate: 50                    # [Hz] of each vehicle's map -> <v>/base_link on /tf,
                                    # in [0, 100]
+    discovery: localhost           # localhost (default: this machine only) or subnet
+                                   # (other hosts may join: see the README on security)
 
 Paths are relative to the folder that holds ``config/`` (the experiment file's parent's
 parent), so the files of a run are found wherever the repository is. `load_experiment`
@@ -59,7 +61,8 @@ from cfc_core.yaml_io import check_keys, load_yaml
 _KEYS = {'name', 'description', 'formation', 'trajectory', 'vehicle', 'damping',
          'cruise_speed', 'time_limit', 'initial_errors', 'output',
          'controller', 'speed_loop', 'clock', 'layout', 'engine', 'diagnostics_rate',
-         'tf_rate'}
+         'tf_rate', 'discovery'}
+DISCOVERY = ('localhost', 'subnet')
 CLOCKS = ('realtime', 'lockstep')
 ENGINES = ('ros', 'direct')
 LAYOUTS = ('node', 'robot', 'single')
@@ -88,6 +91,7 @@ class Experiment:
     engine: str
     diagnostics_rate: float
     tf_rate: float
+    discovery: str  # None: not set in the file
     formation: object = field(repr=False, compare=False)
     path: object = field(repr=False, compare=False)
     vehicle: object = field(repr=False, compare=False)
@@ -278,4 +282,6 @@ def load_experiment(path, top=None):
         time_limit=time_limit, initial_errors=checked, output=output,
         controller=controller, speed_loop=speed_loop, clock=clock, layout=layout,
         engine=engine, diagnostics_rate=diagnostics_rate, tf_rate=tf_rate,
+        discovery=_choice(document, 'discovery', DISCOVERY, path) if 'discovery' in document
+        else None,
         formation=formation, path=trajectory, vehicle=vehicle)

@@ -3,13 +3,17 @@ Run one recorded formation experiment: every robot its own ROS 2 node and proces
 
     scripts/cfc-run [EXPERIMENT] [--output DIR] [--overwrite] [--domain-id N]
                     [--time-limit S] [--engine ros|direct] [--clock realtime|lockstep]
-                    [--layout node|robot|single] [--no-progress]
+                    [--layout node|robot|single] [--discovery localhost|subnet]
+                    [--nodes PATTERN ...] [--no-progress]
 
 EXPERIMENT is a file of config/experiments/ (default: wedge3_racetrack.yaml). The run
 folder (default: the experiment's output, else runs/<name>-<date>-<time>) receives the
 bag, the resolved configuration, a log per node, metrics.json and the figures.
 ``--engine direct`` runs every node's core in this process without middleware
-(`cfc_bringup.direct`), in lockstep order. Exit codes: 0 done, 1 a node failed, 2 bad
+(`cfc_bringup.direct`), in lockstep order. ``--discovery subnet`` lets other hosts join
+the run's domain; ``--nodes`` starts only the matching nodes (fully qualified names,
+shell patterns: ``'/f2/*'``, ``/cfc_recorder``), so that one experiment can run across
+hosts, each with ``--domain-id`` the same. Exit codes: 0 done, 1 a node failed, 2 bad
 input, 130 interrupted (the bag is kept in every case).
 """
 
@@ -20,9 +24,9 @@ import sys
 
 from .direct import DirectRun
 from .domain import FIRST_ID, LAST_ID
-from .experiment import CLOCKS, ENGINES, LAYOUTS, load_experiment, run_mode
+from .experiment import CLOCKS, DISCOVERY, ENGINES, LAYOUTS, load_experiment, run_mode
 from .paths import project_root
-from .runner import EXIT_BAD_INPUT, prepare_output, Run
+from .runner import EXIT_BAD_INPUT, prepare_output, Run, select_nodes
 
 TOP = project_root()
 DEFAULT = os.path.join(TOP, 'config', 'experiments', 'wedge3_racetrack.yaml')
@@ -49,6 +53,13 @@ def main():
     parser.add_argument('--layout', choices=LAYOUTS,
                         help="processes: node, robot or single (default: the experiment's, "
                         'else node)')
+    parser.add_argument('--discovery', choices=DISCOVERY,
+                        help='localhost (this machine only) or subnet (default: the '
+                        "experiment's, else the environment's ROS_AUTOMATIC_DISCOVERY_RANGE "
+                        'or ROS_STATIC_PEERS, else localhost)')
+    parser.add_argument('--nodes', nargs='+', metavar='PATTERN',
+                        help="start only the experiment's nodes whose fully qualified names "
+                        "match (e.g. '/f2/*' /cfc_recorder); needs --domain-id")
     parser.add_argument('--no-progress', action='store_true',
                         help='no progress bar, a line every 10 s instead')
     args = parser.parse_args()
@@ -67,6 +78,12 @@ def main():
         engine = args.engine or experiment.engine
         if engine == 'direct' and args.domain_id is not None:
             raise ValueError('--domain-id: the direct engine uses no ROS domain')
+        if engine == 'direct' and (args.discovery or args.nodes):
+            raise ValueError(f'{"--discovery" if args.discovery else "--nodes"}: the direct '
+                             'engine starts no nodes and uses no DDS')
+        if args.nodes and args.domain_id is None:
+            raise ValueError('--nodes needs --domain-id: the hosts of one run must share '
+                             'a domain')
         # The file's layout goes with its own engine; with --engine direct its clock is
         # replaced by lockstep, as before.
         engine, clock, layout = run_mode(
@@ -75,6 +92,8 @@ def main():
             {'clock': f'--clock {args.clock}', 'layout': '--layout'})
         experiment = dataclasses.replace(experiment, engine=engine, clock=clock,
                                          layout=layout)
+        if args.nodes:
+            select_nodes(experiment, args.nodes)  # refuses a pattern that matches none
         output = os.path.abspath(args.output or experiment.output)
         log = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
         show = False if args.no_progress else None
@@ -88,7 +107,7 @@ def main():
     if engine == 'direct':
         return run.execute()
     run = Run(experiment, output, domain_id=args.domain_id, time_limit=args.time_limit,
-              show_progress=show, log=log)
+              show_progress=show, log=log, discovery=args.discovery, nodes=args.nodes)
     try:
         return run.execute()
     except RuntimeError as error:  # no free domain id

@@ -6,7 +6,11 @@ One recorded experiment: start every node as its own process, run, stop, analyse
 1. Everything the run needs is validated (`experiment.load_experiment`) before anything
    is written; the run folder is created only then.
 2. The run gets a ROS domain of its own (`domain.claim_domain`) and discovery stays on
-   this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``).
+   this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``), unless the run asks for
+   ``subnet`` or the environment already sets the range or static peers
+   (`discovery_environment`). With ``nodes`` it starts only the nodes of the experiment
+   whose names match (`experiment_nodes`): the other hosts run the rest, on the same
+   domain, and the readiness barrier waits for the whole graph.
 3. The recorder starts first, then a dynamics node per vehicle, a follower per follower,
    the monitor and the leader, each a process with its own log in ``logs/``.
 4. A readiness barrier waits until every node has matched its inputs and the recorder
@@ -18,6 +22,7 @@ One recorded experiment: start every node as its own process, run, stop, analyse
    ended; the bag is kept in every case.
 """
 
+import fnmatch
 import json
 import math
 import os
@@ -62,6 +67,59 @@ RECORDER_NICENESS = 10
 STALL_TIMEOUT = 30.0
 
 
+_RANGES = {'localhost': 'LOCALHOST', 'subnet': 'SUBNET'}  # experiment.DISCOVERY
+
+
+def discovery_environment(choice, environ, source='--discovery'):
+    """
+    Return (variables to set, a line saying how discovery is configured).
+
+    An explicit ``choice`` (``localhost`` or ``subnet``, from ``source``) sets
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE``; without one, a range or ``ROS_STATIC_PEERS``
+    already in ``environ`` is honoured; else discovery stays on this machine.
+    """
+    peers = environ.get('ROS_STATIC_PEERS')
+    if choice is not None:
+        variables = {'ROS_AUTOMATIC_DISCOVERY_RANGE': _RANGES[choice]}
+        text = f'discovery {choice} (from {source})'
+    elif environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') or peers:
+        variables = {}
+        text = ('discovery from the environment: ROS_AUTOMATIC_DISCOVERY_RANGE='
+                f'{environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") or "(unset)"}')
+    else:
+        variables = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+        text = 'discovery localhost (the default)'
+    if peers:
+        text += f', ROS_STATIC_PEERS={peers}'
+    return variables, text
+
+
+def experiment_nodes(experiment):
+    """Return the fully qualified names of every node a run of ``experiment`` starts."""
+    formation = experiment.formation
+    names = ['/' + RECORDER_NODE]
+    names += [_node_name(name, 'vehicle_sim') for name in formation.vehicles]
+    names += [_node_name(name, 'follower') for name in formation.followers]
+    names += [_node_name(None, 'formation_monitor'), _node_name(formation.leader, 'leader')]
+    if experiment.clock == 'lockstep':
+        names.append(_node_name(None, 'lockstep_clock'))
+    return names
+
+
+def select_nodes(experiment, patterns):
+    """
+    Return the names of `experiment_nodes` that match any of ``patterns`` (shell globs).
+
+    Raises ValueError (one line) for a pattern that matches none.
+    """
+    names = experiment_nodes(experiment)
+    for pattern in patterns:
+        if not any(fnmatch.fnmatchcase(name, pattern) for name in names):
+            raise ValueError(f'--nodes {pattern}: no node of the experiment matches (its '
+                             f'nodes: {", ".join(names)})')
+    return [name for name in names if any(fnmatch.fnmatchcase(name, p) for p in patterns)]
+
+
 class Interrupted(Exception):
     """The user asked the run to stop (SIGINT or SIGTERM to the orchestrator)."""
 
@@ -88,8 +146,13 @@ class Run:
     """A recorded experiment, from start to figures."""
 
     def __init__(self, experiment, output, domain_id=None, show_progress=None,
-                 time_limit=None, log=print):
+                 time_limit=None, log=print, discovery=None, nodes=None):
         self.experiment = experiment
+        source = '--discovery' if discovery else 'the experiment'
+        self.discovery, self.discovery_text = discovery_environment(
+            discovery or experiment.discovery, os.environ, source)
+        self.selected = set(select_nodes(experiment, nodes) if nodes
+                            else experiment_nodes(experiment))
         self.output = os.path.abspath(output)
         self.requested_domain = domain_id
         self.time_limit = time_limit or experiment.time_limit
@@ -112,7 +175,7 @@ class Run:
     def _env(self):
         env = dict(os.environ)
         env['ROS_DOMAIN_ID'] = str(self.domain.domain_id)
-        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        env.update(self.discovery)
         env.pop('ROS_LOCALHOST_ONLY', None)
         env['PYTHONUNBUFFERED'] = '1'
         env['RCUTILS_COLORIZED_OUTPUT'] = '0'
@@ -136,10 +199,13 @@ class Run:
             common += ['-p', 'lockstep:=true']
         # The recorder yields the CPU to the nodes (RECORDER_NICENESS): what it takes
         # late waits in its subscriptions' histories, a vehicle's late step is lost.
-        recorder = self._node(RECORDER, [
-            sys.executable, '-m', 'cfc_bringup.record_main', os.path.join(self.output, 'bag'),
-            *(['--ros-args', '-p', 'use_sim_time:=true', '-p', 'lockstep:=true']
-              if lockstep else [])], niceness=RECORDER_NICENESS)
+        recorder = None
+        if '/' + RECORDER_NODE in self.selected:
+            recorder = self._node(RECORDER, [
+                sys.executable, '-m', 'cfc_bringup.record_main',
+                os.path.join(self.output, 'bag'),
+                *(['--ros-args', '-p', 'use_sim_time:=true', '-p', 'lockstep:=true']
+                  if lockstep else [])], niceness=RECORDER_NICENESS)
         # (robot, executable, ROS arguments) of every node of the formation.
         nodes = []
         for name, (x, y, yaw) in experiment.initial_poses().items():
@@ -160,15 +226,16 @@ class Run:
             '--ros-args', '-r', f'__ns:=/{formation.leader}', *common,
             '-p', f'waypoint_file:={experiment.trajectory_file}',
             '-p', f'speed_profile.cruise_speed:={experiment.cruise_speed!r}']))
+        nodes = [node for node in nodes if _node_name(*node[:2]) in self.selected]
         groups = self._layout(nodes)
         # Stopped in this order: the clock, the leader, the followers, the monitor, the
         # vehicles, the recorder last, so it records everything up to the end.
-        self.stop_order = groups + [[recorder]]
+        self.stop_order = groups + ([[recorder]] if recorder else [])
         # The monitor's acknowledgement of an instant says every vehicle has done it: the
         # one participant of the barrier (cfc_bringup.lockstep_clock).
         self.participants = [_node_name(None, 'formation_monitor')]
         self.clock = None
-        if lockstep:
+        if lockstep and _node_name(None, 'lockstep_clock') in self.selected:
             self.clock = self._node('lockstep_clock', [
                 executable('lockstep_clock'), '--ros-args',
                 '-p', f'participants:={json.dumps(self.participants)}',
@@ -196,14 +263,15 @@ class Run:
                     name, [executable(executable_name), *arguments]))
             return [processes[key] for key in sorted(processes)]
         if layout == 'single':
-            return [[self._container('nodes', nodes)]]
+            return [[self._container('nodes', nodes)]] if nodes else []
         robots = {}
         for robot, executable_name, arguments in nodes:
             robots.setdefault(robot, []).append((robot, executable_name, arguments))
-        groups = [[self._container(leader, robots.pop(leader))]]
-        monitor = robots.pop(None)
+        leaders, monitor = robots.pop(leader, None), robots.pop(None, None)
+        groups = [[self._container(leader, leaders)]] if leaders else []
         groups.append([self._container(robot, members) for robot, members in robots.items()])
-        groups.append([self._container('formation_monitor', monitor)])
+        if monitor:
+            groups.append([self._container('formation_monitor', monitor)])
         return groups
 
     def _container(self, name, nodes):
@@ -407,11 +475,18 @@ class Run:
                                 time_limit=self.time_limit)
                 yaml.safe_dump(resolved, handle, sort_keys=False)
             self.log(f'{self.experiment.name}: {len(self.experiment.formation.vehicles)} '
-                     f'vehicles on ROS domain {self.domain.domain_id}; run folder {self.output}')
-            self.recorder.start()
-            for group in self.stop_order[:-1][::-1]:
+                     f'vehicles on ROS domain {self.domain.domain_id}, '
+                     f'{self.discovery_text}; run folder {self.output}')
+            if len(self.selected) < len(experiment_nodes(self.experiment)):
+                self.log(f'{self.experiment.name}: this host runs '
+                         f'{", ".join(sorted(self.selected))}; the other nodes must run '
+                         f'elsewhere on domain {self.domain.domain_id}')
+            if self.recorder:
+                self.recorder.start()
+            for group in self.stop_order[::-1]:
                 for process in group:
-                    process.start()
+                    if process is not self.recorder:
+                        process.start()
             self._write_record({'experiment': self.experiment.name, 'status': 'running',
                                 'domain_id': self.domain.domain_id,
                                 'nodes': {p.name: {'pid': p.pid} for p in self.processes}})
@@ -482,7 +557,10 @@ class Run:
                   'memory': self.memory, 'cpu': self.cpu,
                   'engine': 'ros', 'clock': self.experiment.clock,
                   'layout': self.experiment.layout}
-        if not os.path.exists(os.path.join(bag, 'metadata.yaml')) and os.path.isdir(bag):
+        if self.recorder is None:
+            record['bag'] = ('recorded on another host: this host ran '
+                             + ', '.join(sorted(self.selected)))
+        elif not os.path.exists(os.path.join(bag, 'metadata.yaml')) and os.path.isdir(bag):
             # The recorder was killed: make a complete bag of what it wrote.
             try:
                 recover_bag(bag)
@@ -502,7 +580,9 @@ def finish_run(output, experiment, status, message, record, wall_time, sim_time,
     Shared by both engines. Returns the exit code of the status.
     """
     bag = os.path.join(output, 'bag')
-    if not os.path.exists(os.path.join(bag, 'metadata.yaml')):
+    if str(record.get('bag', '')).startswith('recorded on another host'):
+        pass  # nothing to analyse here
+    elif not os.path.exists(os.path.join(bag, 'metadata.yaml')):
         record['bag'] = 'incomplete: the recorder did not close it (scripts/cfc-bag recover)'
     else:
         record['bag'] = bag
@@ -523,7 +603,7 @@ def finish_run(output, experiment, status, message, record, wall_time, sim_time,
     if message:
         summary += f': {message}'
     log(summary + f' ({wall_time:.1f} s wall, {sim_time:.1f} s simulated)')
-    log(f'  bag:     {bag}')
+    log(f'  bag:     {bag if record.get("bag") == bag else record.get("bag")}')
     if os.path.isdir(os.path.join(output, 'figures')):
         log(f'  figures: {os.path.join(output, "figures")}')
     if os.path.exists(os.path.join(output, 'metrics.json')):

@@ -1,0 +1,134 @@
+"""
+One experiment across two hosts: two network namespaces joined by a veth pair.
+
+The test makes the namespaces itself (addresses in 10.231.x only inside them, a route
+for the discovery multicast, Fast DDS on UDP alone so that every message crosses the
+pair) and deletes them by name at the end. One side runs the recorder, the monitor, the
+lockstep clock, the leader and f1, the other f2, each through ``scripts/cfc-run --nodes``
+with ``--discovery subnet`` on the same domain: the bag on the first side must hold every
+robot's topics, and the lockstep run must give exactly the formation of a single-host
+lockstep run (here the direct engine's, which is the same message for message).
+Skipped, with the reason, where namespaces cannot be made (not root, no ``ip``).
+"""
+
+import os
+import shutil
+import subprocess
+
+from cfc_bringup.analysis import read_run
+from cfc_bringup.experiment import load_experiment
+from cfc_bringup.runner import discovery_environment, experiment_nodes, select_nodes
+import numpy as np
+import pytest
+from test_system import experiment_file, RUN
+
+SIDE_A = ['/cfc_recorder', '/leader/*', '/f1/*', '/formation_monitor', '/lockstep_clock']
+SIDE_B = ['/f2/*']
+
+
+def _ip(*args):
+    return subprocess.run(['ip', *args], capture_output=True, text=True, timeout=30)
+
+
+@pytest.fixture
+def two_hosts():
+    """Make two network namespaces joined by a veth pair; yield their names."""
+    if os.geteuid() != 0 or shutil.which('ip') is None:
+        pytest.skip('network namespaces need root and the ip command (iproute2)')
+    tag = os.getpid() % 100000
+    hosts = [f'cfc{tag}a', f'cfc{tag}b']
+    links = [f'cfv{tag}a', f'cfv{tag}b']
+    made = []
+    try:
+        for host in hosts:
+            if _ip('netns', 'add', host).returncode != 0:
+                pytest.skip(f'cannot make network namespace {host} here')
+            made.append(host)
+        steps = [('link', 'add', links[0], 'type', 'veth', 'peer', 'name', links[1])]
+        for index, (host, link) in enumerate(zip(hosts, links)):
+            steps += [('link', 'set', link, 'netns', host),
+                      ('-n', host, 'addr', 'add', f'10.231.{tag % 250}.{index + 1}/24',
+                       'dev', link),
+                      ('-n', host, 'link', 'set', 'lo', 'up'),
+                      ('-n', host, 'link', 'set', link, 'up'),
+                      # SPDP multicast needs a route; a new namespace has none.
+                      ('-n', host, 'route', 'add', '224.0.0.0/4', 'dev', link)]
+        for step in steps:
+            done = _ip(*step)
+            assert done.returncode == 0, f'ip {" ".join(step)}: {done.stderr}'
+        yield hosts
+    finally:
+        for host in made:
+            _ip('netns', 'del', host)  # takes its end of the veth pair with it
+
+
+@pytest.mark.timeout(420)
+def test_one_lockstep_run_across_two_hosts_records_every_robot(two_hosts, tmp_path,
+                                                               ros_domain):
+    path = experiment_file(tmp_path, time_limit=8, clock='lockstep')
+    env = dict(os.environ, FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
+    env.pop('ROS_AUTOMATIC_DISCOVERY_RANGE', None)  # --discovery subnet says it
+    sides = []
+    for host, nodes, name in zip(two_hosts, (SIDE_A, SIDE_B), ('a', 'b')):
+        sides.append(subprocess.Popen(
+            ['ip', 'netns', 'exec', host, *RUN, path, '--discovery', 'subnet',
+             '--domain-id', str(ros_domain.domain_id), '--nodes', *nodes,
+             '--output', str(tmp_path / name), '--no-progress'],
+            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+    outputs = [side.communicate(timeout=360) for side in sides]
+    for side, (_, err) in zip(sides, outputs):
+        assert side.returncode == 0, err[-3000:]
+    assert 'discovery subnet (from --discovery)' in outputs[0][1]
+    assert 'this host runs /f2/follower, /f2/vehicle_sim' in outputs[1][1]
+    assert not (tmp_path / 'b' / 'bag').exists()  # the other host records nothing
+    direct = tmp_path / 'direct'
+    done = subprocess.run([*RUN, path, '--engine', 'direct', '--output', str(direct),
+                           '--no-progress'], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    spread, alone = read_run(str(tmp_path / 'a' / 'bag')), read_run(str(direct / 'bag'))
+    steps = 801  # 8 s of 10 ms steps and the first instant
+    for name in ('leader', 'f1', 'f2'):
+        assert spread.counts[f'/{name}/odom'] == steps
+        assert spread.counts[f'/{name}/command'] == steps
+    assert spread.counts['/f2/formation_force'] > 0
+    # Lockstep: the same formation, message for message, as on one host.
+    assert spread.free_length_errors.shape == alone.free_length_errors.shape
+    np.testing.assert_array_equal(spread.free_length_errors, alone.free_length_errors)
+    np.testing.assert_array_equal(spread.potential_energy, alone.potential_energy)
+
+
+@pytest.mark.parametrize('choice, environ, variables, text', [
+    (None, {}, {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}, 'discovery localhost'),
+    ('subnet', {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'},
+     {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}, 'discovery subnet (from --discovery)'),
+    (None, {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}, {},
+     'from the environment: ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET'),
+    (None, {'ROS_STATIC_PEERS': '192.168.1.7'}, {}, 'ROS_STATIC_PEERS=192.168.1.7')])
+def test_discovery_is_asked_for_or_taken_from_the_environment(choice, environ, variables,
+                                                              text):
+    got, said = discovery_environment(choice, environ)
+    assert got == variables and text in said
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--discovery', 'planet'], "invalid choice: 'planet'"),
+    (['--nodes', '/f9/*', '--domain-id', '7'], '--nodes /f9/*: no node of the experiment'),
+    (['--nodes', '/f2/*'], '--nodes needs --domain-id'),
+    (['--engine', 'direct', '--nodes', '/f2/*'], 'the direct engine starts no nodes')])
+def test_bad_host_options_are_one_line_and_exit_2(tmp_path, args, message):
+    path = experiment_file(tmp_path, time_limit=2)
+    done = subprocess.run([*RUN, path, *args], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    assert message in done.stderr.strip().splitlines()[-1], done.stderr
+    assert 'Traceback' not in done.stderr
+    assert not (tmp_path / 'run').exists()
+
+
+def test_the_nodes_of_an_experiment_are_named_as_on_the_graph(tmp_path):
+    experiment = load_experiment(experiment_file(tmp_path, clock='lockstep'))
+    assert experiment_nodes(experiment) == [
+        '/cfc_recorder', '/leader/vehicle_sim', '/f1/vehicle_sim', '/f2/vehicle_sim',
+        '/f1/follower', '/f2/follower', '/formation_monitor', '/leader/leader',
+        '/lockstep_clock']
+    assert select_nodes(experiment, ['/f2/*', '/cfc_*']) == [
+        '/cfc_recorder', '/f2/vehicle_sim', '/f2/follower']
