@@ -121,7 +121,8 @@ def test_sigkill_of_a_vehicle_makes_its_neighbours_brake(tmp_path):
 
 
 @pytest.mark.timeout(150)
-def test_hostile_messages_are_dropped_or_clamped_and_counted(tmp_path, ros_domain):
+def test_hostile_commands_are_not_obeyed_and_hostile_states_are_dropped(
+        tmp_path, ros_domain):
     path = experiment_file(tmp_path, time_limit=12, diagnostics_rate=100)
     process = start_and_wait_for_the_leader(path)
     try:
@@ -135,14 +136,26 @@ def test_hostile_messages_are_dropped_or_clamped_and_counted(tmp_path, ros_domai
     finally:
         if process.poll() is None:
             process.kill()
-    bag = tmp_path / 'run' / 'bag'
-    states = messages(bag, '/f1/vehicle_state')
-    # Every one of the rogue's 100 commands reached the vehicle (reliable, in order, sent
-    # once its publisher had matched the vehicle): the 75 NaN and inf ones were dropped,
-    # so the 25 of 1e308 in between were taken, and clamped.
-    assert states[-1][1].dropped_commands == 75
-    assert max(m.throttle_force for _, m in states) <= 50.0
-    assert max(abs(m.steering_angle) for _, m in states) <= math.radians(30.0) + 1e-12
+    run = tmp_path / 'run'
+    bag = run / 'bag'
+    record = json.loads((run / 'run.json').read_text())
+    # The orchestrator named the intruder; the vehicle ignored its 100 commands (their
+    # 75 NaN and inf ones never reached the model: nothing was dropped there) and, while
+    # it published, every command: the command timed out and the vehicle braked, then
+    # obeyed its follower again once the rogue had left.
+    assert record['intruders'] == {'/f1/command': ['/rogue']}
+    log = (run / 'logs' / 'f1.vehicle_sim.log').read_text()
+    assert '/f1/command has publishers other than /f1/follower: /rogue' in log
+    assert 'ignored a command: /rogue also publish' in log
+    assert '/rogue left /f1/command: obeying /f1/follower again' in log
+    states = [m for _, m in messages(bag, '/f1/vehicle_state')]
+    assert all(m.dropped_commands == 0 for m in states)
+    # Timed out at the very start too, before the first command, and at the end, when the
+    # follower stops before its vehicle: between those, it braked and recovered.
+    later = [m for m in states if stamp_ns(m) > stamp_ns(states[0]) + 10**9]
+    braked = next(k for k, m in enumerate(later) if m.command_timed_out)
+    assert not all(m.command_timed_out for m in later[braked:])
+    assert max(m.throttle_force for m in states) <= 50.0
     # Its 100 states of f2 (75 non-finite, 25 at x = 1e300) are all in the bag (the
     # recorder's depth is 1000); the follower f1 and the monitor dropped every one they
     # took. They keep the latest 10 states of f2 (real f2's at 100 Hz among them): on a

@@ -63,6 +63,8 @@ RECORDER_NODE = 'cfc_recorder'
 # real time it computes the energy from its neighbours' latest states, and a monitor
 # that lags computes it from stale ones (seen beside two busy loops at +5).
 RECORDER_NICENESS = 10
+# How often [s, wall] the orchestrator looks for nodes commanding a vehicle not theirs.
+WATCH_PERIOD = 0.5
 # In lockstep, a run whose simulated time stands still this long [s, wall] has stalled.
 STALL_TIMEOUT = 30.0
 
@@ -165,6 +167,8 @@ class Run:
         self.progress = None
         self.energy = None
         self._interrupted = False
+        self.intruders = {}  # command topic -> the other nodes seen publishing on it
+        self._last_watch = 0.0
         self.shm_files = {}
         self.memory = {}
         self.cpu = {}
@@ -209,8 +213,10 @@ class Run:
         # (robot, executable, ROS arguments) of every node of the formation.
         nodes = []
         for name, (x, y, yaw) in experiment.initial_poses().items():
+            controller = _node_name(name, 'leader' if name == formation.leader else 'follower')
             nodes.append((name, 'vehicle_sim', [
                 '--ros-args', '-r', f'__ns:=/{name}', *common,
+                '-p', f'controller:={controller}',
                 '-p', f'initial_x:={x!r}', '-p', f'initial_y:={y!r}',
                 '-p', f'initial_yaw:={yaw!r}', '-p', f'tf_rate:={experiment.tf_rate!r}']))
         gains = [arg for key, value in experiment.follower_parameters().items()
@@ -432,6 +438,7 @@ class Run:
                     raise RuntimeError(f'lockstep stalled at {self.sim_time:.2f} s for '
                                        f'{STALL_TIMEOUT:g} s (log: {self.clock.log_path})')
                 self._sample()
+                self._watch_commands()
                 display.show(self.sim_time, self.progress.fraction if self.progress else 0.0,
                              self.energy)
                 if self.progress is not None and self.progress.done:
@@ -444,6 +451,29 @@ class Run:
                     return
         finally:
             display.close()
+
+    def _watch_commands(self):
+        """Name, once each, the nodes other than its controller that command a vehicle."""
+        now = time.monotonic()
+        if now - self._last_watch < WATCH_PERIOD:
+            return
+        self._last_watch = now
+        formation = self.experiment.formation
+        for name in formation.vehicles:
+            topic = command_topic(name)
+            controller = _node_name(name, 'leader' if name == formation.leader
+                                    else 'follower')
+            publishers = [f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+                          for info in self.node.get_publishers_info_by_topic(topic)]
+            others = {p for p in publishers if p != controller}
+            if publishers.count(controller) > 1:
+                others.add(f'a second {controller}')
+            new = others - set(self.intruders.get(topic, ()))
+            if new:
+                self.intruders.setdefault(topic, []).extend(sorted(new))
+                self.log(f'{self.experiment.name}: ERROR: {", ".join(sorted(new))} '
+                         f'publishes on {topic}: /{name}/vehicle_sim ignores its commands '
+                         f'while it does (DDS is unauthenticated: see the README)')
 
     def _clean_shared_memory(self):
         """Remove the shared-memory files of our processes that were killed."""
@@ -551,7 +581,7 @@ class Run:
                   'domain_id': self.domain.domain_id,
                   'nodes': {p.name: {'pid': p.pid, 'stopped': stopped.get(p.name)}
                             for p in self.processes},
-                  'failures': self.failures,
+                  'failures': self.failures, 'intruders': self.intruders,
                   'shutdown_time': round(self.shutdown_time, 3),
                   'removed_shared_memory': self.removed_shm,
                   'memory': self.memory, 'cpu': self.cpu,

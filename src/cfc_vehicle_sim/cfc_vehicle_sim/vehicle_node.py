@@ -19,6 +19,15 @@ leader, the monitor and the recorder need, published as its CDR bytes
 (`cfc_core.diagnostics`). On ``/tf`` the same pose is the transform ``map`` ->
 ``<v>/base_link`` (REP-105), for RViz, Foxglove and tf2 listeners.
 
+With ``controller`` set (the orchestrator sets it: ``/<v>/follower``, or the leader's
+``/<v>/leader``), the vehicle obeys only that node. DDS here is unauthenticated and
+rclpy gives no publisher id with a message, so the vehicle watches who publishes on its
+command topic (the graph's publisher info, looked up again whenever their number
+changes): while any other node (or a second one of that name) publishes there, every
+command is ignored and counted and an ERROR is logged naming the intruder; the command
+timeout then brakes the vehicle to rest. An empty ``controller`` obeys anyone (a vehicle
+plugged into another stack).
+
 An adapter around `cfc_core.vehicle_core.VehicleCore`: the command callback stores, a
 step advances the core to the node's time, the node publishes the core's sample. Time
 comes only from the node's clock, so with ``use_sim_time`` the model advances with
@@ -54,6 +63,8 @@ from rosgraph_msgs.msg import Clock
 from tf2_msgs.msg import TFMessage
 
 NODE_NAME = 'vehicle_sim'
+# What the graph calls a node it knows a publisher of but not its name, yet.
+UNKNOWN_NAME = '_NODE_NAME_UNKNOWN_'
 
 
 class VehicleSimNode(Node):
@@ -70,6 +81,15 @@ class VehicleSimNode(Node):
             'Without a valid command for this long [s], the vehicle brakes to rest.',
             (1e-3, 3600.0))
         self.name = self.get_namespace().strip('/') or self.get_name()
+        self.controller = declare_value(
+            self, 'controller', '',
+            'Fully qualified name of the only node whose commands the vehicle obeys '
+            "(e.g. /f1/follower); empty: anyone's.")
+        self.command_topic = command_topic(self.name)
+        self.publishers_seen = None  # publishers of the command topic when last looked
+        self.intruders = ()
+        self.unnamed = False  # a publisher whose node's name the graph does not know yet
+        self.rejected_commands = 0
         self.core = VehicleCore(
             params,
             x=declare_value(self, 'initial_x', 0.0, 'Initial x of the rear axle [m], map.'),
@@ -97,7 +117,39 @@ class VehicleSimNode(Node):
             f'simulating {self.name} at {update_rate:g} Hz, '
             f'R_min {params.min_turning_radius:.3f} m')
 
+    def _authorised(self):
+        """Return whether only the assigned controller publishes commands to this vehicle."""
+        if not self.controller:
+            return True
+        count = self.count_publishers(self.command_topic)
+        # Look again when someone came or went, or while a newcomer's name is not known
+        # yet (the graph knows a publisher before the name of its node).
+        if count != self.publishers_seen or self.unnamed:
+            self.publishers_seen = count
+            names = [f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+                     for info in self.get_publishers_info_by_topic(self.command_topic)]
+            self.unnamed = any(UNKNOWN_NAME in name for name in names)
+            intruders = tuple(sorted(name for name in names if name != self.controller))
+            if names.count(self.controller) > 1:
+                intruders += (f'a second {self.controller}',)
+            before, self.intruders = self.intruders, intruders
+            if intruders and intruders != before:
+                self.get_logger().error(
+                    f'{self.command_topic} has publishers other than {self.controller}: '
+                    f'{", ".join(intruders)}; ignoring every command until they leave')
+            elif before and not intruders:
+                self.get_logger().info(f'{", ".join(before)} left {self.command_topic}: '
+                                       f'obeying {self.controller} again')
+        return not self.intruders
+
     def _on_command(self, message):
+        if not self._authorised():
+            self.rejected_commands += 1
+            self.get_logger().error(
+                f'ignored a command: {", ".join(self.intruders)} also publish on '
+                f'{self.command_topic} ({self.rejected_commands} ignored so far)',
+                throttle_duration_sec=1.0)
+            return
         # In lockstep the command's own stamp is its time: no race with /clock.
         t_ns = (stamp_to_ns(message.header.stamp) if self.lockstep
                 else self.get_clock().now().nanoseconds)
