@@ -262,6 +262,9 @@ BAD = {
     'diagnostics rate over 100 Hz': (
         lambda t: {'diagnostics_rate': 150},
         r'x.yaml: diagnostics_rate must be a number in \[0, 100\] Hz, not 150'),
+    'a gain beyond its range (the one range definition)': (
+        lambda t: {'controller': {'force_gain': 500}},
+        r'x.yaml: controller: force_gain must be in \[0, 100\], not 500'),
     'tf rate over 100 Hz': (
         lambda t: {'tf_rate': 150}, r'x.yaml: tf_rate must be a number in \[0, 100\] Hz, not 150'),
     'settle_time, no longer a key': (

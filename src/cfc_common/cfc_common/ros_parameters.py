@@ -6,10 +6,11 @@ declares one typed ROS parameter per field with a `ParameterDescriptor` carrying
 builds the dataclass from the values the node was given (its ``__post_init__`` validates).
 """
 
-from dataclasses import fields, MISSING
+from dataclasses import fields, MISSING, replace
 
 from cfc_core.diagnostics import DEFAULT_DIAGNOSTICS_RATE, DEFAULT_TF_RATE, MAX_DIAGNOSTICS_RATE
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
 
 
 def descriptor(description, value_range=(None, None), integer=False):
@@ -51,6 +52,40 @@ def declare_dataclass(node, cls, prefix=''):
             integer=isinstance(default, int) and not isinstance(default, bool)))
         values[spec.name] = node.get_parameter(name).value
     return cls(**values)
+
+
+def declare_live_dataclass(node, cls, prefix, apply):
+    """
+    Declare ``cls``'s fields as ROS parameters that may also be set while the node runs.
+
+    As `declare_dataclass`; then a set of any of them (``ros2 param set``,
+    ``scripts/cfc-param``, any parameter client) is checked as at start, by building
+    ``cls`` with the new values: its ``__post_init__`` holds the ranges of the fields'
+    metadata, the ones the descriptors carry (`cfc_core.parameters.check_ranges`). A
+    value it refuses is refused with its reason and changes nothing; else ``apply(new)``
+    gets the new dataclass before the node's next step, and the change is logged (and,
+    like every set, published on /parameter_events). Returns the start-up dataclass.
+    """
+    current = [declare_dataclass(node, cls, prefix)]
+    names = {prefix + spec.name: spec.name for spec in fields(cls)}
+
+    def on_set(parameters):
+        changes = {names[p.name]: p.value for p in parameters if p.name in names}
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            new = replace(current[0], **changes)
+        except (TypeError, ValueError) as error:
+            return SetParametersResult(successful=False, reason=f'{prefix}{error}')
+        old, current[0] = current[0], new
+        apply(new)
+        for name, value in changes.items():
+            node.get_logger().info(f'{prefix}{name}: {getattr(old, name)!r} -> {value!r} '
+                                   '(from the next step)')
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set)
+    return current[0]
 
 
 def declare_value(node, name, default, description, value_range=(None, None)):

@@ -38,7 +38,7 @@ from dataclasses import dataclass, field, fields
 import math
 
 from cfc_core.model import clamp
-from cfc_core.parameters import described
+from cfc_core.parameters import check_ranges, described
 from cfc_core.speed_control import SpeedController, SpeedLoopGains
 
 
@@ -70,6 +70,7 @@ class ControllerGains:
         for name in ('heading_gain', 'max_desired_speed'):
             if getattr(self, name) <= 0.0:
                 raise ValueError(f'{name} must be > 0, not {getattr(self, name)!r}')
+        check_ranges(self)
 
 
 @dataclass

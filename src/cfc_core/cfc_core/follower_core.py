@@ -110,6 +110,14 @@ class FollowerCore:
         self.last_control_time = None  # [s]
         self.speed = 0.0
 
+    def set_controller_gains(self, gains):
+        """Use ``gains`` (`ControllerGains`, checked) from the next update on."""
+        self.controller.gains = gains
+
+    def set_speed_gains(self, gains):
+        """Use ``gains`` (`SpeedLoopGains`, checked) in the speed loop from the next update."""
+        self.controller.speed_loop.gains = gains
+
     def take_state(self, name, stamp_ns, x, y, yaw, speed, receipt_ns=None):
         """
         Take a vehicle's state at ``stamp_ns``; return False if it was dropped.

@@ -31,6 +31,25 @@ def described(description, low=None, high=None):
     return {'description': description, 'range': (low, high)}
 
 
+def check_ranges(instance):
+    """
+    Raise ValueError (one line, naming the field) for a field outside its `described` range.
+
+    The one definition of a parameter's range: the dataclasses' ``__post_init__`` call
+    this, so the range the ROS parameter descriptors carry is the range an experiment
+    file is checked against before a run starts and a live parameter set at run time.
+    """
+    for spec in fields(instance):
+        low, high = spec.metadata.get('range', (None, None))
+        if low is None or high is None:
+            continue
+        value = getattr(instance, spec.name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f'{spec.name} must be a number, not {value!r}')
+        if not (math.isfinite(value) and low <= value <= high):
+            raise ValueError(f'{spec.name} must be in [{low:g}, {high:g}], not {value!r}')
+
+
 @dataclass(frozen=True)
 class VehicleParameters:
     """

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import math
 
 from .model import friction_force
-from .parameters import described
+from .parameters import check_ranges, described
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,7 @@ class SpeedLoopGains:
             if isinstance(value, bool) or not isinstance(value, (int, float)) \
                     or not 0.0 <= value < math.inf:
                 raise ValueError(f'{name} must be finite and >= 0, not {value!r}')
+        check_ranges(self)
 
 
 class SpeedController:

@@ -35,7 +35,8 @@ from cfc_common.node_main import run_node
 from cfc_common.odometry_wire import odometry_of_cdr
 from cfc_common.qos import data_qos
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
-                                       declare_required_file, declare_value)
+                                       declare_live_dataclass, declare_required_file,
+                                       declare_value)
 from cfc_common.topics import command_topic, formation_force_topic, odom_topic
 from cfc_core.controller import ControllerGains
 from cfc_core.follower_core import FollowerCore, STALE_TIMEOUT, staleness_message
@@ -65,10 +66,13 @@ class FollowerNode(Node):
         self.lockstep = declare_lockstep(self)
         self.pending = None  # lockstep: [ns] of the own state waiting for its inputs
         self.name = self.get_namespace().strip('/')
+        # The gains may be set while the run goes; they apply from the next step.
         self.core = FollowerCore(
             formation, self.name, vehicle,
-            declare_dataclass(self, ControllerGains, prefix='controller.'),
-            declare_dataclass(self, SpeedLoopGains, prefix='speed_loop.'),
+            declare_live_dataclass(self, ControllerGains, 'controller.',
+                                   lambda gains: self.core.set_controller_gains(gains)),
+            declare_live_dataclass(self, SpeedLoopGains, 'speed_loop.',
+                                   lambda gains: self.core.set_speed_gains(gains)),
             damping=damping, stale_timeout=stale_timeout,
             diagnostics_rate=declare_diagnostics_rate(self))
 

@@ -1,0 +1,220 @@
+"""
+The parameters of a running node, through the standard parameter services, without ROS.
+
+    scripts/cfc-param [--domain-id N] [--discovery localhost|subnet] list NODE
+    scripts/cfc-param [--domain-id N] [--discovery localhost|subnet] get NODE NAME
+    scripts/cfc-param [--domain-id N] [--discovery localhost|subnet] set NODE NAME VALUE
+
+NODE is a fully qualified node name (``/f1/follower``). The domain is ``--domain-id``,
+else ``ROS_DOMAIN_ID`` (a run prints its domain on its first line and writes it to
+``run.json``). ``list`` prints every parameter with its value, ``get`` one, and ``set``
+one: VALUE is read as YAML (``1.5``, ``true``, ``text``), an integer given for a
+floating-point parameter taken as a float. What ``ros2 param`` does, over the same
+services (``<node>/list_parameters``, ``get_parameters``, ``set_parameters``).
+
+Exit codes: 0 done, 1 the node refused the value (its reason is printed), 2 bad input or
+no such node or parameter.
+"""
+
+import argparse
+import math
+import os
+import sys
+import time
+
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+import yaml
+
+from .domain import FIRST_ID, LAST_ID
+from .runner import discovery_environment
+
+TIMEOUT = 5.0  # [s] for a node's parameter service to answer
+
+_FIELDS = {ParameterType.PARAMETER_BOOL: 'bool_value',
+           ParameterType.PARAMETER_INTEGER: 'integer_value',
+           ParameterType.PARAMETER_DOUBLE: 'double_value',
+           ParameterType.PARAMETER_STRING: 'string_value',
+           ParameterType.PARAMETER_BYTE_ARRAY: 'byte_array_value',
+           ParameterType.PARAMETER_BOOL_ARRAY: 'bool_array_value',
+           ParameterType.PARAMETER_INTEGER_ARRAY: 'integer_array_value',
+           ParameterType.PARAMETER_DOUBLE_ARRAY: 'double_array_value',
+           ParameterType.PARAMETER_STRING_ARRAY: 'string_array_value'}
+
+
+class ParamError(Exception):
+    """Bad input or an absent node or parameter: the message is one line (exit 2)."""
+
+
+def value_of(message):
+    """Return the Python value of a rcl_interfaces/ParameterValue (None if not set)."""
+    field = _FIELDS.get(message.type)
+    return None if field is None else getattr(message, field)
+
+
+def parameter_value(text, current):
+    """
+    Return the ParameterValue of ``text`` (YAML) for a parameter whose value is ``current``.
+
+    An integer for a floating-point parameter becomes a float; anything else keeps the
+    type YAML gives it, and the node refuses a wrong one with its reason.
+    """
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        value = text
+    if current.type == ParameterType.PARAMETER_DOUBLE and isinstance(value, str):
+        try:
+            value = float(text)  # nan, inf: the node's check refuses them, with its reason
+        except ValueError:
+            pass
+    message = ParameterValue()
+    if current.type == ParameterType.PARAMETER_DOUBLE and isinstance(value, int) \
+            and not isinstance(value, bool):
+        value = float(value)
+    if isinstance(value, bool):
+        message.type, message.bool_value = ParameterType.PARAMETER_BOOL, value
+    elif isinstance(value, int):
+        message.type, message.integer_value = ParameterType.PARAMETER_INTEGER, value
+    elif isinstance(value, float):
+        message.type, message.double_value = ParameterType.PARAMETER_DOUBLE, value
+    elif isinstance(value, str):
+        message.type, message.string_value = ParameterType.PARAMETER_STRING, value
+    else:
+        raise ParamError(f'{text!r}: give a number, true or false, or a text')
+    return message
+
+
+class ParameterClient:
+    """The parameter services of one node, called from a node of our own."""
+
+    def __init__(self, node, target, executor):
+        self.node = node
+        self.executor = executor
+        self.target = target.rstrip('/')
+        self.clients = {kind: node.create_client(srv, f'{self.target}/{kind}')
+                        for kind, srv in (('list_parameters', ListParameters),
+                                          ('get_parameters', GetParameters),
+                                          ('set_parameters', SetParameters))}
+
+    def call(self, kind, request):
+        client = self.clients[kind]
+        if not client.wait_for_service(timeout_sec=TIMEOUT):
+            raise ParamError(f'{self.target}: no such node on this domain (its {kind} '
+                             f'service did not appear in {TIMEOUT:g} s)')
+        future = client.call_async(request)
+        end = time.monotonic() + TIMEOUT
+        while not future.done() and time.monotonic() < end:
+            self.executor.spin_once(timeout_sec=0.05)
+        if not future.done():
+            raise ParamError(f'{self.target}: {kind} did not answer in {TIMEOUT:g} s')
+        return future.result()
+
+    def names(self):
+        return sorted(self.call('list_parameters', ListParameters.Request()).result.names)
+
+    def get(self, names):
+        values = self.call('get_parameters', GetParameters.Request(names=names)).values
+        if len(values) != len(names):
+            missing = names[0] if len(names) == 1 else ', '.join(names)
+            raise ParamError(f'{self.target}: no parameter {missing!r}')
+        for name, value in zip(names, values):
+            if value.type == ParameterType.PARAMETER_NOT_SET:
+                raise ParamError(f'{self.target}: no parameter {name!r}')
+        return values
+
+    def assign(self, name, value):
+        result = self.call('set_parameters', SetParameters.Request(
+            parameters=[Parameter(name=name, value=value)])).results[0]
+        return result.successful, result.reason
+
+
+def _format(value):
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else str(value)
+    if isinstance(value, bool):
+        return str(value).lower()
+    return str(value) if not hasattr(value, 'tolist') else str(list(value))
+
+
+def _arguments(argv):
+    parser = argparse.ArgumentParser(
+        prog='cfc-param', description="A running node's parameters (list, get, set).",
+        epilog='Exit codes: 0 done, 1 the node refused the value, 2 bad input or no such '
+               'node or parameter.')
+    parser.add_argument('--domain-id', type=int,
+                        help="the run's ROS domain id (default: ROS_DOMAIN_ID)")
+    parser.add_argument('--discovery', choices=('localhost', 'subnet'),
+                        help="as the run's (default: the environment's, else localhost)")
+    parser.add_argument('command', choices=('list', 'get', 'set'))
+    parser.add_argument('node', help='fully qualified node name, e.g. /f1/follower')
+    parser.add_argument('name', nargs='?', help='parameter name (get, set)')
+    parser.add_argument('value', nargs='?', help='new value, as YAML (set)')
+    return parser.parse_args(argv)
+
+
+def main(argv=None):
+    """Run the command; return the exit code."""
+    args = _arguments(sys.argv[1:] if argv is None else argv)
+
+    def refuse(message):
+        print(f'cfc-param: {message}', file=sys.stderr)
+        return 2
+
+    domain = args.domain_id
+    if domain is None:
+        try:
+            domain = int(os.environ.get('ROS_DOMAIN_ID', ''))
+        except ValueError:
+            return refuse('give --domain-id (the run prints its domain) or set ROS_DOMAIN_ID')
+    if not FIRST_ID <= domain <= LAST_ID and domain != 0:
+        return refuse(f'--domain-id {domain} is out of range (0, {FIRST_ID}..{LAST_ID})')
+    if not args.node.startswith('/'):
+        return refuse(f'{args.node}: give the fully qualified node name, e.g. /f1/follower')
+    if args.command in ('get', 'set') and not args.name:
+        return refuse(f'{args.command} needs a parameter name')
+    if args.command == 'set' and args.value is None:
+        return refuse('set needs a value')
+    if args.command != 'set' and args.value is not None or \
+            args.command == 'list' and args.name:
+        return refuse(f'{args.command}: too many arguments')
+    os.environ.update(discovery_environment(args.discovery, os.environ)[0])
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain,
+               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    node = rclpy.create_node(f'cfc_param_{os.getpid()}', context=context,
+                             start_parameter_services=False)
+    try:
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        client = ParameterClient(node, args.node, executor)
+        if args.command == 'list':
+            names = client.names()
+            for name, value in zip(names, client.get(names)):
+                print(f'{name}: {_format(value_of(value))}')
+            return 0
+        current = client.get([args.name])[0]
+        if args.command == 'get':
+            print(f'{args.name}: {_format(value_of(current))}')
+            return 0
+        successful, reason = client.assign(args.name, parameter_value(args.value, current))
+        if not successful:
+            print(f'cfc-param: {args.node} refused {args.name} = {args.value}: {reason}',
+                  file=sys.stderr)
+            return 1
+        now = client.get([args.name])[0]
+        print(f'{args.name}: {_format(value_of(current))} -> {_format(value_of(now))}')
+        return 0
+    except ParamError as error:
+        return refuse(str(error))
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
