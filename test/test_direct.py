@@ -23,7 +23,8 @@ import pytest
 from test_system import CONFIG, experiment_file, RUN
 import yaml
 
-NOT_COMPARED = {'/rosout', '/parameter_events', '/clock'}
+# /diagnostics: each node's health, paced by the wall clock (cfc_common.status)
+NOT_COMPARED = {'/rosout', '/parameter_events', '/clock', '/diagnostics'}
 # ROS 2 Jazzy's type hash of tf2_msgs/msg/TFMessage (geometry2), as a real installation has it.
 TF_MESSAGE_HASH = 'RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087'
 

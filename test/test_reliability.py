@@ -148,6 +148,10 @@ def test_hostile_commands_are_not_obeyed_and_hostile_states_are_dropped(
     assert '/f1/command has publishers other than /f1/follower: /rogue' in log
     assert 'ignored a command: /rogue also publish' in log
     assert '/rogue left /f1/command: obeying /f1/follower again' in log
+    # ... and said so on /diagnostics, as ERROR naming it.
+    reports = [status for _, m in messages(bag, '/diagnostics') for status in m.status
+               if status.name == '/f1/vehicle_sim']
+    assert any(s.level == 2 and '/rogue' in s.message for s in reports)
     states = [m for _, m in messages(bag, '/f1/vehicle_state')]
     assert all(m.dropped_commands == 0 for m in states)
     # Timed out at the very start too, before the first command, and at the end, when the

@@ -57,6 +57,27 @@ def alive(pid):
     return True
 
 
+def assert_diagnostics(bag, duration):
+    """Every node reported its health on /diagnostics about once a second (REP-107)."""
+    reports = {}
+    with AnyReader([bag]) as reader:
+        wanted = [c for c in reader.connections if c.topic == '/diagnostics']
+        assert wanted and wanted[0].msgtype == 'diagnostic_msgs/msg/DiagnosticArray'
+        for connection, _, raw in reader.messages(connections=wanted):
+            for status in reader.deserialize(raw, connection.msgtype).status:
+                reports.setdefault(status.name, []).append(status)
+    nodes = {'/leader/vehicle_sim', '/f1/vehicle_sim', '/f2/vehicle_sim', '/f1/follower',
+             '/f2/follower', '/leader/leader', '/formation_monitor'}
+    assert set(reports) == nodes
+    for name, statuses in reports.items():
+        assert len(statuses) >= duration - 5, name  # 1 Hz of wall time, a run of duration
+        assert statuses[0].hardware_id == name.split('/')[1] if name.count('/') == 2 \
+            else statuses[0].hardware_id == ''
+        keys = {value.key for value in statuses[-1].values}
+        assert {'step rate [Hz]', 'last input age [s]'} <= keys, name
+        assert all(s.level in (0, 1, 2) and s.message for s in statuses)
+
+
 @pytest.fixture(scope='module')
 def straight_run(tmp_path_factory):
     """One 45 s recorded run of the 3-robot wedge on the straight line, shared."""
@@ -89,6 +110,7 @@ def test_three_robot_wedge_straight_line_recorded_run(straight_run):
     assert counts == {topic: count for topic, count in metrics['messages_per_topic'].items()
                       if topic in counts}
     assert_stepping_laws(run / 'bag', ('leader', 'f1', 'f2'), ('f1', 'f2'))
+    assert_diagnostics(run / 'bag', metrics['duration'])
     # The monitor answers every leader state; the other diagnostics at about 10 Hz.
     leader = stamps_of(run / 'bag', '/leader/odom')
     energies = [e for e in stamps_of(run / 'bag', '/formation/energy') if e >= leader[0]]

@@ -37,6 +37,7 @@ from cfc_common.qos import data_qos
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
                                        declare_live_dataclass, declare_required_file,
                                        declare_value)
+from cfc_common.status import ERROR, OK, StatusReporter, WARN
 from cfc_common.topics import command_topic, formation_force_topic, odom_topic
 from cfc_core.controller import ControllerGains
 from cfc_core.follower_core import FollowerCore, STALE_TIMEOUT, staleness_message
@@ -89,10 +90,29 @@ class FollowerNode(Node):
                                                  outputs)
         self.force_pub = self.create_publisher(
             FormationForce, formation_force_topic(self.name), outputs)
+        self.last_step = None
+        self.status = StatusReporter(self, self.name, self._assess)
         self.get_logger().info(
             f'{self.name} in {formation.name}: neighbours '
             f'{", ".join(formation.neighbours_of(self.name))}, '
             f'damping {"on" if damping else "off"}')
+
+    def _assess(self):
+        """Return the follower's level, message and key values for /diagnostics."""
+        step, core = self.last_step, self.core
+        values = {'dropped states': core.dropped_poses,
+                  'stale neighbours': ', '.join(step.stale) if step else '',
+                  'desired speed [m/s]': f'{step.desired_speed:.3f}' if step else '-'}
+        if step is None:
+            return OK, 'waiting for its first state', values
+        if step.stale:
+            return (ERROR, f'braking for safety: no state of {", ".join(step.stale)} within '
+                           f'{core.stale_timeout:g} s', values)
+        if step.non_finite:
+            return ERROR, 'braking for safety: non-finite control output', values
+        if core.dropped_poses:
+            return WARN, f'dropped {core.dropped_poses} implausible states', values
+        return OK, 'holding its place in the formation', values
 
     def _dropped(self, name):
         self.get_logger().warning(
@@ -100,6 +120,7 @@ class FollowerNode(Node):
             f'({self.core.dropped_poses} so far)', throttle_duration_sec=1.0)
 
     def _on_neighbour_state(self, name, message):
+        self.status.heard()
         # Staleness is judged in real time only: in lockstep the step waits for its inputs.
         receipt = None if self.lockstep else self.get_clock().now().nanoseconds
         if not self.core.take_state(name, *odometry_of_cdr(message), receipt_ns=receipt):
@@ -124,7 +145,8 @@ class FollowerNode(Node):
             self._control(t_ns, None)
 
     def _control(self, t_ns, now_ns):
-        step = self.core.update(t_ns, now_ns)
+        step = self.last_step = self.core.update(t_ns, now_ns)
+        self.status.step()
         change = staleness_message(step.stale_before, step.stale, self.core.stale_timeout)
         if change is not None:
             level, text = change

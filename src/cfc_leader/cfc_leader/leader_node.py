@@ -31,6 +31,7 @@ from cfc_common.odometry_wire import odometry_of_cdr
 from cfc_common.qos import data_qos, LATCHED_QOS
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
                                        declare_required_file, declare_value)
+from cfc_common.status import OK, StatusReporter, WARN
 from cfc_common.topics import command_topic, odom_topic, path_topic, progress_topic, \
     start_service
 from cfc_core.leader_core import LeaderCore
@@ -78,10 +79,25 @@ class LeaderNode(Node):
         self.create_service(Trigger, start_service(self.name), self._on_start)
         self.path_pub.publish(path_message(
             self.path, 0 if self.lockstep else self.get_clock().now().nanoseconds))
+        self.last_step = None
+        self.dropped = 0
+        self.status = StatusReporter(self, self.name, self._assess)
         self.get_logger().info(
             f'path {self.path.name or waypoint_file}: {self.path.length:.1f} m, cruise '
             f'{limits.cruise_speed:g} m/s; '
             f'{"driving" if self.core.started else "waiting for start"}')
+
+    def _assess(self):
+        """Return the leader's level, message and key values for /diagnostics."""
+        step = self.last_step
+        values = {'progress': f'{step.fraction:.4f}' if step else '-',
+                  'cross-track error [m]': f'{step.cross_track_error:.3f}' if step else '-',
+                  'dropped states': self.dropped}
+        if self.dropped:
+            return WARN, f'dropped {self.dropped} non-finite odometry messages', values
+        if not self.core.started:
+            return OK, 'waiting for start', values
+        return OK, 'done' if step and step.done else 'driving the path', values
 
     def _on_start(self, request, response):
         if self.core.start():
@@ -92,11 +108,15 @@ class LeaderNode(Node):
         return response
 
     def _on_odom(self, message):
+        self.status.heard()
         step = self.core.update(*odometry_of_cdr(message))
         if step is None:
+            self.dropped += 1
             self.get_logger().warning('dropped a non-finite odometry message',
                                       throttle_duration_sec=1.0)
             return
+        self.last_step = step
+        self.status.step()
         if step.just_done:
             self.get_logger().info(f'done: stopped {step.path_length - step.arc_length:.3f} m '
                                    f'before the last waypoint')

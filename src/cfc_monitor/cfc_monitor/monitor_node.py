@@ -30,6 +30,7 @@ from cfc_common.odometry_wire import odometry_of_cdr
 from cfc_common.qos import data_qos, LATCHED_QOS, MARKER_QOS
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
                                        declare_required_file)
+from cfc_common.status import OK, StatusReporter, WARN
 from cfc_common.topics import ENERGY_TOPIC, MARKERS_TOPIC, odom_topic, path_topic
 from cfc_core.formation import load_formation
 from cfc_core.monitor_core import MonitorCore
@@ -64,14 +65,25 @@ class MonitorNode(Node):
                                                 data_qos(lockstep))
         self.marker_pub = self.create_publisher(
             MarkerArray, MARKERS_TOPIC, data_qos(lockstep, realtime=MARKER_QOS))
+        self.energy = None
+        self.status = StatusReporter(self, '', self._assess)
         self.get_logger().info(
             f'monitoring {self.formation.name}: {len(self.formation.vehicles)} vehicles, '
             f'{len(self.formation.edges)} edges')
+
+    def _assess(self):
+        """Return the monitor's level, message and key values for /diagnostics."""
+        values = {'potential energy [J]': '-' if self.energy is None else f'{self.energy:.4f}',
+                  'dropped states': self.core.dropped_poses}
+        if self.core.dropped_poses:
+            return WARN, f'dropped {self.core.dropped_poses} implausible states', values
+        return OK, 'waiting for every state' if self.energy is None else 'monitoring', values
 
     def _on_path(self, message):
         self.core.take_path(path_points(message))
 
     def _on_state(self, name, message):
+        self.status.heard()
         if not self.core.take_state(name, *odometry_of_cdr(message)):
             self.get_logger().warning(f'dropped a non-finite or implausible state of {name} '
                                       f'({self.core.dropped_poses} so far)',
@@ -81,6 +93,8 @@ class MonitorNode(Node):
         if step is None:
             return
         self.energy_pub.publish(serialized(energy_message(step, PLAIN)))
+        self.energy = step.energy.potential_energy
+        self.status.step()
         if step.markers is not None:
             self.marker_pub.publish(serialized(
                 formation_markers(step, self.formation, self.vehicle, PLAIN)))

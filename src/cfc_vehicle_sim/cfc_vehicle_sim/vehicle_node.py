@@ -52,6 +52,7 @@ from cfc_common.odometry_wire import OdometryWriter
 from cfc_common.qos import data_qos
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
                                        declare_tf_rate, declare_value)
+from cfc_common.status import ERROR, OK, StatusReporter, WARN
 from cfc_common.topics import (CLOCK_TOPIC, command_topic, odom_topic, TF_TOPIC,
                                vehicle_state_topic)
 from cfc_core.parameters import VehicleParameters
@@ -113,9 +114,26 @@ class VehicleSimNode(Node):
         else:
             self.pending = None  # [ns] of a /clock step waiting for its command
             self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, CLOCK_QOS)
+        self.status = StatusReporter(self, self.name, self._assess)
         self.get_logger().info(
             f'simulating {self.name} at {update_rate:g} Hz, '
             f'R_min {params.min_turning_radius:.3f} m')
+
+    def _assess(self):
+        """Return the vehicle's level, message and key values for /diagnostics."""
+        core = self.core
+        values = {'speed [m/s]': f'{core.state[3]:.3f}',
+                  'dropped commands': core.dropped_commands,
+                  'ignored commands': self.rejected_commands,
+                  'controller': self.controller or '(anyone)'}
+        if self.intruders:
+            return (ERROR, f'ignoring every command: {", ".join(self.intruders)} also '
+                           f'publish on {self.command_topic}', values)
+        if core.timed_out:
+            return WARN, 'no valid command in command_timeout: braking to rest', values
+        if core.dropped_commands:
+            return WARN, f'dropped {core.dropped_commands} non-finite commands', values
+        return OK, 'following its commands', values
 
     def _authorised(self):
         """Return whether only the assigned controller publishes commands to this vehicle."""
@@ -143,6 +161,7 @@ class VehicleSimNode(Node):
         return not self.intruders
 
     def _on_command(self, message):
+        self.status.heard()
         if not self._authorised():
             self.rejected_commands += 1
             self.get_logger().error(
@@ -186,6 +205,7 @@ class VehicleSimNode(Node):
             self._publish()
 
     def _publish(self):
+        self.status.step()
         sample = self.core.sample()
         self.odom_pub.publish(self.write_odometry(sample))
         if self.core.diagnostics_due():

@@ -1,0 +1,72 @@
+"""
+Each node's health on ``/diagnostics``, as ROS 2 tools expect it (REP-107).
+
+`StatusReporter` publishes a ``diagnostic_msgs/DiagnosticArray`` with one
+``DiagnosticStatus`` for its node once a second of wall time: ``rqt_robot_monitor``,
+Foxglove's diagnostics panels and ``diagnostic_aggregator`` show it. The node counts its
+steps (`step`) and its inputs (`heard`); at each report its ``assess`` function gives
+the level and message (OK, WARN: a neighbour stale, a command timed out, states dropped;
+ERROR: braking for safety, an intruder on its command topic) and the key values; the
+reporter adds the step rate and the age of the last input. Wall-clock paced, so a bag's
+``/diagnostics`` is not the same from run to run: it says how a node fared, not what it
+computed.
+"""
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+DIAGNOSTICS_TOPIC = '/diagnostics'
+PERIOD = 1.0  # [s] of wall time
+OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
+
+
+class StatusReporter:
+    """
+    One node's DiagnosticStatus on /diagnostics, every `PERIOD` seconds.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The node (its fully qualified name is the status's name).
+    hardware_id : str
+        The vehicle the node belongs to ('' for the monitor).
+    assess : callable
+        ``assess()`` returns (level, message, {key: value}) for the report.
+
+    """
+
+    def __init__(self, node, hardware_id, assess):
+        self.node = node
+        self.name = node.get_fully_qualified_name()
+        self.hardware_id = hardware_id
+        self.assess = assess
+        self.steps = 0
+        self.last_input = None  # monotonic [s]
+        self._since = time.monotonic()
+        self.publisher = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        node.create_timer(PERIOD, self.report)
+
+    def step(self):
+        """Count one step of the node's law."""
+        self.steps += 1
+
+    def heard(self):
+        """Note that an input arrived."""
+        self.last_input = time.monotonic()
+
+    def report(self):
+        """Publish the node's status now (the timer calls this every `PERIOD`)."""
+        now = time.monotonic()
+        level, message, values = self.assess()
+        rate = self.steps / max(now - self._since, 1e-9)
+        self.steps, self._since = 0, now
+        age = '-' if self.last_input is None else f'{now - self.last_input:.3f}'
+        pairs = {'step rate [Hz]': f'{rate:.1f}', 'last input age [s]': age, **values}
+        status = DiagnosticStatus(
+            level=level, name=self.name, message=message, hardware_id=self.hardware_id,
+            values=[KeyValue(key=key, value=str(value)) for key, value in pairs.items()])
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.node.get_clock().now().to_msg()
+        self.publisher.publish(array)
