@@ -119,3 +119,63 @@ def test_cfc_param_without_a_node_or_a_value_is_one_line_and_exit_2(ros_domain):
                               capture_output=True, text=True, timeout=60)
         assert done.returncode == 2 and message in done.stderr, done.stderr
         assert len(done.stderr.strip().splitlines()) == 1
+
+
+def edge_springs(bag, a, b):
+    """Return [(stamp [ns], k seen)] of edge a-b: its energy over half its squared error."""
+    seen = []
+    with AnyReader([bag]) as reader:
+        wanted = [c for c in reader.connections if c.topic == '/formation/energy']
+        for connection, _, raw in reader.messages(connections=wanted):
+            message = reader.deserialize(raw, connection.msgtype)
+            for edge in message.edges:
+                if (edge.vehicle_a, edge.vehicle_b) == (a, b) \
+                        and abs(edge.free_length_error) > 1e-3:
+                    stamp = message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
+                    seen.append((stamp, 2.0 * edge.potential_energy
+                                 / edge.free_length_error ** 2))
+    return seen
+
+
+@pytest.mark.timeout(200)
+def test_a_spring_constant_raised_mid_run_shows_in_the_energy(tmp_path):
+    path = experiment_file(tmp_path, time_limit=16)
+    run = subprocess.Popen([*RUN, path, '--no-progress'], stderr=subprocess.PIPE, text=True)
+    try:
+        domain = run.stderr.readline().split('ROS domain ')[1].split(',')[0]
+        deadline = time.monotonic() + 60
+        while 'starting the leader' not in run.stderr.readline():
+            assert time.monotonic() < deadline and run.poll() is None
+        time.sleep(4.0)
+
+        def param(*args):
+            return subprocess.run([PARAM, '--domain-id', domain, *args], capture_output=True,
+                                  text=True, timeout=60)
+
+        refused = param('set', '/*', 'formation.f1-leader.k', '1e6')
+        assert refused.returncode == 1, refused
+        refusals = refused.stderr.strip().splitlines()
+        assert len(refusals) == 3 and all('out of range' in line for line in refusals), refused
+        done = param('set', '/*', 'formation.f1-leader.k', '5')
+        assert done.returncode == 0, done.stderr
+        holders = sorted(line.split(':')[0] for line in done.stdout.splitlines())
+        assert holders == ['/f1/follower', '/f2/follower', '/formation_monitor']
+        assert all(line.endswith('1.0 -> 5.0') for line in done.stdout.splitlines())
+        run.stderr.read()
+        assert run.wait(timeout=120) == 0
+    finally:
+        if run.poll() is None:
+            run.kill()
+    bag = tmp_path / 'run' / 'bag'
+    events = {event.node: event.stamp.sec * 10**9 + event.stamp.nanosec
+              for event in parameter_events(bag)
+              for p in event.changed_parameters if p.name == 'formation.f1-leader.k'}
+    assert set(events) == {'/f1/follower', '/f2/follower', '/formation_monitor'}
+    changed = events['/formation_monitor']
+    springs = edge_springs(bag, 'f1', 'leader')
+    before = [k for stamp, k in springs if stamp < changed - 50_000_000]
+    after = [k for stamp, k in springs if stamp > changed + 50_000_000]
+    assert before and after
+    # The monitor's energy of the edge is k (DL - |L|)^2 / 2 with the k of its instant.
+    assert all(k == pytest.approx(1.0, rel=1e-9) for k in before)
+    assert all(k == pytest.approx(5.0, rel=1e-9) for k in after)

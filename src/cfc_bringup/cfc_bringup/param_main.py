@@ -5,7 +5,10 @@ The parameters of a running node, through the standard parameter services, witho
     scripts/cfc-param [--domain-id N] [--discovery localhost|subnet] get NODE NAME
     scripts/cfc-param [--domain-id N] [--discovery localhost|subnet] set NODE NAME VALUE
 
-NODE is a fully qualified node name (``/f1/follower``). The domain is ``--domain-id``,
+NODE is a fully qualified node name (``/f1/follower``), or a shell pattern (``'/*'``)
+for every node of the domain that has the parameter: a formation constant is held by
+every follower and the monitor, and ``set '/*' formation.f1-leader.k 2.0`` sets it on
+all of them. The domain is ``--domain-id``,
 else ``ROS_DOMAIN_ID`` (a run prints its domain on its first line and writes it to
 ``run.json``). ``list`` prints every parameter with its value, ``get`` one, and ``set``
 one: VALUE is read as YAML (``1.5``, ``true``, ``text``), an integer given for a
@@ -17,6 +20,7 @@ no such node or parameter.
 """
 
 import argparse
+import fnmatch
 import math
 import os
 import sys
@@ -32,6 +36,7 @@ from .domain import FIRST_ID, LAST_ID
 from .runner import discovery_environment
 
 TIMEOUT = 5.0  # [s] for a node's parameter service to answer
+DISCOVERY_WAIT = 2.0  # [s] of discovery before a pattern is matched against the graph
 
 _FIELDS = {ParameterType.PARAMETER_BOOL: 'bool_value',
            ParameterType.PARAMETER_INTEGER: 'integer_value',
@@ -189,24 +194,13 @@ def main(argv=None):
     try:
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
-        client = ParameterClient(node, args.node, executor)
-        if args.command == 'list':
-            names = client.names()
-            for name, value in zip(names, client.get(names)):
-                print(f'{name}: {_format(value_of(value))}')
-            return 0
-        current = client.get([args.name])[0]
-        if args.command == 'get':
-            print(f'{args.name}: {_format(value_of(current))}')
-            return 0
-        successful, reason = client.assign(args.name, parameter_value(args.value, current))
-        if not successful:
-            print(f'cfc-param: {args.node} refused {args.name} = {args.value}: {reason}',
-                  file=sys.stderr)
-            return 1
-        now = client.get([args.name])[0]
-        print(f'{args.name}: {_format(value_of(current))} -> {_format(value_of(now))}')
-        return 0
+        targets = _targets(node, executor, args.node)
+        codes = [_command(ParameterClient(node, target, executor), args,
+                          f'{target}: ' if len(targets) > 1 or target != args.node else '')
+                 for target in targets]
+        if all(code == 'absent' for code in codes):
+            return refuse(f'{args.node}: no node there has a parameter {args.name!r}')
+        return max(code for code in codes if code != 'absent')
     except ParamError as error:
         return refuse(str(error))
     except KeyboardInterrupt:
@@ -215,6 +209,45 @@ def main(argv=None):
         node.destroy_node()
         rclpy.try_shutdown(context=context)
 
+
+def _targets(node, executor, pattern):
+    """Return the nodes NODE names: itself, or those of the domain that match a pattern."""
+    if not any(char in pattern for char in '*?['):
+        return [pattern]
+    end = time.monotonic() + DISCOVERY_WAIT
+    while time.monotonic() < end:  # let discovery bring in the graph
+        executor.spin_once(timeout_sec=0.05)
+    names = sorted({f'{namespace.rstrip("/")}/{name}'
+                    for name, namespace in node.get_node_names_and_namespaces()})
+    found = [name for name in names if fnmatch.fnmatchcase(name, pattern)
+             and name != node.get_fully_qualified_name()
+             and not name.startswith('/cfc_param_') and name != '/cfc_orchestrator']
+    if not found:
+        raise ParamError(f'{pattern}: no node of this domain matches')
+    return found
+
+
+def _command(client, args, label):
+    """Do the command on one node; return its exit code, or 'absent' if it lacks the name."""
+    if args.command == 'list':
+        names = client.names()
+        for name, value in zip(names, client.get(names)):
+            print(f'{label}{name}: {_format(value_of(value))}')
+        return 0
+    if label and args.name not in client.names():
+        return 'absent'
+    current = client.get([args.name])[0]
+    if args.command == 'get':
+        print(f'{label}{args.name}: {_format(value_of(current))}')
+        return 0
+    successful, reason = client.assign(args.name, parameter_value(args.value, current))
+    if not successful:
+        print(f'cfc-param: {client.target} refused {args.name} = {args.value}: {reason}',
+              file=sys.stderr)
+        return 1
+    now = client.get([args.name])[0]
+    print(f'{label}{args.name}: {_format(value_of(current))} -> {_format(value_of(now))}')
+    return 0
 
 if __name__ == '__main__':
     sys.exit(main())

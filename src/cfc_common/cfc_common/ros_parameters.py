@@ -9,6 +9,7 @@ builds the dataclass from the values the node was given (its ``__post_init__`` v
 from dataclasses import fields, MISSING, replace
 
 from cfc_core.diagnostics import DEFAULT_DIAGNOSTICS_RATE, DEFAULT_TF_RATE, MAX_DIAGNOSTICS_RATE
+from cfc_core.formation import CONSTANT_RANGE
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 
@@ -82,6 +83,40 @@ def declare_live_dataclass(node, cls, prefix, apply):
         for name, value in changes.items():
             node.get_logger().info(f'{prefix}{name}: {getattr(old, name)!r} -> {value!r} '
                                    '(from the next step)')
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set)
+    return current[0]
+
+
+def declare_formation_constants(node, formation, apply):
+    """
+    Declare the formation's constants as parameters that may be set while the node runs.
+
+    One double parameter per constant (`Formation.constants`: ``formation.<a>-<b>.k``,
+    ``.c``, ``formation.<f>-<r>.k_t``), its range `CONSTANT_RANGE`; a set is checked as
+    a formation file is (`Formation.with_constants`), refused with the reason or passed
+    as the new Formation to ``apply`` before the node's next step, and logged. Returns
+    the formation with the start-up values (overrides included).
+    """
+    constants = formation.constants()
+    for name, (value, description) in constants.items():
+        node.declare_parameter(name, float(value), descriptor(description, CONSTANT_RANGE))
+    current = [formation.with_constants(
+        {name: node.get_parameter(name).value for name in constants})]
+
+    def on_set(parameters):
+        changes = {p.name: p.value for p in parameters if p.name in constants}
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            new = current[0].with_constants(changes)
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        current[0] = new
+        apply(new)
+        for name, value in changes.items():
+            node.get_logger().info(f'{name}: {value!r} (from the next step)')
         return SetParametersResult(successful=True)
 
     node.add_on_set_parameters_callback(on_set)

@@ -37,6 +37,12 @@ _EDGE_KEYS = {'vehicles', 'k', 'c', 'desired_length'}
 _TORSION_KEYS = {'follower', 'reference', 'k_t'}
 
 
+# The range of every formation constant (k [N/m], c [N s/m], k_t [N m/rad]).
+CONSTANT_RANGE = (0.0, 1e4)
+# The nodes' parameters of the constants: formation.<a>-<b>.k, .c, formation.<f>-<r>.k_t.
+CONSTANT_PREFIX = 'formation.'
+
+
 @dataclass(frozen=True)
 class Edge:
     """
@@ -163,6 +169,51 @@ class Formation:
         """Return reference vehicle -> torsional spring, of the springs that push ``name``."""
         return self._springs_by_follower.get(name, {})
 
+    def constants(self):
+        """
+        Return parameter name -> (value, description) of every constant of the formation.
+
+        ``formation.<a>-<b>.k`` and ``.c`` of each edge, ``formation.<f>-<r>.k_t`` of each
+        torsional spring: the names the nodes declare them under, to be set live.
+        """
+        values = {}
+        for edge in self.edges:
+            values[f'{CONSTANT_PREFIX}{edge.a}-{edge.b}.k'] = (
+                edge.spring_constant, f'Spring constant k of edge {edge.a}-{edge.b} [N/m].')
+            values[f'{CONSTANT_PREFIX}{edge.a}-{edge.b}.c'] = (
+                edge.damping, f'Damper constant c of edge {edge.a}-{edge.b} [N s/m].')
+        for spring in self.torsional_springs:
+            values[f'{CONSTANT_PREFIX}{spring.follower}-{spring.reference}.k_t'] = (
+                spring.constant, f'Torsional spring constant k_t of {spring.follower} about '
+                f'its edge to {spring.reference} [N m/rad].')
+        return values
+
+    def with_constants(self, changes):
+        """
+        Return this formation with constants changed: ``changes`` maps `constants` names to values.
+
+        Each value is checked as a formation file's (`check_constant`); raises ValueError
+        naming the first one refused, or a name that is not a constant.
+        """
+        edges, springs = list(self.edges), list(self.torsional_springs)
+        for name, value in changes.items():
+            body = name[len(CONSTANT_PREFIX):] if name.startswith(CONSTANT_PREFIX) else ''
+            pair, _, kind = body.rpartition('.')
+            value = check_constant(value, name)
+            for index, edge in enumerate(edges):
+                if pair == f'{edge.a}-{edge.b}' and kind in ('k', 'c'):
+                    edges[index] = replace(edge, **{
+                        'spring_constant' if kind == 'k' else 'damping': value})
+                    break
+            else:
+                for index, spring in enumerate(springs):
+                    if pair == f'{spring.follower}-{spring.reference}' and kind == 'k_t':
+                        springs[index] = replace(spring, constant=value)
+                        break
+                else:
+                    raise ValueError(f'{name}: not a constant of formation {self.name}')
+        return replace(self, edges=tuple(edges), torsional_springs=tuple(springs))
+
     def without_damping(self):
         """Return the same formation with every damper constant set to zero."""
         return replace(self, edges=tuple(replace(edge, damping=0.0) for edge in self.edges))
@@ -174,7 +225,7 @@ class Formation:
                 for name, (x, y) in self.positions.items()}
 
 
-def _number(value, where, minimum=0.0, strict=False):
+def _number(value, where, minimum=0.0, strict=False, maximum=math.inf):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ValueError(f'{where} must be a number, not {value!r}')
     value = float(value)
@@ -183,7 +234,20 @@ def _number(value, where, minimum=0.0, strict=False):
     if value < minimum or (strict and value == minimum):
         relation = '>' if strict else '>='
         raise ValueError(f'{where} must be {relation} {minimum:g}, not {value:g}')
+    if value > maximum:
+        raise ValueError(f'{where} must be <= {maximum:g}, not {value:g}')
     return value
+
+
+def check_constant(value, where):
+    """
+    Return a formation constant (k, c or k_t) as a float, or raise ValueError saying why.
+
+    The one range of every constant (`CONSTANT_RANGE`): a formation file is checked
+    against it, the nodes' parameter descriptors carry it, and a live set is checked
+    against it again (`Formation.with_constants`).
+    """
+    return _number(value, where, CONSTANT_RANGE[0], maximum=CONSTANT_RANGE[1])
 
 
 def _require_keys(mapping, keys, where):
@@ -269,8 +333,8 @@ def build_formation(document, source='formation'):
         if key in seen:
             raise ValueError(f'{where}: duplicate edge {a}-{b} (also edges[{seen[key]}])')
         seen[key] = index
-        spring = _number(raw['k'], f'{where}.k')
-        damping = _number(raw.get('c', 0.0), f'{where}.c')
+        spring = check_constant(raw['k'], f'{where}.k')
+        damping = check_constant(raw.get('c', 0.0), f'{where}.c')
         derived = math.dist(positions[a], positions[b])
         desired = _number(raw.get('desired_length', derived), f'{where}.desired_length',
                           strict=True)
@@ -309,7 +373,7 @@ def build_formation(document, source='formation'):
         if (follower, reference) in seen_springs:
             raise ValueError(f'{where}: duplicate torsional spring {follower}->{reference}')
         seen_springs.add((follower, reference))
-        constant = _number(raw['k_t'], f'{where}.k_t')
+        constant = check_constant(raw['k_t'], f'{where}.k_t')
         dx = positions[reference][0] - positions[follower][0]
         dy = positions[reference][1] - positions[follower][1]
         norm = math.hypot(dx, dy)

@@ -35,7 +35,8 @@ from cfc_common.node_main import run_node
 from cfc_common.odometry_wire import odometry_of_cdr
 from cfc_common.qos import data_qos
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
-                                       declare_live_dataclass, declare_required_file,
+                                       declare_formation_constants, declare_live_dataclass,
+                                       declare_required_file,
                                        declare_value)
 from cfc_common.status import ERROR, OK, StatusReporter, WARN
 from cfc_common.topics import command_topic, formation_force_topic, odom_topic
@@ -56,8 +57,11 @@ class FollowerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        formation = load_formation(declare_required_file(
-            self, 'formation_file', 'Path of the formation YAML file'))
+        # The formation's constants may be set while the run goes (from the next step).
+        formation = declare_formation_constants(
+            self, load_formation(declare_required_file(
+                self, 'formation_file', 'Path of the formation YAML file')),
+            lambda new: setattr(self.core, 'formation', new))
         damping = declare_value(self, 'damping', True, 'Whether the dampers act.')
         stale_timeout = declare_value(
             self, 'stale_timeout', STALE_TIMEOUT,

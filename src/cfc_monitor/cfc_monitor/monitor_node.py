@@ -29,7 +29,7 @@ from cfc_common.node_main import run_node
 from cfc_common.odometry_wire import odometry_of_cdr
 from cfc_common.qos import data_qos, LATCHED_QOS, MARKER_QOS
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
-                                       declare_required_file)
+                                       declare_formation_constants, declare_required_file)
 from cfc_common.status import OK, StatusReporter, WARN
 from cfc_common.topics import ENERGY_TOPIC, MARKERS_TOPIC, odom_topic, path_topic
 from cfc_core.formation import load_formation
@@ -48,8 +48,12 @@ class MonitorNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        self.formation = load_formation(declare_required_file(
-            self, 'formation_file', 'Path of the formation YAML file'))
+        # The formation's constants may be set while the run goes: the energy of the next
+        # instant uses them.
+        self.formation = declare_formation_constants(
+            self, load_formation(declare_required_file(
+                self, 'formation_file', 'Path of the formation YAML file')),
+            self._take_formation)
         self.vehicle = declare_dataclass(self, VehicleParameters)
         self.core = MonitorCore(self.formation, declare_diagnostics_rate(self))
         lockstep = declare_lockstep(self)
@@ -70,6 +74,9 @@ class MonitorNode(Node):
         self.get_logger().info(
             f'monitoring {self.formation.name}: {len(self.formation.vehicles)} vehicles, '
             f'{len(self.formation.edges)} edges')
+
+    def _take_formation(self, formation):
+        self.formation = self.core.formation = formation
 
     def _assess(self):
         """Return the monitor's level, message and key values for /diagnostics."""
