@@ -249,5 +249,6 @@ def _command(client, args, label):
     print(f'{label}{args.name}: {_format(value_of(current))} -> {_format(value_of(now))}')
     return 0
 
+
 if __name__ == '__main__':
     sys.exit(main())
