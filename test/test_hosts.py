@@ -13,6 +13,7 @@ Skipped, with the reason, where namespaces cannot be made (not root, no ``ip``).
 
 import os
 import shutil
+import signal
 import subprocess
 
 from cfc_bringup.analysis import read_run
@@ -75,7 +76,16 @@ def test_one_lockstep_run_across_two_hosts_records_every_robot(two_hosts, tmp_pa
              '--domain-id', str(ros_domain.domain_id), '--nodes', *nodes,
              '--output', str(tmp_path / name), '--no-progress'],
             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
-    outputs = [side.communicate(timeout=360) for side in sides]
+    try:
+        outputs = [side.communicate(timeout=360) for side in sides]
+    finally:
+        for side in sides:  # a failed side: stopped as a user would, its nodes with it
+            if side.poll() is None:
+                side.send_signal(signal.SIGINT)
+                try:
+                    side.wait(timeout=60)
+                except subprocess.TimeoutExpired:
+                    side.kill()
     for side, (_, err) in zip(sides, outputs):
         assert side.returncode == 0, err[-3000:]
     assert 'discovery subnet (from --discovery)' in outputs[0][1]

@@ -12,6 +12,7 @@ the bag on /parameter_events; a refused one changes nothing.
 from dataclasses import replace
 import json
 import os
+import signal
 import subprocess
 import time
 
@@ -59,6 +60,17 @@ def test_a_gain_set_while_running_takes_effect_at_the_next_step():
     assert new != old
 
 
+def stop(run):
+    """Stop a run we started as a user would (Ctrl-C: it stops its nodes), else kill it."""
+    if run.poll() is None:
+        run.send_signal(signal.SIGINT)
+        try:
+            run.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            run.kill()
+            run.wait()
+
+
 def parameter_events(bag):
     with AnyReader([bag]) as reader:
         wanted = [c for c in reader.connections if c.topic == '/parameter_events']
@@ -68,7 +80,7 @@ def parameter_events(bag):
 
 @pytest.mark.timeout(200)
 def test_gains_are_set_live_refused_with_the_reason_and_recorded(tmp_path):
-    path = experiment_file(tmp_path, time_limit=20)
+    path = experiment_file(tmp_path, time_limit=40)
     run = subprocess.Popen([*RUN, path, '--no-progress'], stderr=subprocess.PIPE, text=True)
     try:
         first = run.stderr.readline()  # "<name>: 3 vehicles on ROS domain N, ..."
@@ -99,8 +111,7 @@ def test_gains_are_set_live_refused_with_the_reason_and_recorded(tmp_path):
         run.stderr.read()
         assert run.wait(timeout=120) == 0
     finally:
-        if run.poll() is None:
-            run.kill()
+        stop(run)
     log = (tmp_path / 'run' / 'logs' / 'f1.follower.log').read_text()
     assert 'controller.force_gain: 0.7 -> 2.0 (from the next step)' in log
     changes = [(event.node, p.name, p.value.double_value)
@@ -139,7 +150,7 @@ def edge_springs(bag, a, b):
 
 @pytest.mark.timeout(200)
 def test_a_spring_constant_raised_mid_run_shows_in_the_energy(tmp_path):
-    path = experiment_file(tmp_path, time_limit=16)
+    path = experiment_file(tmp_path, time_limit=45)
     run = subprocess.Popen([*RUN, path, '--no-progress'], stderr=subprocess.PIPE, text=True)
     try:
         domain = run.stderr.readline().split('ROS domain ')[1].split(',')[0]
@@ -161,11 +172,16 @@ def test_a_spring_constant_raised_mid_run_shows_in_the_energy(tmp_path):
         holders = sorted(line.split(':')[0] for line in done.stdout.splitlines())
         assert holders == ['/f1/follower', '/f2/follower', '/formation_monitor']
         assert all(line.endswith('1.0 -> 5.0') for line in done.stdout.splitlines())
+        # The leader's cruise speed: refused beyond what the vehicle can hold, else its
+        # speed profile is rebuilt from the next step.
+        fast = param('set', '/leader/leader', 'speed_profile.cruise_speed', '4.0')
+        assert fast.returncode == 1 and 'terminal speed' in fast.stderr, fast.stderr
+        slow = param('set', '/leader/leader', 'speed_profile.cruise_speed', '2.0')
+        assert slow.returncode == 0, slow.stderr
         run.stderr.read()
         assert run.wait(timeout=120) == 0
     finally:
-        if run.poll() is None:
-            run.kill()
+        stop(run)
     bag = tmp_path / 'run' / 'bag'
     events = {event.node: event.stamp.sec * 10**9 + event.stamp.nanosec
               for event in parameter_events(bag)
@@ -179,3 +195,11 @@ def test_a_spring_constant_raised_mid_run_shows_in_the_energy(tmp_path):
     # The monitor's energy of the edge is k (DL - |L|)^2 / 2 with the k of its instant.
     assert all(k == pytest.approx(1.0, rel=1e-9) for k in before)
     assert all(k == pytest.approx(5.0, rel=1e-9) for k in after)
+    with AnyReader([bag]) as reader:
+        wanted = [c for c in reader.connections if c.topic == '/leader/odom']
+        speeds = [reader.deserialize(raw, c.msgtype).twist.twist.linear.x
+                  for c, _, raw in reader.messages(connections=wanted)]
+    assert max(speeds) > 2.2  # it had reached the first cruise speed, 2.5 m/s
+    # ... and holds the new one, 2.0 m/s, until the run stops it (the last seconds brake)
+    window = speeds[-600:-300]
+    assert 1.9 < sum(window) / len(window) < 2.1

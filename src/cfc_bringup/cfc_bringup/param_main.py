@@ -36,7 +36,8 @@ from .domain import FIRST_ID, LAST_ID
 from .runner import discovery_environment
 
 TIMEOUT = 5.0  # [s] for a node's parameter service to answer
-DISCOVERY_WAIT = 2.0  # [s] of discovery before a pattern is matched against the graph
+DISCOVERY_WAIT = 10.0 # [s] at most of discovery before a pattern is matched to the graph
+DISCOVERY_STABLE = 3.0  # [s] the graph's node set must stand still before that
 
 _FIELDS = {ParameterType.PARAMETER_BOOL: 'bool_value',
            ParameterType.PARAMETER_INTEGER: 'integer_value',
@@ -214,11 +215,19 @@ def _targets(node, executor, pattern):
     """Return the nodes NODE names: itself, or those of the domain that match a pattern."""
     if not any(char in pattern for char in '*?['):
         return [pattern]
-    end = time.monotonic() + DISCOVERY_WAIT
-    while time.monotonic() < end:  # let discovery bring in the graph
-        executor.spin_once(timeout_sec=0.05)
-    names = sorted({f'{namespace.rstrip("/")}/{name}'
-                    for name, namespace in node.get_node_names_and_namespaces()})
+    start = time.monotonic()
+    names, stable_since = set(), start
+    # Let discovery bring in the graph: until the node set has stood still a while.
+    while time.monotonic() - start < DISCOVERY_WAIT:
+        executor.spin_once(timeout_sec=0.1)
+        now_names = {f'{namespace.rstrip("/")}/{name}'
+                     for name, namespace in node.get_node_names_and_namespaces()}
+        if now_names != names:
+            names, stable_since = now_names, time.monotonic()
+        elif time.monotonic() - stable_since > DISCOVERY_STABLE and \
+                time.monotonic() - start > DISCOVERY_STABLE:
+            break
+    names = sorted(names)
     found = [name for name in names if fnmatch.fnmatchcase(name, pattern)
              and name != node.get_fully_qualified_name()
              and not name.startswith('/cfc_param_') and name != '/cfc_orchestrator']

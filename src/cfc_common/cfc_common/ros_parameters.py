@@ -64,8 +64,9 @@ def declare_live_dataclass(node, cls, prefix, apply):
     ``cls`` with the new values: its ``__post_init__`` holds the ranges of the fields'
     metadata, the ones the descriptors carry (`cfc_core.parameters.check_ranges`). A
     value it refuses is refused with its reason and changes nothing; else ``apply(new)``
-    gets the new dataclass before the node's next step, and the change is logged (and,
-    like every set, published on /parameter_events). Returns the start-up dataclass.
+    gets the new dataclass before the node's next step (it may refuse too, raising
+    ValueError), and the change is logged (and, like every set, published on
+    /parameter_events). Returns the start-up dataclass.
     """
     current = [declare_dataclass(node, cls, prefix)]
     names = {prefix + spec.name: spec.name for spec in fields(cls)}
@@ -76,10 +77,10 @@ def declare_live_dataclass(node, cls, prefix, apply):
             return SetParametersResult(successful=True)
         try:
             new = replace(current[0], **changes)
+            apply(new)
         except (TypeError, ValueError) as error:
             return SetParametersResult(successful=False, reason=f'{prefix}{error}')
         old, current[0] = current[0], new
-        apply(new)
         for name, value in changes.items():
             node.get_logger().info(f'{prefix}{name}: {getattr(old, name)!r} -> {value!r} '
                                    '(from the next step)')

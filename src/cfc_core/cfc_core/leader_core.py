@@ -18,7 +18,7 @@ from typing import NamedTuple
 
 from .diagnostics import DEFAULT_DIAGNOSTICS_RATE, Pacer
 from .timebase import seconds
-from .tracking import LeaderController
+from .tracking import LeaderController, SpeedProfile
 
 
 class LeaderStep(NamedTuple):
@@ -66,6 +66,15 @@ class LeaderCore:
         self.started = bool(started)
         self.done = False
         self.last_t = None  # [s] of the last control step
+
+    def set_speed_limits(self, limits):
+        """
+        Drive by a speed profile of ``limits`` (`SpeedLimits`) from the next update on.
+
+        Raises ValueError, changing nothing, if the vehicle cannot follow them.
+        """
+        limits.check_vehicle(self.vehicle)
+        self.controller.profile = SpeedProfile(self.path, limits, self.vehicle)
 
     def start(self):
         """Start driving; return False if it was already driving."""

@@ -30,7 +30,8 @@ from cfc_common.node_main import run_node
 from cfc_common.odometry_wire import odometry_of_cdr
 from cfc_common.qos import data_qos, LATCHED_QOS
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
-                                       declare_required_file, declare_value)
+                                       declare_live_dataclass, declare_required_file,
+                                       declare_value)
 from cfc_common.status import OK, StatusReporter, WARN
 from cfc_common.topics import command_topic, odom_topic, path_topic, progress_topic, \
     start_service
@@ -59,7 +60,9 @@ class LeaderNode(Node):
         vehicle = declare_dataclass(self, VehicleParameters)
         self.lockstep = declare_lockstep(self)
         self.path = load_path(waypoint_file, vehicle.min_turning_radius)
-        limits = declare_dataclass(self, SpeedLimits, prefix='speed_profile.')
+        # The speed profile may be set while the run goes: rebuilt, from the next step.
+        limits = declare_live_dataclass(self, SpeedLimits, 'speed_profile.',
+                                        lambda new: self.core.set_speed_limits(new))
         self.core = LeaderCore(
             self.path, vehicle,
             pursuit_gains=declare_dataclass(self, PurePursuitGains, prefix='pure_pursuit.'),
