@@ -36,7 +36,7 @@ from .domain import FIRST_ID, LAST_ID
 from .runner import discovery_environment
 
 TIMEOUT = 5.0  # [s] for a node's parameter service to answer
-DISCOVERY_WAIT = 10.0 # [s] at most of discovery before a pattern is matched to the graph
+DISCOVERY_WAIT = 10.0  # [s] at most of discovery before a pattern is matched to the graph
 DISCOVERY_STABLE = 3.0  # [s] the graph's node set must stand still before that
 
 _FIELDS = {ParameterType.PARAMETER_BOOL: 'bool_value',
