@@ -147,6 +147,10 @@ def test_short_matrix_runs_every_kind_and_reports(tmp_path):
     for run in matrix.SHORT_RUNS:
         assert f'| {run} |' in text  # in the metrics table
     assert 'settled at the first instant' in text  # the settling rule is written out
+    for run in matrix.select_runs(matrix.matrix_runs(1), short=True):
+        if run.kind == 'main':  # one animation per main run, linked
+            assert f'(figures/animation_{run.name}.gif)' in text
+            assert (folder / 'figures' / f'animation_{run.name}.gif').stat().st_size > 1000
 
     # A bag gone and a bag corrupted: the report is still written, the claims that need
     # those runs are INCOMPLETE and name them.

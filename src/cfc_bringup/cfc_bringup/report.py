@@ -22,6 +22,7 @@ import os
 import sys
 
 from cfc_core.formation import load_formation
+from cfc_core.parameters import VehicleParameters
 import yaml
 
 from .analysis import claim_metrics, read_run, run_formation, run_vehicle
@@ -191,6 +192,38 @@ def draw_figures(results, folder):
     return figures
 
 
+# The report's animations: coarser than `cfc-bag animate`'s defaults, 16 of them to draw.
+ANIMATION_FPS = 5.0
+ANIMATION_SPEED = 8.0  # simulated seconds per second
+
+
+def draw_animations(results, folder, jobs=None):
+    """
+    Draw one animation per main run into ``folder`` (`animation.animate`), side by side.
+
+    Returns [(file name, run name)], in the order of the matrix.
+    """
+    os.makedirs(folder, exist_ok=True)
+    runs = [run for run in _ok(results) if run.seed == 1 and run.entry['kind'] == 'main']
+    tasks = [(run.data, os.path.join(folder, f'animation_{run.name}.gif'), run.name,
+              run.metrics.get('body')) for run in runs]
+    jobs = jobs or os.cpu_count() or 1
+    if jobs > 1 and len(tasks) > 1:
+        with ProcessPoolExecutor(jobs) as pool:
+            list(pool.map(_animate, tasks))
+    else:
+        for task in tasks:
+            _animate(task)
+    return [(os.path.basename(task[1]), task[2]) for task in tasks]
+
+
+def _animate(task):
+    data, path, title, body = task
+    from .animation import animate  # matplotlib's animation: only where it is drawn
+    vehicle = VehicleParameters(**body) if body else None
+    animate(data, path, vehicle, fps=ANIMATION_FPS, speed=ANIMATION_SPEED, title=title)
+
+
 def _figure_stem(number):
     """Return a seed figure number as file names sort it: 6-2 -> 6-02, 6-19 (second) -> 6-19b."""
     chapter, rest = number.split('-', 1)
@@ -245,7 +278,7 @@ def _table_header(columns):
     return ['| ' + ' | '.join(columns) + ' |', '|' + '---|' * len(columns)]
 
 
-def render(record, results, claims, figures):
+def render(record, results, claims, figures, animations=()):
     """Return the text of ``report.md``."""
     short = record.get('short', False)
     lines = [f'# cfc: the seed\'s experiments{" (short)" if short else ""}', '',
@@ -314,6 +347,13 @@ def render(record, results, claims, figures):
               '## Figures', '']
     for name, caption in figures:
         lines += [f'![{name}](figures/{name})', '', caption, '']
+    if animations:
+        lines += ['## Animations', '',
+                  f'One per main run, at {ANIMATION_SPEED:g} times real time: the bodies, the '
+                  'springs coloured by their stretch (red stretched, blue compressed), the '
+                  "leader's path and the time (`scripts/cfc-bag animate runs/<run>` draws "
+                  'one, finer).', '']
+        lines += [f'- [{run}](figures/{name})' for name, run in animations] + ['']
     lines += ['## Metrics of every run', '',
               "Times are since the leader's start. PE: the linear-spring potential energy of "
               'eq. 4-42; cruise: the window from the settling time to the start of the final '
@@ -360,9 +400,10 @@ def write_report(folder, safety_margin=None):
         safety_margin = record.get('safety_margin', SAFETY_MARGIN)
     claims = check_claims(results, short, safety_margin)
     figures = draw_figures(results, os.path.join(folder, 'figures'))
+    animations = draw_animations(results, os.path.join(folder, 'figures'))
     path = os.path.join(folder, 'report.md')
     with open(path + '.tmp', 'w') as handle:
-        handle.write(render(record, results, claims, figures))
+        handle.write(render(record, results, claims, figures, animations))
     os.replace(path + '.tmp', path)
     return Report(path, claims, figures)
 
