@@ -123,7 +123,7 @@ def test_sigkill_of_a_vehicle_makes_its_neighbours_brake(tmp_path):
 @pytest.mark.timeout(150)
 def test_hostile_commands_are_not_obeyed_and_hostile_states_are_dropped(
         tmp_path, ros_domain):
-    path = experiment_file(tmp_path, time_limit=12, diagnostics_rate=100)
+    path = experiment_file(tmp_path, time_limit=18, diagnostics_rate=100)
     process = start_and_wait_for_the_leader(path)
     try:
         record = json.loads((tmp_path / 'run' / 'run.json').read_text())
@@ -212,7 +212,9 @@ for k in range(100):
     state.pose.pose.orientation.w = 1.0
     states.publish(state)
     time.sleep(0.02)
-time.sleep(0.5)
+# Stay a while: the orchestrator's participant may have missed the first announcements of
+# this one (on a busy machine), and the next come every few seconds.
+time.sleep(4.0)
 node.destroy_node()
 rclpy.try_shutdown()
 """
@@ -268,7 +270,7 @@ BAD = {
         r'x.yaml: diagnostics_rate must be a number in \[0, 100\] Hz, not 150'),
     'a gain beyond its range (the one range definition)': (
         lambda t: {'controller': {'force_gain': 500}},
-        r'x.yaml: controller: force_gain must be in \[0, 100\], not 500'),
+        r'x.yaml: controller.force_gain must be in \[0, 100\], not 500'),
     'tf rate over 100 Hz': (
         lambda t: {'tf_rate': 150}, r'x.yaml: tf_rate must be a number in \[0, 100\] Hz, not 150'),
     'settle_time, no longer a key': (
