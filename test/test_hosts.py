@@ -13,7 +13,6 @@ Skipped, with the reason, where namespaces cannot be made (not root, no ``ip``).
 
 import os
 import shutil
-import signal
 import subprocess
 
 from cfc_bringup.analysis import read_run
@@ -21,7 +20,7 @@ from cfc_bringup.experiment import load_experiment
 from cfc_bringup.runner import discovery_environment, experiment_nodes, select_nodes
 import numpy as np
 import pytest
-from test_system import experiment_file, RUN
+from test_system import experiment_file, RUN, stop_run
 
 SIDE_A = ['/cfc_recorder', '/leader/*', '/f1/*', '/formation_monitor', '/lockstep_clock']
 SIDE_B = ['/f2/*']
@@ -80,12 +79,7 @@ def test_one_lockstep_run_across_two_hosts_records_every_robot(two_hosts, tmp_pa
         outputs = [side.communicate(timeout=360) for side in sides]
     finally:
         for side in sides:  # a failed side: stopped as a user would, its nodes with it
-            if side.poll() is None:
-                side.send_signal(signal.SIGINT)
-                try:
-                    side.wait(timeout=60)
-                except subprocess.TimeoutExpired:
-                    side.kill()
+            stop_run(side)
     for side, (_, err) in zip(sides, outputs):
         assert side.returncode == 0, err[-3000:]
     assert 'discovery subnet (from --discovery)' in outputs[0][1]

@@ -12,7 +12,6 @@ the bag on /parameter_events; a refused one changes nothing.
 from dataclasses import replace
 import json
 import os
-import signal
 import subprocess
 import time
 
@@ -23,7 +22,7 @@ from cfc_core.parameters import VehicleParameters
 from cfc_core.speed_control import SpeedLoopGains
 import pytest
 from rosbags.highlevel import AnyReader
-from test_system import CONFIG, experiment_file, RUN
+from test_system import CONFIG, experiment_file, RUN, stop_run
 
 PARAM = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                      'scripts', 'cfc-param')
@@ -58,17 +57,6 @@ def test_a_gain_set_while_running_takes_effect_at_the_next_step():
     new, start, old = (core.update(0).desired_speed for core in (changed, fresh, unchanged))
     assert new == start  # as if it had been the start-up value
     assert new != old
-
-
-def stop(run):
-    """Stop a run we started as a user would (Ctrl-C: it stops its nodes), else kill it."""
-    if run.poll() is None:
-        run.send_signal(signal.SIGINT)
-        try:
-            run.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            run.kill()
-            run.wait()
 
 
 def parameter_events(bag):
@@ -111,7 +99,7 @@ def test_gains_are_set_live_refused_with_the_reason_and_recorded(tmp_path):
         run.stderr.read()
         assert run.wait(timeout=120) == 0
     finally:
-        stop(run)
+        stop_run(run)
     log = (tmp_path / 'run' / 'logs' / 'f1.follower.log').read_text()
     assert 'controller.force_gain: 0.7 -> 2.0 (from the next step)' in log
     changes = [(event.node, p.name, p.value.double_value)
@@ -181,7 +169,7 @@ def test_a_spring_constant_raised_mid_run_shows_in_the_energy(tmp_path):
         run.stderr.read()
         assert run.wait(timeout=120) == 0
     finally:
-        stop(run)
+        stop_run(run)
     bag = tmp_path / 'run' / 'bag'
     events = {event.node: event.stamp.sec * 10**9 + event.stamp.nanosec
               for event in parameter_events(bag)

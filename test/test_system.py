@@ -49,6 +49,17 @@ def start_and_wait_for_the_leader(path):
     return process
 
 
+def stop_run(process):
+    """Stop a cfc-run we started as a user would (Ctrl-C stops its nodes too), else kill it."""
+    if process.poll() is None:
+        process.send_signal(signal.SIGINT)
+        try:
+            process.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+
 def alive(pid):
     try:
         os.kill(pid, 0)
