@@ -33,8 +33,10 @@ import time
 
 from cfc_common.conversions import stamp_to_seconds
 from cfc_common.lockstep import ACK_TOPIC, START_SERVICE
-from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC, odom_topic,
-                               path_topic, progress_topic, run_topics, start_service)
+from cfc_common.topics import (CLOCK_TOPIC, command_intruders, command_topic,
+                               controller_node, ENERGY_TOPIC, odom_topic,
+                               path_topic, progress_topic, run_topics, start_service,
+                               UNKNOWN_NAME)
 from cfc_msgs.msg import FormationEnergy, LeaderProgress
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -213,10 +215,9 @@ class Run:
         # (robot, executable, ROS arguments) of every node of the formation.
         nodes = []
         for name, (x, y, yaw) in experiment.initial_poses().items():
-            controller = _node_name(name, 'leader' if name == formation.leader else 'follower')
             nodes.append((name, 'vehicle_sim', [
                 '--ros-args', '-r', f'__ns:=/{name}', *common,
-                '-p', f'controller:={controller}',
+                '-p', f'controller:={controller_node(formation, name)}',
                 '-p', f'initial_x:={x!r}', '-p', f'initial_y:={y!r}',
                 '-p', f'initial_yaw:={yaw!r}', '-p', f'tf_rate:={experiment.tf_rate!r}']))
         gains = [arg for key, value in experiment.follower_parameters().items()
@@ -461,13 +462,10 @@ class Run:
         formation = self.experiment.formation
         for name in formation.vehicles:
             topic = command_topic(name)
-            controller = _node_name(name, 'leader' if name == formation.leader
-                                    else 'follower')
-            publishers = [f'{info.node_namespace.rstrip("/")}/{info.node_name}'
-                          for info in self.node.get_publishers_info_by_topic(topic)]
-            others = {p for p in publishers if p != controller}
-            if publishers.count(controller) > 1:
-                others.add(f'a second {controller}')
+            # named once the graph knows the intruder's name
+            others = {intruder for intruder in command_intruders(
+                self.node.get_publishers_info_by_topic(topic), controller_node(formation, name))
+                if UNKNOWN_NAME not in intruder}
             new = others - set(self.intruders.get(topic, ()))
             if new:
                 self.intruders.setdefault(topic, []).extend(sorted(new))

@@ -53,3 +53,27 @@ def run_topics(formation):
         topics += [odom_topic(name), vehicle_state_topic(name), command_topic(name)]
     topics += [formation_force_topic(name) for name in formation.followers]
     return topics
+
+
+# What the graph calls a node it knows a publisher of but not its name, yet.
+UNKNOWN_NAME = '_NODE_NAME_UNKNOWN_'
+
+
+def controller_node(formation, vehicle):
+    """Return the fully qualified name of the one node that commands ``vehicle``."""
+    return f'/{vehicle}/{"leader" if vehicle == formation.leader else "follower"}'
+
+
+def command_intruders(publishers, controller):
+    """
+    Return the publishers of a vehicle's command topic other than its ``controller``.
+
+    ``publishers`` are the graph's endpoint infos (``get_publishers_info_by_topic``); a
+    second node of the controller's name counts too. Shared by the vehicle, which stops
+    obeying while there are any, and the orchestrator, which names them.
+    """
+    names = [f'{info.node_namespace.rstrip("/")}/{info.node_name}' for info in publishers]
+    intruders = tuple(sorted(name for name in names if name != controller))
+    if names.count(controller) > 1:
+        intruders += (f'a second {controller}',)
+    return intruders

@@ -110,6 +110,10 @@ class FollowerCore:
         self.last_control_time = None  # [s]
         self.speed = 0.0
 
+    def set_formation(self, formation):
+        """Use ``formation`` (same vehicles and edges, other constants) from the next update."""
+        self.formation = formation
+
     def set_controller_gains(self, gains):
         """Use ``gains`` (`ControllerGains`, checked) from the next update on."""
         self.controller.gains = gains

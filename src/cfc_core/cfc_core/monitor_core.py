@@ -63,6 +63,10 @@ class MonitorCore:
         self.pending = None  # [ns] of the leader state whose energy is still to compute
         self.last_path_marker = None  # [s]
 
+    def set_formation(self, formation):
+        """Use ``formation`` (the same vehicles and edges, other constants) from the next poll."""
+        self.formation = formation
+
     def take_path(self, points):
         """Take the leader's path as [(x, y), ...] (for the path marker)."""
         self.path_points = list(points)

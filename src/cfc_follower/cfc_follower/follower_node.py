@@ -61,7 +61,7 @@ class FollowerNode(Node):
         formation = declare_formation_constants(
             self, load_formation(declare_required_file(
                 self, 'formation_file', 'Path of the formation YAML file')),
-            lambda new: setattr(self.core, 'formation', new))
+            lambda new: self.core.set_formation(new))
         damping = declare_value(self, 'damping', True, 'Whether the dampers act.')
         stale_timeout = declare_value(
             self, 'stale_timeout', STALE_TIMEOUT,

@@ -76,7 +76,8 @@ class MonitorNode(Node):
             f'{len(self.formation.edges)} edges')
 
     def _take_formation(self, formation):
-        self.formation = self.core.formation = formation
+        self.formation = formation
+        self.core.set_formation(formation)
 
     def _assess(self):
         """Return the monitor's level, message and key values for /diagnostics."""

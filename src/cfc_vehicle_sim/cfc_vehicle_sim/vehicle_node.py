@@ -53,8 +53,8 @@ from cfc_common.qos import data_qos
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
                                        declare_tf_rate, declare_value)
 from cfc_common.status import ERROR, OK, StatusReporter, WARN
-from cfc_common.topics import (CLOCK_TOPIC, command_topic, odom_topic, TF_TOPIC,
-                               vehicle_state_topic)
+from cfc_common.topics import (CLOCK_TOPIC, command_intruders, command_topic, odom_topic,
+                               TF_TOPIC, UNKNOWN_NAME, vehicle_state_topic)
 from cfc_core.parameters import VehicleParameters
 from cfc_core.vehicle_core import COMMAND_TIMEOUT, MAX_CATCH_UP_STEPS, VehicleCore
 from cfc_msgs.msg import VehicleCommand, VehicleState
@@ -64,8 +64,6 @@ from rosgraph_msgs.msg import Clock
 from tf2_msgs.msg import TFMessage
 
 NODE_NAME = 'vehicle_sim'
-# What the graph calls a node it knows a publisher of but not its name, yet.
-UNKNOWN_NAME = '_NODE_NAME_UNKNOWN_'
 
 
 class VehicleSimNode(Node):
@@ -144,12 +142,9 @@ class VehicleSimNode(Node):
         # yet (the graph knows a publisher before the name of its node).
         if count != self.publishers_seen or self.unnamed:
             self.publishers_seen = count
-            names = [f'{info.node_namespace.rstrip("/")}/{info.node_name}'
-                     for info in self.get_publishers_info_by_topic(self.command_topic)]
-            self.unnamed = any(UNKNOWN_NAME in name for name in names)
-            intruders = tuple(sorted(name for name in names if name != self.controller))
-            if names.count(self.controller) > 1:
-                intruders += (f'a second {self.controller}',)
+            publishers = self.get_publishers_info_by_topic(self.command_topic)
+            self.unnamed = any(info.node_name == UNKNOWN_NAME for info in publishers)
+            intruders = command_intruders(publishers, self.controller)
             before, self.intruders = self.intruders, intruders
             if intruders and intruders != before:
                 self.get_logger().error(
