@@ -16,6 +16,11 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/FormationEnergy.msg"
   "msg/LeaderProgress.msg"
   "msg/StepAck.msg"
+  "msg/Obstacle.msg"
+  "msg/ObstacleArray.msg"
+  "msg/ObstacleForce.msg"
+  "msg/FormationChange.msg"
+  "srv/ChangeFormation.srv"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )
 

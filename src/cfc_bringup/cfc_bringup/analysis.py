@@ -6,7 +6,11 @@ the namespaces that publish ``odom`` (nav_msgs/Odometry: pose and forward speed;
 recorded before the vehicles' one state message, with a ``pose`` topic
 (geometry_msgs/PoseStamped) and no ``odom``, is read from its poses), the formation's
 edges come from ``/formation/energy``, the leader is the namespace with a ``progress``
-topic (cfc_msgs/LeaderProgress, a diagnostic: sent at the diagnostics rate). Messages
+topic (cfc_msgs/LeaderProgress, a diagnostic: sent at the diagnostics rate), the
+obstacles come from ``/obstacles`` and the formation changes from
+``/formation/transition``. During a change the energy's edges are those of both
+formations, and after it those of the new one: an edge's series is NaN where the
+formation in force has no such edge. Messages
 are decoded with ``rosbags`` from the schemas stored in the bag, so no ROS installation
 is needed to analyse one.
 """
@@ -16,8 +20,9 @@ import math
 from pathlib import Path
 
 from cfc_common.conversions import quaternion_to_yaw, stamp_to_seconds
-from cfc_common.topics import ENERGY_TOPIC
+from cfc_common.topics import ENERGY_TOPIC, OBSTACLES_TOPIC, TRANSITION_TOPIC
 from cfc_core.body import body_corners, clearance
+from cfc_core.obstacles import body_clearance, Obstacle
 from cfc_core.energy import orientation_error
 from cfc_core.formation import Formation, load_formation
 from cfc_core.parameters import VehicleParameters
@@ -25,7 +30,7 @@ import numpy as np
 from rosbags.highlevel import AnyReader
 import yaml
 
-from .settling import cruise_window, detrended, SHAPE_TOLERANCE
+from .settling import cruise_window, detrended, first_holding, SHAPE_TOLERANCE
 
 
 @dataclass
@@ -37,14 +42,18 @@ class RunData:
     energy_t: np.ndarray = None
     potential_energy: np.ndarray = None
     torsional_energy: np.ndarray = None
-    edge_names: list = field(default_factory=list)  # 'a-b'
-    desired_lengths: np.ndarray = None  # (edges,) DL of each edge [m]
-    free_length_errors: np.ndarray = None  # (N, edges)
+    edge_names: list = field(default_factory=list)  # 'a-b', every edge of the run
+    desired_lengths: np.ndarray = None  # (edges,) DL of each edge, its last [m]
+    free_length_errors: np.ndarray = None  # (N, edges); NaN where the edge is not in force
     edge_energies: np.ndarray = None  # (N, edges) each spring's potential energy [J]
+    obstacle_energy: np.ndarray = None  # (N,) the repulsion potential [J]
+    obstacles: tuple = ()  # cfc_core.obstacles.Obstacle
+    changes: list = field(default_factory=list)  # (start [s], end [s], formation name)
     leader: str = None
     progress: np.ndarray = None  # (N, 5) t, arc_length, fraction, cross_track, done
     path: np.ndarray = None  # (N, 2) the leader's path
     start_time: float = 0.0  # the leader's start (`_moving_start`)
+    final_edges: np.ndarray = None  # (edges,) bool: the edge is in the final formation
     counts: dict = field(default_factory=dict)  # topic -> messages in the bag
 
     @property
@@ -64,7 +73,8 @@ def read_run(bag_folder):
             kind = parts[1] if len(parts) == 2 else None
             if (kind, connection.msgtype) == ('progress', 'cfc_msgs/msg/LeaderProgress'):
                 data.leader = parts[0]
-            if connection.topic == ENERGY_TOPIC or (kind, connection.msgtype) in _READ:
+            if connection.topic in (ENERGY_TOPIC, OBSTACLES_TOPIC, TRANSITION_TOPIC) \
+                    or (kind, connection.msgtype) in _READ:
                 wanted.append(connection)
         # (rosbags reads every message when given no connections)
         for connection, _, raw in reader.messages(connections=wanted) if wanted else ():
@@ -72,13 +82,16 @@ def read_run(bag_folder):
             parts = connection.topic.strip('/').split('/')
             t = stamp_to_seconds(message.header.stamp)  # every wanted type has a header
             if connection.topic == ENERGY_TOPIC:
-                if not data.edge_names:
-                    data.edge_names = [f'{e.vehicle_a}-{e.vehicle_b}' for e in message.edges]
-                    data.desired_lengths = np.array([e.desired_length for e in message.edges])
-                energy.append([t, message.potential_energy,
-                               message.torsional_energy,
-                               *[e.free_length_error for e in message.edges],
-                               *[e.potential_energy for e in message.edges]])
+                energy.append((t, message.potential_energy, message.torsional_energy,
+                               getattr(message, 'obstacle_energy', 0.0),
+                               {f'{e.vehicle_a}-{e.vehicle_b}': (
+                                   e.free_length_error, e.potential_energy, e.desired_length)
+                                for e in message.edges}))
+            elif connection.topic == OBSTACLES_TOPIC:
+                data.obstacles = tuple(Obstacle(o.center.x, o.center.y, o.radius)
+                                       for o in message.obstacles)
+            elif connection.topic == TRANSITION_TOPIC:
+                data.changes.append((t, t + message.transition_time, message.formation))
             elif parts[1] == 'odom':
                 p = message.pose.pose
                 q = p.orientation
@@ -104,13 +117,26 @@ def read_run(bag_folder):
         else:
             data.poses[name] = np.array(sorted(old_poses[name]))
     if energy:
-        energy = np.array(sorted(energy))
-        data.energy_t = energy[:, 0]
-        data.potential_energy = energy[:, 1]
-        data.torsional_energy = energy[:, 2]
-        edges = len(data.edge_names)
-        data.free_length_errors = energy[:, 3:3 + edges]
-        data.edge_energies = energy[:, 3 + edges:3 + 2 * edges]
+        energy.sort(key=lambda row: row[0])
+        data.edge_names = list(dict.fromkeys(name for row in energy for name in row[4]))
+        series = np.array([row[:4] for row in energy])
+        data.energy_t = series[:, 0]
+        data.potential_energy = series[:, 1]
+        data.torsional_energy = series[:, 2]
+        data.obstacle_energy = series[:, 3]
+        edges = np.full((len(energy), len(data.edge_names), 3), np.nan)
+        for i, row in enumerate(energy):
+            for j, name in enumerate(data.edge_names):
+                if name in row[4]:
+                    edges[i, j] = row[4][name]
+        data.free_length_errors = edges[:, :, 0]
+        data.edge_energies = edges[:, :, 1]
+        # each edge's last desired length (the formation's at the end, for an edge in it)
+        last = np.array([np.nonzero(~np.isnan(edges[:, j, 2]))[0][-1]
+                         for j in range(len(data.edge_names))], dtype=int)
+        data.desired_lengths = edges[last, np.arange(len(data.edge_names)), 2]
+        data.final_edges = ~np.isnan(edges[-1, :, 0])
+    data.changes.sort()
     if progress:
         data.progress = np.array(sorted(progress))
     data.start_time = _moving_start(data)
@@ -196,10 +222,11 @@ def min_body_clearance(data, vehicle):
 
 
 def mean_desired_length(data):
-    """Return the mean desired length of the formation's edges [m] (nan without edges)."""
+    """Return the mean desired length of the final formation's edges [m] (nan without)."""
     if data.desired_lengths is None or not data.desired_lengths.size:
         return math.nan
-    return float(np.mean(data.desired_lengths))
+    final = data.final_edges if data.final_edges is not None else slice(None)
+    return float(np.mean(data.desired_lengths[final]))
 
 
 def strain_energy(data, strain=SHAPE_TOLERANCE):
@@ -214,7 +241,9 @@ def strain_energy(data, strain=SHAPE_TOLERANCE):
         return math.nan
     total = 0.0
     for k in range(data.desired_lengths.size):
-        errors = data.free_length_errors[:, k]
+        if data.final_edges is not None and not data.final_edges[k]:
+            continue  # not in the final formation
+        errors = np.nan_to_num(data.free_length_errors[:, k])
         j = int(np.argmax(np.abs(errors)))
         if errors[j] == 0.0:
             continue  # never stretched: its constant is unknown, and so is its share
@@ -281,6 +310,7 @@ def compute_metrics(data, vehicle=None):
             float(np.mean(pe[cruise])) if cruise.any() else None)
         metrics['potential_energy_oscillation_cruise'] = energy_oscillation(data, window)
         errors = data.free_length_errors[cruise]
+        errors = errors[~np.isnan(errors)]
         metrics['free_length_error_rms_cruise'] = (
             float(np.sqrt(np.mean(errors ** 2))) if errors.size else None)
         metrics['free_length_error_max_cruise'] = (
@@ -295,6 +325,106 @@ def compute_metrics(data, vehicle=None):
     metrics['min_body_clearance_time'] = when
     metrics['body'] = {'wheelbase': vehicle.wheelbase, 'body_width': vehicle.body_width,
                        'body_overhang': vehicle.body_overhang}
+    if data.obstacles:
+        metrics.update(obstacle_metrics(data, vehicle))
+    if data.changes:
+        metrics.update(change_metrics(data))
+    return metrics
+
+
+def obstacle_clearances(data, vehicle, rate=100.0):
+    """
+    Return (t [s since the start], {vehicle: (N, obstacles) body clearances [m]}).
+
+    Each vehicle's body (`cfc_core.obstacles.body_clearance`, the law the followers are
+    repelled by) from each obstacle, on a grid of ``rate``.
+    """
+    times = _grid(data, data.vehicles, rate)
+    result = {}
+    for name in data.vehicles:
+        series = data.poses[name]
+        x, y = _interpolate(series, times).T
+        yaw = np.interp(times, series[:, 0], np.unwrap(series[:, 3]))
+        result[name] = np.array([[body_clearance(xi, yi, wi, vehicle, obstacle)[0]
+                                  for obstacle in data.obstacles]
+                                 for xi, yi, wi in zip(x, y, yaw)])
+    return times - data.start_time, result
+
+
+def obstacle_metrics(data, vehicle):
+    """
+    Return the obstacle metrics of a run with obstacles (a new result, not the seed's).
+
+    ``min_obstacle_clearance`` (with its vehicle, obstacle number from 1 and time): the
+    closest any body came to any obstacle. The *passage* is while the repulsion acts
+    (the recorded repulsion potential is above zero): ``obstacle_passage`` [start, end],
+    ``potential_energy_peak_obstacles`` the springs' largest energy in it (eq. 4-42),
+    ``obstacle_energy_peak`` the repulsion's, and ``recovery_time`` how long after it the
+    free-length error RMS took to return within the settling limit (`settling` rule:
+    the cruise level plus its band) and stay there for the hold time; None if it did not
+    before the final stop.
+    """
+    times, clearances = obstacle_clearances(data, vehicle)
+    best = (math.inf, None, None, None)
+    for name, gaps in clearances.items():
+        if gaps.size:
+            i, j = np.unravel_index(int(np.argmin(gaps)), gaps.shape)
+            if gaps[i, j] < best[0]:
+                best = (float(gaps[i, j]), name, int(j) + 1, float(times[i]))
+    metrics = {'obstacles': [{'x': o.x, 'y': o.y, 'radius': o.radius}
+                             for o in data.obstacles],
+               'min_obstacle_clearance': best[0] if math.isfinite(best[0]) else None,
+               'min_obstacle_clearance_vehicle': best[1],
+               'min_obstacle_clearance_obstacle': best[2],
+               'min_obstacle_clearance_time': best[3]}
+    if data.obstacle_energy is None:
+        return metrics
+    t = data.energy_t - data.start_time
+    acting = np.nonzero(data.obstacle_energy > 0.0)[0]
+    if not acting.size:
+        metrics.update(obstacle_passage=None, potential_energy_peak_obstacles=None,
+                       obstacle_energy_peak=0.0, recovery_time=None)
+        return metrics
+    first, last = int(acting[0]), int(acting[-1])
+    window = run_window(data)
+    after = t >= t[last]
+    back = first_holding(t[after], free_length_error_rms(data)[after], window.limit,
+                         window.end) if math.isfinite(window.limit) else None
+    metrics.update(
+        obstacle_passage=[float(t[first]), float(t[last])],
+        potential_energy_peak_obstacles=float(np.max(data.potential_energy[first:last + 1])),
+        obstacle_energy_peak=float(np.max(data.obstacle_energy)),
+        recovery_time=None if back is None else float(back - t[last]))
+    return metrics
+
+
+def change_metrics(data):
+    """
+    Return the metrics of a run with formation changes (a new result, not the seed's).
+
+    ``changes``: each change's formation, start and end [s since the start]; for the
+    last one, ``change_settling_time``: from its end until the free-length error RMS
+    stays within the run's settling limit for the hold time (None: not before the final
+    stop), and ``free_length_error_rms_after_change``, the RMS over the edges of the
+    new formation from that instant to the final stop.
+    """
+    t = data.energy_t - data.start_time if data.energy_t is not None else np.zeros(0)
+    changes = [{'formation': name, 'start': float(start - data.start_time),
+                'end': float(end - data.start_time)} for start, end, name in data.changes]
+    metrics = {'changes': changes}
+    if not t.size:
+        return metrics
+    window = run_window(data)
+    end = changes[-1]['end']
+    after = t >= end
+    rms = free_length_error_rms(data)
+    back = first_holding(t[after], rms[after], window.limit, window.end) \
+        if math.isfinite(window.limit) else None
+    metrics['change_settling_time'] = None if back is None else float(back - end)
+    if back is not None:
+        inside = (t >= back) & (t <= window.end)
+        metrics['free_length_error_rms_after_change'] = (
+            float(np.sqrt(np.mean(rms[inside] ** 2))) if inside.any() else None)
     return metrics
 
 
@@ -420,7 +550,7 @@ def free_length_error_rms(data):
     """Return the RMS over the edges of DL - |L| at every energy sample [m]."""
     if data.free_length_errors is None or not data.free_length_errors.size:
         return np.zeros(0)
-    return np.sqrt(np.mean(data.free_length_errors ** 2, axis=1))
+    return np.sqrt(np.nanmean(data.free_length_errors ** 2, axis=1))
 
 
 def leader_speed(data, smoothing=0.5):

@@ -24,20 +24,22 @@ import time
 
 from cfc_common.lockstep import CLOCK_QOS
 from cfc_common.markers import formation_markers
-from cfc_common.messages import (clock_message, command_message, energy_message,
-                                 formation_force_message, path_message, path_points, PLAIN,
-                                 progress_message, serialized, transform_message,
-                                 vehicle_state_message)
+from cfc_common.messages import (change_message, clock_message, command_message,
+                                 energy_message, formation_force_message, obstacles_message,
+                                 path_message, path_points, PLAIN, progress_message,
+                                 serialized, transform_message, vehicle_state_message)
 from cfc_common.odometry_wire import OdometryWriter
-from cfc_common.qos import LATCHED_QOS, LOCKSTEP_DATA_QOS
+from cfc_common.qos import CHANGES_QOS, LATCHED_QOS, LOCKSTEP_DATA_QOS
 from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC,
-                               formation_force_topic, MARKERS_TOPIC, odom_topic, path_topic,
-                               progress_topic, TF_TOPIC, vehicle_state_topic)
+                               formation_force_topic, MARKERS_TOPIC, OBSTACLES_TOPIC,
+                               odom_topic, path_topic, progress_topic, TF_TOPIC,
+                               TRANSITION_TOPIC, vehicle_state_topic)
+from cfc_core.formation import formation_text
 from cfc_core.engine import EngineSettings, FormationEngine
 from cfc_core.timebase import seconds
 from cfc_core.tracking import SpeedLimits
-from cfc_msgs.msg import (FormationEnergy, FormationForce, LeaderProgress, VehicleCommand,
-                          VehicleState)
+from cfc_msgs.msg import (FormationChange, FormationEnergy, FormationForce, LeaderProgress,
+                          ObstacleArray, VehicleCommand, VehicleState)
 from nav_msgs.msg import Odometry, Path
 from rosgraph_msgs.msg import Clock
 from tf2_msgs.msg import TFMessage
@@ -60,7 +62,9 @@ def engine_settings(experiment):
         initial_poses=experiment.initial_poses(), damping=experiment.damping,
         controller=experiment.controller, speed_loop=experiment.speed_loop,
         speed_limits=SpeedLimits(cruise_speed=experiment.cruise_speed),
-        diagnostics_rate=experiment.diagnostics_rate, tf_rate=experiment.tf_rate)
+        diagnostics_rate=experiment.diagnostics_rate, tf_rate=experiment.tf_rate,
+        obstacles=experiment.obstacles,
+        changes=tuple(change.engine_change() for change in experiment.changes))
 
 
 class _Topics:
@@ -96,6 +100,8 @@ class _Topics:
             add(formation_force_topic(name), FormationForce, data)
         add(ENERGY_TOPIC, FormationEnergy, data)
         add(MARKERS_TOPIC, MarkerArray, data)  # in lockstep: as the data topics
+        add(OBSTACLES_TOPIC, ObstacleArray, offered(LATCHED_QOS))
+        add(TRANSITION_TOPIC, FormationChange, offered(CHANGES_QOS))
 
     def write(self, topic, message):
         """Encode ``message``; it goes to the bag with the rest of its step (`flush`)."""
@@ -142,7 +148,8 @@ def write_step(topics, step, engine, odometry_writers, path_frame, types=PLAIN):
         write(ENERGY_TOPIC, energy_message(step.monitor, types))
         if step.monitor.markers is not None:
             write(MARKERS_TOPIC, formation_markers(
-                step.monitor, engine.formation, engine.settings.vehicle, types))
+                step.monitor, step.monitor.formation, engine.settings.vehicle, types,
+                engine.settings.obstacles))
     topics.flush(t)
 
 
@@ -186,6 +193,13 @@ class DirectRun:
             topics = _Topics(writer, experiment.formation)
             path = path_message(experiment.path, 0, types=PLAIN)
             topics.write(path_topic(engine.leader_name), path)
+            # What the monitor publishes at its start, and every change the orchestrator
+            # has it accept before the first step.
+            topics.write(OBSTACLES_TOPIC, obstacles_message(experiment.obstacles, 0, PLAIN))
+            for sequence, (change, scheduled) in enumerate(
+                    zip(engine.monitor.schedule.changes, experiment.changes), start=1):
+                topics.write(TRANSITION_TOPIC, change_message(
+                    change, formation_text(scheduled.formation_file), sequence, PLAIN))
             topics.flush(0)
             engine.take_path(path_points(path))
             vehicles = {name: OdometryWriter(name) for name in experiment.formation.vehicles}

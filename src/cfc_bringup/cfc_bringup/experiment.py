@@ -37,6 +37,15 @@ Experiment files (``config/experiments/*.yaml``): what one recorded run is made 
                                    # in [0, 100]
     discovery: localhost           # localhost (default: this machine only) or subnet
                                    # (other hosts may join: see the README on security)
+    obstacles:                     # optional discs that repel the followers (map frame,
+      - {x: 40.0, y: 3.5, radius: 1.0}   # cfc_core.obstacles), or an obstacles file's
+                                   # path; none may cover a waypoint, a vehicle's start
+                                   # or the leader's path
+    changes:                       # optional formation changes while driving (SPEC
+      - {at: 40.0, formation: vee3, transition: 10.0}   # section 9): from ``at`` [s]
+                                   # over ``transition`` [s] > 0, to a formation named in
+                                   # config/formations/ or a file; the same vehicles,
+                                   # in time order, none overlapping, done by time_limit
 
 Paths are relative to the folder that holds ``config/`` (the experiment file's parent's
 parent), so the files of a run are found wherever the repository is. `load_experiment`
@@ -51,7 +60,9 @@ import time
 
 from cfc_core.controller import ControllerGains
 from cfc_core.diagnostics import check_rate, DEFAULT_DIAGNOSTICS_RATE, DEFAULT_TF_RATE
-from cfc_core.formation import load_formation
+from cfc_core.formation import formation_file, load_formation
+from cfc_core.formation_change import check_morph
+from cfc_core.obstacles import build_obstacles, check_course, load_obstacles
 from cfc_core.parameters import load_vehicle_parameters
 from cfc_core.path import load_path
 from cfc_core.speed_control import SpeedLoopGains
@@ -61,7 +72,8 @@ from cfc_core.yaml_io import check_keys, load_yaml
 _KEYS = {'name', 'description', 'formation', 'trajectory', 'vehicle', 'damping',
          'cruise_speed', 'time_limit', 'initial_errors', 'output',
          'controller', 'speed_loop', 'clock', 'layout', 'engine', 'diagnostics_rate',
-         'tf_rate', 'discovery'}
+         'tf_rate', 'discovery', 'obstacles', 'changes'}
+_CHANGE_KEYS = {'at', 'formation', 'transition'}
 DISCOVERY = ('localhost', 'subnet')
 CLOCKS = ('realtime', 'lockstep')
 ENGINES = ('ros', 'direct')
@@ -95,12 +107,16 @@ class Experiment:
     formation: object = field(repr=False, compare=False)
     path: object = field(repr=False, compare=False)
     vehicle: object = field(repr=False, compare=False)
+    obstacles: tuple = ()  # cfc_core.obstacles.Obstacle
+    changes: tuple = ()  # Change, in time order
 
     def resolved(self):
         """Return the configuration as written to the run folder (plain values)."""
         values = asdict(self)
         for key in ('formation', 'path', 'vehicle'):
             values.pop(key)
+        values['obstacles'] = [asdict(obstacle) for obstacle in self.obstacles]
+        values['changes'] = [change.resolved() for change in self.changes]
         values['controller'] = asdict(self.controller)
         values['speed_loop'] = asdict(self.speed_loop)
         values['vehicle_parameters'] = self.vehicle.as_dict()
@@ -124,6 +140,58 @@ class Experiment:
             dx, dy = self.initial_errors.get(name, (0.0, 0.0))
             poses[name] = (x + dx, y + dy, float(yaw0))
         return poses
+
+
+@dataclass(frozen=True)
+class Change:
+    """A scheduled formation change: to ``formation`` from ``at`` over ``transition`` [s]."""
+
+    at: float
+    formation_file: str
+    transition: float
+    formation: object = field(repr=False, compare=False)
+
+    def resolved(self):
+        return {'at': self.at, 'formation': self.formation_file,
+                'transition': self.transition}
+
+    def engine_change(self):
+        """Return the (target, start, duration) the cores' schedules take."""
+        return self.formation, self.at, self.transition
+
+
+def _changes(document, path, config, formation, time_limit):
+    entries = document.get('changes') or []
+    if not isinstance(entries, list):
+        raise ValueError(f'{path}: changes must be a list of {{at, formation, transition}}')
+    changes, current, free_from = [], formation, 0.0
+    for index, entry in enumerate(entries, start=1):
+        where = f'{path}: changes[{index}]'
+        check_keys(entry, _CHANGE_KEYS, where)
+        for key in sorted(_CHANGE_KEYS):
+            if key not in entry:
+                raise ValueError(f'{where}: missing key {key!r}')
+        at = _number(entry, 'at', None, where, 0.0)
+        transition = _number(entry, 'transition', None, where, 0.0)
+        if at >= time_limit:
+            raise ValueError(f'{where}.at: {at:g} s is beyond the time limit ({time_limit:g} s)')
+        if at + transition > time_limit:
+            raise ValueError(f'{where}.transition: the change would end at '
+                             f'{at + transition:g} s, after the time limit ({time_limit:g} s)')
+        if at < free_from:
+            raise ValueError(f'{where}.at: {at:g} s is before the change before it ends '
+                             f'({free_from:g} s)')
+        try:
+            target_file = formation_file(entry['formation'], os.path.join(config, 'formations'))
+            if not os.path.isabs(target_file):
+                target_file = os.path.join(config, target_file)
+            target = load_formation(target_file)
+            check_morph(current, target)
+        except ValueError as error:
+            raise ValueError(f'{where}.formation: {error}') from None
+        changes.append(Change(at, target_file, transition, target))
+        current, free_from = target, at + transition
+    return tuple(changes)
 
 
 def seeded_errors(formation, seed=1):
@@ -267,6 +335,14 @@ def load_experiment(path, top=None):
     except ValueError as error:
         raise ValueError(f'{path}: {error}') from None
 
+    obstacles = document.get('obstacles') or []
+    if isinstance(obstacles, str):
+        obstacles = load_obstacles(obstacles if os.path.isabs(obstacles)
+                                   else os.path.join(config, obstacles))
+    else:
+        obstacles = build_obstacles(obstacles, path)
+    changes = _changes(document, path, config, formation, time_limit)
+
     name = document.get('name', os.path.splitext(os.path.basename(path))[0])
     output = document.get('output')
     if output is None:
@@ -275,7 +351,7 @@ def load_experiment(path, top=None):
     if not isinstance(output, str) or not output:
         raise ValueError(f'{path}: output must be a folder path, not {output!r}')
     output = output if os.path.isabs(output) else os.path.join(top, output)
-    return Experiment(
+    experiment = Experiment(
         name=str(name), description=str(document.get('description', '')),
         formation_file=formation_file, trajectory_file=trajectory_file,
         vehicle_file=vehicle_file, damping=damping, cruise_speed=cruise,
@@ -284,4 +360,10 @@ def load_experiment(path, top=None):
         engine=engine, diagnostics_rate=diagnostics_rate, tf_rate=tf_rate,
         discovery=_choice(document, 'discovery', DISCOVERY, path) if 'discovery' in document
         else None,
-        formation=formation, path=trajectory, vehicle=vehicle)
+        formation=formation, path=trajectory, vehicle=vehicle, obstacles=obstacles,
+        changes=changes)
+    try:
+        check_course(obstacles, trajectory, experiment.initial_poses(), vehicle)
+    except ValueError as error:
+        raise ValueError(f'{path}: {error}') from None
+    return experiment

@@ -14,7 +14,9 @@ One recorded experiment: start every node as its own process, run, stop, analyse
 3. The recorder starts first, then a dynamics node per vehicle, a follower per follower,
    the monitor and the leader, each a process with its own log in ``logs/``.
 4. A readiness barrier waits until every node has matched its inputs and the recorder
-   records every topic, then calls the leader's ``start`` service.
+   records every topic; the experiment's scheduled formation changes go to the
+   monitor's ``/formation/change`` service (so they are handed out before the first
+   step); then the leader's ``start`` service is called.
 5. Progress (simulated time, leader progress, potential energy) is shown until the
    leader is done, the time limit passes, a node dies, or the user presses Ctrl-C.
 6. Shutdown in order, the recorder last (SIGINT, SIGTERM, SIGKILL on timeouts).
@@ -33,11 +35,13 @@ import time
 
 from cfc_common.conversions import stamp_to_seconds
 from cfc_common.lockstep import ACK_TOPIC, START_SERVICE
-from cfc_common.topics import (CLOCK_TOPIC, command_intruders, command_topic,
-                               controller_node, ENERGY_TOPIC, odom_topic,
-                               path_topic, progress_topic, run_topics, start_service,
-                               UNKNOWN_NAME)
+from cfc_common.topics import (CHANGE_SERVICE, CLOCK_TOPIC, command_intruders,
+                               command_topic, controller_node, ENERGY_TOPIC, OBSTACLES_TOPIC,
+                               odom_topic, path_topic, progress_topic, run_topics,
+                               start_service, TRANSITION_TOPIC, UNKNOWN_NAME)
+from cfc_core.obstacles import obstacles_document
 from cfc_msgs.msg import FormationEnergy, LeaderProgress
+from cfc_msgs.srv import ChangeFormation
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from std_srvs.srv import Trigger
@@ -223,12 +227,22 @@ class Run:
         gains = [arg for key, value in experiment.follower_parameters().items()
                  for arg in ('-p', f'{key}:={_ros_value(value)}')]
         for name in formation.followers:
+            # The monitor publishes the obstacles at its start: the first step sees them.
             nodes.append((name, 'follower', [
                 '--ros-args', '-r', f'__ns:=/{name}', *common,
                 '-p', f'formation_file:={experiment.formation_file}',
+                '-p', 'wait_for_obstacles:=true',
                 '-p', f'damping:={str(experiment.damping).lower()}', *gains]))
+        obstacles = []
+        if experiment.obstacles:
+            obstacles_file = os.path.join(self.output, 'obstacles.yaml')
+            with open(obstacles_file, 'w') as handle:
+                yaml.safe_dump(obstacles_document(experiment.obstacles), handle,
+                               sort_keys=False)
+            obstacles = ['-p', f'obstacles_file:={obstacles_file}']
         nodes.append((None, 'formation_monitor', [
-            '--ros-args', *common, '-p', f'formation_file:={experiment.formation_file}']))
+            '--ros-args', *common, '-p', f'formation_file:={experiment.formation_file}',
+            *obstacles]))
         nodes.append((formation.leader, 'leader', [
             '--ros-args', '-r', f'__ns:=/{formation.leader}', *common,
             '-p', f'waypoint_file:={experiment.trajectory_file}',
@@ -356,6 +370,14 @@ class Run:
         # path before the first step (in lockstep the markers are compared run to run).
         if ('/', 'formation_monitor') not in subscribers(path_topic(formation.leader)):
             missing.append(f'the monitor does not receive {path_topic(formation.leader)}')
+        for topic in (OBSTACLES_TOPIC, TRANSITION_TOPIC):
+            if node.count_publishers(topic) == 0:
+                missing.append(f'{topic} has no publisher')
+            for follower in formation.followers:
+                if (f'/{follower}', 'follower') not in subscribers(topic):
+                    missing.append(f'{follower} does not receive {topic}')
+        if self.experiment.changes and not self.change_client.service_is_ready():
+            missing.append(f'{CHANGE_SERVICE} is not available')
         recorded = {topic for topic, _ in node.get_topic_names_and_types()
                     if ('/', 'cfc_recorder') in subscribers(topic)}
         for topic in self.expected_topics():
@@ -409,6 +431,33 @@ class Run:
         if not future.result().success:
             raise RuntimeError(f'the {what} refused to start: {future.result().message}')
 
+    def _schedule_changes(self, offset):
+        """
+        Have the monitor accept every scheduled formation change.
+
+        ``offset`` [s] is the stamp of the run's first instant: 0 in lockstep, where the
+        changes go out before the clock starts (so that every follower has them before
+        the steps they act on); in real time the stamps are the clock's, and the changes
+        go out at the first instant seen.
+        """
+        self.changes_scheduled = True
+        for index, change in enumerate(self.experiment.changes, start=1):
+            request = ChangeFormation.Request(formation=change.formation_file,
+                                              transition_time=change.transition,
+                                              start_time=offset + change.at)
+            future = self.change_client.call_async(request)
+            deadline = time.monotonic() + 10.0
+            while not future.done():
+                self._check()
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f'{CHANGE_SERVICE} did not answer')
+                self._spin(0.05)
+            result = future.result()
+            if not result.accepted:
+                raise RuntimeError(f'{CHANGE_SERVICE} refused changes[{index}]: '
+                                   f'{result.message}')
+            self.log(f'{self.experiment.name}: {result.message}')
+
     def _note_time(self, stamp):
         # The simulated time shown and limited: from the first stamp seen, progress (a
         # diagnostic, at diagnostics_rate) or energy (every step).
@@ -440,6 +489,8 @@ class Run:
                                        f'{STALL_TIMEOUT:g} s (log: {self.clock.log_path})')
                 self._sample()
                 self._watch_commands()
+                if not self.changes_scheduled and self.start_stamp is not None:
+                    self._schedule_changes(self.start_stamp)
                 display.show(self.sim_time, self.progress.fraction if self.progress else 0.0,
                              self.energy)
                 if self.progress is not None and self.progress.done:
@@ -532,10 +583,18 @@ class Run:
                                           self._on_energy, 10)
             self.start_client = self.node.create_client(Trigger, start_service(leader))
             self.clock_client = self.node.create_client(Trigger, START_SERVICE)
+            self.change_client = self.node.create_client(ChangeFormation, CHANGE_SERVICE)
             self._wait_until_ready()
             self._sample(force=True)
             self.log(f'{self.experiment.name}: every node ready after '
                      f'{time.monotonic() - started:.1f} s; starting the leader')
+            # In lockstep the host that starts the clock hands out the changes first; in
+            # real time the monitor's host, at the first instant (`_drive`).
+            self.changes_scheduled = not self.experiment.changes or (
+                self.clock is None and (self.experiment.clock == 'lockstep' or _node_name(
+                    None, 'formation_monitor') not in self.selected))
+            if self.clock is not None:
+                self._schedule_changes(0.0)
             self._call_start(self.start_client, 'leader')
             if self.clock is not None:
                 # After the leader: in lockstep it starts driving at the first step.

@@ -87,14 +87,24 @@ def cruise_window(t, error_rms, end, length_scale):
         return CruiseWindow(None, end, math.nan, math.nan)
     level = float(np.median(error_rms[second_half]))
     limit = level + max(SETTLING_BAND * level, SHAPE_TOLERANCE * length_scale)
-    times, errors = t[cruise], error_rms[cruise]
+    return CruiseWindow(first_holding(t[cruise], error_rms[cruise], limit, end), end, level,
+                        limit)
+
+
+def first_holding(times, errors, limit, end, hold=SETTLING_HOLD):
+    """
+    Return the first of ``times`` from which ``errors`` stay <= ``limit`` for ``hold`` s.
+
+    Only until ``end`` [s]: a run that ends (or stops) earlier cannot show it. None when
+    there is no such instant.
+    """
+    times, errors = np.asarray(times, dtype=float), np.asarray(errors, dtype=float)
     # For every sample: the time of the first sample at or after it above the limit.
     above = np.where(errors > limit, times, math.inf)
     next_above = np.minimum.accumulate(above[::-1])[::-1]
-    holds = (np.minimum(next_above, end) - times >= SETTLING_HOLD - 1e-9)
+    holds = (np.minimum(next_above, end) - times >= hold - 1e-9)
     first = np.nonzero(holds)[0]
-    start = float(times[first[0]]) if first.size else None
-    return CruiseWindow(start, end, level, limit)
+    return float(times[first[0]]) if first.size else None
 
 
 def detrended(t, values, window=DETREND_WINDOW, rate=RATE):

@@ -88,12 +88,25 @@ def path_marker(stamp, points, types=ROS):
     return marker
 
 
-def formation_markers(step, formation, vehicle, types=ROS):
+def obstacle_marker(stamp, marker_id, obstacle, types=ROS):
+    """Return a CYLINDER marker of a `cfc_core.obstacles.Obstacle` disc, 1 m high."""
+    marker = _marker(stamp, 'obstacles', marker_id, types.Marker.CYLINDER, types)
+    marker.pose.position.x = float(obstacle.x)
+    marker.pose.position.y = float(obstacle.y)
+    marker.pose.position.z = 0.5
+    diameter = 2.0 * float(obstacle.radius)
+    marker.scale.x, marker.scale.y, marker.scale.z = diameter, diameter, 1.0
+    marker.color = types.ColorRGBA(r=0.45, g=0.45, b=0.5, a=0.9)
+    return marker
+
+
+def formation_markers(step, formation, vehicle, types=ROS, obstacles=()):
     """
     Return the visualization_msgs/MarkerArray of a `MonitorStep` that carries markers.
 
-    Every vehicle's body, every spring coloured by strain, and the path when the frame
-    carries it. ``vehicle`` gives the body's size (`VehicleParameters`).
+    Every vehicle's body, every spring coloured by strain (the edges in force at the
+    instant), and the path and the ``obstacles`` when the frame carries the path (once a
+    second). ``vehicle`` gives the body's size (`VehicleParameters`).
     """
     stamp = time_message(step.t_ns, types)
     frame = step.markers
@@ -108,4 +121,6 @@ def formation_markers(step, formation, vehicle, types=ROS):
         for e in step.energy.edges], types))
     if frame.path_points:
         markers.markers.append(path_marker(stamp, frame.path_points, types))
+        markers.markers.extend(obstacle_marker(stamp, index, obstacle, types)
+                               for index, obstacle in enumerate(obstacles))
     return markers

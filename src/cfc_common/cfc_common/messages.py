@@ -15,8 +15,10 @@ with the instant it was computed for (integer nanoseconds of the run's clock).
 """
 
 from builtin_interfaces.msg import Time
-from cfc_msgs.msg import (EdgeForce, EdgeState, FormationEnergy, FormationForce,
-                          LeaderProgress, StepAck, VehicleCommand, VehicleState)
+from cfc_core.obstacles import Obstacle as ObstacleDisc
+from cfc_msgs.msg import (EdgeForce, EdgeState, FormationChange, FormationEnergy,
+                          FormationForce, LeaderProgress, Obstacle, ObstacleArray,
+                          ObstacleForce, StepAck, VehicleCommand, VehicleState)
 from geometry_msgs.msg import Point, PoseStamped, TransformStamped, Vector3
 from nav_msgs.msg import Odometry, Path
 from rosgraph_msgs.msg import Clock
@@ -31,8 +33,9 @@ from .topics import body_frame, WORLD_FRAME
 # Spacing of the poses of the published path [m].
 PATH_SPACING = 0.25
 # Every message class a builder of cfc_common uses.
-MESSAGE_CLASSES = (Clock, ColorRGBA, EdgeForce, EdgeState, FormationEnergy, FormationForce,
-                   LeaderProgress, Marker, MarkerArray, Odometry, Path, Point, PoseStamped,
+MESSAGE_CLASSES = (Clock, ColorRGBA, EdgeForce, EdgeState, FormationChange, FormationEnergy,
+                   FormationForce, LeaderProgress, Marker, MarkerArray, Obstacle,
+                   ObstacleArray, ObstacleForce, Odometry, Path, Point, PoseStamped,
                    StepAck, TFMessage, Time, TransformStamped, Vector3, VehicleCommand,
                    VehicleState)
 
@@ -153,6 +156,9 @@ def formation_force_message(follower, step, types=ROS):
                                linear_spring=_vector(edge.linear_spring, types),
                                torsional_spring=_vector(edge.torsional_spring, types),
                                damper=_vector(edge.damper, types)) for edge in forces.edges],
+        obstacles=[types.ObstacleForce(obstacle=entry.index, clearance=float(entry.clearance),
+                                       force=_vector(entry.force, types))
+                   for entry in forces.obstacles],
         resultant=_vector(forces.resultant, types), desired_speed=step.desired_speed,
         desired_heading=step.desired_heading, dropped_poses=step.dropped_poses)
     message.header.stamp = time_message(step.t_ns, types)
@@ -195,6 +201,7 @@ def energy_message(step, types=ROS):
     message = types.FormationEnergy(
         potential_energy=float(energy.potential_energy),
         torsional_energy=float(energy.torsional_energy),
+        obstacle_energy=float(energy.obstacle_energy),
         edges=[types.EdgeState(vehicle_a=e.a, vehicle_b=e.b, length=float(e.length),
                                desired_length=float(e.desired_length),
                                free_length_error=float(e.free_length_error),
@@ -203,4 +210,33 @@ def energy_message(step, types=ROS):
         dropped_poses=step.dropped_poses)
     message.header.stamp = time_message(step.t_ns, types)
     message.header.frame_id = WORLD_FRAME
+    return message
+
+
+def obstacles_message(obstacles, t_ns=0, types=ROS):
+    """Return the cfc_msgs/ObstacleArray of `cfc_core.obstacles.Obstacle` discs, map frame."""
+    message = types.ObstacleArray(obstacles=[
+        types.Obstacle(center=types.Point(x=float(o.x), y=float(o.y), z=0.0),
+                       radius=float(o.radius)) for o in obstacles])
+    message.header.stamp = time_message(t_ns, types)
+    message.header.frame_id = WORLD_FRAME
+    return message
+
+
+def obstacles_of(message):
+    """Return the `cfc_core.obstacles.Obstacle` discs of a cfc_msgs/ObstacleArray."""
+    return tuple(ObstacleDisc(float(o.center.x), float(o.center.y), float(o.radius))
+                 for o in message.obstacles)
+
+
+def change_message(change, document, sequence, types=ROS):
+    """
+    Return the cfc_msgs/FormationChange of an accepted `FormationChange`.
+
+    ``document`` is the target formation's YAML text; ``sequence`` counts the changes.
+    """
+    message = types.FormationChange(formation=change.target.name, document=document,
+                                    transition_time=float(change.duration),
+                                    sequence=int(sequence))
+    message.header.stamp = time_message(int(round(change.start * 1e9)), types)
     return message

@@ -31,6 +31,11 @@ def data_qos(lockstep, realtime=DATA_QOS):
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Formation changes: latched too, and every one of a run kept, so that a late subscriber
+# learns them all, in order.
+CHANGES_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # Markers: for viewers, at 10 Hz; a late one loses nothing that matters. In lockstep
 # they are recorded like the data topics (`data_qos`): the same in every run.
 MARKER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,

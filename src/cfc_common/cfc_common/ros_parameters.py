@@ -97,7 +97,8 @@ def declare_formation_constants(node, formation, apply):
     One double parameter per constant (`Formation.constants`: ``formation.<a>-<b>.k``,
     ``.c``, ``formation.<f>-<r>.k_t``), its range `CONSTANT_RANGE`; a set is checked as
     a formation file is (`Formation.with_constants`), refused with the reason or passed
-    as the new Formation to ``apply`` before the node's next step, and logged. Returns
+    as the new Formation to ``apply`` before the node's next step (which may refuse it,
+    raising ValueError), and logged. Returns
     the formation with the start-up values (overrides included).
     """
     constants = formation.constants()
@@ -112,10 +113,10 @@ def declare_formation_constants(node, formation, apply):
             return SetParametersResult(successful=True)
         try:
             new = current[0].with_constants(changes)
+            apply(new)  # may refuse too (ValueError): once the formation has changed
         except ValueError as error:
             return SetParametersResult(successful=False, reason=str(error))
         current[0] = new
-        apply(new)
         for name, value in changes.items():
             node.get_logger().info(f'{name}: {value!r} (from the next step)')
         return SetParametersResult(successful=True)

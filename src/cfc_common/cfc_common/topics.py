@@ -10,6 +10,9 @@ ENERGY_TOPIC = '/formation/energy'
 MARKERS_TOPIC = '/formation/markers'
 CLOCK_TOPIC = '/clock'
 TF_TOPIC = '/tf'  # every vehicle's map -> <v>/base_link (REP-105)
+OBSTACLES_TOPIC = '/obstacles'  # latched: the run's obstacles
+TRANSITION_TOPIC = '/formation/transition'  # latched: every accepted formation change
+CHANGE_SERVICE = '/formation/change'  # the monitor's: change the formation while driving
 
 
 def body_frame(vehicle):
@@ -48,7 +51,8 @@ def start_service(leader):
 def run_topics(formation):
     """Return every data topic a run of ``formation`` publishes (not ``/clock``)."""
     leader = formation.leader
-    topics = [ENERGY_TOPIC, MARKERS_TOPIC, path_topic(leader), progress_topic(leader)]
+    topics = [ENERGY_TOPIC, MARKERS_TOPIC, OBSTACLES_TOPIC, TRANSITION_TOPIC,
+              path_topic(leader), progress_topic(leader)]
     for name in formation.vehicles:
         topics += [odom_topic(name), vehicle_state_topic(name), command_topic(name)]
     topics += [formation_force_topic(name) for name in formation.followers]

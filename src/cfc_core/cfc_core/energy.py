@@ -31,11 +31,17 @@ class EdgeState:
 
 @dataclass(frozen=True)
 class FormationEnergy:
-    """The linear-spring energy of eq. 4-42 [J], the torsional energy [J], and the edges."""
+    """
+    The linear-spring energy of eq. 4-42 [J], the torsional energy [J], and the edges.
+
+    ``obstacle_energy`` is the followers' repulsion potential (`cfc_core.obstacles`),
+    kept apart from eq. 4-42 like the torsional energy.
+    """
 
     potential_energy: float
     torsional_energy: float
     edges: tuple
+    obstacle_energy: float = 0.0
 
 
 def formation_energy(formation, positions, leader_heading):

@@ -11,6 +11,10 @@ the order of a lockstep run over DDS (`cfc_bringup.lockstep_clock`):
    watched poses of the instant are in, answers its own;
 3. the monitor computes the energy at the instant from every vehicle's state.
 
+The obstacles and the scheduled formation changes go to every follower's core and the
+monitor's before the first step, as a lockstep run over DDS hands them out before its
+clock starts.
+
 Each core also says which of its diagnostic messages are due (`cfc_core.diagnostics`).
 
 The cores are the ones the rclpy nodes run, with the same parameters, so a direct run
@@ -54,6 +58,8 @@ class EngineSettings:
     command_timeout: float = COMMAND_TIMEOUT
     stale_timeout: float = STALE_TIMEOUT
     step_ns: int = STEP_NS
+    obstacles: tuple = ()  # cfc_core.obstacles.Obstacle
+    changes: tuple = ()  # (target Formation, start [s], transition [s]), in time order
 
 
 class EngineStep(NamedTuple):
@@ -101,9 +107,14 @@ class FormationEngine:
                                              settings.controller, settings.speed_loop,
                                              damping=settings.damping,
                                              stale_timeout=settings.stale_timeout,
-                                             diagnostics_rate=rate)
+                                             diagnostics_rate=rate,
+                                             obstacles=settings.obstacles)
                           for name in formation.followers}
-        self.monitor = MonitorCore(formation, rate)
+        self.monitor = MonitorCore(formation, rate, settings.vehicle, settings.obstacles)
+        for target, start, duration in settings.changes:
+            self.monitor.add_change(target, start, duration)
+            for core in self.followers.values():
+                core.add_change(target, start, duration)
         self.t_ns = None  # the instant of the last step
 
     def take_path(self, points):

@@ -15,6 +15,11 @@ throttle and steering (`cfc_core.controller.FollowerController`):
   to rest; without ``now`` (lockstep, direct engine) inputs are gated and never stale;
 - *velocities*: every vehicle's velocity, its own and its neighbours', is its measured
   speed along its heading (the dampers' relative velocities);
+- *obstacles*: the repulsion of every obstacle in sensing range (`cfc_core.obstacles`,
+  with the formation's `RepulsionParameters`) adds to the springs' resultant;
+- *formation changes*: the formation in force at ``t`` is that of its
+  `cfc_core.formation_change.FormationSchedule`; a change to a formation with new
+  neighbours adds them to the watched vehicles when it is accepted;
 - *non-finite fallback*: a non-finite control output resets the controller and brakes;
 - *diagnostics*: a step says whether its formation forces are due (`diagnostics`).
 """
@@ -25,6 +30,8 @@ from typing import NamedTuple, Optional
 from .controller import FollowerController
 from .diagnostics import DEFAULT_DIAGNOSTICS_RATE, Pacer
 from .forces import follower_forces, FollowerForces
+from .formation_change import FormationSchedule
+from .obstacles import repulsion
 from .pose_track import PoseTrack
 from .timebase import NS_PER_S, seconds
 
@@ -85,16 +92,24 @@ class FollowerCore:
         [s], see the module docstring.
     diagnostics_rate : float
         [Hz] of the formation forces, `cfc_core.diagnostics`.
+    obstacles : sequence of cfc_core.obstacles.Obstacle
+        The obstacles that repel the follower (`set_obstacles` replaces them).
+    wait_for_obstacles : bool
+        Hold at rest (not `ready`; in real time: braking, with ``'obstacles'`` among the
+        stale inputs) until `set_obstacles` has been called.
 
     """
 
     def __init__(self, formation, name, vehicle, controller_gains, speed_gains=None,
                  damping=True, stale_timeout=STALE_TIMEOUT,
-                 diagnostics_rate=DEFAULT_DIAGNOSTICS_RATE):
+                 diagnostics_rate=DEFAULT_DIAGNOSTICS_RATE, obstacles=(),
+                 wait_for_obstacles=False):
         if name not in formation.followers:
             raise ValueError(f'{name or "(no namespace)"} is not a follower of formation '
                              f'{formation.name} (followers: {", ".join(formation.followers)})')
-        self.formation = formation
+        self.schedule = FormationSchedule(formation)
+        self.obstacles = tuple(obstacles)
+        self.obstacles_known = not wait_for_obstacles
         self.name = name
         self.vehicle = vehicle
         self.damping = bool(damping)
@@ -110,9 +125,39 @@ class FollowerCore:
         self.last_control_time = None  # [s]
         self.speed = 0.0
 
+    @property
+    def formation(self):
+        """The formation the follower started in (its constants as set live)."""
+        return self.schedule.base
+
     def set_formation(self, formation):
-        """Use ``formation`` (same vehicles and edges, other constants) from the next update."""
-        self.formation = formation
+        """
+        Use ``formation`` (same vehicles and edges, other constants) from the next update.
+
+        Refused (ValueError) once a formation change has been accepted.
+        """
+        self.schedule.set_base(formation)
+
+    def add_change(self, target, start, duration):
+        """
+        Accept a change to formation ``target`` over ``duration`` s from ``start`` [s].
+
+        Raises ValueError saying why it is refused (`FormationSchedule.check`). New
+        neighbours in ``target`` are watched from now on; returns them.
+        """
+        self.schedule.add(target, start, duration)
+        new = [name for name in dict.fromkeys(target.neighbours_of(self.name))
+               if name not in self.tracks]
+        self.watched += tuple(new)
+        for name in new:
+            self.tracks[name] = PoseTrack()
+            self.last_receipt[name] = None
+        return new
+
+    def set_obstacles(self, obstacles):
+        """Be repelled by ``obstacles`` (`cfc_core.obstacles.Obstacle`) from the next update."""
+        self.obstacles = tuple(obstacles)
+        self.obstacles_known = True
 
     def set_controller_gains(self, gains):
         """Use ``gains`` (`ControllerGains`, checked) from the next update on."""
@@ -141,7 +186,8 @@ class FollowerCore:
     def ready(self, t_ns):
         """Return whether every state (own and watched) of instant ``t_ns`` is in."""
         t = seconds(t_ns)
-        return all(track.at(t) is not None for track in self.tracks.values())
+        return self.obstacles_known and all(
+            track.at(t) is not None for track in self.tracks.values())
 
     def stale_neighbours(self, now_ns):
         """Return the watched names not received within ``stale_timeout`` of ``now_ns``."""
@@ -157,6 +203,8 @@ class FollowerCore:
         """
         t = seconds(t_ns)
         stale = () if now_ns is None else self.stale_neighbours(now_ns)
+        if not self.obstacles_known:
+            stale += ('obstacles',)
         before, self.stale = self.stale, stale
         dt = 0.0 if self.last_control_time is None else max(t - self.last_control_time, 0.0)
         self.last_control_time = t
@@ -174,8 +222,14 @@ class FollowerCore:
             positions = {name: track.position_at(t) for name, track in self.tracks.items()}
             headings = {name: track.heading for name, track in self.tracks.items()}
             velocities = {name: track.velocity for name, track in self.tracks.items()}
-        forces = follower_forces(self.formation, self.name, positions, velocities,
+        formation = self.schedule.at(t)
+        forces = follower_forces(formation, self.name, positions, velocities,
                                  headings[self.leader], damping=self.damping)
+        if self.obstacles:
+            own_x, own_y = positions[self.name]
+            forces = forces.with_repulsion(repulsion(
+                self.obstacles, own_x, own_y, headings[self.name], self.vehicle,
+                formation.repulsion))
         output = self.controller.update(forces.resultant, headings[self.name], self.speed,
                                         dt)
         values = (output.throttle_force, output.steering_angle, output.desired_speed,

@@ -188,10 +188,26 @@ class EdgeForces:
 
 @dataclass
 class FollowerForces:
-    """Every edge's forces on one follower and their resultant (eq. 4-36, 4-40, 4-43)."""
+    """
+    Every edge's forces on one follower and their resultant (eq. 4-36, 4-40, 4-43).
+
+    ``obstacles`` holds the obstacles' repulsion (`cfc_core.obstacles.ObstacleForce`),
+    which the resultant includes, when there is any (`with_repulsion`).
+    """
 
     edges: list
     resultant: tuple  # (x, y) [N]
+    obstacles: tuple = ()
+
+    def with_repulsion(self, repulsion):
+        """Return these forces with the obstacles' ``repulsion`` added to the resultant."""
+        if not repulsion:
+            return self
+        x, y = self.resultant
+        for entry in repulsion:
+            x += entry.force[0]
+            y += entry.force[1]
+        return FollowerForces(self.edges, (x, y), tuple(repulsion))
 
 
 def follower_forces(formation, follower, positions, velocities, leader_heading,

@@ -19,20 +19,27 @@ frame (x forward, y left, origin at the leader's rear-axle centre)::
       - {vehicles: [f1, f2], k: 1.0, c: 0.2, desired_length: 5.0}  # else from positions
     torsional_springs:                # seed 4-30/4-31; each sits on an edge
       - {follower: f1, reference: leader, k_t: 3.0}
+    obstacle_repulsion:               # optional: k_o, d_0, d_min of the followers'
+      gain: 1.0                       #   repulsion from obstacles (cfc_core.obstacles,
+      sensing_range: 3.0              #   SPEC section 9); these are the defaults
+      min_clearance: 0.1
 
 Every follower needs at least one edge, and the graph must connect every follower to the
 leader. A torsional spring's desired direction is that of its edge in the desired
 formation (follower to reference), turned by the leader's current heading.
 """
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, fields, replace
 from functools import cached_property
 import math
 import os
 
+from cfc_core.obstacles import RepulsionParameters
 from cfc_core.yaml_io import check_keys, load_yaml
+import yaml
 
-_TOP_KEYS = {'name', 'description', 'leader', 'positions', 'edges', 'torsional_springs'}
+_TOP_KEYS = {'name', 'description', 'leader', 'positions', 'edges', 'torsional_springs',
+             'obstacle_repulsion'}
 _EDGE_KEYS = {'vehicles', 'k', 'c', 'desired_length'}
 _TORSION_KEYS = {'follower', 'reference', 'k_t'}
 
@@ -115,6 +122,8 @@ class Formation:
         In the file's order.
     torsional_springs : tuple of TorsionalSpring
         In the file's order.
+    repulsion : RepulsionParameters
+        The followers' repulsion from obstacles (`cfc_core.obstacles`).
 
     """
 
@@ -124,6 +133,7 @@ class Formation:
     edges: tuple
     torsional_springs: tuple = ()
     description: str = ''
+    repulsion: RepulsionParameters = field(default_factory=RepulsionParameters)
 
     @property
     def vehicles(self):
@@ -379,10 +389,46 @@ def build_formation(document, source='formation'):
         norm = math.hypot(dx, dy)
         springs.append(TorsionalSpring(follower, reference, constant, (dx / norm, dy / norm)))
 
+    repulsion = document.get('obstacle_repulsion') or {}
+    where = f'{source}: obstacle_repulsion'
+    check_keys(repulsion, {spec.name for spec in fields(RepulsionParameters)}, where)
+    values = {key: _number(value, f'{where}.{key}') for key, value in repulsion.items()}
+    try:
+        repulsion = RepulsionParameters(**values)
+    except ValueError as error:
+        raise ValueError(f'{where}: {error}') from None
+
     name = document.get('name', os.path.splitext(os.path.basename(source))[0])
     return Formation(name=str(name), leader=leader, positions=positions, edges=tuple(edges),
                      torsional_springs=tuple(springs),
-                     description=str(document.get('description', '')))
+                     description=str(document.get('description', '')), repulsion=repulsion)
+
+
+def formation_file(name, folder):
+    """
+    Return the file of a formation named by ``name``: a name of ``folder`` or a path.
+
+    A plain name (no ``/``, no ``.yaml``) is ``<folder>/<name>.yaml``, as ``vee3`` is
+    ``config/formations/vee3.yaml``; anything else is a file path, returned as given.
+    """
+    if not isinstance(name, str) or not name:
+        raise ValueError(f'a formation must be a name or a file path, not {name!r}')
+    if '/' in name or name.endswith(('.yaml', '.yml')):
+        return name
+    return os.path.join(folder, f'{name}.yaml')
+
+
+def formation_text(path):
+    """
+    Return the formation file at ``path`` as YAML text with its name set (for a message).
+
+    ``build_formation`` of the text's document builds the formation `load_formation`
+    reads from the file: what a formation change hands every follower.
+    """
+    formation = load_formation(path)
+    document = dict(load_yaml(path))
+    document['name'] = formation.name
+    return yaml.safe_dump(document, sort_keys=False)
 
 
 def load_formation(path):

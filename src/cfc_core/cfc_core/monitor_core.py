@@ -8,15 +8,23 @@ or every vehicle's state of that very instant in (``gated``: lockstep and the di
 engine). Positions of other instants are moved to it along their measured velocities
 (`cfc_core.pose_track`).
 
+The formation in force at an instant is that of its
+`cfc_core.formation_change.FormationSchedule` (the same changes as the followers'); the
+obstacles' repulsion potential of every follower (`cfc_core.obstacles`) goes beside the
+springs' energy.
+
 Markers are diagnostics (`cfc_core.diagnostics`): an energy step carries a
 `MarkerFrame` at ``diagnostics_rate`` of simulated time, and the frame carries the path's
 points once every ``PATH_MARKER_PERIOD``, so a viewer that joins late still gets them.
 """
 
+from dataclasses import replace
 from typing import NamedTuple, Optional
 
 from .diagnostics import DEFAULT_DIAGNOSTICS_RATE, Pacer
 from .energy import formation_energy, FormationEnergy
+from .formation_change import FormationSchedule
+from .obstacles import repulsion
 from .pose_track import PoseTrack
 from .timebase import seconds
 
@@ -39,6 +47,7 @@ class MonitorStep(NamedTuple):
     energy: FormationEnergy
     dropped_poses: int
     markers: Optional[MarkerFrame]
+    formation: object = None  # the Formation in force at the instant
 
 
 class MonitorCore:
@@ -51,21 +60,47 @@ class MonitorCore:
         The formation watched.
     diagnostics_rate : float
         Marker frames per second of simulated time, in [0, 100]; 0 gives none.
+    vehicle : cfc_core.parameters.VehicleParameters, optional
+        The vehicles' bodies, for the obstacles' repulsion potential.
+    obstacles : sequence of cfc_core.obstacles.Obstacle
 
     """
 
-    def __init__(self, formation, diagnostics_rate=DEFAULT_DIAGNOSTICS_RATE):
-        self.formation = formation
+    def __init__(self, formation, diagnostics_rate=DEFAULT_DIAGNOSTICS_RATE, vehicle=None,
+                 obstacles=()):
+        self.schedule = FormationSchedule(formation)
+        self.vehicle = vehicle
+        self.obstacles = tuple(obstacles)
         self.pacer = Pacer(diagnostics_rate)
         self.tracks = {name: PoseTrack() for name in formation.vehicles}
         self.dropped_poses = 0
         self.path_points = []
         self.pending = None  # [ns] of the leader state whose energy is still to compute
+        self.latest_time = 0.0  # [s] the newest leader state's
         self.last_path_marker = None  # [s]
 
+    @property
+    def formation(self):
+        """The formation the run started in (its constants as set live)."""
+        return self.schedule.base
+
     def set_formation(self, formation):
-        """Use ``formation`` (the same vehicles and edges, other constants) from the next poll."""
-        self.formation = formation
+        """
+        Use ``formation`` (the same vehicles and edges, other constants) from the next poll.
+
+        Refused (ValueError) once a formation change has been accepted.
+        """
+        self.schedule.set_base(formation)
+
+    def set_obstacles(self, obstacles):
+        """Take the obstacles (`cfc_core.obstacles.Obstacle`) for the next polls."""
+        if obstacles and self.vehicle is None:
+            raise ValueError('the monitor needs the vehicle parameters to weigh obstacles')
+        self.obstacles = tuple(obstacles)
+
+    def add_change(self, target, start, duration):
+        """Accept a formation change (`FormationSchedule.add`; ValueError when refused)."""
+        return self.schedule.add(target, start, duration)
 
     def take_path(self, points):
         """Take the leader's path as [(x, y), ...] (for the path marker)."""
@@ -79,6 +114,7 @@ class MonitorCore:
             return False
         if name == self.formation.leader:
             self.pending = int(stamp_ns)
+            self.latest_time = max(self.latest_time, seconds(stamp_ns))
         return True
 
     def poll(self, gated):
@@ -94,11 +130,18 @@ class MonitorCore:
         if not ready:
             return None
         t_ns, self.pending = self.pending, None
-        leader_heading = self.tracks[self.formation.leader].heading
+        formation = self.schedule.at(t)
+        leader_heading = self.tracks[formation.leader].heading
         positions = {name: track.position_at(t) for name, track in self.tracks.items()}
-        energy = formation_energy(self.formation, positions, leader_heading)
+        energy = formation_energy(formation, positions, leader_heading)
+        if self.obstacles:
+            energy = replace(energy, obstacle_energy=sum(
+                entry.potential for name in formation.followers
+                for entry in repulsion(self.obstacles, *positions[name],
+                                       self.tracks[name].heading, self.vehicle,
+                                       formation.repulsion)))
         return MonitorStep(t_ns, energy, self.dropped_poses,
-                           self._markers(t_ns, t, positions))
+                           self._markers(t_ns, t, positions), formation)
 
     def _markers(self, t_ns, t, positions):
         if not self.pacer.due(t_ns):

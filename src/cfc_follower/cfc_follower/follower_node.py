@@ -9,6 +9,8 @@ The follower's name is the node's namespace (``/f1/follower`` drives ``f1``):
  in        ``/<self>/odom``                 nav_msgs/Odometry             own pose and speed
  in        ``/<neighbour>/odom``            nav_msgs/Odometry             per neighbour
  in        ``/<leader>/odom``               nav_msgs/Odometry             (its heading)
+ in        ``/obstacles``                   cfc_msgs/ObstacleArray        latched
+ in        ``/formation/transition``        cfc_msgs/FormationChange      latched, each change
  out       ``/<self>/command``              cfc_msgs/VehicleCommand       every own state
  out       ``/<self>/formation_force``      cfc_msgs/FormationForce       diagnostics_rate
 ========  ===============================  ============================  ==================
@@ -23,6 +25,13 @@ follower brake to rest, said once in the log; control resumes when states return
 deadline would measure wall time, which in a lockstep run faster than real time is not
 the simulation's time. The formation forces are a diagnostic (`cfc_core.diagnostics`).
 
+Obstacles (the latest ``/obstacles``) repel the follower (`cfc_core.obstacles`); with
+``wait_for_obstacles`` it holds at rest until the first ``/obstacles`` is in (``cfc-run``
+sets it: the monitor publishes them at its start, so that the first step sees them). A
+formation change from ``/formation/transition`` (accepted by the monitor's
+``/formation/change``) goes to the core's schedule; new neighbours are subscribed to at
+once.
+
 With ``lockstep`` (`cfc_bringup.lockstep_clock`) the step at an own odometry stamp waits
 until every watched state of that instant is in: the states are never stale or
 extrapolated, and the result does not depend on delivery order. It sends no
@@ -30,24 +39,28 @@ acknowledgement: the vehicle waits for its command before its next step.
 """
 
 from cfc_common.lockstep import declare_lockstep
-from cfc_common.messages import command_message, formation_force_message, PLAIN, serialized
+from cfc_common.messages import (command_message, formation_force_message, obstacles_of,
+                                 PLAIN, serialized)
 from cfc_common.node_main import run_node
 from cfc_common.odometry_wire import odometry_of_cdr
-from cfc_common.qos import data_qos
+from cfc_common.qos import CHANGES_QOS, data_qos, LATCHED_QOS
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
                                        declare_formation_constants, declare_live_dataclass,
                                        declare_required_file,
                                        declare_value)
 from cfc_common.status import ERROR, OK, StatusReporter, WARN
-from cfc_common.topics import command_topic, formation_force_topic, odom_topic
+from cfc_common.topics import (command_topic, formation_force_topic, OBSTACLES_TOPIC,
+                               odom_topic, TRANSITION_TOPIC)
 from cfc_core.controller import ControllerGains
 from cfc_core.follower_core import FollowerCore, STALE_TIMEOUT, staleness_message
-from cfc_core.formation import load_formation
+from cfc_core.formation import build_formation, load_formation
 from cfc_core.parameters import VehicleParameters
 from cfc_core.speed_control import SpeedLoopGains
-from cfc_msgs.msg import FormationForce, VehicleCommand
+from cfc_core.timebase import seconds
+from cfc_msgs.msg import FormationChange, FormationForce, ObstacleArray, VehicleCommand
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
+import yaml
 
 NODE_NAME = 'follower'
 
@@ -79,17 +92,23 @@ class FollowerNode(Node):
             declare_live_dataclass(self, SpeedLoopGains, 'speed_loop.',
                                    lambda gains: self.core.set_speed_gains(gains)),
             damping=damping, stale_timeout=stale_timeout,
-            diagnostics_rate=declare_diagnostics_rate(self))
+            diagnostics_rate=declare_diagnostics_rate(self),
+            wait_for_obstacles=declare_value(
+                self, 'wait_for_obstacles', False,
+                'Hold at rest until the first /obstacles is in.'))
 
-        inputs = data_qos(self.lockstep, realtime=10)
+        self.inputs = data_qos(self.lockstep, realtime=10)
         outputs = data_qos(self.lockstep)
         for name in self.core.watched:
-            self.create_subscription(
-                Odometry, odom_topic(name),
-                lambda message, name=name: self._on_neighbour_state(name, message), inputs,
-                raw=True)
-        self.create_subscription(Odometry, odom_topic(self.name), self._on_own_odom, inputs,
-                                 raw=True)
+            self._subscribe_neighbour(name)
+        self.create_subscription(ObstacleArray, OBSTACLES_TOPIC, self._on_obstacles,
+                                 LATCHED_QOS)
+        self.create_subscription(FormationChange, TRANSITION_TOPIC, self._on_change,
+                                 CHANGES_QOS)
+        self.changes = 0  # the sequence number of the last change taken
+        self.refused_change = None  # why the last change was refused, for /diagnostics
+        self.create_subscription(Odometry, odom_topic(self.name), self._on_own_odom,
+                                 self.inputs, raw=True)
         self.command_pub = self.create_publisher(VehicleCommand, command_topic(self.name),
                                                  outputs)
         self.force_pub = self.create_publisher(
@@ -101,6 +120,40 @@ class FollowerNode(Node):
             f'{", ".join(formation.neighbours_of(self.name))}, '
             f'damping {"on" if damping else "off"}')
 
+    def _subscribe_neighbour(self, name):
+        self.create_subscription(
+            Odometry, odom_topic(name),
+            lambda message, name=name: self._on_neighbour_state(name, message), self.inputs,
+            raw=True)
+
+    def _on_obstacles(self, message):
+        self.core.set_obstacles(obstacles_of(message))
+        self.get_logger().info(f'{len(message.obstacles)} obstacles on {OBSTACLES_TOPIC}')
+        if self.pending is not None:
+            self._lockstep_step()
+
+    def _on_change(self, message):
+        if message.sequence <= self.changes:
+            return  # taken already
+        self.changes = message.sequence
+        start = seconds(message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec)
+        try:
+            target = build_formation(yaml.safe_load(message.document),
+                                     source=f'{TRANSITION_TOPIC} {message.formation}')
+            new = self.core.add_change(target, start, message.transition_time)
+        except (ValueError, yaml.YAMLError) as error:
+            self.refused_change = f'refused the change to {message.formation}: {error}'
+            self.get_logger().error(self.refused_change)
+            return
+        for name in new:
+            self._subscribe_neighbour(name)
+        last = self.core.last_control_time
+        late = '' if last is None or last <= start else \
+            f' (WARNING: it arrived {last - start:.3f} s after its start)'
+        self.get_logger().info(f'changing to {target.name} from {start:g} s over '
+                               f'{message.transition_time:g} s{late}'
+                               + (f'; new neighbours {", ".join(new)}' if new else ''))
+
     def _assess(self):
         """Return the follower's level, message and key values for /diagnostics."""
         step, core = self.last_step, self.core
@@ -109,6 +162,8 @@ class FollowerNode(Node):
                   'desired speed [m/s]': f'{step.desired_speed:.3f}' if step else '-'}
         if step is None:
             return OK, 'waiting for its first state', values
+        if self.refused_change:
+            return ERROR, self.refused_change, values
         if step.stale:
             return (ERROR, f'braking for safety: no state of {", ".join(step.stale)} within '
                            f'{core.stale_timeout:g} s', values)

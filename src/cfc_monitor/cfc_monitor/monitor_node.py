@@ -9,7 +9,20 @@ The formation monitor: every vehicle's state in, the formation's energy and mark
  out       ``/formation/energy``        cfc_msgs/FormationEnergy, reliable, depth 100
  out       ``/formation/markers``       visualization_msgs/MarkerArray, reliable, depth 10,
                                         at ``diagnostics_rate``
+ out       ``/obstacles``               cfc_msgs/ObstacleArray, latched: once at start,
+                                        from ``obstacles_file`` (empty without one)
+ out       ``/formation/transition``    cfc_msgs/FormationChange, latched (depth 100):
+                                        every change the service accepts
+ service   ``/formation/change``        cfc_msgs/ChangeFormation: change the formation
+                                        while driving (SPEC section 9)
 ========  ===========================  ==============================================
+
+A change request names a formation (a file, or a name in ``formations_folder``, by
+default the folder of ``formation_file``) and a transition time; it is refused, with the
+reason in the response and nothing changed, when the file is bad, the vehicles or the
+leader differ, the transition is not > 0, its start is before the monitor's latest
+instant, or it would overlap a change under way or scheduled. An accepted change goes to
+the monitor's own schedule and to every follower on ``/formation/transition``.
 
 An adapter around `cfc_core.monitor_core.MonitorCore` (the odometry taken as its CDR
 bytes, `cfc_common.odometry_wire`): the energy is computed once per leader state, from
@@ -24,18 +37,25 @@ every vehicle has done its step.
 
 from cfc_common.lockstep import Acknowledger, declare_lockstep
 from cfc_common.markers import formation_markers
-from cfc_common.messages import energy_message, path_points, PLAIN, serialized
+import os
+
+from cfc_common.messages import (change_message, energy_message, obstacles_message,
+                                 path_points, PLAIN, serialized)
 from cfc_common.node_main import run_node
 from cfc_common.odometry_wire import odometry_of_cdr
-from cfc_common.qos import data_qos, LATCHED_QOS, MARKER_QOS
+from cfc_common.qos import CHANGES_QOS, data_qos, LATCHED_QOS, MARKER_QOS
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
-                                       declare_formation_constants, declare_required_file)
+                                       declare_formation_constants, declare_required_file,
+                                       declare_value)
 from cfc_common.status import OK, StatusReporter, WARN
-from cfc_common.topics import ENERGY_TOPIC, MARKERS_TOPIC, odom_topic, path_topic
-from cfc_core.formation import load_formation
+from cfc_common.topics import (CHANGE_SERVICE, ENERGY_TOPIC, MARKERS_TOPIC, OBSTACLES_TOPIC,
+                               odom_topic, path_topic, TRANSITION_TOPIC)
+from cfc_core.formation import formation_file, formation_text, load_formation
 from cfc_core.monitor_core import MonitorCore
+from cfc_core.obstacles import load_obstacles
 from cfc_core.parameters import VehicleParameters
-from cfc_msgs.msg import FormationEnergy
+from cfc_msgs.msg import FormationChange, FormationEnergy, ObstacleArray
+from cfc_msgs.srv import ChangeFormation
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
@@ -50,12 +70,18 @@ class MonitorNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         # The formation's constants may be set while the run goes: the energy of the next
         # instant uses them.
-        self.formation = declare_formation_constants(
-            self, load_formation(declare_required_file(
-                self, 'formation_file', 'Path of the formation YAML file')),
-            self._take_formation)
+        path = declare_required_file(self, 'formation_file', 'Path of the formation YAML file')
+        self.formation = declare_formation_constants(self, load_formation(path),
+                                                     self._take_formation)
+        self.formations_folder = declare_value(
+            self, 'formations_folder', os.path.dirname(os.path.abspath(path)),
+            'Folder of the formations a change may name (default: that of formation_file).')
+        obstacles_file = declare_value(
+            self, 'obstacles_file', '', 'Obstacles YAML file (cfc_core.obstacles); empty: none.')
+        obstacles = load_obstacles(obstacles_file) if obstacles_file else ()
         self.vehicle = declare_dataclass(self, VehicleParameters)
-        self.core = MonitorCore(self.formation, declare_diagnostics_rate(self))
+        self.core = MonitorCore(self.formation, declare_diagnostics_rate(self), self.vehicle,
+                                obstacles)
         lockstep = declare_lockstep(self)
         self.acknowledger = Acknowledger(self) if lockstep else None
         for name in self.formation.vehicles:
@@ -69,6 +95,11 @@ class MonitorNode(Node):
                                                 data_qos(lockstep))
         self.marker_pub = self.create_publisher(
             MarkerArray, MARKERS_TOPIC, data_qos(lockstep, realtime=MARKER_QOS))
+        # Stamped 0 in lockstep, like the path: the same in every run.
+        self.create_publisher(ObstacleArray, OBSTACLES_TOPIC, LATCHED_QOS).publish(
+            obstacles_message(obstacles, 0 if lockstep else self.get_clock().now().nanoseconds))
+        self.change_pub = self.create_publisher(FormationChange, TRANSITION_TOPIC, CHANGES_QOS)
+        self.create_service(ChangeFormation, CHANGE_SERVICE, self._on_change)
         self.energy = None
         self.status = StatusReporter(self, '', self._assess)
         self.get_logger().info(
@@ -76,8 +107,32 @@ class MonitorNode(Node):
             f'{len(self.formation.edges)} edges')
 
     def _take_formation(self, formation):
+        self.core.set_formation(formation)  # refused (ValueError) once a change is accepted
         self.formation = formation
-        self.core.set_formation(formation)
+
+    def _on_change(self, request, response):
+        """Serve /formation/change: check, accept (and hand out), or refuse with the reason."""
+        latest = self.core.latest_time
+        start = request.start_time if request.start_time > 0.0 else latest
+        try:
+            path = formation_file(request.formation, self.formations_folder)
+            target, text = load_formation(path), formation_text(path)
+            if start < latest:
+                raise ValueError(f'start_time {start:g} s is before the latest instant, '
+                                 f'{latest:g} s')
+            change = self.core.add_change(target, start, request.transition_time)
+        except ValueError as error:
+            response.accepted, response.message = False, str(error)
+            self.get_logger().warning(f'refused a change to {request.formation!r}: {error}')
+            return response
+        sequence = len(self.core.schedule.changes)
+        self.change_pub.publish(change_message(change, text, sequence))
+        response.accepted = True
+        response.start_time, response.end_time = change.start, change.end
+        response.message = (f'changing to {target.name} from {change.start:g} s to '
+                            f'{change.end:g} s (change {sequence})')
+        self.get_logger().info(response.message)
+        return response
 
     def _assess(self):
         """Return the monitor's level, message and key values for /diagnostics."""
@@ -104,8 +159,8 @@ class MonitorNode(Node):
         self.energy = step.energy.potential_energy
         self.status.step()
         if step.markers is not None:
-            self.marker_pub.publish(serialized(
-                formation_markers(step, self.formation, self.vehicle, PLAIN)))
+            self.marker_pub.publish(serialized(formation_markers(
+                step, step.formation, self.vehicle, PLAIN, self.core.obstacles)))
         if self.acknowledger is not None:
             self.acknowledger.ack(step.t_ns)
 

@@ -9,6 +9,10 @@ float64 potential_energy
 # Torsional-spring energy, sum of 1/2 k_t dtheta^2 [J], kept apart from the seed's sum.
 float64 torsional_energy
 
+# The followers' obstacle repulsion potential, sum of 1/2 k_o (1/d - 1/d_0)^2 over the
+# obstacles in sensing range [J] (SPEC section 9), also kept apart from the seed's sum.
+float64 obstacle_energy
+
 # One entry per edge of the formation graph, in the order of the formation file.
 EdgeState[] edges
 

@@ -9,7 +9,12 @@ string vehicle
 # Per edge of the follower, the forces of its spring, torsional spring and damper.
 EdgeForce[] edges
 
-# Resultant force on the follower [N], the sum over its edges (seed eq. 4-36, 4-40, 4-43).
+# The repulsion of every obstacle within the sensing range (SPEC section 9); the
+# resultant includes it.
+ObstacleForce[] obstacles
+
+# Resultant force on the follower [N]: the sum over its edges (seed eq. 4-36, 4-40, 4-43)
+# and its obstacles.
 geometry_msgs/Vector3 resultant
 
 # Speed the outer PI loop asks for [m/s] (seed eq. 4-41, the second one so numbered).

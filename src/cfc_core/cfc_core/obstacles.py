@@ -1,0 +1,237 @@
+"""
+Circular obstacles and the followers' repulsion from them (SPEC section 9, seed ch. 7).
+
+An obstacle is a disc in the map frame. A follower is repelled by every obstacle whose
+*body clearance* ``d`` is within the sensing range ``d_0``: ``d`` is the distance from
+the vehicle's body (the rectangle of `cfc_core.body`) to the disc, negative when they
+overlap. Khatib's potential field (1986) on that clearance::
+
+    F = k_o (1/d - 1/d_0) / d^2 n_hat           for d_min <= d < d_0
+    F = F(d_min)                                for d < d_min (capped: always finite)
+    F = 0                                       for d >= d_0
+    U = 1/2 k_o (1/d - 1/d_0)^2                 for d_min <= d < d_0, 0 beyond d_0
+
+Below ``d_min`` the potential goes on linearly, ``U(d_min) + |F(d_min)| (d_min - d)``,
+so that the force is minus its gradient everywhere. ``n_hat`` is the unit vector from
+the disc's nearest point to the body's nearest point (the direction in which a
+translation of the body raises the clearance fastest); with the centre inside the body
+it points so that the body moves off the disc through its nearest side.
+
+SPEC section 9 writes the clearance of a disc body of diameter w about the reference
+point, ``|r_i - c_o| - R_o - w/2``, with ``n_hat`` from ``c_o`` to ``r_i``. The body
+here is the rectangle the metrics measure clearance on; for an obstacle abeam of the
+reference point the two agree exactly (``test/test_obstacles.py``).
+
+The leader is not repelled: its waypoints are the user's obstacle-free route, and
+`check_course` refuses obstacles on it.
+
+An obstacles file (YAML), or an experiment's ``obstacles`` key, holds::
+
+    obstacles:                       # map frame [m]
+      - {x: 60.0, y: 3.4, radius: 1.0}
+"""
+
+from dataclasses import dataclass, field
+import math
+from typing import NamedTuple
+
+from .parameters import check_ranges, described
+from .yaml_io import check_keys, load_yaml
+
+_OBSTACLE_KEYS = {'x', 'y', 'radius'}
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A disc in the map frame: centre (x, y) [m], radius [m] (> 0)."""
+
+    x: float
+    y: float
+    radius: float
+
+
+@dataclass(frozen=True)
+class RepulsionParameters:
+    """
+    k_o, d_0 and d_min of the repulsion law (module docstring); formation parameters.
+
+    The defaults keep the gate and corner experiments (``config/experiments/
+    gate_straight.yaml``, ``corner_racetrack.yaml``) free of contact with the obstacles;
+    without the repulsion a follower drives into each.
+    """
+
+    gain: float = field(default=1.0, metadata=described(
+        'k_o of F = k_o (1/d - 1/d_0) / d^2 [N m^3].', 0.0, 1e4))
+    sensing_range: float = field(default=3.0, metadata=described(
+        'd_0: obstacles whose body clearance is below this repel [m].', 1e-3, 100.0))
+    min_clearance: float = field(default=0.1, metadata=described(
+        'd_min: below this clearance the force stays at its value there [m].', 1e-3, 100.0))
+
+    def __post_init__(self):
+        check_ranges(self)
+        if self.min_clearance >= self.sensing_range:
+            raise ValueError(f'min_clearance must be below sensing_range '
+                             f'({self.sensing_range:g}), not {self.min_clearance:g}')
+
+    def magnitude(self, clearance):
+        """Return |F| [N] at body clearance ``clearance`` [m] (capped below d_min)."""
+        if clearance >= self.sensing_range:
+            return 0.0
+        d = max(clearance, self.min_clearance)
+        return self.gain * (1.0 / d - 1.0 / self.sensing_range) / (d * d)
+
+    def potential(self, clearance):
+        """Return U [J] at ``clearance`` [m]; linear below d_min, so that F = -dU/dd."""
+        if clearance >= self.sensing_range:
+            return 0.0
+        d = max(clearance, self.min_clearance)
+        energy = 0.5 * self.gain * (1.0 / d - 1.0 / self.sensing_range) ** 2
+        if clearance < self.min_clearance:
+            energy += self.magnitude(self.min_clearance) * (self.min_clearance - clearance)
+        return energy
+
+    def blended(self, other, s):
+        """Return the parameters a fraction ``s`` of the way from these to ``other``."""
+        if s <= 0.0:
+            return self
+        if s >= 1.0:
+            return other
+        return RepulsionParameters(
+            *((1.0 - s) * getattr(self, name) + s * getattr(other, name)
+              for name in ('gain', 'sensing_range', 'min_clearance')))
+
+
+class ObstacleForce(NamedTuple):
+    """The repulsion of one obstacle on a follower: world frame [N], its clearance [m]."""
+
+    index: int  # the obstacle's place in the list (its index on /obstacles)
+    clearance: float
+    force: tuple  # (x, y)
+    potential: float  # U [J]
+
+
+def body_clearance(x, y, yaw, vehicle, obstacle):
+    """
+    Return (clearance [m], n_hat) of the body at pose (x, y, yaw) from ``obstacle``.
+
+    ``vehicle`` is a `VehicleParameters` (its body rectangle, `cfc_core.body`). The
+    clearance is negative when body and disc overlap; ``n_hat`` (x, y) is the direction
+    in which moving the body raises it (module docstring).
+    """
+    cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)
+    dx, dy = obstacle.x - x, obstacle.y - y
+    u, v = cos_yaw * dx + sin_yaw * dy, -sin_yaw * dx + cos_yaw * dy  # body frame
+    rear = -vehicle.body_overhang
+    front = vehicle.wheelbase + vehicle.body_overhang
+    half = 0.5 * vehicle.body_width
+    nearest_u, nearest_v = min(max(u, rear), front), min(max(v, -half), half)
+    off_u, off_v = u - nearest_u, v - nearest_v
+    distance = math.hypot(off_u, off_v)
+    if distance > 0.0:
+        nu, nv = -off_u / distance, -off_v / distance
+    else:  # the centre is in the body: leave through the nearest side
+        depths = ((u - rear, 1.0, 0.0), (front - u, -1.0, 0.0),
+                  (v + half, 0.0, 1.0), (half - v, 0.0, -1.0))
+        depth, nu, nv = min(depths)
+        distance = -depth
+    return (distance - obstacle.radius,
+            (cos_yaw * nu - sin_yaw * nv, sin_yaw * nu + cos_yaw * nv))
+
+
+def _reach(vehicle):
+    """Farthest a body point is from the reference point [m]."""
+    return math.hypot(vehicle.wheelbase + vehicle.body_overhang, 0.5 * vehicle.body_width)
+
+
+def repulsion(obstacles, x, y, yaw, vehicle, parameters):
+    """
+    Return the `ObstacleForce` of every obstacle within sensing range of the body.
+
+    Obstacles beyond the range give no entry (their force is zero); the rest come in
+    the list's order.
+    """
+    reach = _reach(vehicle) + parameters.sensing_range
+    forces = []
+    for index, obstacle in enumerate(obstacles):
+        if math.hypot(obstacle.x - x, obstacle.y - y) - obstacle.radius >= reach:
+            continue  # too far for any body point to sense it
+        clearance, (nx, ny) = body_clearance(x, y, yaw, vehicle, obstacle)
+        if clearance >= parameters.sensing_range:
+            continue
+        magnitude = parameters.magnitude(clearance)
+        forces.append(ObstacleForce(index, clearance, (magnitude * nx, magnitude * ny),
+                                    parameters.potential(clearance)))
+    return tuple(forces)
+
+
+def _finite(value, where, positive=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not math.isfinite(value):
+        raise ValueError(f'{where} must be a finite number, not {value!r}')
+    if positive and value <= 0.0:
+        raise ValueError(f'{where} must be > 0, not {value!r}')
+    return float(value)
+
+
+def build_obstacles(entries, source):
+    """
+    Return a tuple of `Obstacle` from a list of ``{x, y, radius}`` mappings.
+
+    Raises ValueError of one line naming ``source`` and the entry's field.
+    """
+    if not isinstance(entries, list):
+        raise ValueError(f'{source}: obstacles must be a list of {{x, y, radius}}')
+    obstacles = []
+    for index, entry in enumerate(entries, start=1):
+        where = f'{source}: obstacles[{index}]'
+        check_keys(entry, _OBSTACLE_KEYS, where)
+        for key in _OBSTACLE_KEYS:
+            if key not in entry:
+                raise ValueError(f'{where}: missing key {key!r}')
+        obstacles.append(Obstacle(_finite(entry['x'], f'{where}.x'),
+                                  _finite(entry['y'], f'{where}.y'),
+                                  _finite(entry['radius'], f'{where}.radius', positive=True)))
+    return tuple(obstacles)
+
+
+def load_obstacles(path):
+    """Read an obstacles file (module docstring); raise ValueError of one line on bad input."""
+    document = load_yaml(path)
+    if not isinstance(document, dict) or 'obstacles' not in document:
+        raise ValueError(f'{path}: expected a mapping with the key obstacles')
+    check_keys(document, {'obstacles'}, str(path))
+    return build_obstacles(document['obstacles'], str(path))
+
+
+def obstacles_document(obstacles):
+    """Return the obstacles as an obstacles file's document (plain values)."""
+    return {'obstacles': [{'x': o.x, 'y': o.y, 'radius': o.radius} for o in obstacles]}
+
+
+def check_course(obstacles, path, start_poses, vehicle, where='obstacles', spacing=0.25):
+    """
+    Raise ValueError (one line) for an obstacle on a waypoint, a start or the leader's path.
+
+    ``path`` is the leader's `cfc_core.path.Path` (its waypoints, and its points every
+    ``spacing`` metres: the leader, which is not repelled, must not drive into an
+    obstacle); ``start_poses`` maps every vehicle to its start (x, y, yaw), where its
+    body must be clear of every obstacle.
+    """
+    for index, obstacle in enumerate(obstacles, start=1):
+        entry = f'{where}[{index}]'
+        for number, (wx, wy) in enumerate(path.waypoints, start=1):
+            if math.hypot(wx - obstacle.x, wy - obstacle.y) <= obstacle.radius:
+                raise ValueError(f'{entry} covers waypoint {number} ({wx:g}, {wy:g})')
+        for name, (x, y, yaw) in start_poses.items():
+            if body_clearance(x, y, yaw, vehicle, obstacle)[0] <= 0.0:
+                raise ValueError(f'{entry} covers the start of {name} at '
+                                 f'({x:.2f}, {y:.2f})')
+    if not obstacles:
+        return
+    arc, xs, ys, headings, _ = path.sample_uniform(spacing)
+    for s, x, y, yaw in zip(arc, xs, ys, headings):
+        for index, obstacle in enumerate(obstacles, start=1):
+            if body_clearance(float(x), float(y), float(yaw), vehicle, obstacle)[0] <= 0.0:
+                raise ValueError(f"{where}[{index}] is on the leader's path at {s:.1f} m: "
+                                 f'the leader is not repelled (move the obstacle or the '
+                                 f'waypoints)')
