@@ -30,7 +30,8 @@ import numpy as np
 from rosbags.highlevel import AnyReader
 import yaml
 
-from .settling import cruise_window, detrended, first_holding, SHAPE_TOLERANCE
+from .settling import (cruise_window, detrended, first_holding, SETTLING_BAND, SETTLING_HOLD,
+                       SHAPE_TOLERANCE)
 
 
 @dataclass
@@ -360,9 +361,9 @@ def obstacle_metrics(data, vehicle):
     (the recorded repulsion potential is above zero): ``obstacle_passage`` [start, end],
     ``potential_energy_peak_obstacles`` the springs' largest energy in it (eq. 4-42),
     ``obstacle_energy_peak`` the repulsion's, and ``recovery_time`` how long after it the
-    free-length error RMS took to return within the settling limit (`settling` rule:
-    the cruise level plus its band) and stay there for the hold time; None if it did not
-    before the final stop.
+    free-length error RMS took to return within ``recovery_limit`` and stay there for
+    the hold time (None: not before the final stop). The limit is the settling rule's
+    band (`settling`) about the level the RMS held in the hold time before the passage.
     """
     times, clearances = obstacle_clearances(data, vehicle)
     best = (math.inf, None, None, None)
@@ -386,14 +387,20 @@ def obstacle_metrics(data, vehicle):
                        obstacle_energy_peak=0.0, recovery_time=None)
         return metrics
     first, last = int(acting[0]), int(acting[-1])
-    window = run_window(data)
+    rms = free_length_error_rms(data)
+    # The band the shape returns to: the settling rule's, about the level it held in
+    # the hold time before the passage (the run's own cruise level contains the passage).
+    before = (t >= t[first] - SETTLING_HOLD) & (t < t[first])
+    level = float(np.median(rms[before])) if before.any() else math.nan
+    limit = level + max(SETTLING_BAND * level, SHAPE_TOLERANCE * mean_desired_length(data))
     after = t >= t[last]
-    back = first_holding(t[after], free_length_error_rms(data)[after], window.limit,
-                         window.end) if math.isfinite(window.limit) else None
+    back = first_holding(t[after], rms[after], limit, run_window(data).end) \
+        if math.isfinite(limit) else None
     metrics.update(
         obstacle_passage=[float(t[first]), float(t[last])],
         potential_energy_peak_obstacles=float(np.max(data.potential_energy[first:last + 1])),
         obstacle_energy_peak=float(np.max(data.obstacle_energy)),
+        recovery_limit=_finite(limit),
         recovery_time=None if back is None else float(back - t[last]))
     return metrics
 

@@ -24,6 +24,8 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .plots import draw_obstacles  # noqa: E402
+
 FORMATS = ('.gif', '.mp4')
 STRAIN_SCALE = 0.2  # stretch at which a spring's colour is full
 MARGIN = 6.0  # [m] of view around the formation
@@ -79,6 +81,7 @@ def animate(data, path, vehicle=None, fps=10.0, speed=4.0, title='', progress=No
     if data.path is not None and len(data.path):
         axes.plot(data.path[:, 0], data.path[:, 1], color='0.6', linewidth=1.0,
                   linestyle='--', label="leader's path")
+    draw_obstacles(axes, data.obstacles)
     bodies = {}
     for name in names:
         leader = name == data.leader
@@ -103,14 +106,18 @@ def animate(data, path, vehicle=None, fps=10.0, speed=4.0, title='', progress=No
             places[name] = (x, y)
             bodies[name].set_xy(body_corners(x, y, yaw, vehicle))
             labels[name].set_position((x + 0.8, y + 0.8))
-        segments = [(places[a], places[b]) for a, b in edges]
-        springs.set_segments(segments)
-        if edges and data.free_length_errors is not None and data.desired_lengths is not None:
-            errors = [np.interp(t, data.energy_t, data.free_length_errors[:, k])
-                      for k in range(len(data.edge_names))]
-            kept = [k for k, edge in enumerate(data.edge_names)
-                    if tuple(edge.split('-', 1)) in edges]
-            springs.set_array(np.array([errors[k] / data.desired_lengths[k] for k in kept]))
+        # the springs in force at t (a formation change adds and removes some)
+        shown, strains = [], []
+        if data.free_length_errors is not None and data.energy_t is not None:
+            row = min(int(np.searchsorted(data.energy_t, t)), len(data.energy_t) - 1)
+            for k, edge in enumerate(data.edge_names):
+                a, b = edge.split('-', 1)
+                error = data.free_length_errors[row, k]
+                if (a, b) in edges and np.isfinite(error):
+                    shown.append((places[a], places[b]))
+                    strains.append(error / data.desired_lengths[k])
+        springs.set_segments(shown)
+        springs.set_array(np.array(strains))
         points = np.array(list(places.values()))
         centre = 0.5 * (points.min(axis=0) + points.max(axis=0))
         half = 0.5 * float(np.max(points.max(axis=0) - points.min(axis=0))) + MARGIN

@@ -1,10 +1,14 @@
 """
 The figures of a run, drawn from its bag (`analysis.read_run`) with matplotlib.
 
-- ``positions.png``: every vehicle's track over the leader's path (seed Figs. 6-2 ... 6-19);
+- ``positions.png``: every vehicle's track over the leader's path (seed Figs. 6-2 ... 6-19),
+  with the run's obstacles;
 - ``potential_energy.png``: the linear-spring energy of eq. 4-42 over time, the
-  torsional energy beside it (seed Figs. 6-20 ... 6-23);
+  torsional energy beside it (seed Figs. 6-20 ... 6-23), and the obstacles' repulsion
+  potential when there are obstacles;
 - ``free_length_errors.png``: each edge's DL - |L| over time (seed Figs. 4-10, 4-11).
+
+The energy and error figures shade each formation change (from its start to its end).
 
 Comparisons of several runs in one figure (``scripts/cfc-bag compare``, the matrix
 report): the potential energy of each run (seed Figs. 4-8, 4-9, 6-20 ... 6-23), the RMS
@@ -15,6 +19,7 @@ run's shape about its leader (the seed's claim about the torsional springs).
 import os
 
 import matplotlib
+import matplotlib.patches
 import numpy as np
 
 from .analysis import free_length_error_rms, orientation_errors
@@ -35,8 +40,24 @@ def _save(figure, axes, path, xlabel, ylabel, title, columns=1):
     plt.close(figure)
 
 
+def _mark_changes(axes, data):
+    """Shade every formation change of the run, labelled with its new formation."""
+    for index, (start, end, name) in enumerate(data.changes):
+        axes.axvspan(start - data.start_time, end - data.start_time, color='tab:purple',
+                     alpha=0.12, label=f'change to {name}' if index < 4 else None)
+
+
+def draw_obstacles(axes, obstacles):
+    """Draw the `cfc_core.obstacles.Obstacle` discs (grey, labelled once)."""
+    for index, obstacle in enumerate(obstacles):
+        axes.add_patch(matplotlib.patches.Circle(
+            (obstacle.x, obstacle.y), obstacle.radius, color='0.35', alpha=0.8, zorder=1,
+            label='obstacles' if index == 0 else None))
+
+
 def plot_positions(data, path, title=''):
     figure, axes = plt.subplots(figsize=(8, 6))
+    draw_obstacles(axes, data.obstacles)
     if data.path is not None:
         axes.plot(data.path[:, 0], data.path[:, 1], color='0.7', linewidth=3,
                   label='path', zorder=0)
@@ -54,6 +75,9 @@ def plot_energy(data, path, title=''):
         t = data.energy_t - data.start_time
         axes.plot(t, data.potential_energy, label='linear springs (eq. 4-42)')
         axes.plot(t, data.torsional_energy, label='torsional springs', alpha=0.7)
+        if data.obstacles:
+            axes.plot(t, data.obstacle_energy, label='obstacle repulsion', alpha=0.7)
+    _mark_changes(axes, data)
     _save(figure, axes, path, 'time since start [s]', 'potential energy [J]',
           title or 'Potential energy')
 
@@ -64,6 +88,7 @@ def plot_free_length_errors(data, path, title=''):
         t = data.energy_t - data.start_time
         for index, name in enumerate(data.edge_names):
             axes.plot(t, data.free_length_errors[:, index], label=name, linewidth=1.0)
+    _mark_changes(axes, data)
     _save(figure, axes, path, 'time since start [s]', 'free-length error DL - |L| [m]',
           title or 'Free-length errors', columns=2)
 
