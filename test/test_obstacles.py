@@ -1,0 +1,188 @@
+"""
+Obstacles (SPEC section 9): the repulsion law at closed-form values, the experiment's
+refusals, and the followers through a gate and past a corner on the direct engine.
+"""
+
+import json
+import math
+import os
+import subprocess
+
+from cfc_bringup.experiment import load_experiment
+from cfc_core.obstacles import (body_clearance, build_obstacles, check_course, Obstacle,
+                                repulsion, RepulsionParameters)
+from cfc_core.parameters import VehicleParameters
+from cfc_core.path import load_path
+import numpy as np
+import pytest
+from test_system import CONFIG, experiment_file, RUN
+
+VEHICLE = VehicleParameters()
+LAW = RepulsionParameters(gain=1.0, sensing_range=3.0, min_clearance=0.1)
+HALF = 0.5 * VEHICLE.body_width
+
+
+def khatib(d, law=LAW):
+    """SPEC section 9's force magnitude at clearance d (uncapped)."""
+    return law.gain * (1.0 / d - 1.0 / law.sensing_range) / d ** 2
+
+
+@pytest.mark.parametrize('lateral', [1.5, 2.0, 3.0, 3.4])
+def test_an_obstacle_abeam_of_the_reference_point_is_the_spec_law(lateral):
+    # abeam of the rear axle, on the left: SPEC's d = |r - c| - R - w/2 and n = (r - c)/|r - c|
+    obstacle = Obstacle(0.0, lateral, 0.5)
+    d, n = body_clearance(0.0, 0.0, 0.0, VEHICLE, obstacle)
+    assert d == pytest.approx(lateral - 0.5 - HALF)
+    assert n == pytest.approx((0.0, -1.0))
+    (entry,) = repulsion([obstacle], 0.0, 0.0, 0.0, VEHICLE, LAW)
+    assert entry.clearance == pytest.approx(d)
+    assert entry.force == pytest.approx((0.0, -khatib(d)))
+    assert entry.potential == pytest.approx(0.5 * (1.0 / d - 1.0 / 3.0) ** 2)
+
+
+def test_the_law_turns_with_the_vehicle_and_points_away_from_the_obstacle():
+    yaw = math.radians(40.0)
+    # 2 m to the vehicle's right, abeam of the middle of the body
+    middle = 0.5 * VEHICLE.wheelbase
+    cx = middle * math.cos(yaw) + 2.0 * math.sin(yaw)
+    cy = middle * math.sin(yaw) - 2.0 * math.cos(yaw)
+    (entry,) = repulsion([Obstacle(cx, cy, 0.5)], 0.0, 0.0, yaw, VEHICLE, LAW)
+    d = 2.0 - 0.5 - HALF
+    assert entry.clearance == pytest.approx(d)
+    away = (-math.sin(yaw), math.cos(yaw))  # the vehicle's left
+    assert entry.force == pytest.approx((khatib(d) * away[0], khatib(d) * away[1]))
+
+
+def test_ahead_the_clearance_is_to_the_front_of_the_body():
+    front = VEHICLE.wheelbase + VEHICLE.body_overhang
+    d, n = body_clearance(0.0, 0.0, 0.0, VEHICLE, Obstacle(front + 1.5, 0.0, 0.5))
+    assert d == pytest.approx(1.0)
+    assert n == pytest.approx((-1.0, 0.0))  # pushed back
+    # off a corner: the distance to the corner
+    d, n = body_clearance(0.0, 0.0, 0.0, VEHICLE, Obstacle(front + 0.3, HALF + 0.4, 0.1))
+    assert d == pytest.approx(0.5 - 0.1)
+    assert n == pytest.approx((-0.6, -0.8))
+
+
+def test_zero_at_and_beyond_the_sensing_range_and_finite_below_the_cap():
+    at_range = Obstacle(0.0, 3.0 + 0.5 + HALF, 0.5)
+    assert repulsion([at_range], 0.0, 0.0, 0.0, VEHICLE, LAW) == ()
+    assert LAW.magnitude(3.0) == 0.0 and LAW.potential(3.0) == 0.0
+    assert LAW.magnitude(2.999) > 0.0
+    capped = LAW.magnitude(0.1)
+    assert capped == pytest.approx(khatib(0.1))
+    for d in (0.05, 0.0, -0.2, -5.0):  # closer than d_min, touching, overlapping
+        assert LAW.magnitude(d) == capped
+    # a centre inside the body: finite, pushing the body off through its nearest side
+    (entry,) = repulsion([Obstacle(0.3, 0.2, 0.05)], 0.0, 0.0, 0.0, VEHICLE, LAW)
+    assert entry.clearance == pytest.approx(-(HALF - 0.2) - 0.05)
+    assert entry.force == pytest.approx((0.0, -capped))
+    assert all(math.isfinite(v) for v in entry.force)
+
+
+def test_the_force_is_minus_the_gradient_of_the_potential_and_both_are_continuous():
+    for d in np.linspace(-0.5, 3.2, 75):
+        h = 1e-6
+        slope = (LAW.potential(d + h) - LAW.potential(d - h)) / (2 * h)
+        assert LAW.magnitude(d) == pytest.approx(-slope, rel=1e-5, abs=1e-6)
+    for edge in (LAW.min_clearance, LAW.sensing_range):
+        assert LAW.potential(edge - 1e-9) == pytest.approx(LAW.potential(edge + 1e-9), abs=1e-5)
+    # the clearance of a body sliding through a disc is continuous too
+    gaps = [body_clearance(0.0, y, 0.0, VEHICLE, Obstacle(0.5, 0.0, 0.4))[0]
+            for y in np.linspace(-2.0, 2.0, 401)]
+    assert max(abs(np.diff(gaps))) < 0.011
+
+
+@pytest.mark.parametrize('kwargs, message', [
+    ({'gain': -1.0}, 'gain must be in [0, 10000]'),
+    ({'sensing_range': math.inf}, 'sensing_range must be in'),
+    ({'min_clearance': 3.0}, 'min_clearance must be below sensing_range')])
+def test_bad_repulsion_parameters_are_refused(kwargs, message):
+    with pytest.raises(ValueError, match=message.replace('[', r'\[').replace(']', r'\]')):
+        RepulsionParameters(**kwargs)
+
+
+@pytest.mark.parametrize('entries, message', [
+    ([{'x': 1.0, 'y': 2.0, 'radius': float('nan')}], r'obstacles\[1\].radius must be a finite'),
+    ([{'x': 1.0, 'y': 2.0, 'radius': -1.0}], r'obstacles\[1\].radius must be > 0'),
+    ([{'x': 1.0, 'y': 2.0}], r"obstacles\[1\]: missing key 'radius'"),
+    ([{'x': 1.0, 'y': 2.0, 'radius': 1.0, 'r': 1}], r"obstacles\[1\]: unknown key 'r'"),
+    ({'x': 1.0}, 'obstacles must be a list')])
+def test_bad_obstacles_are_refused_naming_the_field(entries, message):
+    with pytest.raises(ValueError, match=message):
+        build_obstacles(entries, 'file.yaml')
+
+
+def test_an_obstacle_on_a_waypoint_a_start_or_the_leaders_path_is_refused():
+    path = load_path(os.path.join(CONFIG, 'trajectories', 'straight.yaml'),
+                     VEHICLE.min_turning_radius)
+    starts = {'leader': (0.0, 0.0, 0.0), 'f1': (-4.3, 2.5, 0.0)}
+    check_course([Obstacle(60.0, 3.4, 1.0)], path, starts, VEHICLE)  # the gate's post
+    for obstacle, message in ((Obstacle(150.5, 0.0, 1.0), 'covers waypoint 2'),
+                              (Obstacle(-4.0, 2.5, 0.5), 'covers the start of f1'),
+                              (Obstacle(70.0, 0.5, 0.5), "on the leader's path at 68.5 m")):
+        with pytest.raises(ValueError, match=message):
+            check_course([obstacle], path, starts, VEHICLE)
+
+
+def cfc_run(path, *args):
+    return subprocess.run([*RUN, path, '--no-progress', *args], capture_output=True,
+                          text=True, timeout=300)
+
+
+@pytest.mark.parametrize('obstacles, message', [
+    ([{'x': 60.0, 'y': 3.4, 'radius': float('inf')}], 'obstacles[1].radius must be a finite'),
+    ([{'x': 60.0, 'y': 3.4, 'radius': -1.0}], 'obstacles[1].radius must be > 0'),
+    ([{'x': 150.0, 'y': 0.5, 'radius': 1.0}], 'obstacles[1] covers waypoint 2'),
+    ([{'x': 60.0, 'y': 9.0, 'radius': 1.0}, {'x': 0.0, 'y': 0.0, 'radius': 0.5}],
+     'obstacles[2] covers waypoint 1'),
+    ([{'x': -4.3, 'y': -2.5, 'radius': 0.5}], 'obstacles[1] covers the start of f2')])
+def test_an_experiment_with_a_bad_obstacle_is_one_line_and_exit_2(tmp_path, obstacles, message):
+    path = experiment_file(tmp_path, obstacles=obstacles)
+    result = cfc_run(path, '--engine', 'direct')
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip() == result.stderr.strip().splitlines()[0]
+    assert path in result.stderr and message in result.stderr, result.stderr
+    assert not os.path.exists(tmp_path / 'run')
+
+
+def test_an_obstacles_file_is_read_like_the_list(tmp_path):
+    listed = load_experiment(os.path.join(CONFIG, 'experiments', 'gate_straight.yaml'))
+    (tmp_path / 'posts.yaml').write_text(
+        'obstacles:\n' + ''.join(f'  - {{x: {o.x}, y: {o.y}, radius: {o.radius}}}\n'
+                                 for o in listed.obstacles))
+    path = experiment_file(tmp_path, obstacles=str(tmp_path / 'posts.yaml'))
+    assert load_experiment(path).obstacles == listed.obstacles
+
+
+def direct_metrics(tmp_path, experiment):
+    result = cfc_run(os.path.join(CONFIG, 'experiments', f'{experiment}.yaml'),
+                     '--engine', 'direct', '--output', str(tmp_path / experiment))
+    assert result.returncode == 0, result.stderr[-2000:]
+    return json.loads((tmp_path / experiment / 'metrics.json').read_text())
+
+
+def test_the_followers_squeeze_through_a_gate_narrower_than_the_formation(tmp_path):
+    metrics = direct_metrics(tmp_path, 'gate_straight')
+    gate = load_experiment(os.path.join(CONFIG, 'experiments', 'gate_straight.yaml'))
+    posts = sorted(gate.obstacles, key=lambda o: o.y)
+    width = posts[1].y - posts[1].radius - (posts[0].y + posts[0].radius)
+    across = max(p[1] for p in gate.formation.positions.values()) - min(
+        p[1] for p in gate.formation.positions.values()) + VEHICLE.body_width
+    assert width < across  # the gate is narrower than the formation
+    # no body ever touched a post, nor another body, and the repulsion acted
+    assert metrics['min_obstacle_clearance'] > 0.0
+    assert metrics['min_body_clearance'] > 0.0
+    assert metrics['obstacle_energy_peak'] > 0.0
+    passage = metrics['obstacle_passage']
+    assert 20.0 < passage[0] < passage[1] < 40.0  # the leader passes x = 60 m at ~26 s
+    # ... and the shape came back within the settling band after the gate
+    assert metrics['recovery_time'] is not None and metrics['recovery_time'] < 20.0
+
+
+def test_a_follower_is_kept_off_an_obstacle_beside_a_corner(tmp_path):
+    metrics = direct_metrics(tmp_path, 'corner_racetrack')
+    assert metrics['min_obstacle_clearance'] > 0.0
+    assert metrics['min_obstacle_clearance_vehicle'] == 'f2'  # the outer follower
+    assert metrics['obstacle_energy_peak'] > 0.0
+    assert metrics['leader_done']
