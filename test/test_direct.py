@@ -220,7 +220,7 @@ def test_without_diagnostics_only_states_commands_energy_and_clock_are_recorded(
     counts = metrics['messages_per_topic']
     steps = 501
     assert {topic: count for topic, count in counts.items() if count} == {
-        '/clock': steps, '/leader/path': 1, '/formation/energy': steps,
+        '/clock': steps, '/leader/path': 1, '/obstacles': 1, '/formation/energy': steps,
         **{f'/{name}/{kind}': steps for name in ('leader', 'f1', 'f2')
            for kind in ('odom', 'command')}}
     # The analysis still finds the leader (its progress topic, with no message) and

@@ -1,6 +1,8 @@
 """
-Obstacles (SPEC section 9): the repulsion law at closed-form values, the experiment's
-refusals, and the followers through a gate and past a corner on the direct engine.
+Obstacles (SPEC section 9).
+
+The repulsion law at closed-form values, the experiment's refusals, and the followers
+through a gate and past a corner on the direct engine.
 """
 
 import json

@@ -22,9 +22,9 @@ from pathlib import Path
 from cfc_common.conversions import quaternion_to_yaw, stamp_to_seconds
 from cfc_common.topics import ENERGY_TOPIC, OBSTACLES_TOPIC, TRANSITION_TOPIC
 from cfc_core.body import body_corners, clearance
-from cfc_core.obstacles import body_clearance, Obstacle
 from cfc_core.energy import orientation_error
 from cfc_core.formation import Formation, load_formation
+from cfc_core.obstacles import body_clearance, Obstacle
 from cfc_core.parameters import VehicleParameters
 import numpy as np
 from rosbags.highlevel import AnyReader

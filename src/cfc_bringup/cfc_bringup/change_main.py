@@ -39,7 +39,7 @@ def _arguments(argv):
                         help="as the run's (default: the environment's, else localhost)")
     parser.add_argument('--start', type=float, default=0.0,
                         help='simulated time to start at [s] (default: now)')
-    parser.add_argument('formation', help='a formation file, or a name in the run\'s '
+    parser.add_argument('formation', help="a formation file, or a name in the run's "
                                           'formations folder (vee3)')
     parser.add_argument('transition', type=float, help='transition time [s], > 0')
     return parser.parse_args(argv)

@@ -505,7 +505,11 @@ def _every_run(results, title, method, holds, describe, label):
 
 def check_claims(results, short=False, safety_margin=SAFETY_MARGIN):
     """Return the claims, checked on ``results`` (short mode checks only the last three)."""
-    claims = [check(results, short) for check in (
+    # The runs beyond the seed (obstacles, formation change) are no evidence for its
+    # claims (a gate squeezes the bodies together by design); the evidence of the
+    # recording covers them too.
+    seed = [r for r in results if r.entry.get('kind') != 'beyond']
+    claims = [check(seed, short) for check in (
         claim_settled_energy, claim_torsion, claim_damping, claim_vee_constants)]
-    claims.append(claim_clearance(results, short, safety_margin))
+    claims.append(claim_clearance(seed, short, safety_margin))
     return claims + [claim_finite(results, short), claim_recording(results, short)]

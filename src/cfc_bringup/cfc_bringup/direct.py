@@ -34,8 +34,8 @@ from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC,
                                formation_force_topic, MARKERS_TOPIC, OBSTACLES_TOPIC,
                                odom_topic, path_topic, progress_topic, TF_TOPIC,
                                TRANSITION_TOPIC, vehicle_state_topic)
-from cfc_core.formation import formation_text
 from cfc_core.engine import EngineSettings, FormationEngine
+from cfc_core.formation import formation_text
 from cfc_core.timebase import seconds
 from cfc_core.tracking import SpeedLimits
 from cfc_msgs.msg import (FormationChange, FormationEnergy, FormationForce, LeaderProgress,

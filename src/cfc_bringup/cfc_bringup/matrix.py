@@ -20,7 +20,11 @@ The matrix (`matrix_runs`):
   ``<name>`` starts with the experiments' default errors, ``<name>_seed2`` ... with
   `experiment.seeded_errors`, the same 0.3 m in other directions), so that the claims
   that compare runs can give the spread of their effect over the runs' only source of
-  variation.
+  variation;
+- beyond the seed (3 runs, once each: new results, no claims of the seed): the
+  experiments `BEYOND_RUNS` of ``config/experiments/``, the gate on the straight line,
+  the obstacle beside a racetrack corner and the wedge changed into a vee while driving
+  (their obstacles and scheduled changes, with the matrix's other settings).
 
 Each run is an experiment file written to ``DIR/experiments/<name>.yaml`` and run by
 ``python -m cfc_bringup.run_main`` (what ``scripts/cfc-run`` runs) into
@@ -77,12 +81,18 @@ CRUISE_SPEED = 2.5  # [m/s], as config/experiments/: below the terminal speed 3.
 # Simulated seconds; the leader is done after about 68 s (straight) and 138 s (racetrack).
 TIME_LIMITS = {'straight': 120.0, 'racetrack': 240.0}
 SHORT_TIME = 4.0  # [s] simulated per run with --short
+# The beyond-the-seed runs: config/experiments/<name>.yaml, their obstacles and changes.
+BEYOND_RUNS = ('gate_straight', 'corner_racetrack', 'wedge_to_vee_straight')
+# [s] simulated of a beyond run with --short: past the gate (about 33 s), the corner's
+# obstacle (about 40 s) and the change (25 s to 35 s).
+SHORT_BEYOND_TIME = 45.0
 SEEDS = 3  # runs of each experiment, with different initial errors
 # One run of each kind: both trajectories, both shapes and sizes, with and without
 # damping, a preliminary test without torsional springs and dampers and one with both,
 # and a vee with the wedge's constants.
 SHORT_RUNS = ('wedge3_straight_undamped', 'vee3_racetrack_damped', 'wedge5_racetrack_undamped',
-              'vee5_straight_damped', 'prelim1', 'prelim7', 'vee5_wedge_constants_racetrack')
+              'vee5_straight_damped', 'prelim1', 'prelim7', 'vee5_wedge_constants_racetrack',
+              *BEYOND_RUNS)
 CLOCKS = ('lockstep', 'realtime')
 # A progress line of cfc-run --no-progress: "<name>: t  12.3 s  leader  10.0 %  ...".
 _PROGRESS = re.compile(r': t\s+([0-9.]+) s\s+leader\s+([0-9.]+) %')
@@ -98,8 +108,8 @@ class MatrixRun:
     name : str
         The run's name: its experiment file, run folder and log are named after it.
     kind : str
-        ``main`` (seed ch. 6), ``preliminary`` (seed ch. 4) or ``constants`` (the vee
-        with the wedge's constants).
+        ``main`` (seed ch. 6), ``preliminary`` (seed ch. 4), ``constants`` (the vee
+        with the wedge's constants) or ``beyond`` (obstacles and formation change).
     formation : str
         Stem of the formation file in ``config/formations/``.
     trajectory : str
@@ -119,6 +129,9 @@ class MatrixRun:
         Which initial errors (`experiment.seeded_errors`): 1 the default.
     base : str
         The name of the run with seed 1 (the same as ``name`` for it).
+    experiment : str or None
+        A beyond run's experiment in ``config/experiments/``, whose obstacles and
+        changes it takes.
 
     """
 
@@ -133,6 +146,7 @@ class MatrixRun:
     test: int = None
     seed: int = 1
     base: str = None
+    experiment: str = None
 
     def __post_init__(self):
         if self.base is None:
@@ -143,7 +157,21 @@ def matrix_runs(seeds=SEEDS):
     """Return every run of the matrix, in the order of the seed's figures, then its seeds."""
     runs = _seed_runs()
     return runs + [replace(run, name=f'{run.name}_seed{seed}', seed=seed)
-                   for seed in range(2, seeds + 1) for run in runs]
+                   for seed in range(2, seeds + 1) for run in runs] + _beyond_runs()
+
+
+def _beyond_runs():
+    runs = []
+    for name in BEYOND_RUNS:
+        experiment = load_experiment(os.path.join(CONFIG, 'experiments', f'{name}.yaml'),
+                                     top=TOP)
+        formation = experiment.formation
+        shape = 'vee' if formation.name.startswith('vee') else 'wedge'
+        runs.append(MatrixRun(name, 'beyond', os.path.splitext(os.path.basename(
+            experiment.formation_file))[0], os.path.splitext(os.path.basename(
+                experiment.trajectory_file))[0], experiment.damping, shape,
+            len(formation.vehicles), shape, experiment=name))
+    return runs
 
 
 def _seed_runs():
@@ -212,6 +240,16 @@ def experiment_document(run, short=False, clock=None, engine='ros'):
         'cruise_speed': CRUISE_SPEED,
         'time_limit': SHORT_TIME if short else TIME_LIMITS[run.trajectory],
     }
+    if run.experiment:
+        source = load_experiment(os.path.join(CONFIG, 'experiments', f'{run.experiment}.yaml'),
+                                 top=TOP)
+        document['description'] = f'cfc-matrix: beyond the seed, {source.description}'
+        if short:
+            document['time_limit'] = SHORT_BEYOND_TIME
+        if source.obstacles:
+            document['obstacles'] = [asdict(o) for o in source.obstacles]
+        if source.changes:
+            document['changes'] = [change.resolved() for change in source.changes]
     if run.seed != 1:
         formation = load_formation(document['formation'])
         document['initial_errors'] = {name: list(offset) for name, offset in

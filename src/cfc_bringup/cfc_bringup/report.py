@@ -27,8 +27,8 @@ import yaml
 
 from .analysis import claim_metrics, read_run, run_formation, run_vehicle
 from .claims import check_claims, degrees_text, number_text, RunResult, SAFETY_MARGIN
-from .plots import (plot_energy_comparison, plot_free_length_error_comparison,
-                    plot_orientation_comparison, plot_positions)
+from .plots import (plot_energy, plot_energy_comparison, plot_free_length_error_comparison,
+                    plot_free_length_errors, plot_orientation_comparison, plot_positions)
 from .settling import RULE
 
 # Seed figures of positions: (trajectory, damping, shape, robots) -> figure number.
@@ -189,7 +189,92 @@ def draw_figures(results, folder):
              lambda path, runs=runs, t=trajectory: plot_free_length_error_comparison(
                  [(_label(r), r.data) for r in runs], path,
                  f"Vee: own constants and the wedge's, {t}"))
+    for run in (r for r in ok if r.entry['kind'] == 'beyond'):
+        what = 'with obstacles' if run.data.obstacles else 'with a formation change'
+        save(f'beyond_positions_{run.name}.png',
+             f'Beyond the seed: positions over the path, {run.name} ({what}; obstacles in '
+             f'grey) (`scripts/cfc-bag plot runs/{run.name}`: positions.png)',
+             lambda path, run=run: plot_positions(run.data, path, run.name))
+        save(f'beyond_potential_energy_{run.name}.png',
+             f'Beyond the seed: energy of {run.name}: the springs (eq. 4-42), the torsional '
+             "springs and the obstacles' repulsion; a formation change shaded "
+             f'(`scripts/cfc-bag plot runs/{run.name}`: potential_energy.png)',
+             lambda path, run=run: plot_energy(run.data, path, f'{run.name}: energy'))
+        if run.data.changes:
+            save(f'beyond_free_length_errors_{run.name}.png',
+                 f'Beyond the seed: free-length errors of {run.name}, the change shaded: the '
+                 "edges of both formations while it goes, the new one's after it "
+                 f'(`scripts/cfc-bag plot runs/{run.name}`: free_length_errors.png)',
+                 lambda path, run=run: plot_free_length_errors(
+                     run.data, path, f'{run.name}: free-length errors'))
     return figures
+
+
+def beyond_lines(results):
+    """Return the report's section on the runs beyond the seed (Markdown lines)."""
+    beyond = [r for r in results if r.entry.get('kind') == 'beyond']
+    if not beyond:
+        return []
+    lines = ['', '## Beyond the seed: obstacles and formation change', '',
+             'New results, not claims of the seed: its ch. 7 names obstacles that repel as '
+             'the next step, and formation change while driving is what users of formation '
+             'frameworks ask for first (SPEC section 9). Followers are repelled by every '
+             "obstacle within the sensing range of their body (Khatib's potential field on "
+             'the body clearance, capped below d_min; `cfc_core/obstacles.py`); the leader '
+             'keeps its planned path. A change morphs the desired places, free lengths and '
+             'torsional references by smoothstep over its transition time '
+             '(`cfc_core/formation_change.py`).', '']
+    obstacles = [r for r in beyond if r.usable and r.metrics.get('obstacles')]
+    if obstacles:
+        lines += ['Obstacles. Least clearance: between a body and an obstacle (negative: '
+                  'inside it). Passage: while the repulsion acts (its recorded energy above '
+                  'zero). Recovery: from the end of the passage until the free-length error '
+                  'RMS is back within the settling band about its level before the passage '
+                  "(the settling rule's, limit given) and stays there for the hold time.", '']
+        lines += _table_header(('run', 'obstacles', 'least clearance [m]', 'vehicle, at [s]',
+                                'passage [s]', 'PE peak in passage [J]',
+                                'repulsion energy peak [J]', 'recovery [s]',
+                                'recovery limit [m]', 'body clearance [m]'))
+        for run in obstacles:
+            m = run.metrics
+            passage = m.get('obstacle_passage')
+            recovery = m.get('recovery_time')
+            lines.append('| ' + ' | '.join([
+                run.name, str(len(m['obstacles'])), number_text(m['min_obstacle_clearance'], 2),
+                f'{m["min_obstacle_clearance_vehicle"]}, '
+                f'{number_text(m["min_obstacle_clearance_time"], 1)}',
+                '-' if not passage else f'{passage[0]:.1f}-{passage[1]:.1f}',
+                number_text(m.get('potential_energy_peak_obstacles')),
+                number_text(m.get('obstacle_energy_peak')),
+                'not within the run' if recovery is None else number_text(recovery, 1),
+                number_text(m.get('recovery_limit')),
+                number_text(m.get('min_body_clearance'), 2)]) + ' |')
+        lines.append('')
+    changes = [r for r in beyond if r.usable and r.metrics.get('changes')]
+    if changes:
+        lines += ['Formation changes. Re-settled: from the end of the last change until the '
+                  "free-length error RMS stays within the run's settling limit (its cruise "
+                  'level, measured after the change, plus the band) for the hold time; FLE '
+                  "RMS: over the new formation's edges from then to the final stop.", '']
+        lines += _table_header(('run', 'change', 'from-to [s]', 're-settled after [s]',
+                                'FLE RMS after [m]', 'settling limit [m]',
+                                'body clearance [m]'))
+        for run in changes:
+            m = run.metrics
+            settled = m.get('change_settling_time')
+            lines.append('| ' + ' | '.join([
+                run.name, ', '.join(f'to {c["formation"]}' for c in m['changes']),
+                ', '.join(f'{c["start"]:.1f}-{c["end"]:.1f}' for c in m['changes']),
+                'not within the run' if settled is None else number_text(settled, 1),
+                number_text(m.get('free_length_error_rms_after_change')),
+                number_text(m.get('settling_limit')),
+                number_text(m.get('min_body_clearance'), 2)]) + ' |')
+        lines.append('')
+    missing = [r for r in beyond if not r.usable]
+    if missing:
+        reasons = [f'{r.name} ({r.error or r.entry["status"]})' for r in missing]
+        lines += [f'Not measured: {", ".join(reasons)}.', '']
+    return lines
 
 
 # The report's animations: coarser than `cfc-bag animate`'s defaults, 16 of them to draw.
@@ -323,6 +408,7 @@ def render(record, results, claims, figures, animations=()):
             lines += _table_header(claim.columns)
             lines += ['| ' + ' | '.join(str(cell) for cell in row) + ' |'
                       for row in claim.rows]
+    lines += beyond_lines(results)
     lines += ['', '## How the runs were made', '',
               '- Main runs (seed ch. 6): straight line (`config/trajectories/straight.yaml`, '
               '150 m) and racetrack (`racetrack.yaml`, 237 m) x wedge and vee x 3 and 5 '
@@ -339,6 +425,12 @@ def render(record, results, claims, figures, animations=()):
               '`config/formations/vee3_wedge_constants.yaml`, `vee5_wedge_constants.yaml`, '
               'on both trajectories with damping, for the claim that the vee needs Table '
               '5-3.',
+              '- Beyond the seed (once each; no claim of the seed uses them): '
+              '`config/experiments/gate_straight.yaml` (a gate narrower than the formation '
+              'on the straight line), `corner_racetrack.yaml` (an obstacle outside the '
+              "first corner, where the outer follower swings wide) and "
+              '`wedge_to_vee_straight.yaml` (the wedge changed into the vee from 25 s over '
+              "10 s), with the matrix's other settings.",
               f'- Settling, measured per run: {RULE}. Every claim that speaks of the settled '
               "cruise uses that window; the leader's final stop is in none of them.",
               '- Runs that failed (status other than completed or time limit) or whose bag '

@@ -127,7 +127,7 @@ class FollowerCore:
 
     @property
     def formation(self):
-        """The formation the follower started in (its constants as set live)."""
+        """Return the formation the follower started in (its constants as set live)."""
         return self.schedule.base
 
     def set_formation(self, formation):

@@ -182,7 +182,7 @@ class FormationSchedule:
 
     @property
     def final(self):
-        """The formation once every accepted change is done."""
+        """Return the formation once every accepted change is done."""
         return self.changes[-1].target if self.changes else self.base
 
     def set_base(self, formation):
@@ -233,4 +233,3 @@ class FormationSchedule:
             break
         self._last = (t, formation)
         return formation
-

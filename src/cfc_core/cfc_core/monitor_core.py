@@ -81,7 +81,7 @@ class MonitorCore:
 
     @property
     def formation(self):
-        """The formation the run started in (its constants as set live)."""
+        """Return the formation the run started in (its constants as set live)."""
         return self.schedule.base
 
     def set_formation(self, formation):

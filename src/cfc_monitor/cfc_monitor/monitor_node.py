@@ -35,10 +35,10 @@ acknowledgement per step, since the monitor having every state of the instant me
 every vehicle has done its step.
 """
 
-from cfc_common.lockstep import Acknowledger, declare_lockstep
-from cfc_common.markers import formation_markers
 import os
 
+from cfc_common.lockstep import Acknowledger, declare_lockstep
+from cfc_common.markers import formation_markers
 from cfc_common.messages import (change_message, energy_message, obstacles_message,
                                  path_points, PLAIN, serialized)
 from cfc_common.node_main import run_node

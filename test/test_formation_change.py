@@ -1,0 +1,262 @@
+"""
+Formation change while driving (SPEC section 9).
+
+The morph at known values, the schedule's refusals, a wedge turned into a vee on the
+direct engine, the same change over DDS in lockstep message for message, and the live
+service's refusals.
+"""
+
+import json
+import math
+import os
+import subprocess
+import time
+
+from cfc_bringup.analysis import read_run
+from cfc_core.controller import ControllerGains
+from cfc_core.follower_core import FollowerCore
+from cfc_core.formation import build_formation, load_formation
+from cfc_core.formation_change import blend, FormationSchedule, smoothstep
+from cfc_core.parameters import VehicleParameters
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+from test_direct import assert_identical, decoded, run
+from test_system import CONFIG, experiment_file, RUN, stop_run
+
+TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CHANGE = [os.path.join(TOP, 'scripts', 'cfc-change')]
+WEDGE = load_formation(os.path.join(CONFIG, 'formations', 'wedge3.yaml'))
+VEE = load_formation(os.path.join(CONFIG, 'formations', 'vee3.yaml'))
+
+
+def test_smoothstep_is_clamped_and_flat_at_both_ends():
+    assert [smoothstep(u) for u in (-1.0, 0.0, 0.25, 0.5, 1.0, 2.0)] == pytest.approx(
+        [0.0, 0.0, 0.15625, 0.5, 1.0, 1.0])
+    h = 1e-6
+    assert smoothstep(h) / h < 1e-5 and (1.0 - smoothstep(1.0 - h)) / h < 1e-5
+
+
+def test_the_blend_is_a_then_b_with_positions_lengths_and_directions_in_between():
+    assert blend(WEDGE, VEE, 0.0) is WEDGE and blend(WEDGE, VEE, 1.0) is VEE
+    half = blend(WEDGE, VEE, 0.5)
+    # f1 from (-4.33, 2.5) to (4.33, 2.5): beside the leader half way
+    assert half.positions['f1'] == pytest.approx((0.0, 2.5))
+    lengths = {(e.a, e.b): e.desired_length for e in half.edges}
+    assert lengths[('f1', 'leader')] == pytest.approx(2.5)  # |p_f1(s) - p_leader(s)|
+    assert lengths[('f1', 'f2')] == pytest.approx(5.0)
+    constants = {(e.a, e.b): e.spring_constant for e in half.edges}
+    assert constants[('f1', 'leader')] == pytest.approx(1.5)  # wedge 1.0, vee 2.0
+    springs = {s.follower: s for s in half.torsional_springs}
+    assert springs['f1'].constant == pytest.approx(4.5)  # 3.0 and 6.0
+    assert springs['f1'].desired_direction == pytest.approx((0.0, -1.0))  # f1 to the leader
+    assert half.repulsion == WEDGE.repulsion
+
+
+def formation(edges, springs=(), lengths=None):
+    document = {'leader': 'leader', 'positions': {'f1': [-4.0, 3.0], 'f2': [-4.0, -3.0]},
+                'edges': [{'vehicles': list(pair), 'k': k} for pair, k in edges],
+                'torsional_springs': [{'follower': f, 'reference': r, 'k_t': k}
+                                      for f, r, k in springs]}
+    for index, length in (lengths or {}).items():
+        document['edges'][index]['desired_length'] = length
+    return build_formation(document, 'test')
+
+
+def test_an_edge_of_one_formation_only_is_ramped_in_or_out():
+    a = formation([(('f1', 'leader'), 1.0), (('f2', 'leader'), 2.0)], [('f2', 'leader', 3.0)])
+    b = formation([(('f1', 'leader'), 1.0), (('f2', 'f1'), 4.0)], [('f2', 'f1', 5.0)])
+    for s in (0.1, 0.5, 0.9):
+        mixed = blend(a, b, s)
+        k = {frozenset((e.a, e.b)): e.spring_constant for e in mixed.edges}
+        assert k[frozenset(('f2', 'leader'))] == pytest.approx((1 - s) * 2.0)
+        assert k[frozenset(('f1', 'f2'))] == pytest.approx(s * 4.0)
+        k_t = {(t.follower, t.reference): t.constant for t in mixed.torsional_springs}
+        assert k_t == pytest.approx({('f2', 'leader'): (1 - s) * 3.0, ('f2', 'f1'): s * 5.0})
+
+
+def test_a_desired_length_not_from_the_positions_keeps_its_excess():
+    a = formation([(('f1', 'leader'), 1.0), (('f2', 'leader'), 1.0)], lengths={0: 6.0})
+    b = formation([(('f1', 'leader'), 1.0), (('f2', 'leader'), 1.0)], lengths={0: 4.0})
+    # the same places: DL goes from 6 (1 m over the geometric 5) to 4 (1 m under)
+    for s in (0.0, 0.25, 0.5, 1.0):
+        lengths = {(e.a, e.b): e.desired_length for e in blend(a, b, s).edges}
+        assert lengths[('f1', 'leader')] == pytest.approx(5.0 + (1 - s) * 1.0 - s * 1.0)
+
+
+def test_the_schedule_has_no_step_in_any_desired_quantity():
+    schedule = FormationSchedule(WEDGE)
+    schedule.add(VEE, 10.0, 5.0)
+    assert schedule.at(9.99) is WEDGE and schedule.at(15.0) is VEE and schedule.at(99) is VEE
+
+    def state(t):
+        f = schedule.at(t)
+        return np.array([*np.ravel(list(f.positions.values())),
+                         *[e.desired_length for e in f.edges],
+                         *np.ravel([s.desired_direction for s in f.torsional_springs])])
+    times = np.arange(9.0, 16.0, 0.01)
+    steps = np.abs(np.diff([state(t) for t in times], axis=0)).max()
+    # smoothstep's steepest slope is 1.5/T: the places (8.66 m in 5 s) move at most
+    # 1.5 * 8.66 / 5 m/s, 26 mm per 10 ms step (a step in a place would be metres)
+    assert steps <= 1.5 * 8.660254 / 5.0 * 0.01 * 1.001
+    # smoothstep starts flat: 10 ms in, the places have gone 3 (0.01/5)^2 of the way
+    assert np.abs(state(10.01) - state(10.0)).max() <= 3 * (0.01 / 5.0) ** 2 * 8.660254 * 1.001
+
+
+@pytest.mark.parametrize('target, start, duration, message', [
+    (VEE, 12.0, 5.0, 'a change to vee3 is under way or scheduled from 10 s to 15 s'),
+    (load_formation(os.path.join(CONFIG, 'formations', 'wedge5.yaml')), 20.0, 5.0,
+     'formation wedge5 has other vehicles than vee3 (with f3, f4)'),
+    (WEDGE, 20.0, 0.0, 'transition must be > 0 s'),
+    (WEDGE, 20.0, math.nan, 'transition must be a finite number'),
+    (WEDGE, -1.0, 2.0, 'start must be >= 0 s')])
+def test_a_change_is_refused_with_its_reason_and_changes_nothing(
+        target, start, duration, message):
+    schedule = FormationSchedule(WEDGE)
+    schedule.add(VEE, 10.0, 5.0)
+    with pytest.raises(ValueError, match=message.replace('(', r'\(').replace(')', r'\)')):
+        schedule.add(target, start, duration)
+    assert len(schedule.changes) == 1 and schedule.final is VEE
+    with pytest.raises(ValueError, match='its constants are those of its file'):
+        schedule.set_base(WEDGE.with_constants({'formation.f1-leader.k': 2.0}))
+
+
+def test_a_change_to_other_neighbours_watches_them_from_its_acceptance():
+    a = formation([(('f1', 'leader'), 1.0), (('f2', 'leader'), 1.0)])
+    b = formation([(('f1', 'leader'), 1.0), (('f2', 'f1'), 1.0)])
+    core = FollowerCore(a, 'f2', VehicleParameters(), ControllerGains())
+    assert core.watched == ('leader',)
+    assert core.add_change(b, 5.0, 2.0) == ['f1']
+    assert set(core.watched) == {'leader', 'f1'} and 'f1' in core.tracks
+
+
+def direct_run(tmp_path, name, **settings):
+    path = experiment_file(tmp_path / name, name=name, output=str(tmp_path / name / 'run'),
+                           **settings)
+    run(path, '--engine', 'direct')
+    return tmp_path / name / 'run'
+
+
+def desired_lengths(bag):
+    """Return {edge: [(t, DL), ...]} from /formation/energy."""
+    series = {}
+    with AnyReader([bag]) as reader:
+        wanted = [c for c in reader.connections if c.topic == '/formation/energy']
+        for connection, _, raw in reader.messages(connections=wanted):
+            message = reader.deserialize(raw, connection.msgtype)
+            t = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
+            for edge in message.edges:
+                series.setdefault(f'{edge.vehicle_a}-{edge.vehicle_b}', []).append(
+                    (t, edge.desired_length))
+    return series
+
+
+def test_a_wedge_changed_into_a_vee_ends_within_the_vees_cruise_band(tmp_path):
+    changed = direct_run(tmp_path, 'change', time_limit=120, changes=[
+        {'at': 25.0, 'formation': 'vee3', 'transition': 10.0}])
+    vee = direct_run(tmp_path, 'vee', time_limit=120,
+                     formation=os.path.join(CONFIG, 'formations', 'vee3.yaml'))
+    metrics = json.loads((changed / 'metrics.json').read_text())
+    band = json.loads((vee / 'metrics.json').read_text())['settling_limit']
+    assert metrics['changes'] == [{'formation': 'vee3', 'start': pytest.approx(25.0, abs=0.02),
+                                   'end': pytest.approx(35.0, abs=0.02)}]
+    assert metrics['change_settling_time'] is not None
+    # Once re-settled, its free-length error is within the band of a vee started as one.
+    assert metrics['free_length_error_rms_after_change'] <= band
+    data = read_run(changed / 'bag')
+    leader = data.poses['leader']
+    for name in ('f1', 'f2'):  # ahead of the leader, as a vee
+        assert data.poses[name][-1, 1] > leader[-1, 1] + 2.0
+    # No desired length jumps: a 10 ms step moves it by at most a few millimetres.
+    for edge, samples in desired_lengths(changed / 'bag').items():
+        values = np.array(samples)
+        assert np.abs(np.diff(values[:, 1])).max() < 0.02, edge
+        assert values[0, 1] == pytest.approx(5.0) and values[-1, 1] == pytest.approx(5.0)
+
+
+@pytest.mark.parametrize('changes, message', [
+    ([{'at': 10.0, 'formation': 'wedge5', 'transition': 5.0}],
+     'changes[1].formation: formation wedge5 has other vehicles than wedge3'),
+    ([{'at': 10.0, 'formation': 'vee3', 'transition': 0.0}],
+     'changes[1]: transition must be > 0'),
+    ([{'at': 70.0, 'formation': 'vee3', 'transition': 5.0}],
+     'changes[1].at: 70 s is beyond the time limit (60 s)'),
+    ([{'at': 58.0, 'formation': 'vee3', 'transition': 5.0}],
+     'changes[1].transition: the change would end at 63 s, after the time limit'),
+    ([{'at': 10.0, 'formation': 'vee3', 'transition': 5.0},
+      {'at': 12.0, 'formation': 'wedge3', 'transition': 5.0}],
+     'changes[2].at: 12 s is before the change before it ends (15 s)'),
+    ([{'at': 10.0, 'formation': 'no_such_formation', 'transition': 5.0}],
+     'changes[1].formation: '),
+    ([{'at': 10.0, 'formation': 'vee3'}], "changes[1]: missing key 'transition'")])
+def test_a_bad_scheduled_change_is_one_line_and_exit_2(tmp_path, changes, message):
+    path = experiment_file(tmp_path, changes=changes)
+    result = subprocess.run([*RUN, path, '--no-progress', '--engine', 'direct'],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 2, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert path in result.stderr and message in result.stderr, result.stderr
+    assert not os.path.exists(tmp_path / 'run')
+
+
+@pytest.mark.timeout(900)
+def test_obstacles_and_a_change_give_the_same_messages_over_dds_and_the_direct_engine(
+        tmp_path):
+    path = experiment_file(
+        tmp_path, time_limit=16.0, output=str(tmp_path / 'ros'),
+        obstacles=[{'x': 16.0, 'y': 5.2, 'radius': 1.0}],
+        changes=[{'at': 3.0, 'formation': 'vee3', 'transition': 6.0}])
+    run(path, '--clock', 'lockstep')
+    run(path, '--engine', 'direct', '--output', str(tmp_path / 'direct'))
+    ros, direct = decoded(tmp_path / 'ros'), decoded(tmp_path / 'direct')
+    assert len(ros['/obstacles'][3]) == 1 and len(ros['/formation/transition'][3]) == 1
+    assert 'radius=1.0' in ros['/obstacles'][3][0][1]
+    # the repulsion acted and is in the forces (an ObstacleForce entry)
+    assert any('ObstacleForce(' in text for _, text in ros['/f1/formation_force'][3])
+    assert_identical(ros, direct)
+
+
+def cfc_change(domain, *args):
+    return subprocess.run([*CHANGE, '--domain-id', domain, *args], capture_output=True,
+                          text=True, timeout=120)
+
+
+def test_the_live_service_changes_the_formation_and_refuses_with_the_reason(tmp_path):
+    path = experiment_file(tmp_path, time_limit=40)
+    process = subprocess.Popen([*RUN, path, '--no-progress'], stderr=subprocess.PIPE,
+                               text=True)
+    try:
+        domain = process.stderr.readline().split('ROS domain ')[1].split(',')[0]
+        deadline = time.monotonic() + 60
+        while 'starting the leader' not in process.stderr.readline():
+            assert time.monotonic() < deadline and process.poll() is None
+        time.sleep(2.0)
+        for args, message in (
+                (['no_such_formation', '5'], 'no_such_formation.yaml'),
+                (['wedge5', '5'], 'formation wedge5 has other vehicles than wedge3'),
+                (['vee3', '0'], 'transition must be > 0 s'),
+                (['vee3', '5', '--start', '1.0'], 'is before the latest instant')):
+            refused = cfc_change(domain, *args)
+            assert refused.returncode == 1, refused
+            assert message in refused.stderr, refused.stderr
+        accepted = cfc_change(domain, 'vee3', '8')
+        assert accepted.returncode == 0, accepted.stderr
+        assert 'changing to vee3' in accepted.stdout
+        again = cfc_change(domain, 'wedge3', '8')
+        assert again.returncode == 1 and 'under way' in again.stderr, again.stderr
+        process.stderr.read()
+        assert process.wait(timeout=120) == 0
+    finally:
+        stop_run(process)
+    data = read_run(tmp_path / 'run' / 'bag')
+    assert [name for _, _, name in data.changes] == ['vee3']  # the refusals changed nothing
+    leader = data.poses['leader']
+    for name in ('f1', 'f2'):  # the followers overtook the leader into the vee
+        assert data.poses[name][-1, 1] > leader[-1, 1] + 2.0
+
+
+def test_cfc_change_without_a_run_is_one_line_and_exit_2(ros_domain):
+    result = cfc_change(str(ros_domain.domain_id), 'vee3', '5')
+    assert result.returncode == 2
+    assert result.stderr.strip() == (f'cfc-change: no /formation/change on domain '
+                                     f'{ros_domain.domain_id} (is a run going?)')
