@@ -32,9 +32,11 @@ FORMATIONS = os.path.join(TOP, 'config', 'formations')
 
 # -- the matrix ------------------------------------------------------------------------
 
-def test_the_matrix_is_the_seeds_sixteen_runs_eight_tests_and_the_vee_controls():
+def test_the_matrix_is_the_seeds_sixteen_runs_eight_tests_the_vee_controls_and_beyond():
     runs = matrix.matrix_runs(1)
-    assert len({run.name for run in runs}) == len(runs) == 16 + 8 + 4
+    assert len({run.name for run in runs}) == len(runs) == 16 + 8 + 4 + 3
+    beyond = [r for r in runs if r.kind == 'beyond']
+    assert [r.name for r in beyond] == list(matrix.BEYOND_RUNS)
     main = {(r.trajectory, r.shape, r.robots, r.damping) for r in runs if r.kind == 'main'}
     assert len(main) == 16
     assert {r.formation for r in runs if r.kind == 'preliminary'} == {
@@ -53,7 +55,8 @@ def test_the_short_matrix_has_one_run_of_each_kind():
 
 def test_every_run_is_repeated_with_other_initial_errors(tmp_path):
     runs = matrix.matrix_runs()
-    assert len(runs) == 28 * matrix.SEEDS
+    # the seed's runs with every seed; the runs beyond the seed once (no claim compares them)
+    assert len(runs) == 28 * matrix.SEEDS + len(matrix.BEYOND_RUNS)
     first = {run.name: run for run in runs if run.seed == 1}
     for run in runs:
         assert run.base in first
@@ -65,6 +68,18 @@ def test_every_run_is_repeated_with_other_initial_errors(tmp_path):
     for errors in starts:  # the same distance from their places, other directions
         for dx, dy in errors.values():
             assert math.hypot(dx, dy) == pytest.approx(experiment.DEFAULT_ERROR, abs=2e-3)
+
+
+def test_a_beyond_run_takes_its_experiments_obstacles_and_changes(tmp_path):
+    runs = {run.name: run for run in matrix.matrix_runs(1) if run.kind == 'beyond'}
+    paths = matrix.write_experiments(list(runs.values()), str(tmp_path), short=True)
+    for name, path in paths.items():
+        written = load_experiment(path)
+        source = load_experiment(os.path.join(matrix.CONFIG, 'experiments', f'{name}.yaml'))
+        assert written.obstacles == source.obstacles
+        assert [c.resolved() for c in written.changes] == [
+            c.resolved() for c in source.changes]
+        assert written.time_limit == matrix.SHORT_BEYOND_TIME
 
 
 def test_generated_experiments_validate_and_carry_the_clock(tmp_path):
@@ -147,6 +162,16 @@ def test_short_matrix_runs_every_kind_and_reports(tmp_path):
     for run in matrix.SHORT_RUNS:
         assert f'| {run} |' in text  # in the metrics table
     assert 'settled at the first instant' in text  # the settling rule is written out
+    # The runs beyond the seed: their own section, new results, with their figures;
+    # the gate's followers passed it (45 s) without touching a post.
+    beyond = text.split('## Beyond the seed: obstacles and formation change')[1].split('## ')[0]
+    assert 'New results, not claims of the seed' in beyond
+    for name in matrix.BEYOND_RUNS:
+        assert f'| {name} |' in beyond
+        assert f'(figures/beyond_positions_{name}.png)' in text
+    gate = next(line for line in beyond.splitlines() if line.startswith('| gate_straight |'))
+    assert float(gate.split(' | ')[2]) > 0.0  # least clearance to a post [m]
+    assert '| wedge_to_vee_straight | to vee3 | 25.0-35.0 |' in beyond
     for run in matrix.select_runs(matrix.matrix_runs(1), short=True):
         if run.kind == 'main':  # one animation per main run, linked
             assert f'(figures/animation_{run.name}.gif)' in text
