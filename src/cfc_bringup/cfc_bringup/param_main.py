@@ -28,12 +28,9 @@ import time
 
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
 import yaml
 
-from .domain import FIRST_ID, LAST_ID
-from .runner import discovery_environment
+from .client import add_domain_arguments, client_node, run_domain
 
 TIMEOUT = 5.0  # [s] for a node's parameter service to answer
 DISCOVERY_WAIT = 10.0  # [s] at most of discovery before a pattern is matched to the graph
@@ -150,10 +147,7 @@ def _arguments(argv):
         prog='cfc-param', description="A running node's parameters (list, get, set).",
         epilog='Exit codes: 0 done, 1 the node refused the value, 2 bad input or no such '
                'node or parameter.')
-    parser.add_argument('--domain-id', type=int,
-                        help="the run's ROS domain id (default: ROS_DOMAIN_ID)")
-    parser.add_argument('--discovery', choices=('localhost', 'subnet'),
-                        help="as the run's (default: the environment's, else localhost)")
+    add_domain_arguments(parser)
     parser.add_argument('command', choices=('list', 'get', 'set'))
     parser.add_argument('node', help='fully qualified node name, e.g. /f1/follower')
     parser.add_argument('name', nargs='?', help='parameter name (get, set)')
@@ -169,14 +163,10 @@ def main(argv=None):
         print(f'cfc-param: {message}', file=sys.stderr)
         return 2
 
-    domain = args.domain_id
-    if domain is None:
-        try:
-            domain = int(os.environ.get('ROS_DOMAIN_ID', ''))
-        except ValueError:
-            return refuse('give --domain-id (the run prints its domain) or set ROS_DOMAIN_ID')
-    if not FIRST_ID <= domain <= LAST_ID and domain != 0:
-        return refuse(f'--domain-id {domain} is out of range (0, {FIRST_ID}..{LAST_ID})')
+    try:
+        domain = run_domain(args.domain_id)
+    except ValueError as error:
+        return refuse(str(error))
     if not args.node.startswith('/'):
         return refuse(f'{args.node}: give the fully qualified node name, e.g. /f1/follower')
     if args.command in ('get', 'set') and not args.name:
@@ -186,29 +176,20 @@ def main(argv=None):
     if args.command != 'set' and args.value is not None or \
             args.command == 'list' and args.name:
         return refuse(f'{args.command}: too many arguments')
-    os.environ.update(discovery_environment(args.discovery, os.environ)[0])
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain,
-               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    node = rclpy.create_node(f'cfc_param_{os.getpid()}', context=context,
-                             start_parameter_services=False)
     try:
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        targets = _targets(node, executor, args.node)
-        codes = [_command(ParameterClient(node, target, executor), args,
-                          f'{target}: ' if len(targets) > 1 or target != args.node else '')
-                 for target in targets]
-        if all(code == 'absent' for code in codes):
-            return refuse(f'{args.node}: no node there has a parameter {args.name!r}')
-        return max(code for code in codes if code != 'absent')
+        with client_node(f'cfc_param_{os.getpid()}', domain, args.discovery) as client:
+            node, executor = client
+            targets = _targets(node, executor, args.node)
+            codes = [_command(ParameterClient(node, target, executor), args,
+                              f'{target}: ' if len(targets) > 1 or target != args.node
+                              else '') for target in targets]
+            if all(code == 'absent' for code in codes):
+                return refuse(f'{args.node}: no node there has a parameter {args.name!r}')
+            return max(code for code in codes if code != 'absent')
     except ParamError as error:
         return refuse(str(error))
     except KeyboardInterrupt:
         return 130
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
 
 
 def _targets(node, executor, pattern):

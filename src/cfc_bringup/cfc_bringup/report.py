@@ -428,7 +428,7 @@ def render(record, results, claims, figures, animations=()):
               '- Beyond the seed (once each; no claim of the seed uses them): '
               '`config/experiments/gate_straight.yaml` (a gate narrower than the formation '
               'on the straight line), `corner_racetrack.yaml` (an obstacle outside the '
-              "first corner, where the outer follower swings wide) and "
+              'first corner, where the outer follower swings wide) and '
               '`wedge_to_vee_straight.yaml` (the wedge changed into the vee from 25 s over '
               "10 s), with the matrix's other settings.",
               f'- Settling, measured per run: {RULE}. Every claim that speaks of the settled '

@@ -420,16 +420,21 @@ class Run:
             self._sample()
             self._spin(0.1)
 
-    def _call_start(self, client, what):
-        future = client.call_async(Trigger.Request())
+    def _call(self, client, request, what):
+        """Return the response of a service call, spinning; RuntimeError after 10 s."""
+        future = client.call_async(request)
         deadline = time.monotonic() + 10.0
         while not future.done():
             self._check()
             if time.monotonic() > deadline:
-                raise RuntimeError(f'the {what} did not answer its start service')
+                raise RuntimeError(f'{what} did not answer')
             self._spin(0.05)
-        if not future.result().success:
-            raise RuntimeError(f'the {what} refused to start: {future.result().message}')
+        return future.result()
+
+    def _call_start(self, client, what):
+        result = self._call(client, Trigger.Request(), f"the {what}'s start service")
+        if not result.success:
+            raise RuntimeError(f'the {what} refused to start: {result.message}')
 
     def _schedule_changes(self, offset):
         """
@@ -445,14 +450,7 @@ class Run:
             request = ChangeFormation.Request(formation=change.formation_file,
                                               transition_time=change.transition,
                                               start_time=offset + change.at)
-            future = self.change_client.call_async(request)
-            deadline = time.monotonic() + 10.0
-            while not future.done():
-                self._check()
-                if time.monotonic() > deadline:
-                    raise RuntimeError(f'{CHANGE_SERVICE} did not answer')
-                self._spin(0.05)
-            result = future.result()
+            result = self._call(self.change_client, request, CHANGE_SERVICE)
             if not result.accepted:
                 raise RuntimeError(f'{CHANGE_SERVICE} refused changes[{index}]: '
                                    f'{result.message}')
