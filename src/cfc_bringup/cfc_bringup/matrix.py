@@ -42,7 +42,8 @@ A run that fails is run again up to ``--retries`` times (default 1); the failed
 attempts' folders and logs are kept (``runs/<name>.attempt<N>``) and the report names
 them. ``--resume DIR`` runs again the runs of an earlier matrix that did not end
 normally and writes the report anew. ``--short`` runs `SHORT_RUNS` (one run of each
-kind) for `SHORT_TIME` simulated seconds each: the smoke test of CI. Exit codes: 0 every
+kind) for `SHORT_TIME` simulated seconds each (the beyond runs `SHORT_BEYOND_TIME`): the
+smoke test of CI. Exit codes: 0 every
 run ended normally (and, with ``--short``, the short-mode claims hold); 1 a run failed
 (or a short-mode claim does not hold); 2 bad input; 130 interrupted. Claims of a full
 matrix are findings, stated in the report; they do not change the exit code.

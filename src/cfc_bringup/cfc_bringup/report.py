@@ -382,7 +382,8 @@ def render(record, results, claims, figures, animations=()):
         lines += [f'Note: {record["clock_note"]}.', '']
     if short:
         lines += [f'Short mode: {len(results)} runs, one of each kind, a few simulated '
-                  'seconds each. Only the claims that make sense for a few seconds are '
+                  'seconds each (the runs beyond the seed 45 s: past their obstacles and '
+                  'change). Only the claims that make sense for a few seconds are '
                   'checked; the others need the full matrix (`scripts/cfc-matrix`).', '']
     lines += ["Every number and figure below comes from the runs' bags (`runs/<run>/bag`), "
               "each run's experiment file giving its formation and its `config.yaml` its "
