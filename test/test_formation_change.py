@@ -221,8 +221,17 @@ def cfc_change(domain, *args):
                           text=True, timeout=120)
 
 
-def test_the_live_service_changes_the_formation_and_refuses_with_the_reason(tmp_path):
-    path = experiment_file(tmp_path, time_limit=40)
+def pose_at(series, t):
+    """Return (x, y) of a (N, 4) pose series at time ``t``."""
+    i = min(int(np.searchsorted(series[:, 0], t)), len(series) - 1)
+    return series[i, 1], series[i, 2]
+
+
+def test_a_scheduled_and_a_live_change_in_real_time_and_the_services_refusals(tmp_path):
+    # In real time the scheduled change goes out at the run's first instant; a live one
+    # through scripts/cfc-change, refused with its reason while the first is under way.
+    path = experiment_file(tmp_path, time_limit=55, changes=[
+        {'at': 1.0, 'formation': 'vee3', 'transition': 12.0}])
     process = subprocess.Popen([*RUN, path, '--no-progress'], stderr=subprocess.PIPE,
                                text=True)
     try:
@@ -230,29 +239,37 @@ def test_the_live_service_changes_the_formation_and_refuses_with_the_reason(tmp_
         deadline = time.monotonic() + 60
         while 'starting the leader' not in process.stderr.readline():
             assert time.monotonic() < deadline and process.poll() is None
-        time.sleep(2.0)
+        started = time.monotonic()
+        # the orchestrator says when the monitor has accepted the scheduled change
+        while 'changing to vee3' not in process.stderr.readline():
+            assert time.monotonic() < deadline and process.poll() is None
         for args, message in (
+                (['wedge3', '5'], 'a change to vee3 is under way or scheduled'),
                 (['no_such_formation', '5'], 'no_such_formation.yaml'),
-                (['wedge5', '5'], 'formation wedge5 has other vehicles than wedge3'),
-                (['vee3', '0'], 'transition must be > 0 s'),
-                (['vee3', '5', '--start', '1.0'], 'is before the latest instant')):
+                (['wedge5', '5'], 'formation wedge5 has other vehicles than vee3'),
+                (['wedge3', '0'], 'transition must be > 0 s'),
+                (['wedge3', '5', '--start', '1.0'], 'is before the latest instant')):
             refused = cfc_change(domain, *args)
             assert refused.returncode == 1, refused
             assert message in refused.stderr, refused.stderr
-        accepted = cfc_change(domain, 'vee3', '8')
+        # The first is done at 13 s; the followers, which overtake the leader as it
+        # speeds up, are in the vee by about 25 s.
+        time.sleep(max(0.0, started + 30.0 - time.monotonic()))
+        accepted = cfc_change(domain, 'wedge3', '6')
         assert accepted.returncode == 0, accepted.stderr
-        assert 'changing to vee3' in accepted.stdout
-        again = cfc_change(domain, 'wedge3', '8')
-        assert again.returncode == 1 and 'under way' in again.stderr, again.stderr
+        assert 'changing to wedge3' in accepted.stdout
         process.stderr.read()
         assert process.wait(timeout=120) == 0
     finally:
         stop_run(process)
     data = read_run(tmp_path / 'run' / 'bag')
-    assert [name for _, _, name in data.changes] == ['vee3']  # the refusals changed nothing
+    assert [name for _, _, name in data.changes] == ['vee3', 'wedge3']  # refusals: nothing
+    (_, _, _), (back, wedge_done, _) = data.changes
     leader = data.poses['leader']
-    for name in ('f1', 'f2'):  # the followers overtook the leader into the vee
-        assert data.poses[name][-1, 1] > leader[-1, 1] + 2.0
+    for name in ('f1', 'f2'):  # ahead of the leader in the vee, behind it in the wedge
+        assert pose_at(data.poses[name], back)[0] > pose_at(leader, back)[0] + 2.0
+        assert pose_at(data.poses[name], wedge_done + 5.0)[0] < pose_at(
+            leader, wedge_done + 5.0)[0] - 2.0
 
 
 def test_cfc_change_without_a_run_is_one_line_and_exit_2(ros_domain):

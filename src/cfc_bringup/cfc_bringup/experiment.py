@@ -43,8 +43,9 @@ Experiment files (``config/experiments/*.yaml``): what one recorded run is made 
                                    # or the leader's path
     changes:                       # optional formation changes while driving (SPEC
       - {at: 40.0, formation: vee3, transition: 10.0}   # section 9): from ``at`` [s]
-                                   # over ``transition`` [s] > 0, to a formation named in
-                                   # config/formations/ or a file; the same vehicles,
+                                   # over ``transition`` [s] > 0, to a formation named
+                                   # beside the formation file (config/formations/) or a
+                                   # file (relative to config/); the same vehicles,
                                    # in time order, none overlapping, done by time_limit
 
 Paths are relative to the folder that holds ``config/`` (the experiment file's parent's
@@ -160,7 +161,7 @@ class Change:
         return self.formation, self.at, self.transition
 
 
-def _changes(document, path, config, formation, time_limit):
+def _changes(document, path, config, formation, formation_file_of, time_limit):
     entries = document.get('changes') or []
     if not isinstance(entries, list):
         raise ValueError(f'{path}: changes must be a list of {{at, formation, transition}}')
@@ -182,7 +183,8 @@ def _changes(document, path, config, formation, time_limit):
             raise ValueError(f'{where}.at: {at:g} s is before the change before it ends '
                              f'({free_from:g} s)')
         try:
-            target_file = formation_file(entry['formation'], os.path.join(config, 'formations'))
+            # a name: beside the starting formation's file (as the monitor looks it up)
+            target_file = formation_file(entry['formation'], os.path.dirname(formation_file_of))
             if not os.path.isabs(target_file):
                 target_file = os.path.join(config, target_file)
             target = load_formation(target_file)
@@ -341,7 +343,7 @@ def load_experiment(path, top=None):
                                    else os.path.join(config, obstacles))
     else:
         obstacles = build_obstacles(obstacles, path)
-    changes = _changes(document, path, config, formation, time_limit)
+    changes = _changes(document, path, config, formation, formation_file, time_limit)
 
     name = document.get('name', os.path.splitext(os.path.basename(path))[0])
     output = document.get('output')

@@ -35,6 +35,7 @@ import time
 
 from cfc_common.conversions import stamp_to_seconds
 from cfc_common.lockstep import ACK_TOPIC, START_SERVICE
+from cfc_common.status import CHANGES_KEY, DIAGNOSTICS_TOPIC, PERIOD
 from cfc_common.topics import (CHANGE_SERVICE, CLOCK_TOPIC, command_intruders,
                                command_topic, controller_node, ENERGY_TOPIC, OBSTACLES_TOPIC,
                                odom_topic, path_topic, progress_topic, run_topics,
@@ -42,6 +43,7 @@ from cfc_common.topics import (CHANGE_SERVICE, CLOCK_TOPIC, command_intruders,
 from cfc_core.obstacles import obstacles_document
 from cfc_msgs.msg import FormationEnergy, LeaderProgress
 from cfc_msgs.srv import ChangeFormation
+from diagnostic_msgs.msg import DiagnosticArray
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from std_srvs.srv import Trigger
@@ -440,12 +442,12 @@ class Run:
         """
         Have the monitor accept every scheduled formation change.
 
-        ``offset`` [s] is the stamp of the run's first instant: 0 in lockstep, where the
-        changes go out before the clock starts (so that every follower has them before
-        the steps they act on); in real time the stamps are the clock's, and the changes
-        go out at the first instant seen.
+        ``offset`` [s] is the stamp of the leader's start, from which the changes' times
+        count (as the metrics' times do): 0 in lockstep, where the changes go out before
+        the clock starts (so that every follower has them before the steps they act on);
+        in real time the stamps are the clock's, and the changes go out as the leader
+        starts.
         """
-        self.changes_scheduled = True
         for index, change in enumerate(self.experiment.changes, start=1):
             request = ChangeFormation.Request(formation=change.formation_file,
                                               transition_time=change.transition,
@@ -455,6 +457,38 @@ class Run:
                 raise RuntimeError(f'{CHANGE_SERVICE} refused changes[{index}]: '
                                    f'{result.message}')
             self.log(f'{self.experiment.name}: {result.message}')
+
+    def _wait_for_changes(self):
+        """
+        Wait until every follower holds the scheduled changes (its /diagnostics says so).
+
+        In lockstep a change must be in every follower before the steps it acts on, for
+        the run to give the same result every time (and the direct engine's).
+        """
+        if not self.experiment.changes:
+            return
+        count = str(len(self.experiment.changes))
+        followers = {f'/{name}/follower' for name in self.experiment.formation.followers}
+        holding = set()
+
+        def on_diagnostics(message):
+            for status in message.status:
+                values = {pair.key: pair.value for pair in status.values}
+                if status.name in followers and values.get(CHANGES_KEY) == count:
+                    holding.add(status.name)
+
+        subscription = self.node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                                     on_diagnostics, 10)
+        deadline = time.monotonic() + 3 * PERIOD + 5.0
+        try:
+            while holding != followers:
+                self._check()
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f'{", ".join(sorted(followers - holding))} did not '
+                                       f'take the scheduled changes from {TRANSITION_TOPIC}')
+                self._spin(0.05)
+        finally:
+            self.node.destroy_subscription(subscription)
 
     def _note_time(self, stamp):
         # The simulated time shown and limited: from the first stamp seen, progress (a
@@ -487,8 +521,6 @@ class Run:
                                        f'{STALL_TIMEOUT:g} s (log: {self.clock.log_path})')
                 self._sample()
                 self._watch_commands()
-                if not self.changes_scheduled and self.start_stamp is not None:
-                    self._schedule_changes(self.start_stamp)
                 display.show(self.sim_time, self.progress.fraction if self.progress else 0.0,
                              self.energy)
                 if self.progress is not None and self.progress.done:
@@ -587,13 +619,14 @@ class Run:
             self.log(f'{self.experiment.name}: every node ready after '
                      f'{time.monotonic() - started:.1f} s; starting the leader')
             # In lockstep the host that starts the clock hands out the changes first; in
-            # real time the monitor's host, at the first instant (`_drive`).
-            self.changes_scheduled = not self.experiment.changes or (
-                self.clock is None and (self.experiment.clock == 'lockstep' or _node_name(
-                    None, 'formation_monitor') not in self.selected))
+            # real time the monitor's host, as the leader starts.
             if self.clock is not None:
                 self._schedule_changes(0.0)
+                self._wait_for_changes()
             self._call_start(self.start_client, 'leader')
+            if self.experiment.clock != 'lockstep' and _node_name(
+                    None, 'formation_monitor') in self.selected:
+                self._schedule_changes(self.node.get_clock().now().nanoseconds * 1e-9)
             if self.clock is not None:
                 # After the leader: in lockstep it starts driving at the first step.
                 self._call_start(self.clock_client, 'lockstep clock')

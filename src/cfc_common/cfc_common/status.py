@@ -20,6 +20,9 @@ DIAGNOSTICS_TOPIC = '/diagnostics'
 PERIOD = 1.0  # [s] of wall time
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
+# A follower's key of the formation changes it holds: in lockstep cfc-run waits until
+# every follower holds the experiment's before it starts the clock.
+CHANGES_KEY = 'formation changes held'
 
 
 class StatusReporter:

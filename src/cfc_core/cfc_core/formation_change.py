@@ -164,6 +164,11 @@ def check_timing(start, duration, where=''):
     return float(start), float(duration)
 
 
+def time_text(t):
+    """Format a simulated time [s]: lockstep's from 0, or real time's clock stamps."""
+    return f'{t:.2f}'.rstrip('0').rstrip('.')
+
+
 class FormationSchedule:
     """
     A formation and its accepted changes: the formation in force at any instant.
@@ -196,11 +201,11 @@ class FormationSchedule:
     def check(self, target, start, duration):
         """Raise ValueError saying why the change could not be added, else return it."""
         start, duration = check_timing(start, duration)
+        check_morph(self.final, target)
         if self.changes and start < self.changes[-1].end:
             last = self.changes[-1]
             raise ValueError(f'a change to {last.target.name} is under way or scheduled '
-                             f'from {last.start:g} s to {last.end:g} s')
-        check_morph(self.final, target)
+                             f'from {time_text(last.start)} s to {time_text(last.end)} s')
         return FormationChange(target, start, duration)
 
     def add(self, target, start, duration):

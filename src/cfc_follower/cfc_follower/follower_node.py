@@ -48,7 +48,7 @@ from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_ra
                                        declare_formation_constants, declare_live_dataclass,
                                        declare_required_file,
                                        declare_value)
-from cfc_common.status import ERROR, OK, StatusReporter, WARN
+from cfc_common.status import CHANGES_KEY, ERROR, OK, StatusReporter, WARN
 from cfc_common.topics import (command_topic, formation_force_topic, OBSTACLES_TOPIC,
                                odom_topic, TRANSITION_TOPIC)
 from cfc_core.controller import ControllerGains
@@ -158,6 +158,7 @@ class FollowerNode(Node):
         """Return the follower's level, message and key values for /diagnostics."""
         step, core = self.last_step, self.core
         values = {'dropped states': core.dropped_poses,
+                  CHANGES_KEY: len(core.schedule.changes),
                   'stale neighbours': ', '.join(step.stale) if step else '',
                   'desired speed [m/s]': f'{step.desired_speed:.3f}' if step else '-'}
         if step is None:

@@ -51,6 +51,7 @@ from cfc_common.status import OK, StatusReporter, WARN
 from cfc_common.topics import (CHANGE_SERVICE, ENERGY_TOPIC, MARKERS_TOPIC, OBSTACLES_TOPIC,
                                odom_topic, path_topic, TRANSITION_TOPIC)
 from cfc_core.formation import formation_file, formation_text, load_formation
+from cfc_core.formation_change import time_text
 from cfc_core.monitor_core import MonitorCore
 from cfc_core.obstacles import load_obstacles
 from cfc_core.parameters import VehicleParameters
@@ -118,8 +119,8 @@ class MonitorNode(Node):
             path = formation_file(request.formation, self.formations_folder)
             target, text = load_formation(path), formation_text(path)
             if start < latest:
-                raise ValueError(f'start_time {start:g} s is before the latest instant, '
-                                 f'{latest:g} s')
+                raise ValueError(f'start_time {time_text(start)} s is before the latest '
+                                 f'instant, {time_text(latest)} s')
             change = self.core.add_change(target, start, request.transition_time)
         except ValueError as error:
             response.accepted, response.message = False, str(error)
@@ -129,8 +130,8 @@ class MonitorNode(Node):
         self.change_pub.publish(change_message(change, text, sequence))
         response.accepted = True
         response.start_time, response.end_time = change.start, change.end
-        response.message = (f'changing to {target.name} from {change.start:g} s to '
-                            f'{change.end:g} s (change {sequence})')
+        response.message = (f'changing to {target.name} from {time_text(change.start)} s '
+                            f'to {time_text(change.end)} s (change {sequence})')
         self.get_logger().info(response.message)
         return response
 
