@@ -98,3 +98,30 @@ def test_the_foxglove_layout_shows_what_a_run_records(run_folder):
                 assert len(value) == 3  # the wedge's three edges
                 value = value[0]
         assert isinstance(value, float), path
+
+
+def first_frame(run, gif):
+    done = subprocess.run([BAG, 'animate', str(run), '-o', str(gif), '--fps', '2',
+                           '--speed', '1'], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    with Image.open(gif) as movie:
+        movie.seek(0)
+        return np.asarray(movie.convert('RGB')).astype(int)
+
+
+def test_animate_draws_the_obstacles_and_the_springs_through_a_formation_change(
+        run_folder, tmp_path):
+    # An obstacle in view at the start, and a change whose edges come and go.
+    done = subprocess.run([*RUN, experiment_file(
+        tmp_path, time_limit=4, obstacles=[{'x': 3.0, 'y': 6.0, 'radius': 1.0}],
+        changes=[{'at': 1.0, 'formation': 'vee3', 'transition': 2.0}]), '--engine',
+        'direct', '--no-progress'], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    seen = first_frame(tmp_path / 'run', tmp_path / 'run.gif')
+    # The same start without the obstacle (the module's run) gives the same view: what
+    # differs is the disc, grey 0.35 at alpha 0.8 over white, about (122, 122, 122).
+    plain = first_frame(run_folder, tmp_path / 'plain.gif')
+    differs = np.any(np.abs(seen - plain) > 40, axis=-1)  # beyond the palettes' shifts
+    grey = np.all(np.abs(seen - 122) < 20, axis=-1) & (np.ptp(seen, axis=-1) < 8)
+    assert differs.sum() > 500  # a 1 m disc at about 30 pixels per metre
+    assert (grey & differs).sum() > 0.8 * differs.sum()

@@ -211,8 +211,10 @@ def test_obstacles_and_a_change_give_the_same_messages_over_dds_and_the_direct_e
     ros, direct = decoded(tmp_path / 'ros'), decoded(tmp_path / 'direct')
     assert len(ros['/obstacles'][3]) == 1 and len(ros['/formation/transition'][3]) == 1
     assert 'radius=1.0' in ros['/obstacles'][3][0][1]
-    # the repulsion acted and is in the forces (an ObstacleForce entry)
+    # the repulsion acted and is in the forces (an ObstacleForce entry); the markers draw
+    # the obstacle
     assert any('ObstacleForce(' in text for _, text in ros['/f1/formation_force'][3])
+    assert any("ns='obstacles'" in text for _, text in ros['/formation/markers'][3])
     assert_identical(ros, direct)
 
 
