@@ -214,7 +214,7 @@ def test_obstacles_and_a_change_give_the_same_messages_over_dds_and_the_direct_e
     # the repulsion acted and is in the forces (an ObstacleForce entry); the markers draw
     # the obstacle
     assert any('ObstacleForce(' in text for _, text in ros['/f1/formation_force'][3])
-    assert any("ns='obstacles'" in text for _, text in ros['/formation/markers'][3])
+    assert any('ns=obstacles,' in text for _, text in ros['/formation/markers'][3])
     assert_identical(ros, direct)
 
 
