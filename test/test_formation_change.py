@@ -275,7 +275,7 @@ def test_a_scheduled_and_a_live_change_in_real_time_and_the_services_refusals(tm
 
 
 def test_cfc_change_without_a_run_is_one_line_and_exit_2(ros_domain):
-    result = cfc_change(str(ros_domain.domain_id), 'vee3', '5')
+    result = cfc_change(str(ros_domain.domain_id), '--wait', '3', 'vee3', '5')
     assert result.returncode == 2
     assert result.stderr.strip() == (f'cfc-change: no /formation/change on domain '
                                      f'{ros_domain.domain_id} (is a run going?)')

@@ -1,7 +1,8 @@
 """
 Change the formation of a running experiment, through the monitor's service, without ROS.
 
-    scripts/cfc-change [--domain-id N] [--discovery localhost|subnet] [--start S] FORMATION T
+    scripts/cfc-change [--domain-id N] [--discovery localhost|subnet] [--start S] [--wait S]
+                       FORMATION T
 
 FORMATION is a formation file or the name of one in the run's formations folder
 (``config/formations/``: ``vee3``); T the transition time [s]. The change starts at the
@@ -23,7 +24,7 @@ from cfc_msgs.srv import ChangeFormation
 
 from .client import add_domain_arguments, client_node, run_domain
 
-TIMEOUT = 10.0  # [s] for the service to appear and to answer
+TIMEOUT = 20.0  # [s] for the service to appear (discovery), and again to answer
 
 
 def _arguments(argv):
@@ -31,6 +32,9 @@ def _arguments(argv):
         prog='cfc-change', description='Change the formation of a running experiment.',
         epilog='Exit codes: 0 accepted, 1 refused by the monitor, 2 bad input or no monitor.')
     add_domain_arguments(parser)
+    parser.add_argument('--wait', type=float, default=TIMEOUT, metavar='S',
+                        help=f'how long to wait for the service, and again for its answer [s] '
+                             f'(default {TIMEOUT:g})')
     parser.add_argument('--start', type=float, default=0.0,
                         help='simulated time to start at [s] (default: now)')
     parser.add_argument('formation', help="a formation file, or a name in the run's "
@@ -60,7 +64,7 @@ def main(argv=None):
 
 def _change(node, executor, args, domain, refuse):
     client = node.create_client(ChangeFormation, CHANGE_SERVICE)
-    deadline = time.monotonic() + TIMEOUT
+    deadline = time.monotonic() + args.wait
     while not client.service_is_ready():
         if time.monotonic() > deadline:
             return refuse(f'no {CHANGE_SERVICE} on domain {domain} (is a run going?)')
@@ -68,7 +72,7 @@ def _change(node, executor, args, domain, refuse):
     future = client.call_async(ChangeFormation.Request(
         formation=args.formation, transition_time=args.transition, start_time=args.start))
     while not future.done():
-        if time.monotonic() > deadline + TIMEOUT:
+        if time.monotonic() > deadline + args.wait:
             return refuse(f'{CHANGE_SERVICE} did not answer')
         executor.spin_once(timeout_sec=0.1)
     result = future.result()

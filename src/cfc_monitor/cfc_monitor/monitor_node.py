@@ -11,6 +11,8 @@ The formation monitor: every vehicle's state in, the formation's energy and mark
                                         at ``diagnostics_rate``
  out       ``/obstacles``               cfc_msgs/ObstacleArray, latched: once at start,
                                         from ``obstacles_file`` (empty without one)
+ in        ``/obstacles``               the latest, its own or another node's (for the
+                                        repulsion energy and the markers)
  out       ``/formation/transition``    cfc_msgs/FormationChange, latched (depth 100):
                                         every change the service accepts
  service   ``/formation/change``        cfc_msgs/ChangeFormation: change the formation
@@ -40,7 +42,7 @@ import os
 from cfc_common.lockstep import Acknowledger, declare_lockstep
 from cfc_common.markers import formation_markers
 from cfc_common.messages import (change_message, energy_message, obstacles_message,
-                                 path_points, PLAIN, serialized)
+                                 obstacles_of, path_points, PLAIN, serialized)
 from cfc_common.node_main import run_node
 from cfc_common.odometry_wire import odometry_of_cdr
 from cfc_common.qos import CHANGES_QOS, data_qos, LATCHED_QOS, MARKER_QOS
@@ -99,6 +101,10 @@ class MonitorNode(Node):
         # Stamped 0 in lockstep, like the path: the same in every run.
         self.create_publisher(ObstacleArray, OBSTACLES_TOPIC, LATCHED_QOS).publish(
             obstacles_message(obstacles, 0 if lockstep else self.get_clock().now().nanoseconds))
+        # The latest /obstacles, its own or another node's, as the followers take them.
+        self.create_subscription(ObstacleArray, OBSTACLES_TOPIC, self._on_obstacles,
+                                 LATCHED_QOS)
+        self.lockstep = lockstep
         self.change_pub = self.create_publisher(FormationChange, TRANSITION_TOPIC, CHANGES_QOS)
         self.create_service(ChangeFormation, CHANGE_SERVICE, self._on_change)
         self.energy = None
@@ -111,11 +117,17 @@ class MonitorNode(Node):
         self.core.set_formation(formation)  # refused (ValueError) once a change is accepted
         self.formation = formation
 
+    def _on_obstacles(self, message):
+        self.core.set_obstacles(obstacles_of(message))
+
     def _on_change(self, request, response):
         """Serve /formation/change: check, accept (and hand out), or refuse with the reason."""
         latest = self.core.latest_time
         start = request.start_time if request.start_time > 0.0 else latest
         try:
+            if not self.lockstep and not self.core.tracks[self.formation.leader].known:
+                # in real time the stamps are the clock's: "now" is not known before it
+                raise ValueError('no state of the leader yet: the run has not started')
             path = formation_file(request.formation, self.formations_folder)
             target, text = load_formation(path), formation_text(path)
             if start < latest:
