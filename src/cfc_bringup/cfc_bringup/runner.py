@@ -14,9 +14,10 @@ One recorded experiment: start every node as its own process, run, stop, analyse
 3. The recorder starts first, then a dynamics node per vehicle, a follower per follower,
    the monitor and the leader, each a process with its own log in ``logs/``.
 4. A readiness barrier waits until every node has matched its inputs and the recorder
-   records every topic; the experiment's scheduled formation changes go to the
-   monitor's ``/formation/change`` service (so they are handed out before the first
-   step); then the leader's ``start`` service is called.
+   records every topic, then calls the leader's ``start`` service. The experiment's
+   scheduled formation changes go to the monitor's ``/formation/change`` service: in
+   lockstep before that, waiting until every follower holds them (so they act from the
+   step they name); in real time as the leader starts.
 5. Progress (simulated time, leader progress, potential energy) is shown until the
    leader is done, the time limit passes, a node dies, or the user presses Ctrl-C.
 6. Shutdown in order, the recorder last (SIGINT, SIGTERM, SIGKILL on timeouts).
