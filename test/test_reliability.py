@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
-from test_system import alive, CONFIG, experiment_file, RUN, start_and_wait_for_the_leader
+from test_system import (alive, CONFIG, experiment_file, RUN, start_and_wait_for_the_leader,
+                         stop_run)
 import yaml
 
 
@@ -51,9 +52,7 @@ def kill_after_start(tmp_path, node, delay=3.0, **settings):
         os.kill(record['nodes'][node]['pid'], signal.SIGKILL)
         code = process.wait(timeout=90)
     finally:
-        if process.poll() is None:
-            process.kill()
-            process.wait()
+        stop_run(process)  # Ctrl-C first: a killed cfc-run would leave its nodes running
     record = json.loads((tmp_path / 'run' / 'run.json').read_text())
     return code, record, killed_at
 
@@ -134,8 +133,7 @@ def test_hostile_commands_are_not_obeyed_and_hostile_states_are_dropped(
         assert rogue.returncode == 0, rogue.stderr
         assert process.wait(timeout=90) == 0
     finally:
-        if process.poll() is None:
-            process.kill()
+        stop_run(process)  # Ctrl-C first: a killed cfc-run would leave its nodes running
     run = tmp_path / 'run'
     bag = run / 'bag'
     record = json.loads((run / 'run.json').read_text())

@@ -193,8 +193,7 @@ def test_sigint_mid_run_stops_everything_and_keeps_the_bag(tmp_path):
         print(f'Ctrl-C: cfc-run exited after {time.monotonic() - started:.1f} s')
         assert time.monotonic() - started < 20
     finally:
-        if process.poll() is None:
-            process.kill()
+        stop_run(process)  # Ctrl-C first: a killed cfc-run would leave its nodes running
     run = tmp_path / 'run'
     record = json.loads((run / 'run.json').read_text())
     assert record['status'] == 'interrupted'
@@ -367,8 +366,7 @@ def test_a_node_that_dies_is_named_and_the_exit_code_says_so(tmp_path):
         os.kill(record['nodes']['f2.follower']['pid'], signal.SIGKILL)
         assert process.wait(timeout=60) == 1
     finally:
-        if process.poll() is None:
-            process.kill()
+        stop_run(process)  # Ctrl-C first: a killed cfc-run would leave its nodes running
     record = json.loads((tmp_path / 'run' / 'run.json').read_text())
     assert record['status'] == 'failed'
     assert 'f2.follower exited with code -9' in record['message']
