@@ -142,7 +142,7 @@ class FollowerCore:
         """
         Accept a change to formation ``target`` over ``duration`` s from ``start`` [s].
 
-        Raises ValueError saying why it is refused (`FormationSchedule.check`). New
+        Raises ValueError saying why it is refused (`FormationSchedule.add`). New
         neighbours in ``target`` are watched from now on; returns them.
         """
         self.schedule.add(target, start, duration)

@@ -150,17 +150,16 @@ class FormationChange:
         return self.start + self.duration
 
 
-def check_timing(start, duration, where=''):
+def check_timing(start, duration):
     """Return (start, duration) as floats, or raise ValueError saying which is bad."""
-    prefix = f'{where}: ' if where else ''
     for name, value in (('start', start), ('transition', duration)):
         if isinstance(value, bool) or not isinstance(value, (int, float)) \
                 or not math.isfinite(value):
-            raise ValueError(f'{prefix}{name} must be a finite number, not {value!r}')
+            raise ValueError(f'{name} must be a finite number, not {value!r}')
     if duration <= 0.0:
-        raise ValueError(f'{prefix}transition must be > 0 s, not {duration!r}')
+        raise ValueError(f'transition must be > 0 s, not {duration!r}')
     if start < 0.0:
-        raise ValueError(f'{prefix}start must be >= 0 s, not {start!r}')
+        raise ValueError(f'start must be >= 0 s, not {start!r}')
     return float(start), float(duration)
 
 
@@ -183,7 +182,6 @@ class FormationSchedule:
     def __init__(self, formation):
         self.base = formation
         self.changes = []  # FormationChange, in time order, none overlapping
-        self._last = (None, None)  # (t, formation) of the last `at`
 
     @property
     def final(self):
@@ -196,36 +194,27 @@ class FormationSchedule:
             raise ValueError(f'the formation is changing or has changed to '
                              f'{self.final.name}: its constants are those of its file')
         self.base = formation
-        self._last = (None, None)
 
-    def check(self, target, start, duration):
-        """Raise ValueError saying why the change could not be added, else return it."""
+    def add(self, target, start, duration):
+        """
+        Accept a change to ``target`` over ``duration`` s from ``start``; return it.
+
+        Refused (ValueError, saying why; nothing changes) for bad times, a target the
+        formation cannot be morphed into (`check_morph`), or a start before the end of
+        the last accepted change.
+        """
         start, duration = check_timing(start, duration)
         check_morph(self.final, target)
         if self.changes and start < self.changes[-1].end:
             last = self.changes[-1]
             raise ValueError(f'a change to {last.target.name} is under way or scheduled '
                              f'from {time_text(last.start)} s to {time_text(last.end)} s')
-        return FormationChange(target, start, duration)
-
-    def add(self, target, start, duration):
-        """Accept a change (`check` says why not, raising ValueError); return it."""
-        change = self.check(target, start, duration)
+        change = FormationChange(target, start, duration)
         self.changes.append(change)
-        self._last = (None, None)
         return change
-
-    def under_way(self, t):
-        """Return the change in progress or still to come at ``t`` [s], else None."""
-        for change in self.changes:
-            if t < change.end:
-                return change
-        return None
 
     def at(self, t):
         """Return the formation in force at simulated time ``t`` [s]."""
-        if self._last[0] == t:
-            return self._last[1]
         formation = self.base
         for change in self.changes:
             if t <= change.start:
@@ -233,8 +222,6 @@ class FormationSchedule:
             if t >= change.end:
                 formation = change.target
                 continue
-            formation = blend(formation, change.target,
-                              smoothstep((t - change.start) / change.duration))
-            break
-        self._last = (t, formation)
+            return blend(formation, change.target,
+                         smoothstep((t - change.start) / change.duration))
         return formation
