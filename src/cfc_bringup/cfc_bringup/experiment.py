@@ -54,7 +54,7 @@ validates everything a run needs (formation, waypoints, path against the vehicle
 turning radius, vehicle parameters) before anything is started.
 """
 
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 import math
 import os
 import time
@@ -64,7 +64,7 @@ from cfc_core.diagnostics import check_rate, DEFAULT_DIAGNOSTICS_RATE, DEFAULT_T
 from cfc_core.formation import formation_file, load_formation
 from cfc_core.formation_change import check_morph
 from cfc_core.obstacles import build_obstacles, check_course, load_obstacles
-from cfc_core.parameters import load_vehicle_parameters
+from cfc_core.parameters import dataclass_from, load_vehicle_parameters
 from cfc_core.path import load_path
 from cfc_core.speed_control import SpeedLoopGains
 from cfc_core.tracking import SpeedLimits
@@ -224,16 +224,6 @@ def _number(document, key, default, where, minimum):
     return float(value)
 
 
-def _gains(document, key, cls, path):
-    values = document.get(key) or {}
-    check_keys(values, {spec.name for spec in fields(cls)}, f'{path}: {key}')
-    try:
-        return cls(**{k: float(v) if isinstance(v, int) and not isinstance(v, bool) else v
-                      for k, v in values.items()})
-    except ValueError as error:
-        raise ValueError(f'{path}: {key}.{error}') from None
-
-
 def _choice(document, key, choices, path):
     value = document.get(key, choices[0])
     if value not in choices:
@@ -322,14 +312,16 @@ def load_experiment(path, top=None):
             raise ValueError(f'{path}: initial_errors.{name} must be [dx, dy], finite metres')
         checked[name] = (float(offset[0]), float(offset[1]))
 
-    controller = _gains(document, 'controller', ControllerGains, path)
+    controller = dataclass_from(ControllerGains, document.get('controller'),
+                                f'{path}: controller')
     clock = _choice(document, 'clock', CLOCKS, path)
     layout = _choice(document, 'layout', LAYOUTS, path)
     engine, clock, layout = run_mode(
         _choice(document, 'engine', ENGINES, path), clock if 'clock' in document else None,
         layout if 'layout' in document else None,
         {'clock': f'{path}: clock', 'layout': f'{path}: layout'})
-    speed_loop = _gains(document, 'speed_loop', SpeedLoopGains, path)
+    speed_loop = dataclass_from(SpeedLoopGains, document.get('speed_loop'),
+                                f'{path}: speed_loop')
     try:
         diagnostics_rate = check_rate(document.get('diagnostics_rate',
                                                    DEFAULT_DIAGNOSTICS_RATE))

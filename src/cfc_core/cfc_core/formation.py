@@ -29,12 +29,13 @@ leader. A torsional spring's desired direction is that of its edge in the desire
 formation (follower to reference), turned by the leader's current heading.
 """
 
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 import math
 import os
 
 from cfc_core.obstacles import RepulsionParameters
+from cfc_core.parameters import dataclass_from
 from cfc_core.yaml_io import check_keys, load_yaml
 import yaml
 
@@ -389,14 +390,8 @@ def build_formation(document, source='formation'):
         norm = math.hypot(dx, dy)
         springs.append(TorsionalSpring(follower, reference, constant, (dx / norm, dy / norm)))
 
-    repulsion = document.get('obstacle_repulsion') or {}
-    where = f'{source}: obstacle_repulsion'
-    check_keys(repulsion, {spec.name for spec in fields(RepulsionParameters)}, where)
-    values = {key: _number(value, f'{where}.{key}') for key, value in repulsion.items()}
-    try:
-        repulsion = RepulsionParameters(**values)
-    except ValueError as error:
-        raise ValueError(f'{where}: {error}') from None
+    repulsion = dataclass_from(RepulsionParameters, document.get('obstacle_repulsion'),
+                               f'{source}: obstacle_repulsion')
 
     name = document.get('name', os.path.splitext(os.path.basename(source))[0])
     return Formation(name=str(name), leader=leader, positions=positions, edges=tuple(edges),

@@ -10,7 +10,7 @@ from dataclasses import asdict, dataclass, field, fields
 from functools import cached_property
 import math
 
-from .yaml_io import load_yaml
+from .yaml_io import check_keys, load_yaml
 
 _NOT_IN_SEED = ' (not in the seed: SPEC section 2)'
 
@@ -48,6 +48,24 @@ def check_ranges(instance):
             raise ValueError(f'{spec.name} must be a number, not {value!r}')
         if not (math.isfinite(value) and low <= value <= high):
             raise ValueError(f'{spec.name} must be in [{low:g}, {high:g}], not {value!r}')
+
+
+def dataclass_from(cls, values, where):
+    """
+    Build the parameter dataclass ``cls`` from a file's mapping ``values`` (None: defaults).
+
+    Unknown keys are refused (`cfc_core.yaml_io.check_keys`), an integer is taken for a
+    float, and the dataclass's own checks (its ranges, `check_ranges`) hold. Raises
+    ValueError of one line: ``<where>: unknown key ...`` or ``<where>.<field> must ...``.
+    """
+    values = values or {}
+    check_keys(values, {spec.name for spec in fields(cls)}, where)
+    try:
+        return cls(**{key: float(value) if isinstance(value, int)
+                      and not isinstance(value, bool) else value
+                      for key, value in values.items()})
+    except ValueError as error:
+        raise ValueError(f'{where}.{error}') from None
 
 
 @dataclass(frozen=True)
