@@ -19,12 +19,12 @@ from dataclasses import dataclass, field
 import math
 from pathlib import Path
 
-from cfc_common.conversions import quaternion_to_yaw, stamp_to_seconds
+from cfc_common.conversions import obstacles_of, quaternion_to_yaw, stamp_to_seconds
 from cfc_common.topics import ENERGY_TOPIC, OBSTACLES_TOPIC, TRANSITION_TOPIC
 from cfc_core.body import body_corners, clearance
 from cfc_core.energy import orientation_error
 from cfc_core.formation import Formation, load_formation
-from cfc_core.obstacles import body_clearance, Obstacle
+from cfc_core.obstacles import body_clearance, obstacles_document
 from cfc_core.parameters import VehicleParameters
 import numpy as np
 from rosbags.highlevel import AnyReader
@@ -89,8 +89,7 @@ def read_run(bag_folder):
                                    e.free_length_error, e.potential_energy, e.desired_length)
                                 for e in message.edges}))
             elif connection.topic == OBSTACLES_TOPIC:
-                data.obstacles = tuple(Obstacle(o.center.x, o.center.y, o.radius)
-                                       for o in message.obstacles)
+                data.obstacles = obstacles_of(message)
             elif connection.topic == TRANSITION_TOPIC:
                 data.changes.append((t, t + message.transition_time, message.formation))
             elif parts[1] == 'odom':
@@ -372,8 +371,7 @@ def obstacle_metrics(data, vehicle):
             i, j = np.unravel_index(int(np.argmin(gaps)), gaps.shape)
             if gaps[i, j] < best[0]:
                 best = (float(gaps[i, j]), name, int(j) + 1, float(times[i]))
-    metrics = {'obstacles': [{'x': o.x, 'y': o.y, 'radius': o.radius}
-                             for o in data.obstacles],
+    metrics = {'obstacles': obstacles_document(data.obstacles)['obstacles'],
                'min_obstacle_clearance': best[0] if math.isfinite(best[0]) else None,
                'min_obstacle_clearance_vehicle': best[1],
                'min_obstacle_clearance_obstacle': best[2],

@@ -35,7 +35,6 @@ from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC,
                                odom_topic, path_topic, progress_topic, TF_TOPIC,
                                TRANSITION_TOPIC, vehicle_state_topic)
 from cfc_core.engine import EngineSettings, FormationEngine
-from cfc_core.formation import formation_text
 from cfc_core.timebase import seconds
 from cfc_core.tracking import SpeedLimits
 from cfc_msgs.msg import (FormationChange, FormationEnergy, FormationForce, LeaderProgress,
@@ -199,7 +198,7 @@ class DirectRun:
             for sequence, (change, scheduled) in enumerate(
                     zip(engine.monitor.schedule.changes, experiment.changes), start=1):
                 topics.write(TRANSITION_TOPIC, change_message(
-                    change, formation_text(scheduled.formation_file), sequence, PLAIN))
+                    change, scheduled.text, sequence, PLAIN))
             topics.flush(0)
             engine.take_path(path_points(path))
             vehicles = {name: OdometryWriter(name) for name in experiment.formation.vehicles}

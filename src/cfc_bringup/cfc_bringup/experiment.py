@@ -61,9 +61,10 @@ import time
 
 from cfc_core.controller import ControllerGains
 from cfc_core.diagnostics import check_rate, DEFAULT_DIAGNOSTICS_RATE, DEFAULT_TF_RATE
-from cfc_core.formation import formation_file, load_formation
+from cfc_core.formation import formation_file, load_formation, load_formation_text
 from cfc_core.formation_change import check_morph
-from cfc_core.obstacles import build_obstacles, check_course, load_obstacles
+from cfc_core.obstacles import (build_obstacles, check_course, load_obstacles,
+                                obstacles_document)
 from cfc_core.parameters import dataclass_from, load_vehicle_parameters
 from cfc_core.path import load_path
 from cfc_core.speed_control import SpeedLoopGains
@@ -116,7 +117,7 @@ class Experiment:
         values = asdict(self)
         for key in ('formation', 'path', 'vehicle'):
             values.pop(key)
-        values['obstacles'] = [asdict(obstacle) for obstacle in self.obstacles]
+        values.update(obstacles_document(self.obstacles))
         values['changes'] = [change.resolved() for change in self.changes]
         values['controller'] = asdict(self.controller)
         values['speed_loop'] = asdict(self.speed_loop)
@@ -151,6 +152,7 @@ class Change:
     formation_file: str
     transition: float
     formation: object = field(repr=False, compare=False)
+    text: str = field(default='', repr=False, compare=False)  # the file, for the message
 
     def resolved(self):
         return {'at': self.at, 'formation': self.formation_file,
@@ -187,11 +189,11 @@ def _changes(document, path, config, formation, formation_file_of, time_limit):
             target_file = formation_file(entry['formation'], os.path.dirname(formation_file_of))
             if not os.path.isabs(target_file):
                 target_file = os.path.join(config, target_file)
-            target = load_formation(target_file)
+            target, text = load_formation_text(target_file)
             check_morph(current, target)
         except ValueError as error:
             raise ValueError(f'{where}.formation: {error}') from None
-        changes.append(Change(at, target_file, transition, target))
+        changes.append(Change(at, target_file, transition, target, text))
         current, free_from = target, at + transition
     return tuple(changes)
 

@@ -63,6 +63,7 @@ import sys
 import time
 
 from cfc_core.formation import load_formation
+from cfc_core.obstacles import obstacles_document
 import yaml
 
 from . import experiment as experiment_schema
@@ -248,7 +249,7 @@ def experiment_document(run, short=False, clock=None, engine='ros'):
         if short:
             document['time_limit'] = SHORT_BEYOND_TIME
         if source.obstacles:
-            document['obstacles'] = [asdict(o) for o in source.obstacles]
+            document.update(obstacles_document(source.obstacles))
         if source.changes:
             document['changes'] = [change.resolved() for change in source.changes]
     if run.seed != 1:

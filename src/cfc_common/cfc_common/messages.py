@@ -15,7 +15,6 @@ with the instant it was computed for (integer nanoseconds of the run's clock).
 """
 
 from builtin_interfaces.msg import Time
-from cfc_core.obstacles import Obstacle as ObstacleDisc
 from cfc_msgs.msg import (EdgeForce, EdgeState, FormationChange, FormationEnergy,
                           FormationForce, LeaderProgress, Obstacle, ObstacleArray,
                           ObstacleForce, StepAck, VehicleCommand, VehicleState)
@@ -221,12 +220,6 @@ def obstacles_message(obstacles, t_ns=0, types=ROS):
     message.header.stamp = time_message(t_ns, types)
     message.header.frame_id = WORLD_FRAME
     return message
-
-
-def obstacles_of(message):
-    """Return the `cfc_core.obstacles.Obstacle` discs of a cfc_msgs/ObstacleArray."""
-    return tuple(ObstacleDisc(float(o.center.x), float(o.center.y), float(o.radius))
-                 for o in message.obstacles)
 
 
 def change_message(change, document, sequence, types=ROS):

@@ -413,17 +413,17 @@ def formation_file(name, folder):
     return os.path.join(folder, f'{name}.yaml')
 
 
-def formation_text(path):
+def load_formation_text(path):
     """
-    Return the formation file at ``path`` as YAML text with its name set (for a message).
+    Return (Formation, YAML text) of the formation file at ``path``, read once.
 
-    ``build_formation`` of the text's document builds the formation `load_formation`
-    reads from the file: what a formation change hands every follower.
+    The text is the file's document with its name set: ``build_formation`` of it builds
+    the same formation, and a formation change hands it to every follower. Raises
+    ValueError of one line on bad input, as `load_formation`.
     """
-    formation = load_formation(path)
-    document = dict(load_yaml(path))
-    document['name'] = formation.name
-    return yaml.safe_dump(document, sort_keys=False)
+    document = load_yaml(path)
+    formation = build_formation(document, source=str(path))
+    return formation, yaml.safe_dump({**document, 'name': formation.name}, sort_keys=False)
 
 
 def load_formation(path):

@@ -23,7 +23,7 @@ from typing import NamedTuple, Optional
 
 from .diagnostics import DEFAULT_DIAGNOSTICS_RATE, Pacer
 from .energy import formation_energy, FormationEnergy
-from .formation_change import FormationSchedule
+from .formation_change import FormationSchedule, time_text
 from .obstacles import repulsion
 from .pose_track import PoseTrack
 from .timebase import seconds
@@ -101,6 +101,25 @@ class MonitorCore:
     def add_change(self, target, start, duration):
         """Accept a formation change (`FormationSchedule.add`; ValueError when refused)."""
         return self.schedule.add(target, start, duration)
+
+    def request_change(self, target, start, duration, clock_stamps=False):
+        """
+        Accept a change asked for while the run goes (the monitor's service), or refuse it.
+
+        ``start`` <= 0 starts it at the latest leader instant the monitor has; a later
+        start must not be before that instant. With ``clock_stamps`` (real time: the
+        stamps are the clock's) "now" is unknown until the leader's first state. Raises
+        ValueError saying why; returns the accepted `FormationChange`.
+        """
+        if clock_stamps and not self.tracks[self.formation.leader].known:
+            raise ValueError('no state of the leader yet: the run has not started')
+        latest = self.latest_time
+        if start <= 0.0:
+            start = latest
+        elif start < latest:
+            raise ValueError(f'start_time {time_text(start)} s is before the latest instant, '
+                             f'{time_text(latest)} s')
+        return self.add_change(target, start, duration)
 
     def take_path(self, points):
         """Take the leader's path as [(x, y), ...] (for the path marker)."""

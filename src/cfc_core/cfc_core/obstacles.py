@@ -31,7 +31,7 @@ An obstacles file (YAML), or an experiment's ``obstacles`` key, holds::
       - {x: 60.0, y: 3.4, radius: 1.0}
 """
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 import math
 from typing import NamedTuple
 
@@ -205,7 +205,7 @@ def load_obstacles(path):
 
 def obstacles_document(obstacles):
     """Return the obstacles as an obstacles file's document (plain values)."""
-    return {'obstacles': [{'x': o.x, 'y': o.y, 'radius': o.radius} for o in obstacles]}
+    return {'obstacles': [asdict(obstacle) for obstacle in obstacles]}
 
 
 def check_course(obstacles, path, start_poses, vehicle, where='obstacles', spacing=0.25):

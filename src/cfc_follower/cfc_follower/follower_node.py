@@ -38,9 +38,9 @@ extrapolated, and the result does not depend on delivery order. It sends no
 acknowledgement: the vehicle waits for its command before its next step.
 """
 
+from cfc_common.conversions import change_of, obstacles_of
 from cfc_common.lockstep import declare_lockstep
-from cfc_common.messages import (command_message, formation_force_message, obstacles_of,
-                                 PLAIN, serialized)
+from cfc_common.messages import command_message, formation_force_message, PLAIN, serialized
 from cfc_common.node_main import run_node
 from cfc_common.odometry_wire import odometry_of_cdr
 from cfc_common.qos import CHANGES_QOS, data_qos, LATCHED_QOS
@@ -53,14 +53,12 @@ from cfc_common.topics import (command_topic, formation_force_topic, OBSTACLES_T
                                odom_topic, TRANSITION_TOPIC)
 from cfc_core.controller import ControllerGains
 from cfc_core.follower_core import FollowerCore, STALE_TIMEOUT, staleness_message
-from cfc_core.formation import build_formation, load_formation
+from cfc_core.formation import load_formation
 from cfc_core.parameters import VehicleParameters
 from cfc_core.speed_control import SpeedLoopGains
-from cfc_core.timebase import seconds
 from cfc_msgs.msg import FormationChange, FormationForce, ObstacleArray, VehicleCommand
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-import yaml
 
 NODE_NAME = 'follower'
 
@@ -136,12 +134,11 @@ class FollowerNode(Node):
         if message.sequence <= self.changes:
             return  # taken already
         self.changes = message.sequence
-        start = seconds(message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec)
         try:
-            target = build_formation(yaml.safe_load(message.document),
-                                     source=f'{TRANSITION_TOPIC} {message.formation}')
-            new = self.core.add_change(target, start, message.transition_time)
-        except (ValueError, yaml.YAMLError) as error:
+            target, start, duration = change_of(
+                message, f'{TRANSITION_TOPIC} {message.formation}')
+            new = self.core.add_change(target, start, duration)
+        except ValueError as error:
             self.refused_change = f'refused the change to {message.formation}: {error}'
             self.get_logger().error(self.refused_change)
             return
@@ -151,7 +148,7 @@ class FollowerNode(Node):
         late = '' if last is None or last <= start else \
             f' (WARNING: it arrived {last - start:.3f} s after its start)'
         self.get_logger().info(f'changing to {target.name} from {start:g} s over '
-                               f'{message.transition_time:g} s{late}'
+                               f'{duration:g} s{late}'
                                + (f'; new neighbours {", ".join(new)}' if new else ''))
 
     def _assess(self):

@@ -39,10 +39,11 @@ every vehicle has done its step.
 
 import os
 
+from cfc_common.conversions import obstacles_of
 from cfc_common.lockstep import Acknowledger, declare_lockstep
 from cfc_common.markers import formation_markers
 from cfc_common.messages import (change_message, energy_message, obstacles_message,
-                                 obstacles_of, path_points, PLAIN, serialized)
+                                 path_points, PLAIN, serialized)
 from cfc_common.node_main import run_node
 from cfc_common.odometry_wire import odometry_of_cdr
 from cfc_common.qos import CHANGES_QOS, data_qos, LATCHED_QOS, MARKER_QOS
@@ -52,7 +53,7 @@ from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_ra
 from cfc_common.status import OK, StatusReporter, WARN
 from cfc_common.topics import (CHANGE_SERVICE, ENERGY_TOPIC, MARKERS_TOPIC, OBSTACLES_TOPIC,
                                odom_topic, path_topic, TRANSITION_TOPIC)
-from cfc_core.formation import formation_file, formation_text, load_formation
+from cfc_core.formation import formation_file, load_formation, load_formation_text
 from cfc_core.formation_change import time_text
 from cfc_core.monitor_core import MonitorCore
 from cfc_core.obstacles import load_obstacles
@@ -122,18 +123,12 @@ class MonitorNode(Node):
 
     def _on_change(self, request, response):
         """Serve /formation/change: check, accept (and hand out), or refuse with the reason."""
-        latest = self.core.latest_time
-        start = request.start_time if request.start_time > 0.0 else latest
         try:
-            if not self.lockstep and not self.core.tracks[self.formation.leader].known:
-                # in real time the stamps are the clock's: "now" is not known before it
-                raise ValueError('no state of the leader yet: the run has not started')
-            path = formation_file(request.formation, self.formations_folder)
-            target, text = load_formation(path), formation_text(path)
-            if start < latest:
-                raise ValueError(f'start_time {time_text(start)} s is before the latest '
-                                 f'instant, {time_text(latest)} s')
-            change = self.core.add_change(target, start, request.transition_time)
+            target, text = load_formation_text(
+                formation_file(request.formation, self.formations_folder))
+            change = self.core.request_change(target, request.start_time,
+                                              request.transition_time,
+                                              clock_stamps=not self.lockstep)
         except ValueError as error:
             response.accepted, response.message = False, str(error)
             self.get_logger().warning(f'refused a change to {request.formation!r}: {error}')
