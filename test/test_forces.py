@@ -65,6 +65,7 @@ def test_torsional_spring_restores_both_senses(sense, heading):
     r_i = r_j - 5.0 * rotate(u_d, sense * 0.3)  # the edge i->j turned by +-0.3 rad
     force, angle = torsional_spring_force(3.0, r_j - r_i, u_d)
     assert angle == pytest.approx(sense * 0.3)
+    assert np.linalg.norm(force) == pytest.approx(3.0 * 0.3 / 5.0)  # k_t |dtheta| / |L|
     moved = r_i + 1e-3 * force / np.linalg.norm(force)
     assert abs(torsional_angle(u_d, r_j - moved)) < abs(angle)
     assert abs(force @ (r_j - r_i)) < 1e-12  # no stretching component
@@ -88,7 +89,8 @@ def test_zero_length_edge_gives_zero_force_not_nan():
     zero = np.zeros(2)
     assert_allclose(linear_spring_force(1.0, zero, 5.0), zero)
     force, angle = torsional_spring_force(3.0, zero, np.array([1.0, 0.0]))
-    assert_allclose(force, zero) and angle == 0.0
+    assert_allclose(force, zero)
+    assert angle == 0.0
     assert_allclose(damper_force(1.0, zero, 1.0), zero)
     assert length_rate(zero, np.ones(2), -np.ones(2)) == 0.0
 
@@ -149,6 +151,25 @@ def two_body_dynamics(t, state, u, params):
     return np.concatenate([v1, v2, f1 / mass, f2 / mass])
 
 
+def relative_energy(t, k, c, rest, mass, stretch, rate):
+    """
+    The closed form of the pair's relative motion: ½ mu x'^2 + ½ k x^2 at the times ``t``.
+
+    Along the edge, x = |L| - DL obeys mu x'' + c x' + k x = 0 with the reduced mass
+    mu = m / 2 (the spring and the damper act on both bodies): an underdamped oscillator,
+    x = e^(-g t) (x0 cos(w t) + (v0 + g x0) / w sin(w t)), g = c / (2 mu),
+    w = sqrt(k / mu - g^2).
+    """
+    mu = 0.5 * mass
+    g = c / (2.0 * mu)
+    w = math.sqrt(k / mu - g ** 2)
+    a, b = stretch, (rate + g * stretch) / w
+    decay = np.exp(-g * t)
+    x = decay * (a * np.cos(w * t) + b * np.sin(w * t))
+    v = decay * ((b * w - g * a) * np.cos(w * t) - (a * w + g * b) * np.sin(w * t))
+    return 0.5 * mu * v ** 2 + 0.5 * k * x ** 2
+
+
 @pytest.mark.parametrize('damping', [0.0, 0.2, 1.0])
 def test_two_body_spring_damper_energy(damping):
     params = (1.0, damping, 5.0, 75.0)
@@ -160,12 +181,20 @@ def test_two_body_spring_damper_energy(damping):
         state = rk4_step(two_body_dynamics, k * 0.01, state, None, 0.01, params)
         energies.append(two_body_energy(state, 1.0, 5.0, 75.0))
     energies = np.array(energies)
+    # Only the relative motion is damped: the centre of mass keeps its velocity, -0.1 d,
+    # and so its kinetic energy, ½ (2 m) 0.1^2.
+    centre = 0.5 * (state[4:6] + state[6:8])
+    assert_allclose(centre, -0.1 * direction, atol=1e-12)
+    translation = 0.5 * 2 * 75.0 * 0.1 ** 2
+    relative = energies - translation
+    # Stretched 2 m, the edge closing at 0.4 m/s: the closed form at every step.
+    t = 0.01 * np.arange(energies.size)
+    expected = relative_energy(t, 1.0, damping, 5.0, 75.0, 2.0, -0.4)
+    assert expected[0] == pytest.approx(0.5 * 37.5 * 0.4 ** 2 + 0.5 * 2.0 ** 2)
+    assert_allclose(relative, expected, rtol=1e-6, atol=1e-9 * expected[0])
     if damping == 0.0:
         assert np.max(np.abs(energies / energies[0] - 1.0)) < 1e-6
     else:
         assert np.all(np.diff(energies) <= 1e-12)
-        # Only the relative motion is damped: the centre of mass keeps its kinetic energy.
-        centre = 0.5 * (state[4:6] + state[6:8])
-        translation = 0.5 * 2 * 75.0 * (centre @ centre)
-        relative = energies - translation
+        # The envelope e^(-c t / mu) after 120 s: 0.53 of it left at c = 0.2, 0.04 at 1.0.
         assert relative[-1] < (0.6 if damping < 1.0 else 0.05) * relative[0]
