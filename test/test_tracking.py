@@ -321,11 +321,38 @@ def test_leader_stops_at_the_last_waypoint(closed_loop):
     assert figures['final_arc_length'] >= path.length - 0.5
 
 
-def test_leader_run_times_fit_the_seed_experiments(closed_loop):
-    name, _, figures = closed_loop
-    expected = {'straight': (60.0, 90.0), 'racetrack': (90.0, 150.0),
-                'figure_eight': (0.0, 150.0)}[name]
-    assert expected[0] <= figures['time'] <= expected[1]
+def profile_time(path, limits):
+    """
+    The time the speed profile takes: its table's steps at constant acceleration each.
+
+    V^2 is linear in s between two points of the table (a ramp, a cruise or a stop), so
+    a step of ds takes exactly 2 ds / (V_a + V_b).
+    """
+    profile = SpeedProfile(path, limits, VEHICLE)
+    s, speed = profile.arc_lengths, profile.speeds
+    return float(np.sum(2.0 * np.diff(s) / (speed[1:] + speed[:-1])))
+
+
+def test_the_straight_profile_takes_the_closed_form_time():
+    # Ramp 0.2 -> 2.5 m/s at 0.3 m/s^2 (7.67 s, 10.35 m), stop 2.5 -> 0 at 0.3 m/s^2
+    # (8.33 s, 10.42 m), the rest of the 150 m at 2.5 m/s (51.69 s): 67.69 s.
+    limits = SpeedLimits(cruise_speed=CRUISE)
+    a, d, v0 = limits.max_acceleration, limits.max_deceleration, limits.start_speed
+    ramp, stop = (CRUISE ** 2 - v0 ** 2) / (2.0 * a), CRUISE ** 2 / (2.0 * d)
+    expected = (CRUISE - v0) / a + (150.0 - ramp - stop) / CRUISE + CRUISE / d
+    assert expected == pytest.approx(67.69, abs=0.01)
+    assert profile_time(trajectory('straight'), limits) == pytest.approx(expected, rel=1e-3)
+
+
+def test_leader_run_times_are_the_speed_profiles(closed_loop):
+    # The closed loop drives the profile: its run time is the profile's (straight 67.7 s,
+    # racetrack 137.9 s, figure eight 64.3 s) to within a few steps of lag at the start
+    # and the stop.
+    name, path, figures = closed_loop
+    expected = profile_time(path, SpeedLimits(cruise_speed=CRUISE))
+    assert figures['time'] == pytest.approx(expected, abs=0.5), name
+    if name == 'straight':
+        assert figures['time'] == pytest.approx(67.69, abs=0.5)
 
 
 def test_leader_controller_refuses_a_cruise_at_the_terminal_speed():
