@@ -53,12 +53,19 @@ def test_desired_speed_is_clamped_and_the_integral_does_not_wind_up():
         output = control.update(np.array([100.0, 0.0]), heading=0.0, speed=3.0, dt=DT)
         assert np.hypot(*output.desired_velocity) <= 3.0 + 1e-12
     assert output.velocity_saturated
+    assert output.desired_speed == pytest.approx(3.0)
+    # Conditional integration: k_p F alone was over the limit from the first step, so
+    # the integral never grew; without the force nothing is carried.
+    assert control.integral == (0.0, 0.0)
     output = control.update(np.zeros(2), heading=0.0, speed=3.0, dt=DT)
-    assert output.desired_speed <= 3.0 + 1e-12
-    # A reversed force brings it down at once: no stored excess to unwind.
+    assert output.desired_speed == 0.0
+    # A reversed force brings it down at once: no stored excess to unwind. After 1 s of
+    # -1 N: v_d = 0.7 (-1) + 0.25 (-1 N s) = -0.95 m/s, straight behind: speed 0.
     for _ in range(100):
         output = control.update(np.array([-1.0, 0.0]), heading=0.0, speed=3.0, dt=DT)
-    assert output.desired_speed < 3.0 - 0.25 * 1.0 * 0.9 - 0.7
+    assert control.integral == pytest.approx((-1.0, 0.0))
+    assert output.desired_velocity == pytest.approx((-0.95, 0.0))
+    assert output.desired_speed == 0.0
 
 
 @pytest.mark.parametrize('side', [1.0, -1.0])
@@ -66,7 +73,8 @@ def test_steering_turns_toward_a_lateral_force_and_is_clamped(side):
     control = controller()
     small = control.update(np.array([1.0, side * 0.1]), heading=0.0, speed=2.0, dt=DT)
     assert math.copysign(1.0, small.steering_angle) == side
-    assert small.steering_angle == pytest.approx(side * math.atan2(0.1, 1.0), rel=1e-3)
+    # v_d = (k_p + k_i dt) F points along F; k_h = 1.
+    assert small.steering_angle == pytest.approx(side * math.atan2(0.1, 1.0), rel=1e-12)
     big = controller().update(np.array([0.0, side * 5.0]), heading=0.0, speed=2.0, dt=DT)
     assert big.steering_angle == pytest.approx(side * VEHICLE.max_steering_angle)
     assert big.steering_saturated
@@ -77,15 +85,17 @@ def test_no_lateral_windup_while_steering_is_saturated():
     for _ in range(500):
         output = control.update(np.array([0.2, 3.0]), heading=0.0, speed=2.0, dt=DT)
     assert output.steering_saturated
-    # The integral grew along the heading only.
-    assert control.integral[1] == pytest.approx(0.0, abs=3.0 * DT)
+    # The integral grew along the heading only, after the first step (the steering was not
+    # yet at its limit then): 3 N for one step sideways.
+    assert control.integral[1] == pytest.approx(3.0 * DT, rel=1e-12)
     assert control.integral[0] == pytest.approx(0.2 * 5.0, rel=1e-6)
 
 
 def test_force_behind_a_moving_vehicle_means_slow_down_not_turn_around():
     output = controller().update(np.array([-2.0, 0.0]), heading=0.0, speed=2.0, dt=DT)
     assert output.desired_speed == 0.0
-    assert output.throttle_force < 0.0
+    # The speed loop asks 150 N s/m (0 - 2 m/s), clamped to the brake's -50 N.
+    assert output.throttle_force == -VEHICLE.max_throttle_force
 
 
 def test_no_steering_chatter_when_the_force_is_near_zero():
@@ -152,9 +162,16 @@ def test_three_robot_wedge_on_a_straight_line_holds_formation(damping):
     separation = min_separation(run, formation)
     print(f'wedge3 straight, damping={damping}: RMS free-length error after 30 s '
           f'{rms:.4f} m, min separation {separation:.2f} m')
-    assert abs(errors[0]).max() > 0.3  # it did start out of formation
-    assert rms <= 0.10
-    assert separation >= 1.0
+    # It did start out of formation: f1 at (-3.930, 2.2), f2 at (-4.830, -2.2), the
+    # leader at the origin; DL the lengths of the file's places, (-4.330127, +-2.5).
+    f1, f2 = (-4.330127 + 0.4, 2.5 - 0.3), (-4.330127 - 0.5, -2.5 + 0.3)
+    to_leader = math.hypot(4.330127, 2.5)
+    expected = [to_leader - math.hypot(*f1), to_leader - math.hypot(*f2),
+                5.0 - math.dist(f1, f2)]
+    assert expected == pytest.approx([0.496, -0.308, 0.509], abs=1e-3)
+    assert errors[0] == pytest.approx(expected, abs=1e-9)
+    assert rms <= 0.02  # about 0.005 m either way
+    assert separation >= 4.0  # the closest pair starts 4.49 m apart, its place is 5 m
     for name in formation.followers:
         assert run.array(name)[-1, 3] == pytest.approx(2.5, abs=0.05)
 
