@@ -97,6 +97,10 @@ def test_friction_alone_decays_speed_exponentially():
 def test_full_throttle_reaches_terminal_speed():
     states = run(model.make_state(), 60.0, DEFAULT, 1e6, 0.0)  # clamped to 50 N
     assert states[-1, model.SPEED] == pytest.approx(50.0 / (0.2 * 75.0), rel=1e-4)
+    # m V' = f - k_d m V from rest: V = f / (k_d m) (1 - e^(-k_d t)) all the way.
+    t = np.arange(len(states)) * DT
+    assert_allclose(states[:, model.SPEED], 50.0 / 15.0 * (1.0 - np.exp(-0.2 * t)),
+                    rtol=1e-6, atol=1e-9)
     assert np.all(np.diff(states[:, model.SPEED]) >= 0.0)
     # It is a straight line along x.
     assert np.max(np.abs(states[:, model.Y])) == 0.0
@@ -114,6 +118,19 @@ def test_braking_stops_and_never_reverses():
     assert np.min(speeds) >= 0.0
     assert speeds[-1] == 0.0
     stopped = int(np.argmax(speeds == 0.0))
+    # m V' = -f - k_d m V: V = (V0 + f / (k_d m)) e^(-k_d t) - f / (k_d m), zero at
+    # t* = ln(1 + k_d m V0 / f) / k_d = 5 ln 1.9 = 3.209 s after
+    # (V0 + f / (k_d m)) (1 - e^(-k_d t*)) / k_d - f t* / (k_d m) = 4.302 m.
+    terminal = 50.0 / (0.2 * 75.0)
+    t_stop = math.log(1.0 + 3.0 / terminal) / 0.2
+    assert t_stop == pytest.approx(3.209, abs=1e-3)
+    assert stopped == math.ceil(t_stop / DT)  # the first step that would reverse
+    moving = np.arange(stopped) * DT
+    assert_allclose(speeds[:stopped], (3.0 + terminal) * np.exp(-0.2 * moving) - terminal,
+                    rtol=1e-6, atol=1e-9)
+    distance = (3.0 + terminal) * (1.0 - math.exp(-0.2 * t_stop)) / 0.2 - terminal * t_stop
+    assert distance == pytest.approx(4.302, abs=1e-3)
+    assert states[-1, model.X] == pytest.approx(distance, abs=1e-3)
     # Once at rest it stays where it stopped: no creeping backwards under the brake.
     assert np.all(np.diff(states[:, model.X]) >= 0.0)
     assert np.ptp(states[stopped:, model.X]) == 0.0
@@ -122,8 +139,14 @@ def test_braking_stops_and_never_reverses():
 def test_reverse_when_enabled():
     reverse = dataclasses.replace(DEFAULT, allow_reverse=True)
     states = run(model.make_state(), 10.0, reverse, -50.0, 0.0)
-    assert states[-1, model.SPEED] < -1.0
-    assert states[-1, model.X] < 0.0
+    # Friction opposes the motion backwards too: V = -f / (k_d m) (1 - e^(-k_d t)) and
+    # x = -f / (k_d m) (t - (1 - e^(-k_d t)) / k_d): -2.882 m/s and -18.92 m after 10 s.
+    terminal = 50.0 / (0.2 * 75.0)
+    assert states[-1, model.SPEED] == pytest.approx(-terminal * (1.0 - math.exp(-2.0)),
+                                                    rel=1e-6)
+    assert states[-1, model.X] == pytest.approx(
+        -terminal * (10.0 - (1.0 - math.exp(-2.0)) / 0.2), rel=1e-6)
+    assert states[-1, model.X] == pytest.approx(-18.92, abs=0.01)
 
 
 def test_steering_follows_a_step_at_exactly_the_rate_limit():
