@@ -260,3 +260,63 @@ def test_cpu_share_and_stamps_from_raw_messages():
     message = PoseStamped()
     message.header.stamp.sec, message.header.stamp.nanosec = 7, 30_000_000
     assert header_stamp(serialize_message(message)) == 7_030_000_000
+
+
+# -- a command whose publisher the graph does not name yet ----------------------------------
+
+def test_a_command_from_a_publisher_not_named_yet_is_held_then_obeyed(ros_domain):
+    """
+    Discovery tells a publisher before its node's name; the vehicle holds its command.
+
+    Refusing it (as an intruder's) stalled lockstep runs on a busy machine at their first
+    step: the step waits for exactly that command, which its follower sends once.
+    """
+    from types import SimpleNamespace
+
+    from cfc_common.qos import data_qos
+    from cfc_common.topics import UNKNOWN_NAME
+    from cfc_msgs.msg import VehicleCommand
+    from cfc_vehicle_sim.vehicle_node import VehicleSimNode
+    from helpers.ros_harness import Harness
+    from nav_msgs.msg import Odometry
+    from rclpy.parameter import Parameter
+
+    h = Harness(ros_domain)
+    try:
+        vehicle = h.add(VehicleSimNode(context=h.context, namespace='f1', parameter_overrides=[
+            Parameter('lockstep', value=True), Parameter('controller', value='/f1/follower')]))
+        graph = {'names': [(UNKNOWN_NAME, '_NODE_NAMESPACE_UNKNOWN_')]}
+        vehicle.count_publishers = lambda topic: len(graph['names'])
+        vehicle.get_publishers_info_by_topic = lambda topic: [
+            SimpleNamespace(node_name=name, node_namespace=namespace)
+            for name, namespace in graph['names']]
+        odometry = h.collect(Odometry, '/f1/odom')
+        h.set_clock(0)
+        h.spin_until(lambda: len(odometry) == 1, timeout=30.0)  # the first step, at rest
+        command = VehicleCommand(throttle_force=40.0, steering_angle=0.1)
+        command.header.stamp = h.stamp()  # the command answering the state of 0 s
+        commands = h.probe.create_publisher(VehicleCommand, '/f1/command', data_qos(True))
+        h.set_clock(10_000_000)
+        h.spin_until(lambda: commands.get_subscription_count() == 1, timeout=30.0)
+        commands.publish(command)
+        h.spin_until(lambda: vehicle.held is not None, timeout=30.0)
+        h.spin_for(0.2)  # four retries while the name is unknown: still held
+        assert vehicle.held is not None and vehicle.rejected_commands == 0
+        assert len(odometry) == 1 and vehicle.core.command_ns is None
+        assert vehicle._lockstep_wait().startswith('the graph to name the publisher')
+        graph['names'] = [('follower', '/f1')]  # the graph learns the name: obeyed
+        h.spin_until(lambda: len(odometry) == 2, timeout=30.0)
+        assert vehicle.held is None and vehicle.rejected_commands == 0
+        assert vehicle.core.command == (40.0, 0.1) and vehicle.core.command_ns == 0
+        stamp = odometry[1].header.stamp
+        assert (stamp.sec, stamp.nanosec) == (0, 10_000_000)
+        assert vehicle._lockstep_wait() == ''
+        # A named intruder beside it: the next command is refused and counted, not held.
+        graph['names'] = [('follower', '/f1'), ('rogue', '/')]
+        vehicle.publishers_seen = None
+        command.header.stamp.nanosec = 10_000_000
+        commands.publish(command)
+        h.spin_until(lambda: vehicle.rejected_commands == 1, timeout=30.0)
+        assert vehicle.held is None and vehicle.intruders == ('/rogue',)
+    finally:
+        h.close()

@@ -25,8 +25,12 @@ rclpy gives no publisher id with a message, so the vehicle watches who publishes
 command topic (the graph's publisher info, looked up again whenever their number
 changes): while any other node (or a second one of that name) publishes there, every
 command is ignored and counted and an ERROR is logged naming the intruder; the command
-timeout then brakes the vehicle to rest. An empty ``controller`` obeys anyone (a vehicle
-plugged into another stack).
+timeout then brakes the vehicle to rest. A publisher whose node the graph does not
+name yet (discovery learns an endpoint before its node's name; on a busy machine
+seconds before) is neither obeyed nor refused: its latest command is held and judged
+again every 50 ms of wall time. (Refusing it made a lockstep run on a loaded machine
+stall at its first step: the step waits for exactly that command, sent once.) An
+empty ``controller`` obeys anyone (a vehicle plugged into another stack).
 
 An adapter around `cfc_core.vehicle_core.VehicleCore`: the command callback stores, a
 step advances the core to the node's time, the node publishes the core's sample. Time
@@ -59,11 +63,13 @@ from cfc_core.parameters import VehicleParameters
 from cfc_core.vehicle_core import COMMAND_TIMEOUT, MAX_CATCH_UP_STEPS, VehicleCore
 from cfc_msgs.msg import VehicleCommand, VehicleState
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock as WallClock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from tf2_msgs.msg import TFMessage
 
 NODE_NAME = 'vehicle_sim'
+HOLD_RETRY_PERIOD = 0.05  # [s, wall] between looks at a held command's publishers
 
 
 class VehicleSimNode(Node):
@@ -89,6 +95,7 @@ class VehicleSimNode(Node):
         self.intruders = ()
         self.unnamed = False  # a publisher whose node's name the graph does not know yet
         self.rejected_commands = 0
+        self.held = None  # (received ns, message): a command whose publisher is not named yet
         self.core = VehicleCore(
             params,
             x=declare_value(self, 'initial_x', 0.0, 'Initial x of the rear axle [m], map.'),
@@ -112,6 +119,11 @@ class VehicleSimNode(Node):
         else:
             self.pending = None  # [ns] of a /clock step waiting for its command
             self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, CLOCK_QOS)
+        # A command held while the graph does not name its publisher yet is judged again
+        # on this wall-clock timer (in lockstep no other callback might come: the step
+        # waits for that very command).
+        self.create_timer(HOLD_RETRY_PERIOD, self._retry_held,
+                          clock=WallClock(clock_type=ClockType.STEADY_TIME))
         self.status = StatusReporter(self, self.name, self._assess)
         self.get_logger().info(
             f'simulating {self.name} at {update_rate:g} Hz, '
@@ -124,6 +136,8 @@ class VehicleSimNode(Node):
                   'dropped commands': core.dropped_commands,
                   'ignored commands': self.rejected_commands,
                   'controller': self.controller or '(anyone)'}
+        if self.lockstep:
+            values['lockstep waits for'] = self._lockstep_wait()
         if self.intruders:
             return (ERROR, f'ignoring every command: {", ".join(self.intruders)} also '
                            f'publish on {self.command_topic}', values)
@@ -133,8 +147,24 @@ class VehicleSimNode(Node):
             return WARN, f'dropped {core.dropped_commands} non-finite commands', values
         return OK, 'following its commands', values
 
+    def _lockstep_wait(self):
+        """Return what the vehicle's next lockstep step waits for ('' when nothing)."""
+        if self.pending is None:
+            return ''
+        if self.held is not None:
+            return (f'the graph to name the publisher of its command of '
+                    f'{self.core.t_ns * 1e-9:.2f} s on {self.command_topic}')
+        return (f'its command of {self.core.t_ns * 1e-9:.2f} s on {self.command_topic} '
+                f'(for the step to {self.pending * 1e-9:.2f} s)')
+
     def _authorised(self):
-        """Return whether only the assigned controller publishes commands to this vehicle."""
+        """
+        Return whether only the assigned controller publishes commands to this vehicle.
+
+        None while a publisher's node is not named on the graph yet (discovery tells a
+        publisher before the name of its node, and on a busy machine that takes a
+        while): its command is held, not obeyed and not refused, until the graph says.
+        """
         if not self.controller:
             return True
         count = self.count_publishers(self.command_topic)
@@ -144,7 +174,9 @@ class VehicleSimNode(Node):
             self.publishers_seen = count
             publishers = self.get_publishers_info_by_topic(self.command_topic)
             self.unnamed = any(info.node_name == UNKNOWN_NAME for info in publishers)
-            intruders = command_intruders(publishers, self.controller)
+            # An unnamed publisher is judged once it is named.
+            intruders = tuple(intruder for intruder in command_intruders(
+                publishers, self.controller) if UNKNOWN_NAME not in intruder)
             before, self.intruders = self.intruders, intruders
             if intruders and intruders != before:
                 self.get_logger().error(
@@ -153,11 +185,30 @@ class VehicleSimNode(Node):
             elif before and not intruders:
                 self.get_logger().info(f'{", ".join(before)} left {self.command_topic}: '
                                        f'obeying {self.controller} again')
-        return not self.intruders
+        if self.intruders:
+            return False
+        return None if self.unnamed else True
 
     def _on_command(self, message):
         self.status.heard()
-        if not self._authorised():
+        received = self.get_clock().now().nanoseconds
+        self._judge(received, message)
+
+    def _retry_held(self):
+        if self.held is not None:
+            self._judge(*self.held)
+
+    def _judge(self, received_ns, message):
+        """Obey, hold or ignore one command, as its publishers allow."""
+        authorised = self._authorised()
+        if authorised is None:
+            if self.held is None:
+                self.get_logger().info(f'holding a command until the graph names every '
+                                       f'publisher of {self.command_topic}')
+            self.held = (received_ns, message)  # the latest one
+            return
+        self.held = None
+        if not authorised:
             self.rejected_commands += 1
             self.get_logger().error(
                 f'ignored a command: {", ".join(self.intruders)} also publish on '
@@ -165,8 +216,7 @@ class VehicleSimNode(Node):
                 throttle_duration_sec=1.0)
             return
         # In lockstep the command's own stamp is its time: no race with /clock.
-        t_ns = (stamp_to_ns(message.header.stamp) if self.lockstep
-                else self.get_clock().now().nanoseconds)
+        t_ns = stamp_to_ns(message.header.stamp) if self.lockstep else received_ns
         if not self.core.take_command(t_ns, message.throttle_force, message.steering_angle):
             self.get_logger().warning(
                 f'dropped a command with a non-finite field '
