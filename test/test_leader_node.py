@@ -26,7 +26,7 @@ def leader_harness(domain, diagnostics_rate):
     h.odom_pub = h.probe.create_publisher(Odometry, '/leader/odom', 10)
     h.start = h.probe.create_client(Trigger, '/leader/start')
     h.spin_until(lambda: h.probe.count_subscribers('/leader/odom') > 0
-                 and h.start.service_is_ready())
+                 and h.start.service_is_ready(), timeout=30.0)  # discovery takes seconds
     return h
 
 
@@ -73,9 +73,14 @@ def test_holds_at_rest_until_started_then_drives(harness):
     assert future.result().success
     send_odom(harness)
     command = send_odom(harness)
-    assert command.throttle_force > 0.0
+    # At rest at the start: V_d = 0.2 m/s (the ramp's start speed), a_d = 0.3 m/s^2, so
+    # k_d m V_d + m a_d + k_p (V_d - 0) = 3 + 22.5 + 30 N, clamped to the full 50 N; the
+    # path straight ahead: no steering.
+    assert command.throttle_force == 50.0
+    assert command.steering_angle == 0.0
     progress = harness.progress[-1]
     assert progress.path_length == pytest.approx(150.0)
+    assert progress.fraction == 0.0
     assert progress.header.stamp == command.header.stamp
 
 
