@@ -320,3 +320,37 @@ def test_a_command_from_a_publisher_not_named_yet_is_held_then_obeyed(ros_domain
         assert vehicle.held is None and vehicle.intruders == ('/rogue',)
     finally:
         h.close()
+
+
+def test_a_waiting_clock_and_vehicle_say_on_diagnostics_what_they_wait_for(ros_domain):
+    """What a stalled run's run.json quotes (`Run._on_diagnostics`): who lacks what."""
+    from cfc_bringup.lockstep_clock import LockstepClock
+    from cfc_bringup.runner import Run
+    from diagnostic_msgs.msg import DiagnosticArray
+    from helpers.ros_harness import Harness
+    from rclpy.parameter import Parameter
+    from std_srvs.srv import Trigger
+
+    h = Harness(ros_domain)
+    try:
+        h.add(LockstepClock(context=h.context, parameter_overrides=[
+            Parameter('participants', value=['/formation_monitor']),
+            Parameter('resend_period', value=0.05)]))
+        reports = h.collect(DiagnosticArray, '/diagnostics')
+        start = h.probe.create_client(Trigger, '/lockstep_clock/start')
+        h.spin_until(start.service_is_ready, timeout=30.0)
+        future = start.call_async(Trigger.Request())
+        h.spin_until(future.done, timeout=30.0)
+        run = Run.__new__(Run)  # only its diagnostics bookkeeping
+        run.stall = {}
+
+        def waits():
+            for message in reports:
+                run._on_diagnostics(message)
+            reports.clear()
+            return run.stall
+
+        h.spin_until(lambda: waits().get('/lockstep_clock') == '/formation_monitor',
+                     timeout=30.0)
+    finally:
+        h.close()

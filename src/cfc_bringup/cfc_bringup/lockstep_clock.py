@@ -38,8 +38,10 @@ and, in lockstep, the data topics are transient-local (`cfc_common.qos.data_qos`
 late subscriber still gets it, and while the step is not acknowledged the clock
 republishes it every ``resend_period`` of wall time (a vehicle that already did that
 step ignores it). Without these, about one run in five stalled at its first step on a
-loaded machine. The clock names the missing participants in its log every 10 s; the
-orchestrator gives up after 30 s without progress.
+loaded machine. The clock names the missing participants in its log every 10 s and on
+``/diagnostics`` (key ``lockstep waits for``, as every vehicle says what its step waits
+for); the orchestrator gives up after 30 s without progress and writes what each node
+said it waited for into ``run.json`` (``stall``).
 """
 
 import sys
@@ -50,6 +52,7 @@ from cfc_common.lockstep import ACK_QOS, ACK_TOPIC, CLOCK_QOS, STEP
 from cfc_common.messages import clock_message, PLAIN, serialized
 from cfc_common.node_main import run_node
 from cfc_common.ros_parameters import declare_value
+from cfc_common.status import OK, StatusReporter, WAITS_KEY, WARN
 from cfc_common.topics import CLOCK_TOPIC
 from cfc_core.step_barrier import StepBarrier
 from cfc_msgs.msg import StepAck
@@ -98,8 +101,22 @@ class LockstepClock(Node):
         self.create_subscription(StepAck, ACK_TOPIC, self._on_ack, ACK_QOS)
         self.create_service(Trigger, '~/start', self._on_start)
         self.create_timer(min(self.resend_period, 1.0) / 2.0, self._watch, clock=self.wall)
+        self.status = StatusReporter(self, '', self._assess)
         self.get_logger().info(
             f'lockstep over {len(participants)} nodes, step {step:g} s; waiting for start')
+
+    def _assess(self):
+        """Return the clock's level, message and key values for /diagnostics."""
+        waiting = self.barrier.missing() + self.barrier.lagging_behind()
+        values = {'step [s]': f'{self.barrier.now_ns * 1e-9:.2f}',
+                  WAITS_KEY: ', '.join(waiting) if self.running is True else ''}
+        if self.running is not True:
+            return OK, 'ended' if self.running else 'waiting for start', values
+        stalled = time.monotonic() - self.last_progress
+        if stalled >= self.resend_period:
+            return (WARN, f'step at {self.barrier.now_ns * 1e-9:.2f} s waits for '
+                          f'{", ".join(waiting)} ({stalled:.0f} s)', values)
+        return OK, 'stepping', values
 
     def _publish(self):
         self.clock_pub.publish(serialized(clock_message(self.barrier.now_ns, PLAIN)))
@@ -115,7 +132,7 @@ class LockstepClock(Node):
 
     def _on_ack(self, message):
         self.barrier.acknowledge(message.node, stamp_to_ns(message.stamp))
-        if self.running and self.barrier.complete():
+        if self.running is True and self.barrier.complete():
             if self.end_time and self.barrier.now_ns + self.barrier.step_ns \
                     > int(round(self.end_time * 1e9)):
                 if self.running != 'ended':
@@ -124,6 +141,7 @@ class LockstepClock(Node):
                 return
             self.barrier.advance()
             self.last_progress = time.monotonic()
+            self.status.step()
             self._publish()
 
     def _watch(self):

@@ -36,7 +36,7 @@ import time
 
 from cfc_common.conversions import stamp_to_seconds
 from cfc_common.lockstep import ACK_TOPIC, START_SERVICE
-from cfc_common.status import CHANGES_KEY, DIAGNOSTICS_TOPIC, PERIOD
+from cfc_common.status import CHANGES_KEY, DIAGNOSTICS_TOPIC, PERIOD, WAITS_KEY
 from cfc_common.topics import (CHANGE_SERVICE, CLOCK_TOPIC, command_intruders,
                                command_topic, controller_node, ENERGY_TOPIC, OBSTACLES_TOPIC,
                                odom_topic, path_topic, progress_topic, run_topics,
@@ -177,6 +177,7 @@ class Run:
         self.energy = None
         self._interrupted = False
         self.intruders = {}  # command topic -> the other nodes seen publishing on it
+        self.stall = {}  # lockstep: node -> what it said its step waits for (/diagnostics)
         self._last_watch = 0.0
         self.shm_files = {}
         self.memory = {}
@@ -491,6 +492,16 @@ class Run:
         finally:
             self.node.destroy_subscription(subscription)
 
+    def _on_diagnostics(self, message):
+        """Keep what each node said its lockstep step waits for (the stall report)."""
+        for status in message.status:
+            for pair in status.values:
+                if pair.key == WAITS_KEY:
+                    if pair.value:
+                        self.stall[status.name] = pair.value
+                    else:
+                        self.stall.pop(status.name, None)
+
     def _note_time(self, stamp):
         # The simulated time shown and limited: from the first stamp seen, progress (a
         # diagnostic, at diagnostics_rate) or energy (every step).
@@ -518,8 +529,12 @@ class Run:
                     last_advance = (time.monotonic(), self.sim_time)
                 elif self.clock is not None and \
                         time.monotonic() - last_advance[0] > STALL_TIMEOUT:
+                    waits = '; '.join(f'{name} waits for {what}'
+                                      for name, what in sorted(self.stall.items()))
                     raise RuntimeError(f'lockstep stalled at {self.sim_time:.2f} s for '
-                                       f'{STALL_TIMEOUT:g} s (log: {self.clock.log_path})')
+                                       f'{STALL_TIMEOUT:g} s: '
+                                       f'{waits or "no node said what it waits for"} '
+                                       f'(log: {self.clock.log_path})')
                 self._sample()
                 self._watch_commands()
                 display.show(self.sim_time, self.progress.fraction if self.progress else 0.0,
@@ -612,6 +627,9 @@ class Run:
                                           self._on_progress, 10)
             self.node.create_subscription(FormationEnergy, ENERGY_TOPIC,
                                           self._on_energy, 10)
+            if self.clock is not None:
+                self.node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                              self._on_diagnostics, 100)
             self.start_client = self.node.create_client(Trigger, start_service(leader))
             self.clock_client = self.node.create_client(Trigger, START_SERVICE)
             self.change_client = self.node.create_client(ChangeFormation, CHANGE_SERVICE)
@@ -671,6 +689,7 @@ class Run:
                   'nodes': {p.name: {'pid': p.pid, 'stopped': stopped.get(p.name)}
                             for p in self.processes},
                   'failures': self.failures, 'intruders': self.intruders,
+                  'stall': self.stall if self.status == 'failed' else {},
                   'shutdown_time': round(self.shutdown_time, 3),
                   'removed_shared_memory': self.removed_shm,
                   'memory': self.memory, 'cpu': self.cpu,

@@ -56,7 +56,7 @@ from cfc_common.odometry_wire import OdometryWriter
 from cfc_common.qos import data_qos
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
                                        declare_tf_rate, declare_value)
-from cfc_common.status import ERROR, OK, StatusReporter, WARN
+from cfc_common.status import ERROR, OK, StatusReporter, WAITS_KEY, WARN
 from cfc_common.topics import (CLOCK_TOPIC, command_intruders, command_topic, odom_topic,
                                TF_TOPIC, UNKNOWN_NAME, vehicle_state_topic)
 from cfc_core.parameters import VehicleParameters
@@ -137,7 +137,7 @@ class VehicleSimNode(Node):
                   'ignored commands': self.rejected_commands,
                   'controller': self.controller or '(anyone)'}
         if self.lockstep:
-            values['lockstep waits for'] = self._lockstep_wait()
+            values[WAITS_KEY] = self._lockstep_wait()
         if self.intruders:
             return (ERROR, f'ignoring every command: {", ".join(self.intruders)} also '
                            f'publish on {self.command_topic}', values)
