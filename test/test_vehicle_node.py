@@ -3,7 +3,6 @@
 import math
 import os
 import subprocess
-import time
 
 from cfc_core import model
 from cfc_core.parameters import VehicleParameters
@@ -35,7 +34,8 @@ class SimHarness(Harness):
         self.states = self.collect(VehicleState, '/f1/vehicle_state')
         self.odoms = self.collect(Odometry, '/f1/odom')
         self.spin_until(lambda: self.probe.count_subscribers('/f1/command') > 0
-                        and self.vehicle.count_subscribers('/f1/vehicle_state') > 0)
+                        and self.vehicle.count_subscribers('/f1/vehicle_state') > 0,
+                        timeout=30.0)  # discovery takes seconds on a loaded machine
         self.advance(1)  # the first tick publishes the initial state
 
     def advance(self, steps=1):
@@ -91,7 +91,8 @@ def test_no_command_for_the_timeout_brakes_to_rest(sim):
         sim.send(50.0, 0.0)
         sim.advance()
     moving = sim.states[-1].speed
-    assert moving > 1.0
+    # 2 s of 50 N from rest: V = f / (k_d m) (1 - e^(-k_d t)) = 1.099 m/s.
+    assert moving == pytest.approx(50.0 / 15.0 * (1.0 - math.exp(-0.2 * 2.0)), rel=1e-6)
     # The last command is now one step old; 19 more make it exactly 0.2 s old.
     sim.advance(19)
     assert not sim.states[-1].command_timed_out
@@ -175,15 +176,19 @@ def test_executable_refuses_bad_parameters_with_one_line_and_exit_2(ros_domain, 
 def test_executable_shuts_down_cleanly_on_signals(ros_domain, signal_name):
     import signal
     executable = os.path.join(TOP, '.venv', 'bin', 'vehicle_sim')
+    harness = Harness(ros_domain)
+    odoms = harness.collect(Odometry, '/f9/odom')
     process = subprocess.Popen([executable, '--ros-args', '-r', '__ns:=/f9'],
                                env=ros_domain.env(), stderr=subprocess.PIPE, text=True)
     try:
-        # The start-up log line says the node is up and spinning.
+        # The start-up log line says the node is built; its odometry (100 Hz on the wall
+        # clock) that it spins.
         assert 'simulating f9' in process.stderr.readline()
-        time.sleep(0.3)
+        harness.spin_until(lambda: odoms, timeout=30.0)
         process.send_signal(getattr(signal, signal_name))
         assert process.wait(timeout=10) == 0
     finally:
         if process.poll() is None:
             process.kill()
             process.wait()
+        harness.close()
