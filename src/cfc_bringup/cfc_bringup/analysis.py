@@ -18,6 +18,7 @@ is needed to analyse one.
 from dataclasses import dataclass, field
 import math
 from pathlib import Path
+import struct
 
 from cfc_common.conversions import obstacles_of, quaternion_to_yaw, stamp_to_seconds
 from cfc_common.topics import ENERGY_TOPIC, OBSTACLES_TOPIC, TRANSITION_TOPIC
@@ -26,10 +27,14 @@ from cfc_core.energy import orientation_error
 from cfc_core.formation import Formation, load_formation
 from cfc_core.obstacles import body_clearance, obstacles_document
 from cfc_core.parameters import VehicleParameters
+from mcap.exceptions import McapError
 import numpy as np
-from rosbags.highlevel import AnyReader
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.rosbag2 import ReaderError
 import yaml
+from zstandard import ZstdError
 
+from .bag import BagError, check_bag
 from .settling import (cruise_window, detrended, first_holding, SETTLING_BAND, SETTLING_HOLD,
                        SHAPE_TOLERANCE)
 
@@ -63,7 +68,24 @@ class RunData:
 
 
 def read_run(bag_folder):
-    """Decode the states, energy, progress and path of the bag in ``bag_folder``."""
+    """
+    Decode the states, energy, progress and path of the bag in ``bag_folder``.
+
+    A folder that is not a complete, readable bag raises `bag.BagError` (one line).
+    """
+    check_bag(bag_folder)
+    try:
+        return _read_run(bag_folder)
+    except _UNREADABLE as error:
+        raise BagError(f'{bag_folder}: unreadable ({type(error).__name__}: '
+                       f'{" ".join(str(error).split())})') from error
+
+
+# What the readers raise on a bag whose summary is sound but whose data is not.
+_UNREADABLE = (AnyReaderError, ReaderError, McapError, EOFError, struct.error, ZstdError)
+
+
+def _read_run(bag_folder):
     data = RunData()
     odometry, old_poses, energy, progress = {}, {}, [], []
     with AnyReader([Path(bag_folder)]) as reader:
@@ -89,7 +111,10 @@ def read_run(bag_folder):
                                    e.free_length_error, e.potential_energy, e.desired_length)
                                 for e in message.edges}))
             elif connection.topic == OBSTACLES_TOPIC:
-                data.obstacles = obstacles_of(message)
+                try:
+                    data.obstacles = obstacles_of(message)
+                except ValueError:
+                    pass  # dropped, as the nodes drop it: the last good obstacles hold
             elif connection.topic == TRANSITION_TOPIC:
                 data.changes.append((t, t + message.transition_time, message.formation))
             elif parts[1] == 'odom':

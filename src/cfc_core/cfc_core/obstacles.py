@@ -29,6 +29,11 @@ An obstacles file (YAML), or an experiment's ``obstacles`` key, holds::
 
     obstacles:                       # map frame [m]
       - {x: 60.0, y: 3.4, radius: 1.0}
+
+One rule says what an obstacle may be, `obstacle`: x and y finite and within
+``MAX_COORDINATE`` of the origin (`cfc_core.pose_track`, the same bound as a vehicle's
+state), the radius finite, > 0 and at most that. The start-up check (`build_obstacles`)
+and the live one (``/obstacles``, `cfc_common.conversions.obstacles_of`) both apply it.
 """
 
 from dataclasses import asdict, dataclass, field
@@ -36,6 +41,7 @@ import math
 from typing import NamedTuple
 
 from .parameters import check_ranges, described
+from .pose_track import MAX_COORDINATE, plausible_coordinate
 from .yaml_io import check_keys, load_yaml
 
 _OBSTACLE_KEYS = {'x', 'y', 'radius'}
@@ -164,13 +170,26 @@ def repulsion(obstacles, x, y, yaw, vehicle, parameters):
     return tuple(forces)
 
 
-def _finite(value, where, positive=False):
+def _checked(value, where, positive=False):
     if isinstance(value, bool) or not isinstance(value, (int, float)) \
             or not math.isfinite(value):
         raise ValueError(f'{where} must be a finite number, not {value!r}')
     if positive and value <= 0.0:
         raise ValueError(f'{where} must be > 0, not {value!r}')
+    if not plausible_coordinate(value):
+        raise ValueError(f'{where} must be within +-{MAX_COORDINATE:g} m, not {value!r}')
     return float(value)
+
+
+def obstacle(x, y, radius, where):
+    """
+    Return the `Obstacle` (x, y, radius), or raise ValueError of one line naming its field.
+
+    The one rule of an obstacle (module docstring), at start and live: ``where`` names
+    the entry (``file.yaml: obstacles[2]``, ``/obstacles: obstacles[1]``).
+    """
+    return Obstacle(_checked(x, f'{where}.x'), _checked(y, f'{where}.y'),
+                    _checked(radius, f'{where}.radius', positive=True))
 
 
 def build_obstacles(entries, source):
@@ -188,9 +207,7 @@ def build_obstacles(entries, source):
         for key in _OBSTACLE_KEYS:
             if key not in entry:
                 raise ValueError(f'{where}: missing key {key!r}')
-        obstacles.append(Obstacle(_finite(entry['x'], f'{where}.x'),
-                                  _finite(entry['y'], f'{where}.y'),
-                                  _finite(entry['radius'], f'{where}.radius', positive=True)))
+        obstacles.append(obstacle(entry['x'], entry['y'], entry['radius'], where))
     return tuple(obstacles)
 
 

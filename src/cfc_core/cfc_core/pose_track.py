@@ -22,6 +22,11 @@ MAX_EXTRAPOLATION = 0.1
 MAX_COORDINATE = 1e6
 
 
+def plausible_coordinate(value):
+    """Return whether ``value`` [m] is finite and within MAX_COORDINATE of the origin."""
+    return math.isfinite(value) and abs(value) <= MAX_COORDINATE
+
+
 class PoseTrack:
     """
     Position [m], heading [rad] and velocity [m/s] of one vehicle, world frame.
@@ -48,9 +53,8 @@ class PoseTrack:
         coordinate beyond MAX_COORDINATE. An older stamp than the latest (a repeat)
         replaces the state but not the stamp.
         """
-        if not (math.isfinite(stamp) and math.isfinite(x) and math.isfinite(y)
-                and math.isfinite(heading) and math.isfinite(speed)) \
-                or abs(x) > MAX_COORDINATE or abs(y) > MAX_COORDINATE:
+        if not (math.isfinite(stamp) and plausible_coordinate(x) and plausible_coordinate(y)
+                and math.isfinite(heading) and math.isfinite(speed)):
             return False
         if self.stamp is not None and stamp > self.stamp:
             self.earlier = (self.stamp, self.position, self.heading, self.velocity)

@@ -32,13 +32,20 @@ formation change from ``/formation/transition`` (accepted by the monitor's
 ``/formation/change``) goes to the core's schedule; new neighbours are subscribed to at
 once.
 
+Anyone on the domain can publish on these topics. A message with a non-finite or
+out-of-range field (an obstacle's radius not finite or not > 0, a non-finite position, a
+change that is not a formation or whose transition is not finite and > 0, a non-finite
+or implausible state) is dropped whole and counted per topic
+(`cfc_common.conversions`: the rules of the start-up checks); the follower keeps the
+last good value, and its /diagnostics is WARN naming the topic.
+
 With ``lockstep`` (`cfc_bringup.lockstep_clock`) the step at an own odometry stamp waits
 until every watched state of that instant is in: the states are never stale or
 extrapolated, and the result does not depend on delivery order. It sends no
 acknowledgement: the vehicle waits for its command before its next step.
 """
 
-from cfc_common.conversions import change_of, obstacles_of
+from cfc_common.conversions import change_of, DroppedInputs, obstacles_of
 from cfc_common.lockstep import declare_lockstep
 from cfc_common.messages import command_message, formation_force_message, PLAIN, serialized
 from cfc_common.node_main import run_node
@@ -104,6 +111,7 @@ class FollowerNode(Node):
         self.create_subscription(FormationChange, TRANSITION_TOPIC, self._on_change,
                                  CHANGES_QOS)
         self.changes = 0  # the sequence number of the last change taken
+        self.dropped = DroppedInputs()  # bad messages, per topic
         self.refused_change = None  # why the last change was refused, for /diagnostics
         self.create_subscription(Odometry, odom_topic(self.name), self._on_own_odom,
                                  self.inputs, raw=True)
@@ -124,19 +132,32 @@ class FollowerNode(Node):
             lambda message, name=name: self._on_neighbour_state(name, message), self.inputs,
             raw=True)
 
+    def _dropped_message(self, topic):
+        self.get_logger().warning(f'dropped a message: {self.dropped.reasons[topic]} '
+                                  f'({self.dropped.counts[topic]} so far)',
+                                  throttle_duration_sec=1.0)
+
     def _on_obstacles(self, message):
-        self.core.set_obstacles(obstacles_of(message))
-        self.get_logger().info(f'{len(message.obstacles)} obstacles on {OBSTACLES_TOPIC}')
+        obstacles = self.dropped.take(OBSTACLES_TOPIC, obstacles_of, message)
+        if obstacles is None:
+            self._dropped_message(OBSTACLES_TOPIC)
+            return
+        self.core.set_obstacles(obstacles)
+        self.get_logger().info(f'{len(obstacles)} obstacles on {OBSTACLES_TOPIC}')
         if self.pending is not None:
             self._lockstep_step()
 
     def _on_change(self, message):
         if message.sequence <= self.changes:
             return  # taken already
+        change = self.dropped.take(TRANSITION_TOPIC, change_of, message,
+                                   f'{TRANSITION_TOPIC} {message.formation}')
+        if change is None:  # not counted as taken: a good change of that number may follow
+            self._dropped_message(TRANSITION_TOPIC)
+            return
         self.changes = message.sequence
+        target, start, duration = change
         try:
-            target, start, duration = change_of(
-                message, f'{TRANSITION_TOPIC} {message.formation}')
             new = self.core.add_change(target, start, duration)
         except ValueError as error:
             self.refused_change = f'refused the change to {message.formation}: {error}'
@@ -154,7 +175,7 @@ class FollowerNode(Node):
     def _assess(self):
         """Return the follower's level, message and key values for /diagnostics."""
         step, core = self.last_step, self.core
-        values = {'dropped states': core.dropped_poses,
+        values = {'dropped states': core.dropped_poses, **self.dropped.values(),
                   CHANGES_KEY: len(core.schedule.changes),
                   'stale neighbours': ', '.join(step.stale) if step else '',
                   'desired speed [m/s]': f'{step.desired_speed:.3f}' if step else '-'}
@@ -167,11 +188,12 @@ class FollowerNode(Node):
                            f'{core.stale_timeout:g} s', values)
         if step.non_finite:
             return ERROR, 'braking for safety: non-finite control output', values
-        if core.dropped_poses:
-            return WARN, f'dropped {core.dropped_poses} implausible states', values
+        if self.dropped.counts:
+            return WARN, self.dropped.warning(), values
         return OK, 'holding its place in the formation', values
 
     def _dropped(self, name):
+        self.dropped.drop(odom_topic(name), 'a non-finite or implausible state')
         self.get_logger().warning(
             f'dropped a state of {name} with a non-finite or implausible value '
             f'({self.core.dropped_poses} so far)', throttle_duration_sec=1.0)

@@ -35,11 +35,16 @@ and in lockstep), the path marker once a second. With ``lockstep``
 state of that instant is in, and the step is then acknowledged: the lockstep clock's one
 acknowledgement per step, since the monitor having every state of the instant means
 every vehicle has done its step.
+
+A message with a non-finite or out-of-range field (an obstacle's radius not finite or
+not > 0, a non-finite position, a path point, a state) is dropped whole and counted per
+topic (`cfc_common.conversions`, the rules of the start-up checks): the monitor keeps
+the last good value, and its /diagnostics is WARN naming the topic.
 """
 
 import os
 
-from cfc_common.conversions import obstacles_of
+from cfc_common.conversions import checked_path, DroppedInputs, obstacles_of
 from cfc_common.lockstep import Acknowledger, declare_lockstep
 from cfc_common.markers import formation_markers
 from cfc_common.messages import (change_message, energy_message, obstacles_message,
@@ -109,6 +114,7 @@ class MonitorNode(Node):
         self.change_pub = self.create_publisher(FormationChange, TRANSITION_TOPIC, CHANGES_QOS)
         self.create_service(ChangeFormation, CHANGE_SERVICE, self._on_change)
         self.energy = None
+        self.dropped = DroppedInputs()  # bad messages, per topic
         self.status = StatusReporter(self, '', self._assess)
         self.get_logger().info(
             f'monitoring {self.formation.name}: {len(self.formation.vehicles)} vehicles, '
@@ -118,8 +124,17 @@ class MonitorNode(Node):
         self.core.set_formation(formation)  # refused (ValueError) once a change is accepted
         self.formation = formation
 
+    def _dropped_message(self, topic):
+        self.get_logger().warning(f'dropped a message: {self.dropped.reasons[topic]} '
+                                  f'({self.dropped.counts[topic]} so far)',
+                                  throttle_duration_sec=1.0)
+
     def _on_obstacles(self, message):
-        self.core.set_obstacles(obstacles_of(message))
+        obstacles = self.dropped.take(OBSTACLES_TOPIC, obstacles_of, message)
+        if obstacles is None:
+            self._dropped_message(OBSTACLES_TOPIC)
+            return
+        self.core.set_obstacles(obstacles)
 
     def _on_change(self, request, response):
         """Serve /formation/change: check, accept (and hand out), or refuse with the reason."""
@@ -145,17 +160,23 @@ class MonitorNode(Node):
     def _assess(self):
         """Return the monitor's level, message and key values for /diagnostics."""
         values = {'potential energy [J]': '-' if self.energy is None else f'{self.energy:.4f}',
-                  'dropped states': self.core.dropped_poses}
-        if self.core.dropped_poses:
-            return WARN, f'dropped {self.core.dropped_poses} implausible states', values
+                  'dropped states': self.core.dropped_poses, **self.dropped.values()}
+        if self.dropped.counts:
+            return WARN, self.dropped.warning(), values
         return OK, 'waiting for every state' if self.energy is None else 'monitoring', values
 
     def _on_path(self, message):
-        self.core.take_path(path_points(message))
+        topic = path_topic(self.formation.leader)
+        points = self.dropped.take(topic, checked_path, path_points(message), topic)
+        if points is None:
+            self._dropped_message(topic)
+            return
+        self.core.take_path(points)
 
     def _on_state(self, name, message):
         self.status.heard()
         if not self.core.take_state(name, *odometry_of_cdr(message)):
+            self.dropped.drop(odom_topic(name), 'a non-finite or implausible state')
             self.get_logger().warning(f'dropped a non-finite or implausible state of {name} '
                                       f'({self.core.dropped_poses} so far)',
                                       throttle_duration_sec=1.0)
