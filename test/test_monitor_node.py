@@ -1,5 +1,6 @@
 """The monitor node in-process: states in, the formation's energy and markers out."""
 
+import math
 import os
 
 from cfc_common.markers import strain_color
@@ -27,7 +28,8 @@ def harness(ros_domain):
     h.formation = load_formation(WEDGE5)
     h.pubs = {n: h.probe.create_publisher(Odometry, f'/{n}/odom', 10)
               for n in h.formation.vehicles}
-    h.spin_until(lambda: all(h.probe.count_subscribers(f'/{n}/odom') > 0 for n in h.pubs))
+    h.spin_until(lambda: all(h.probe.count_subscribers(f'/{n}/odom') > 0 for n in h.pubs),
+                 timeout=30.0)  # discovery takes seconds on a loaded machine
     yield h
     h.close()
 
@@ -61,17 +63,23 @@ def test_energy_is_zero_in_formation_and_eq_4_42_when_stretched(harness):
                   + (moved[edge.a][1] - moved[edge.b][1]) ** 2) ** 0.5
         expected += 0.5 * edge.spring_constant * (edge.desired_length - length) ** 2
     assert energy.potential_energy == pytest.approx(expected, rel=1e-9)
-    assert energy.potential_energy > 0.0
+    # f4 1 m out of its place (-8.66, -5) turned by 0.5: two of the six edges strained.
     by_pair = {(e.vehicle_a, e.vehicle_b): e for e in energy.edges}
-    assert by_pair[('f3', 'f4')].free_length_error < 0.0  # stretched
+    strained = {pair for pair, e in by_pair.items() if abs(e.free_length_error) > 1e-9}
+    assert strained == {('f4', 'f2'), ('f3', 'f4')}
+    # f3-f4, 10 m along the body's y: 1 m in world -y at heading 0.5 adds cos 0.5 to it.
+    stretched = math.hypot(10.0 + math.cos(0.5), math.sin(0.5))
+    assert by_pair[('f3', 'f4')].length == pytest.approx(stretched, rel=1e-6)
+    assert by_pair[('f3', 'f4')].free_length_error == pytest.approx(10.0 - stretched,
+                                                                    rel=1e-5)
+    assert expected > 0.5 * (10.0 - stretched) ** 2  # the other edge adds to it
 
 
 def test_markers_show_every_vehicle_and_spring(harness):
+    # The markers are a diagnostic at 100 Hz here: they come with the step's energy.
     publish_poses(harness, harness.formation.world_positions(0.0, 0.0, 0.0), 0.0)
-    for _ in range(3):  # the marker timer runs on the simulated clock
-        harness.set_clock(harness.now_ns + 10_000_000)
-        harness.spin_for(0.05)
-    harness.spin_until(lambda: len(harness.markers) > 0)
+    harness.spin_until(lambda: len(harness.markers) > 0, timeout=30.0)
+    assert len(harness.markers) == 1 and len(harness.energies) == 1
     array = harness.markers[-1]
     boxes = [m for m in array.markers if m.ns == 'vehicles']
     springs = [m for m in array.markers if m.ns == 'springs']
