@@ -13,18 +13,29 @@ messages, against 91-99 % when every node ran the SingleThreadedExecutor.
 Bad start-up input (a parameter out of range, an unreadable parameter file, an invalid
 configuration) prints one line naming the node and exits with 2; SIGINT and SIGTERM shut
 the node down cleanly with exit code 0.
+
+Shutdown: rclpy's own signal handlers shut the context down at once, so a timer callback
+running at that moment publishes on an invalid context, and the executor logs it as
+FATAL with a traceback (seen in a vehicle's log after a normal run). Here a signal only
+asks the spin loop to stop: the callback under way finishes, the loop ends within one
+``spin_once`` period, the nodes (their timers first) are destroyed, and only then is the
+context shut down.
 """
 
 import re
+import signal
 import sys
+import threading
 
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.signals import SignalHandlerOptions
 
 EXIT_BAD_INPUT = 2
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def _one_line(error):
@@ -62,38 +73,45 @@ def run_nodes(factories, name, args=None):
     ``factories`` is a list of (label, factory); an error names the process and the
     label of the node that refused its input.
     """
+    stop = threading.Event()
+    previous = {number: signal.signal(number, lambda *_: stop.set())
+                for number in STOP_SIGNALS}
     try:
-        rclpy.init(args=args)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except _rclpy.RCLError as error:
         print(f'{name}: {_one_line(error)}', file=sys.stderr)
         return EXIT_BAD_INPUT
     nodes = []
     try:
         for label, factory in factories:
+            if stop.is_set():
+                return 0
             try:
                 nodes.append(factory())
             except (ValueError, ParameterException) as error:
                 where = name if label == name else f'{name}: {label}'
                 print(f'{where}: {_one_line(error)}', file=sys.stderr)
                 return EXIT_BAD_INPUT
-        spin(*nodes)
+        spin(*nodes, stop=stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
+        for number, handler in previous.items():
+            signal.signal(number, handler)
     return 0
 
 
-def spin(*nodes, period=0.1):
-    """Spin ``nodes`` on one EventsExecutor until the context shuts down."""
+def spin(*nodes, period=0.1, stop=None):
+    """Spin ``nodes`` on one EventsExecutor until ``stop`` is set or the context ends."""
     context = nodes[0].context
     executor = EventsExecutor(context=context)
     for node in nodes:
         executor.add_node(node)
     try:
-        while context.ok():
+        while context.ok() and not (stop is not None and stop.is_set()):
             executor.spin_once(timeout_sec=period)
     finally:
         executor.shutdown()
