@@ -12,7 +12,8 @@ import re
 import subprocess
 
 from cfc_bringup.analysis import read_run
-from cfc_bringup.animation import frame_times
+from cfc_bringup.bag_main import main as bag_main
+from helpers.cli import call_main
 import numpy as np
 from PIL import Image
 import pytest
@@ -44,10 +45,12 @@ def test_animate_renders_every_frame_of_a_run(run_folder, tmp_path):
                           timeout=120)
     assert done.returncode == 0, done.stderr
     assert 'animate: ' in done.stderr  # the progress, a line per tenth off a terminal
+    # The run's poses: 100 Hz from 0 to its 4 s limit, both ends included.
     data = read_run(str(run_folder / 'bag'))
-    frames = frame_times(data, 5.0, 1.0)
+    for name, series in data.poses.items():
+        assert (series[0, 0], series[-1, 0], len(series)) == (0.0, 4.0, 401), name
     with Image.open(gif) as movie:
-        assert movie.n_frames == frames.size  # one frame per 0.2 s of the 4 s run
+        assert movie.n_frames == 21  # one frame per 0.2 s of the 4 s run: 0, 0.2 ... 4.0
         movie.seek(0)
         first = np.asarray(movie.convert('RGB')).copy()
         movie.seek(movie.n_frames - 1)
@@ -63,11 +66,10 @@ def test_animate_refuses_a_bag_without_poses_and_an_unknown_format(tmp_path):
     write_sample_bag(tmp_path / 'bag', 3)
     for extra, message in (([], 'no vehicle poses'),
                            (['-o', str(tmp_path / 'x.avi')], 'a .gif or an .mp4')):
-        done = subprocess.run([BAG, 'animate', str(tmp_path / 'bag'), *extra],
-                              capture_output=True, text=True, timeout=60)
-        assert done.returncode == 2
-        assert message in done.stderr and 'Traceback' not in done.stderr
-        assert len(done.stderr.strip().splitlines()) == 1
+        code, _, err = call_main(bag_main, 'cfc-bag', 'animate', tmp_path / 'bag', *extra)
+        assert code == 2
+        assert message in err and 'Traceback' not in err
+        assert len(err.strip().splitlines()) == 1
     assert not (tmp_path / 'animation.gif').exists()
 
 
@@ -101,9 +103,9 @@ def test_the_foxglove_layout_shows_what_a_run_records(run_folder):
 
 
 def first_frame(run, gif):
-    done = subprocess.run([BAG, 'animate', str(run), '-o', str(gif), '--fps', '2',
-                           '--speed', '1'], capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr
+    code, _, err = call_main(bag_main, 'cfc-bag', 'animate', run, '-o', gif, '--fps', '2',
+                             '--speed', '1')
+    assert code == 0, err
     with Image.open(gif) as movie:
         movie.seek(0)
         return np.asarray(movie.convert('RGB')).astype(int)
