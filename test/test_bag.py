@@ -1,10 +1,11 @@
 """The bag writer: rosbag2's layout and schemas, readable by the usual readers; recovery."""
 
+import hashlib
 import os
 import shutil
 import sys
 
-from cfc_bringup.bag import BagWriter, qos_to_dict, read_summary, recover_bag
+from cfc_bringup.bag import BagError, BagWriter, qos_to_dict, read_summary, recover_bag
 from cfc_bringup.msgdefs import DELIMITER, full_definition, type_hash
 from cfc_msgs.msg import FormationForce
 from helpers.ros_messages import fill_sample
@@ -99,7 +100,7 @@ def test_messages_round_trip_field_for_field(tmp_path):
             [e.linear_spring.y for e in original.edges]
 
 
-def test_a_killed_writer_leaves_a_file_that_recover_completes(tmp_path):
+def test_a_killed_writer_leaves_a_file_that_recover_completes_into_a_new_bag(tmp_path):
     folder = tmp_path / 'killed'
     writer, _ = write_sample_bag(folder, 40, close=False)
     writer.flush()
@@ -109,13 +110,28 @@ def test_a_killed_writer_leaves_a_file_that_recover_completes(tmp_path):
     assert not (snapshot / 'metadata.yaml').exists()
     with open(snapshot / 'killed_0.mcap', 'ab') as handle:
         handle.write(b'\x05\x10\x00')  # and half a record at the end
-    os.rename(snapshot, tmp_path / 'recovered')
-    info = recover_bag(str(tmp_path / 'recovered'))
+    before = digests(snapshot)
+    info = recover_bag(str(snapshot), str(tmp_path / 'recovered'))
     assert info['message_count'] == 40
-    assert sorted(os.listdir(tmp_path / 'recovered')) == ['killed_0.mcap', 'metadata.yaml']
+    assert digests(snapshot) == before  # the input is as it was
+    assert sorted(os.listdir(tmp_path / 'recovered')) == ['metadata.yaml', 'recovered_0.mcap']
     assert read_summary(str(tmp_path / 'recovered')) == {'/f1/formation_force': 40}
     with AnyReader([tmp_path / 'recovered']) as reader:
         assert sum(1 for _ in reader.messages()) == 40
+    # By default beside it, as SOURCE-recovered; never over an existing folder.
+    assert recover_bag(str(snapshot))['message_count'] == 40
+    assert read_summary(str(tmp_path / 'snapshot-recovered')) == {'/f1/formation_force': 40}
+    with pytest.raises(BagError, match='already exists'):
+        recover_bag(str(snapshot), str(tmp_path / 'recovered'))
+    with pytest.raises(BagError, match='into the bag it reads'):
+        recover_bag(str(snapshot), str(snapshot / 'inside'))
+    assert digests(snapshot) == before
+
+
+def digests(folder):
+    """Return {name: sha256} of the files in ``folder``."""
+    return {name: hashlib.sha256((folder / name).read_bytes()).hexdigest()
+            for name in sorted(os.listdir(folder))}
 
 
 def test_refuses_a_folder_that_holds_files(tmp_path):

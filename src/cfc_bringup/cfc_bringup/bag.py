@@ -8,19 +8,32 @@ channel per topic (encoding ``cdr``, metadata ``offered_qos_profiles`` and
 ``topic_type_hash``); messages as received, ``log_time`` the receive time and
 ``publish_time`` the source time; a metadata record ``rosbag2`` holding the bag's
 metadata. The writer flushes a chunk at least every ``flush_period`` seconds, so a writer
-killed with SIGKILL loses at most that much; `recover_bag` turns such a file into a
-complete bag.
+killed with SIGKILL loses at most that much; `recover_bag` makes a new, complete bag of
+such a file (and never changes it).
+
+A write that fails (a full disk) closes the bag with what reached the file before it: the
+writer keeps room for that (`_Reserve`), cuts the file after its last complete chunk,
+writes the summary and ``metadata.yaml``, and raises `BagWriteError`, one line saying so.
+
+Bags are read through `check_bag`: a folder that is not a complete rosbag2 MCAP bag (no
+MCAP magic at a file's start, none at its end: truncated, no or a wrong
+``metadata.yaml``, an unreadable summary) raises `BagError`, one line naming the file and
+what is wrong.
 """
 
+from collections import defaultdict, namedtuple
+import errno
 import os
 import struct
 import tempfile
 import time
 
 from mcap.data_stream import RecordBuilder
+from mcap.exceptions import McapError
 from mcap.opcode import Opcode
-from mcap.reader import make_reader, NonSeekingReader
-from mcap.records import MessageIndex
+from mcap.reader import make_reader
+from mcap.records import Channel, Message, MessageIndex, Metadata, Schema
+from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 import yaml
 
@@ -37,6 +50,19 @@ _DURABILITY = {0: 'system_default', 1: 'transient_local', 2: 'volatile', 3: 'unk
 _LIVELINESS = {0: 'system_default', 1: 'automatic', 3: 'manual_by_topic', 4: 'unknown',
                5: 'best_available'}
 _INFINITE = 0x7FFFFFFFFFFFFFFF
+MCAP_MAGIC = b'\x89MCAP0\r\n'
+# Room kept on the bag's file system to close it after a failed write [bytes]: this, and
+# as much again as the chunk index and the topics' share of the summary and metadata.
+RESERVE_BASE = 128 * 1024
+_RESERVE_STEP = 64 * 1024
+
+
+class BagError(ValueError):
+    """A bag that cannot be read or recovered; the message is one line naming the file."""
+
+
+class BagWriteError(OSError):
+    """A bag write that failed (a full disk); the message is one line: what was kept where."""
 
 
 def _duration(nanoseconds):
@@ -117,13 +143,20 @@ class _SpilledChunkIndex:
     """
 
     def __init__(self, folder):
-        self._file = tempfile.TemporaryFile(dir=folder)
+        self._file = tempfile.TemporaryFile(dir=folder, buffering=0)
         self._builder = RecordBuilder()
         self.count = 0
+        self.size = 0  # bytes of whole indices in the file
 
     def append(self, chunk_index):
         chunk_index.write(self._builder)
-        self._file.write(self._builder.end())
+        data = self._builder.end()
+        try:
+            _write_all(self._file.fileno(), data, self.size)
+        except OSError:
+            _cut(self._file.fileno(), self.size)  # an index is there whole or not at all
+            raise
+        self.size += len(data)
         self.count += 1
 
     def __len__(self):
@@ -131,13 +164,98 @@ class _SpilledChunkIndex:
 
     def __iter__(self):
         self._file.seek(0)
-        data = self._file.read()
-        self._file.seek(0, os.SEEK_END)
+        data = self._file.read(self.size)
         if data:
             yield _RawRecord(data)
 
     def close(self):
         self._file.close()
+
+
+def _write_all(fd, data, offset=None):
+    """Write every byte of ``data`` to ``fd`` (at ``offset``) or raise the OSError."""
+    view = memoryview(data)
+    while view:
+        written = os.write(fd, view) if offset is None else os.pwrite(fd, view, offset)
+        view = view[written:]
+        if offset is not None:
+            offset += written
+
+
+def _cut(fd, size):
+    try:
+        os.ftruncate(fd, size)
+    except OSError:
+        pass
+
+
+class _FileStream:
+    """
+    The MCAP file without a buffer in between: ``tell`` is what the kernel has taken.
+
+    mcap's Writer writes a chunk as a few records of its own size, so no buffer is
+    needed; without one, a write that fails leaves the file cut at a known place (a
+    buffered file keeps part of it for a later write).
+    """
+
+    def __init__(self, path):
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o644)
+        self.position = 0
+
+    def write(self, data):
+        try:
+            _write_all(self.fd, data)
+        finally:
+            self.position = os.lseek(self.fd, 0, os.SEEK_CUR)
+        return len(data)
+
+    def tell(self):
+        return self.position
+
+    def flush(self):
+        pass
+
+    def cut(self, size):
+        """Drop everything after the first ``size`` bytes; go on writing from there."""
+        os.ftruncate(self.fd, size)
+        self.position = os.lseek(self.fd, size, os.SEEK_SET)
+
+    def close(self):
+        if self.fd is not None:
+            fd, self.fd = self.fd, None
+            os.close(fd)
+
+
+class _Reserve:
+    """
+    Room on the bag's file system for closing it after a failed write: an unnamed file.
+
+    Allocated when the bag opens and grown with what closing it needs (`BagWriter`); a
+    failed write releases it, so a full disk still takes the summary and
+    ``metadata.yaml``. The kernel frees it when it is closed or the process dies.
+    """
+
+    def __init__(self, folder, size):
+        self._file = tempfile.TemporaryFile(dir=folder, buffering=0)
+        self.size = 0
+        self.grow(size)
+
+    def grow(self, size):
+        if self._file is None or size <= self.size:
+            return
+        size = -(-size // _RESERVE_STEP) * _RESERVE_STEP
+        try:
+            os.posix_fallocate(self._file.fileno(), 0, size)
+        except OSError as error:
+            if error.errno not in (errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS):
+                raise
+            _write_all(self._file.fileno(), bytes(size - self.size), self.size)
+        self.size = size
+
+    def release(self):
+        if self._file is not None:
+            self._file.close()
+            self._file = None
 
 
 class _FastWriter(Writer):
@@ -152,6 +270,10 @@ class _FastWriter(Writer):
     requirements.lock); ``test/test_bag.py`` reads every record back with mcap's and
     rosbags' readers. With ``index_folder`` the chunk indices wait for the summary in a
     file there (`_SpilledChunkIndex`), not in memory.
+
+    It keeps account of what is in the file: ``flushed_end``, the end of the last
+    chunk written whole (and its message indices), and the messages up to there, so that
+    after a failed write `discard_unflushed` can make the summary of those alone.
     """
 
     def __init__(self, stream, index_folder=None, **kwargs):
@@ -159,9 +281,56 @@ class _FastWriter(Writer):
         self.spilled_index = None
         if index_folder is not None:
             self.spilled_index = self._Writer__chunk_indices = _SpilledChunkIndex(index_folder)
+        self.flushed_end = 0
+        self.flushed_counts = defaultdict(int)  # channel id -> messages in whole chunks
+        self.flushed_chunks = 0
+        self.flushed_times = None  # (first, last) log time in whole chunks [ns]
+
+    def start(self, *args, **kwargs):
+        super().start(*args, **kwargs)
+        self.flushed_end = self._Writer__stream.tell()
+
+    def _Writer__finalize_chunk(self):  # the Writer's own, with the account kept
+        builder = self._Writer__chunk_builder
+        if builder.num_messages == 0:
+            return
+        counts = [(channel_id, len(index.records))
+                  for channel_id, index in builder.message_indices.items()]
+        times = builder.message_start_time, builder.message_end_time
+        Writer._Writer__finalize_chunk(self)
+        self.flushed_end = self._Writer__stream.tell()
+        self.flushed_chunks += 1
+        for channel_id, count in counts:
+            self.flushed_counts[channel_id] += count
+        if self.flushed_times is None:
+            self.flushed_times = times
+        else:
+            self.flushed_times = (min(self.flushed_times[0], times[0]),
+                                  max(self.flushed_times[1], times[1]))
+
+    @property
+    def flushed_messages(self):
+        return sum(self.flushed_counts.values())
+
+    def discard_unflushed(self):
+        """Forget what did not reach the file whole: the summary is then of the rest."""
+        self._Writer__chunk_builder.reset()
+        self._Writer__record_builder = RecordBuilder()
+        statistics = self._Writer__statistics
+        statistics.channel_message_counts = defaultdict(int, self.flushed_counts)
+        statistics.message_count = self.flushed_messages
+        statistics.chunk_count = self.flushed_chunks
+        statistics.metadata_count = 0
+        statistics.message_start_time, statistics.message_end_time = \
+            self.flushed_times or (0, 0)
+        self._Writer__metadata_indexes = []
+        self._Writer__summary_offsets = []
 
     def finish(self):
         super().finish()
+        self.close_index()
+
+    def close_index(self):
         if self.spilled_index is not None:
             self.spilled_index.close()
 
@@ -225,6 +394,10 @@ class BagWriter:
     flush_period : float
         Longest time [s] a message waits in memory before it reaches the file.
 
+    A write that fails (`OSError`: a full disk, an I/O error) closes the bag with what
+    reached the file before it (`_fail`) and raises `BagWriteError`; so does every write
+    after it. ``error`` is then its one-line message.
+
     """
 
     def __init__(self, folder, flush_period=0.25, chunk_size=256 * 1024):
@@ -235,10 +408,6 @@ class BagWriter:
         name = os.path.basename(self.folder)
         self.file_name = f'{name}_0.mcap'
         self.path = os.path.join(self.folder, self.file_name)
-        self._stream = open(self.path, 'xb')
-        self._writer = _FastWriter(self._stream, index_folder=self.folder,
-                                   chunk_size=chunk_size, compression=CompressionType.ZSTD)
-        self._writer.start(profile='ros2', library=LIBRARY)
         self.flush_period = flush_period
         self._last_flush = time.monotonic()
         self._pending = False  # messages written since the last flush
@@ -247,20 +416,49 @@ class BagWriter:
         self.start_time = None
         self.end_time = None
         self.closed = False
+        self.error = None
         self.custom_data = {}
+        self._topic_bytes = 0  # what the topics add to the summary and metadata [bytes]
+        self._stream = _FileStream(self.path)
+        try:
+            self._reserve = _Reserve(self.folder, RESERVE_BASE)
+            self._writer = _FastWriter(self._stream, index_folder=self.folder,
+                                       chunk_size=chunk_size,
+                                       compression=CompressionType.ZSTD)
+            self._writer.start(profile='ros2', library=LIBRARY)
+        except OSError as error:
+            # Nothing is left behind of a bag that could not start.
+            self._stream.close()
+            os.remove(self.path)
+            raise BagWriteError(f'{self.path}: cannot start the bag '
+                                f'({_reason(error)})') from error
 
-    def add_topic(self, name, type_name, offered_qos, type_hash):
-        """Register a topic (once); ``offered_qos`` is a list of `qos_to_dict` mappings."""
+    def add_topic(self, name, type_name, offered_qos, type_hash, definition=None):
+        """
+        Register a topic (once); ``offered_qos`` is a list of `qos_to_dict` mappings.
+
+        ``definition`` is the type's full ``.msg`` text; by default the installed one's
+        (`msgdefs.full_definition`).
+        """
         if name in self.topics:
             return self.topics[name]
-        if type_name not in self._schemas:
-            self._schemas[type_name] = self._writer.register_schema(
-                name=type_name, encoding='ros2msg',
-                data=full_definition(type_name).encode())
-        channel_id = self._writer.register_channel(
-            topic=name, message_encoding='cdr', schema_id=self._schemas[type_name],
-            metadata={'offered_qos_profiles': yaml.safe_dump(offered_qos, sort_keys=False),
-                      'topic_type_hash': type_hash})
+        self._check_open()
+        qos_text = yaml.safe_dump(offered_qos, sort_keys=False)
+        try:
+            if type_name not in self._schemas:
+                data = definition.encode() if definition is not None else \
+                    full_definition(type_name).encode()
+                self._schemas[type_name] = self._writer.register_schema(
+                    name=type_name, encoding='ros2msg', data=data)
+                self._topic_bytes += len(data) + 100
+            channel_id = self._writer.register_channel(
+                topic=name, message_encoding='cdr', schema_id=self._schemas[type_name],
+                metadata={'offered_qos_profiles': qos_text, 'topic_type_hash': type_hash})
+            # Its channel in the summary, its entry in the metadata record and file.
+            self._topic_bytes += 3 * (len(qos_text) + len(name) + len(type_hash) + 200)
+            self._keep_room()
+        except OSError as error:
+            raise self._fail(error) from error
         topic = Topic(name, type_name, offered_qos, type_hash, channel_id)
         self.topics[name] = topic
         return topic
@@ -298,18 +496,30 @@ class BagWriter:
                   min(record[0] for record in records), max(record[0] for record in records))
 
     def _add(self, messages, first_log, last_log):
-        self._writer.add_messages(messages, first_log, last_log)
-        self._pending = True
-        if self.start_time is None or first_log < self.start_time:
-            self.start_time = first_log
-        if self.end_time is None or last_log > self.end_time:
-            self.end_time = last_log
-        if time.monotonic() - self._last_flush >= self.flush_period:
-            self.flush()
+        if self.closed:
+            self._check_open()
+        try:
+            self._writer.add_messages(messages, first_log, last_log)
+            self._pending = True
+            if self.start_time is None or first_log < self.start_time:
+                self.start_time = first_log
+            if self.end_time is None or last_log > self.end_time:
+                self.end_time = last_log
+            if time.monotonic() - self._last_flush >= self.flush_period:
+                self.flush()
+        except OSError as error:
+            if isinstance(error, BagWriteError):
+                raise
+            raise self._fail(error) from error
 
     def flush(self):
         """Write the open chunk to the file now."""
-        self._writer.flush()
+        self._check_open()
+        try:
+            self._writer.flush()
+            self._keep_room()
+        except OSError as error:
+            raise self._fail(error) from error
         self._last_flush = time.monotonic()
         self._pending = False
 
@@ -323,22 +533,91 @@ class BagWriter:
         if self._pending and time.monotonic() - self._last_flush >= self.flush_period:
             self.flush()
 
+    def _check_open(self):
+        if self.closed:
+            raise BagWriteError(self.error or f'{self.path}: the bag is closed')
+
+    def _keep_room(self):
+        """Grow the reserve to what closing the bag takes: summary, metadata, run record."""
+        index = self._writer.spilled_index
+        self._reserve.grow(RESERVE_BASE + (index.size if index else 0) + self._topic_bytes)
+
     def metadata(self):
         """Return the ``rosbag2_bagfile_information`` mapping of what was written."""
         return bag_metadata(self.file_name, self.topics.values(), self.start_time,
                             self.end_time, self.custom_data)
 
     def close(self):
-        """Finish the MCAP file (summary, footer) and write ``metadata.yaml``."""
+        """
+        Finish the MCAP file (summary, footer) and write ``metadata.yaml``.
+
+        Raises `BagWriteError` if that fails (the bag is then closed as `_fail` says);
+        does nothing on a closed bag, a failed one too.
+        """
         if self.closed:
             return
-        info = self.metadata()
-        self._writer.add_metadata('rosbag2', {'serialized_metadata': yaml.safe_dump(
-            info, sort_keys=False)})
-        self._writer.finish()
-        self._stream.close()
-        write_metadata_file(self.folder, info)
+        try:
+            self._reserve.release()  # its room is for what comes now
+            info = self.metadata()
+            self._writer.add_metadata('rosbag2', {'serialized_metadata': yaml.safe_dump(
+                info, sort_keys=False)})
+            self._writer.finish()
+            self._stream.close()
+        except OSError as error:
+            raise self._fail(error) from error
         self.closed = True
+        try:
+            write_metadata_file(self.folder, info)
+        except OSError as error:
+            self.error = (f'{os.path.join(self.folder, "metadata.yaml")}: write failed '
+                          f'({_reason(error)}); {self.path} is complete: '
+                          f'{_recover_hint(self.folder)}')
+            raise BagWriteError(self.error) from error
+
+    def _fail(self, error):
+        """
+        Close the bag after the failed write ``error``; return the `BagWriteError` to raise.
+
+        The reserve is released, the file cut after its last whole chunk and given the
+        summary and footer of what is before the cut, and ``metadata.yaml`` written for
+        it. If even that fails, the file is left cut there (no footer) and the message
+        says how to recover it.
+        """
+        self._reserve.release()
+        writer = self._writer
+        try:
+            writer.discard_unflushed()
+            self._stream.cut(writer.flushed_end)
+            for topic in self.topics.values():
+                topic.count = writer.flushed_counts.get(topic.channel_id, 0)
+            self.start_time, self.end_time = writer.flushed_times or (None, None)
+            info = self.metadata()
+            writer.add_metadata('rosbag2', {'serialized_metadata': yaml.safe_dump(
+                info, sort_keys=False)})
+            writer.finish()
+            self._stream.close()
+            write_metadata_file(self.folder, info)
+            kept = f'closed with the {writer.flushed_messages} messages written before it'
+        except OSError:
+            if self._stream.fd is not None:
+                _cut(self._stream.fd, writer.flushed_end)
+            kept = (f'left unfinished with {writer.flushed_messages} messages: '
+                    f'{_recover_hint(self.folder)}')
+        finally:
+            self._stream.close()
+            writer.close_index()
+            self.closed = True
+        self.error = f'{self.path}: write failed ({_reason(error)}); the bag is {kept}'
+        return BagWriteError(self.error)
+
+
+def _reason(error):
+    """Return the words of an OSError without its number and file: "No space left on device"."""
+    return error.strerror or str(error) or type(error).__name__
+
+
+def _recover_hint(folder):
+    return f'"scripts/cfc-bag recover {folder}" salvages what it holds into a new bag'
 
 
 def bag_metadata(file_name, topics, start_time, end_time, custom_data=None):
@@ -378,68 +657,214 @@ def write_metadata_file(folder, info):
     """Write ``metadata.yaml`` atomically (a reader never sees half a file)."""
     path = os.path.join(folder, 'metadata.yaml')
     temporary = path + '.tmp'
-    with open(temporary, 'w') as handle:
-        yaml.safe_dump({'rosbag2_bagfile_information': info}, handle, sort_keys=False)
-    os.replace(temporary, path)
+    try:
+        with open(temporary, 'w') as handle:
+            yaml.safe_dump({'rosbag2_bagfile_information': info}, handle, sort_keys=False)
+        os.replace(temporary, path)
+    except OSError:
+        if os.path.exists(temporary):
+            os.remove(temporary)
+        raise
 
 
-def recover_bag(folder):
-    """
-    Make a complete bag from the MCAP file a killed recorder left behind.
+# -- reading ---------------------------------------------------------------------------
 
-    Reads the file as a stream (which needs no footer) up to the last complete record,
-    writes every message into a new, indexed MCAP file, replaces the old one and writes
-    ``metadata.yaml``. The QoS and type hash come from the channels' metadata.
+Bag = namedtuple('Bag', 'folder files info counts')
+Bag.__doc__ = """A checked bag: its folder, MCAP files, metadata mapping, {topic: count}."""
 
-    Returns
-    -------
-    dict
-        The new bag metadata.
 
-    """
-    folder = os.path.abspath(folder)
+def mcap_files(folder):
+    """Return the paths of the ``.mcap`` files of the bag folder ``folder``, in order."""
+    folder = str(folder)
+    if not os.path.isdir(folder):
+        raise BagError(f'{folder}: ' + ('not a bag folder (a file)' if os.path.exists(folder)
+                                        else 'no such bag folder'))
     files = sorted(name for name in os.listdir(folder) if name.endswith('.mcap'))
     if not files:
-        raise ValueError(f'{folder}: no .mcap file to recover')
-    source = os.path.join(folder, files[0])
-    temporary = os.path.join(folder, '.recovering')
-    os.makedirs(temporary, exist_ok=False)
-    recovered = os.path.join(temporary, os.path.basename(folder))
-    writer = BagWriter(recovered, flush_period=1e9, chunk_size=1024 * 1024)
-    writer.file_name = files[0]
-    channels = {}
-    with open(source, 'rb') as handle:
-        reader = NonSeekingReader(handle, validate_crcs=True)
+        raise BagError(f'{folder}: not a bag (no .mcap file in it)')
+    return [os.path.join(folder, name) for name in files]
+
+
+def _check_mcap(path, whole=True):
+    """Refuse a file that is not MCAP (its start) or, with ``whole``, has no end."""
+    try:
+        size = os.path.getsize(path)
+        with open(path, 'rb') as handle:
+            head = handle.read(len(MCAP_MAGIC))
+            handle.seek(max(0, size - len(MCAP_MAGIC)))
+            tail = handle.read()
+    except OSError as error:
+        raise BagError(f'{path}: cannot be read ({_reason(error)})') from error
+    if size == 0:
+        raise BagError(f'{path}: empty (0 bytes), not an MCAP file')
+    if head != MCAP_MAGIC:
+        if head.startswith(b'SQLite f'):
+            what = "a SQLite database (rosbag2's sqlite3 storage?)"
+        elif head.startswith(b'#ROSBAG'):
+            what = 'a ROS 1 bag'
+        else:
+            what = 'it does not start with the MCAP magic'
+        raise BagError(f'{path}: not an MCAP file ({what})')
+    if whole and (size < 2 * len(MCAP_MAGIC) or tail != MCAP_MAGIC):
+        raise BagError(f'{path}: truncated (no MCAP footer at its end: its writer did not '
+                       f'finish); {_recover_hint(os.path.dirname(path))}')
+
+
+def check_bag(folder):
+    """
+    Return the `Bag` in ``folder`` if it is a complete rosbag2 MCAP bag; else raise BagError.
+
+    Every MCAP file starts and ends with the MCAP magic and has a readable summary;
+    ``metadata.yaml`` is rosbag2's, for storage ``mcap``, and names files that are there.
+    """
+    folder = str(folder)
+    files = mcap_files(folder)
+    for path in files:
+        _check_mcap(path)
+    info = _read_metadata(folder)
+    counts = {}
+    for path in files:
         try:
-            for schema, channel, message in reader.iter_messages(log_time_order=False):
-                topic = channels.get(channel.id)
-                if topic is None:
-                    offered = yaml.safe_load(channel.metadata.get('offered_qos_profiles', '[]'))
-                    topic = writer.add_topic(channel.topic, schema.name, offered or [],
-                                             channel.metadata.get('topic_type_hash', ''))
-                    channels[channel.id] = topic
-                writer.write(topic, message.data, message.log_time, message.publish_time)
-        except Exception:  # noqa: B902 (the truncated tail: everything before it is kept)
-            pass
-    writer.close()
-    os.replace(writer.path, os.path.join(folder, files[0]))
-    info = writer.metadata()
-    write_metadata_file(folder, info)
-    for name in os.listdir(recovered):
-        os.remove(os.path.join(recovered, name))
-    os.rmdir(recovered)
-    os.rmdir(temporary)
+            with open(path, 'rb') as handle:
+                summary = make_reader(handle).get_summary()
+        except (McapError, ValueError, EOFError, struct.error, OSError) as error:
+            raise BagError(f'{path}: unreadable summary ({_one_line(error)}); '
+                           f'{_recover_hint(folder)}') from error
+        if summary is None or summary.statistics is None:
+            raise BagError(f'{path}: no summary (index) at its end; {_recover_hint(folder)}')
+        for channel_id, count in summary.statistics.channel_message_counts.items():
+            channel = summary.channels.get(channel_id)
+            if channel is None:
+                raise BagError(f'{path}: unreadable summary (counts for channel {channel_id}, '
+                               f'which it does not define); {_recover_hint(folder)}')
+            counts[channel.topic] = counts.get(channel.topic, 0) + count
+    return Bag(folder, files, info, counts)
+
+
+def _read_metadata(folder):
+    path = os.path.join(folder, 'metadata.yaml')
+    if not os.path.isfile(path):
+        raise BagError(f'{folder}: no metadata.yaml (an unfinished bag: was its recorder '
+                       f'killed?); {_recover_hint(folder)}')
+    try:
+        with open(path) as handle:
+            document = yaml.safe_load(handle)
+    except yaml.YAMLError as error:
+        mark = getattr(error, 'problem_mark', None)
+        where = f'line {mark.line + 1}: ' if mark is not None else ''
+        raise BagError(f'{path}: malformed YAML ({where}'
+                       f'{getattr(error, "problem", None) or _one_line(error)})') from error
+    except (OSError, UnicodeDecodeError) as error:
+        raise BagError(f'{path}: cannot be read ({_one_line(error)})') from error
+    info = document.get('rosbag2_bagfile_information') if isinstance(document, dict) else None
+    if not isinstance(info, dict):
+        raise BagError(f'{path}: not a rosbag2 metadata file (no rosbag2_bagfile_information)')
+    storage = info.get('storage_identifier')
+    if storage != 'mcap':
+        raise BagError(f'{path}: storage_identifier is {storage!r}, not mcap')
+    names = info.get('relative_file_paths')
+    topics = info.get('topics_with_message_count')
+    if not isinstance(names, list) or not all(isinstance(name, str) for name in names):
+        raise BagError(f'{path}: relative_file_paths is not a list of file names')
+    for name in names:
+        if not os.path.isfile(os.path.join(folder, name)):
+            raise BagError(f'{path}: names {name}, which is not in {folder}')
+    if not isinstance(topics, list) or not all(
+            isinstance(t, dict) and isinstance(t.get('topic_metadata'), dict)
+            and {'name', 'type'} <= set(t['topic_metadata']) for t in topics):
+        raise BagError(f'{path}: topics_with_message_count is not a list of topics')
+    for key, field in (('duration', 'nanoseconds'), ('message_count', None)):
+        value = info.get(key)
+        if field is not None:
+            value = value.get(field) if isinstance(value, dict) else None
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise BagError(f'{path}: {key} is not a number of {field or "messages"}')
     return info
+
+
+def _one_line(error):
+    return ' '.join(str(error).split()) or type(error).__name__
 
 
 def read_summary(folder):
     """Return {topic: message count} of a complete bag, from its MCAP summary."""
-    files = sorted(name for name in os.listdir(folder) if name.endswith('.mcap'))
-    counts = {}
-    for name in files:
-        with open(os.path.join(folder, name), 'rb') as handle:
-            summary = make_reader(handle).get_summary()
-            for channel_id, count in summary.statistics.channel_message_counts.items():
-                topic = summary.channels[channel_id].topic
-                counts[topic] = counts.get(topic, 0) + count
-    return counts
+    return check_bag(folder).counts
+
+
+def recover_bag(source, destination=None):
+    """
+    Make a new, complete bag in ``destination`` of what the bag folder ``source`` holds.
+
+    For the MCAP file a killed recorder leaves (no summary, no footer, no
+    ``metadata.yaml``): each file is read as a stream up to its last whole record, and
+    every message is written into a new, indexed bag with its ``metadata.yaml`` (the
+    QoS, type hash and definition of each topic from the file's channels and schemas).
+    ``source`` is never changed. ``destination`` (default ``SOURCE-recovered``) must not
+    exist; a file that is not MCAP is refused (`BagError`). A write that fails raises
+    `BagWriteError`, the new bag closed with what it got.
+
+    Returns
+    -------
+    dict
+        The new bag's metadata (``message_count``, ...).
+
+    """
+    source = os.path.abspath(str(source))
+    files = mcap_files(source)
+    for path in files:
+        _check_mcap(path, whole=False)
+    destination = os.path.abspath(str(destination) if destination else source + '-recovered')
+    real, real_source = os.path.realpath(destination), os.path.realpath(source)
+    if real == real_source or real.startswith(real_source + os.sep):
+        raise BagError(f'{destination}: recovering into the bag it reads; give recover a '
+                       f'new folder beside it')
+    if os.path.lexists(destination):
+        raise BagError(f'{destination}: already exists; recover writes a new bag (give it '
+                       f'another output folder)')
+    writer = BagWriter(destination, flush_period=1e9, chunk_size=1024 * 1024)
+    try:
+        for path in files:
+            _copy_messages(path, writer)
+    except BagWriteError:
+        raise
+    except BaseException:
+        writer.close()
+        raise
+    writer.close()
+    return writer.metadata()
+
+
+def _copy_messages(path, writer):
+    """Write every message of the MCAP file ``path`` up to its first bad record."""
+    schemas, channels, topics = {}, {}, {}
+    with open(path, 'rb') as handle:
+        reader = StreamReader(handle, validate_crcs=True,
+                              record_size_limit=max(os.path.getsize(path), 1))
+        try:
+            for record in reader.records:
+                if isinstance(record, Message):
+                    topic = topics.get(record.channel_id)
+                    if topic is None:
+                        channel = channels.get(record.channel_id)
+                        schema = schemas.get(channel.schema_id) if channel else None
+                        if schema is None:
+                            continue  # a message of no known channel or type
+                        offered = yaml.safe_load(
+                            channel.metadata.get('offered_qos_profiles', '[]'))
+                        topic = topics[record.channel_id] = writer.add_topic(
+                            channel.topic, schema.name, offered or [],
+                            channel.metadata.get('topic_type_hash', ''),
+                            definition=schema.data.decode())
+                    writer.write(topic, record.data, record.log_time, record.publish_time)
+                elif isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    channels[record.id] = record
+                elif isinstance(record, Metadata) and record.name == 'rosbag2':
+                    info = yaml.safe_load(record.metadata.get('serialized_metadata', ''))
+                    if isinstance(info, dict) and isinstance(info.get('custom_data'), dict):
+                        writer.custom_data.update(info['custom_data'])
+        except BagWriteError:
+            raise
+        except Exception:  # noqa: B902 (a torn or corrupt record: everything before it is kept)
+            pass

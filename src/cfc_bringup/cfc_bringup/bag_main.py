@@ -2,7 +2,8 @@
 Inspect, repair and plot rosbag2 MCAP bags of cfc runs, without a ROS installation.
 
     scripts/cfc-bag info BAG              topics, types, counts, duration
-    scripts/cfc-bag recover BAG           complete a bag whose recorder was killed
+    scripts/cfc-bag recover BAG [-o OUT]  a new, complete bag (default BAG-recovered) of
+                                          what BAG holds (one whose recorder was killed)
     scripts/cfc-bag plot BAG [--output DIR] [--title T]
                                           positions, potential energy, free-length errors
     scripts/cfc-bag metrics BAG [--vehicle FILE]
@@ -23,7 +24,10 @@ The orientation error needs the run's formation: it is read from the run folder'
 config.yaml; a bag without one takes the shape at its start as the desired shape. The
 body clearance needs the vehicle's size: from --vehicle (a vehicle parameter file), else
 the run folder's config.yaml, else the defaults (config/vehicle.yaml's values).
-Exit code 2 on bad input.
+A bag that is not a complete rosbag2 MCAP bag (truncated, empty, not MCAP, no or a
+wrong metadata.yaml) is refused with one line naming the file (truncated ones: try
+recover). recover never changes BAG; it refuses a file that is not MCAP and an OUT that
+exists. Exit codes: 0 done, 1 a write failed (recover's, the figures'), 2 bad input.
 """
 
 import argparse
@@ -32,14 +36,18 @@ import os
 import sys
 
 from cfc_core.parameters import load_vehicle_parameters
-import yaml
 
 from .analysis import compute_metrics, read_run, run_formation, run_vehicle
-from .bag import read_summary, recover_bag
+from .bag import BagWriteError, check_bag, recover_bag
 from .plots import plot_comparison, plot_run
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
 def bag_folder(path):
+    """Return the bag folder ``path`` means: itself, its ``bag/`` (a run), or a file's."""
+    if os.path.isfile(path) and path.endswith('.mcap'):
+        return os.path.dirname(os.path.abspath(path))
     if os.path.isfile(os.path.join(path, 'bag', 'metadata.yaml')) or (
             os.path.isdir(os.path.join(path, 'bag')) and not os.path.isfile(
                 os.path.join(path, 'metadata.yaml'))):
@@ -54,6 +62,10 @@ def main():
     for name in ('info', 'recover', 'plot', 'metrics', 'replay', 'animate'):
         command = commands.add_parser(name)
         command.add_argument('bag')
+        if name == 'recover':
+            command.add_argument('-o', '--output', metavar='FOLDER',
+                                 help='the new bag folder (default: BAG-recovered, beside '
+                                      'BAG); must not exist')
         if name == 'replay':
             command.add_argument('--rate', type=float, default=1.0,
                                  help='speed factor over the recorded timing (default 1)')
@@ -88,105 +100,116 @@ def main():
                          'folder names)')
     command.add_argument('--title', default='')
     args = parser.parse_args()
+    try:
+        return run(args)
+    except BagWriteError as error:  # recover's new bag could not be written
+        print(f'cfc-bag: {error}', file=sys.stderr)
+        return EXIT_FAILED
+    except (OSError, ValueError, LookupError) as error:  # BagError: a bag that is not one
+        print(f'cfc-bag: {error}', file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+def run(args):
+    """Do ``args.command``; return the exit code. Bad input raises (BagError, ...)."""
     if args.command == 'compare':
         return compare(args)
     folder = bag_folder(args.bag)
-    if not os.path.isdir(folder):
-        print(f'cfc-bag: {args.bag}: no such bag folder', file=sys.stderr)
-        return 2
-    try:
-        if args.command == 'recover':
-            info = recover_bag(folder)
-            print(f'recovered {info["message_count"]} messages into {folder}')
-            return 0
-        if not os.path.isfile(os.path.join(folder, 'metadata.yaml')):
-            print(f'cfc-bag: {folder}: no metadata.yaml (an unfinished bag: run '
-                  f'"scripts/cfc-bag recover {folder}")', file=sys.stderr)
-            return 2
-        if args.command == 'info':
-            info = yaml.safe_load(open(os.path.join(folder, 'metadata.yaml')))
-            info = info['rosbag2_bagfile_information']
-            counts = read_summary(folder)
-            duration = info['duration']['nanoseconds'] * 1e-9
-            print(f'bag: {folder}\nstorage: {info["storage_identifier"]} '
-                  f'(metadata version {info["version"]})\n'
-                  f'duration: {duration:.3f} s\n'
-                  f'messages: {info["message_count"]}\n'
-                  f'{"topic":32s} {"type":36s} {"count":>8s} {"rate [Hz]":>10s}')
-            for topic in info['topics_with_message_count']:
-                meta = topic['topic_metadata']
-                count = counts.get(meta['name'], 0)
-                rate = count / duration if duration > 0 else 0.0
-                print(f'{meta["name"]:32s} {meta["type"]:36s} {count:8d} {rate:10.2f}')
-            return 0
-        if args.command == 'replay':
-            if not args.rate > 0.0:
-                print(f'cfc-bag: --rate must be > 0, not {args.rate:g}', file=sys.stderr)
-                return 2
-            from .replay import replay
-            try:
-                sent = replay(folder, rate=args.rate, clock=args.clock, topics=args.topics,
-                              start=args.start, duration=args.duration)
-            except KeyboardInterrupt:
-                return 130
-            print(f'replayed {sum(sent.values())} messages on {len(sent)} topics')
-            return 0
-        data = read_run(folder)
-        if args.command == 'animate':
-            from .animation import animate, AnimationError, progress_bar
-            output = args.output or os.path.join(os.path.dirname(os.path.abspath(folder)),
-                                                 'animation.gif')
-            try:
-                frames = animate(data, output, run_vehicle(folder), args.fps, args.speed,
-                                 args.title or os.path.basename(
-                                     os.path.dirname(os.path.abspath(folder))),
-                                 progress_bar())
-            except AnimationError as error:
-                print(f'cfc-bag: {error}', file=sys.stderr)
-                return 2
-            print(f'{output} ({frames} frames)')
-            return 0
-        if args.command == 'metrics':
-            if args.vehicle:
-                vehicle = load_vehicle_parameters(args.vehicle)
-            else:
-                vehicle = run_vehicle(folder)
-            print(json.dumps(compute_metrics(data, vehicle), indent=2, default=str))
-            return 0
+    if args.command == 'recover':
+        output = args.output or os.path.abspath(folder) + '-recovered'
+        info = recover_bag(folder, output)
+        duration = info['duration']['nanoseconds'] * 1e-9
+        print(f'recovered {info["message_count"]} messages ({duration:.3f} s, '
+              f'{len(info["topics_with_message_count"])} topics) of {folder} into a new bag: '
+              f'{os.path.abspath(output)}')
+        return EXIT_OK
+    if args.command == 'replay' and not args.rate > 0.0:
+        raise ValueError(f'--rate must be > 0, not {args.rate:g}')
+    bag = check_bag(folder)
+    if args.command == 'info':
+        info = bag.info
+        duration = info['duration']['nanoseconds'] * 1e-9
+        print(f'bag: {folder}\nstorage: {info["storage_identifier"]} '
+              f'(metadata version {info.get("version")})\n'
+              f'duration: {duration:.3f} s\n'
+              f'messages: {info["message_count"]}\n'
+              f'{"topic":32s} {"type":36s} {"count":>8s} {"rate [Hz]":>10s}')
+        for topic in info['topics_with_message_count']:
+            meta = topic['topic_metadata']
+            count = bag.counts.get(meta['name'], 0)
+            rate = count / duration if duration > 0 else 0.0
+            print(f'{meta["name"]:32s} {meta["type"]:36s} {count:8d} {rate:10.2f}')
+        return EXIT_OK
+    if args.command == 'replay':
+        from .replay import replay
+        try:
+            sent = replay(folder, rate=args.rate, clock=args.clock, topics=args.topics,
+                          start=args.start, duration=args.duration)
+        except KeyboardInterrupt:
+            return EXIT_INTERRUPTED
+        print(f'replayed {sum(sent.values())} messages on {len(sent)} topics')
+        return EXIT_OK
+    data = read_run(folder)
+    if args.command == 'metrics':
+        if args.vehicle:
+            vehicle = load_vehicle_parameters(args.vehicle)
+        else:
+            vehicle = run_vehicle(folder)
+        print(json.dumps(compute_metrics(data, vehicle), indent=2, default=str))
+        return EXIT_OK
+    if args.command == 'animate':
+        from .animation import animate, AnimationError, progress_bar
         output = args.output or os.path.join(os.path.dirname(os.path.abspath(folder)),
-                                             'figures')
-        for path in plot_run(data, output, args.title).values():
-            print(path)
-        return 0
-    except (OSError, ValueError, LookupError) as error:
-        print(f'cfc-bag: {error}', file=sys.stderr)
-        return 2
+                                             'animation.gif')
+        try:
+            frames = animate(data, output, run_vehicle(folder), args.fps, args.speed,
+                             args.title or os.path.basename(
+                                 os.path.dirname(os.path.abspath(folder))),
+                             progress_bar())
+        except AnimationError as error:
+            print(f'cfc-bag: {error}', file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except OSError as error:
+            return _cannot_write(output, error)
+        print(f'{output} ({frames} frames)')
+        return EXIT_OK
+    output = args.output or os.path.join(os.path.dirname(os.path.abspath(folder)),
+                                         'figures')
+    try:
+        paths = plot_run(data, output, args.title)
+    except OSError as error:
+        return _cannot_write(output, error)
+    for path in paths.values():
+        print(path)
+    return EXIT_OK
+
+
+def _cannot_write(output, error):
+    print(f'cfc-bag: {output}: cannot be written ({error.strerror or error})',
+          file=sys.stderr)
+    return EXIT_FAILED
 
 
 def compare(args):
     """Draw the comparison figures of ``args.bags``; return the exit code."""
     folders = [bag_folder(path) for path in args.bags]
-    for path, folder in zip(args.bags, folders):
-        if not os.path.isfile(os.path.join(folder, 'metadata.yaml')):
-            print(f'cfc-bag: {path}: no bag folder with a metadata.yaml', file=sys.stderr)
-            return 2
+    for folder in folders:
+        check_bag(folder)
     labels = args.labels or [os.path.basename(os.path.dirname(os.path.abspath(folder)))
                              if os.path.basename(folder) == 'bag'
                              else os.path.basename(os.path.abspath(folder))
                              for folder in folders]
     if len(labels) != len(folders):
-        print(f'cfc-bag: --labels has {len(labels)} labels for {len(folders)} bags',
-              file=sys.stderr)
-        return 2
+        raise ValueError(f'--labels has {len(labels)} labels for {len(folders)} bags')
+    runs = [(label, read_run(folder), run_formation(folder))
+            for label, folder in zip(labels, folders)]
     try:
-        runs = [(label, read_run(folder), run_formation(folder))
-                for label, folder in zip(labels, folders)]
-        for path in plot_comparison(runs, args.output, args.title).values():
-            print(path)
-    except (OSError, ValueError, LookupError) as error:
-        print(f'cfc-bag: {error}', file=sys.stderr)
-        return 2
-    return 0
+        paths = plot_comparison(runs, args.output, args.title)
+    except OSError as error:
+        return _cannot_write(args.output, error)
+    for path in paths.values():
+        print(path)
+    return EXIT_OK
 
 
 if __name__ == '__main__':
