@@ -8,16 +8,17 @@ through a gate and past a corner on the direct engine.
 import json
 import math
 import os
-import subprocess
 
 from cfc_bringup.experiment import load_experiment
+from cfc_bringup.run_main import main as run_main
 from cfc_core.obstacles import (body_clearance, build_obstacles, check_course, Obstacle,
                                 repulsion, RepulsionParameters)
 from cfc_core.parameters import VehicleParameters
 from cfc_core.path import load_path
+from helpers.cli import call_main
 import numpy as np
 import pytest
-from test_system import CONFIG, experiment_file, RUN
+from test_system import CONFIG, experiment_file
 
 VEHICLE = VehicleParameters()
 LAW = RepulsionParameters(gain=1.0, sensing_range=3.0, min_clearance=0.1)
@@ -70,7 +71,7 @@ def test_zero_at_and_beyond_the_sensing_range_and_finite_below_the_cap():
     at_range = Obstacle(0.0, 3.0 + 0.5 + HALF, 0.5)
     assert repulsion([at_range], 0.0, 0.0, 0.0, VEHICLE, LAW) == ()
     assert LAW.magnitude(3.0) == 0.0 and LAW.potential(3.0) == 0.0
-    assert LAW.magnitude(2.999) > 0.0
+    assert LAW.magnitude(2.999) == pytest.approx(khatib(2.999), rel=1e-12)  # 1.2e-5 N
     capped = LAW.magnitude(0.1)
     assert capped == pytest.approx(khatib(0.1))
     for d in (0.05, 0.0, -0.2, -5.0):  # closer than d_min, touching, overlapping
@@ -128,8 +129,8 @@ def test_an_obstacle_on_a_waypoint_a_start_or_the_leaders_path_is_refused():
 
 
 def cfc_run(path, *args):
-    return subprocess.run([*RUN, path, '--no-progress', *args], capture_output=True,
-                          text=True, timeout=300)
+    """Run cfc-run's main in this process: (exit code, stdout, stderr)."""
+    return call_main(run_main, 'cfc-run', path, '--no-progress', *args)
 
 
 @pytest.mark.parametrize('obstacles, message', [
@@ -141,10 +142,10 @@ def cfc_run(path, *args):
     ([{'x': -4.3, 'y': -2.5, 'radius': 0.5}], 'obstacles[1] covers the start of f2')])
 def test_an_experiment_with_a_bad_obstacle_is_one_line_and_exit_2(tmp_path, obstacles, message):
     path = experiment_file(tmp_path, obstacles=obstacles)
-    result = cfc_run(path, '--engine', 'direct')
-    assert result.returncode == 2, result.stderr
-    assert result.stderr.strip() == result.stderr.strip().splitlines()[0]
-    assert path in result.stderr and message in result.stderr, result.stderr
+    code, _, err = cfc_run(path, '--engine', 'direct')
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1, err
+    assert err.startswith(f'cfc-run: {path}: ') and message in err, err
     assert not os.path.exists(tmp_path / 'run')
 
 
@@ -158,10 +159,21 @@ def test_an_obstacles_file_is_read_like_the_list(tmp_path):
 
 
 def direct_metrics(tmp_path, experiment):
-    result = cfc_run(os.path.join(CONFIG, 'experiments', f'{experiment}.yaml'),
-                     '--engine', 'direct', '--output', str(tmp_path / experiment))
-    assert result.returncode == 0, result.stderr[-2000:]
+    code, _, err = cfc_run(os.path.join(CONFIG, 'experiments', f'{experiment}.yaml'),
+                           '--engine', 'direct', '--output', str(tmp_path / experiment))
+    assert code == 0, err[-2000:]
     return json.loads((tmp_path / experiment / 'metrics.json').read_text())
+
+
+# The leader's straight-line profile (cruise 2.5 m/s): the ramp from 0.2 m/s at 0.3 m/s^2
+# takes 7.67 s over 10.35 m, then it cruises: at x metres at 7.67 + (x - 10.35) / 2.5 s.
+def leader_at(x):
+    return (2.5 - 0.2) / 0.3 + (x - (2.5 ** 2 - 0.2 ** 2) / 0.6) / 2.5
+
+
+def potential(d, law=RepulsionParameters()):
+    """SPEC section 9's repulsion potential at clearance d, with the default law."""
+    return 0.5 * law.gain * (1.0 / d - 1.0 / law.sensing_range) ** 2
 
 
 def test_the_followers_squeeze_through_a_gate_narrower_than_the_formation(tmp_path):
@@ -172,19 +184,34 @@ def test_the_followers_squeeze_through_a_gate_narrower_than_the_formation(tmp_pa
     across = max(p[1] for p in gate.formation.positions.values()) - min(
         p[1] for p in gate.formation.positions.values()) + VEHICLE.body_width
     assert width < across  # the gate is narrower than the formation
-    # no body ever touched a post, nor another body, and the repulsion acted
-    assert metrics['min_obstacle_clearance'] > 0.0
+    # No body ever touched a post, nor came within the repulsion's cap d_min = 0.1 m; the
+    # closest was a follower (the leader passes 3.4 - 1 - 0.3 = 2.1 m off each post),
+    # inside the 3 m sensing range.
+    law = RepulsionParameters()
+    assert law.min_clearance < metrics['min_obstacle_clearance'] < 2.1
+    assert metrics['min_obstacle_clearance_vehicle'] in ('f1', 'f2')
     assert metrics['min_body_clearance'] > 0.0
-    assert metrics['obstacle_energy_peak'] > 0.0
+    # The repulsion's energy peaks at least at Khatib's potential of that least clearance,
+    # and at most at twice it (each follower squeezes past one post).
+    least = potential(metrics['min_obstacle_clearance'])
+    assert least <= metrics['obstacle_energy_peak'] * (1.0 + 1e-9)
+    assert metrics['obstacle_energy_peak'] <= 2.0 * least
+    # It acts from when the followers' fronts (4.33 - 1.1 m behind the leader) come within
+    # 3 m of a post's edge, 4 m before its centre, at the leader's 59.2 m (27.2 s), until
+    # after their reference points have passed x = 60 m, at the leader's 64.3 m (29.3 s).
     passage = metrics['obstacle_passage']
-    assert 20.0 < passage[0] < passage[1] < 40.0  # the leader passes x = 60 m at ~26 s
+    assert leader_at(60.0) == pytest.approx(27.53, abs=0.01)
+    assert leader_at(60.0 - 4.0 - 1.1 + 4.33) - 0.1 <= passage[0] < leader_at(64.33)
+    assert leader_at(64.33) < passage[1] < leader_at(64.33) + 5.0
     # ... and the shape came back within the settling band after the gate
     assert metrics['recovery_time'] is not None and metrics['recovery_time'] < 20.0
 
 
 def test_a_follower_is_kept_off_an_obstacle_beside_a_corner(tmp_path):
     metrics = direct_metrics(tmp_path, 'corner_racetrack')
-    assert metrics['min_obstacle_clearance'] > 0.0
+    assert RepulsionParameters().min_clearance < metrics['min_obstacle_clearance'] < 3.0
     assert metrics['min_obstacle_clearance_vehicle'] == 'f2'  # the outer follower
-    assert metrics['obstacle_energy_peak'] > 0.0
-    assert metrics['leader_done']
+    # f2 alone comes within range: the peak energy is the potential at its least clearance.
+    assert metrics['obstacle_energy_peak'] == pytest.approx(
+        potential(metrics['min_obstacle_clearance']), rel=1e-6)
+    assert metrics['leader_done'] is True
