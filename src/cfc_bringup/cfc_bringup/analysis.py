@@ -30,11 +30,10 @@ from cfc_core.parameters import VehicleParameters
 from mcap.exceptions import McapError
 import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
-from rosbags.rosbag2 import ReaderError
+from rosbags.rosbag2 import ReaderError, storage_mcap
 import yaml
-from zstandard import ZstdError
 
-from .bag import BagError, check_bag
+from .bag import BagError, check_bag, recover_hint
 from .settling import (cruise_window, detrended, first_holding, SETTLING_BAND, SETTLING_HOLD,
                        SHAPE_TOLERANCE)
 
@@ -78,11 +77,14 @@ def read_run(bag_folder):
         return _read_run(bag_folder)
     except _UNREADABLE as error:
         raise BagError(f'{bag_folder}: unreadable ({type(error).__name__}: '
-                       f'{" ".join(str(error).split())})') from error
+                       f'{" ".join(str(error).split())}); {recover_hint(bag_folder)}') \
+            from error
 
 
-# What the readers raise on a bag whose summary is sound but whose data is not.
-_UNREADABLE = (AnyReaderError, ReaderError, McapError, EOFError, struct.error, ZstdError)
+# What the readers raise on a bag whose summary is sound but whose data is not (rosbags
+# decompresses with the standard library's zstd or its backport).
+_UNREADABLE = (AnyReaderError, ReaderError, McapError, EOFError, struct.error,
+               storage_mcap.zstd.ZstdError)
 
 
 def _read_run(bag_folder):

@@ -571,7 +571,7 @@ class BagWriter:
         except OSError as error:
             self.error = (f'{os.path.join(self.folder, "metadata.yaml")}: write failed '
                           f'({_reason(error)}); {self.path} is complete: '
-                          f'{_recover_hint(self.folder)}')
+                          f'{recover_hint(self.folder)}')
             raise BagWriteError(self.error) from error
 
     def _fail(self, error):
@@ -602,7 +602,7 @@ class BagWriter:
             if self._stream.fd is not None:
                 _cut(self._stream.fd, writer.flushed_end)
             kept = (f'left unfinished with {writer.flushed_messages} messages: '
-                    f'{_recover_hint(self.folder)}')
+                    f'{recover_hint(self.folder)}')
         finally:
             self._stream.close()
             writer.close_index()
@@ -616,7 +616,8 @@ def _reason(error):
     return error.strerror or str(error) or type(error).__name__
 
 
-def _recover_hint(folder):
+def recover_hint(folder):
+    """Return the words that point at ``cfc-bag recover`` for the bag folder ``folder``."""
     return f'"scripts/cfc-bag recover {folder}" salvages what it holds into a new bag'
 
 
@@ -707,7 +708,7 @@ def _check_mcap(path, whole=True):
         raise BagError(f'{path}: not an MCAP file ({what})')
     if whole and (size < 2 * len(MCAP_MAGIC) or tail != MCAP_MAGIC):
         raise BagError(f'{path}: truncated (no MCAP footer at its end: its writer did not '
-                       f'finish); {_recover_hint(os.path.dirname(path))}')
+                       f'finish); {recover_hint(os.path.dirname(path))}')
 
 
 def check_bag(folder):
@@ -729,14 +730,14 @@ def check_bag(folder):
                 summary = make_reader(handle).get_summary()
         except (McapError, ValueError, EOFError, struct.error, OSError) as error:
             raise BagError(f'{path}: unreadable summary ({_one_line(error)}); '
-                           f'{_recover_hint(folder)}') from error
+                           f'{recover_hint(folder)}') from error
         if summary is None or summary.statistics is None:
-            raise BagError(f'{path}: no summary (index) at its end; {_recover_hint(folder)}')
+            raise BagError(f'{path}: no summary (index) at its end; {recover_hint(folder)}')
         for channel_id, count in summary.statistics.channel_message_counts.items():
             channel = summary.channels.get(channel_id)
             if channel is None:
                 raise BagError(f'{path}: unreadable summary (counts for channel {channel_id}, '
-                               f'which it does not define); {_recover_hint(folder)}')
+                               f'which it does not define); {recover_hint(folder)}')
             counts[channel.topic] = counts.get(channel.topic, 0) + count
     return Bag(folder, files, info, counts)
 
@@ -745,7 +746,7 @@ def _read_metadata(folder):
     path = os.path.join(folder, 'metadata.yaml')
     if not os.path.isfile(path):
         raise BagError(f'{folder}: no metadata.yaml (an unfinished bag: was its recorder '
-                       f'killed?); {_recover_hint(folder)}')
+                       f'killed?); {recover_hint(folder)}')
     try:
         with open(path) as handle:
             document = yaml.safe_load(handle)

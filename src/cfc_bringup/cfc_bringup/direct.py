@@ -14,7 +14,9 @@ their fields.
 
 The run ends when the leader is done, at the time limit (inclusive, as the lockstep
 clock's ``end_time``), or on SIGINT/SIGTERM (status ``interrupted``, exit 130); the bag
-is closed in every case.
+is closed in every case. A write that fails (a full disk) ends it too: one line, exit 1,
+``run.json`` ``failed`` with the reason, the bag closed with what reached it
+(`bag.BagWriteError`) and no analysis.
 """
 
 import os
@@ -45,9 +47,9 @@ from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 import yaml
 
-from .bag import as_discovered, BagWriter, qos_to_dict
+from .bag import as_discovered, BagWriteError, BagWriter, qos_to_dict
 from .msgdefs import type_hash, type_name_of
-from .runner import finish_run, ProgressDisplay, write_record
+from .runner import EXIT_FAILED, finish_run, ProgressDisplay, write_record
 
 # The bag is flushed at least this often [s, wall], as the recorder does: a killed run
 # loses at most that much.
@@ -175,17 +177,27 @@ class DirectRun:
         previous = {sig: signal.signal(sig, self._on_signal)
                     for sig in (signal.SIGINT, signal.SIGTERM)}
         experiment, engine = self.experiment, self.engine
-        with open(os.path.join(self.output, 'config.yaml'), 'w') as handle:
-            resolved = experiment.resolved()
-            resolved.update(output=self.output, time_limit=self.time_limit)
-            yaml.safe_dump(resolved, handle, sort_keys=False)
+        try:
+            with open(os.path.join(self.output, 'config.yaml'), 'w') as handle:
+                resolved = experiment.resolved()
+                resolved.update(output=self.output, time_limit=self.time_limit)
+                yaml.safe_dump(resolved, handle, sort_keys=False)
+            write_record(self.output, {'experiment': experiment.name, 'status': 'running',
+                                       'engine': 'direct', 'pid': os.getpid()})
+            writer = BagWriter(os.path.join(self.output, 'bag'), flush_period=FLUSH_PERIOD,
+                               chunk_size=1024 * 1024)
+        except OSError as error:  # a full disk, a read-only one: the run cannot start
+            message = f'cannot write the run folder {self.output}: {_reason(error)}'
+            self.log(f'{experiment.name}: {message}')
+            self._record_failure({'experiment': experiment.name, 'engine': 'direct',
+                                  'pid': os.getpid()}, message)
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+            return EXIT_FAILED
         self.log(f'{experiment.name}: {len(experiment.formation.vehicles)} vehicles on the '
                  f'direct engine; run folder {self.output}')
-        write_record(self.output, {'experiment': experiment.name, 'status': 'running',
-                                   'engine': 'direct', 'pid': os.getpid()})
-        writer = BagWriter(os.path.join(self.output, 'bag'), flush_period=FLUSH_PERIOD,
-                           chunk_size=1024 * 1024)
         status, message, sim_time = 'failed', None, 0.0
+        write_error = None
         display = ProgressDisplay(experiment.name, self.show_progress, self.log)
         end_ns = int(round(self.time_limit * 1e9))
         try:
@@ -228,12 +240,17 @@ class DirectRun:
                 if now >= next_show:
                     display.show(sim_time, step.leader.fraction, energy)
                     next_show = now + 0.1
+        except BagWriteError as error:
+            write_error = error
         except Exception as error:  # noqa: B902 (the run record says what went wrong)
             status, message = 'failed', f'{type(error).__name__}: {error}'
             self.log(f'{experiment.name}: {message}')
         finally:
             display.close()
-            writer.close()
+            try:
+                writer.close()  # nothing more on a bag a failed write has closed
+            except BagWriteError as error:
+                write_error = error
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
         wall_time = time.monotonic() - started
@@ -242,8 +259,36 @@ class DirectRun:
                   'speed': round(sim_time / wall_time, 2) if wall_time > 0 else None,
                   'engine': 'direct', 'clock': 'lockstep', 'layout': None,
                   'pid': os.getpid(), 'peak_memory_kib': _peak_memory_kib()}
-        return finish_run(self.output, experiment, status, message, record, wall_time,
-                          sim_time, self.log)
+        if write_error is not None:
+            # No analysis of a run cut short by its disk (figures would not fit either):
+            # the record says so, and the bag holds what reached it.
+            message = f'at {sim_time:.2f} s simulated: {write_error}'
+            self.log(f'{experiment.name}: failed: {message}')
+            bag = writer.folder
+            record['bag'] = bag if os.path.isfile(os.path.join(bag, 'metadata.yaml')) else (
+                f'incomplete: "scripts/cfc-bag recover {bag}" salvages it')
+            self._record_failure(record, message)
+            return EXIT_FAILED
+        try:
+            return finish_run(self.output, experiment, status, message, record, wall_time,
+                              sim_time, self.log)
+        except OSError as error:  # run.json or the analysis's files: the disk is full
+            message = f'cannot write the results into {self.output}: {_reason(error)}'
+            self.log(f'{experiment.name}: failed: {message}')
+            self._record_failure(record, message)
+            return EXIT_FAILED
+
+    def _record_failure(self, record, message):
+        """Write ``run.json`` as failed with ``message``, if the disk still takes it."""
+        record.update(status='failed', message=message, exit_code=EXIT_FAILED)
+        try:
+            write_record(self.output, record)
+        except OSError:
+            pass  # the message said why; the bag is what counts
+
+
+def _reason(error):
+    return error.strerror or str(error)
 
 
 def _peak_memory_kib():

@@ -3,8 +3,9 @@ Record every topic of the ROS graph into a rosbag2 bag with MCAP storage.
 
     scripts/cfc-record BAG_FOLDER [--ros-args ...]
 
-Stops on SIGINT or SIGTERM and closes the bag (summary, footer, metadata.yaml). Exit
-code 2 on bad input (an existing, non-empty bag folder).
+Stops on SIGINT or SIGTERM and closes the bag (summary, footer, metadata.yaml). A write
+that fails (a full disk) stops it too: the bag is closed with what reached the file, one
+line says so, exit code 1. Exit code 2 on bad input (an existing, non-empty bag folder).
 """
 
 import argparse
@@ -15,7 +16,7 @@ import sys
 import rclpy
 from rclpy.executors import ExternalShutdownException
 
-from .bag import BagWriter
+from .bag import BagWriteError, BagWriter
 from .recorder import Recorder
 
 
@@ -28,11 +29,15 @@ def main():
         parser.error(f'unknown arguments: {" ".join(ros_args)}')
     try:
         writer = BagWriter(args.bag)
+    except BagWriteError as error:  # no room for the bag to start
+        print(f'cfc-record: {error}', file=sys.stderr)
+        return 1
     except (OSError, ValueError) as error:
         print(f'cfc-record: {error}', file=sys.stderr)
         return 2
     rclpy.init(args=sys.argv)
     node = None
+    failed = None
     try:
         node = Recorder(writer)
         # Its own loop (recorder.RecorderLoop), not an executor: the SingleThreadedExecutor
@@ -42,6 +47,8 @@ def main():
         node.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except BagWriteError as error:  # the writer has closed the bag with what it could
+        failed = error
     finally:
         # Closing must not be cut short by a second signal.
         signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -50,11 +57,17 @@ def main():
             writer.custom_data['cfc_recorder_completeness'] = json.dumps(
                 node.completeness(), sort_keys=True)
             node.destroy_node()
-        writer.close()
+        try:
+            writer.close()
+        except BagWriteError as error:
+            failed = error
         rclpy.try_shutdown()
-        counts = ', '.join(f'{t.name} {t.count}' for t in writer.topics.values())
-        print(f'cfc-record: wrote {sum(t.count for t in writer.topics.values())} messages '
-              f'to {writer.path} ({counts})', file=sys.stderr)
+    if failed is not None:
+        print(f'cfc-record: {failed}', file=sys.stderr)
+        return 1
+    counts = ', '.join(f'{t.name} {t.count}' for t in writer.topics.values())
+    print(f'cfc-record: wrote {sum(t.count for t in writer.topics.values())} messages '
+          f'to {writer.path} ({counts})', file=sys.stderr)
     return 0
 
 

@@ -699,14 +699,20 @@ class Run:
             record['bag'] = ('recorded on another host: this host ran '
                              + ', '.join(sorted(self.selected)))
         elif not os.path.exists(os.path.join(bag, 'metadata.yaml')) and os.path.isdir(bag):
-            # The recorder was killed: make a complete bag of what it wrote.
+            # The recorder was killed: its file is kept aside, a complete bag made of it.
+            partial = bag + '.partial'
             try:
-                recover_bag(bag)
+                os.replace(bag, partial)
+                info = recover_bag(partial, bag)
                 record['bag_recovered'] = True
+                record['bag_partial'] = partial
                 self.log(f'{self.experiment.name}: the recorder did not close the bag; '
-                         f'recovered what it wrote')
+                         f'recovered {info["message_count"]} messages into {bag} (what it '
+                         f'wrote is kept in {partial})')
             except (OSError, ValueError) as error:
                 record['bag_recovered'] = f'failed: {error}'
+                if os.path.isdir(partial) and not os.path.exists(bag):
+                    os.replace(partial, bag)
         return finish_run(self.output, self.experiment, self.status, message, record,
                           wall_time, self.sim_time, self.log)
 
