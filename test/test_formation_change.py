@@ -279,3 +279,95 @@ def test_cfc_change_without_a_run_is_one_line_and_exit_2(ros_domain):
     assert result.returncode == 2
     assert result.stderr.strip() == (f'cfc-change: no /formation/change on domain '
                                      f'{ros_domain.domain_id} (is a run going?)')
+
+
+# --- refusals of the command line, in process (issue 23, item 7) ----------------------
+
+@pytest.mark.parametrize('changes, limit, message', [
+    ([{'at': 50.0, 'formation': 'vee3', 'transition': 5.0}], '30',
+     'changes[1].at: 50 s is beyond --time-limit (30 s)'),
+    ([{'at': 25.0, 'formation': 'vee3', 'transition': 10.0}], '30',
+     'changes[1].transition: the change would end at 35 s, after --time-limit (30 s)')])
+def test_a_time_limit_before_a_scheduled_change_ends_is_refused_as_the_files(
+        tmp_path, monkeypatch, capsys, changes, limit, message):
+    from cfc_bringup import run_main
+    path = experiment_file(tmp_path, time_limit=60, changes=changes)
+    monkeypatch.setattr('sys.argv', ['cfc-run', path, '--time-limit', limit,
+                                      '--engine', 'direct', '--no-progress'])
+    assert run_main.main() == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1, err
+    assert err.startswith(f'cfc-run: {path}: ') and message in err, err
+    assert not os.path.exists(tmp_path / 'run')
+
+
+def test_the_command_lines_time_limit_is_checked_by_the_files_rule(tmp_path):
+    from cfc_bringup.experiment import check_time_limit, load_experiment
+    path = experiment_file(tmp_path, time_limit=60, changes=[
+        {'at': 50.0, 'formation': 'vee3', 'transition': 5.0}])
+    experiment = load_experiment(path)
+    check_time_limit(experiment, 55.0, path)  # done by then: accepted
+    with pytest.raises(ValueError, match=r'changes\[1\]\.transition: .* after --time-limit'):
+        check_time_limit(experiment, 54.0, path)
+    with pytest.raises(ValueError, match=r'changes\[1\]\.at: .* beyond the time limit \(40'):
+        load_experiment(experiment_file(tmp_path, time_limit=40, changes=[
+            {'at': 50.0, 'formation': 'vee3', 'transition': 5.0}]))
+
+
+@pytest.mark.parametrize('limit', ['inf', 'nan', '0', '-5'])
+def test_a_time_limit_not_finite_and_positive_is_one_line_and_exit_2(
+        tmp_path, monkeypatch, capsys, limit):
+    from cfc_bringup import run_main
+    monkeypatch.setattr('sys.argv', ['cfc-run', experiment_file(tmp_path), '--time-limit',
+                                      limit, '--engine', 'direct'])
+    assert run_main.main() == 2
+    err = capsys.readouterr().err
+    assert err.strip().splitlines() == [
+        f'cfc-run: --time-limit must be a finite number > 0, not {float(limit):g}']
+
+
+@pytest.mark.parametrize('node, reason', [
+    ('/f1/fol lower', 'node name must not contain characters other than alphanumerics'),
+    ('/1f/follower', 'namespace must not have a token that starts with a number'),
+    ('/f1//follower', "namespace must not end with a '/'"),
+    ('/f1/follower-x', 'node name must not contain characters other than alphanumerics'),
+    ('f1/follower', 'give the fully qualified node name')])
+def test_cfc_param_refuses_an_invalid_node_name_before_any_participant(
+        monkeypatch, capsys, node, reason):
+    from cfc_bringup import param_main
+
+    def no_participant(*args):
+        raise AssertionError('a DDS participant was created')
+    monkeypatch.setattr(param_main, 'client_node', no_participant)
+    for argv in (['list', node], ['get', node, 'controller.force_gain'],
+                 ['set', node, 'controller.force_gain', '1.0']):
+        assert param_main.main(['--domain-id', '61', *argv]) == 2
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and reason in err, err
+        assert err.startswith(f'cfc-param: {node!r}') or 'fully qualified' in err, err
+
+
+@pytest.mark.parametrize('main, argv, message', [
+    ('param_main', ['--domain-id', '61', 'lst', '/f1/follower'],
+     "cfc-param: argument command: invalid choice: 'lst'"),
+    ('param_main', ['--domain-id', 'x', 'list', '/f1/follower'],
+     "cfc-param: argument --domain-id: invalid int value: 'x'"),
+    ('change_main', ['--domain-id', '61', 'vee3', 'abc'],
+     "cfc-change: argument transition: invalid float value: 'abc'"),
+    ('change_main', ['--domain-id', '61'], 'cfc-change: the following arguments are required')])
+def test_a_usage_error_is_one_line_and_exit_2(monkeypatch, capsys, main, argv, message):
+    import importlib
+    module = importlib.import_module(f'cfc_bringup.{main}')
+    with pytest.raises(SystemExit) as stop:
+        module.main(argv)
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and err.startswith(message), err
+
+
+@pytest.mark.parametrize('wait', ['nan', 'inf', '0', '-1'])
+def test_cfc_change_refuses_a_wait_not_finite_and_positive(monkeypatch, capsys, wait):
+    from cfc_bringup import change_main
+    assert change_main.main(['--domain-id', '61', '--wait', wait, 'vee3', '5']) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
+        f'cfc-change: --wait must be a finite number > 0, not {float(wait):g}']

@@ -10,11 +10,12 @@ monitor's latest instant, or at ``--start`` [s] of simulated time (in lockstep t
 run's clock starts at 0; in real time the stamps are the clock's). What ``ros2 service
 call /formation/change cfc_msgs/srv/ChangeFormation`` does.
 
-Exit codes: 0 accepted, 1 refused (the monitor's reason is printed), 2 bad input or no
-monitor on the domain.
+Exit codes: 0 accepted, 1 refused (the monitor's reason is printed: a bad formation or
+timing, by the schedule's own rules), 2 bad input (one line, before any DDS participant:
+a usage error, a domain out of range, a --wait not finite and > 0) or no monitor on the domain.
 """
 
-import argparse
+import math
 import os
 import sys
 import time
@@ -22,13 +23,13 @@ import time
 from cfc_common.topics import CHANGE_SERVICE
 from cfc_msgs.srv import ChangeFormation
 
-from .client import add_domain_arguments, client_node, run_domain
+from .client import add_domain_arguments, ArgumentParser, client_node, run_domain
 
 TIMEOUT = 20.0  # [s] for the service to appear (discovery), and again to answer
 
 
 def _arguments(argv):
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog='cfc-change', description='Change the formation of a running experiment.',
         epilog='Exit codes: 0 accepted, 1 refused by the monitor, 2 bad input or no monitor.')
     add_domain_arguments(parser)
@@ -51,6 +52,8 @@ def main(argv=None):
         print(f'cfc-change: {message}', file=sys.stderr)
         return 2
 
+    if not 0.0 < args.wait < math.inf:
+        return refuse(f'--wait must be a finite number > 0, not {args.wait:g}')
     try:
         domain = run_domain(args.domain_id)
     except ValueError as error:

@@ -3,17 +3,50 @@ What the command-line clients of a running experiment share (``cfc-param``, ``cf
 
 The run's domain (``--domain-id``, else ``ROS_DOMAIN_ID``) and discovery (``--discovery``,
 else the environment's, else this machine only), and a node of their own on it, in a
-private context, torn down however the command ends.
+private context, torn down however the command ends. Bad input is one line and exit 2
+before any DDS participant is created: a usage error (`ArgumentParser`), a domain out of
+range (`run_domain`), a name that is not a ROS node name (`check_node_name`).
 """
 
+import argparse
 from contextlib import contextmanager
 import os
 
 import rclpy
+from rclpy.exceptions import InvalidNamespaceException, InvalidNodeNameException
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.validate_namespace import validate_namespace
+from rclpy.validate_node_name import validate_node_name
 
 from .domain import FIRST_ID, LAST_ID
 from .runner import discovery_environment
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse's parser, but a usage error is one line (``prog: message``), exit 2."""
+
+    def error(self, message):
+        self.exit(2, f'{self.prog}: {message} (see --help)\n')
+
+
+def check_node_name(name):
+    """
+    Return the fully qualified node name ``name`` (without a trailing '/').
+
+    Raises ValueError (one line) unless it is ``/<namespace>/<node>`` by ROS 2's rules
+    (rclpy's `validate_namespace` and `validate_node_name`).
+    """
+    full = name.rstrip('/')
+    if not name.startswith('/') or not full:
+        raise ValueError(f'{name!r}: give the fully qualified node name, e.g. /f1/follower')
+    namespace, _, node = full.rpartition('/')
+    try:
+        validate_namespace(namespace or '/')
+        validate_node_name(node)
+    except (InvalidNamespaceException, InvalidNodeNameException) as error:
+        reason = str(error).splitlines()[0].rstrip(':').split(': ', 1)[-1]
+        raise ValueError(f'{name!r} is not a node name: {reason}') from None
+    return full
 
 
 def add_domain_arguments(parser):

@@ -163,6 +163,28 @@ class Change:
         return self.formation, self.at, self.transition
 
 
+def _check_within(at, transition, time_limit, where, limit):
+    """Raise ValueError (one line, ``where``) unless a change is done by ``time_limit``."""
+    if at >= time_limit:
+        raise ValueError(f'{where}.at: {at:g} s is beyond {limit} ({time_limit:g} s)')
+    if at + transition > time_limit:
+        raise ValueError(f'{where}.transition: the change would end at '
+                         f'{at + transition:g} s, after {limit} ({time_limit:g} s)')
+
+
+def check_time_limit(experiment, time_limit, path, limit='--time-limit'):
+    """
+    Raise ValueError (one line naming ``changes[i]``) for a change not done by ``time_limit``.
+
+    The check an experiment's own ``time_limit`` gets at load, for another limit (the
+    command line's ``--time-limit``): a run stopped before a scheduled change ends would
+    list it as done. ``path`` is the experiment file, as in the load's messages.
+    """
+    for index, change in enumerate(experiment.changes, start=1):
+        _check_within(change.at, change.transition, time_limit,
+                      f'{os.path.abspath(path)}: changes[{index}]', limit)
+
+
 def _changes(document, path, config, formation, formation_file_of, time_limit):
     entries = document.get('changes') or []
     if not isinstance(entries, list):
@@ -176,11 +198,7 @@ def _changes(document, path, config, formation, formation_file_of, time_limit):
                 raise ValueError(f'{where}: missing key {key!r}')
         at = _number(entry, 'at', None, where, 0.0)
         transition = _number(entry, 'transition', None, where, 0.0)
-        if at >= time_limit:
-            raise ValueError(f'{where}.at: {at:g} s is beyond the time limit ({time_limit:g} s)')
-        if at + transition > time_limit:
-            raise ValueError(f'{where}.transition: the change would end at '
-                             f'{at + transition:g} s, after the time limit ({time_limit:g} s)')
+        _check_within(at, transition, time_limit, where, 'the time limit')
         if at < free_from:
             raise ValueError(f'{where}.at: {at:g} s is before the change before it ends '
                              f'({free_from:g} s)')

@@ -19,7 +19,6 @@ Exit codes: 0 done, 1 the node refused the value (its reason is printed), 2 bad 
 no such node or parameter.
 """
 
-import argparse
 import fnmatch
 import math
 import os
@@ -30,7 +29,8 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
 import yaml
 
-from .client import add_domain_arguments, client_node, run_domain
+from .client import (add_domain_arguments, ArgumentParser, check_node_name, client_node,
+                     run_domain)
 
 TIMEOUT = 5.0  # [s] for a node's parameter service to answer
 DISCOVERY_WAIT = 10.0  # [s] at most of discovery before a pattern is matched to the graph
@@ -45,6 +45,9 @@ _FIELDS = {ParameterType.PARAMETER_BOOL: 'bool_value',
            ParameterType.PARAMETER_INTEGER_ARRAY: 'integer_array_value',
            ParameterType.PARAMETER_DOUBLE_ARRAY: 'double_array_value',
            ParameterType.PARAMETER_STRING_ARRAY: 'string_array_value'}
+
+
+_PATTERN = '*?['  # a NODE with one of these is a shell pattern
 
 
 class ParamError(Exception):
@@ -143,7 +146,7 @@ def _format(value):
 
 
 def _arguments(argv):
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog='cfc-param', description="A running node's parameters (list, get, set).",
         epilog='Exit codes: 0 done, 1 the node refused the value, 2 bad input or no such '
                'node or parameter.')
@@ -169,6 +172,11 @@ def main(argv=None):
         return refuse(str(error))
     if not args.node.startswith('/'):
         return refuse(f'{args.node}: give the fully qualified node name, e.g. /f1/follower')
+    if not any(char in args.node for char in _PATTERN):
+        try:
+            args.node = check_node_name(args.node)  # before any DDS participant
+        except ValueError as error:
+            return refuse(str(error))
     if args.command in ('get', 'set') and not args.name:
         return refuse(f'{args.command} needs a parameter name')
     if args.command == 'set' and args.value is None:
@@ -194,7 +202,7 @@ def main(argv=None):
 
 def _targets(node, executor, pattern):
     """Return the nodes NODE names: itself, or those of the domain that match a pattern."""
-    if not any(char in pattern for char in '*?['):
+    if not any(char in pattern for char in _PATTERN):
         return [pattern]
     start = time.monotonic()
     names, stable_since = set(), start

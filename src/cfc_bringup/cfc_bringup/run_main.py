@@ -17,14 +17,16 @@ hosts, each with ``--domain-id`` the same. Exit codes: 0 done, 1 a node failed, 
 input, 130 interrupted (the bag is kept in every case).
 """
 
-import argparse
 import dataclasses
+import math
 import os
 import sys
 
+from .client import ArgumentParser
 from .direct import DirectRun
 from .domain import FIRST_ID, LAST_ID
-from .experiment import CLOCKS, DISCOVERY, ENGINES, LAYOUTS, load_experiment, run_mode
+from .experiment import (check_time_limit, CLOCKS, DISCOVERY, ENGINES, LAYOUTS,
+                         load_experiment, run_mode)
 from .paths import project_root
 from .runner import EXIT_BAD_INPUT, prepare_output, Run, select_nodes
 
@@ -33,7 +35,7 @@ DEFAULT = os.path.join(TOP, 'config', 'experiments', 'wedge3_racetrack.yaml')
 
 
 def main():
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog='cfc-run', description='Run one recorded formation experiment (cfc).',
         epilog='Exit codes: 0 done, 1 a node failed, 2 bad input, 130 interrupted.')
     parser.add_argument('experiment', nargs='?', default=DEFAULT,
@@ -71,10 +73,12 @@ def main():
     if args.domain_id is not None and not FIRST_ID <= args.domain_id <= LAST_ID:
         return refuse(f'--domain-id {args.domain_id} is out of range '
                       f'({FIRST_ID}..{LAST_ID})')
-    if args.time_limit is not None and not args.time_limit > 0.0:
-        return refuse(f'--time-limit must be > 0, not {args.time_limit:g}')
+    if args.time_limit is not None and not 0.0 < args.time_limit < math.inf:
+        return refuse(f'--time-limit must be a finite number > 0, not {args.time_limit:g}')
     try:
         experiment = load_experiment(args.experiment, top=TOP)
+        if args.time_limit is not None:
+            check_time_limit(experiment, args.time_limit, args.experiment)
         engine = args.engine or experiment.engine
         if engine == 'direct' and args.domain_id is not None:
             raise ValueError('--domain-id: the direct engine uses no ROS domain')
