@@ -293,7 +293,7 @@ def test_a_time_limit_before_a_scheduled_change_ends_is_refused_as_the_files(
     from cfc_bringup import run_main
     path = experiment_file(tmp_path, time_limit=60, changes=changes)
     monkeypatch.setattr('sys.argv', ['cfc-run', path, '--time-limit', limit,
-                                      '--engine', 'direct', '--no-progress'])
+                                     '--engine', 'direct', '--no-progress'])
     assert run_main.main() == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1, err
@@ -319,7 +319,7 @@ def test_a_time_limit_not_finite_and_positive_is_one_line_and_exit_2(
         tmp_path, monkeypatch, capsys, limit):
     from cfc_bringup import run_main
     monkeypatch.setattr('sys.argv', ['cfc-run', experiment_file(tmp_path), '--time-limit',
-                                      limit, '--engine', 'direct'])
+                                     limit, '--engine', 'direct'])
     assert run_main.main() == 2
     err = capsys.readouterr().err
     assert err.strip().splitlines() == [
