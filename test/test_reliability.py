@@ -7,13 +7,18 @@ Every run here is started by scripts/cfc-run, on a ROS domain of its own.
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 from cfc_bringup.analysis import read_run
 from cfc_bringup.bag import read_summary
+from cfc_bringup.run_main import main as run_main
+from helpers.cli import call_main
+from helpers.run_probe import wait_for_odometry_span
 import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
@@ -38,15 +43,18 @@ def stamp_ns(message):
 
 def kill_after_start(tmp_path, node, delay=3.0, **settings):
     """
-    Run the wedge on the straight line and SIGKILL ``node`` ``delay`` s after the start.
+    Run the wedge on the straight line; SIGKILL ``node`` once the run is ``delay`` s old.
 
-    The diagnostics go out at every step, so the vehicle states show each step.
+    The run's age is read on the leader's stamps (a probe on the run's domain waits for
+    ``delay`` s of them, up to a minute: discovery is slow on a loaded machine). The
+    diagnostics go out at every step, so the vehicle states show each step.
     """
     settings.setdefault('diagnostics_rate', 100)
     path = experiment_file(tmp_path, **settings)
     process = start_and_wait_for_the_leader(path)
     try:
-        time.sleep(delay)
+        record = json.loads((tmp_path / 'run' / 'run.json').read_text())
+        wait_for_odometry_span(record['domain_id'], '/leader/odom', delay)
         record = json.loads((tmp_path / 'run' / 'run.json').read_text())
         killed_at = time.time()
         os.kill(record['nodes'][node]['pid'], signal.SIGKILL)
@@ -128,9 +136,30 @@ def test_hostile_commands_are_not_obeyed_and_hostile_states_are_dropped(
         record = json.loads((tmp_path / 'run' / 'run.json').read_text())
         env = dict(os.environ, ROS_DOMAIN_ID=str(record['domain_id']),
                    ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-        rogue = subprocess.run([sys.executable, '-c', ROGUE], env=env, timeout=60,
-                               capture_output=True, text=True)
-        assert rogue.returncode == 0, rogue.stderr
+        # The orchestrator's error naming the rogue, read from its stderr as it comes.
+        named = threading.Event()
+
+        def watch():
+            for line in process.stderr:
+                if 'ERROR: /rogue publishes on /f1/command' in line:
+                    named.set()
+
+        threading.Thread(target=watch, daemon=True).start()
+        rogue = subprocess.Popen([sys.executable, '-c', ROGUE], env=env, text=True,
+                                 stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                 stderr=subprocess.PIPE)
+        try:
+            # It stays until the orchestrator has named it (its participant may have missed
+            # the first announcements on a busy machine; the next come every few seconds).
+            assert rogue.stdout.readline().strip() == 'SENT', rogue.stderr.read()
+            assert named.wait(timeout=60), 'the orchestrator never named the rogue'
+            rogue.stdin.write('leave\n')
+            rogue.stdin.flush()
+            assert rogue.wait(timeout=30) == 0, rogue.stderr.read()
+        finally:
+            if rogue.poll() is None:
+                rogue.kill()
+                rogue.wait()
         assert process.wait(timeout=90) == 0
     finally:
         stop_run(process)  # Ctrl-C first: a killed cfc-run would leave its nodes running
@@ -159,15 +188,14 @@ def test_hostile_commands_are_not_obeyed_and_hostile_states_are_dropped(
     assert not all(m.command_timed_out for m in later[braked:])
     assert max(m.throttle_force for m in states) <= 50.0
     # Its 100 states of f2 (75 non-finite, 25 at x = 1e300) are all in the bag (the
-    # recorder's depth is 1000); the follower f1 and the monitor dropped every one they
-    # took. They keep the latest 10 states of f2 (real f2's at 100 Hz among them): on a
-    # quiet machine they take all 100, beside two busy loops a starved one lost some
-    # (77 of 100 seen) before taking them.
+    # recorder's depth is 1000); the follower f1 and the monitor dropped every one: the
+    # rogue sent the next only once both had counted the last (they keep the latest 10
+    # states of f2, which a flood beside two busy loops could overrun).
     rogue = [m for _, m in messages(bag, '/f2/odom')
              if not abs(m.pose.pose.position.x) < 1e6]
     assert len(rogue) == 100
     for topic in ('/f1/formation_force', '/formation/energy'):
-        assert 0 < messages(bag, topic)[-1][1].dropped_poses <= 100, topic
+        assert messages(bag, topic)[-1][1].dropped_poses == 100, topic
     # Nothing the nodes published is non-finite.
     data = read_run(str(bag))
     for name, series in data.poses.items():
@@ -184,22 +212,38 @@ def test_hostile_commands_are_not_obeyed_and_hostile_states_are_dropped(
 
 
 ROGUE = """
-import math, time
+import math, sys, time
 import rclpy
-from cfc_msgs.msg import VehicleCommand
+from cfc_msgs.msg import FormationEnergy, FormationForce, VehicleCommand
 from nav_msgs.msg import Odometry
+from rclpy.qos import qos_profile_sensor_data
 rclpy.init()
 node = rclpy.create_node('rogue')
 commands = node.create_publisher(VehicleCommand, '/f1/command', 10)
 states = node.create_publisher(Odometry, '/f2/odom', 10)
-end = time.monotonic() + 20.0
+# The drop counters of the follower f1 and of the monitor, as they publish them.
+dropped = {'/f1/formation_force': None, '/formation/energy': None}
+for kind, topic in ((FormationForce, '/f1/formation_force'),
+                    (FormationEnergy, '/formation/energy')):
+    node.create_subscription(kind, topic, lambda m, t=topic: dropped.__setitem__(
+        t, m.dropped_poses), qos_profile_sensor_data)
+
+
+def spin_until(condition, seconds, what):
+    end = time.monotonic() + seconds
+    while not condition():
+        if time.monotonic() > end:
+            sys.exit(f'the rogue gave up waiting {seconds} s: {what}')
+        rclpy.spin_once(node, timeout_sec=0.01)
+
+
 # Until the publishers have matched every subscriber (not only seen it on the graph): the
 # vehicle and the recorder take /f1/command; the followers f1 and f2, the monitor and the
 # recorder /f2/odom.
-while (commands.get_subscription_count() < 2 or states.get_subscription_count() < 4) \\
-        and time.monotonic() < end:
-    time.sleep(0.05)
-assert time.monotonic() < end, 'the rogue never matched its subscribers'
+spin_until(lambda: commands.get_subscription_count() >= 2
+           and states.get_subscription_count() >= 4 and None not in dropped.values(),
+           30.0, 'its subscribers and the drop counters')
+start = dict(dropped)
 bad = [math.nan, math.inf, -math.inf, 1e308]
 for k in range(100):
     value = bad[k % 4]
@@ -209,10 +253,11 @@ for k in range(100):
     state.pose.pose.position.x = value if value != 1e308 else 1e300
     state.pose.pose.orientation.w = 1.0
     states.publish(state)
-    time.sleep(0.02)
-# Stay a while: the orchestrator's participant may have missed the first announcements of
-# this one (on a busy machine), and the next come every few seconds.
-time.sleep(4.0)
+    # The next only once both have taken and dropped this one.
+    spin_until(lambda: all(dropped[t] >= start[t] + k + 1 for t in dropped), 10.0,
+               f'state {k + 1} dropped by f1 and the monitor ({dropped}, from {start})')
+print('SENT', flush=True)
+sys.stdin.readline()  # stay until the test has seen the orchestrator name this node
 node.destroy_node()
 rclpy.try_shutdown()
 """
@@ -245,7 +290,16 @@ def test_two_runs_side_by_side_do_not_see_each_other(tmp_path):
             assert len(offered[topic]) == 1, topic
             entry = completeness[topic]
             assert entry['received'] == entry['sent'] == counts[topic], (topic, entry)
-            assert entry['sent'] >= 100, (topic, entry)  # 8 s, many steps merged under load
+            # On the stamps: one publisher's 10 ms grid (another run's steps would fall
+            # between, on its own phase), in order, over about the run's 8 s (the vehicles
+            # publish from their start, before the time limit's clock, and the recording
+            # ends as the nodes stop; under load steps are merged, so the count is not the
+            # steps').
+            stamps = [stamp_ns(m) for _, m in messages(folder / 'run' / 'bag', topic)]
+            assert len(stamps) == counts[topic], topic
+            assert all(b > a for a, b in zip(stamps, stamps[1:])), topic
+            assert all((s - stamps[0]) % 10_000_000 == 0 for s in stamps), topic
+            assert stamps[-1] - stamps[0] >= 7_500_000_000, topic
 
 
 def write(tmp_path, name, text):
@@ -331,11 +385,10 @@ BAD = {
 def test_bad_input_table(tmp_path, case):
     change, message = BAD[case]
     path = experiment_file(tmp_path, name='x', **change(tmp_path))
-    result = subprocess.run([*RUN, path], capture_output=True, text=True, timeout=60)
-    assert result.returncode == 2, result.stderr
-    lines = result.stderr.strip().splitlines()
+    code, _, err = call_main(run_main, 'cfc-run', path)
+    assert code == 2, err
+    lines = err.strip().splitlines()
     assert len(lines) == 1, lines
-    import re
     assert re.search(message, lines[0]), lines[0]
     assert lines[0].startswith('cfc-run: /')  # the file is named by its path
     assert not (tmp_path / 'run').exists()
