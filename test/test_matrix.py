@@ -21,8 +21,10 @@ import shutil
 import subprocess
 import sys
 
-from cfc_bringup import experiment, matrix
+from cfc_bringup import experiment, matrix, report
 from cfc_bringup.experiment import load_experiment
+from cfc_core.obstacles import RepulsionParameters
+from helpers.cli import call_main
 import pytest
 
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -121,16 +123,23 @@ def test_a_schema_without_the_clock_key_falls_back_to_real_time(monkeypatch):
     (['--engine', 'warp'], 'invalid choice'),
     (['--clock', 'realtime'], 'the direct engine runs in lockstep only')])
 def test_bad_input_is_one_line_and_exit_code_2(args, message):
-    done = subprocess.run([MATRIX, *args], capture_output=True, text=True, timeout=120)
-    assert done.returncode == 2
-    assert message in done.stderr and 'Traceback' not in done.stderr
+    code, _, err = call_main(matrix.main, 'cfc-matrix', *args)
+    assert code == 2
+    assert message in err and 'Traceback' not in err
+    lines = err.strip().splitlines()
+    if 'invalid choice' in message:  # argparse's refusal: the usage, then its one line
+        assert lines[0].startswith('usage: cfc-matrix') and len(lines) >= 2, lines
+        assert message in lines[-1], lines
+    else:
+        assert len(lines) == 1, lines
 
 
 def test_an_existing_folder_that_is_not_a_matrix_is_never_replaced(tmp_path):
     (tmp_path / 'precious.txt').write_text('keep me')
-    done = subprocess.run([MATRIX, '--short', '--output', str(tmp_path), '--overwrite'],
-                          capture_output=True, text=True, timeout=120)
-    assert done.returncode == 2 and 'not a matrix folder' in done.stderr
+    code, _, err = call_main(matrix.main, 'cfc-matrix', '--short', '--output', tmp_path,
+                             '--overwrite')
+    assert code == 2 and 'not a matrix folder' in err
+    assert len(err.strip().splitlines()) == 1, err
     assert (tmp_path / 'precious.txt').read_text() == 'keep me'
 
 
@@ -170,7 +179,9 @@ def test_short_matrix_runs_every_kind_and_reports(tmp_path):
         assert f'| {name} |' in beyond
         assert f'(figures/beyond_positions_{name}.png)' in text
     gate = next(line for line in beyond.splitlines() if line.startswith('| gate_straight |'))
-    assert float(gate.split(' | ')[2]) > 0.0  # least clearance to a post [m]
+    # The least clearance to a post [m]: a follower's, within the repulsion's 3 m range
+    # (the leader passes 2.1 m off the posts), never down to its cap d_min = 0.1 m.
+    assert RepulsionParameters().min_clearance < float(gate.split(' | ')[2]) < 2.1
     assert '| wedge_to_vee_straight | to vee3 | 25.0-35.0 |' in beyond
     for run in matrix.select_runs(matrix.matrix_runs(1), short=True):
         if run.kind == 'main':  # one animation per main run, linked
@@ -196,11 +207,10 @@ def test_short_matrix_runs_every_kind_and_reports(tmp_path):
 def test_the_report_of_a_folder_that_is_not_a_matrix_is_refused_in_one_line(tmp_path):
     for setup in (lambda: None, lambda: (tmp_path / 'matrix.json').write_text('[1, 2]')):
         setup()
-        done = subprocess.run([sys.executable, '-m', 'cfc_bringup.report', str(tmp_path)],
-                              capture_output=True, text=True, timeout=120)
-        assert done.returncode == 2
-        assert 'not a matrix folder' in done.stderr and 'Traceback' not in done.stderr
-        assert len(done.stderr.strip().splitlines()) == 1
+        code, _, err = call_main(report.main, 'python -m cfc_bringup.report', tmp_path)
+        assert code == 2
+        assert 'not a matrix folder' in err and 'Traceback' not in err
+        assert len(err.strip().splitlines()) == 1
 
 
 def test_the_progress_table_is_redrawn_in_place_on_a_terminal(tmp_path):
