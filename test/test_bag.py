@@ -3,19 +3,26 @@
 import hashlib
 import os
 import shutil
+import subprocess
 import sys
 
+from cfc_bringup.analysis import read_run
 from cfc_bringup.bag import BagError, BagWriter, qos_to_dict, read_summary, recover_bag
+from cfc_bringup.bag_main import main as bag_main
 from cfc_bringup.msgdefs import DELIMITER, full_definition, type_hash
 from cfc_msgs.msg import FormationForce
+from helpers.cli import call_main
 from helpers.ros_messages import fill_sample
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from nav_msgs.msg import Odometry
 import pytest
 from rclpy.qos import QoSProfile
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 import yaml
+
+TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def test_full_definition_follows_rosbag2_order():
@@ -139,3 +146,172 @@ def test_refuses_a_folder_that_holds_files(tmp_path):
     (tmp_path / 'full' / 'x').write_text('')
     with pytest.raises(ValueError, match='bag folder is not empty'):
         BagWriter(str(tmp_path / 'full'))
+
+
+# -- bad bags: refused in one line, never changed ----------------------------------------
+
+def truncated_copy(source, target, chunk=30):
+    """Copy the sample bag ``source`` with its file cut inside chunk ``chunk`` (0-based)."""
+    shutil.copytree(source, target)
+    path = target / f'{source.name}_0.mcap'
+    with open(path, 'rb') as handle:
+        index = make_reader(handle).get_summary().chunk_indexes[chunk]
+    with open(path, 'r+b') as handle:
+        handle.truncate(index.chunk_start_offset + index.chunk_length // 2)
+
+
+def _bad_bags(root):
+    """Return {kind: (bag folder, the words its refusal has)}, each made under ``root``."""
+    good = root / 'good'
+    write_sample_bag(good, 40)
+    mcap = 'good_0.mcap'
+    bags = {}
+
+    def bag(kind, words, data=None, metadata=True, metadata_text=None):
+        folder = root / kind.replace(' ', '_').replace(',', '').replace('.', '_')
+        if data is not None:
+            folder.mkdir()
+            (folder / mcap).write_bytes(data)
+            if metadata:
+                shutil.copy(good / 'metadata.yaml', folder)
+        if metadata_text is not None:
+            (folder / 'metadata.yaml').write_text(metadata_text)
+        bags[kind] = (folder, words)
+        return folder
+
+    truncated_copy(good, root / 'truncated')
+    bags['truncated'] = (root / 'truncated', ['truncated (no MCAP footer', 'cfc-bag recover'])
+    truncated_copy(good, root / 'truncated_bare')
+    os.remove(root / 'truncated_bare' / 'metadata.yaml')
+    bags['truncated, no metadata.yaml'] = (root / 'truncated_bare',
+                                           ['truncated (no MCAP footer', 'cfc-bag recover'])
+    bag('empty', ['empty (0 bytes), not an MCAP file'], b'')
+    bag('empty, no metadata.yaml', ['empty (0 bytes)'], b'', metadata=False)
+    noise = bytes(range(256)) * 200
+    bag('random bytes', ['not an MCAP file'], noise)
+    bag('random bytes, no metadata.yaml', ['not an MCAP file'], noise, metadata=False)
+    bag('sqlite', ['not an MCAP file (a SQLite database'],
+        b'SQLite format 3\x00' + bytes(4000))
+    complete = (good / mcap).read_bytes()
+    bag('no metadata.yaml', ['no metadata.yaml', 'cfc-bag recover'], complete,
+        metadata=False)
+    info = yaml.safe_load((good / 'metadata.yaml').read_text())
+    info['rosbag2_bagfile_information']['storage_identifier'] = 'sqlite3'
+    bag('wrong metadata.yaml', ["storage_identifier is 'sqlite3', not mcap"], complete,
+        metadata=False, metadata_text=yaml.safe_dump(info))
+    bag('malformed metadata.yaml', ['metadata.yaml: malformed YAML (line 3'], complete,
+        metadata=False, metadata_text='rosbag2_bagfile_information:\n  version: [9\n')
+    bags['missing folder'] = (root / 'nowhere', ['no such bag folder'])
+    return good, bags
+
+
+@pytest.fixture(scope='module')
+def bad_bags(tmp_path_factory):
+    return _bad_bags(tmp_path_factory.mktemp('bags'))
+
+
+KINDS = ['truncated', 'truncated, no metadata.yaml', 'empty', 'empty, no metadata.yaml',
+         'random bytes', 'random bytes, no metadata.yaml', 'sqlite', 'no metadata.yaml',
+         'wrong metadata.yaml', 'malformed metadata.yaml', 'missing folder']
+
+
+def _tree(folder):
+    """Return {relative path: sha256} of every file under ``folder``."""
+    return {os.path.relpath(os.path.join(top, name), folder):
+            hashlib.sha256(open(os.path.join(top, name), 'rb').read()).hexdigest()
+            for top, _, names in os.walk(folder) for name in names}
+
+
+@pytest.mark.parametrize('command', ['info', 'replay', 'plot', 'metrics', 'animate',
+                                     'compare'])
+@pytest.mark.parametrize('kind', KINDS)
+def test_a_bad_bag_is_refused_in_one_line_exit_2_and_left_as_it_was(bad_bags, kind, command):
+    folder, words = bad_bags[1][kind]
+    root = folder.parent
+    before = _tree(root)
+    code, out, err = call_main(bag_main, 'cfc-bag', command, folder)
+    assert (code, out) == (2, ''), err
+    assert len(err.strip().splitlines()) == 1, err
+    assert err.startswith(f'cfc-bag: {folder}')
+    for word in words:
+        assert word in err, err
+    assert _tree(root) == before  # nothing changed, nothing written (figures, GIF)
+
+
+@pytest.mark.parametrize('kind', ['random bytes', 'random bytes, no metadata.yaml', 'empty',
+                                  'empty, no metadata.yaml', 'sqlite', 'missing folder'])
+def test_recover_refuses_what_is_not_mcap_and_writes_nothing(bad_bags, kind):
+    folder, words = bad_bags[1][kind]
+    before = _tree(folder.parent)
+    code, out, err = call_main(bag_main, 'cfc-bag', 'recover', folder)
+    assert (code, out) == (2, '')
+    assert len(err.strip().splitlines()) == 1 and words[0] in err, err
+    assert _tree(folder.parent) == before
+
+
+@pytest.mark.parametrize('kind, kept', [('truncated', 30), ('truncated, no metadata.yaml', 30),
+                                        ('no metadata.yaml', 40), ('wrong metadata.yaml', 40),
+                                        ('malformed metadata.yaml', 40)])
+def test_recover_writes_a_new_bag_and_leaves_its_input(tmp_path, kind, kept):
+    _, bags = _bad_bags(tmp_path)
+    folder = bags[kind][0]
+    before = _tree(folder)
+    output = tmp_path / 'out'
+    code, out, err = call_main(bag_main, 'cfc-bag', 'recover', folder, '-o', output)
+    assert (code, err) == (0, '')
+    assert out == (f'recovered {kept} messages (0.000 s, 1 topics) of {folder} into a new '
+                   f'bag: {output}\n')
+    assert _tree(folder) == before
+    assert read_summary(str(output)) == {'/f1/formation_force': kept}
+    with AnyReader([output]) as reader:
+        assert sum(1 for _ in reader.messages()) == kept
+    assert call_main(bag_main, 'cfc-bag', 'info', output)[0] == 0
+    # Once more into the same folder: refused, and the new bag stays as it is.
+    written = _tree(output)
+    code, out, err = call_main(bag_main, 'cfc-bag', 'recover', folder, '-o', output)
+    assert (code, out) == (2, '')
+    assert err == f'cfc-bag: {output}: already exists; recover writes a new bag (give it ' \
+        'another output folder)\n'
+    assert _tree(output) == written and _tree(folder) == before
+    # By default beside it.
+    code, out, _ = call_main(bag_main, 'cfc-bag', 'recover', folder)
+    assert code == 0 and out.endswith(f'into a new bag: {folder}-recovered\n')
+    assert read_summary(f'{folder}-recovered') == {'/f1/formation_force': kept}
+
+
+def test_a_bag_with_a_corrupt_chunk_is_refused_where_it_is_decoded(tmp_path):
+    folder = tmp_path / 'corrupt'
+    writer = BagWriter(str(folder), flush_period=0.0)  # a chunk for each message
+    topic = writer.add_topic('/leader/odom', 'nav_msgs/msg/Odometry', [],
+                             type_hash('nav_msgs/msg/Odometry'))
+    for index in range(40):
+        message = Odometry()
+        message.header.stamp.sec = index
+        writer.write(topic, serialize_message(message), index, index)
+    writer.close()
+    path = folder / 'corrupt_0.mcap'
+    with open(path, 'rb') as handle:
+        index = make_reader(handle).get_summary().chunk_indexes[20]
+    data = bytearray(path.read_bytes())
+    middle = index.chunk_start_offset + index.chunk_length // 2
+    data[middle:middle + 16] = bytes(b ^ 0xA5 for b in data[middle:middle + 16])
+    path.write_bytes(bytes(data))
+    before = _tree(folder)
+    # The summary is sound: info reads it; decoding the data meets the corrupt chunk.
+    assert call_main(bag_main, 'cfc-bag', 'info', folder)[0] == 0
+    with pytest.raises(BagError, match=f'{folder}: unreadable .*cfc-bag recover'):
+        read_run(str(folder))
+    code, out, err = call_main(bag_main, 'cfc-bag', 'metrics', folder)
+    assert (code, out) == (2, '') and len(err.strip().splitlines()) == 1, err
+    # recover keeps every message before it.
+    assert recover_bag(str(folder), str(tmp_path / 'kept'))['message_count'] == 20
+    assert _tree(folder) == before
+
+
+def test_the_cfc_bag_script_refuses_a_bad_bag_in_one_line(bad_bags):
+    folder, _ = bad_bags[1]['random bytes']
+    result = subprocess.run([os.path.join(TOP, 'scripts', 'cfc-bag'), 'metrics', str(folder)],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2
+    assert result.stderr == f'cfc-bag: {folder}/good_0.mcap: not an MCAP file (it does not ' \
+        'start with the MCAP magic)\n'

@@ -420,6 +420,7 @@ class BagWriter:
         self.custom_data = {}
         self._topic_bytes = 0  # what the topics add to the summary and metadata [bytes]
         self._stream = _FileStream(self.path)
+        self._reserve = None
         try:
             self._reserve = _Reserve(self.folder, RESERVE_BASE)
             self._writer = _FastWriter(self._stream, index_folder=self.folder,
@@ -428,6 +429,8 @@ class BagWriter:
             self._writer.start(profile='ros2', library=LIBRARY)
         except OSError as error:
             # Nothing is left behind of a bag that could not start.
+            if self._reserve is not None:
+                self._reserve.release()
             self._stream.close()
             os.remove(self.path)
             raise BagWriteError(f'{self.path}: cannot start the bag '

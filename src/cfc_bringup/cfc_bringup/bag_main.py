@@ -35,11 +35,7 @@ import json
 import os
 import sys
 
-from cfc_core.parameters import load_vehicle_parameters
-
-from .analysis import compute_metrics, read_run, run_formation, run_vehicle
 from .bag import BagWriteError, check_bag, recover_bag
-from .plots import plot_comparison, plot_run
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -149,8 +145,12 @@ def run(args):
             return EXIT_INTERRUPTED
         print(f'replayed {sum(sent.values())} messages on {len(sent)} topics')
         return EXIT_OK
+    # The analysis and the figures (numpy, rosbags, matplotlib) only when they are needed:
+    # a refused bag is refused at once.
+    from .analysis import compute_metrics, read_run, run_vehicle
     data = read_run(folder)
     if args.command == 'metrics':
+        from cfc_core.parameters import load_vehicle_parameters
         if args.vehicle:
             vehicle = load_vehicle_parameters(args.vehicle)
         else:
@@ -173,6 +173,7 @@ def run(args):
             return _cannot_write(output, error)
         print(f'{output} ({frames} frames)')
         return EXIT_OK
+    from .plots import plot_run
     output = args.output or os.path.join(os.path.dirname(os.path.abspath(folder)),
                                          'figures')
     try:
@@ -201,6 +202,8 @@ def compare(args):
                              for folder in folders]
     if len(labels) != len(folders):
         raise ValueError(f'--labels has {len(labels)} labels for {len(folders)} bags')
+    from .analysis import read_run, run_formation
+    from .plots import plot_comparison
     runs = [(label, read_run(folder), run_formation(folder))
             for label, folder in zip(labels, folders)]
     try:
