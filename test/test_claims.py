@@ -138,7 +138,8 @@ def test_the_leaders_final_stop_closes_the_window():
     shape = formation('wedge3')
     data = synthetic_run(shape, error=lambda t: np.where(t < 52.0, 0.01, 1.0), stop=10.0)
     window = run_window(data)
-    assert window.end == pytest.approx(50.5, abs=0.6)  # 95 % of top speed
+    # 95 % of the top speed: 2 (60 - t) / 10 = 1.9 m/s at 50.5 s, to a sample of 10 ms.
+    assert window.end == pytest.approx(50.5, abs=0.015)
     metrics = claim_metrics(data, shape, VEHICLE)
     assert metrics['free_length_error_max_cruise'] == pytest.approx(0.01)
     assert metrics['potential_energy_final'] == pytest.approx(0.5)
@@ -208,7 +209,8 @@ def test_one_verdict_of_many():
 def test_a_shape_that_keeps_its_places_has_no_orientation_error(turn_rate):
     shape = formation('wedge3')
     t, angles = orientation_errors(synthetic_run(shape, leader_turn_rate=turn_rate), shape)
-    assert t.size > 100
+    # Every 0.1 s of the 60 s run: 0, 0.1 ... 59.9.
+    assert t.size == 600 and t[0] == 0.0 and t[-1] == pytest.approx(59.9)
     np.testing.assert_allclose(angles, 0.0, atol=1e-9)
 
 
@@ -251,7 +253,7 @@ def test_bodies_touch_while_their_reference_points_are_a_wheelbase_and_more_apar
     assert clearance == pytest.approx(1.1 - 1.2, abs=1e-9)  # body 1.2 m long: 0.1 m overlap
     metrics = claim_metrics(in_line(1.1), None, VEHICLE)
     assert metrics['min_separation'] == pytest.approx(1.1, abs=1e-9)
-    assert metrics['min_body_clearance'] < 0.0
+    assert metrics['min_body_clearance'] == pytest.approx(1.1 - 1.2, abs=1e-9)
 
 
 # -- the claims --------------------------------------------------------------------------
