@@ -53,7 +53,24 @@ def test_reference_points_apart_while_bodies_touch():
     # The issue's case: rear-axle centres 1.1 m apart in line, bodies overlapping.
     a = body_corners(0.0, 0.0, 0.0, VEHICLE)
     b = body_corners(1.1, 0.0, 0.0, VEHICLE)
-    assert float(clearance(a, b)) < 0.0
+    assert float(clearance(a, b)) == pytest.approx(1.1 - 1.2, abs=1e-12)  # 1.2 m bodies
+
+
+def point_to_segment(p, a, b):
+    """The distance from point p to the segment a-b."""
+    along = np.clip((p - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
+    return float(np.linalg.norm(p - (a + along * (b - a))))
+
+
+def polygon_distance(p, q):
+    """
+    The distance between two disjoint convex polygons, apart from cfc_core.body.
+
+    It is reached at a vertex of one and an edge of the other: the least of those.
+    """
+    return min(point_to_segment(vertex, edge[0], edge[1])
+               for one, other in ((p, q), (q, p)) for vertex in one
+               for edge in zip(other, np.roll(other, -1, axis=0)))
 
 
 def test_clearance_is_continuous_through_contact():
@@ -64,3 +81,15 @@ def test_clearance_is_continuous_through_contact():
     assert np.all(np.diff(gaps) > 0.0)  # moving away: the clearance only grows
     assert np.max(np.abs(np.diff(gaps))) < 0.01  # no jump at contact
     assert gaps[0] < 0.0 < gaps[-1]
+    # Apart, the clearance is the bodies' distance, vertex to edge.
+    apart = [k for k in range(dx.size) if gaps[k] > 0.0]
+    assert len(apart) > 100
+    for k in apart:
+        assert gaps[k] == pytest.approx(polygon_distance(a, b[k]), abs=1e-12)
+    # b turned by 0.3 rad: its rear left corner, 0.184 m behind its reference point and
+    # 0.257 m left, meets a's front edge (x = 1.1) first, at dx = 1.284 m.
+    corner_x = -0.1 * math.cos(0.3) - 0.3 * math.sin(0.3)
+    assert 0.3 * math.cos(0.3) - 0.1 * math.sin(0.3) < 0.3  # on a's side, within its width
+    contact = 1.1 - corner_x
+    assert contact == pytest.approx(1.284, abs=1e-3)
+    assert np.interp(0.0, gaps, dx) == pytest.approx(contact, abs=1e-4)
