@@ -270,7 +270,8 @@ def test_shipped_trajectory_files_load(name):
 def test_straight_is_long_enough_for_a_minute_at_cruise():
     path = case_path('straight')
     assert path.arcs == ()
-    assert path.length >= 60.0 * 2.5
+    assert_allclose(path.waypoints, [[0.0, 0.0], [150.0, 0.0]], rtol=0.0, atol=0.0)
+    assert path.length == 150.0  # a minute at 2.5 m/s
 
 
 def test_racetrack_has_turns_at_the_minimum_turning_radius_and_gentle_curves():
