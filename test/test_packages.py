@@ -34,7 +34,11 @@ def imported_modules(package):
 
 def test_the_cores_and_the_math_import_nothing_of_ros():
     imports = imported_modules('cfc_core')
-    assert len(imports) > 10  # it did read the package
+    # It did read the package: every module of it that imports anything absolutely.
+    sources = {name for name in os.listdir(os.path.join(SRC, 'cfc_core', 'cfc_core'))
+               if name.endswith('.py')}
+    read = {name for name, _ in imports}
+    assert {'engine.py', 'forces.py', 'model.py', 'follower_core.py'} <= read <= sources
     ros = sorted((name, module) for name, module in imports
                  if module.split('.')[0] in ROS or module.split('.')[0].endswith('_msgs'))
     assert not ros, f'cfc_core imports ROS: {ros}'
