@@ -304,21 +304,24 @@ def closed_loop(request):
 
 
 def test_leader_tracks_the_path_closely(closed_loop):
-    _, _, figures = closed_loop
-    assert figures['rms'] <= 0.10
-    assert figures['max'] <= 0.5
+    name, _, figures = closed_loop
+    # Measured: RMS 0.02 (racetrack) and 0.03 m (figure eight), at most 0.07 and 0.10 m.
+    assert figures['rms'] <= 0.05
+    assert figures['max'] <= 0.2
+    if name == 'straight':  # from rest on the line, heading along it: never off it
+        assert figures['max'] == 0.0
 
 
-def test_leader_never_exceeds_the_cruise_speed_by_more_than_5_percent(closed_loop):
+def test_leader_never_exceeds_the_cruise_speed_by_more_than_1_percent(closed_loop):
     _, _, figures = closed_loop
-    assert figures['top_speed'] <= 1.05 * CRUISE
+    assert figures['top_speed'] <= 1.01 * CRUISE  # measured: 0.24 % over at most
 
 
 def test_leader_stops_at_the_last_waypoint(closed_loop):
     _, path, figures = closed_loop
     assert figures['stopped']
-    assert figures['stop_distance'] <= 0.5
-    assert figures['final_arc_length'] >= path.length - 0.5
+    assert figures['stop_distance'] <= 0.05  # measured: 0.011 m
+    assert figures['final_arc_length'] >= path.length - 0.05
 
 
 def profile_time(path, limits):
