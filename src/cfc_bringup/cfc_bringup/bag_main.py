@@ -35,7 +35,7 @@ import json
 import os
 import sys
 
-from .bag import BagWriteError, check_bag, recover_bag
+from .bag import BagError, BagWriteError, check_bag, recover_bag, recover_hint
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -137,12 +137,18 @@ def run(args):
             print(f'{meta["name"]:32s} {meta["type"]:36s} {count:8d} {rate:10.2f}')
         return EXIT_OK
     if args.command == 'replay':
+        from mcap.exceptions import McapError
+        from zstandard import ZstdError
+
         from .replay import replay
         try:
             sent = replay(folder, rate=args.rate, clock=args.clock, topics=args.topics,
                           start=args.start, duration=args.duration)
         except KeyboardInterrupt:
             return EXIT_INTERRUPTED
+        except (McapError, ZstdError, EOFError) as error:  # a corrupt chunk on the way
+            raise BagError(f'{folder}: unreadable ({type(error).__name__}: {error}); '
+                           f'{recover_hint(folder)}') from error
         print(f'replayed {sum(sent.values())} messages on {len(sent)} topics')
         return EXIT_OK
     # The analysis and the figures (numpy, rosbags, matplotlib) only when they are needed:
