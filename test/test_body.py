@@ -57,14 +57,14 @@ def test_reference_points_apart_while_bodies_touch():
 
 
 def point_to_segment(p, a, b):
-    """The distance from point p to the segment a-b."""
+    """Return the distance from point p to the segment a-b."""
     along = np.clip((p - a) @ (b - a) / ((b - a) @ (b - a)), 0.0, 1.0)
     return float(np.linalg.norm(p - (a + along * (b - a))))
 
 
 def polygon_distance(p, q):
     """
-    The distance between two disjoint convex polygons, apart from cfc_core.body.
+    Return the distance between two disjoint convex polygons, apart from cfc_core.body.
 
     It is reached at a vertex of one and an edge of the other: the least of those.
     """

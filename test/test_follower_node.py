@@ -3,13 +3,12 @@
 import math
 import os
 
-import numpy as np
-
 from cfc_core.formation import load_formation
 from cfc_follower.follower_node import FollowerNode
 from cfc_msgs.msg import FormationForce, VehicleCommand
 from helpers.ros_harness import Harness
 from nav_msgs.msg import Odometry
+import numpy as np
 import pytest
 import rclpy
 from rclpy.parameter import Parameter

@@ -153,7 +153,7 @@ def two_body_dynamics(t, state, u, params):
 
 def relative_energy(t, k, c, rest, mass, stretch, rate):
     """
-    The closed form of the pair's relative motion: ½ mu x'^2 + ½ k x^2 at the times ``t``.
+    Return the closed form of the pair's relative energy ½ mu x'^2 + ½ k x^2 at ``t``.
 
     Along the edge, x = |L| - DL obeys mu x'' + c x' + k x = 0 with the reduced mass
     mu = m / 2 (the spring and the damper act on both bodies): an underdamped oscillator,

@@ -326,7 +326,7 @@ def test_leader_stops_at_the_last_waypoint(closed_loop):
 
 def profile_time(path, limits):
     """
-    The time the speed profile takes: its table's steps at constant acceleration each.
+    Return the time the speed profile takes: its table's steps, each at constant acceleration.
 
     V^2 is linear in s between two points of the table (a ramp, a cruise or a stop), so
     a step of ds takes exactly 2 ds / (V_a + V_b).

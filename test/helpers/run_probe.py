@@ -12,7 +12,7 @@ from rclpy.qos import qos_profile_sensor_data
 
 @contextlib.contextmanager
 def _udp_only():
-    """New participants of this process use UDP only: no shared memory shared with a run."""
+    """Make new participants of this process use UDP only: no memory shared with a run."""
     saved = os.environ.get('FASTDDS_BUILTIN_TRANSPORTS')
     os.environ['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'
     try:
