@@ -9,6 +9,13 @@ received (CDR); the log time is the node's clock at reception (the simulation's 
 ``use_sim_time``), the publish time the source timestamp. Hidden topics (a name part
 that starts with ``_``, such as ``/_lockstep/ack``) are left out, as ``--all`` does.
 
+On ``/diagnostics`` (`cfc_common.status`) the recorder reports, for every topic it
+records, how many publishers its subscription has *matched* (key ``matched <topic>``): a
+publisher the graph shows is not yet one whose messages arrive, so the orchestrator
+starts a run only once every publisher it sees has matched the recorder, and the bag
+holds every vehicle's first state. The report goes out once a second and at once when a
+new topic is subscribed to or a count changes.
+
 With the ``lockstep`` parameter the recorder is a lagging participant of a lockstep run
 (`cfc_common.lockstep`): after writing each ``/clock`` it acknowledges that step,
 so the clock never runs so far ahead that the recorder's histories overflow.
@@ -27,6 +34,7 @@ from builtin_interfaces.msg import Time
 from cfc_common.conversions import stamp_to_ns
 from cfc_common.lockstep import Acknowledger
 from cfc_common.ros_parameters import declare_value
+from cfc_common.status import MATCHED_KEY, OK, StatusReporter
 from cfc_common.topics import CLOCK_TOPIC
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
@@ -94,12 +102,33 @@ class Recorder(Node):
             self, 'depth', DEPTH, 'History depth of every recording subscription: the '
             'messages of one topic that wait for the recorder while it is off the CPU.',
             (1, 100_000))
+        self.status = StatusReporter(self, '', self._assess)
+        self.matched_reported = None
         self.discover()
         # Discovery runs on wall time even with use_sim_time: topics appear before /clock.
         self.create_timer(discovery_period, self.discover,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
 
+    def matched(self):
+        """Return topic -> the publishers its recording subscription has matched."""
+        return {topic: subscription.get_publisher_count()
+                for topic, subscription in self.subscriptions_by_topic.items()}
+
+    def _assess(self):
+        """Return the recorder's level, message and key values for /diagnostics."""
+        matched = self.matched()
+        values = {f'{MATCHED_KEY}{topic}': count for topic, count in sorted(matched.items())}
+        return OK, f'recording {len(matched)} topics', values
+
     def discover(self):
+        """Subscribe to every new topic; report the matched publishers when they change."""
+        self._subscribe_new()
+        matched = self.matched()
+        if matched != self.matched_reported:
+            self.matched_reported = matched
+            self.status.report()
+
+    def _subscribe_new(self):
         for topic, types in self.get_topic_names_and_types():
             if topic in self.subscriptions_by_topic or topic in self.skipped:
                 continue

@@ -14,7 +14,9 @@ One recorded experiment: start every node as its own process, run, stop, analyse
 3. The recorder starts first, then a dynamics node per vehicle, a follower per follower,
    the monitor and the leader, each a process with its own log in ``logs/``.
 4. A readiness barrier waits until every node has matched its inputs and the recorder
-   records every topic, then calls the leader's ``start`` service. The experiment's
+   has matched every publisher of every topic (as its own subscriptions count them, on
+   its ``/diagnostics``: so the bag holds every vehicle's first state), then calls the
+   leader's ``start`` service. The experiment's
    scheduled formation changes go to the monitor's ``/formation/change`` service: in
    lockstep before that, waiting until every follower holds them (so they act from the
    step they name); in real time as the leader starts.
@@ -36,7 +38,7 @@ import time
 
 from cfc_common.conversions import stamp_to_seconds
 from cfc_common.lockstep import ACK_TOPIC, START_SERVICE
-from cfc_common.status import CHANGES_KEY, DIAGNOSTICS_TOPIC, PERIOD, WAITS_KEY
+from cfc_common.status import CHANGES_KEY, DIAGNOSTICS_TOPIC, MATCHED_KEY, PERIOD, WAITS_KEY
 from cfc_common.topics import (CHANGE_SERVICE, CLOCK_TOPIC, command_intruders,
                                command_topic, controller_node, ENERGY_TOPIC, OBSTACLES_TOPIC,
                                odom_topic, path_topic, progress_topic, run_topics,
@@ -178,6 +180,7 @@ class Run:
         self._interrupted = False
         self.intruders = {}  # command topic -> the other nodes seen publishing on it
         self.stall = {}  # lockstep: node -> what it said its step waits for (/diagnostics)
+        self.recorder_matched = {}  # topic -> publishers the recorder matched (/diagnostics)
         self._last_watch = 0.0
         self.shm_files = {}
         self.memory = {}
@@ -382,11 +385,17 @@ class Run:
                     missing.append(f'{follower} does not receive {topic}')
         if self.experiment.changes and not self.change_client.service_is_ready():
             missing.append(f'{CHANGE_SERVICE} is not available')
-        recorded = {topic for topic, _ in node.get_topic_names_and_types()
-                    if ('/', 'cfc_recorder') in subscribers(topic)}
+        # Matched, as the recorder's own subscriptions count them (its /diagnostics): a
+        # publisher on this node's graph may not have matched the recorder yet, and what
+        # it sends until then is not in the bag.
         for topic in self.expected_topics():
-            if topic not in recorded:
+            publishers = node.count_publishers(topic)
+            matched = self.recorder_matched.get(topic)
+            if matched is None:
                 missing.append(f'the recorder does not record {topic}')
+            elif matched < publishers:
+                missing.append(f'the recorder has matched {matched} of the {publishers} '
+                               f'publishers of {topic}')
         if not self.start_client.service_is_ready():
             missing.append(f'{start_service(formation.leader)} is not available')
         if self.clock is not None:
@@ -493,10 +502,13 @@ class Run:
             self.node.destroy_subscription(subscription)
 
     def _on_diagnostics(self, message):
-        """Keep what each node said its lockstep step waits for (the stall report)."""
+        """Keep what the recorder matched, and what each node's lockstep step waits for."""
         for status in message.status:
+            recorder = status.name == '/' + RECORDER_NODE
             for pair in status.values:
-                if pair.key == WAITS_KEY:
+                if recorder and pair.key.startswith(MATCHED_KEY):
+                    self.recorder_matched[pair.key[len(MATCHED_KEY):]] = int(pair.value)
+                elif pair.key == WAITS_KEY:
                     if pair.value:
                         self.stall[status.name] = pair.value
                     else:
@@ -627,9 +639,8 @@ class Run:
                                           self._on_progress, 10)
             self.node.create_subscription(FormationEnergy, ENERGY_TOPIC,
                                           self._on_energy, 10)
-            if self.clock is not None:
-                self.node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC,
-                                              self._on_diagnostics, 100)
+            self.node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                          self._on_diagnostics, 100)
             self.start_client = self.node.create_client(Trigger, start_service(leader))
             self.clock_client = self.node.create_client(Trigger, START_SERVICE)
             self.change_client = self.node.create_client(ChangeFormation, CHANGE_SERVICE)

@@ -26,6 +26,9 @@ CHANGES_KEY = 'formation changes held'
 # In lockstep, what a node's next step waits for ('' when nothing): the clock names the
 # participants it lacks, a vehicle its command; a stalled run's run.json quotes them.
 WAITS_KEY = 'lockstep waits for'
+# The recorder's key prefix of the publishers each recorded topic's subscription has
+# matched ('matched /f1/odom': '1'): cfc-run starts the leader once it has them all.
+MATCHED_KEY = 'matched '
 
 
 class StatusReporter:
