@@ -1,9 +1,10 @@
 """
 The parameters of a running node, through the standard parameter services, without ROS.
 
-    scripts/cfc-param [--domain-id N] [--discovery localhost|subnet] list NODE
-    scripts/cfc-param [--domain-id N] [--discovery localhost|subnet] get NODE NAME
-    scripts/cfc-param [--domain-id N] [--discovery localhost|subnet] set NODE NAME VALUE
+    scripts/cfc-param [--domain-id N] [--discovery localhost|subnet] [--wait S] list NODE
+    scripts/cfc-param [--domain-id N] [--discovery localhost|subnet] [--wait S] get NODE NAME
+    scripts/cfc-param [--domain-id N] [--discovery localhost|subnet] [--wait S]
+                      set NODE NAME VALUE
 
 NODE is a fully qualified node name (``/f1/follower``), or a shell pattern (``'/*'``)
 for every node of the domain that has the parameter: a formation constant is held by
@@ -14,6 +15,8 @@ else ``ROS_DOMAIN_ID`` (a run prints its domain on its first line and writes it 
 one: VALUE is read as YAML (``1.5``, ``true``, ``text``), an integer given for a
 floating-point parameter taken as a float. What ``ros2 param`` does, over the same
 services (``<node>/list_parameters``, ``get_parameters``, ``set_parameters``).
+``--wait`` (default 20 s) is how long a node's service may take to appear, and again to
+answer: discovery on a busy machine takes seconds.
 
 Exit codes: 0 done, 1 the node refused the value (its reason is printed), 2 bad input or
 no such node or parameter.
@@ -32,7 +35,7 @@ import yaml
 from .client import (add_domain_arguments, ArgumentParser, check_node_name, client_node,
                      run_domain)
 
-TIMEOUT = 5.0  # [s] for a node's parameter service to answer
+TIMEOUT = 20.0  # [s] by default for a node's parameter service to appear, and to answer
 DISCOVERY_WAIT = 10.0  # [s] at most of discovery before a pattern is matched to the graph
 DISCOVERY_STABLE = 3.0  # [s] the graph's node set must stand still before that
 
@@ -96,8 +99,9 @@ def parameter_value(text, current):
 class ParameterClient:
     """The parameter services of one node, called from a node of our own."""
 
-    def __init__(self, node, target, executor):
+    def __init__(self, node, target, executor, timeout=TIMEOUT):
         self.node = node
+        self.timeout = timeout
         self.executor = executor
         self.target = target.rstrip('/')
         self.clients = {kind: node.create_client(srv, f'{self.target}/{kind}')
@@ -107,15 +111,15 @@ class ParameterClient:
 
     def call(self, kind, request):
         client = self.clients[kind]
-        if not client.wait_for_service(timeout_sec=TIMEOUT):
+        if not client.wait_for_service(timeout_sec=self.timeout):
             raise ParamError(f'{self.target}: no such node on this domain (its {kind} '
-                             f'service did not appear in {TIMEOUT:g} s)')
+                             f'service did not appear in {self.timeout:g} s)')
         future = client.call_async(request)
-        end = time.monotonic() + TIMEOUT
+        end = time.monotonic() + self.timeout
         while not future.done() and time.monotonic() < end:
             self.executor.spin_once(timeout_sec=0.05)
         if not future.done():
-            raise ParamError(f'{self.target}: {kind} did not answer in {TIMEOUT:g} s')
+            raise ParamError(f'{self.target}: {kind} did not answer in {self.timeout:g} s')
         return future.result()
 
     def names(self):
@@ -151,6 +155,9 @@ def _arguments(argv):
         epilog='Exit codes: 0 done, 1 the node refused the value, 2 bad input or no such '
                'node or parameter.')
     add_domain_arguments(parser)
+    parser.add_argument('--wait', type=float, default=TIMEOUT, metavar='S',
+                        help="how long a node's service may take to appear, and again to "
+                        'answer [s] (default %(default)g)')
     parser.add_argument('command', choices=('list', 'get', 'set'))
     parser.add_argument('node', help='fully qualified node name, e.g. /f1/follower')
     parser.add_argument('name', nargs='?', help='parameter name (get, set)')
@@ -170,6 +177,8 @@ def main(argv=None):
         domain = run_domain(args.domain_id)
     except ValueError as error:
         return refuse(str(error))
+    if not 0.0 < args.wait < math.inf:
+        return refuse(f'--wait must be a finite number > 0, not {args.wait:g}')
     if not args.node.startswith('/'):
         return refuse(f'{args.node}: give the fully qualified node name, e.g. /f1/follower')
     if not any(char in args.node for char in _PATTERN):
@@ -188,7 +197,7 @@ def main(argv=None):
         with client_node(f'cfc_param_{os.getpid()}', domain, args.discovery) as client:
             node, executor = client
             targets = _targets(node, executor, args.node)
-            codes = [_command(ParameterClient(node, target, executor), args,
+            codes = [_command(ParameterClient(node, target, executor, args.wait), args,
                               f'{target}: ' if len(targets) > 1 or target != args.node
                               else '') for target in targets]
             if all(code == 'absent' for code in codes):
