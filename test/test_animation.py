@@ -13,6 +13,7 @@ import subprocess
 
 from cfc_bringup.analysis import read_run
 from cfc_bringup.bag_main import main as bag_main
+from cfc_bringup.run_main import main as run_main
 from helpers.cli import call_main
 import numpy as np
 from PIL import Image
@@ -20,7 +21,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from test_bag import write_sample_bag
-from test_system import experiment_file, RUN
+from test_system import experiment_file
 
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BAG = os.path.join(TOP, 'scripts', 'cfc-bag')
@@ -31,13 +32,13 @@ LAYOUT = os.path.join(TOP, 'config', 'foxglove', 'cfc.json')
 def run_folder(tmp_path_factory):
     """Record a 4 s run of the 3-robot wedge on the direct engine; return its folder."""
     tmp_path = tmp_path_factory.mktemp('seen')
-    done = subprocess.run([*RUN, experiment_file(tmp_path, time_limit=4), '--engine',
-                           'direct', '--no-progress'], capture_output=True, text=True,
-                          timeout=120)
-    assert done.returncode == 0, done.stderr
+    code, _, err = call_main(run_main, 'cfc-run', experiment_file(tmp_path, time_limit=4),
+                             '--engine', 'direct', '--no-progress')
+    assert code == 0, err
     return tmp_path / 'run'
 
 
+@pytest.mark.system
 def test_animate_renders_every_frame_of_a_run(run_folder, tmp_path):
     gif = tmp_path / 'run.gif'
     done = subprocess.run([BAG, 'animate', str(run_folder), '-o', str(gif),
@@ -73,6 +74,7 @@ def test_animate_refuses_a_bag_without_poses_and_an_unknown_format(tmp_path):
     assert not (tmp_path / 'animation.gif').exists()
 
 
+@pytest.mark.system
 def test_the_foxglove_layout_shows_what_a_run_records(run_folder):
     with open(LAYOUT) as handle:
         layout = json.load(handle)
@@ -111,14 +113,15 @@ def first_frame(run, gif):
         return np.asarray(movie.convert('RGB')).astype(int)
 
 
+@pytest.mark.system
 def test_animate_draws_the_obstacles_and_the_springs_through_a_formation_change(
         run_folder, tmp_path):
     # An obstacle in view at the start, and a change whose edges come and go.
-    done = subprocess.run([*RUN, experiment_file(
+    code, _, err = call_main(run_main, 'cfc-run', experiment_file(
         tmp_path, time_limit=4, obstacles=[{'x': 3.0, 'y': 6.0, 'radius': 1.0}],
         changes=[{'at': 1.0, 'formation': 'vee3', 'transition': 2.0}]), '--engine',
-        'direct', '--no-progress'], capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr
+        'direct', '--no-progress')
+    assert code == 0, err
     seen = first_frame(tmp_path / 'run', tmp_path / 'run.gif')
     # The same start without the obstacle (the module's run) gives the same view: what
     # differs is the disc, grey 0.35 at alpha 0.8 over white, about (122, 122, 122).

@@ -16,7 +16,9 @@ import sys
 import time
 
 from cfc_bringup.analysis import read_run
+from cfc_bringup.run_main import main
 from cfc_bringup.settling import SHAPE_TOLERANCE
+from helpers.cli import call_main
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import pytest
@@ -50,75 +52,106 @@ def _profiles(metadata):
                    for profile in yaml.safe_load(metadata)})
 
 
-def decoded(run):
+def recorded(run):
+    """
+    Return {topic: (type, offered QoS, type hash, sorted CDR payloads)} of a run's bag.
+
+    Both engines serialise with the same CDR (`cfc_common.cdr`, checked byte for byte
+    against rclpy's serializer in test_cdr), so two runs recorded the same messages
+    exactly when their payloads are the same bytes.
+    """
+    return _read(run, lambda schema, channel, message: message.data)
+
+
+def decoded(run, topics=None):
     """Return {topic: (type, offered QoS, type hash, [(stamp, repr of message), ...])}."""
-    topics = {}
+    decoder = DecoderFactory()
+    decoders = {}
+
+    def decode(schema, channel, message):
+        if channel.id not in decoders:
+            decoders[channel.id] = decoder.decoder_for(channel.message_encoding, schema)
+        value = decoders[channel.id](message.data)
+        return _stamp(value), repr(value)
+
+    return _read(run, decode, topics)
+
+
+def _read(run, payload, topics=None):
+    """Return {topic: (type, offered QoS, type hash, sorted [payload(...), ...])}."""
+    topics_found, channels = {}, {}
     with open(os.path.join(run, 'bag', 'bag_0.mcap'), 'rb') as handle:
-        reader = make_reader(handle, decoder_factories=[DecoderFactory()])
-        for schema, channel, _, message in reader.iter_decoded_messages(
+        for schema, channel, message in make_reader(handle).iter_messages(
                 log_time_order=False):
-            if channel.topic in NOT_COMPARED:
+            if channel.topic in NOT_COMPARED or topics is not None and \
+                    channel.topic not in topics:
                 continue
-            entry = topics.setdefault(channel.topic, (
-                schema.name, _profiles(channel.metadata['offered_qos_profiles']),
-                channel.metadata['topic_type_hash'], []))
-            entry[3].append((_stamp(message), repr(message)))
-    for entry in topics.values():
+            entry = channels.get(channel.id)
+            if entry is None:  # the QoS's YAML parsed once per channel, not per message
+                entry = channels[channel.id] = topics_found.setdefault(channel.topic, (
+                    schema.name, _profiles(channel.metadata['offered_qos_profiles']),
+                    channel.metadata['topic_type_hash'], []))
+            entry[3].append(payload(schema, channel, message))
+    for entry in topics_found.values():
         entry[3].sort()
-    return topics
+    return topics_found
 
 
 def run(path, *args, timeout=600):
+    """Run ``scripts/cfc-run`` as a user does; on the direct engine, its main in process."""
+    if '--engine' in args and args[args.index('--engine') + 1] == 'direct':
+        code, _, err = call_main(main, 'cfc-run', path, '--no-progress', *args)
+        assert code == 0, err[-3000:]
+        return
     result = subprocess.run([*RUN, path, '--no-progress', *args], capture_output=True,
                             text=True, timeout=timeout)
     assert result.returncode == 0, result.stderr[-3000:]
-    return result
 
 
 def assert_identical(ros, direct):
+    """Both runs' bags hold the same topics, types, QoS and messages (`recorded` folders)."""
+    ros, direct = recorded(ros), recorded(direct) if not isinstance(direct, dict) else direct
     assert sorted(direct) == sorted(ros)
     for topic, (type_name, qos, type_hash, messages) in ros.items():
         other = direct[topic]
         assert other[:3] == (type_name, qos, type_hash), topic
         assert len(other[3]) == len(messages), topic
-        different = [a for a, b in zip(messages, other[3]) if a != b]
-        assert not different, f'{topic}: {len(different)} messages differ, first {different[0]}'
+        different = sum(a != b for a, b in zip(messages, other[3]))
+        assert not different, f'{topic}: {different} of {len(messages)} messages differ'
 
 
+@pytest.mark.system
 @pytest.mark.timeout(900)
-@pytest.mark.parametrize('formation, trajectory, seconds', [
-    ('wedge3', 'straight', 8.0), ('wedge5', 'racetrack', 20.0)])
-def test_lockstep_over_dds_and_the_direct_engine_record_identical_messages(
-        tmp_path, formation, trajectory, seconds):
+def test_five_robots_through_the_racetracks_first_corner_identical_over_dds_and_direct(
+        tmp_path):
+    """The long case (the 3-robot reference, conftest.py, is compared in test_lockstep)."""
+    seconds = 20.0
     path = experiment_file(
-        tmp_path, formation=os.path.join(CONFIG, 'formations', f'{formation}.yaml'),
-        trajectory=os.path.join(CONFIG, 'trajectories', f'{trajectory}.yaml'),
+        tmp_path, formation=os.path.join(CONFIG, 'formations', 'wedge5.yaml'),
+        trajectory=os.path.join(CONFIG, 'trajectories', 'racetrack.yaml'),
         time_limit=seconds, output=str(tmp_path / 'ros'))
     run(path, '--clock', 'lockstep')
     run(path, '--engine', 'direct', '--output', str(tmp_path / 'direct'))
-    ros, direct = decoded(tmp_path / 'ros'), decoded(tmp_path / 'direct')
+    ros = recorded(tmp_path / 'ros')
     steps = int(round(seconds / 0.01)) + 1
     # One state message per vehicle per step; the diagnostics at 10 Hz from the first.
     diagnostics = int(seconds * 10) + 1
-    for name in ('leader', 'f1', 'f2'):
+    for name in ('leader', 'f1', 'f2', 'f3', 'f4'):
         assert len(ros[f'/{name}/odom'][3]) == steps
         assert len(ros[f'/{name}/vehicle_state'][3]) == diagnostics
     assert len(ros['/formation/markers'][3]) == diagnostics
     assert len(ros['/leader/progress'][3]) == diagnostics
     assert not any(topic.endswith('/pose') for topic in ros)
-    # Every vehicle's map -> <v>/base_link on /tf at 50 Hz from the first step, with the
-    # type hash of a real ROS 2 Jazzy installation's tf2_msgs/msg/TFMessage.
-    assert len(ros['/tf'][3]) == 3 * (int(seconds * 50) + 1) if formation == 'wedge3' \
-        else len(ros['/tf'][3]) == 5 * (int(seconds * 50) + 1)
+    assert len(ros['/tf'][3]) == 5 * (int(seconds * 50) + 1)
     assert ros['/tf'][2] == TF_MESSAGE_HASH
-    assert_identical(ros, direct)
+    assert_identical(tmp_path / 'ros', tmp_path / 'direct')
     record = json.loads((tmp_path / 'direct' / 'run.json').read_text())
     assert (record['engine'], record['status']) == ('direct', 'time limit')
     assert record['simulated_time'] == pytest.approx(seconds)
     metrics = json.loads((tmp_path / 'direct' / 'metrics.json').read_text())
     assert metrics['messages_per_topic']['/clock'] == steps
     assert os.path.isdir(tmp_path / 'direct' / 'figures')
-    print(f'{formation} {trajectory} {seconds:g} s: direct engine {record["wall_time"]:.1f} s '
+    print(f'wedge5 racetrack {seconds:g} s: direct engine {record["wall_time"]:.1f} s '
           f'wall ({record["speed"]:g}x real time)')
 
 
@@ -157,6 +190,7 @@ def test_the_direct_engine_creates_no_dds_participant(tmp_path, ros_domain):
     assert int(lines['control']) > 0
 
 
+@pytest.mark.system
 def test_sigint_leaves_a_readable_bag_and_exit_130(tmp_path):
     path = experiment_file(tmp_path, time_limit=300.0,
                            trajectory=os.path.join(CONFIG, 'trajectories', 'racetrack.yaml'))
@@ -165,7 +199,12 @@ def test_sigint_leaves_a_readable_bag_and_exit_130(tmp_path):
     for line in process.stderr:
         if 'on the direct engine' in line:
             break
-    time.sleep(2.0)
+    # Interrupted once it has flushed messages to the bag (not at a fixed wall time).
+    bag = tmp_path / 'run' / 'bag' / 'bag_0.mcap'
+    deadline = time.monotonic() + 120
+    while not (bag.exists() and bag.stat().st_size > 100_000):
+        assert time.monotonic() < deadline and process.poll() is None
+        time.sleep(0.05)
     process.send_signal(signal.SIGINT)
     process.communicate(timeout=120)
     assert process.returncode == 130
@@ -188,16 +227,14 @@ def test_sigint_leaves_a_readable_bag_and_exit_130(tmp_path):
 def test_bad_engine_settings_are_one_line_exit_2_and_write_nothing(
         tmp_path, settings, arguments, message):
     path = experiment_file(tmp_path, **settings)
-    result = subprocess.run([*RUN, path, '--no-progress', *arguments], capture_output=True,
-                            text=True, timeout=120)
-    assert result.returncode == 2
-    lines = result.stderr.strip().splitlines()
-    # One line (argparse puts its usage above its own).
-    assert lines[-1].startswith('cfc-run: ') and message in lines[-1], result.stderr
-    assert 'Traceback' not in result.stderr
+    code, _, err = call_main(main, 'cfc-run', path, '--no-progress', *arguments)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('cfc-run: ') and message in lines[0], err
     assert not (tmp_path / 'run').exists()
 
 
+@pytest.mark.system
 def test_the_wedge_settles_on_the_straight_line(tmp_path):
     # The system test's experiment in lockstep order: the law alone, no machine timing.
     path = experiment_file(tmp_path, time_limit=45)
@@ -213,6 +250,7 @@ def test_the_wedge_settles_on_the_straight_line(tmp_path):
     assert metrics['min_separation'] >= 4.0
 
 
+@pytest.mark.system
 def test_without_diagnostics_only_states_commands_energy_and_clock_are_recorded(tmp_path):
     path = experiment_file(tmp_path, time_limit=5, diagnostics_rate=0, tf_rate=0)
     run(path, '--engine', 'direct')

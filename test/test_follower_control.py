@@ -196,8 +196,9 @@ def test_without_torsional_springs_the_shape_rotates_about_the_leader():
     start = math.radians(25.0)
     free = build_formation(generate_formation('wedge', 3, torsional_constant=0.0))
     held = build_formation(generate_formation('wedge', 3))
-    free_run = EngineRun(free, 100.0, offsets=rotated_offsets(free, start))
-    held_run = EngineRun(held, 100.0, offsets=rotated_offsets(held, start))
+    # 60 s: without the torsional spring the shape passes a quarter turn at about 34 s.
+    free_run = EngineRun(free, 60.0, offsets=rotated_offsets(free, start))
+    held_run = EngineRun(held, 60.0, offsets=rotated_offsets(held, start))
     free_errors = np.abs(orientation_errors(free_run, free))
     held_errors = np.abs(orientation_errors(held_run, held))
     print(f'orientation error: k_t = 0 reaches {free_errors.max():.1f} deg; '

@@ -13,15 +13,17 @@ import subprocess
 import time
 
 from cfc_bringup.analysis import read_run
+from cfc_bringup.run_main import main as run_main
 from cfc_core.controller import ControllerGains
 from cfc_core.follower_core import FollowerCore
 from cfc_core.formation import build_formation, load_formation
 from cfc_core.formation_change import blend, FormationSchedule, smoothstep
 from cfc_core.parameters import VehicleParameters
+from helpers.cli import call_main
 import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
-from test_direct import assert_identical, decoded, run
+from test_direct import run
 from test_system import CONFIG, experiment_file, RUN, stop_run
 
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -151,6 +153,7 @@ def desired_lengths(bag):
     return series
 
 
+@pytest.mark.system
 def test_a_wedge_changed_into_a_vee_ends_within_the_vees_cruise_band(tmp_path):
     changed = direct_run(tmp_path, 'change', time_limit=120, changes=[
         {'at': 25.0, 'formation': 'vee3', 'transition': 10.0}])
@@ -191,31 +194,10 @@ def test_a_wedge_changed_into_a_vee_ends_within_the_vees_cruise_band(tmp_path):
     ([{'at': 10.0, 'formation': 'vee3'}], "changes[1]: missing key 'transition'")])
 def test_a_bad_scheduled_change_is_one_line_and_exit_2(tmp_path, changes, message):
     path = experiment_file(tmp_path, changes=changes)
-    result = subprocess.run([*RUN, path, '--no-progress', '--engine', 'direct'],
-                            capture_output=True, text=True, timeout=300)
-    assert result.returncode == 2, result.stderr
-    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
-    assert path in result.stderr and message in result.stderr, result.stderr
+    code, _, err = call_main(run_main, 'cfc-run', path, '--no-progress', '--engine', 'direct')
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert path in err and message in err, err
     assert not os.path.exists(tmp_path / 'run')
-
-
-@pytest.mark.timeout(900)
-def test_obstacles_and_a_change_give_the_same_messages_over_dds_and_the_direct_engine(
-        tmp_path):
-    path = experiment_file(
-        tmp_path, time_limit=16.0, output=str(tmp_path / 'ros'),
-        obstacles=[{'x': 16.0, 'y': 5.2, 'radius': 1.0}],
-        changes=[{'at': 3.0, 'formation': 'vee3', 'transition': 6.0}])
-    run(path, '--clock', 'lockstep')
-    run(path, '--engine', 'direct', '--output', str(tmp_path / 'direct'))
-    ros, direct = decoded(tmp_path / 'ros'), decoded(tmp_path / 'direct')
-    assert len(ros['/obstacles'][3]) == 1 and len(ros['/formation/transition'][3]) == 1
-    assert 'radius=1.0' in ros['/obstacles'][3][0][1]
-    # the repulsion acted and is in the forces (an ObstacleForce entry); the markers draw
-    # the obstacle
-    assert any('ObstacleForce(' in text for _, text in ros['/f1/formation_force'][3])
-    assert any('ns=obstacles,' in text for _, text in ros['/formation/markers'][3])
-    assert_identical(ros, direct)
 
 
 def cfc_change(domain, *args):
@@ -229,6 +211,7 @@ def pose_at(series, t):
     return series[i, 1], series[i, 2]
 
 
+@pytest.mark.system
 def test_a_scheduled_and_a_live_change_in_real_time_and_the_services_refusals(tmp_path):
     # In real time the scheduled change goes out at the run's first instant; a live one
     # through scripts/cfc-change, refused with its reason while the first is under way.

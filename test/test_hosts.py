@@ -15,11 +15,12 @@ import os
 import shutil
 import subprocess
 
-from cfc_bringup.analysis import read_run
 from cfc_bringup.experiment import load_experiment
+from cfc_bringup.run_main import main
 from cfc_bringup.runner import discovery_environment, experiment_nodes, select_nodes
-import numpy as np
+from helpers.cli import call_main
 import pytest
+from test_direct import assert_identical
 from test_system import experiment_file, RUN, stop_run
 
 SIDE_A = ['/cfc_recorder', '/leader/*', '/f1/*', '/formation_monitor', '/lockstep_clock']
@@ -62,16 +63,18 @@ def two_hosts():
             _ip('netns', 'del', host)  # takes its end of the veth pair with it
 
 
+@pytest.mark.system
 @pytest.mark.timeout(420)
 def test_one_lockstep_run_across_two_hosts_records_every_robot(two_hosts, tmp_path,
-                                                               ros_domain):
-    path = experiment_file(tmp_path, time_limit=8, clock='lockstep')
+                                                               ros_domain, reference):
+    path, alone = reference  # the direct engine's run of the same experiment
     env = dict(os.environ, FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
     env.pop('ROS_AUTOMATIC_DISCOVERY_RANGE', None)  # --discovery subnet says it
     sides = []
     for host, nodes, name in zip(two_hosts, (SIDE_A, SIDE_B), ('a', 'b')):
         sides.append(subprocess.Popen(
-            ['ip', 'netns', 'exec', host, *RUN, path, '--discovery', 'subnet',
+            ['ip', 'netns', 'exec', host, *RUN, path, '--clock', 'lockstep',
+             '--discovery', 'subnet',
              '--domain-id', str(ros_domain.domain_id), '--nodes', *nodes,
              '--output', str(tmp_path / name), '--no-progress'],
             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
@@ -85,20 +88,9 @@ def test_one_lockstep_run_across_two_hosts_records_every_robot(two_hosts, tmp_pa
     assert 'discovery subnet (from --discovery)' in outputs[0][1]
     assert 'this host runs /f2/follower, /f2/vehicle_sim' in outputs[1][1]
     assert not (tmp_path / 'b' / 'bag').exists()  # the other host records nothing
-    direct = tmp_path / 'direct'
-    done = subprocess.run([*RUN, path, '--engine', 'direct', '--output', str(direct),
-                           '--no-progress'], capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr
-    spread, alone = read_run(str(tmp_path / 'a' / 'bag')), read_run(str(direct / 'bag'))
-    steps = 801  # 8 s of 10 ms steps and the first instant
-    for name in ('leader', 'f1', 'f2'):
-        assert spread.counts[f'/{name}/odom'] == steps
-        assert spread.counts[f'/{name}/command'] == steps
-    assert spread.counts['/f2/formation_force'] > 0
-    # Lockstep: the same formation, message for message, as on one host.
-    assert spread.free_length_errors.shape == alone.free_length_errors.shape
-    np.testing.assert_array_equal(spread.free_length_errors, alone.free_length_errors)
-    np.testing.assert_array_equal(spread.potential_energy, alone.potential_energy)
+    # Lockstep: every message of every robot, the same as on one host (the reference has
+    # every step: test_lockstep checks its counts).
+    assert_identical(tmp_path / 'a', alone)
 
 
 @pytest.mark.parametrize('choice, environ, variables, text', [
@@ -121,10 +113,9 @@ def test_discovery_is_asked_for_or_taken_from_the_environment(choice, environ, v
     (['--engine', 'direct', '--nodes', '/f2/*'], 'the direct engine starts no nodes')])
 def test_bad_host_options_are_one_line_and_exit_2(tmp_path, args, message):
     path = experiment_file(tmp_path, time_limit=2)
-    done = subprocess.run([*RUN, path, *args], capture_output=True, text=True, timeout=60)
-    assert done.returncode == 2
-    assert message in done.stderr.strip().splitlines()[-1], done.stderr
-    assert 'Traceback' not in done.stderr
+    code, _, err = call_main(main, 'cfc-run', path, *args)
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1 and message in lines[0], err
     assert not (tmp_path / 'run').exists()
 
 

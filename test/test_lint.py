@@ -8,7 +8,8 @@ from ament_pep257.main import main as pep257_main
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCRIPTS = os.path.join(TOP, 'scripts')
 # Executable Python scripts without a .py extension are named explicitly.
-PATHS = [os.path.join(TOP, folder) for folder in ('src', 'scripts', 'test', 'benchmarks')] + sorted(
+FOLDERS = ('src', 'scripts', 'test', 'benchmarks')
+PATHS = [os.path.join(TOP, folder) for folder in FOLDERS] + sorted(
     os.path.join(SCRIPTS, name) for name in os.listdir(SCRIPTS)
     if os.path.isfile(os.path.join(SCRIPTS, name)) and '.' not in name
     and open(os.path.join(SCRIPTS, name)).readline().startswith('#!/usr/bin/env python'))

@@ -1,9 +1,10 @@
 """
 Lockstep simulation: the step barrier, and real lockstep runs started by scripts/cfc-run.
 
-Two lockstep runs of the same experiment must record the same states, commands and
-energies, and so must the three process layouts (one process per node, per robot, all in
-one): the decoded messages are compared, stamp for stamp.
+A lockstep run over DDS, in each of the three process layouts (one process per node, per
+robot, all in one), must record exactly the messages of the direct engine's reference run
+(conftest.py: an obstacle and a formation change included), decoded and compared stamp for
+stamp; so any two lockstep runs agree with each other too.
 """
 
 import json
@@ -19,7 +20,9 @@ import pytest
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 
-from test_system import experiment_file, RUN
+from conftest import REFERENCE_SECONDS  # noqa: I100 (the tests' own modules)
+from test_direct import assert_identical, decoded, recorded, TF_MESSAGE_HASH
+from test_system import assert_clean_logs, RUN
 
 STEP = 10_000_000  # 10 ms [ns]
 
@@ -110,100 +113,127 @@ def test_a_container_spec_must_name_known_nodes(tmp_path):
 
 # -- real runs -----------------------------------------------------------------------------
 
-COMPARED = ('odom', 'command', 'energy', 'formation_force')
-SIMULATED = 8.0  # [s] per run
-STEPS = int(round(SIMULATED / 0.01)) + 1  # the steps at 0, 0.01, ..., 8 s
-DIAGNOSTICS = int(SIMULATED * 10) + 1  # at 10 Hz from the first step
-
-
-def recorded(run):
-    """Return {(topic, stamp ns): decoded fields} of the states, commands, energies, forces."""
-    values = {}
-    with open(run / 'bag' / 'bag_0.mcap', 'rb') as handle:
-        reader = make_reader(handle, decoder_factories=[DecoderFactory()])
-        for _, channel, _, message in reader.iter_decoded_messages():
-            if channel.topic.rsplit('/', 1)[-1] not in COMPARED:
-                continue
-            stamp = message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
-            if channel.topic.endswith('odom'):
-                p, q = message.pose.pose.position, message.pose.pose.orientation
-                fields = (p.x, p.y, q.z, q.w, message.twist.twist.linear.x)
-            elif channel.topic.endswith('command'):
-                fields = (message.throttle_force, message.steering_angle)
-            elif channel.topic.endswith('formation_force'):
-                fields = (message.resultant.x, message.resultant.y,
-                          *(e.damper.x for e in message.edges))
-            else:
-                fields = (message.potential_energy, message.torsional_energy,
-                          *(e.length for e in message.edges))
-            assert (channel.topic, stamp) not in values, 'one message per topic and step'
-            values[(channel.topic, stamp)] = fields
-    return values
+STEPS = int(round(REFERENCE_SECONDS / 0.01)) + 1  # the steps at 0, 0.01, ..., 8 s
+DIAGNOSTICS = int(REFERENCE_SECONDS * 10) + 1  # at 10 Hz from the first step
+LAYOUTS = ('node', 'robot', 'single')
 
 
 @pytest.fixture(scope='module')
-def lockstep_runs(tmp_path_factory):
-    """Four 8 s lockstep runs of the 3-robot wedge: node layout twice, robot, single."""
+def lockstep_runs(reference, tmp_path_factory):
+    """Run the reference experiment in lockstep over DDS, in each process layout."""
+    path, _ = reference
     runs = {}
-    for label, layout in (('node', 'node'), ('node again', 'node'), ('robot', 'robot'),
-                          ('single', 'single')):
-        tmp_path = tmp_path_factory.mktemp(layout)
-        path = experiment_file(tmp_path, clock='lockstep', layout=layout,
-                               time_limit=SIMULATED)
-        result = subprocess.run([*RUN, path, '--no-progress'], capture_output=True,
-                                text=True, timeout=240)
-        runs[label] = (result, tmp_path / 'run')
+    for layout in LAYOUTS:
+        output = tmp_path_factory.mktemp(layout) / 'run'
+        result = subprocess.run([*RUN, path, '--no-progress', '--clock', 'lockstep',
+                                 '--layout', layout, '--output', str(output)],
+                                capture_output=True, text=True, timeout=600)
+        runs[layout] = (result, output)
     return runs
 
 
+def finished(runs, layout):
+    """Return the run folder of ``layout``; fail with its exit code and log if it failed."""
+    result, run = runs[layout]
+    assert result.returncode == 0, (f'{layout} layout: exit {result.returncode}\n'
+                                    f'{result.stderr[-3000:]}')
+    return run
+
+
+_REFERENCE_BYTES = {}
+
+
+def reference_bytes(reference):
+    """Return the reference run's `recorded` payloads, read once for every comparison."""
+    folder = reference[1]
+    if folder not in _REFERENCE_BYTES:
+        _REFERENCE_BYTES[folder] = recorded(folder)
+    return _REFERENCE_BYTES[folder]
+
+
+def clock_stamps(run):
+    """Return the stamps [ns] of every /clock message in the run's bag, in order."""
+    with open(run / 'bag' / 'bag_0.mcap', 'rb') as handle:
+        reader = make_reader(handle, decoder_factories=[DecoderFactory()])
+        return [message.clock.sec * 10**9 + message.clock.nanosec
+                for _, _, _, message in reader.iter_decoded_messages(topics=['/clock'])]
+
+
+@pytest.mark.system
+def test_the_reference_run_has_every_step_its_obstacle_and_its_change(reference):
+    _, run = reference
+    messages = recorded(run)
+    messages.update(decoded(run, topics=['/obstacles', '/f1/formation_force',
+                                         '/f2/formation_force', '/formation/markers']))
+    for name in ('leader', 'f1', 'f2'):
+        assert len(messages[f'/{name}/odom'][3]) == STEPS
+        assert len(messages[f'/{name}/command'][3]) == STEPS
+        assert len(messages[f'/{name}/vehicle_state'][3]) == DIAGNOSTICS
+    assert len(messages['/formation/energy'][3]) == STEPS
+    for topic in ('/f1/formation_force', '/f2/formation_force', '/formation/markers',
+                  '/leader/progress'):
+        assert len(messages[topic][3]) == DIAGNOSTICS, topic
+    # Every vehicle's map -> <v>/base_link on /tf at 50 Hz from the first step, with the
+    # type hash of a real ROS 2 Jazzy installation's tf2_msgs/msg/TFMessage.
+    assert len(messages['/tf'][3]) == 3 * (int(REFERENCE_SECONDS * 50) + 1)
+    assert messages['/tf'][2] == TF_MESSAGE_HASH
+    obstacles = messages['/obstacles'][3]
+    assert len(obstacles) == 1 and 'radius=1.0' in obstacles[0][1]
+    assert len(messages['/formation/transition'][3]) == 1
+    # The repulsion acts on f1 from 5.5 s (an ObstacleForce entry in its forces, at 10 Hz),
+    # never on f2, on the far side; the markers draw the obstacle once a second, with the
+    # path.
+    repelled = [stamp for stamp, text in messages['/f1/formation_force'][3]
+                if 'ObstacleForce(' in text]
+    assert repelled == [5_500_000_000 + k * 100_000_000 for k in range(26)]
+    assert not any('ObstacleForce(' in text for _, text in messages['/f2/formation_force'][3])
+    drawn = [stamp for stamp, text in messages['/formation/markers'][3]
+             if 'ns=obstacles,' in text]
+    assert drawn == [k * 1_000_000_000 for k in range(int(REFERENCE_SECONDS) + 1)]
+    assert clock_stamps(run) == [k * 10_000_000 for k in range(STEPS)]
+    record = json.loads((run / 'run.json').read_text())
+    assert (record['engine'], record['status']) == ('direct', 'time limit')
+    assert record['simulated_time'] == pytest.approx(REFERENCE_SECONDS)
+
+
+@pytest.mark.system
 @pytest.mark.timeout(900)
 def test_a_lockstep_run_ends_at_its_time_limit_with_every_step_recorded(lockstep_runs):
-    result, run = lockstep_runs['node']
-    assert result.returncode == 0, result.stderr[-3000:]
+    run = finished(lockstep_runs, 'node')
     record = json.loads((run / 'run.json').read_text())
-    assert record['status'] == 'time limit'
-    assert record['simulated_time'] == pytest.approx(SIMULATED)
+    assert record['status'] == 'time limit' and record['stall'] == {}
+    assert record['simulated_time'] == pytest.approx(REFERENCE_SECONDS)
     assert 'lockstep_clock' in record['nodes']
-    metrics = json.loads((run / 'metrics.json').read_text())
-    counts = metrics['messages_per_topic']
-    # A step that waited over resend_period (start-up on a loaded machine) is sent again.
-    assert counts['/clock'] >= STEPS
-    for topic in ('/leader/odom', '/f1/odom', '/f2/command', '/formation/energy'):
-        assert counts[topic] == STEPS, topic
-    for topic in ('/f1/formation_force', '/f2/vehicle_state', '/leader/progress',
-                  '/formation/markers'):
-        assert counts[topic] == DIAGNOSTICS, topic
+    # A step that waited over resend_period (start-up on a loaded machine) is sent again:
+    # every instant once, in order, and at most repeated.
+    stamps = clock_stamps(run)
+    assert sorted(set(stamps)) == [k * 10_000_000 for k in range(STEPS)]
+    assert stamps == sorted(stamps)
+    counts = json.loads((run / 'metrics.json').read_text())['messages_per_topic']
     assert not any(topic.startswith('/_') for topic in counts)
     print(f'lockstep, 3 robots, one process per node: {record["wall_time"]:.1f} s wall '
-          f'for {SIMULATED:g} s simulated, start-up included')
+          f'for {REFERENCE_SECONDS:g} s simulated, start-up included')
 
 
+@pytest.mark.system
 @pytest.mark.timeout(900)
-def test_two_lockstep_runs_record_identical_states_commands_and_energies(lockstep_runs):
-    first, second = (recorded(lockstep_runs[label][1]) for label in ('node', 'node again'))
-    # 3 states, 3 commands and the energy at every step; 2 followers' forces at 10 Hz
-    assert len(first) == 7 * STEPS + 2 * DIAGNOSTICS
-    assert first.keys() == second.keys()
-    different = [key for key in first if first[key] != second[key]]
-    assert not different, f'{len(different)} messages differ, first {different[:3]}'
-
-
-@pytest.mark.timeout(900)
-@pytest.mark.parametrize('layout', ['robot', 'single'])
-def test_every_process_layout_gives_the_same_results_in_lockstep(lockstep_runs, layout):
-    result, run = lockstep_runs[layout]
-    assert result.returncode == 0, result.stderr[-3000:]
-    record = json.loads((run / 'run.json').read_text())
-    processes = set(record['nodes'])
+@pytest.mark.parametrize('layout', LAYOUTS)
+def test_every_process_layout_records_the_reference_message_for_message(
+        lockstep_runs, reference, layout):
+    run = finished(lockstep_runs, layout)
+    processes = set(json.loads((run / 'run.json').read_text())['nodes'])
     if layout == 'robot':
         assert {'leader', 'f1', 'f2', 'formation_monitor'} <= processes
-    else:
+    elif layout == 'single':
         assert 'nodes' in processes
-    reference = recorded(lockstep_runs['node'][1])
-    values = recorded(run)
-    assert values.keys() == reference.keys()
-    different = [key for key in values if values[key] != reference[key]]
-    assert not different, f'{len(different)} messages differ, first {different[:3]}'
+    assert_identical(run, reference_bytes(reference))
+
+
+@pytest.mark.system
+@pytest.mark.timeout(900)
+@pytest.mark.parametrize('layout', LAYOUTS)
+def test_a_lockstep_run_leaves_no_error_in_any_log(lockstep_runs, layout):
+    assert_clean_logs(finished(lockstep_runs, layout))
 
 
 def test_in_lockstep_only_the_vehicle_receives_clock_and_only_the_monitor_acknowledges(

@@ -145,6 +145,7 @@ def test_an_existing_folder_that_is_not_a_matrix_is_never_replaced(tmp_path):
 
 # -- the short matrix, for real ----------------------------------------------------------
 
+@pytest.mark.system
 @pytest.mark.timeout(400)
 def test_short_matrix_runs_every_kind_and_reports(tmp_path):
     folder = tmp_path / 'matrix'

@@ -60,6 +60,7 @@ def test_sample_filling_reaches_nested_sequences():
     assert sample['edges'][1]['damper']['y'] != 0.0
 
 
+@pytest.mark.system
 @pytest.mark.timeout(300)
 def test_malformed_msg_fails_the_build_with_the_generators_message(tmp_path):
     source = tmp_path / 'cfc_msgs'

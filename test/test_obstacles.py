@@ -176,6 +176,7 @@ def potential(d, law=RepulsionParameters()):
     return 0.5 * law.gain * (1.0 / d - 1.0 / law.sensing_range) ** 2
 
 
+@pytest.mark.system
 def test_the_followers_squeeze_through_a_gate_narrower_than_the_formation(tmp_path):
     metrics = direct_metrics(tmp_path, 'gate_straight')
     gate = load_experiment(os.path.join(CONFIG, 'experiments', 'gate_straight.yaml'))
@@ -207,6 +208,7 @@ def test_the_followers_squeeze_through_a_gate_narrower_than_the_formation(tmp_pa
     assert metrics['recovery_time'] is not None and metrics['recovery_time'] < 20.0
 
 
+@pytest.mark.system
 def test_a_follower_is_kept_off_an_obstacle_beside_a_corner(tmp_path):
     metrics = direct_metrics(tmp_path, 'corner_racetrack')
     assert RepulsionParameters().min_clearance < metrics['min_obstacle_clearance'] < 3.0

@@ -15,11 +15,14 @@ import os
 import subprocess
 import time
 
+from cfc_bringup.param_main import main as param_main
 from cfc_core.controller import ControllerGains
 from cfc_core.follower_core import FollowerCore
 from cfc_core.formation import load_formation
 from cfc_core.parameters import VehicleParameters
 from cfc_core.speed_control import SpeedLoopGains
+from helpers.cli import call_main
+import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 from test_system import CONFIG, experiment_file, RUN, stop_run
@@ -66,58 +69,95 @@ def parameter_events(bag):
                 for c, _, raw in reader.messages(connections=wanted)]
 
 
-@pytest.mark.timeout(200)
-def test_gains_are_set_live_refused_with_the_reason_and_recorded(tmp_path):
-    path = experiment_file(tmp_path, time_limit=40)
+LIVE_SECONDS = 70.0  # simulated and wall [s]: real time
+# A loaded machine's discovery can take many seconds: every call waits up to this long.
+WAIT = '60'
+
+
+@pytest.fixture(scope='module')
+def live_run(tmp_path_factory):
+    """
+    One real-time run in which gains, a spring constant and the cruise speed are set live.
+
+    ``scripts/cfc-param`` runs once as a user types it (the wrapper); every other call
+    is its main in this process, with the same arguments.
+    """
+    tmp_path = tmp_path_factory.mktemp('live')
+    path = experiment_file(tmp_path, time_limit=LIVE_SECONDS)
     run = subprocess.Popen([*RUN, path, '--no-progress'], stderr=subprocess.PIPE, text=True)
+    calls = {}
     try:
-        first = run.stderr.readline()  # "<name>: 3 vehicles on ROS domain N, ..."
-        domain = first.split('ROS domain ')[1].split(',')[0]
-        deadline = time.monotonic() + 60
+        domain = run.stderr.readline().split('ROS domain ')[1].split(',')[0]
+        deadline = time.monotonic() + 120
         while 'starting the leader' not in run.stderr.readline():
-            assert time.monotonic() < deadline and run.poll() is None
+            assert time.monotonic() < deadline and run.poll() is None, 'the run did not start'
 
         def param(*args):
-            return subprocess.run([PARAM, '--domain-id', domain, *args], capture_output=True,
-                                  text=True, timeout=60)
+            return call_main(param_main, 'cfc-param', '--domain-id', domain, '--wait', WAIT,
+                             *args)
 
-        done = param('set', '/f1/follower', 'controller.force_gain', '2')
-        assert done.returncode == 0, done.stderr
-        assert done.stdout.strip() == 'controller.force_gain: 0.7 -> 2.0'
-        for value, reason in (('500', 'out of range'), ('nan', 'out of range'),
-                              ('fast', 'Wrong parameter type')):
-            done = param('set', '/f1/follower', 'controller.force_gain', value)
-            assert done.returncode == 1 and reason in done.stderr, done.stderr
-            assert len(done.stderr.strip().splitlines()) == 1
-        assert param('get', '/f1/follower', 'controller.force_gain').stdout.strip() == \
-            'controller.force_gain: 2.0'
-        listed = param('list', '/f1/follower').stdout
-        assert 'speed_loop.integral_gain: 20.0' in listed
-        assert 'controller.force_gain: 2.0' in listed
-        missing = param('get', '/f1/follower', 'controller.nosuch')
-        assert missing.returncode == 2 and "no parameter 'controller.nosuch'" in missing.stderr
-        run.stderr.read()
-        assert run.wait(timeout=120) == 0
+        calls['gain'] = param('set', '/f1/follower', 'controller.force_gain', '2')
+        calls['bad gains'] = [param('set', '/f1/follower', 'controller.force_gain', value)
+                              for value in ('500', 'nan', 'fast')]
+        calls['get'] = param('get', '/f1/follower', 'controller.force_gain')
+        calls['list'] = param('list', '/f1/follower')
+        calls['no such'] = param('get', '/f1/follower', 'controller.nosuch')
+        done = subprocess.run([PARAM, '--domain-id', domain, '--wait', WAIT, 'set', '/*',
+                               'formation.f1-leader.k', '1e6'],
+                              capture_output=True, text=True, timeout=120)
+        calls['bad k'] = (done.returncode, done.stdout, done.stderr)
+        calls['k'] = param('set', '/*', 'formation.f1-leader.k', '5')
+        # The leader's cruise speed: refused beyond what the vehicle can hold, else its
+        # speed profile is rebuilt from the next step.
+        calls['fast'] = param('set', '/leader/leader', 'speed_profile.cruise_speed', '4.0')
+        calls['slow'] = param('set', '/leader/leader', 'speed_profile.cruise_speed', '2.0')
+        rest = run.stderr.read()
+        code = run.wait(timeout=180)
     finally:
         stop_run(run)
-    log = (tmp_path / 'run' / 'logs' / 'f1.follower.log').read_text()
-    assert 'controller.force_gain: 0.7 -> 2.0 (from the next step)' in log
-    changes = [(event.node, p.name, p.value.double_value)
-               for event in parameter_events(tmp_path / 'run' / 'bag')
-               for p in event.changed_parameters]
-    assert changes == [('/f1/follower', 'controller.force_gain', 2.0)]  # the refused: none
-    record = json.loads((tmp_path / 'run' / 'run.json').read_text())
+    return code, rest, calls, tmp_path / 'run'
+
+
+@pytest.mark.system
+def test_the_live_run_ends_at_its_time_limit(live_run):
+    code, rest, _, run = live_run
+    assert code == 0, rest[-3000:]
+    record = json.loads((run / 'run.json').read_text())
     assert record['status'] == 'time limit'
 
 
+@pytest.mark.system
+@pytest.mark.timeout(300)
+def test_gains_are_set_live_refused_with_the_reason_and_recorded(live_run):
+    _, _, calls, run = live_run
+    code, out, err = calls['gain']
+    assert code == 0 and out.strip() == 'controller.force_gain: 0.7 -> 2.0', err
+    for (code, _, err), reason in zip(calls['bad gains'], (
+            'out of range', 'out of range', 'Wrong parameter type')):
+        assert code == 1 and reason in err and len(err.strip().splitlines()) == 1, err
+    assert calls['get'][1].strip() == 'controller.force_gain: 2.0'
+    listed = calls['list'][1]
+    assert 'speed_loop.integral_gain: 20.0' in listed
+    assert 'controller.force_gain: 2.0' in listed
+    code, _, err = calls['no such']
+    assert code == 2 and "no parameter 'controller.nosuch'" in err
+    log = (run / 'logs' / 'f1.follower.log').read_text()
+    assert 'controller.force_gain: 0.7 -> 2.0 (from the next step)' in log
+    changes = [(event.node, p.name, p.value.double_value)
+               for event in parameter_events(run / 'bag')
+               for p in event.changed_parameters if p.name.startswith('controller.')]
+    assert changes == [('/f1/follower', 'controller.force_gain', 2.0)]  # the refused: none
+
+
 def test_cfc_param_without_a_node_or_a_value_is_one_line_and_exit_2(ros_domain):
-    for args, message in ((['get', '/nobody/here', 'x'], 'no such node on this domain'),
+    for args, message in ((['--wait', '1', 'get', '/nobody/here', 'x'],
+                           'its get_parameters service did not appear in 1 s'),
                           (['set', '/f1/follower', 'controller.force_gain'], 'set needs a value'),
-                          (['get', 'f1/follower', 'x'], 'fully qualified node name')):
-        done = subprocess.run([PARAM, '--domain-id', str(ros_domain.domain_id), *args],
-                              capture_output=True, text=True, timeout=60)
-        assert done.returncode == 2 and message in done.stderr, done.stderr
-        assert len(done.stderr.strip().splitlines()) == 1
+                          (['get', 'f1/follower', 'x'], 'fully qualified node name'),
+                          (['--wait', 'nan', 'get', '/f1/follower', 'x'], '--wait must be')):
+        code, _, err = call_main(param_main, 'cfc-param', '--domain-id', ros_domain.domain_id,
+                                 *args)
+        assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
 
 
 def edge_springs(bag, a, b):
@@ -136,41 +176,20 @@ def edge_springs(bag, a, b):
     return seen
 
 
-@pytest.mark.timeout(200)
-def test_a_spring_constant_raised_mid_run_shows_in_the_energy(tmp_path):
-    path = experiment_file(tmp_path, time_limit=45)
-    run = subprocess.Popen([*RUN, path, '--no-progress'], stderr=subprocess.PIPE, text=True)
-    try:
-        domain = run.stderr.readline().split('ROS domain ')[1].split(',')[0]
-        deadline = time.monotonic() + 60
-        while 'starting the leader' not in run.stderr.readline():
-            assert time.monotonic() < deadline and run.poll() is None
-        time.sleep(4.0)
-
-        def param(*args):
-            return subprocess.run([PARAM, '--domain-id', domain, *args], capture_output=True,
-                                  text=True, timeout=60)
-
-        refused = param('set', '/*', 'formation.f1-leader.k', '1e6')
-        assert refused.returncode == 1, refused
-        refusals = refused.stderr.strip().splitlines()
-        assert len(refusals) == 3 and all('out of range' in line for line in refusals), refused
-        done = param('set', '/*', 'formation.f1-leader.k', '5')
-        assert done.returncode == 0, done.stderr
-        holders = sorted(line.split(':')[0] for line in done.stdout.splitlines())
-        assert holders == ['/f1/follower', '/f2/follower', '/formation_monitor']
-        assert all(line.endswith('1.0 -> 5.0') for line in done.stdout.splitlines())
-        # The leader's cruise speed: refused beyond what the vehicle can hold, else its
-        # speed profile is rebuilt from the next step.
-        fast = param('set', '/leader/leader', 'speed_profile.cruise_speed', '4.0')
-        assert fast.returncode == 1 and 'terminal speed' in fast.stderr, fast.stderr
-        slow = param('set', '/leader/leader', 'speed_profile.cruise_speed', '2.0')
-        assert slow.returncode == 0, slow.stderr
-        run.stderr.read()
-        assert run.wait(timeout=120) == 0
-    finally:
-        stop_run(run)
-    bag = tmp_path / 'run' / 'bag'
+@pytest.mark.system
+@pytest.mark.timeout(300)
+def test_a_spring_constant_raised_mid_run_shows_in_the_energy(live_run):
+    _, _, calls, run = live_run
+    code, _, err = calls['bad k']  # through scripts/cfc-param
+    refusals = err.strip().splitlines()
+    assert code == 1 and len(refusals) == 3, err
+    assert all('out of range' in line for line in refusals), err
+    code, out, err = calls['k']
+    assert code == 0, err
+    holders = sorted(line.split(':')[0] for line in out.splitlines())
+    assert holders == ['/f1/follower', '/f2/follower', '/formation_monitor']
+    assert all(line.endswith('1.0 -> 5.0') for line in out.splitlines())
+    bag = run / 'bag'
     events = {event.node: event.stamp.sec * 10**9 + event.stamp.nanosec
               for event in parameter_events(bag)
               for p in event.changed_parameters if p.name == 'formation.f1-leader.k'}
@@ -183,11 +202,30 @@ def test_a_spring_constant_raised_mid_run_shows_in_the_energy(tmp_path):
     # The monitor's energy of the edge is k (DL - |L|)^2 / 2 with the k of its instant.
     assert all(k == pytest.approx(1.0, rel=1e-9) for k in before)
     assert all(k == pytest.approx(5.0, rel=1e-9) for k in after)
+
+
+@pytest.mark.system
+@pytest.mark.timeout(300)
+def test_the_cruise_speed_set_live_is_held_from_then_on(live_run):
+    _, _, calls, run = live_run
+    code, _, err = calls['fast']
+    assert code == 1 and 'terminal speed' in err, err
+    assert calls['slow'][0] == 0, calls['slow'][2]
+    bag = run / 'bag'
+    set_at = [event.stamp.sec * 10**9 + event.stamp.nanosec
+              for event in parameter_events(bag) for p in event.changed_parameters
+              if p.name == 'speed_profile.cruise_speed']
+    assert len(set_at) == 1
     with AnyReader([bag]) as reader:
         wanted = [c for c in reader.connections if c.topic == '/leader/odom']
-        speeds = [reader.deserialize(raw, c.msgtype).twist.twist.linear.x
-                  for c, _, raw in reader.messages(connections=wanted)]
-    assert max(speeds) > 2.2  # it had reached the first cruise speed, 2.5 m/s
-    # ... and holds the new one, 2.0 m/s, until the run stops it (the last seconds brake)
-    window = speeds[-600:-300]
-    assert 1.9 < sum(window) / len(window) < 2.1
+        states = [reader.deserialize(raw, c.msgtype) for c, _, raw in
+                  reader.messages(connections=wanted)]
+    stamps = np.array([s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 for s in states])
+    speeds = np.array([s.twist.twist.linear.x for s in states])
+    assert speeds[stamps < set_at[0] * 1e-9].max() > 2.2  # it had reached 2.5 m/s first
+    # ... and holds 2.0 m/s from 10 s after the set until the run's last 2 s (a window on
+    # the stamps: the time limit stops the run, and the vehicles brake as it ends).
+    window = (stamps > set_at[0] * 1e-9 + 10.0) & (stamps < stamps[-1] - 2.0)
+    assert window.sum() >= 100, 'the live sets took too long for the window to remain'
+    assert speeds[window].mean() == pytest.approx(2.0, abs=0.05)
+    assert np.abs(speeds[window] - 2.0).max() < 0.1

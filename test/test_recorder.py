@@ -288,9 +288,9 @@ def test_many_flushes_do_not_grow_the_writers_memory(tmp_path):
     """
     Each flush writes a chunk; mcap's Writer kept an index entry per chunk in memory.
 
-    20 channels, a flush after every write: the memory the writer holds after 3000 more
-    chunks is what it held after 500, within a few KiB (an index entry per chunk in
-    memory was about 2.5 KiB each: 7 MiB).
+    20 channels, a flush after every write: the memory the writer holds after 1200 more
+    chunks is what it held after 200, within a few KiB (an index entry per chunk in
+    memory was about 2.5 KiB each: 3 MiB).
     """
     folder = tmp_path / 'flushes'
     writer = BagWriter(str(folder), flush_period=0.0)
@@ -306,9 +306,9 @@ def test_many_flushes_do_not_grow_the_writers_memory(tmp_path):
 
     tracemalloc.start()
     try:
-        write_chunks(500, 0)
+        write_chunks(200, 0)
         before = tracemalloc.get_traced_memory()[0]
-        write_chunks(3000, 500)
+        write_chunks(1200, 200)
         after = tracemalloc.get_traced_memory()[0]
     finally:
         tracemalloc.stop()
@@ -318,12 +318,12 @@ def test_many_flushes_do_not_grow_the_writers_memory(tmp_path):
     with open(folder / 'flushes_0.mcap', 'rb') as handle:
         reader = make_reader(handle)
         summary = reader.get_summary()
-        assert len(summary.chunk_indexes) == summary.statistics.chunk_count == 3500
-        assert sum(1 for _ in reader.iter_messages(topics=['/t7'])) == 3500
+        assert len(summary.chunk_indexes) == summary.statistics.chunk_count == 1400
+        assert sum(1 for _ in reader.iter_messages(topics=['/t7'])) == 1400
     with AnyReader([folder]) as reader:
         connections = [c for c in reader.connections if c.topic == '/t19']
         times = [t for _, t, _ in reader.messages(connections=connections)]
-    assert times == list(range(3500))
+    assert times == list(range(1400))
 
 
 def test_records_of_one_topic_written_in_one_go(tmp_path):

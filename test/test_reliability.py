@@ -65,6 +65,7 @@ def kill_after_start(tmp_path, node, delay=3.0, **settings):
     return code, record, killed_at
 
 
+@pytest.mark.system
 @pytest.mark.timeout(150)
 def test_sigkill_of_the_recorder_is_reported_and_the_bag_recovered(tmp_path):
     code, record, killed_at = kill_after_start(tmp_path, 'recorder')
@@ -82,6 +83,7 @@ def test_sigkill_of_the_recorder_is_reported_and_the_bag_recovered(tmp_path):
     assert (tmp_path / 'run' / 'metrics.json').exists()  # analysed from the recovered bag
 
 
+@pytest.mark.system
 @pytest.mark.timeout(150)
 @pytest.mark.parametrize('node, dependent', [
     ('f1.follower', 'f1'),      # its vehicle loses its commands
@@ -109,6 +111,7 @@ def test_sigkill_of_a_controller_brakes_its_vehicle_to_rest(tmp_path, node, depe
     assert not any(os.path.exists(path) for path in record['removed_shared_memory'])
 
 
+@pytest.mark.system
 @pytest.mark.timeout(150)
 def test_sigkill_of_a_vehicle_makes_its_neighbours_brake(tmp_path):
     code, record, _ = kill_after_start(tmp_path, 'f1.vehicle_sim')
@@ -127,6 +130,7 @@ def test_sigkill_of_a_vehicle_makes_its_neighbours_brake(tmp_path):
     assert all(m.throttle_force == -50.0 for _, m in commands if stamp_ns(m) > braking[0])
 
 
+@pytest.mark.system
 @pytest.mark.timeout(150)
 def test_hostile_commands_are_not_obeyed_and_hostile_states_are_dropped(
         tmp_path, ros_domain):
@@ -263,6 +267,7 @@ rclpy.try_shutdown()
 """
 
 
+@pytest.mark.system
 @pytest.mark.timeout(200)
 def test_two_runs_side_by_side_do_not_see_each_other(tmp_path):
     runs = []

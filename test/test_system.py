@@ -1,7 +1,9 @@
 """The whole multi-process system, started by scripts/cfc-run exactly as a user starts it."""
 
 import json
+import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -9,9 +11,10 @@ import time
 
 from cfc_bringup.analysis import read_run
 from cfc_bringup.bag import read_summary
+from cfc_bringup.experiment import load_experiment
+from cfc_bringup.run_main import main
 from cfc_bringup.settling import SHAPE_TOLERANCE
-from cfc_core.energy import formation_energy
-from cfc_core.formation import load_formation
+from helpers.cli import call_main
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import numpy as np
@@ -47,6 +50,29 @@ def start_and_wait_for_the_leader(path):
         if 'starting the leader' in line:
             break
     return process
+
+
+# What a node's log must never hold after a run that ended normally or by Ctrl-C.
+ALARMS = re.compile(r'\[(FATAL|ERROR)\]|Traceback')
+
+
+def assert_clean_logs(run):
+    """No node logged FATAL, ERROR or a traceback (issue 23: clean shutdown)."""
+    logs = sorted((run / 'logs').glob('*.log'))
+    assert len(logs) >= 3, logs
+    alarms = [f'{log.name}: {line}' for log in logs for line in log.read_text().splitlines()
+              if ALARMS.search(line)]
+    assert not alarms, '\n'.join(alarms[:10])
+
+
+def wait_for_recording(run, process, size=300_000, timeout=120.0):
+    """Wait until the run's recorder has flushed ``size`` bytes of messages to its bag."""
+    bag = run / 'bag' / 'bag_0.mcap'
+    deadline = time.monotonic() + timeout
+    while not (bag.exists() and bag.stat().st_size >= size):
+        assert process.poll() is None, 'the run ended early'
+        assert time.monotonic() < deadline, f'{bag}: {size} bytes not recorded in {timeout} s'
+        time.sleep(0.05)
 
 
 def stop_run(process):
@@ -99,6 +125,7 @@ def straight_run(tmp_path_factory):
     return result, tmp_path / 'run'
 
 
+@pytest.mark.system
 @pytest.mark.timeout(300)
 def test_three_robot_wedge_straight_line_recorded_run(straight_run):
     result, run = straight_run
@@ -121,6 +148,17 @@ def test_three_robot_wedge_straight_line_recorded_run(straight_run):
     assert counts == {topic: count for topic, count in metrics['messages_per_topic'].items()
                       if topic in counts}
     assert_stepping_laws(run / 'bag', ('leader', 'f1', 'f2'), ('f1', 'f2'))
+    # The leader starts once the recorder has matched every publisher: the bag holds each
+    # vehicle's states from before it moved, the first at rest at its initial pose.
+    experiment = load_experiment(str(run.parent / 'config' / 'experiments'
+                                     / 'wedge3_straight.yaml'))
+    for name, (x, y, yaw) in experiment.initial_poses().items():
+        first = first_message(run / 'bag', f'/{name}/odom')
+        pose, twist = first.pose.pose, first.twist.twist
+        assert (pose.position.x, pose.position.y) == pytest.approx((x, y), abs=1e-9), name
+        assert 2.0 * math.atan2(pose.orientation.z, pose.orientation.w) == pytest.approx(
+            yaw, abs=1e-9)
+        assert (twist.linear.x, twist.angular.z) == (0.0, 0.0), name
     assert_diagnostics(run / 'bag', metrics['duration'])
     # The monitor answers every leader state; the other diagnostics at about 10 Hz.
     leader = stamps_of(run / 'bag', '/leader/odom')
@@ -135,10 +173,20 @@ def test_three_robot_wedge_straight_line_recorded_run(straight_run):
         assert (run / 'figures' / f'{figure}.png').stat().st_size > 10_000
     assert sorted(os.listdir(run / 'logs')) == sorted(
         f'{name}.log' for name in record['nodes'])
+    assert_clean_logs(run)
     with AnyReader([run / 'bag']) as reader:  # a standard reader opens the bag
         assert {c.msgtype for c in reader.connections} >= {
             'cfc_msgs/msg/FormationEnergy', 'cfc_msgs/msg/VehicleCommand',
             'nav_msgs/msg/Odometry', 'visualization_msgs/msg/MarkerArray'}
+
+
+def first_message(bag, topic):
+    """Return the first decoded message of ``topic`` in the bag (by log time)."""
+    with open(next(bag.glob('*.mcap')), 'rb') as handle:
+        reader = make_reader(handle, decoder_factories=[DecoderFactory()])
+        for _, _, _, message in reader.iter_decoded_messages(topics=[topic]):
+            return message
+    raise AssertionError(f'no {topic} in {bag}')
 
 
 def stamps_of(bag, topic):
@@ -180,12 +228,13 @@ def assert_stepping_laws(bag, vehicles, followers, step=10_000_000, period=100_0
             assert len(commands) >= 0.99 * len(answered), name
 
 
+@pytest.mark.system
 @pytest.mark.timeout(120)
 def test_sigint_mid_run_stops_everything_and_keeps_the_bag(tmp_path):
     path = experiment_file(tmp_path)
     process = start_and_wait_for_the_leader(path)
     try:
-        time.sleep(3.0)
+        wait_for_recording(tmp_path / 'run', process)
         process.send_signal(signal.SIGINT)
         started = time.monotonic()
         assert process.wait(timeout=60) == 130
@@ -202,32 +251,42 @@ def test_sigint_mid_run_stops_everything_and_keeps_the_bag(tmp_path):
     assert all(not alive(node['pid']) for node in record['nodes'].values())
     assert (run / 'bag' / 'metadata.yaml').exists()
     assert read_summary(str(run / 'bag'))['/leader/odom'] > 100
+    assert_clean_logs(run)
 
 
 @pytest.mark.parametrize('arguments, message', [
     (['missing.yaml'], 'missing.yaml: cannot read'),
     (['--domain-id', '250'], '--domain-id 250 is out of range'),
-    (['--time-limit', '-1'], '--time-limit must be > 0'),
+    (['--time-limit', '-1'], '--time-limit must be a finite number > 0, not -1'),
 ])
-def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, arguments, message):
-    os.chdir(tmp_path)
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, monkeypatch, arguments,
+                                                         message):
+    monkeypatch.chdir(tmp_path)
     if arguments[0] != 'missing.yaml':
         arguments = [experiment_file(tmp_path), *arguments]
-    result = subprocess.run([*RUN, *arguments], capture_output=True, text=True, timeout=60)
-    assert result.returncode == 2
-    assert message in result.stderr
-    assert len(result.stderr.strip().splitlines()) == 1
+    code, _, err = call_main(main, 'cfc-run', *arguments)
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
     assert not (tmp_path / 'run').exists()
+
+
+@pytest.mark.system
+def test_the_wrapper_refuses_bad_input_in_one_line_with_exit_2(tmp_path):
+    """scripts/cfc-run itself (the other refusals call its main in process)."""
+    result = subprocess.run([*RUN, str(tmp_path / 'missing.yaml')], capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 2
+    assert result.stderr == f'cfc-run: {tmp_path / "missing.yaml"}: cannot read: No such file ' \
+                            'or directory\n'
+    assert result.stdout == '' and not (tmp_path / 'run').exists()
 
 
 def test_bad_formation_in_an_experiment_names_the_file(tmp_path):
     broken = tmp_path / 'broken.yaml'
     broken.write_text(open(os.path.join(CONFIG, 'formations', 'wedge3.yaml')).read()
                       .replace('k: 1.0', 'k: -1.0', 1))
-    result = subprocess.run([*RUN, experiment_file(tmp_path, formation=str(broken))],
-                            capture_output=True, text=True, timeout=60)
-    assert result.returncode == 2
-    assert result.stderr.strip() == (f'cfc-run: {broken}: edges[1].k must be >= 0, not -1')
+    code, _, err = call_main(main, 'cfc-run', experiment_file(tmp_path, formation=str(broken)))
+    assert code == 2
+    assert err.strip() == (f'cfc-run: {broken}: edges[1].k must be >= 0, not -1')
     assert not (tmp_path / 'run').exists()
 
 
@@ -235,12 +294,13 @@ def test_an_existing_run_is_refused_unless_overwrite(tmp_path):
     (tmp_path / 'run').mkdir()
     (tmp_path / 'run' / 'run.json').write_text('{}')
     path = experiment_file(tmp_path, time_limit=1)
-    result = subprocess.run([*RUN, path], capture_output=True, text=True, timeout=60)
-    assert result.returncode == 2
-    assert 'already holds a run (use --overwrite' in result.stderr
+    code, _, err = call_main(main, 'cfc-run', path)
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert 'already holds a run (use --overwrite' in err
     assert (tmp_path / 'run' / 'run.json').read_text() == '{}'
 
 
+@pytest.mark.system
 def test_every_message_decodes_with_the_definitions_in_the_bag(straight_run):
     _, run = straight_run
     with AnyReader([run / 'bag'], default_typestore=get_typestore(Stores.EMPTY)) as reader:
@@ -252,6 +312,7 @@ def test_every_message_decodes_with_the_definitions_in_the_bag(straight_run):
     assert count == decoded == sum(read_summary(str(run / 'bag')).values())
 
 
+@pytest.mark.system
 def test_recorder_completeness_from_publication_sequence_numbers(straight_run):
     _, run = straight_run
     info = yaml.safe_load((run / 'bag' / 'metadata.yaml').read_text())
@@ -265,10 +326,19 @@ def test_recorder_completeness_from_publication_sequence_numbers(straight_run):
     assert worst >= 0.999
 
 
+@pytest.mark.system
 def test_recorded_energy_agrees_with_the_recorded_poses(straight_run):
     _, run = straight_run
     data = read_run(str(run / 'bag'))
-    formation = load_formation(os.path.join(CONFIG, 'formations', 'wedge3.yaml'))
+    # Eq. 4-42 written out from the formation file itself, not by cfc_core (whose
+    # formation_energy the monitor runs): the linear springs' k (|p_a - p_b| - DL)^2 / 2,
+    # DL from the desired positions.
+    with open(os.path.join(CONFIG, 'formations', 'wedge3.yaml')) as handle:
+        spec = yaml.safe_load(handle)
+    desired = spec['positions']
+    springs = [(edge['vehicles'][0], edge['vehicles'][1], edge['k'],
+                math.dist(desired[edge['vehicles'][0]], desired[edge['vehicles'][1]]))
+               for edge in spec['edges']]
     differences = []
     # In real time the recorder may match a publisher a moment after the monitor did:
     # compare where every vehicle's poses are in the bag (interpolation, not clamping),
@@ -282,15 +352,15 @@ def test_recorded_energy_agrees_with_the_recorded_poses(straight_run):
             continue
         positions = {n: (np.interp(t, s[:, 0], s[:, 1]), np.interp(t, s[:, 0], s[:, 2]))
                      for n, s in data.poses.items()}
-        leader = data.poses['leader']
-        heading = np.interp(t, leader[:, 0], np.unwrap(leader[:, 3]))
-        recomputed = formation_energy(formation, positions, heading).potential_energy
+        recomputed = sum(0.5 * k * (math.dist(positions[a], positions[b]) - length) ** 2
+                         for a, b, k, length in springs)
         differences.append(abs(recomputed - data.potential_energy[k]))
     print(f'energy recomputed from poses: max difference {max(differences):.2e} J, '
           f'peak {np.max(data.potential_energy):.3f} J')
     assert max(differences) <= 1e-3 * max(1.0, np.max(data.potential_energy))
 
 
+@pytest.mark.system
 def test_replay_is_received_with_the_original_types(straight_run, ros_domain):
     _, run = straight_run
     received = []
@@ -356,12 +426,13 @@ print(json.dumps(got), flush=True)
 """
 
 
+@pytest.mark.system
 @pytest.mark.timeout(120)
 def test_a_node_that_dies_is_named_and_the_exit_code_says_so(tmp_path):
     path = experiment_file(tmp_path)
     process = start_and_wait_for_the_leader(path)
     try:
-        time.sleep(2.0)
+        wait_for_recording(tmp_path / 'run', process)
         record = json.loads((tmp_path / 'run' / 'run.json').read_text())
         os.kill(record['nodes']['f2.follower']['pid'], signal.SIGKILL)
         assert process.wait(timeout=60) == 1

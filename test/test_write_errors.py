@@ -200,6 +200,7 @@ def test_on_a_full_tmpfs_the_bag_is_closed_with_what_fit(small_disk):
         assert sum(1 for _ in reader.messages()) == written
 
 
+@pytest.mark.system
 def test_the_direct_engine_on_a_full_tmpfs_fails_in_one_line(small_disk, capsys, monkeypatch):
     output = small_disk / 'run'
     monkeypatch.setattr(sys, 'argv', ['cfc-run', STRAIGHT, '--engine', 'direct', '--output',
@@ -232,6 +233,7 @@ def direct_run(output, time_limit=20.0):
     return run.execute(), lines
 
 
+@pytest.mark.system
 def test_the_direct_engine_with_a_failed_write_records_the_reason(tmp_path, monkeypatch):
     fail_writes(monkeypatch, on_chunk(2))
     code, lines = direct_run(tmp_path / 'run')
@@ -254,6 +256,7 @@ def test_the_direct_engine_with_a_failed_write_records_the_reason(tmp_path, monk
     assert read_run(str(tmp_path / 'run' / 'bag')).poses['leader'].shape[0] > 0
 
 
+@pytest.mark.system
 def test_the_direct_engine_on_a_disk_that_stays_full_names_recover(tmp_path, monkeypatch):
     fail_writes(monkeypatch, on_chunk(2, once=False))
     code, lines = direct_run(tmp_path / 'run')
@@ -270,6 +273,7 @@ def test_the_direct_engine_on_a_disk_that_stays_full_names_recover(tmp_path, mon
     check_bag(f'{bag}-recovered')
 
 
+@pytest.mark.system
 def test_a_run_folder_that_cannot_be_written_is_one_line(tmp_path, monkeypatch):
     original = bag_module.BagWriter.__init__
 
