@@ -58,9 +58,12 @@ def recorded(run):
 
     Both engines serialise with the same CDR (`cfc_common.cdr`, checked byte for byte
     against rclpy's serializer in test_cdr), so two runs recorded the same messages
-    exactly when their payloads are the same bytes.
+    exactly when their payloads are the same bytes, but for the zeros that pad a payload
+    sent over DDS to a multiple of 4 bytes (the next message's alignment): both are
+    padded so here.
     """
-    return _read(run, lambda schema, channel, message: message.data)
+    return _read(run, lambda schema, channel, message: message.data
+                 + bytes(-len(message.data) % 4))
 
 
 def decoded(run, topics=None):

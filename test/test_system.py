@@ -104,7 +104,7 @@ def assert_diagnostics(bag, duration):
             for status in reader.deserialize(raw, connection.msgtype).status:
                 reports.setdefault(status.name, []).append(status)
     nodes = {'/leader/vehicle_sim', '/f1/vehicle_sim', '/f2/vehicle_sim', '/f1/follower',
-             '/f2/follower', '/leader/leader', '/formation_monitor'}
+             '/f2/follower', '/leader/leader', '/formation_monitor', '/cfc_recorder'}
     assert set(reports) == nodes
     for name, statuses in reports.items():
         assert len(statuses) >= duration - 5, name  # 1 Hz of wall time, a run of duration
@@ -147,7 +147,8 @@ def test_three_robot_wedge_straight_line_recorded_run(straight_run):
     counts = read_summary(str(run / 'bag'))
     assert counts == {topic: count for topic, count in metrics['messages_per_topic'].items()
                       if topic in counts}
-    assert_stepping_laws(run / 'bag', ('leader', 'f1', 'f2'), ('f1', 'f2'))
+    assert_stepping_laws(run / 'bag', ('leader', 'f1', 'f2'), ('f1', 'f2'),
+                         metrics['duration'])
     # The leader starts once the recorder has matched every publisher: the bag holds each
     # vehicle's states from before it moved, the first at rest at its initial pose.
     experiment = load_experiment(str(run.parent / 'config' / 'experiments'
@@ -197,7 +198,8 @@ def stamps_of(bag, topic):
                 for _, _, _, m in reader.iter_decoded_messages(topics=[topic])]
 
 
-def assert_stepping_laws(bag, vehicles, followers, step=10_000_000, period=100_000_000):
+def assert_stepping_laws(bag, vehicles, followers, duration, step=10_000_000,
+                         period=100_000_000):
     """
     Check what a real-time run guarantees whatever the machine's load.
 
@@ -205,13 +207,15 @@ def assert_stepping_laws(bag, vehicles, followers, step=10_000_000, period=100_0
     and span the run. (Everything is compared from the vehicle's first recorded state:
     the recorder may match its odometry a moment after the other nodes did.) Its vehicle
     state (a diagnostic) goes out with a state, at least one diagnostics period after
-    the last. A follower answers every state of its own: each command carries the stamp
-    of one, and (but for those its queue of 10 lost on a busy machine) every state from
-    its first command to its last has one.
+    the last. A follower answers states of its own: each command carries the stamp of
+    one, in order, never two for one. (How many it answers is timing: its queue of 10
+    drops states on a busy machine, by design, as it steers from the latest;
+    scripts/benchmark-soak measures what arrives.)
     """
     for name in vehicles:
         states = stamps_of(bag, f'/{name}/odom')
-        assert len(states) > 3000, name
+        # They span the run (its duration [s] from the bag): no vehicle stopped stepping.
+        assert (states[-1] - states[0]) * 1e-9 >= duration - 1.0, name
         assert all(b > a and (b - a) % step == 0 for a, b in zip(states, states[1:])), name
         diagnostics = [d for d in stamps_of(bag, f'/{name}/vehicle_state') if d >= states[0]]
         assert set(diagnostics) <= set(states), name
@@ -223,9 +227,8 @@ def assert_stepping_laws(bag, vehicles, followers, step=10_000_000, period=100_0
             # From the first state recorded: the recorder may match a vehicle's
             # odometry a moment after its follower did.
             commands = [c for c in stamps_of(bag, f'/{name}/command') if c >= states[0]]
-            assert set(commands) <= set(states) and commands == sorted(commands), name
-            answered = [s for s in states if commands[0] <= s <= commands[-1]]
-            assert len(commands) >= 0.99 * len(answered), name
+            assert set(commands) <= set(states), name
+            assert all(b > a for a, b in zip(commands, commands[1:])), name
 
 
 @pytest.mark.system

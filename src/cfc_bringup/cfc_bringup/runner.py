@@ -41,8 +41,8 @@ from cfc_common.lockstep import ACK_TOPIC, START_SERVICE
 from cfc_common.status import CHANGES_KEY, DIAGNOSTICS_TOPIC, MATCHED_KEY, PERIOD, WAITS_KEY
 from cfc_common.topics import (CHANGE_SERVICE, CLOCK_TOPIC, command_intruders,
                                command_topic, controller_node, ENERGY_TOPIC, OBSTACLES_TOPIC,
-                               odom_topic, path_topic, progress_topic, run_topics,
-                               start_service, TRANSITION_TOPIC, UNKNOWN_NAME)
+                               odom_topic, odometry_readers, path_topic, progress_topic,
+                               run_topics, start_service, TRANSITION_TOPIC, UNKNOWN_NAME)
 from cfc_core.obstacles import obstacles_document
 from cfc_msgs.msg import FormationEnergy, LeaderProgress
 from cfc_msgs.srv import ChangeFormation
@@ -61,6 +61,7 @@ from .shm import files_of, remove_unused
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 READY_TIMEOUT = 60.0
+CALL_TIMEOUT = 60.0  # [s] for a node's service to answer the orchestrator
 # After a node dies the others run on this long [s], so their reaction (braking) is
 # recorded before everything is stopped.
 FAILURE_GRACE = 3.0
@@ -230,7 +231,9 @@ class Run:
                 '--ros-args', '-r', f'__ns:=/{name}', *common,
                 '-p', f'controller:={controller_node(formation, name)}',
                 '-p', f'initial_x:={x!r}', '-p', f'initial_y:={y!r}',
-                '-p', f'initial_yaw:={yaw!r}', '-p', f'tf_rate:={experiment.tf_rate!r}']))
+                '-p', f'initial_yaw:={yaw!r}', '-p', f'tf_rate:={experiment.tf_rate!r}',
+                # Its first state reaches every reader, the recorder among them.
+                '-p', f'wait_for_readers:={len(odometry_readers(formation, name))}']))
         gains = [arg for key, value in experiment.follower_parameters().items()
                  for arg in ('-p', f'{key}:={_ros_value(value)}')]
         for name in formation.followers:
@@ -434,13 +437,15 @@ class Run:
             self._spin(0.1)
 
     def _call(self, client, request, what):
-        """Return the response of a service call, spinning; RuntimeError after 10 s."""
+        """Return the response of a service call, spinning; RuntimeError after a while."""
         future = client.call_async(request)
-        deadline = time.monotonic() + 10.0
+        # Generous: a service seen on the graph may still be matching its client, which
+        # on a busy machine (two runs side by side beside other work) took over 10 s.
+        deadline = time.monotonic() + CALL_TIMEOUT
         while not future.done():
             self._check()
             if time.monotonic() > deadline:
-                raise RuntimeError(f'{what} did not answer')
+                raise RuntimeError(f'{what} did not answer in {CALL_TIMEOUT:g} s')
             self._spin(0.05)
         return future.result()
 

@@ -68,6 +68,22 @@ def controller_node(formation, vehicle):
     return f'/{vehicle}/{"leader" if vehicle == formation.leader else "follower"}'
 
 
+def odometry_readers(formation, vehicle):
+    """
+    Return the nodes of a run that take ``/<vehicle>/odom``, by fully qualified name.
+
+    Its controller, every follower that watches it (the leader's: all of them), the
+    monitor and the recorder. In real time a vehicle publishes its first state only once
+    that many subscriptions have matched its odometry (``wait_for_readers``), so none of
+    them, the recorder above all, misses it.
+    """
+    readers = {controller_node(formation, vehicle), '/formation_monitor', '/cfc_recorder'}
+    for follower in formation.followers:
+        if vehicle == formation.leader or vehicle in formation.neighbours_of(follower):
+            readers.add(f'/{follower}/follower')
+    return sorted(readers)
+
+
 def command_intruders(publishers, controller):
     """
     Return the publishers of a vehicle's command topic other than its ``controller``.

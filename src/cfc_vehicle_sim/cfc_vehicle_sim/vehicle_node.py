@@ -38,6 +38,11 @@ comes only from the node's clock, so with ``use_sim_time`` the model advances wi
 ``/clock``. Each timer tick integrates as many fixed steps of 1/update_rate as the clock
 moved since the last one, so a late tick does not slow simulated time down.
 
+With ``wait_for_readers`` (cfc-run sets it to the run's readers of the odometry, the
+recorder among them), a real-time vehicle publishes its first state only once that many
+subscriptions have matched its odometry: a message sent before a subscription matched
+is not delivered to it, and the bag would miss the vehicle's first states.
+
 With ``lockstep`` (`cfc_bringup.lockstep_clock`) there is no timer: each ``/clock`` step
 integrates from the previous instant to the new one with the command that answered the
 previous state (stamped with that instant; the step waits for it) and publishes. It
@@ -86,6 +91,12 @@ class VehicleSimNode(Node):
             'Without a valid command for this long [s], the vehicle brakes to rest.',
             (1e-3, 3600.0))
         self.name = self.get_namespace().strip('/') or self.get_name()
+        self.wait_for_readers = declare_value(
+            self, 'wait_for_readers', 0,
+            'In real time, publish the first state only once this many subscriptions have '
+            'matched the odometry (cfc-run: every reader, the recorder among them).',
+            (0, 10000))
+        self.waiting_logged = False
         self.controller = declare_value(
             self, 'controller', '',
             'Fully qualified name of the only node whose commands the vehicle obeys '
@@ -141,6 +152,10 @@ class VehicleSimNode(Node):
         if self.intruders:
             return (ERROR, f'ignoring every command: {", ".join(self.intruders)} also '
                            f'publish on {self.command_topic}', values)
+        missing = 0 if self.lockstep else self._readers_missing()
+        if missing:
+            return OK, (f'waiting for {missing} of {self.wait_for_readers} readers of '
+                        f'{odom_topic(self.name)}'), values
         if core.timed_out:
             return WARN, 'no valid command in command_timeout: braking to rest', values
         if core.dropped_commands:
@@ -240,7 +255,20 @@ class VehicleSimNode(Node):
         self.pending = None
         self._publish()
 
+    def _readers_missing(self):
+        """Return how many of ``wait_for_readers`` have not matched the odometry yet."""
+        if self.core.started or not self.wait_for_readers:
+            return 0
+        missing = max(self.wait_for_readers - self.odom_pub.get_subscription_count(), 0)
+        if missing and not self.waiting_logged:
+            self.waiting_logged = True
+            self.get_logger().info(f'holding its first state until {self.wait_for_readers} '
+                                   f'subscriptions match {odom_topic(self.name)}')
+        return missing
+
     def _on_timer(self):
+        if self._readers_missing():
+            return
         publish, skipped = self.core.follow_clock(self.get_clock().now().nanoseconds)
         if skipped:
             self.get_logger().warning(
