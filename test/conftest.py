@@ -81,3 +81,17 @@ def reference(tmp_path_factory):
     code, _, err = call_main(main, 'cfc-run', path, '--engine', 'direct', '--no-progress')
     assert code == 0, err[-3000:]
     return path, folder / 'run'
+
+
+# Module fixtures that start a run: the tests sharing one go to one xdist worker
+# (scripts/test runs `--dist loadgroup`), so each run is made once.
+SHARED_RUNS = ('straight_run', 'lockstep_runs', 'live_run', 'run_folder')
+
+
+def pytest_collection_modifyitems(items):
+    """Group the tests of each shared run for pytest-xdist."""
+    for item in items:
+        for name in SHARED_RUNS:
+            if name in getattr(item, 'fixturenames', ()):
+                item.add_marker(pytest.mark.xdist_group(name))
+                break

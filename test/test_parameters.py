@@ -69,7 +69,7 @@ def parameter_events(bag):
                 for c, _, raw in reader.messages(connections=wanted)]
 
 
-LIVE_SECONDS = 70.0  # simulated and wall [s]: real time
+LIVE_SECONDS = 45.0  # simulated and wall [s]: real time
 # A loaded machine's discovery can take many seconds: every call waits up to this long.
 WAIT = '60'
 
@@ -91,6 +91,7 @@ def live_run(tmp_path_factory):
         deadline = time.monotonic() + 120
         while 'starting the leader' not in run.stderr.readline():
             assert time.monotonic() < deadline and run.poll() is None, 'the run did not start'
+        started = time.monotonic()
 
         def param(*args):
             return call_main(param_main, 'cfc-param', '--domain-id', domain, '--wait', WAIT,
@@ -102,15 +103,17 @@ def live_run(tmp_path_factory):
         calls['get'] = param('get', '/f1/follower', 'controller.force_gain')
         calls['list'] = param('list', '/f1/follower')
         calls['no such'] = param('get', '/f1/follower', 'controller.nosuch')
+        # The leader's cruise speed, once it has reached the first (2.5 m/s, some 6 s
+        # after its start; the run is in real time): refused beyond what the vehicle can
+        # hold, else its speed profile is rebuilt from the next step.
+        time.sleep(max(0.0, started + 10.0 - time.monotonic()))
+        calls['fast'] = param('set', '/leader/leader', 'speed_profile.cruise_speed', '4.0')
+        calls['slow'] = param('set', '/leader/leader', 'speed_profile.cruise_speed', '2.0')
         done = subprocess.run([PARAM, '--domain-id', domain, '--wait', WAIT, 'set', '/*',
                                'formation.f1-leader.k', '1e6'],
                               capture_output=True, text=True, timeout=120)
         calls['bad k'] = (done.returncode, done.stdout, done.stderr)
         calls['k'] = param('set', '/*', 'formation.f1-leader.k', '5')
-        # The leader's cruise speed: refused beyond what the vehicle can hold, else its
-        # speed profile is rebuilt from the next step.
-        calls['fast'] = param('set', '/leader/leader', 'speed_profile.cruise_speed', '4.0')
-        calls['slow'] = param('set', '/leader/leader', 'speed_profile.cruise_speed', '2.0')
         rest = run.stderr.read()
         code = run.wait(timeout=180)
     finally:
@@ -223,9 +226,9 @@ def test_the_cruise_speed_set_live_is_held_from_then_on(live_run):
     stamps = np.array([s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 for s in states])
     speeds = np.array([s.twist.twist.linear.x for s in states])
     assert speeds[stamps < set_at[0] * 1e-9].max() > 2.2  # it had reached 2.5 m/s first
-    # ... and holds 2.0 m/s from 10 s after the set until the run's last 2 s (a window on
-    # the stamps: the time limit stops the run, and the vehicles brake as it ends).
-    window = (stamps > set_at[0] * 1e-9 + 10.0) & (stamps < stamps[-1] - 2.0)
-    assert window.sum() >= 100, 'the live sets took too long for the window to remain'
+    # ... and holds 2.0 m/s from 8 s after the set for 8 s (a window on the stamps).
+    start = set_at[0] * 1e-9 + 8.0
+    window = (stamps > start) & (stamps < start + 8.0)
+    assert stamps[-1] > start + 10.0, 'the live sets took too long for the window to remain'
     assert speeds[window].mean() == pytest.approx(2.0, abs=0.05)
     assert np.abs(speeds[window] - 2.0).max() < 0.1

@@ -17,6 +17,7 @@ import time
 from cfc_bringup.analysis import read_run
 from cfc_bringup.bag import read_summary
 from cfc_bringup.run_main import main as run_main
+from cfc_bringup.shm import _in_use
 from helpers.cli import call_main
 from helpers.run_probe import wait_for_odometry_span
 import numpy as np
@@ -108,7 +109,11 @@ def test_sigkill_of_a_controller_brakes_its_vehicle_to_rest(tmp_path, node, depe
     assert states[-1][1].speed == 0.0
     assert states[-1][1].command_timed_out
     assert record['removed_shared_memory'], 'the killed participant left no files?'
-    assert not any(os.path.exists(path) for path in record['removed_shared_memory'])
+    # Gone, unless a participant of other work on the machine (another test's run) has
+    # taken the same port's name since: then a living process holds it.
+    held = _in_use()
+    assert not [path for path in record['removed_shared_memory']
+                if os.path.exists(path) and path not in held]
 
 
 @pytest.mark.system
