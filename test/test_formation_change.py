@@ -201,8 +201,11 @@ def test_a_bad_scheduled_change_is_one_line_and_exit_2(tmp_path, changes, messag
 
 
 def cfc_change(domain, *args):
-    return subprocess.run([*CHANGE, '--domain-id', domain, *args], capture_output=True,
-                          text=True, timeout=120)
+    # A loaded machine's discovery takes seconds: every call waits up to 60 s for the
+    # service (but the one that finds none, which says how long it waits).
+    wait = [] if '--wait' in args else ['--wait', '60']
+    return subprocess.run([*CHANGE, '--domain-id', domain, *wait, *args],
+                          capture_output=True, text=True, timeout=200)
 
 
 def pose_at(series, t):

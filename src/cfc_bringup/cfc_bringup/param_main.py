@@ -196,13 +196,19 @@ def main(argv=None):
     try:
         with client_node(f'cfc_param_{os.getpid()}', domain, args.discovery) as client:
             node, executor = client
-            targets = _targets(node, executor, args.node)
-            codes = [_command(ParameterClient(node, target, executor, args.wait), args,
-                              f'{target}: ' if len(targets) > 1 or target != args.node
-                              else '') for target in targets]
-            if all(code == 'absent' for code in codes):
-                return refuse(f'{args.node}: no node there has a parameter {args.name!r}')
-            return max(code for code in codes if code != 'absent')
+            deadline = time.monotonic() + args.wait
+            while True:
+                targets = _targets(node, executor, args.node)
+                codes = [_command(ParameterClient(node, target, executor, args.wait), args,
+                                  f'{target}: ' if len(targets) > 1 or target != args.node
+                                  else '') for target in targets]
+                if not all(code == 'absent' for code in codes):
+                    return max(code for code in codes if code != 'absent')
+                # A pattern matched only nodes without the parameter: on a busy machine
+                # the graph may not hold its holders yet. Look again, within --wait.
+                if time.monotonic() > deadline:
+                    return refuse(f'{args.node}: no node there has a parameter '
+                                  f'{args.name!r}')
     except ParamError as error:
         return refuse(str(error))
     except KeyboardInterrupt:
