@@ -218,7 +218,7 @@ def pose_at(series, t):
 def test_a_scheduled_and_a_live_change_in_real_time_and_the_services_refusals(tmp_path):
     # In real time the scheduled change goes out at the run's first instant; a live one
     # through scripts/cfc-change, refused with its reason while the first is under way.
-    path = experiment_file(tmp_path, time_limit=55, changes=[
+    path = experiment_file(tmp_path, time_limit=60, changes=[
         {'at': 1.0, 'formation': 'vee3', 'transition': 12.0}])
     process = subprocess.Popen([*RUN, path, '--no-progress'], stderr=subprocess.PIPE,
                                text=True)
@@ -254,10 +254,13 @@ def test_a_scheduled_and_a_live_change_in_real_time_and_the_services_refusals(tm
     assert [name for _, _, name in data.changes] == ['vee3', 'wedge3']  # refusals: nothing
     (_, _, _), (back, wedge_done, _) = data.changes
     leader = data.poses['leader']
+    end = leader[-1, 0]
+    # The live change waits for its service (seconds on a busy machine): the run must
+    # still hold 8 s of the wedge after it.
+    assert end >= wedge_done + 8.0, f'the change back ended at {wedge_done:.1f} s of {end:.1f}'
     for name in ('f1', 'f2'):  # ahead of the leader in the vee, behind it in the wedge
         assert pose_at(data.poses[name], back)[0] > pose_at(leader, back)[0] + 2.0
-        assert pose_at(data.poses[name], wedge_done + 5.0)[0] < pose_at(
-            leader, wedge_done + 5.0)[0] - 2.0
+        assert pose_at(data.poses[name], end)[0] < pose_at(leader, end)[0] - 2.0
 
 
 def test_cfc_change_without_a_run_is_one_line_and_exit_2(ros_domain):

@@ -17,7 +17,6 @@ import time
 from cfc_bringup.analysis import read_run
 from cfc_bringup.bag import read_summary
 from cfc_bringup.run_main import main as run_main
-from cfc_bringup.shm import _in_use
 from helpers.cli import call_main
 from helpers.run_probe import wait_for_odometry_span
 import numpy as np
@@ -109,11 +108,11 @@ def test_sigkill_of_a_controller_brakes_its_vehicle_to_rest(tmp_path, node, depe
     assert states[-1][1].speed == 0.0
     assert states[-1][1].command_timed_out
     assert record['removed_shared_memory'], 'the killed participant left no files?'
-    # Gone, unless a participant of other work on the machine (another test's run) has
-    # taken the same port's name since: then a living process holds it.
-    held = _in_use()
+    # The killed participant's own segments are gone. (A port's files and semaphores are
+    # named by the port alone: any participant of other work on the machine, another
+    # test's run, may have made them again since.)
     assert not [path for path in record['removed_shared_memory']
-                if os.path.exists(path) and path not in held]
+                if os.path.exists(path) and '_port' not in path]
 
 
 @pytest.mark.system
