@@ -9,10 +9,13 @@ service's refusals.
 import json
 import math
 import os
+import re
+import signal
 import subprocess
 import time
 
 from cfc_bringup.analysis import read_run
+from cfc_bringup.change_main import main as change_main
 from cfc_bringup.run_main import main as run_main
 from cfc_core.controller import ControllerGains
 from cfc_core.follower_core import FollowerCore
@@ -218,7 +221,9 @@ def pose_at(series, t):
 def test_a_scheduled_and_a_live_change_in_real_time_and_the_services_refusals(tmp_path):
     # In real time the scheduled change goes out at the run's first instant; a live one
     # through scripts/cfc-change, refused with its reason while the first is under way.
-    path = experiment_file(tmp_path, time_limit=60, changes=[
+    # At 2 m/s the leader reaches the path's end at about 80 s: time for the live
+    # change on a busy machine, and 8 s of the wedge after it.
+    path = experiment_file(tmp_path, time_limit=150, cruise_speed=2.0, changes=[
         {'at': 1.0, 'formation': 'vee3', 'transition': 12.0}])
     process = subprocess.Popen([*RUN, path, '--no-progress'], stderr=subprocess.PIPE,
                                text=True)
@@ -237,17 +242,26 @@ def test_a_scheduled_and_a_live_change_in_real_time_and_the_services_refusals(tm
                 (['wedge5', '5'], 'formation wedge5 has other vehicles than vee3'),
                 (['wedge3', '0'], 'transition must be > 0 s'),
                 (['wedge3', '5', '--start', '1.0'], 'is before the latest instant')):
-            refused = cfc_change(domain, *args)
-            assert refused.returncode == 1, refused
-            assert message in refused.stderr, refused.stderr
+            # cfc-change's main in this process (the wrapper runs for the accepted one)
+            code, _, err = call_main(change_main, 'cfc-change', '--domain-id', domain,
+                                     '--wait', '60', *args)
+            assert code == 1 and message in err, err
         # The first is done at 13 s; the followers, which overtake the leader as it
         # speeds up, are in the vee by about 25 s.
         time.sleep(max(0.0, started + 30.0 - time.monotonic()))
         accepted = cfc_change(domain, 'wedge3', '6')
         assert accepted.returncode == 0, accepted.stderr
         assert 'changing to wedge3' in accepted.stdout
+        # 8 s of the wedge after the change back (in real time its times are the clock's),
+        # however long the call took on a busy machine; then Ctrl-C, as a user ends it.
+        ends = float(re.search(r' to ([0-9.]+) s \(change', accepted.stdout).group(1))
+        while time.time() < ends + 8.5 and process.poll() is None:
+            time.sleep(0.1)
+        stopped = process.poll() is None  # else the leader reached the path's end first
+        if stopped:
+            process.send_signal(signal.SIGINT)
         process.stderr.read()
-        assert process.wait(timeout=120) == 0
+        assert process.wait(timeout=120) == (130 if stopped else 0)
     finally:
         stop_run(process)
     data = read_run(tmp_path / 'run' / 'bag')

@@ -462,7 +462,8 @@ class Run:
         count (as the metrics' times do): 0 in lockstep, where the changes go out before
         the clock starts (so that every follower has them before the steps they act on);
         in real time the stamps are the clock's, and the changes go out as the leader
-        starts.
+        starts, once the monitor has its state (its first energy: on a busy machine a
+        moment after the start).
         """
         for index, change in enumerate(self.experiment.changes, start=1):
             request = ChangeFormation.Request(formation=change.formation_file,
@@ -473,6 +474,16 @@ class Run:
                 raise RuntimeError(f'{CHANGE_SERVICE} refused changes[{index}]: '
                                    f'{result.message}')
             self.log(f'{self.experiment.name}: {result.message}')
+
+    def _wait_for_energy(self):
+        """Wait until the monitor has published its first energy (it has every state)."""
+        deadline = time.monotonic() + READY_TIMEOUT
+        while self.energy is None:
+            self._check()
+            if time.monotonic() > deadline:
+                raise RuntimeError(f'no {ENERGY_TOPIC} in {READY_TIMEOUT:g} s after the '
+                                   f'leader started')
+            self._spin(0.05)
 
     def _wait_for_changes(self):
         """
@@ -660,7 +671,10 @@ class Run:
                 self._wait_for_changes()
             self._call_start(self.start_client, 'leader')
             if self.experiment.clock != 'lockstep' and _node_name(
-                    None, 'formation_monitor') in self.selected:
+                    None, 'formation_monitor') in self.selected and self.experiment.changes:
+                # In real time the monitor refuses a change before it has the leader's
+                # state ("now" is its stamp): its first energy says it has every state.
+                self._wait_for_energy()
                 self._schedule_changes(self.node.get_clock().now().nanoseconds * 1e-9)
             if self.clock is not None:
                 # After the leader: in lockstep it starts driving at the first step.
@@ -753,6 +767,10 @@ def finish_run(output, experiment, status, message, record, wall_time, sim_time,
             with open(os.path.join(output, 'metrics.json'), 'w') as handle:
                 json.dump(_plain(metrics), handle, indent=2)
             plot_run(data, os.path.join(output, 'figures'), experiment.name)
+        except KeyboardInterrupt:  # Ctrl-C while analysing: the run is recorded anyway
+            record['analysis_error'] = 'interrupted (the bag is complete: scripts/cfc-bag ' \
+                                       'metrics and plot analyse it again)'
+            status = record['status'] = 'interrupted'
         except Exception as error:  # noqa: B902 (the run record says what went wrong)
             record['analysis_error'] = f'{type(error).__name__}: {error}'
     code = {'completed': EXIT_OK, 'time limit': EXIT_OK,
