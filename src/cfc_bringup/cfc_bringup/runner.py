@@ -42,7 +42,7 @@ from cfc_common.status import CHANGES_KEY, DIAGNOSTICS_TOPIC, MATCHED_KEY, PERIO
 from cfc_common.topics import (CHANGE_SERVICE, CLOCK_TOPIC, command_intruders,
                                command_topic, controller_node, ENERGY_TOPIC, OBSTACLES_TOPIC,
                                odom_topic, odometry_readers, path_topic, progress_topic,
-                               run_topics, start_service, TRANSITION_TOPIC, UNKNOWN_NAME)
+                               run_topics, start_service, TRANSITION_TOPIC)
 from cfc_core.obstacles import obstacles_document
 from cfc_msgs.msg import FormationEnergy, LeaderProgress
 from cfc_msgs.srv import ChangeFormation
@@ -370,10 +370,14 @@ class Run:
                 missing.append(f'{command} has no subscriber')
             if node.count_publishers(command) == 0:
                 missing.append(f'{command} has no publisher')
-        for follower in formation.followers:
-            for neighbour in set(formation.neighbours_of(follower)) | {formation.leader}:
-                if (f'/{follower}', 'follower') not in subscribers(odom_topic(neighbour)):
-                    missing.append(f'{follower} does not receive {odom_topic(neighbour)}')
+        for name in formation.vehicles:
+            odom = odom_topic(name)
+            readers = subscribers(odom)
+            for reader in odometry_readers(formation, name):  # the recorder's: below
+                namespace, _, node_name = reader.rpartition('/')
+                if reader != '/' + RECORDER_NODE and (namespace or '/', node_name) \
+                        not in readers:
+                    missing.append(f'{reader} does not receive {odom}')
         if node.count_publishers(ENERGY_TOPIC) == 0:
             missing.append(f'{ENERGY_TOPIC} has no publisher')
         # The monitor draws the path from its first markers on: it must have the latched
@@ -588,9 +592,8 @@ class Run:
         for name in formation.vehicles:
             topic = command_topic(name)
             # named once the graph knows the intruder's name
-            others = {intruder for intruder in command_intruders(
-                self.node.get_publishers_info_by_topic(topic), controller_node(formation, name))
-                if UNKNOWN_NAME not in intruder}
+            others = set(command_intruders(self.node.get_publishers_info_by_topic(topic),
+                                           controller_node(formation, name)))
             new = others - set(self.intruders.get(topic, ()))
             if new:
                 self.intruders.setdefault(topic, []).extend(sorted(new))

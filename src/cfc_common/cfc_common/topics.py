@@ -89,10 +89,12 @@ def command_intruders(publishers, controller):
     Return the publishers of a vehicle's command topic other than its ``controller``.
 
     ``publishers`` are the graph's endpoint infos (``get_publishers_info_by_topic``); a
-    second node of the controller's name counts too. Shared by the vehicle, which stops
-    obeying while there are any, and the orchestrator, which names them.
+    second node of the controller's name counts too. A publisher whose node the graph
+    does not name yet (`UNKNOWN_NAME`) is judged once it is named. Shared by the vehicle,
+    which stops obeying while there are any, and the orchestrator, which names them.
     """
-    names = [f'{info.node_namespace.rstrip("/")}/{info.node_name}' for info in publishers]
+    names = [f'{info.node_namespace.rstrip("/")}/{info.node_name}' for info in publishers
+             if info.node_name != UNKNOWN_NAME]
     intruders = tuple(sorted(name for name in names if name != controller))
     if names.count(controller) > 1:
         intruders += (f'a second {controller}',)

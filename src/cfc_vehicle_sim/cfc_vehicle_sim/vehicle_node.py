@@ -189,9 +189,7 @@ class VehicleSimNode(Node):
             self.publishers_seen = count
             publishers = self.get_publishers_info_by_topic(self.command_topic)
             self.unnamed = any(info.node_name == UNKNOWN_NAME for info in publishers)
-            # An unnamed publisher is judged once it is named.
-            intruders = tuple(intruder for intruder in command_intruders(
-                publishers, self.controller) if UNKNOWN_NAME not in intruder)
+            intruders = command_intruders(publishers, self.controller)
             before, self.intruders = self.intruders, intruders
             if intruders and intruders != before:
                 self.get_logger().error(
