@@ -117,7 +117,12 @@ class DroppedInputs:
 
     @property
     def total(self):
+        """Return the messages dropped on every topic."""
         return sum(self.counts.values())
+
+    def line(self, topic):
+        """Return the log line of a message just dropped on ``topic``."""
+        return f'dropped a message: {self.reasons[topic]} ({self.counts[topic]} so far)'
 
     def values(self):
         """Return the key values of /diagnostics: the count per topic (empty: none)."""

@@ -133,9 +133,7 @@ class FollowerNode(Node):
             raw=True)
 
     def _dropped_message(self, topic):
-        self.get_logger().warning(f'dropped a message: {self.dropped.reasons[topic]} '
-                                  f'({self.dropped.counts[topic]} so far)',
-                                  throttle_duration_sec=1.0)
+        self.get_logger().warning(self.dropped.line(topic), throttle_duration_sec=1.0)
 
     def _on_obstacles(self, message):
         obstacles = self.dropped.take(OBSTACLES_TOPIC, obstacles_of, message)
