@@ -272,9 +272,13 @@ def test_a_scheduled_and_a_live_change_in_real_time_and_the_services_refusals(tm
     # The live change waits for its service (seconds on a busy machine): the run must
     # still hold 8 s of the wedge after it.
     assert end >= wedge_done + 8.0, f'the change back ended at {wedge_done:.1f} s of {end:.1f}'
+    # Judged 8 s into the wedge, not at the bag's end: after the Ctrl-C the nodes stop one
+    # by one (seconds on a busy machine), and a leader braking to rest while its followers
+    # are still controlled lets them close up on it.
+    wedge = wedge_done + 8.0
     for name in ('f1', 'f2'):  # ahead of the leader in the vee, behind it in the wedge
         assert pose_at(data.poses[name], back)[0] > pose_at(leader, back)[0] + 2.0
-        assert pose_at(data.poses[name], end)[0] < pose_at(leader, end)[0] - 2.0
+        assert pose_at(data.poses[name], wedge)[0] < pose_at(leader, wedge)[0] - 2.0
 
 
 def test_cfc_change_without_a_run_is_one_line_and_exit_2(ros_domain):

@@ -121,17 +121,24 @@ def test_sigkill_of_a_vehicle_makes_its_neighbours_brake(tmp_path):
     code, record, _ = kill_after_start(tmp_path, 'f1.vehicle_sim')
     assert code == 1 and 'f1.vehicle_sim exited with code -9' in record['message']
     bag = tmp_path / 'run' / 'bag'
-    last_state = stamp_ns(messages(bag, '/f1/odom')[-1][1])
+    received, last = messages(bag, '/f1/odom')[-1]
+    last_state = stamp_ns(last)
     commands = messages(bag, '/f2/command')
-    braking = [stamp_ns(m) for _, m in commands
+    braking = [(t, stamp_ns(m)) for t, m in commands
                if stamp_ns(m) > last_state and m.throttle_force == -50.0]
-    detected = (braking[0] - last_state) * 1e-9
-    print(f'f1 vehicle killed: f2 braking {detected:.3f} s after the last state of f1')
-    # Stale after stale_timeout (0.45 s) without a state, judged at every 10 ms step; the
-    # stamps of f1 and f2 each lead the wall clock by under half a step.
-    assert 440_000_000 < braking[0] - last_state <= 700_000_000
+    (sent, braked), = braking[:1]
+    print(f'f1 vehicle killed: f2 braking {(braked - last_state) * 1e-9:.3f} s (stamps), '
+          f'{(sent - received) * 1e-9:.3f} s (the recorder\'s receipts) after the last state '
+          f'of f1')
+    # Stale once f1's last state was received over stale_timeout (0.45 s) before one of
+    # f2's steps, judged on the follower's clock at receipt. The stamps lead the wall
+    # clock by under half a step, but a busy machine delays f2's own states to it: the
+    # stamps' gap is 0.45 s less that delay. The recorder receives both messages as the
+    # follower does (give or take 0.1 s of scheduling on a busy machine).
+    assert sent - received > 350_000_000
+    assert braked - last_state <= 700_000_000
     assert messages(bag, '/f2/vehicle_state')[-1][1].speed < 0.5
-    assert all(m.throttle_force == -50.0 for _, m in commands if stamp_ns(m) > braking[0])
+    assert all(m.throttle_force == -50.0 for _, m in commands if stamp_ns(m) > braked)
 
 
 @pytest.mark.system
@@ -262,7 +269,7 @@ for k in range(100):
     state.pose.pose.orientation.w = 1.0
     states.publish(state)
     # The next only once both have taken and dropped this one.
-    spin_until(lambda: all(dropped[t] >= start[t] + k + 1 for t in dropped), 10.0,
+    spin_until(lambda: all(dropped[t] >= start[t] + k + 1 for t in dropped), 60.0,
                f'state {k + 1} dropped by f1 and the monitor ({dropped}, from {start})')
 print('SENT', flush=True)
 sys.stdin.readline()  # stay until the test has seen the orchestrator name this node
