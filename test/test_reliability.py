@@ -128,7 +128,7 @@ def test_sigkill_of_a_vehicle_makes_its_neighbours_brake(tmp_path):
                if stamp_ns(m) > last_state and m.throttle_force == -50.0]
     (sent, braked), = braking[:1]
     print(f'f1 vehicle killed: f2 braking {(braked - last_state) * 1e-9:.3f} s (stamps), '
-          f'{(sent - received) * 1e-9:.3f} s (the recorder\'s receipts) after the last state '
+          f"{(sent - received) * 1e-9:.3f} s (the recorder's receipts) after the last state "
           f'of f1')
     # Stale once f1's last state was received over stale_timeout (0.45 s) before one of
     # f2's steps, judged on the follower's clock at receipt. The stamps lead the wall
