@@ -3,6 +3,7 @@
 import time
 
 from cfc_common.conversions import yaw_to_quaternion
+from cfc_common.teardown import bounded_teardown
 from nav_msgs.msg import Odometry
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -67,7 +68,8 @@ class Harness:
 
     def close(self):
         self.executor.shutdown()
-        for node in self.nodes:
-            node.destroy_node()
-        self.probe.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        with bounded_teardown():  # a Fast DDS hang ends this worker, never the suite
+            for node in self.nodes:
+                node.destroy_node()
+            self.probe.destroy_node()
+            rclpy.try_shutdown(context=self.context)

@@ -4,6 +4,7 @@ import contextlib
 import os
 import time
 
+from cfc_common.teardown import bounded_teardown
 from nav_msgs.msg import Odometry
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -37,6 +38,7 @@ def wait_for_odometry_span(domain_id, topic, seconds, timeout=60.0):
     with _udp_only():
         context = rclpy.Context()
         rclpy.init(context=context, domain_id=domain_id)
+    node = None
     try:
         node = rclpy.create_node('cfc_test_probe', context=context)
         node.create_subscription(
@@ -52,7 +54,9 @@ def wait_for_odometry_span(domain_id, topic, seconds, timeout=60.0):
                                    f'not {seconds} s of them')
             executor.spin_once(timeout_sec=0.05)
         executor.shutdown()
-        node.destroy_node()
     finally:
-        rclpy.try_shutdown(context=context)
+        with bounded_teardown():  # a Fast DDS hang ends this worker, never the suite
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown(context=context)
     return (stamps[-1] - stamps[0]) * 1e-9

@@ -12,6 +12,7 @@ import argparse
 from contextlib import contextmanager
 import os
 
+from cfc_common.teardown import bounded_teardown
 import rclpy
 from rclpy.exceptions import InvalidNamespaceException, InvalidNodeNameException
 from rclpy.executors import SingleThreadedExecutor
@@ -84,5 +85,6 @@ def client_node(name, domain, discovery):
         executor.add_node(node)
         yield node, executor
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        with bounded_teardown():
+            node.destroy_node()
+            rclpy.try_shutdown(context=context)

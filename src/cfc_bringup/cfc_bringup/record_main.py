@@ -13,6 +13,7 @@ import json
 import signal
 import sys
 
+from cfc_common.teardown import bounded_teardown
 import rclpy
 from rclpy.executors import ExternalShutdownException
 
@@ -56,12 +57,14 @@ def main():
         if node is not None:
             writer.custom_data['cfc_recorder_completeness'] = json.dumps(
                 node.completeness(), sort_keys=True)
-            node.destroy_node()
-        try:
+        try:  # the bag first: the participant's teardown is bounded, not sure
             writer.close()
         except BagWriteError as error:
             failed = error
-        rclpy.try_shutdown()
+        with bounded_teardown():
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
     if failed is not None:
         print(f'cfc-record: {failed}', file=sys.stderr)
         return 1

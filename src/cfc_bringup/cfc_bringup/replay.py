@@ -12,6 +12,7 @@ import os
 import time
 
 from cfc_common.messages import clock_message
+from cfc_common.teardown import bounded_teardown
 from mcap.reader import make_reader
 import rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -101,7 +102,8 @@ def replay(folder, rate=1.0, clock=False, topics=None, context=None, start=0.0,
                     sent[channel.topic] += 1
         time.sleep(0.5)  # reliable messages still on their way
     finally:
-        node.destroy_node()
-        if own_context:
-            rclpy.try_shutdown(context=context)
+        with bounded_teardown():
+            node.destroy_node()
+            if own_context:
+                rclpy.try_shutdown(context=context)
     return sent

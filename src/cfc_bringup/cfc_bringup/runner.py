@@ -39,6 +39,7 @@ import time
 from cfc_common.conversions import stamp_to_seconds
 from cfc_common.lockstep import ACK_TOPIC, START_SERVICE
 from cfc_common.status import CHANGES_KEY, DIAGNOSTICS_TOPIC, MATCHED_KEY, PERIOD, WAITS_KEY
+from cfc_common.teardown import bounded_teardown
 from cfc_common.topics import (CHANGE_SERVICE, CLOCK_TOPIC, command_intruders,
                                command_topic, controller_node, ENERGY_TOPIC, OBSTACLES_TOPIC,
                                odom_topic, odometry_readers, path_topic, progress_topic,
@@ -698,12 +699,14 @@ class Run:
                 except Exception:  # noqa: B902 (shutting down anyway)
                     pass
         finally:
-            if getattr(self, 'context', None) is not None:
-                self.node.destroy_node()
-                rclpy.try_shutdown(context=self.context)
             stopping = time.monotonic()
             stopped = self._shutdown()
             self.shutdown_time = time.monotonic() - stopping
+            # After the nodes are stopped: a teardown past its bound ends this process.
+            if getattr(self, 'context', None) is not None:
+                with bounded_teardown():
+                    self.node.destroy_node()
+                    rclpy.try_shutdown(context=self.context)
             self.removed_shm = self._clean_shared_memory()
             self.domain.release()
             for sig, handler in previous.items():

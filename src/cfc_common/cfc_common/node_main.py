@@ -19,7 +19,7 @@ running at that moment publishes on an invalid context, and the executor logs it
 FATAL with a traceback (seen in a vehicle's log after a normal run). Here a signal only
 asks the spin loop to stop: the callback under way finishes, the loop ends within one
 ``spin_once`` period, the nodes (their timers first) are destroyed, and only then is the
-context shut down.
+context shut down, within a bound (`cfc_common.teardown`).
 """
 
 import re
@@ -27,6 +27,7 @@ import signal
 import sys
 import threading
 
+from cfc_common.teardown import bounded_teardown
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
@@ -96,9 +97,10 @@ def run_nodes(factories, name, args=None):
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        with bounded_teardown():
+            for node in nodes:
+                node.destroy_node()
+            rclpy.try_shutdown()
         for number, handler in previous.items():
             signal.signal(number, handler)
     return 0
