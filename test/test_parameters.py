@@ -12,6 +12,7 @@ the bag on /parameter_events; a refused one changes nothing.
 from dataclasses import replace
 import json
 import os
+import signal
 import subprocess
 import time
 
@@ -69,9 +70,13 @@ def parameter_events(bag):
                 for c, _, raw in reader.messages(connections=wanted)]
 
 
-LIVE_SECONDS = 45.0  # simulated and wall [s]: real time
+# A safety net only: the run is ended by Ctrl-C once every call is done and the cruise
+# speed's window is in (a busy machine makes the calls slow; a time limit cut them off).
+LIVE_SECONDS = 240.0
 # A loaded machine's discovery can take many seconds: every call waits up to this long.
 WAIT = '60'
+# The leader's speed is judged from 8 s after the set, for 8 s, on its stamps; 2 s more.
+WINDOW_END = 18.5  # [s] after the set
 
 
 @pytest.fixture(scope='module')
@@ -80,7 +85,9 @@ def live_run(tmp_path_factory):
     One real-time run in which gains, a spring constant and the cruise speed are set live.
 
     ``scripts/cfc-param`` runs once as a user types it (the wrapper); every other call
-    is its main in this process, with the same arguments.
+    is its main in this process, with the same arguments. The run ends by Ctrl-C, as a
+    user ends one, once the calls are done and ``WINDOW_END`` s have passed since the
+    cruise speed was set.
     """
     tmp_path = tmp_path_factory.mktemp('live')
     # The vehicles' states at every step: a command timeout shows at the step it happens.
@@ -99,22 +106,26 @@ def live_run(tmp_path_factory):
                              *args)
 
         calls['gain'] = param('set', '/f1/follower', 'controller.force_gain', '2')
-        calls['bad gains'] = [param('set', '/f1/follower', 'controller.force_gain', value)
-                              for value in ('500', 'nan', 'fast')]
-        calls['get'] = param('get', '/f1/follower', 'controller.force_gain')
-        calls['list'] = param('list', '/f1/follower')
-        calls['no such'] = param('get', '/f1/follower', 'controller.nosuch')
         # The leader's cruise speed, once it has reached the first (2.5 m/s, some 6 s
         # after its start; the run is in real time): refused beyond what the vehicle can
         # hold, else its speed profile is rebuilt from the next step.
         time.sleep(max(0.0, started + 10.0 - time.monotonic()))
         calls['fast'] = param('set', '/leader/leader', 'speed_profile.cruise_speed', '4.0')
         calls['slow'] = param('set', '/leader/leader', 'speed_profile.cruise_speed', '2.0')
+        set_at = time.monotonic()
         done = subprocess.run([PARAM, '--domain-id', domain, '--wait', WAIT, 'set', '/*',
                                'formation.f1-leader.k', '1e6'],
                               capture_output=True, text=True, timeout=120)
         calls['bad k'] = (done.returncode, done.stdout, done.stderr)
         calls['k'] = param('set', '/*', 'formation.f1-leader.k', '5')
+        calls['bad gains'] = [param('set', '/f1/follower', 'controller.force_gain', value)
+                              for value in ('500', 'nan', 'fast')]
+        calls['get'] = param('get', '/f1/follower', 'controller.force_gain')
+        calls['list'] = param('list', '/f1/follower')
+        calls['no such'] = param('get', '/f1/follower', 'controller.nosuch')
+        time.sleep(max(0.0, set_at + WINDOW_END - time.monotonic()))
+        assert run.poll() is None, 'the run ended before its Ctrl-C'
+        run.send_signal(signal.SIGINT)
         rest = run.stderr.read()
         code = run.wait(timeout=180)
     finally:
@@ -123,11 +134,12 @@ def live_run(tmp_path_factory):
 
 
 @pytest.mark.system
-def test_the_live_run_ends_at_its_time_limit(live_run):
+def test_the_live_run_ends_by_ctrl_c_with_its_bag(live_run):
     code, rest, _, run = live_run
-    assert code == 0, rest[-3000:]
+    assert code == 130, rest[-3000:]
     record = json.loads((run / 'run.json').read_text())
-    assert record['status'] == 'time limit'
+    assert record['status'] == 'interrupted'
+    assert (run / 'bag' / 'metadata.yaml').is_file()
 
 
 @pytest.mark.system

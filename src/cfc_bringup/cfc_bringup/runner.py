@@ -395,9 +395,11 @@ class Run:
             missing.append(f'{CHANGE_SERVICE} is not available')
         # Matched, as the recorder's own subscriptions count them (its /diagnostics): a
         # publisher on this node's graph may not have matched the recorder yet, and what
-        # it sends until then is not in the bag.
+        # it sends until then is not in the bag. Each of the run's topics has a publisher
+        # of the run, which this graph may not show yet (another host's, on a busy
+        # machine): at least one.
         for topic in self.expected_topics():
-            publishers = node.count_publishers(topic)
+            publishers = max(1, node.count_publishers(topic))
             matched = self.recorder_matched.get(topic)
             if matched is None:
                 missing.append(f'the recorder does not record {topic}')
