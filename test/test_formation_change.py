@@ -345,7 +345,7 @@ def test_cfc_param_refuses_an_invalid_node_name_before_any_participant(
 
     def no_participant(*args):
         raise AssertionError('a DDS participant was created')
-    monkeypatch.setattr(param_main, 'client_node', no_participant)
+    monkeypatch.setattr(param_main, 'run_client', no_participant)
     for argv in (['list', node], ['get', node, 'controller.force_gain'],
                  ['set', node, 'controller.force_gain', '1.0']):
         assert param_main.main(['--domain-id', '61', *argv]) == 2

@@ -1,8 +1,11 @@
-"""cfc_common.teardown: a teardown that hangs in native code, holding the GIL, is ended."""
+"""A participant's teardown: bounded (cfc_common.teardown), after a quiet graph (client)."""
 
 import subprocess
 import sys
 import textwrap
+import time
+
+from cfc_bringup.client import wait_for_quiet_graph
 
 
 def run(body):
@@ -12,16 +15,17 @@ def run(body):
                           timeout=60)
 
 
-def test_a_teardown_that_holds_the_gil_past_its_bound_ends_the_process_with_1():
+def test_a_teardown_that_holds_the_gil_past_its_bound_ends_the_process_with_its_code():
     # A busy loop in C that never releases the GIL, as rmw_destroy_node's livelock does:
     # re.match of a catastrophic pattern, with no Python-level handler able to run.
     done = run("""
         import re
-        with bounded_teardown(0.5):
+        print('said', flush=False)
+        with bounded_teardown(0.5, code=3):
             re.match(r'(a+)+$', 'a' * 40 + 'b')
     """)
-    assert done.returncode == 1
-    assert done.stdout == '' and done.stderr == ''  # the watchdog's report is discarded
+    # The code it was meant to exit with; what it had said is out, nothing more.
+    assert (done.returncode, done.stdout, done.stderr) == (3, 'said\n', '')
 
 
 def test_a_teardown_within_its_bound_leaves_the_process_to_go_on():
@@ -31,3 +35,35 @@ def test_a_teardown_within_its_bound_leaves_the_process_to_go_on():
         time.sleep(6.0)  # past the bound: the watchdog was cancelled on leaving
     """)
     assert (done.returncode, done.stdout, done.stderr) == (0, 'after\n', '')
+
+
+class Graph:
+    """A node's graph as `wait_for_quiet_graph` reads it, changing until ``settles``."""
+
+    def __init__(self, settles):
+        self.settles = settles
+        self.started = time.monotonic()
+
+    def get_topic_names_and_types(self):
+        changing = time.monotonic() - self.started < self.settles
+        return [('/a', ['std_msgs/msg/Empty'])] + (
+            [(f'/t{time.monotonic_ns()}', ['std_msgs/msg/Empty'])] if changing else [])
+
+    def count_publishers(self, topic):
+        return 1
+
+    def count_subscribers(self, topic):
+        return 0
+
+
+def test_the_client_waits_until_the_graph_is_quiet_then_goes():
+    started = time.monotonic()
+    wait_for_quiet_graph(Graph(settles=0.3), quiet=0.2, limit=5.0)
+    took = time.monotonic() - started
+    assert 0.5 <= took < 5.0  # 0.3 s of changes, then 0.2 s quiet
+
+
+def test_a_graph_that_never_settles_is_waited_for_no_longer_than_the_limit():
+    started = time.monotonic()
+    wait_for_quiet_graph(Graph(settles=1e9), quiet=0.2, limit=1.0)
+    assert 1.0 <= time.monotonic() - started < 4.0

@@ -23,7 +23,7 @@ import time
 from cfc_common.topics import CHANGE_SERVICE
 from cfc_msgs.srv import ChangeFormation
 
-from .client import add_domain_arguments, ArgumentParser, client_node, run_domain
+from .client import add_domain_arguments, ArgumentParser, run_client, run_domain
 
 TIMEOUT = 20.0  # [s] for the service to appear (discovery), and again to answer
 
@@ -59,8 +59,8 @@ def main(argv=None):
     except ValueError as error:
         return refuse(str(error))
     try:
-        with client_node(f'cfc_change_{os.getpid()}', domain, args.discovery) as client:
-            return _change(*client, args, domain, refuse)
+        return run_client(f'cfc_change_{os.getpid()}', domain, args.discovery,
+                          lambda node, executor: _change(node, executor, args, domain, refuse))
     except KeyboardInterrupt:
         return 130
 

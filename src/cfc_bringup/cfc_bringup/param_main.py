@@ -32,7 +32,7 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
 import yaml
 
-from .client import (add_domain_arguments, ArgumentParser, check_node_name, client_node,
+from .client import (add_domain_arguments, ArgumentParser, check_node_name, run_client,
                      run_domain)
 
 TIMEOUT = 20.0  # [s] by default for a node's parameter service to appear, and to answer
@@ -194,25 +194,28 @@ def main(argv=None):
             args.command == 'list' and args.name:
         return refuse(f'{args.command}: too many arguments')
     try:
-        with client_node(f'cfc_param_{os.getpid()}', domain, args.discovery) as client:
-            node, executor = client
-            deadline = time.monotonic() + args.wait
-            while True:
-                targets = _targets(node, executor, args.node)
-                codes = [_command(ParameterClient(node, target, executor, args.wait), args,
-                                  f'{target}: ' if len(targets) > 1 or target != args.node
-                                  else '') for target in targets]
-                if not all(code == 'absent' for code in codes):
-                    return max(code for code in codes if code != 'absent')
-                # A pattern matched only nodes without the parameter: on a busy machine
-                # the graph may not hold its holders yet. Look again, within --wait.
-                if time.monotonic() > deadline:
-                    return refuse(f'{args.node}: no node there has a parameter '
-                                  f'{args.name!r}')
-    except ParamError as error:
-        return refuse(str(error))
+        return run_client(f'cfc_param_{os.getpid()}', domain, args.discovery,
+                          lambda node, executor: _run(node, executor, args, refuse))
     except KeyboardInterrupt:
         return 130
+
+
+def _run(node, executor, args, refuse):
+    try:
+        deadline = time.monotonic() + args.wait
+        while True:
+            targets = _targets(node, executor, args.node)
+            codes = [_command(ParameterClient(node, target, executor, args.wait), args,
+                              f'{target}: ' if len(targets) > 1 or target != args.node
+                              else '') for target in targets]
+            if not all(code == 'absent' for code in codes):
+                return max(code for code in codes if code != 'absent')
+            # A pattern matched only nodes without the parameter: on a busy machine the
+            # graph may not hold its holders yet. Look again, within --wait.
+            if time.monotonic() > deadline:
+                return refuse(f'{args.node}: no node there has a parameter {args.name!r}')
+    except ParamError as error:
+        return refuse(str(error))
 
 
 def _targets(node, executor, pattern):
