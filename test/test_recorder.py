@@ -282,6 +282,38 @@ def test_a_topic_of_two_publishers_is_left_out_of_the_completeness(tmp_path, ros
     assert '/two' not in completeness
 
 
+def test_at_a_stop_the_loop_records_every_message_waiting_in_its_histories(
+        tmp_path, ros_domain):
+    # A lagging recorder stopped last still holds the last steps of the nodes stopped
+    # before it: drain() takes them all (500 of a depth of 1000), none lost.
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain.domain_id)
+    probe = rclpy.create_node('probe', context=context)
+    publisher = probe.create_publisher(PoseStamped, '/one', 1000)
+    writer = BagWriter(str(tmp_path / 'drain'))
+    recorder = Recorder(writer, context=context)
+    loop = RecorderLoop(recorder)
+    try:
+        end = time.monotonic() + 20
+        while not publisher.get_subscription_count():
+            assert time.monotonic() < end, 'the recorder never subscribed'
+            loop.spin_once(0.01)
+        for k in range(500):
+            message = PoseStamped()
+            message.pose.position.x = float(k)
+            publisher.publish(message)
+        time.sleep(0.5)  # delivered to the history (shared memory), not taken: no spin
+        assert writer.topics['/one'].count == 0
+        loop.drain()
+        assert writer.topics['/one'].count == 500
+    finally:
+        loop.destroy()
+        recorder.destroy_node()
+        probe.destroy_node()
+        writer.close()
+        rclpy.try_shutdown(context=context)
+
+
 # -- the writer's memory ---------------------------------------------------------------
 
 def test_many_flushes_do_not_grow_the_writers_memory(tmp_path):

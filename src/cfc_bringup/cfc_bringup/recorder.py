@@ -51,6 +51,7 @@ from .msgdefs import message_class
 
 NODE_NAME = 'cfc_recorder'
 DEPTH = 1000
+DRAIN_AT_STOP = 2.0  # [s] at most of taking what waits when the recorder stops
 
 
 def adapted_qos(profiles, depth=100):
@@ -199,7 +200,10 @@ class Recorder(Node):
             while True:
                 loop.spin_once(loop.event_period)
         finally:
-            loop.destroy()
+            try:
+                loop.drain()
+            finally:
+                loop.destroy()
 
     def completeness(self):
         """
@@ -312,7 +316,23 @@ class RecorderLoop:
                 numbers.append(info['publication_sequence_number'])
             if records:
                 store(recording, records, numbers)
+            return len(records)
         return drain
+
+    def drain(self, limit=DRAIN_AT_STOP):
+        """
+        Record what waits in the subscriptions' histories, at a stop.
+
+        Until a pass takes none, for at most ``limit`` s (another host's publishers may
+        still be sending). The orchestrator stops the recorder last, but a recorder that
+        lags (nice +10, a busy machine) still holds the last steps' messages of the nodes
+        stopped before it; without this they were lost (7 of f1's 81 states in a two-host
+        run).
+        """
+        drainers = [self._take[r.subscription.handle.pointer] for r in self.node.recordings]
+        end = time.monotonic() + limit
+        while time.monotonic() < end and sum(drain() for drain in drainers):
+            pass
 
     def _taker(self, sub):
         with_info = sub._callback_type is Subscription.CallbackType.WithMessageInfo
