@@ -1,4 +1,4 @@
-"""A participant's teardown: bounded (cfc_common.teardown), after a quiet graph (client)."""
+"""DDS on a busy machine: a bounded teardown, a quiet graph first, a start request resent."""
 
 import subprocess
 import sys
@@ -6,6 +6,7 @@ import textwrap
 import time
 
 from cfc_bringup.client import wait_for_quiet_graph
+import pytest
 
 
 def run(body):
@@ -67,3 +68,55 @@ def test_a_graph_that_never_settles_is_waited_for_no_longer_than_the_limit():
     started = time.monotonic()
     wait_for_quiet_graph(Graph(settles=1e9), quiet=0.2, limit=1.0)
     assert 1.0 <= time.monotonic() - started < 4.0
+
+
+class Future:
+    def __init__(self, answer=None):
+        self.answer = answer
+
+    def done(self):
+        return self.answer is not None
+
+    def result(self):
+        return self.answer
+
+
+class LosingClient:
+    """A service whose first ``lost`` responses are sent before the client's reader matched."""
+
+    def __init__(self, lost):
+        self.lost, self.calls, self.removed = lost, [], []
+
+    def call_async(self, request):
+        future = Future(None if len(self.calls) < self.lost else f'answer {len(self.calls)}')
+        self.calls.append(future)
+        return future
+
+    def remove_pending_request(self, future):
+        self.removed.append(future)
+
+
+class Spinner:
+    def _check(self):
+        pass
+
+    def _spin(self, seconds):
+        time.sleep(seconds)
+
+
+def test_an_idempotent_start_is_sent_again_until_one_is_answered(monkeypatch):
+    from cfc_bringup import runner
+    monkeypatch.setattr(runner, 'CALL_TIMEOUT', 10.0)
+    client = LosingClient(lost=2)
+    answer = runner.Run._call(Spinner(), client, object(), 'the start', resend=0.2)
+    assert answer == 'answer 2' and len(client.calls) == 3
+    assert client.removed == client.calls[:2]  # the unanswered ones are given up
+
+
+def test_a_call_that_is_not_idempotent_goes_once_and_fails_after_its_timeout(monkeypatch):
+    from cfc_bringup import runner
+    monkeypatch.setattr(runner, 'CALL_TIMEOUT', 0.5)
+    client = LosingClient(lost=1)
+    with pytest.raises(RuntimeError, match='the change did not answer in 0.5 s'):
+        runner.Run._call(Spinner(), client, object(), 'the change')
+    assert len(client.calls) == 1

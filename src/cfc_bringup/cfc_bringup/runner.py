@@ -63,6 +63,7 @@ from .shm import files_of, remove_unused
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 READY_TIMEOUT = 60.0
 CALL_TIMEOUT = 60.0  # [s] for a node's service to answer the orchestrator
+START_RESEND = 5.0  # [s] without an answer before a start request goes again
 # After a node dies the others run on this long [s], so their reaction (braking) is
 # recorded before everything is stopped.
 FAILURE_GRACE = 3.0
@@ -443,21 +444,38 @@ class Run:
             self._sample()
             self._spin(0.1)
 
-    def _call(self, client, request, what):
-        """Return the response of a service call, spinning; RuntimeError after a while."""
-        future = client.call_async(request)
+    def _call(self, client, request, what, resend=None):
+        """
+        Return the response of a service call, spinning; RuntimeError after a while.
+
+        ``resend`` [s]: for an idempotent service, the request goes again after each such
+        wait. A server sends its response once, and drops it when it has not matched the
+        client's response reader yet: on a busy machine (beside another run over DDS) a
+        start request was answered into the void and the run failed 60 s later.
+        """
+        futures = [client.call_async(request)]
         # Generous: a service seen on the graph may still be matching its client, which
         # on a busy machine (two runs side by side beside other work) took over 10 s.
-        deadline = time.monotonic() + CALL_TIMEOUT
-        while not future.done():
+        start = time.monotonic()
+        deadline = start + CALL_TIMEOUT
+        while not any(future.done() for future in futures):
             self._check()
-            if time.monotonic() > deadline:
+            now = time.monotonic()
+            if now > deadline:
                 raise RuntimeError(f'{what} did not answer in {CALL_TIMEOUT:g} s')
+            if resend is not None and now > start + resend * len(futures):
+                futures.append(client.call_async(request))
             self._spin(0.05)
-        return future.result()
+        answered = next(future for future in futures if future.done())
+        for future in futures:
+            if future is not answered:
+                client.remove_pending_request(future)
+        return answered.result()
 
     def _call_start(self, client, what):
-        result = self._call(client, Trigger.Request(), f"the {what}'s start service")
+        # Starting is idempotent (the leader: "already driving", the clock: "running").
+        result = self._call(client, Trigger.Request(), f"the {what}'s start service",
+                            resend=START_RESEND)
         if not result.success:
             raise RuntimeError(f'the {what} refused to start: {result.message}')
 
