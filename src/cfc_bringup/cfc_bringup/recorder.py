@@ -329,7 +329,9 @@ class RecorderLoop:
         stopped before it; without this they were lost (7 of f1's 81 states in a two-host
         run).
         """
-        drainers = [self._take[r.subscription.handle.pointer] for r in self.node.recordings]
+        drainers = [self._take[pointer] for pointer in
+                    (r.subscription.handle.pointer for r in self.node.recordings)
+                    if pointer in self._take]  # one added since the last build: none yet
         end = time.monotonic() + limit
         while time.monotonic() < end and sum(drain() for drain in drainers):
             pass
