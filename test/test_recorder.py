@@ -9,6 +9,7 @@ flushes.
 No timing is asserted: throughput is the benchmark's (scripts/benchmark-recorder).
 """
 
+from contextlib import contextmanager
 import json
 import os
 import signal
@@ -249,21 +250,41 @@ def test_the_loop_answers_the_parameter_services(tmp_path, ros_domain):
     assert values[0].integer_value == 250 and values[1].bool_value is False
 
 
-def test_a_topic_of_two_publishers_is_left_out_of_the_completeness(tmp_path, ros_domain):
+@contextmanager
+def recording(folder, domain, make_publishers):
+    """Yield (publishers, writer, recorder, loop): the publishers exist before it looks."""
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=ros_domain.domain_id)
+    rclpy.init(context=context, domain_id=domain.domain_id)
     probe = rclpy.create_node('probe', context=context)
-    # Both publishers exist before the recorder looks: it sees the topic with two.
-    shared = [probe.create_publisher(PoseStamped, '/two', 100) for _ in range(2)]
-    single = probe.create_publisher(PoseStamped, '/one', 100)
-    writer = BagWriter(str(tmp_path / 'two'))
+    publishers = make_publishers(probe)
+    writer = BagWriter(str(folder))
     recorder = Recorder(writer, context=context)
     loop = RecorderLoop(recorder)
     try:
+        yield publishers, writer, recorder, loop
+    finally:
+        loop.destroy()
+        recorder.destroy_node()
+        probe.destroy_node()
+        writer.close()
+        rclpy.try_shutdown(context=context)
+
+
+def spin_until_subscribed(loop, publishers, end):
+    while not all(p.get_subscription_count() for p in publishers):
+        assert time.monotonic() < end, 'the recorder never subscribed'
+        loop.spin_once(0.01)
+
+
+def test_a_topic_of_two_publishers_is_left_out_of_the_completeness(tmp_path, ros_domain):
+    # Both publishers exist before the recorder looks: it sees the topic with two.
+    def publishers(probe):
+        return ([probe.create_publisher(PoseStamped, '/two', 100) for _ in range(2)]
+                + [probe.create_publisher(PoseStamped, '/one', 100)])
+    with recording(tmp_path / 'two', ros_domain, publishers) as (
+            (*shared, single), writer, recorder, loop):
         end = time.monotonic() + 20
-        while not (single.get_subscription_count() and shared[0].get_subscription_count()):
-            assert time.monotonic() < end, 'the recorder never subscribed'
-            loop.spin_once(0.01)
+        spin_until_subscribed(loop, [single, shared[0]], end)
         for _ in range(3):
             for publisher in shared + [single]:
                 publisher.publish(PoseStamped())
@@ -271,12 +292,6 @@ def test_a_topic_of_two_publishers_is_left_out_of_the_completeness(tmp_path, ros
             assert time.monotonic() < end, 'not every message arrived'
             loop.spin_once(0.01)
         completeness = recorder.completeness()
-    finally:
-        loop.destroy()
-        recorder.destroy_node()
-        probe.destroy_node()
-        writer.close()
-        rclpy.try_shutdown(context=context)
     assert '/two' in recorder.multi_publisher and '/one' not in recorder.multi_publisher
     assert completeness['/one'] == {'received': 3, 'sent': 3, 'completeness': 1.0}
     assert '/two' not in completeness
@@ -286,18 +301,11 @@ def test_at_a_stop_the_loop_records_every_message_waiting_in_its_histories(
         tmp_path, ros_domain):
     # A lagging recorder stopped last still holds the last steps of the nodes stopped
     # before it: drain() takes them all (500 of a depth of 1000), none lost.
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=ros_domain.domain_id)
-    probe = rclpy.create_node('probe', context=context)
-    publisher = probe.create_publisher(PoseStamped, '/one', 1000)
-    writer = BagWriter(str(tmp_path / 'drain'))
-    recorder = Recorder(writer, context=context)
-    loop = RecorderLoop(recorder)
-    try:
-        end = time.monotonic() + 20
-        while not publisher.get_subscription_count():
-            assert time.monotonic() < end, 'the recorder never subscribed'
-            loop.spin_once(0.01)
+    def publishers(probe):
+        return [probe.create_publisher(PoseStamped, '/one', 1000)]
+    with recording(tmp_path / 'drain', ros_domain, publishers) as (
+            (publisher,), writer, _, loop):
+        spin_until_subscribed(loop, [publisher], time.monotonic() + 20)
         for k in range(500):
             message = PoseStamped()
             message.pose.position.x = float(k)
@@ -306,12 +314,6 @@ def test_at_a_stop_the_loop_records_every_message_waiting_in_its_histories(
         assert writer.topics['/one'].count == 0
         loop.drain()
         assert writer.topics['/one'].count == 500
-    finally:
-        loop.destroy()
-        recorder.destroy_node()
-        probe.destroy_node()
-        writer.close()
-        rclpy.try_shutdown(context=context)
 
 
 # -- the writer's memory ---------------------------------------------------------------
