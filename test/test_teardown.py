@@ -120,3 +120,56 @@ def test_a_call_that_is_not_idempotent_goes_once_and_fails_after_its_timeout(mon
     with pytest.raises(RuntimeError, match='the change did not answer in 0.5 s'):
         runner.Run._call(Spinner(), client, object(), 'the change')
     assert len(client.calls) == 1
+
+
+SUBSCRIBER = """
+import rclpy, sys
+from std_msgs.msg import Int32
+rclpy.init(domain_id=int(sys.argv[1]))
+node = rclpy.create_node('flush_listener')
+node.create_subscription(Int32, '/flushed', lambda message: None, 100)
+print('ready', flush=True)
+rclpy.spin(node)
+"""
+
+
+@pytest.mark.timeout(120)
+def test_a_stopping_node_waits_for_its_subscribers_acknowledgements_within_a_bound(
+        ros_domain):
+    import signal
+
+    from cfc_common.node_main import flush
+    import rclpy
+    from std_msgs.msg import Int32
+
+    listener = subprocess.Popen([sys.executable, '-c', SUBSCRIBER, str(ros_domain.domain_id)],
+                                stdout=subprocess.PIPE, text=True)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain.domain_id)
+    node = rclpy.create_node('flush_talker', context=context)
+    try:
+        assert listener.stdout.readline() == 'ready\n'
+        publisher = node.create_publisher(Int32, '/flushed', 100)  # reliable, volatile
+        deadline = time.monotonic() + 30.0
+        while publisher.get_subscription_count() == 0:
+            assert time.monotonic() < deadline, 'the listener never matched'
+            time.sleep(0.05)
+        for number in range(50):
+            publisher.publish(Int32(data=number))
+        assert flush([node], limit=10.0) == 0  # every message acknowledged
+        # A subscriber that cannot answer (stopped: its DDS threads too) holds the
+        # publisher, and the stopping node, for the bound and no longer.
+        listener.send_signal(signal.SIGSTOP)
+        for number in range(50):
+            publisher.publish(Int32(data=number))
+        started = time.monotonic()
+        assert flush([node], limit=1.0) == 1  # the one publisher with a data reader
+        assert 1.0 <= time.monotonic() - started < 3.0
+        listener.send_signal(signal.SIGCONT)  # caught up, it acknowledges what it missed
+        assert flush([node], limit=10.0) == 0
+    finally:
+        listener.send_signal(signal.SIGCONT)
+        listener.kill()
+        listener.wait()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)

@@ -12,6 +12,7 @@ import os
 import time
 
 from cfc_common.messages import clock_message
+from cfc_common.node_main import flush
 from cfc_common.teardown import bounded_teardown
 from mcap.reader import make_reader
 import rclpy
@@ -100,9 +101,9 @@ def replay(folder, rate=1.0, clock=False, topics=None, context=None, start=0.0,
                         clock_pub.publish(clock_message(message.log_time))
                     publisher.publish(message.data)
                     sent[channel.topic] += 1
-        time.sleep(0.5)  # reliable messages still on their way
     finally:
         with bounded_teardown():
+            flush([node])  # reliable messages still on their way
             node.destroy_node()
             if own_context:
                 rclpy.try_shutdown(context=context)

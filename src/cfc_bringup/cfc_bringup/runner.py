@@ -81,6 +81,8 @@ RECORDER_NICENESS = 10
 WATCH_PERIOD = 0.5
 # In lockstep, a run whose simulated time stands still this long [s, wall] has stalled.
 STALL_TIMEOUT = 30.0
+# A host that runs part of a run fails when the others' nodes are gone this long [s, wall].
+PEERS_GONE = 5.0
 
 
 _RANGES = {'localhost': 'LOCALHOST', 'subnet': 'SUBNET'}  # experiment.DISCOVERY
@@ -185,6 +187,9 @@ class Run:
         self.stall = {}  # lockstep: node -> what it said its step waits for (/diagnostics)
         self.recorder_matched = {}  # topic -> publishers the recorder matched (/diagnostics)
         self._last_watch = 0.0
+        # the nodes of the run that other hosts run (--nodes), and whether they are here
+        self.peers = set(experiment_nodes(experiment)) - self.selected
+        self._last_peer_watch, self._peers_seen, self._peers_left = 0.0, False, None
         self.shm_files = {}
         self.memory = {}
         self.cpu = {}
@@ -590,6 +595,7 @@ class Run:
                                        f'(log: {self.clock.log_path})')
                 self._sample()
                 self._watch_commands()
+                self._watch_peers()
                 display.show(self.sim_time, self.progress.fraction if self.progress else 0.0,
                              self.energy)
                 if self.progress is not None and self.progress.done:
@@ -602,6 +608,29 @@ class Run:
                     return
         finally:
             display.close()
+
+    def _watch_peers(self):
+        """
+        On a host that runs part of the run: fail once every node of the others has left.
+
+        The other hosts end their part when they see the run end; a host that missed
+        the last messages, or whose peers failed, would otherwise wait for ever.
+        """
+        if not self.peers or time.monotonic() - self._last_peer_watch < WATCH_PERIOD:
+            return
+        now = self._last_peer_watch = time.monotonic()
+        present = {f'{namespace.rstrip("/")}/{name}' for name, namespace
+                   in self.node.get_node_names_and_namespaces()} & self.peers
+        if present:
+            self._peers_seen, self._peers_left = True, None
+        elif self._peers_seen:
+            if self._peers_left is None:
+                self._peers_left = now
+            elif now - self._peers_left > PEERS_GONE:
+                raise RuntimeError(
+                    f'the nodes of this run on other hosts ({", ".join(sorted(self.peers))}) '
+                    f'left the graph at {self.sim_time:.2f} s simulated, before the run '
+                    f'ended here')
 
     def _watch_commands(self):
         """Name, once each, the nodes other than its controller that command a vehicle."""
@@ -674,7 +703,9 @@ class Run:
             self.executor = SingleThreadedExecutor(context=self.context)
             self.executor.add_node(self.node)
             leader = self.experiment.formation.leader
-            self.start_stamp = None
+            # In lockstep the run's time is the stamps' own (its first step is at 0), so a
+            # host that missed the first messages still knows how far the run is.
+            self.start_stamp = 0.0 if self.experiment.clock == 'lockstep' else None
             self.node.create_subscription(LeaderProgress, progress_topic(leader),
                                           self._on_progress, 10)
             self.node.create_subscription(FormationEnergy, ENERGY_TOPIC,

@@ -26,9 +26,11 @@ import re
 import signal
 import sys
 import threading
+import time
 
 from cfc_common.teardown import bounded_teardown
 import rclpy
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
@@ -37,6 +39,7 @@ from rclpy.signals import SignalHandlerOptions
 
 EXIT_BAD_INPUT = 2
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+FLUSH_AT_STOP = 2.0  # [s] every publisher of a process waits, in all, for acknowledgements
 
 
 def _one_line(error):
@@ -98,12 +101,33 @@ def run_nodes(factories, name, args=None):
         pass
     finally:
         with bounded_teardown():
+            flush(nodes)
             for node in nodes:
                 node.destroy_node()
             rclpy.try_shutdown()
         for number, handler in previous.items():
             signal.signal(number, handler)
     return 0
+
+
+def flush(nodes, limit=FLUSH_AT_STOP):
+    """
+    Wait until every subscriber has acknowledged what ``nodes`` published, or ``limit`` [s].
+
+    Returns the number of publishers that were still waiting for an acknowledgement
+    when the time was up (a subscriber that is gone, or starved of CPU).
+    """
+    deadline = time.monotonic() + limit
+    waiting = 0
+    for node in nodes:
+        for publisher in list(node.publishers):
+            left = max(deadline - time.monotonic(), 0.0)
+            try:
+                if not publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+                    waiting += 1
+            except Exception:  # noqa: B902 (a destroyed publisher, a context shut down)
+                waiting += 1
+    return waiting
 
 
 def spin(*nodes, period=0.1, stop=None):
