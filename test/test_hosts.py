@@ -11,8 +11,10 @@ lockstep run (here the direct engine's, which is the same message for message).
 Skipped, with the reason, where namespaces cannot be made (not root, no ``ip``).
 """
 
+import json
 import os
 import shutil
+import signal
 import subprocess
 
 from cfc_bringup.experiment import load_experiment
@@ -127,3 +129,42 @@ def test_the_nodes_of_an_experiment_are_named_as_on_the_graph(tmp_path):
         '/lockstep_clock']
     assert select_nodes(experiment, ['/f2/*', '/cfc_*']) == [
         '/cfc_recorder', '/f2/vehicle_sim', '/f2/follower']
+
+
+@pytest.mark.system
+@pytest.mark.timeout(240)
+def test_a_host_whose_peers_stop_mid_run_fails_with_the_reason(two_hosts, tmp_path,
+                                                               ros_domain):
+    # The host running f2 must not wait for ever once a user stops the other with Ctrl-C.
+    path = experiment_file(tmp_path, time_limit=120)  # real time: no lockstep clock
+    env = dict(os.environ, FASTDDS_BUILTIN_TRANSPORTS='UDPv4')
+    env.pop('ROS_AUTOMATIC_DISCOVERY_RANGE', None)
+    sides = [subprocess.Popen(
+        ['ip', 'netns', 'exec', host, *RUN, path, '--discovery', 'subnet',
+         '--domain-id', str(ros_domain.domain_id), '--nodes', *nodes,
+         '--output', str(tmp_path / name), '--no-progress'],
+        env=env, stderr=subprocess.PIPE, text=True)
+        for host, nodes, name in zip(two_hosts, (SIDE_A[:-1], SIDE_B), ('a', 'b'))]
+    other, here = sides
+    try:
+        said = []
+        for line in other.stderr:
+            said.append(line)
+            if 'starting the leader' in line:
+                break
+        assert other.poll() is None, ''.join(said)
+        other.send_signal(signal.SIGINT)
+        _, rest = other.communicate(timeout=120)
+        assert other.returncode == 130, rest[-3000:]
+        _, err = here.communicate(timeout=120)
+    finally:
+        for side in sides:
+            stop_run(side)
+    record = json.loads((tmp_path / 'b' / 'run.json').read_text())
+    assert here.returncode == 1 and record['status'] == 'failed', err[-3000:]
+    assert record['message'].startswith(
+        'the nodes of this run on other hosts (/cfc_recorder, /f1/follower, ')
+    assert 'left the graph at' in record['message'] and record['message'] in err
+    # Its own nodes were stopped as at any end: cleanly, by SIGINT.
+    assert {name: node['stopped'] for name, node in record['nodes'].items()} == {
+        'f2.vehicle_sim': 'SIGINT (0)', 'f2.follower': 'SIGINT (0)'}
