@@ -16,6 +16,7 @@ import signal
 import subprocess
 import time
 
+from cfc_bringup.bag import read_summary
 from cfc_bringup.param_main import main as param_main
 from cfc_core.controller import ControllerGains
 from cfc_core.follower_core import FollowerCore
@@ -26,7 +27,7 @@ from helpers.cli import call_main
 import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
-from test_system import CONFIG, experiment_file, RUN, stop_run
+from test_system import alive, assert_clean_logs, CONFIG, experiment_file, RUN, stop_run
 
 PARAM = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                      'scripts', 'cfc-param')
@@ -139,7 +140,15 @@ def test_the_live_run_ends_by_ctrl_c_with_its_bag(live_run):
     assert code == 130, rest[-3000:]
     record = json.loads((run / 'run.json').read_text())
     assert record['status'] == 'interrupted'
+    # Each node ended on the Ctrl-C itself (no SIGTERM or SIGKILL needed), exit code 0.
+    assert {node['stopped'] for node in record['nodes'].values()} == {'SIGINT (0)'}, record
+    assert all(not alive(node['pid']) for node in record['nodes'].values())
     assert (run / 'bag' / 'metadata.yaml').is_file()
+    # The leader's odometry until the Ctrl-C, at 100 Hz (less 20 %: on a busy machine a
+    # vehicle's timer slips): the bag holds the whole run, its tail included.
+    odometry = read_summary(str(run / 'bag'))['/leader/odom']
+    assert odometry >= 0.8 * 100 * record['simulated_time'], (odometry, record)
+    assert_clean_logs(run)
 
 
 @pytest.mark.system

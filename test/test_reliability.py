@@ -45,9 +45,10 @@ def kill_after_start(tmp_path, node, delay=3.0, **settings):
     """
     Run the wedge on the straight line; SIGKILL ``node`` once the run is ``delay`` s old.
 
-    The run's age is read on the leader's stamps (a probe on the run's domain waits for
-    ``delay`` s of them, up to a minute: discovery is slow on a loaded machine). The
-    diagnostics go out at every step, so the vehicle states show each step.
+    ``node`` may be a list: each is killed, one right after the other. The run's age is
+    read on the leader's stamps (a probe on the run's domain waits for ``delay`` s of
+    them, up to a minute: discovery is slow on a loaded machine). The diagnostics go out
+    at every step, so the vehicle states show each step.
     """
     settings.setdefault('diagnostics_rate', 100)
     path = experiment_file(tmp_path, **settings)
@@ -57,7 +58,8 @@ def kill_after_start(tmp_path, node, delay=3.0, **settings):
         wait_for_odometry_span(record['domain_id'], '/leader/odom', delay)
         record = json.loads((tmp_path / 'run' / 'run.json').read_text())
         killed_at = time.time()
-        os.kill(record['nodes'][node]['pid'], signal.SIGKILL)
+        for name in [node] if isinstance(node, str) else node:
+            os.kill(record['nodes'][name]['pid'], signal.SIGKILL)
         code = process.wait(timeout=90)
     finally:
         stop_run(process)  # Ctrl-C first: a killed cfc-run would leave its nodes running
@@ -85,34 +87,40 @@ def test_sigkill_of_the_recorder_is_reported_and_the_bag_recovered(tmp_path):
 
 @pytest.mark.system
 @pytest.mark.timeout(150)
-@pytest.mark.parametrize('node, dependent', [
-    ('f1.follower', 'f1'),      # its vehicle loses its commands
-    ('leader.leader', 'leader'),  # the leader's vehicle loses its commands
-])
-def test_sigkill_of_a_controller_brakes_its_vehicle_to_rest(tmp_path, node, dependent):
-    code, record, killed_at = kill_after_start(tmp_path, node)
-    assert code == 1 and f'{node} exited with code -9' in record['message']
-    assert all(not alive(n['pid']) for n in record['nodes'].values())
+def test_sigkill_of_the_controllers_brakes_their_vehicles_and_names_them(tmp_path):
+    # A follower's controller and the leader's, killed together: each vehicle loses its
+    # commands; the orchestrator names both (the second died while the others ran on).
+    killed = {'f1.follower': 'f1', 'leader.leader': 'leader'}
+    code, record, _ = kill_after_start(tmp_path, list(killed))
+    assert code == 1 and record['status'] == 'failed', record
+    assert any(record['message'].startswith(f'{node} exited with code -9 (log: ')
+               for node in killed), record['message']
+    assert sorted(failure.split(' (log: ')[0] for failure in record['failures']) == [
+        f'{node} exited with code -9' for node in sorted(killed)]
+    for name, node in record['nodes'].items():
+        assert node['stopped'] == ('had exited (-9)' if name in killed else 'SIGINT (0)'), name
+        assert not alive(node['pid'])
     bag = tmp_path / 'run' / 'bag'
-    states = messages(bag, f'/{dependent}/vehicle_state')
-    last_command = stamp_ns(messages(bag, f'/{dependent}/command')[-1][1])
-    timed_out = [stamp_ns(m) for _, m in states if m.command_timed_out
-                 and stamp_ns(m) > last_command]
-    detected = (timed_out[0] - last_command) * 1e-9
-    print(f'{node} killed: {dependent} braking {detected:.3f} s after its last command')
-    # The vehicle times out a command received over command_timeout (0.2 s) before one of
-    # its 10 ms steps; the command carries the stamp of one of them (the state it
-    # answered), and a step's instant leads the wall clock by under half a step.
-    gap = timed_out[0] - last_command
-    assert 200_000_000 <= gap <= 500_000_000 and gap % 10_000_000 == 0
-    assert states[-1][1].speed == 0.0
-    assert states[-1][1].command_timed_out
-    assert record['removed_shared_memory'], 'the killed participant left no files?'
-    # The killed participant's own segments are gone. (A port's files and semaphores are
+    for node, dependent in killed.items():
+        states = messages(bag, f'/{dependent}/vehicle_state')
+        last_command = stamp_ns(messages(bag, f'/{dependent}/command')[-1][1])
+        timed_out = [stamp_ns(m) for _, m in states if m.command_timed_out
+                     and stamp_ns(m) > last_command]
+        gap = timed_out[0] - last_command
+        print(f'{node} killed: {dependent} braking {gap * 1e-9:.3f} s after its last command')
+        # The vehicle times out a command received over command_timeout (0.2 s) before one
+        # of its 10 ms steps; the command carries the stamp of one of them (the state it
+        # answered), and a step's instant leads the wall clock by under half a step.
+        assert 200_000_000 <= gap <= 500_000_000 and gap % 10_000_000 == 0
+        assert states[-1][1].speed == 0.0
+        assert states[-1][1].command_timed_out
+    assert record['removed_shared_memory'], 'the killed participants left no files?'
+    # The killed participants' own segments are gone. (A port's files and semaphores are
     # named by the port alone: any participant of other work on the machine, another
     # test's run, may have made them again since.)
     assert not [path for path in record['removed_shared_memory']
                 if os.path.exists(path) and '_port' not in path]
+    assert read_summary(str(bag))['/leader/odom'] >= 3 * 100 * 0.8  # the 3 s before, at least
 
 
 @pytest.mark.system

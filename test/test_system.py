@@ -7,7 +7,6 @@ import re
 import signal
 import subprocess
 import sys
-import time
 
 from cfc_bringup.analysis import read_run
 from cfc_bringup.bag import read_summary
@@ -63,16 +62,6 @@ def assert_clean_logs(run):
     alarms = [f'{log.name}: {line}' for log in logs for line in log.read_text().splitlines()
               if ALARMS.search(line)]
     assert not alarms, '\n'.join(alarms[:10])
-
-
-def wait_for_recording(run, process, size=300_000, timeout=120.0):
-    """Wait until the run's recorder has flushed ``size`` bytes of messages to its bag."""
-    bag = run / 'bag' / 'bag_0.mcap'
-    deadline = time.monotonic() + timeout
-    while not (bag.exists() and bag.stat().st_size >= size):
-        assert process.poll() is None, 'the run ended early'
-        assert time.monotonic() < deadline, f'{bag}: {size} bytes not recorded in {timeout} s'
-        time.sleep(0.05)
 
 
 def stop_run(process):
@@ -233,32 +222,6 @@ def assert_stepping_laws(bag, vehicles, followers, duration, step=10_000_000,
             commands = [c for c in stamps_of(bag, f'/{name}/command') if c >= states[0]]
             assert set(commands) <= set(states), name
             assert all(b > a for a, b in zip(commands, commands[1:])), name
-
-
-@pytest.mark.system
-@pytest.mark.timeout(120)
-def test_sigint_mid_run_stops_everything_and_keeps_the_bag(tmp_path):
-    path = experiment_file(tmp_path)
-    process = start_and_wait_for_the_leader(path)
-    try:
-        wait_for_recording(tmp_path / 'run', process)
-        process.send_signal(signal.SIGINT)
-        started = time.monotonic()
-        assert process.wait(timeout=60) == 130
-        # Analysing the bag and drawing the figures follow the shutdown.
-        print(f'Ctrl-C: cfc-run exited after {time.monotonic() - started:.1f} s')
-    finally:
-        stop_run(process)  # Ctrl-C first: a killed cfc-run would leave its nodes running
-    run = tmp_path / 'run'
-    record = json.loads((run / 'run.json').read_text())
-    assert record['status'] == 'interrupted'
-    print(f'Ctrl-C: every node down after {record["shutdown_time"]:.2f} s')
-    # Each node ended on the Ctrl-C itself (no SIGTERM or SIGKILL needed), exit code 0.
-    assert {node['stopped'] for node in record['nodes'].values()} == {'SIGINT (0)'}, record
-    assert all(not alive(node['pid']) for node in record['nodes'].values())
-    assert (run / 'bag' / 'metadata.yaml').exists()
-    assert read_summary(str(run / 'bag'))['/leader/odom'] > 100
-    assert_clean_logs(run)
 
 
 @pytest.mark.parametrize('arguments, message', [
@@ -436,22 +399,3 @@ while time.monotonic() - start < 100:
         last, changed = total, time.monotonic()
 print(json.dumps(got), flush=True)
 """
-
-
-@pytest.mark.system
-@pytest.mark.timeout(120)
-def test_a_node_that_dies_is_named_and_the_exit_code_says_so(tmp_path):
-    path = experiment_file(tmp_path)
-    process = start_and_wait_for_the_leader(path)
-    try:
-        wait_for_recording(tmp_path / 'run', process)
-        record = json.loads((tmp_path / 'run' / 'run.json').read_text())
-        os.kill(record['nodes']['f2.follower']['pid'], signal.SIGKILL)
-        assert process.wait(timeout=60) == 1
-    finally:
-        stop_run(process)  # Ctrl-C first: a killed cfc-run would leave its nodes running
-    record = json.loads((tmp_path / 'run' / 'run.json').read_text())
-    assert record['status'] == 'failed'
-    assert 'f2.follower exited with code -9' in record['message']
-    assert all(not alive(node['pid']) for node in record['nodes'].values())
-    assert read_summary(str(tmp_path / 'run' / 'bag'))['/leader/odom'] > 100

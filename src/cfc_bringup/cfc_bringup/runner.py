@@ -178,6 +178,7 @@ class Run:
         self.log = log
         self.processes = []
         self.failures = []
+        self._dead = set()  # the processes named in failures
         self.status = 'starting'
         self.sim_time = 0.0
         self.progress = None
@@ -327,12 +328,17 @@ class Run:
     def _check(self):
         if self._interrupted:
             raise Interrupted()
-        for process in self.processes:
-            if process.died():
-                self.failures.append(f'{process.name} exited with code {process.poll()} '
-                                     f'(log: {process.log_path})')
+        self._note_deaths()
         if self.failures:
             raise RuntimeError('; '.join(self.failures))
+
+    def _note_deaths(self):
+        """Name in ``failures``, once each, the processes that ended unasked."""
+        for process in self.processes:
+            if process.name not in self._dead and process.died():
+                self._dead.add(process.name)
+                self.failures.append(f'{process.name} exited with code {process.poll()} '
+                                     f'(log: {process.log_path})')
 
     def _sample(self, force=False):
         """Note each process's shared-memory files and resident memory, now and then."""
@@ -747,6 +753,7 @@ class Run:
                 # Let the other nodes react (brake to rest) while the recorder records it.
                 try:
                     self._spin(FAILURE_GRACE)
+                    self._note_deaths()  # a node that died meanwhile is named too
                 except Exception:  # noqa: B902 (shutting down anyway)
                     pass
         finally:
