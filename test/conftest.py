@@ -1,10 +1,13 @@
 """Test-wide fixtures: every DDS participant of a test runs on a domain of its own."""
 
 import os
+import sys
 
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # The tools (cfc_bringup, installed) find config/ and runs/ through CFC_HOME.
 os.environ['CFC_HOME'] = TOP
+# The benchmarks (benchmarks/, not installed) are imported by their tests from the tree.
+sys.path.append(TOP)
 
 from cfc_bringup.domain import claim_domain  # noqa: E402, I100
 import pytest  # noqa: E402, I100

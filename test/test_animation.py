@@ -11,7 +11,7 @@ import os
 import re
 import subprocess
 
-from cfc_bringup.analysis import read_run
+from cfc_analysis.analysis import read_run
 from cfc_bringup.bag_main import main as bag_main
 from cfc_bringup.run_main import main as run_main
 from helpers.cli import call_main

@@ -6,10 +6,10 @@ import shutil
 import subprocess
 import sys
 
-from cfc_bringup.analysis import read_run
-from cfc_bringup.bag import BagError, BagWriter, qos_to_dict, read_summary, recover_bag
+from cfc_analysis.analysis import read_run
+from cfc_bag.bag import BagError, BagWriter, qos_to_dict, read_summary, recover_bag
+from cfc_bag.msgdefs import DELIMITER, full_definition, type_hash
 from cfc_bringup.bag_main import main as bag_main
-from cfc_bringup.msgdefs import DELIMITER, full_definition, type_hash
 from cfc_msgs.msg import FormationForce
 from helpers.cli import call_main
 from helpers.ros_messages import fill_sample

@@ -2,7 +2,7 @@
 
 import math
 
-from cfc_bringup import bench_executors as bench
+from benchmarks import executors as bench
 from numpy.testing import assert_allclose
 import pytest
 

@@ -1,8 +1,8 @@
 """
 The measures of the seed's claims and their verdicts, on synthetic runs with known answers.
 
-`cfc_bringup.settling` (the one settling rule), `cfc_bringup.uncertainty` (intervals over
-seeds and verdicts), `cfc_bringup.analysis` (the run's measures) and `cfc_bringup.claims`:
+`cfc_analysis.settling` (the one settling rule), `cfc_analysis.uncertainty` (intervals over
+seeds and verdicts), `cfc_analysis.analysis` (the run's measures) and `cfc_analysis.claims`:
 each measure at its edges (a near tie, bodies that touch while their reference points
 are apart, a run without orientation data, a run that cannot be read).
 """
@@ -10,12 +10,12 @@ are apart, a run without orientation data, a run that cannot be read).
 import math
 import os
 
-from cfc_bringup import claims, uncertainty
-from cfc_bringup.analysis import (claim_metrics, min_body_clearance, orientation_drift,
-                                  orientation_errors, run_window, RunData, strain_energy)
-from cfc_bringup.claims import INCOMPLETE, NOT_CHECKED, RunResult
-from cfc_bringup.settling import cruise_window, detrended
-from cfc_bringup.uncertainty import Estimate, FAIL, INCONCLUSIVE, PASS
+from cfc_analysis import claims, uncertainty
+from cfc_analysis.analysis import (claim_metrics, min_body_clearance, orientation_drift,
+                                   orientation_errors, run_window, RunData, strain_energy)
+from cfc_analysis.claims import INCOMPLETE, NOT_CHECKED, RunResult
+from cfc_analysis.settling import cruise_window, detrended
+from cfc_analysis.uncertainty import Estimate, FAIL, INCONCLUSIVE, PASS
 from cfc_core.formation import load_formation
 from cfc_core.parameters import VehicleParameters
 import numpy as np

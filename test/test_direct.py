@@ -15,9 +15,9 @@ import subprocess
 import sys
 import time
 
-from cfc_bringup.analysis import read_run
+from cfc_analysis.analysis import read_run
+from cfc_analysis.settling import SHAPE_TOLERANCE
 from cfc_bringup.run_main import main
-from cfc_bringup.settling import SHAPE_TOLERANCE
 from helpers.cli import call_main
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -162,7 +162,7 @@ PROBE = """
 import os, sys
 from cfc_bringup.direct import DirectRun
 from cfc_bringup.experiment import load_experiment
-from cfc_bringup.runner import prepare_output
+from cfc_bringup.run_folder import prepare_output
 
 def participants():
     with open('/proc/self/maps') as handle:

@@ -14,7 +14,7 @@ import signal
 import subprocess
 import time
 
-from cfc_bringup.analysis import read_run
+from cfc_analysis.analysis import read_run
 from cfc_bringup.change_main import main as change_main
 from cfc_bringup.run_main import main as run_main
 from cfc_core.controller import ControllerGains

@@ -18,8 +18,8 @@ import signal
 import subprocess
 
 from cfc_bringup.experiment import load_experiment
+from cfc_bringup.nodes import discovery_environment, experiment_nodes, select_nodes
 from cfc_bringup.run_main import main
-from cfc_bringup.runner import discovery_environment, experiment_nodes, select_nodes
 from helpers.cli import call_main
 import pytest
 from test_direct import assert_identical

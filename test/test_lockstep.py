@@ -274,7 +274,7 @@ def test_in_lockstep_only_the_vehicle_receives_clock_and_only_the_monitor_acknow
 # -- the scaling benchmark's measures (scripts/benchmark-scaling) ---------------------------
 
 def test_late_steps_count_those_published_over_a_step_late_or_merged():
-    from cfc_bringup.bench_scaling import late_fraction
+    from benchmarks.scaling import late_fraction
     stamps = [0, STEP, 2 * STEP, 4 * STEP]  # step 3 merged into the tick of step 4
     published = [s + 1_000_000 for s in stamps]
     published[1] += STEP  # 11 ms late
@@ -284,7 +284,7 @@ def test_late_steps_count_those_published_over_a_step_late_or_merged():
 
 
 def test_cpu_share_and_stamps_from_raw_messages():
-    from cfc_bringup.bench_scaling import cpu_percent, header_stamp
+    from benchmarks.scaling import cpu_percent, header_stamp
     from geometry_msgs.msg import PoseStamped
     assert cpu_percent([[0, 0.0], [5, 1.0], [15, 4.0]]) == pytest.approx(30.0)
     message = PoseStamped()

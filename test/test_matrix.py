@@ -21,7 +21,8 @@ import shutil
 import subprocess
 import sys
 
-from cfc_bringup import experiment, matrix, report
+from cfc_analysis import report
+from cfc_bringup import experiment, matrix
 from cfc_bringup.experiment import load_experiment
 from cfc_core.obstacles import RepulsionParameters
 from helpers.cli import call_main
@@ -195,7 +196,7 @@ def test_short_matrix_runs_every_kind_and_reports(tmp_path):
     shutil.rmtree(folder / 'runs' / gone / 'bag')
     for mcap in (folder / 'runs' / corrupt / 'bag').glob('*.mcap'):
         mcap.write_bytes(b'\x89MCAP0\r\n' + b'\0' * 64)
-    done = subprocess.run([sys.executable, '-m', 'cfc_bringup.report', str(folder)],
+    done = subprocess.run([sys.executable, '-m', 'cfc_analysis.report', str(folder)],
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     text = (folder / 'report.md').read_text()
@@ -208,7 +209,7 @@ def test_short_matrix_runs_every_kind_and_reports(tmp_path):
 def test_the_report_of_a_folder_that_is_not_a_matrix_is_refused_in_one_line(tmp_path):
     for setup in (lambda: None, lambda: (tmp_path / 'matrix.json').write_text('[1, 2]')):
         setup()
-        code, _, err = call_main(report.main, 'python -m cfc_bringup.report', tmp_path)
+        code, _, err = call_main(report.main, 'python -m cfc_analysis.report', tmp_path)
         assert code == 2
         assert 'not a matrix folder' in err and 'Traceback' not in err
         assert len(err.strip().splitlines()) == 1

@@ -16,7 +16,7 @@ import signal
 import subprocess
 import time
 
-from cfc_bringup.bag import read_summary
+from cfc_bag.bag import read_summary
 from cfc_bringup.param_main import main as param_main
 from cfc_core.controller import ControllerGains
 from cfc_core.follower_core import FollowerCore

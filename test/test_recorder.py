@@ -19,8 +19,8 @@ import time
 import tracemalloc
 
 from builtin_interfaces.msg import Time
-from cfc_bringup.bag import BagWriter, qos_to_dict, recover_bag
-from cfc_bringup.msgdefs import type_hash
+from cfc_bag.bag import BagWriter, qos_to_dict, recover_bag
+from cfc_bag.msgdefs import type_hash
 from cfc_bringup.recorder import Recorder, RecorderLoop
 from cfc_msgs.msg import StepAck
 from geometry_msgs.msg import PoseStamped

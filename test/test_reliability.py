@@ -14,8 +14,8 @@ import sys
 import threading
 import time
 
-from cfc_bringup.analysis import read_run
-from cfc_bringup.bag import read_summary
+from cfc_analysis.analysis import read_run
+from cfc_bag.bag import read_summary
 from cfc_bringup.run_main import main as run_main
 from helpers.cli import call_main
 from helpers.run_probe import wait_for_odometry_span

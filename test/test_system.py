@@ -8,11 +8,11 @@ import signal
 import subprocess
 import sys
 
-from cfc_bringup.analysis import read_run
-from cfc_bringup.bag import read_summary
+from cfc_analysis.analysis import read_run
+from cfc_analysis.settling import SHAPE_TOLERANCE
+from cfc_bag.bag import read_summary
 from cfc_bringup.experiment import load_experiment
 from cfc_bringup.run_main import main
-from cfc_bringup.settling import SHAPE_TOLERANCE
 from helpers.cli import call_main
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory

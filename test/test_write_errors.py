@@ -1,7 +1,7 @@
 """
 Write errors: a full disk, or any failing write, ends a recording with the bag closed.
 
-The bag writer (`cfc_bringup.bag.BagWriter`), the recorder (``cfc-record``) and the direct
+The bag writer (`cfc_bag.bag.BagWriter`), the recorder (``cfc-record``) and the direct
 engine (``cfc-run --engine direct``) each get a write that fails: on a small tmpfs that
 fills up (mounted here, skipped where mount is not permitted), and as an injected
 ``OSError`` (the bag file's writes patched in this process), which works anywhere. Each
@@ -19,14 +19,14 @@ import sys
 import threading
 import time
 
-from cfc_bringup import bag as bag_module
-from cfc_bringup.analysis import read_run
-from cfc_bringup.bag import (BagError, BagWriteError, BagWriter, check_bag, qos_to_dict,
-                             read_summary, recover_bag)
+from cfc_analysis.analysis import read_run
+from cfc_bag import bag as bag_module
+from cfc_bag.bag import (BagError, BagWriteError, BagWriter, check_bag, qos_to_dict,
+                         read_summary, recover_bag)
+from cfc_bag.msgdefs import type_hash
 from cfc_bringup.bag_main import main as bag_main
 from cfc_bringup.direct import DirectRun
 from cfc_bringup.experiment import load_experiment
-from cfc_bringup.msgdefs import type_hash
 from cfc_bringup.record_main import main as record_main
 from cfc_bringup.run_main import main as run_main
 from cfc_msgs.msg import FormationForce

@@ -3,7 +3,7 @@
 <package format="3">
   <name>cfc_bringup</name>
   <version>0.1.0</version>
-  <description>Running cfc: the orchestrator (cfc-run), the direct engine, the lockstep clock, the recorder, the node container, bag tools, the matrix and benchmarks.</description>
+  <description>Running cfc: the experiment, the orchestrator over DDS (cfc-run), the direct engine's run, the lockstep clock, the recorder, the node container, the matrix and the command-line tools.</description>
   <maintainer email="dev@cfc.invalid">cfc developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -11,6 +11,8 @@
   <exec_depend>cfc_msgs</exec_depend>
   <exec_depend>cfc_core</exec_depend>
   <exec_depend>cfc_common</exec_depend>
+  <exec_depend>cfc_bag</exec_depend>
+  <exec_depend>cfc_analysis</exec_depend>
   <exec_depend>cfc_vehicle_sim</exec_depend>
   <exec_depend>cfc_leader</exec_depend>
   <exec_depend>cfc_follower</exec_depend>

@@ -35,7 +35,7 @@ import json
 import os
 import sys
 
-from .bag import BagError, BagWriteError, check_bag, recover_bag, recover_hint
+from cfc_bag.bag import BagError, BagWriteError, check_bag, recover_bag, recover_hint
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -153,7 +153,7 @@ def run(args):
         return EXIT_OK
     # The analysis and the figures (numpy, rosbags, matplotlib) only when they are needed:
     # a refused bag is refused at once.
-    from .analysis import compute_metrics, read_run, run_vehicle
+    from cfc_analysis.analysis import compute_metrics, read_run, run_vehicle
     data = read_run(folder)
     if args.command == 'metrics':
         from cfc_core.parameters import load_vehicle_parameters
@@ -164,7 +164,7 @@ def run(args):
         print(json.dumps(compute_metrics(data, vehicle), indent=2, default=str))
         return EXIT_OK
     if args.command == 'animate':
-        from .animation import animate, AnimationError, progress_bar
+        from cfc_analysis.animation import animate, AnimationError, progress_bar
         output = args.output or os.path.join(os.path.dirname(os.path.abspath(folder)),
                                              'animation.gif')
         try:
@@ -179,7 +179,7 @@ def run(args):
             return _cannot_write(output, error)
         print(f'{output} ({frames} frames)')
         return EXIT_OK
-    from .plots import plot_run
+    from cfc_analysis.plots import plot_run
     output = args.output or os.path.join(os.path.dirname(os.path.abspath(folder)),
                                          'figures')
     try:
@@ -208,8 +208,8 @@ def compare(args):
                              for folder in folders]
     if len(labels) != len(folders):
         raise ValueError(f'--labels has {len(labels)} labels for {len(folders)} bags')
-    from .analysis import read_run, run_formation
-    from .plots import plot_comparison
+    from cfc_analysis.analysis import read_run, run_formation
+    from cfc_analysis.plots import plot_comparison
     runs = [(label, read_run(folder), run_formation(folder))
             for label, folder in zip(labels, folders)]
     try:

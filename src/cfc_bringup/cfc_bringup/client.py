@@ -21,7 +21,7 @@ from rclpy.validate_namespace import validate_namespace
 from rclpy.validate_node_name import validate_node_name
 
 from .domain import FIRST_ID, LAST_ID
-from .runner import discovery_environment
+from .nodes import discovery_environment
 
 QUIET_GRAPH = 0.5  # [s] without a discovery change before a client's participant goes
 QUIET_GRAPH_LIMIT = 5.0  # [s] at most of that wait

@@ -24,6 +24,8 @@ import signal
 import sys
 import time
 
+from cfc_bag.bag import as_discovered, BagWriteError, BagWriter, qos_to_dict
+from cfc_bag.msgdefs import type_hash, type_name_of
 from cfc_common.lockstep import CLOCK_QOS
 from cfc_common.markers import formation_markers
 from cfc_common.messages import (change_message, clock_message, command_message,
@@ -47,9 +49,7 @@ from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 import yaml
 
-from .bag import as_discovered, BagWriteError, BagWriter, qos_to_dict
-from .msgdefs import type_hash, type_name_of
-from .runner import EXIT_FAILED, finish_run, ProgressDisplay, write_record
+from .run_folder import EXIT_FAILED, finish_run, ProgressDisplay, write_record
 
 # The bag is flushed at least this often [s, wall], as the recorder does: a killed run
 # loses at most that much.

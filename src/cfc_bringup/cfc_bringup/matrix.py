@@ -62,12 +62,12 @@ import subprocess
 import sys
 import time
 
+from cfc_analysis.claims import SAFETY_MARGIN
 from cfc_core.formation import load_formation
 from cfc_core.obstacles import obstacles_document
 import yaml
 
 from . import experiment as experiment_schema
-from .claims import SAFETY_MARGIN
 from .experiment import ENGINES, load_experiment, seeded_errors
 from .paths import project_root
 
@@ -672,7 +672,7 @@ def main():
     earlier = settings.pop('earlier_wall_time', 0.0)
     write_record(folder, jobs, settings)
 
-    from .report import write_report
+    from cfc_analysis.report import write_report
     print('cfc-matrix: writing the report from the bags', flush=True)
     report = write_report(folder)
     wall_time = time.monotonic() - started

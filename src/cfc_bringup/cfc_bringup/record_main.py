@@ -13,11 +13,11 @@ import json
 import signal
 import sys
 
+from cfc_bag.bag import BagWriteError, BagWriter
 from cfc_common.teardown import bounded_teardown
 import rclpy
 from rclpy.executors import ExternalShutdownException
 
-from .bag import BagWriteError, BagWriter
 from .recorder import Recorder
 
 

@@ -31,6 +31,8 @@ import struct
 import time
 
 from builtin_interfaces.msg import Time
+from cfc_bag.bag import qos_to_dict
+from cfc_bag.msgdefs import message_class
 from cfc_common.conversions import stamp_to_ns
 from cfc_common.lockstep import Acknowledger
 from cfc_common.ros_parameters import declare_value
@@ -45,9 +47,6 @@ from rclpy.signals import SignalHandlerGuardCondition
 from rclpy.subscription import Subscription
 from rclpy.utilities import timeout_sec_to_nsec
 from rclpy.waitable import NumberOfEntities
-
-from .bag import qos_to_dict
-from .msgdefs import message_class
 
 NODE_NAME = 'cfc_recorder'
 DEPTH = 1000

@@ -11,6 +11,7 @@ a subscriber, or after `MATCH_WAIT` seconds.
 import os
 import time
 
+from cfc_bag.msgdefs import message_class
 from cfc_common.messages import clock_message
 from cfc_common.node_main import flush
 from cfc_common.teardown import bounded_teardown
@@ -19,8 +20,6 @@ import rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 import yaml
-
-from .msgdefs import message_class
 
 MATCH_WAIT = 5.0  # [s]
 REPLAY_DEPTH = 100

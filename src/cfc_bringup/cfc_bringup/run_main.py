@@ -27,8 +27,9 @@ from .direct import DirectRun
 from .domain import FIRST_ID, LAST_ID
 from .experiment import (check_time_limit, CLOCKS, DISCOVERY, ENGINES, LAYOUTS,
                          load_experiment, run_mode)
+from .nodes import select_nodes
 from .paths import project_root
-from .runner import EXIT_BAD_INPUT, prepare_output, Run, select_nodes
+from .run_folder import EXIT_BAD_INPUT, prepare_output
 
 TOP = project_root()
 DEFAULT = os.path.join(TOP, 'config', 'experiments', 'wedge3_racetrack.yaml')
@@ -110,6 +111,7 @@ def main():
         return refuse(str(error))
     if engine == 'direct':
         return run.execute()
+    from .runner import Run  # rclpy: only for a run over DDS
     run = Run(experiment, output, domain_id=args.domain_id, time_limit=args.time_limit,
               show_progress=show, log=log, discovery=args.discovery, nodes=args.nodes)
     try:

@@ -27,15 +27,13 @@ One recorded experiment: start every node as its own process, run, stop, analyse
    ended; the bag is kept in every case.
 """
 
-import fnmatch
 import json
-import math
 import os
-import shutil
 import signal
 import sys
 import time
 
+from cfc_bag.bag import recover_bag
 from cfc_common.conversions import stamp_to_seconds
 from cfc_common.lockstep import ACK_TOPIC, START_SERVICE
 from cfc_common.status import CHANGES_KEY, DIAGNOSTICS_TOPIC, MATCHED_KEY, PERIOD, WAITS_KEY
@@ -53,14 +51,13 @@ from rclpy.executors import SingleThreadedExecutor
 from std_srvs.srv import Trigger
 import yaml
 
-from .analysis import compute_metrics, read_run
-from .bag import recover_bag
 from .domain import claim_domain
-from .plots import plot_run
+from .nodes import (discovery_environment, experiment_nodes, node_name as _node_name,
+                    RECORDER_NODE, select_nodes)
 from .processes import executable, NodeProcess, stop_all
+from .run_folder import finish_run, ProgressDisplay, write_record
 from .shm import files_of, remove_unused
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 READY_TIMEOUT = 60.0
 CALL_TIMEOUT = 60.0  # [s] for a node's service to answer the orchestrator
 START_RESEND = 5.0  # [s] without an answer before a start request goes again
@@ -71,7 +68,6 @@ FAILURE_GRACE = 3.0
 # "memory" [s, KiB] and "cpu" [s, CPU s]).
 MEMORY_PERIOD = 5.0
 RECORDER = 'recorder'
-RECORDER_NODE = 'cfc_recorder'
 # Added to the recorder's nice value: the nodes run first when the cores are busy (what
 # the recorder takes late waits in its subscriptions' histories). Not the monitor's: in
 # real time it computes the energy from its neighbours' latest states, and a monitor
@@ -85,79 +81,8 @@ STALL_TIMEOUT = 30.0
 PEERS_GONE = 5.0
 
 
-_RANGES = {'localhost': 'LOCALHOST', 'subnet': 'SUBNET'}  # experiment.DISCOVERY
-
-
-def discovery_environment(choice, environ, source='--discovery'):
-    """
-    Return (variables to set, a line saying how discovery is configured).
-
-    An explicit ``choice`` (``localhost`` or ``subnet``, from ``source``) sets
-    ``ROS_AUTOMATIC_DISCOVERY_RANGE``; without one, a range or ``ROS_STATIC_PEERS``
-    already in ``environ`` is honoured; else discovery stays on this machine.
-    """
-    peers = environ.get('ROS_STATIC_PEERS')
-    if choice is not None:
-        variables = {'ROS_AUTOMATIC_DISCOVERY_RANGE': _RANGES[choice]}
-        text = f'discovery {choice} (from {source})'
-    elif environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE') or peers:
-        variables = {}
-        text = ('discovery from the environment: ROS_AUTOMATIC_DISCOVERY_RANGE='
-                f'{environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") or "(unset)"}')
-    else:
-        variables = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
-        text = 'discovery localhost (the default)'
-    if peers:
-        text += f', ROS_STATIC_PEERS={peers}'
-    return variables, text
-
-
-def experiment_nodes(experiment):
-    """Return the fully qualified names of every node a run of ``experiment`` starts."""
-    formation = experiment.formation
-    names = ['/' + RECORDER_NODE]
-    names += [_node_name(name, 'vehicle_sim') for name in formation.vehicles]
-    names += [_node_name(name, 'follower') for name in formation.followers]
-    names += [_node_name(None, 'formation_monitor'), _node_name(formation.leader, 'leader')]
-    if experiment.clock == 'lockstep':
-        names.append(_node_name(None, 'lockstep_clock'))
-    return names
-
-
-def select_nodes(experiment, patterns):
-    """
-    Return the names of `experiment_nodes` that match any of ``patterns`` (shell globs).
-
-    Raises ValueError (one line) for a pattern that matches none.
-    """
-    names = experiment_nodes(experiment)
-    for pattern in patterns:
-        if not any(fnmatch.fnmatchcase(name, pattern) for name in names):
-            raise ValueError(f'--nodes {pattern}: no node of the experiment matches (its '
-                             f'nodes: {", ".join(names)})')
-    return [name for name in names if any(fnmatch.fnmatchcase(name, p) for p in patterns)]
-
-
 class Interrupted(Exception):
     """The user asked the run to stop (SIGINT or SIGTERM to the orchestrator)."""
-
-
-def prepare_output(folder, overwrite):
-    """
-    Make an empty run folder; refuse one that already holds a run unless ``overwrite``.
-
-    Raises
-    ------
-    ValueError
-        If the folder holds files and ``overwrite`` is false.
-
-    """
-    if os.path.exists(folder) and os.listdir(folder):
-        if not overwrite:
-            raise ValueError(f'{folder}: output folder already holds a run '
-                             f'(use --overwrite to replace it)')
-        shutil.rmtree(folder)
-    os.makedirs(os.path.join(folder, 'logs'), exist_ok=True)
 
 
 class Run:
@@ -331,6 +256,7 @@ class Run:
         self._note_deaths()
         if self.failures:
             raise RuntimeError('; '.join(self.failures))
+        self._watch_peers()
 
     def _note_deaths(self):
         """Name in ``failures``, once each, the processes that ended unasked."""
@@ -601,7 +527,6 @@ class Run:
                                        f'(log: {self.clock.log_path})')
                 self._sample()
                 self._watch_commands()
-                self._watch_peers()
                 display.show(self.sim_time, self.progress.fraction if self.progress else 0.0,
                              self.energy)
                 if self.progress is not None and self.progress.done:
@@ -620,9 +545,11 @@ class Run:
         On a host that runs part of the run: fail once every node of the others has left.
 
         The other hosts end their part when they see the run end; a host that missed
-        the last messages, or whose peers failed, would otherwise wait for ever.
+        the last messages, or whose peers failed or were stopped, would otherwise wait
+        for ever (or, in the middle of a call to one of them, for the call's timeout).
         """
-        if not self.peers or time.monotonic() - self._last_peer_watch < WATCH_PERIOD:
+        if not self.peers or getattr(self, 'node', None) is None \
+                or time.monotonic() - self._last_peer_watch < WATCH_PERIOD:
             return
         now = self._last_peer_watch = time.monotonic()
         present = {f'{namespace.rstrip("/")}/{name}' for name, namespace
@@ -811,94 +738,6 @@ class Run:
                           wall_time, self.sim_time, self.log)
 
 
-def finish_run(output, experiment, status, message, record, wall_time, sim_time, log):
-    """
-    Analyse the bag of a finished run (metrics.json, figures), write run.json, report.
-
-    Shared by both engines. Returns the exit code of the status.
-    """
-    bag = os.path.join(output, 'bag')
-    if str(record.get('bag', '')).startswith('recorded on another host'):
-        pass  # nothing to analyse here
-    elif not os.path.exists(os.path.join(bag, 'metadata.yaml')):
-        record['bag'] = 'incomplete: the recorder did not close it (scripts/cfc-bag recover)'
-    else:
-        record['bag'] = bag
-        try:
-            data = read_run(bag)
-            metrics = compute_metrics(data, experiment.vehicle)
-            metrics['status'] = status
-            with open(os.path.join(output, 'metrics.json'), 'w') as handle:
-                json.dump(_plain(metrics), handle, indent=2)
-            plot_run(data, os.path.join(output, 'figures'), experiment.name)
-        except KeyboardInterrupt:  # Ctrl-C while analysing: the run is recorded anyway
-            record['analysis_error'] = 'interrupted (the bag is complete: scripts/cfc-bag ' \
-                                       'metrics and plot analyse it again)'
-            status = record['status'] = 'interrupted'
-        except Exception as error:  # noqa: B902 (the run record says what went wrong)
-            record['analysis_error'] = f'{type(error).__name__}: {error}'
-    code = {'completed': EXIT_OK, 'time limit': EXIT_OK,
-            'interrupted': EXIT_INTERRUPTED}.get(status, EXIT_FAILED)
-    record['exit_code'] = code
-    write_record(output, record)
-    summary = f'{experiment.name}: {status}'
-    if message:
-        summary += f': {message}'
-    log(summary + f' ({wall_time:.1f} s wall, {sim_time:.1f} s simulated)')
-    log(f'  bag:     {bag if record.get("bag") == bag else record.get("bag")}')
-    if os.path.isdir(os.path.join(output, 'figures')):
-        log(f'  figures: {os.path.join(output, "figures")}')
-    if os.path.exists(os.path.join(output, 'metrics.json')):
-        log(f'  metrics: {os.path.join(output, "metrics.json")}')
-    return code
-
-
-def write_record(output, record):
-    """Write ``run.json`` atomically."""
-    path = os.path.join(output, 'run.json')
-    with open(path + '.tmp', 'w') as handle:
-        json.dump(record, handle, indent=2)
-    os.replace(path + '.tmp', path)
-
-
-class ProgressDisplay:
-    """A progress bar on a terminal (tqdm), else a line every 10 s of wall time."""
-
-    def __init__(self, name, show, log):
-        self.name = name
-        self.log = log
-        self.bar = None
-        self.last_print = time.monotonic()
-        if show:
-            from tqdm import tqdm
-            self.bar = tqdm(total=100, unit='%', bar_format='{l_bar}{bar}| {postfix}',
-                            desc=name, file=sys.stderr)
-
-    @staticmethod
-    def line(name, sim_time, fraction, energy):
-        energy = '-' if energy is None else f'{energy:8.4f} J'
-        return (f'{name}: t {sim_time:6.1f} s  leader {100.0 * fraction:5.1f} %  '
-                f'potential energy {energy}')
-
-    def show(self, sim_time, fraction, energy):
-        text = self.line(self.name, sim_time, fraction, energy)
-        if self.bar is not None:
-            self.bar.n = round(100.0 * fraction, 1)
-            self.bar.set_postfix_str(text.split(': ', 1)[1])
-        elif time.monotonic() - self.last_print >= 10.0:
-            self.log(text)
-            self.last_print = time.monotonic()
-
-    def close(self):
-        if self.bar is not None:
-            self.bar.close()
-
-
-def _node_name(robot, executable_name):
-    """Return the fully qualified name of a node of the formation."""
-    return f'/{executable_name}' if robot is None else f'/{robot}/{executable_name}'
-
-
 def _ros_value(value):
     """Return a parameter value as ``-p name:=value`` takes it (YAML)."""
     return str(value).lower() if isinstance(value, bool) else repr(value)
@@ -923,13 +762,3 @@ def _cpu_seconds(pid):
     except OSError:
         return None
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
-
-
-def _plain(value):
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value

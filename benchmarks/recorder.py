@@ -34,10 +34,9 @@ import sys
 import tempfile
 import time
 
+from cfc_bringup.domain import claim_domain
 from mcap.reader import make_reader
 import yaml
-
-from .domain import claim_domain
 
 TICK = 0.005  # [s] the publishers' pacing step
 TYPES = {
@@ -71,7 +70,7 @@ def publish(topics, types, rate, measure_at, seconds, linger):
     from cfc_common.qos import DATA_QOS
     from rclpy.serialization import serialize_message
 
-    from .msgdefs import message_class
+    from cfc_bag.msgdefs import message_class
 
     rclpy.init()
     node = rclpy.create_node(f'bench_publisher_{os.getpid()}')
@@ -213,7 +212,7 @@ def run(args):
     measure_at = time.time() + args.warmup + 1.0  # 1 s: the publishers' start-up
     for group in groups:
         rate = args.rate * len(group) / args.topics
-        command = [sys.executable, '-m', 'cfc_bringup.bench_recorder', '--publish',
+        command = [sys.executable, '-m', 'benchmarks.recorder', '--publish',
                    '--rate', repr(rate), '--measure-at', repr(measure_at),
                    '--seconds', repr(seconds), '--topic-list',
                    ','.join(topics[i] for i in group), '--type-list',

@@ -18,9 +18,8 @@ import subprocess
 import sys
 import tempfile
 
+from cfc_bringup.paths import project_root
 import yaml
-
-from .paths import project_root
 
 TOP = project_root()
 CONFIG = os.path.join(TOP, 'config')

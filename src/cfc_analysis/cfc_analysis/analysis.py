@@ -20,6 +20,7 @@ import math
 from pathlib import Path
 import struct
 
+from cfc_bag.bag import BagError, check_bag, recover_hint
 from cfc_common.conversions import obstacles_of, quaternion_to_yaw, stamp_to_seconds
 from cfc_common.topics import ENERGY_TOPIC, OBSTACLES_TOPIC, TRANSITION_TOPIC
 from cfc_core.body import body_corners, clearance
@@ -33,7 +34,6 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag2 import ReaderError, storage_mcap
 import yaml
 
-from .bag import BagError, check_bag, recover_hint
 from .settling import (cruise_window, detrended, first_holding, SETTLING_BAND, SETTLING_HOLD,
                        SHAPE_TOLERANCE)
 

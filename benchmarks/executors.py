@@ -470,7 +470,7 @@ class _Child:
         self.index = index
         self.output = os.path.join(folder, f'child_{index}.json')
         self.log_path = os.path.join(folder, f'child_{index}.log')
-        argv = [sys.executable, '-m', 'cfc_bringup.bench_executors', '_child',
+        argv = [sys.executable, '-m', 'benchmarks.executors', '_child',
                 '--executor', executor, '--index', str(index), '--count', str(count),
                 '--output', self.output]
         with open(self.log_path, 'w') as log:

@@ -42,12 +42,11 @@ import sys
 import tempfile
 import time
 
+from cfc_analysis.analysis import read_run
+from cfc_bringup.paths import project_root
 from cfc_core.formation import generate_formation
 import numpy as np
 import yaml
-
-from .analysis import read_run
-from .paths import project_root
 
 TOP = project_root()
 CONFIG = os.path.join(TOP, 'config')

@@ -1,7 +1,7 @@
 """
 The report of a matrix folder (`cfc_bringup.matrix`): ``report.md`` and ``figures/*.png``.
 
-    python -m cfc_bringup.report MATRIX_FOLDER [--safety-margin M]
+    python -m cfc_analysis.report MATRIX_FOLDER [--safety-margin M]
 
 Everything is computed from the run folders' bags (`analysis.read_run`), with the
 formation of each run's experiment file and the vehicle parameters of its
@@ -504,7 +504,7 @@ def write_report(folder, safety_margin=None):
 def main(argv=None):
     """Write the report of the matrix folder named on the command line."""
     parser = argparse.ArgumentParser(
-        prog='python -m cfc_bringup.report',
+        prog='python -m cfc_analysis.report',
         description="Write the report of a matrix folder from its runs' bags.")
     parser.add_argument('folder', help='the matrix folder (holds matrix.json)')
     parser.add_argument('--safety-margin', type=float, metavar='M',

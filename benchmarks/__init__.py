@@ -1,0 +1,1 @@
+"""The project's benchmarks (scripts/benchmark-*): figures printed, not asserted."""

@@ -1,0 +1,129 @@
+"""
+A run folder: made empty, analysed at the end, ``run.json`` written; the progress shown.
+
+Shared by both engines (`cfc_bringup.runner` over DDS, `cfc_bringup.direct`), free of
+ROS: the direct engine loads no rclpy.
+"""
+
+import json
+import math
+import os
+import shutil
+import sys
+import time
+
+from cfc_analysis.analysis import compute_metrics, read_run
+from cfc_analysis.plots import plot_run
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+def prepare_output(folder, overwrite):
+    """
+    Make an empty run folder; refuse one that already holds a run unless ``overwrite``.
+
+    Raises
+    ------
+    ValueError
+        If the folder holds files and ``overwrite`` is false.
+
+    """
+    if os.path.exists(folder) and os.listdir(folder):
+        if not overwrite:
+            raise ValueError(f'{folder}: output folder already holds a run '
+                             f'(use --overwrite to replace it)')
+        shutil.rmtree(folder)
+    os.makedirs(os.path.join(folder, 'logs'), exist_ok=True)
+
+
+def finish_run(output, experiment, status, message, record, wall_time, sim_time, log):
+    """
+    Analyse the bag of a finished run (metrics.json, figures), write run.json, report.
+
+    Shared by both engines. Returns the exit code of the status.
+    """
+    bag = os.path.join(output, 'bag')
+    if str(record.get('bag', '')).startswith('recorded on another host'):
+        pass  # nothing to analyse here
+    elif not os.path.exists(os.path.join(bag, 'metadata.yaml')):
+        record['bag'] = 'incomplete: the recorder did not close it (scripts/cfc-bag recover)'
+    else:
+        record['bag'] = bag
+        try:
+            data = read_run(bag)
+            metrics = compute_metrics(data, experiment.vehicle)
+            metrics['status'] = status
+            with open(os.path.join(output, 'metrics.json'), 'w') as handle:
+                json.dump(_plain(metrics), handle, indent=2)
+            plot_run(data, os.path.join(output, 'figures'), experiment.name)
+        except KeyboardInterrupt:  # Ctrl-C while analysing: the run is recorded anyway
+            record['analysis_error'] = 'interrupted (the bag is complete: scripts/cfc-bag ' \
+                                       'metrics and plot analyse it again)'
+            status = record['status'] = 'interrupted'
+        except Exception as error:  # noqa: B902 (the run record says what went wrong)
+            record['analysis_error'] = f'{type(error).__name__}: {error}'
+    code = {'completed': EXIT_OK, 'time limit': EXIT_OK,
+            'interrupted': EXIT_INTERRUPTED}.get(status, EXIT_FAILED)
+    record['exit_code'] = code
+    write_record(output, record)
+    summary = f'{experiment.name}: {status}'
+    if message:
+        summary += f': {message}'
+    log(summary + f' ({wall_time:.1f} s wall, {sim_time:.1f} s simulated)')
+    log(f'  bag:     {bag if record.get("bag") == bag else record.get("bag")}')
+    if os.path.isdir(os.path.join(output, 'figures')):
+        log(f'  figures: {os.path.join(output, "figures")}')
+    if os.path.exists(os.path.join(output, 'metrics.json')):
+        log(f'  metrics: {os.path.join(output, "metrics.json")}')
+    return code
+
+
+def write_record(output, record):
+    """Write ``run.json`` atomically."""
+    path = os.path.join(output, 'run.json')
+    with open(path + '.tmp', 'w') as handle:
+        json.dump(record, handle, indent=2)
+    os.replace(path + '.tmp', path)
+
+
+class ProgressDisplay:
+    """A progress bar on a terminal (tqdm), else a line every 10 s of wall time."""
+
+    def __init__(self, name, show, log):
+        self.name = name
+        self.log = log
+        self.bar = None
+        self.last_print = time.monotonic()
+        if show:
+            from tqdm import tqdm
+            self.bar = tqdm(total=100, unit='%', bar_format='{l_bar}{bar}| {postfix}',
+                            desc=name, file=sys.stderr)
+
+    @staticmethod
+    def line(name, sim_time, fraction, energy):
+        energy = '-' if energy is None else f'{energy:8.4f} J'
+        return (f'{name}: t {sim_time:6.1f} s  leader {100.0 * fraction:5.1f} %  '
+                f'potential energy {energy}')
+
+    def show(self, sim_time, fraction, energy):
+        text = self.line(self.name, sim_time, fraction, energy)
+        if self.bar is not None:
+            self.bar.n = round(100.0 * fraction, 1)
+            self.bar.set_postfix_str(text.split(': ', 1)[1])
+        elif time.monotonic() - self.last_print >= 10.0:
+            self.log(text)
+            self.last_print = time.monotonic()
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _plain(value):
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
