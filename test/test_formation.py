@@ -150,3 +150,21 @@ def test_missing_and_malformed_files(tmp_path):
     path.write_text('leader: leader\npositions: {f1: [1, 2]\n')
     with pytest.raises(ValueError, match=r'broken.yaml: malformed YAML \(line \d+\)'):
         load_formation(str(path))
+
+
+def test_an_edge_constant_is_named_either_way_round():
+    from cfc_core.formation import other_order
+    wedge = preset('wedge3')
+    assert other_order('formation.f1-leader.k') == 'formation.leader-f1.k'
+    assert other_order('formation.leader-f1.c') == 'formation.f1-leader.c'
+    for name in ('formation.f1-leader.k_t', 'controller.force_gain', 'formation.f1.k',
+                 'formation.a-b-c.k'):
+        assert other_order(name) is None, name  # a torsional spring has a direction
+    one = wedge.with_constants({'formation.f1-leader.k': 3.0, 'formation.leader-f2.c': 0.5})
+    other = wedge.with_constants({'formation.leader-f1.k': 3.0, 'formation.f2-leader.c': 0.5})
+    assert one == other != wedge
+    edge = {frozenset((e.a, e.b)): e for e in one.edges}
+    assert edge[frozenset(('f1', 'leader'))].spring_constant == 3.0
+    assert edge[frozenset(('f2', 'leader'))].damping == 0.5
+    with pytest.raises(ValueError, match='formation.leader-f1.k_t: not a constant'):
+        wedge.with_constants({'formation.leader-f1.k_t': 1.0})

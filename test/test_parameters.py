@@ -118,7 +118,8 @@ def live_run(tmp_path_factory):
                                'formation.f1-leader.k', '1e6'],
                               capture_output=True, text=True, timeout=120)
         calls['bad k'] = (done.returncode, done.stdout, done.stderr)
-        calls['k'] = param('set', '/*', 'formation.f1-leader.k', '5')
+        # The edge named the other way round from its file's order: the same constant.
+        calls['k'] = param('set', '/*', 'formation.leader-f1.k', '5')
         calls['bad gains'] = [param('set', '/f1/follower', 'controller.force_gain', value)
                               for value in ('500', 'nan', 'fast')]
         calls['get'] = param('get', '/f1/follower', 'controller.force_gain')
@@ -213,7 +214,7 @@ def test_a_spring_constant_raised_mid_run_shows_in_the_energy(live_run):
     assert code == 0, err
     holders = sorted(line.split(':')[0] for line in out.splitlines())
     assert holders == ['/f1/follower', '/f2/follower', '/formation_monitor']
-    assert all(line.endswith('1.0 -> 5.0') for line in out.splitlines())
+    assert all(line.endswith(': formation.f1-leader.k: 1.0 -> 5.0') for line in out.splitlines())
     bag = run / 'bag'
     events = {event.node: event.stamp.sec * 10**9 + event.stamp.nanosec
               for event in parameter_events(bag)

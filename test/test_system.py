@@ -84,19 +84,27 @@ def alive(pid):
 
 
 def assert_diagnostics(bag, duration):
-    """Every node reported its health on /diagnostics about once a second (REP-107)."""
-    reports = {}
+    """
+    Every node reported its health on /diagnostics once a second (REP-107), all the run.
+
+    ``duration`` [s] is how long the run drove; each node reports from its start to its
+    stop, which the orchestrator gives in order (the leader first, the recorder last).
+    """
+    reports, times = {}, {}
     with AnyReader([bag]) as reader:
         wanted = [c for c in reader.connections if c.topic == '/diagnostics']
         assert wanted and wanted[0].msgtype == 'diagnostic_msgs/msg/DiagnosticArray'
-        for connection, _, raw in reader.messages(connections=wanted):
+        for connection, received, raw in reader.messages(connections=wanted):
             for status in reader.deserialize(raw, connection.msgtype).status:
                 reports.setdefault(status.name, []).append(status)
+                times.setdefault(status.name, []).append(received * 1e-9)
     nodes = {'/leader/vehicle_sim', '/f1/vehicle_sim', '/f2/vehicle_sim', '/f1/follower',
              '/f2/follower', '/leader/leader', '/formation_monitor', '/cfc_recorder'}
     assert set(reports) == nodes
     for name, statuses in reports.items():
-        assert len(statuses) >= duration - 5, name  # 1 Hz of wall time, a run of duration
+        span = times[name][-1] - times[name][0]
+        assert span >= duration - 2.0, (name, span)  # through the whole run
+        assert len(statuses) >= span - 2.0, (name, len(statuses), span)  # at 1 Hz
         assert statuses[0].hardware_id == name.split('/')[1] if name.count('/') == 2 \
             else statuses[0].hardware_id == ''
         keys = {value.key for value in statuses[-1].values}
@@ -151,7 +159,7 @@ def test_three_robot_wedge_straight_line_recorded_run(straight_run):
         assert 2.0 * math.atan2(pose.orientation.z, pose.orientation.w) == pytest.approx(
             yaw, abs=1e-9)
         assert (twist.linear.x, twist.angular.z) == (0.0, 0.0), name
-    assert_diagnostics(run / 'bag', metrics['duration'])
+    assert_diagnostics(run / 'bag', record['simulated_time'])
     # The monitor answers leader states, each at its stamp: all of them on a quiet machine;
     # beside stress-ng it missed 3 % (a state late to it is passed over), not the 90 % a
     # monitor at the diagnostics' 10 Hz would. The other diagnostics at about 10 Hz.
@@ -257,6 +265,20 @@ def test_bad_formation_in_an_experiment_names_the_file(tmp_path):
     code, _, err = call_main(main, 'cfc-run', experiment_file(tmp_path, formation=str(broken)))
     assert code == 2
     assert err.strip() == (f'cfc-run: {broken}: edges[1].k must be >= 0, not -1')
+    assert not (tmp_path / 'run').exists()
+
+
+@pytest.mark.parametrize('engine', ['direct', 'ros'])
+def test_a_vehicle_value_outside_its_range_is_refused_by_both_engines(tmp_path, engine):
+    # mass 2e5 kg: beyond the [1e-3, 1e5] its node parameter declares, which the node
+    # would refuse at start-up; refused before anything is written instead.
+    vehicle = tmp_path / 'heavy.yaml'
+    vehicle.write_text(open(os.path.join(CONFIG, 'vehicle.yaml')).read()
+                       .replace('mass: 75.0', 'mass: 200000.0', 1))
+    code, _, err = call_main(main, 'cfc-run', experiment_file(tmp_path, vehicle=str(vehicle)),
+                             '--engine', engine)
+    assert (code, err) == (2, f'cfc-run: {vehicle}: mass must be in [0.001, 100000], '
+                              f'not 200000.0\n')
     assert not (tmp_path / 'run').exists()
 
 

@@ -194,15 +194,18 @@ def test_at_rest_with_zero_input_nothing_moves():
 
 
 @pytest.mark.parametrize('field, value, message', [
-    ('mass', 0.0, 'mass must be > 0'),
-    ('mass', -1.0, 'mass must be > 0'),
-    ('wheelbase', 0.0, 'wheelbase must be > 0'),
-    ('max_throttle_force', 0.0, 'max_throttle_force must be > 0'),
-    ('max_speed', -5.0, 'max_speed must be > 0'),
+    # One message form, from the range each field declares (its ROS parameter's range).
+    ('mass', 0.0, r'^mass must be in \[0.001, 100000\], not 0.0$'),
+    ('mass', -1.0, r'^mass must be in \[0.001, 100000\], not -1.0$'),
+    ('mass', 2e5, r'^mass must be in \[0.001, 100000\], not 200000.0$'),
+    ('wheelbase', 0.0, r'^wheelbase must be in \[0.001, 100\], not 0.0$'),
+    ('max_throttle_force', 0.0, r'^max_throttle_force must be in \[1e-06, 1e\+06\], not 0.0$'),
+    ('max_speed', -5.0, r'^max_speed must be in \[1e-06, 100\], not -5.0$'),
     ('max_steering_angle', math.pi / 2, 'max_steering_angle must be below pi/2'),
     ('max_steering_angle', 2.0, 'max_steering_angle must be below pi/2'),
-    ('max_steering_rate', 0.0, 'max_steering_rate must be > 0'),
-    ('friction_coefficient', -0.1, 'friction_coefficient must be >= 0'),
+    ('max_steering_rate', 0.0, r'^max_steering_rate must be in \[1e-06, 100\], not 0.0$'),
+    ('friction_coefficient', -0.1, r'^friction_coefficient must be in \[0, 100\], not -0.1$'),
+    ('yaw_inertia', 1e8, r'^yaw_inertia must be in \[0, 1e\+07\], not 100000000.0$'),
     ('mass', math.nan, 'mass must be finite'),
     ('wheelbase', math.inf, 'wheelbase must be finite'),
     ('mass', '75', 'mass must be a number'),

@@ -28,6 +28,7 @@ import os
 import sys
 import time
 
+from cfc_core.formation import other_order
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
 import yaml
@@ -250,19 +251,24 @@ def _command(client, args, label):
         for name, value in zip(names, client.get(names)):
             print(f'{label}{name}: {_format(value_of(value))}')
         return 0
-    if label and args.name not in client.names():
-        return 'absent'
-    current = client.get([args.name])[0]
+    name = args.name
+    if label or other_order(name):
+        names = client.names()
+        if name not in names and other_order(name) in names:
+            name = other_order(name)  # an edge's constant, named the other way round
+        elif label and name not in names:
+            return 'absent'
+    current = client.get([name])[0]
     if args.command == 'get':
-        print(f'{label}{args.name}: {_format(value_of(current))}')
+        print(f'{label}{name}: {_format(value_of(current))}')
         return 0
-    successful, reason = client.assign(args.name, parameter_value(args.value, current))
+    successful, reason = client.assign(name, parameter_value(args.value, current))
     if not successful:
         print(f'cfc-param: {client.target} refused {args.name} = {args.value}: {reason}',
               file=sys.stderr)
         return 1
-    now = client.get([args.name])[0]
-    print(f'{label}{args.name}: {_format(value_of(current))} -> {_format(value_of(now))}')
+    now = client.get([name])[0]
+    print(f'{label}{name}: {_format(value_of(current))} -> {_format(value_of(now))}')
     return 0
 
 

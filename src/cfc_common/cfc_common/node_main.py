@@ -4,11 +4,9 @@ The one ``main()`` of every cfc node: start-up errors, spinning and shutdown.
 Every package's console script calls `run_node`, so the choice of executor and the
 signal handling live here once. The executor is rclpy's EventsExecutor, driven by a
 loop of ``spin_once``: in these wheels its ``spin()`` keeps a core busy and ignores
-SIGINT and SIGTERM, while the ``spin_once`` loop idles and turns both into exceptions
-(shared/ENVIRONMENT.md). It costs about half of what the SingleThreadedExecutor does
-per 100 Hz node: with it on every node, the recorder of a 5-robot run (still on the
-SingleThreadedExecutor, see scripts/cfc_bringup/record_main.py) received 100 % of the
-messages, against 91-99 % when every node ran the SingleThreadedExecutor.
+SIGINT and SIGTERM, while the ``spin_once`` loop idles and turns both into exceptions.
+Of the ways of spinning measured (``scripts/benchmark-executors``, docs/PERFORMANCE.md)
+it costs the least CPU per node and keeps the full rate with the most processes.
 
 Bad start-up input (a parameter out of range, an unreadable parameter file, an invalid
 configuration) prints one line naming the node and exits with 2; SIGINT and SIGTERM shut

@@ -210,8 +210,10 @@ class FollowerCore:
         self.last_control_time = t
         brake = -self.vehicle.max_throttle_force
         if stale:
-            return FollowerStep(int(t_ns), brake, 0.0, None, 0.0, 0.0, self.dropped_poses,
-                                stale, before, False, False)
+            return FollowerStep(t_ns=int(t_ns), throttle_force=brake, steering_angle=0.0,
+                                forces=None, desired_speed=0.0, desired_heading=0.0,
+                                dropped_poses=self.dropped_poses, stale=stale,
+                                stale_before=before, non_finite=False, diagnostics=False)
 
         if now_ns is None:  # gated: the states of this very instant
             states = {name: track.at(t) for name, track in self.tracks.items()}
@@ -236,9 +238,13 @@ class FollowerCore:
                   output.desired_heading, *forces.resultant)
         if not all(math.isfinite(value) for value in values):
             self.controller.reset()
-            return FollowerStep(int(t_ns), brake, 0.0, None, 0.0, 0.0, self.dropped_poses,
-                                stale, before, True, False)
-        return FollowerStep(int(t_ns), float(output.throttle_force),
-                            float(output.steering_angle), forces,
-                            float(output.desired_speed), float(output.desired_heading),
-                            self.dropped_poses, stale, before, False, self.pacer.due(t_ns))
+            return FollowerStep(t_ns=int(t_ns), throttle_force=brake, steering_angle=0.0,
+                                forces=None, desired_speed=0.0, desired_heading=0.0,
+                                dropped_poses=self.dropped_poses, stale=stale,
+                                stale_before=before, non_finite=True, diagnostics=False)
+        return FollowerStep(t_ns=int(t_ns), throttle_force=float(output.throttle_force),
+                            steering_angle=float(output.steering_angle), forces=forces,
+                            desired_speed=float(output.desired_speed),
+                            desired_heading=float(output.desired_heading),
+                            dropped_poses=self.dropped_poses, stale=stale, stale_before=before,
+                            non_finite=False, diagnostics=self.pacer.due(t_ns))

@@ -212,7 +212,8 @@ class Formation:
             pair, _, kind = body.rpartition('.')
             value = check_constant(value, name)
             for index, edge in enumerate(edges):
-                if pair == f'{edge.a}-{edge.b}' and kind in ('k', 'c'):
+                # an edge's constants either way round: f1-leader or leader-f1
+                if pair in (f'{edge.a}-{edge.b}', f'{edge.b}-{edge.a}') and kind in ('k', 'c'):
                     edges[index] = replace(edge, **{
                         'spring_constant' if kind == 'k' else 'damping': value})
                     break
@@ -234,6 +235,24 @@ class Formation:
         cos_yaw, sin_yaw = math.cos(leader_yaw), math.sin(leader_yaw)
         return {name: (leader_x + cos_yaw * x - sin_yaw * y, leader_y + sin_yaw * x + cos_yaw * y)
                 for name, (x, y) in self.positions.items()}
+
+
+def other_order(name):
+    """
+    Return an edge constant's name with the edge's two vehicles the other way round.
+
+    ``formation.leader-f1.k`` for ``formation.f1-leader.k``; None for a name that is not
+    an edge's ``k`` or ``c`` (a torsional spring's ``k_t`` has a direction: follower,
+    then reference). A node declares each constant in the order of its formation file;
+    the tools take either.
+    """
+    if not name.startswith(CONSTANT_PREFIX):
+        return None
+    pair, dot, kind = name[len(CONSTANT_PREFIX):].rpartition('.')
+    a, dash, b = pair.partition('-')
+    if not (dot and dash and a and b) or '-' in b or kind not in ('k', 'c'):
+        return None
+    return f'{CONSTANT_PREFIX}{b}-{a}.{kind}'
 
 
 def _number(value, where, minimum=0.0, strict=False, maximum=math.inf):

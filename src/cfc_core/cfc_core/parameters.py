@@ -117,18 +117,14 @@ class VehicleParameters:
                 raise ValueError(f'{spec.name} must be a number, not {value!r}')
             if not math.isfinite(value):
                 raise ValueError(f'{spec.name} must be finite, not {value!r}')
-        for name in ('mass', 'wheelbase', 'max_throttle_force', 'max_speed',
-                     'max_steering_angle', 'max_steering_rate'):
-            if getattr(self, name) <= 0.0:
-                raise ValueError(f'{name} must be > 0, not {getattr(self, name)!r}')
-        for name in ('friction_coefficient', 'body_width', 'body_overhang', 'yaw_inertia'):
-            if getattr(self, name) < 0.0:
-                raise ValueError(f'{name} must be >= 0, not {getattr(self, name)!r}')
         if self.max_steering_angle >= math.pi / 2:
             raise ValueError(
                 f'max_steering_angle must be below pi/2 (90 deg), where the model is '
                 f'singular, not {self.max_steering_angle!r} '
                 f'({math.degrees(self.max_steering_angle):.1f} deg)')
+        # The one range of each field, the one its ROS parameter descriptor carries: what
+        # a node would refuse is refused here, before a run starts, by both engines.
+        check_ranges(self)
 
     @cached_property  # read four times per integration step
     def izz(self):
