@@ -267,3 +267,39 @@ def test_without_diagnostics_only_states_commands_energy_and_clock_are_recorded(
     # The analysis still finds the leader (its progress topic, with no message) and
     # its start (its measured speed).
     assert metrics['leader'] == 'leader' and metrics['vehicles'] == ['leader', 'f1', 'f2']
+
+
+@pytest.mark.system
+def test_a_run_folder_stands_alone_once_its_files_are_edited_or_left_behind(tmp_path,
+                                                                            reference):
+    from cfc_analysis.analysis import run_formation
+    from cfc_bringup.bag_main import main as bag_main
+    from cfc_core.formation import load_formation
+    import shutil
+
+    formation = tmp_path / 'mine.yaml'
+    formation.write_text(open(os.path.join(CONFIG, 'formations', 'wedge3.yaml')).read())
+    used = load_formation(str(formation))
+    path = experiment_file(tmp_path, formation=str(formation), engine='direct', time_limit=3)
+    code, _, err = call_main(main, 'cfc-run', path, '--no-progress')
+    assert code == 0, err
+    # The formation file edited, the run folder copied to "another machine" and the
+    # source files gone: every later reading takes what the run used from the run folder.
+    formation.write_text(formation.read_text().replace('k: 1.0', 'k: 7.0'))
+    assert load_formation(str(formation)) != used
+    copy = tmp_path / 'elsewhere' / 'run'
+    shutil.copytree(tmp_path / 'run', copy)
+    formation.unlink()
+    shutil.rmtree(tmp_path / 'config')
+    assert run_formation(str(copy / 'bag')) == used
+    code, out, err = call_main(bag_main, 'cfc-bag', 'metrics', str(copy / 'bag'))
+    assert code == 0, err
+    recorded = json.loads((tmp_path / 'run' / 'metrics.json').read_text())
+    recorded.pop('status')
+    assert json.loads(out) == json.loads(json.dumps(recorded))
+    # The reference run's change: the formation it changed to is in its record too.
+    config = yaml.safe_load((reference[1] / 'config.yaml').read_text())
+    (change,) = config['changes']
+    assert change['formation_document']['name'] == 'vee3'
+    assert config['trajectory_document'] == yaml.safe_load(
+        open(os.path.join(CONFIG, 'trajectories', 'straight.yaml')))

@@ -25,7 +25,7 @@ from cfc_common.conversions import obstacles_of, quaternion_to_yaw, stamp_to_sec
 from cfc_common.topics import ENERGY_TOPIC, OBSTACLES_TOPIC, TRANSITION_TOPIC
 from cfc_core.body import body_corners, clearance
 from cfc_core.energy import orientation_error
-from cfc_core.formation import Formation, load_formation
+from cfc_core.formation import build_formation, Formation
 from cfc_core.obstacles import body_clearance, obstacles_document
 from cfc_core.parameters import VehicleParameters
 from mcap.exceptions import McapError
@@ -472,16 +472,18 @@ ORIENTATION_RATE = 10.0
 
 def run_formation(bag_folder):
     """
-    Return the Formation a recorded run used, from its run folder, or None.
+    Return the Formation a recorded run started with, from its run folder, or None.
 
-    The run folder (the bag's parent) holds ``config.yaml`` with the formation file's
-    path; None when there is no such file or it cannot be read (a bag copied alone).
+    The run folder (the bag's parent) holds ``config.yaml`` with the formation document
+    as its file held it when the run started (``formation_document``): never the file
+    itself, which may have been edited since or not be on this machine. None when there
+    is no such record (a bag copied alone, a run recorded before the record held it).
     """
     config = Path(bag_folder).resolve().parent / 'config.yaml'
     try:
         with open(config) as handle:
-            formation_file = yaml.safe_load(handle)['formation_file']
-        return load_formation(formation_file)
+            document = yaml.safe_load(handle)['formation_document']
+        return build_formation(document, source=f'{config}: formation_document')
     except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
         return None
 

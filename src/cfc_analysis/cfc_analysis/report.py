@@ -4,13 +4,13 @@ The report of a matrix folder (`cfc_bringup.matrix`): ``report.md`` and ``figure
     python -m cfc_analysis.report MATRIX_FOLDER [--safety-margin M]
 
 Everything is computed from the run folders' bags (`analysis.read_run`), with the
-formation of each run's experiment file and the vehicle parameters of its
-``config.yaml``; ``matrix.json`` says only which run is which and how it ended. The
-figures are drawn by `plots`, the code ``scripts/cfc-bag plot`` and ``scripts/cfc-bag
-compare`` run on any bag. The seed's claims are checked from the same data
-(`claims.check_claims`) and stated as PASS, FAIL, INCONCLUSIVE, INCOMPLETE or NOT
-CHECKED with their numbers. A missing or unreadable bag still gets a report: the claims
-that need the run are INCOMPLETE and name it.
+formation and the vehicle parameters each run's ``config.yaml`` records (the run
+folder stands alone: the source files are never read again); ``matrix.json`` says only
+which run is which and how it ended. The figures are drawn by `plots`, the code
+``scripts/cfc-bag plot`` and ``scripts/cfc-bag compare`` run on any bag. The seed's
+claims are checked from the same data (`claims.check_claims`) and stated as PASS, FAIL,
+INCONCLUSIVE, INCOMPLETE or NOT CHECKED with their numbers. A missing or unreadable
+bag still gets a report: the claims that need the run are INCOMPLETE and name it.
 """
 
 import argparse
@@ -21,9 +21,7 @@ import math
 import os
 import sys
 
-from cfc_core.formation import load_formation
 from cfc_core.parameters import VehicleParameters
-import yaml
 
 from .analysis import claim_metrics, read_run, run_formation, run_vehicle
 from .claims import check_claims, degrees_text, number_text, RunResult, SAFETY_MARGIN
@@ -85,7 +83,7 @@ def load_results(folder, jobs=None):
 def _load_run(folder, entry):
     result = RunResult(entry)
     bag = os.path.join(folder, entry['folder'], 'bag')
-    result.formation = _experiment_formation(folder, entry) or run_formation(bag)
+    result.formation = run_formation(bag)
     if not os.path.isfile(os.path.join(bag, 'metadata.yaml')):
         result.error = f'no complete bag: {os.path.relpath(bag, folder)}'
         return result
@@ -97,14 +95,6 @@ def _load_run(folder, entry):
         result.error = (f'bag unreadable: {os.path.relpath(bag, folder)} '
                         f'({type(error).__name__}: {error})')
     return result
-
-
-def _experiment_formation(folder, entry):
-    try:
-        with open(os.path.join(folder, entry['experiment'])) as handle:
-            return load_formation(yaml.safe_load(handle)['formation'])
-    except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
-        return None
 
 
 def _ok(results):
@@ -386,8 +376,8 @@ def render(record, results, claims, figures, animations=()):
                   'change). Only the claims that make sense for a few seconds are '
                   'checked; the others need the full matrix (`scripts/cfc-matrix`).', '']
     lines += ["Every number and figure below comes from the runs' bags (`runs/<run>/bag`), "
-              "each run's experiment file giving its formation and its `config.yaml` its "
-              'vehicle parameters; the figures are drawn by the code of `scripts/cfc-bag '
+              "each run's `config.yaml` giving the formation and the vehicle parameters it "
+              'used; the figures are drawn by the code of `scripts/cfc-bag '
               'plot` and `scripts/cfc-bag compare`, and the command under each figure '
               "redraws it. Run it from this folder with the repository's `scripts/` on the "
               'path.', '',

@@ -61,7 +61,7 @@ import time
 
 from cfc_core.controller import ControllerGains
 from cfc_core.diagnostics import check_rate, DEFAULT_DIAGNOSTICS_RATE, DEFAULT_TF_RATE
-from cfc_core.formation import formation_file, load_formation, load_formation_text
+from cfc_core.formation import build_formation, formation_file, load_formation_text
 from cfc_core.formation_change import check_morph
 from cfc_core.obstacles import (build_obstacles, check_course, load_obstacles,
                                 obstacles_document)
@@ -70,6 +70,7 @@ from cfc_core.path import load_path
 from cfc_core.speed_control import SpeedLoopGains
 from cfc_core.tracking import SpeedLimits
 from cfc_core.yaml_io import check_keys, load_yaml
+import yaml
 
 _KEYS = {'name', 'description', 'formation', 'trajectory', 'vehicle', 'damping',
          'cruise_speed', 'time_limit', 'initial_errors', 'output',
@@ -111,14 +112,26 @@ class Experiment:
     vehicle: object = field(repr=False, compare=False)
     obstacles: tuple = ()  # cfc_core.obstacles.Obstacle
     changes: tuple = ()  # Change, in time order
+    # the formation and trajectory files as read, for the run folder to stand alone
+    formation_document: dict = field(default=None, repr=False, compare=False)
+    trajectory_document: dict = field(default=None, repr=False, compare=False)
 
     def resolved(self):
-        """Return the configuration as written to the run folder (plain values)."""
+        """
+        Return the configuration as written to the run folder (plain values).
+
+        It holds what the run used in full, not only where it came from: the formation
+        and trajectory documents as their files held them (``formation_document``,
+        ``trajectory_document``), each change's formation, the obstacles and the vehicle's
+        values. Later readings (`cfc_analysis.analysis.run_formation`) take them from
+        here, never from the files, which may have been edited or be on another machine.
+        """
         values = asdict(self)
         for key in ('formation', 'path', 'vehicle'):
             values.pop(key)
         values.update(obstacles_document(self.obstacles))
-        values['changes'] = [change.resolved() for change in self.changes]
+        values['changes'] = [dict(change.resolved(), formation_document=yaml.safe_load(
+            change.text)) for change in self.changes]
         values['controller'] = asdict(self.controller)
         values['speed_loop'] = asdict(self.speed_loop)
         values['vehicle_parameters'] = self.vehicle.as_dict()
@@ -303,9 +316,11 @@ def load_experiment(path, top=None):
     vehicle_file = resolve('vehicle', 'vehicle.yaml')
     vehicle = load_vehicle_parameters(vehicle_file)
     formation_file = resolve('formation')
-    formation = load_formation(formation_file)
+    formation_document = load_yaml(formation_file)
+    formation = build_formation(formation_document, source=formation_file)
     trajectory_file = resolve('trajectory')
     trajectory = load_path(trajectory_file, vehicle.min_turning_radius)
+    trajectory_document = load_yaml(trajectory_file)
     damping = document.get('damping', True)
     if not isinstance(damping, bool):
         raise ValueError(f'{path}: damping must be true or false, not {damping!r}')
@@ -375,7 +390,8 @@ def load_experiment(path, top=None):
         discovery=_choice(document, 'discovery', DISCOVERY, path) if 'discovery' in document
         else None,
         formation=formation, path=trajectory, vehicle=vehicle, obstacles=obstacles,
-        changes=changes)
+        changes=changes, formation_document=formation_document,
+        trajectory_document=trajectory_document)
     try:
         check_course(obstacles, trajectory, experiment.initial_poses(), vehicle)
     except ValueError as error:
