@@ -47,9 +47,8 @@ from nav_msgs.msg import Odometry, Path
 from rosgraph_msgs.msg import Clock
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
-import yaml
 
-from .run_folder import EXIT_FAILED, finish_run, ProgressDisplay, write_record
+from .run_folder import EXIT_FAILED, finish_run, ProgressDisplay, write_config, write_record
 
 # The bag is flushed at least this often [s, wall], as the recorder does: a killed run
 # loses at most that much.
@@ -178,10 +177,7 @@ class DirectRun:
                     for sig in (signal.SIGINT, signal.SIGTERM)}
         experiment, engine = self.experiment, self.engine
         try:
-            with open(os.path.join(self.output, 'config.yaml'), 'w') as handle:
-                resolved = experiment.resolved()
-                resolved.update(output=self.output, time_limit=self.time_limit)
-                yaml.safe_dump(resolved, handle, sort_keys=False)
+            write_config(self.output, experiment, time_limit=self.time_limit)
             write_record(self.output, {'experiment': experiment.name, 'status': 'running',
                                        'engine': 'direct', 'pid': os.getpid()})
             writer = BagWriter(os.path.join(self.output, 'bag'), flush_period=FLUSH_PERIOD,

@@ -70,6 +70,7 @@ import yaml
 from . import experiment as experiment_schema
 from .experiment import ENGINES, load_experiment, seeded_errors
 from .paths import project_root
+from .run_folder import write_json
 
 TOP = project_root()
 CONFIG = os.path.join(TOP, 'config')
@@ -577,9 +578,7 @@ def write_record(folder, jobs, settings, wall_time=None):
     if wall_time is not None:
         record['wall_time'] = round(wall_time, 1)
     path = os.path.join(folder, 'matrix.json')
-    with open(path + '.tmp', 'w') as handle:
-        json.dump(record, handle, indent=2)
-    os.replace(path + '.tmp', path)
+    write_json(path, record)
     return path
 
 

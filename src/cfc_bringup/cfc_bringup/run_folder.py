@@ -14,6 +14,7 @@ import time
 
 from cfc_analysis.analysis import compute_metrics, read_run
 from cfc_analysis.plots import plot_run
+import yaml
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -34,6 +35,14 @@ def prepare_output(folder, overwrite):
                              f'(use --overwrite to replace it)')
         shutil.rmtree(folder)
     os.makedirs(os.path.join(folder, 'logs'), exist_ok=True)
+
+
+def write_config(output, experiment, **extra):
+    """Write ``config.yaml``: the experiment as the run used it, in full, and ``extra``."""
+    resolved = experiment.resolved()
+    resolved.update(output=output, **extra)
+    with open(os.path.join(output, 'config.yaml'), 'w') as handle:
+        yaml.safe_dump(resolved, handle, sort_keys=False)
 
 
 def finish_run(output, experiment, status, message, record, wall_time, sim_time, log):
@@ -79,8 +88,12 @@ def finish_run(output, experiment, status, message, record, wall_time, sim_time,
 
 
 def write_record(output, record):
-    """Write ``run.json`` atomically."""
-    path = os.path.join(output, 'run.json')
+    """Write ``run.json`` atomically (as `cfc_bringup.matrix` writes ``matrix.json``)."""
+    write_json(os.path.join(output, 'run.json'), record)
+
+
+def write_json(path, record):
+    """Write a JSON record atomically: a reader sees the old file or the new one, whole."""
     with open(path + '.tmp', 'w') as handle:
         json.dump(record, handle, indent=2)
     os.replace(path + '.tmp', path)

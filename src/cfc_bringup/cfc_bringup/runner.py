@@ -55,7 +55,7 @@ from .domain import claim_domain
 from .nodes import (discovery_environment, experiment_nodes, node_name as _node_name,
                     RECORDER_NODE, select_nodes)
 from .processes import executable, NodeProcess, stop_all
-from .run_folder import finish_run, ProgressDisplay, write_record
+from .run_folder import finish_run, ProgressDisplay, write_config, write_record
 from .shm import files_of, remove_unused
 
 READY_TIMEOUT = 60.0
@@ -608,11 +608,8 @@ class Run:
         message = None
         try:
             self._plan()
-            with open(os.path.join(self.output, 'config.yaml'), 'w') as handle:
-                resolved = self.experiment.resolved()
-                resolved.update(output=self.output, domain_id=self.domain.domain_id,
-                                time_limit=self.time_limit)
-                yaml.safe_dump(resolved, handle, sort_keys=False)
+            write_config(self.output, self.experiment, domain_id=self.domain.domain_id,
+                         time_limit=self.time_limit)
             self.log(f'{self.experiment.name}: {len(self.experiment.formation.vehicles)} '
                      f'vehicles on ROS domain {self.domain.domain_id}, '
                      f'{self.discovery_text}; run folder {self.output}')
