@@ -102,9 +102,11 @@ def assert_diagnostics(bag, duration):
              '/f2/follower', '/leader/leader', '/formation_monitor', '/cfc_recorder'}
     assert set(reports) == nodes
     for name, statuses in reports.items():
+        # Through the run (a node's first report may come late on a busy machine: seen
+        # 3 s beside stress-ng), at 1 Hz of wall time (its timer slips under load).
         span = times[name][-1] - times[name][0]
-        assert span >= duration - 2.0, (name, span)  # through the whole run
-        assert len(statuses) >= span - 2.0, (name, len(statuses), span)  # at 1 Hz
+        assert span >= duration - 5.0, (name, span)
+        assert len(statuses) >= 0.9 * span, (name, len(statuses), span)
         assert statuses[0].hardware_id == name.split('/')[1] if name.count('/') == 2 \
             else statuses[0].hardware_id == ''
         keys = {value.key for value in statuses[-1].values}
