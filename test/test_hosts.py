@@ -24,6 +24,7 @@ from helpers.cli import call_main
 import pytest
 from test_direct import assert_identical
 from test_system import experiment_file, RUN, stop_run
+import yaml
 
 SIDE_A = ['/cfc_recorder', '/leader/*', '/f1/*', '/formation_monitor', '/lockstep_clock']
 SIDE_B = ['/f2/*']
@@ -168,3 +169,37 @@ def test_a_host_whose_peers_stop_mid_run_fails_with_the_reason(two_hosts, tmp_pa
     # Its own nodes were stopped as at any end: cleanly, by SIGINT.
     assert {name: node['stopped'] for name, node in record['nodes'].items()} == {
         'f2.vehicle_sim': 'SIGINT (0)', 'f2.follower': 'SIGINT (0)'}
+
+
+def test_each_node_gets_its_parameters_as_a_ros_2_parameter_file(tmp_path, ros_domain):
+    # The plan alone (no process started): every node's command line names the
+    # experiment's vehicle file and then its own file in the run folder, in the form
+    # ros2 run and launch files take; the values are the experiment's.
+    from cfc_bringup.runner import Run
+    path = experiment_file(tmp_path, clock='lockstep', cruise_speed=2.0,
+                           controller={'force_gain': 0.9})
+    experiment = load_experiment(path)
+    run = Run(experiment, str(tmp_path / 'run'))
+    run.domain = ros_domain  # as execute() claims one
+    os.makedirs(tmp_path / 'run' / 'logs')
+    run._plan()
+    commands = {process.name: process.argv for process in run.processes}
+    params = tmp_path / 'run' / 'params'
+    assert sorted(os.listdir(params)) == sorted(
+        f'{name.strip("/").replace("/", ".")}.yaml' for name in experiment_nodes(experiment))
+    follower = commands['f1.follower']
+    assert follower[1:] == ['--ros-args', '-r', '__ns:=/f1', '--params-file',
+                            experiment.vehicle_file, '--params-file',
+                            str(params / 'f1.follower.yaml')]
+    values = yaml.safe_load((params / 'f1.follower.yaml').read_text())
+    assert list(values) == ['/f1/follower']
+    values = values['/f1/follower']['ros__parameters']
+    assert values['controller.force_gain'] == 0.9 and values['lockstep'] is True
+    assert values['formation_file'] == experiment.formation_file
+    leader = yaml.safe_load((params / 'leader.leader.yaml').read_text())
+    assert leader['/leader/leader']['ros__parameters']['speed_profile.cruise_speed'] == 2.0
+    clock = yaml.safe_load((params / 'lockstep_clock.yaml').read_text())
+    assert clock == {'/lockstep_clock': {'ros__parameters': {
+        'participants': ['/formation_monitor'], 'lagging': ['/cfc_recorder'],
+        'end_time': 60.0}}}
+    assert experiment.vehicle_file not in commands['lockstep_clock']

@@ -105,20 +105,20 @@ class Spinner:
 
 
 def test_an_idempotent_start_is_sent_again_until_one_is_answered(monkeypatch):
-    from cfc_bringup import runner
-    monkeypatch.setattr(runner, 'CALL_TIMEOUT', 10.0)
+    from cfc_bringup import readiness
+    monkeypatch.setattr(readiness, 'CALL_TIMEOUT', 10.0)
     client = LosingClient(lost=2)
-    answer = runner.Run._call(Spinner(), client, object(), 'the start', resend=0.2)
+    answer = readiness.Readiness._call(Spinner(), client, object(), 'the start', resend=0.2)
     assert answer == 'answer 2' and len(client.calls) == 3
     assert client.removed == client.calls[:2]  # the unanswered ones are given up
 
 
 def test_a_call_that_is_not_idempotent_goes_once_and_fails_after_its_timeout(monkeypatch):
-    from cfc_bringup import runner
-    monkeypatch.setattr(runner, 'CALL_TIMEOUT', 0.5)
+    from cfc_bringup import readiness
+    monkeypatch.setattr(readiness, 'CALL_TIMEOUT', 0.5)
     client = LosingClient(lost=1)
     with pytest.raises(RuntimeError, match='the change did not answer in 0.5 s'):
-        runner.Run._call(Spinner(), client, object(), 'the change')
+        readiness.Readiness._call(Spinner(), client, object(), 'the change')
     assert len(client.calls) == 1
 
 

@@ -1,0 +1,81 @@
+"""
+Scheduled formation changes: handed out before the steps they act on.
+
+A mixin of `cfc_bringup.runner.Run`.
+"""
+
+import time
+
+from cfc_common.status import CHANGES_KEY, DIAGNOSTICS_TOPIC, PERIOD
+from cfc_common.topics import CHANGE_SERVICE, ENERGY_TOPIC, TRANSITION_TOPIC
+from cfc_msgs.srv import ChangeFormation
+from diagnostic_msgs.msg import DiagnosticArray
+
+from .readiness import READY_TIMEOUT
+
+
+class ScheduledChanges:
+    """The experiment's formation changes, sent through ``/formation/change`` (`Run`)."""
+
+    def _schedule_changes(self, offset):
+        """
+        Have the monitor accept every scheduled formation change.
+
+        ``offset`` [s] is the stamp of the leader's start, from which the changes' times
+        count (as the metrics' times do): 0 in lockstep, where the changes go out before
+        the clock starts (so that every follower has them before the steps they act on);
+        in real time the stamps are the clock's, and the changes go out as the leader
+        starts, once the monitor has its state (its first energy: on a busy machine a
+        moment after the start).
+        """
+        for index, change in enumerate(self.experiment.changes, start=1):
+            request = ChangeFormation.Request(formation=change.formation_file,
+                                              transition_time=change.transition,
+                                              start_time=offset + change.at)
+            result = self._call(self.change_client, request, CHANGE_SERVICE)
+            if not result.accepted:
+                raise RuntimeError(f'{CHANGE_SERVICE} refused changes[{index}]: '
+                                   f'{result.message}')
+            self.log(f'{self.experiment.name}: {result.message}')
+
+    def _wait_for_energy(self):
+        """Wait until the monitor has published its first energy (it has every state)."""
+        deadline = time.monotonic() + READY_TIMEOUT
+        while self.energy is None:
+            self._check()
+            if time.monotonic() > deadline:
+                raise RuntimeError(f'no {ENERGY_TOPIC} in {READY_TIMEOUT:g} s after the '
+                                   f'leader started')
+            self._spin(0.05)
+
+    def _wait_for_changes(self):
+        """
+        Wait until every follower holds the scheduled changes (its /diagnostics says so).
+
+        In lockstep a change must be in every follower before the steps it acts on, for
+        the run to give the same result every time (and the direct engine's).
+        """
+        if not self.experiment.changes:
+            return
+        count = str(len(self.experiment.changes))
+        followers = {f'/{name}/follower' for name in self.experiment.formation.followers}
+        holding = set()
+
+        def on_diagnostics(message):
+            for status in message.status:
+                values = {pair.key: pair.value for pair in status.values}
+                if status.name in followers and values.get(CHANGES_KEY) == count:
+                    holding.add(status.name)
+
+        subscription = self.node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                                     on_diagnostics, 10)
+        deadline = time.monotonic() + 3 * PERIOD + 5.0
+        try:
+            while holding != followers:
+                self._check()
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f'{", ".join(sorted(followers - holding))} did not '
+                                       f'take the scheduled changes from {TRANSITION_TOPIC}')
+                self._spin(0.05)
+        finally:
+            self.node.destroy_subscription(subscription)
