@@ -103,15 +103,21 @@ def test_sigkill_of_the_controllers_brakes_their_vehicles_and_names_them(tmp_pat
     bag = tmp_path / 'run' / 'bag'
     for node, dependent in killed.items():
         states = messages(bag, f'/{dependent}/vehicle_state')
-        last_command = stamp_ns(messages(bag, f'/{dependent}/command')[-1][1])
+        received, command = messages(bag, f'/{dependent}/command')[-1]
+        last_command = stamp_ns(command)
         timed_out = [stamp_ns(m) for _, m in states if m.command_timed_out
                      and stamp_ns(m) > last_command]
-        gap = timed_out[0] - last_command
-        print(f'{node} killed: {dependent} braking {gap * 1e-9:.3f} s after its last command')
+        gap, after_receipt = timed_out[0] - last_command, timed_out[0] - received
+        print(f'{node} killed: {dependent} braking {gap * 1e-9:.3f} s after its last '
+              f"command's stamp, {after_receipt * 1e-9:.3f} s after the recorder got it")
         # The vehicle times out a command received over command_timeout (0.2 s) before one
-        # of its 10 ms steps; the command carries the stamp of one of them (the state it
-        # answered), and a step's instant leads the wall clock by under half a step.
-        assert 200_000_000 <= gap <= 500_000_000 and gap % 10_000_000 == 0
+        # of its 10 ms steps. The command carries the stamp of the state it answered, one
+        # of those steps, so never less than 0.2 s before; a busy machine delays the
+        # controller's answer (seen: 0.8 s), so the upper bound is on the command's
+        # receipt (the recorder's, as the vehicle's, give or take scheduling), and a
+        # step's instant leads the wall clock by under half a step.
+        assert gap >= 200_000_000 and gap % 10_000_000 == 0
+        assert after_receipt <= 500_000_000
         assert states[-1][1].speed == 0.0
         assert states[-1][1].command_timed_out
     assert record['removed_shared_memory'], 'the killed participants left no files?'

@@ -75,6 +75,7 @@ class MonitorCore:
         self.tracks = {name: PoseTrack() for name in formation.vehicles}
         self.dropped_poses = 0
         self.path_points = []
+        self.path_known = False  # gated: the first step waits for it (its markers draw it)
         self.pending = None  # [ns] of the leader state whose energy is still to compute
         self.latest_time = 0.0  # [s] the newest leader state's
         self.last_path_marker = None  # [s]
@@ -124,6 +125,7 @@ class MonitorCore:
     def take_path(self, points):
         """Take the leader's path as [(x, y), ...] (for the path marker)."""
         self.path_points = list(points)
+        self.path_known = True
         self.last_path_marker = None
 
     def take_state(self, name, stamp_ns, x, y, yaw, speed):
@@ -143,7 +145,10 @@ class MonitorCore:
         t = seconds(self.pending)
         tracks = self.tracks.values()
         if gated:
-            ready = all(track.known and track.stamp >= t for track in tracks)
+            # Every state of the instant, and the path: the markers of a gated (lockstep)
+            # step are the same in every run only if each run's first one draws it.
+            ready = self.path_known and all(track.known and track.stamp >= t
+                                            for track in tracks)
         else:
             ready = all(track.known for track in tracks)
         if not ready:

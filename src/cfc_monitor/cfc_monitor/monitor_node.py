@@ -34,7 +34,9 @@ and in lockstep), the path marker once a second. With ``lockstep``
 (`cfc_bringup.lockstep_clock`) the energy at a leader state waits until every vehicle's
 state of that instant is in, and the step is then acknowledged: the lockstep clock's one
 acknowledgement per step, since the monitor having every state of the instant means
-every vehicle has done its step.
+every vehicle has done its step. The first step also waits for the leader's path, which
+the markers draw (beside stress-ng the latched path once came after the first steps, and
+every marker of that run differed from the direct engine's).
 
 A message with a non-finite or out-of-range field (an obstacle's radius not finite or
 not > 0, a non-finite position, a path point, a state) is dropped whole and counted per
@@ -170,6 +172,8 @@ class MonitorNode(Node):
             self._dropped_message(topic)
             return
         self.core.take_path(points)
+        if self.acknowledger is not None:
+            self._step()  # a step may have waited for the path (lockstep)
 
     def _on_state(self, name, message):
         self.status.heard()
@@ -179,6 +183,10 @@ class MonitorNode(Node):
                                       f'({self.core.dropped_poses} so far)',
                                       throttle_duration_sec=1.0)
             return
+        self._step()
+
+    def _step(self):
+        """Publish the energy (and markers) of the pending instant once its inputs are in."""
         step = self.core.poll(gated=self.acknowledger is not None)
         if step is None:
             return
