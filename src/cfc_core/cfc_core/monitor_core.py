@@ -75,7 +75,7 @@ class MonitorCore:
         self.tracks = {name: PoseTrack() for name in formation.vehicles}
         self.dropped_poses = 0
         self.path_points = []
-        self.path_known = False  # gated: the first step waits for it (its markers draw it)
+        self.path_known = False  # `poll(wait_for_path=True)` waits for it
         self.pending = None  # [ns] of the leader state whose energy is still to compute
         self.latest_time = 0.0  # [s] the newest leader state's
         self.last_path_marker = None  # [s]
@@ -138,17 +138,23 @@ class MonitorCore:
             self.latest_time = max(self.latest_time, seconds(stamp_ns))
         return True
 
-    def poll(self, gated):
-        """Return the `MonitorStep` of the pending instant once its inputs are in, else None."""
+    def poll(self, gated, wait_for_path=False):
+        """
+        Return the `MonitorStep` of the pending instant once its inputs are in, else None.
+
+        ``gated``: the states of that very instant (lockstep); ``wait_for_path``: and the
+        leader's path (a lockstep node, whose path arrives over DDS in its own time; the
+        direct engine hands it over before the first step, or has none).
+        """
         if self.pending is None:
             return None
         t = seconds(self.pending)
         tracks = self.tracks.values()
         if gated:
-            # Every state of the instant, and the path: the markers of a gated (lockstep)
-            # step are the same in every run only if each run's first one draws it.
-            ready = self.path_known and all(track.known and track.stamp >= t
-                                            for track in tracks)
+            # Every state of the instant (and the path: the markers of a lockstep step are
+            # the same in every run only if each run's first one draws it).
+            ready = (self.path_known or not wait_for_path) and all(
+                track.known and track.stamp >= t for track in tracks)
         else:
             ready = all(track.known for track in tracks)
         if not ready:

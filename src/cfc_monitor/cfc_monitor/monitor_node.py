@@ -187,7 +187,8 @@ class MonitorNode(Node):
 
     def _step(self):
         """Publish the energy (and markers) of the pending instant once its inputs are in."""
-        step = self.core.poll(gated=self.acknowledger is not None)
+        lockstep = self.acknowledger is not None
+        step = self.core.poll(gated=lockstep, wait_for_path=lockstep)
         if step is None:
             return
         self.energy_pub.publish(serialized(energy_message(step, PLAIN)))
