@@ -251,11 +251,11 @@ def _command(client, args, label):
         for name, value in zip(names, client.get(names)):
             print(f'{label}{name}: {_format(value_of(value))}')
         return 0
-    name = args.name
-    if label or other_order(name):
+    name, other = args.name, other_order(args.name)
+    if label or other:
         names = client.names()
-        if name not in names and other_order(name) in names:
-            name = other_order(name)  # an edge's constant, named the other way round
+        if name not in names and other in names:
+            name = other  # an edge's constant, named the other way round
         elif label and name not in names:
             return 'absent'
     current = client.get([name])[0]
