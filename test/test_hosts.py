@@ -16,15 +16,19 @@ import os
 import shutil
 import signal
 import subprocess
+from xml.etree import ElementTree
 
 from cfc_bringup.experiment import load_experiment
-from cfc_bringup.nodes import discovery_environment, experiment_nodes, select_nodes
+from cfc_bringup.nodes import (dds_profile_environment, discovery_environment,
+                               experiment_nodes, select_nodes)
 from cfc_bringup.run_main import main
 from helpers.cli import call_main
 import pytest
 from test_direct import assert_identical
 from test_system import experiment_file, RUN, stop_run
 import yaml
+
+TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 SIDE_A = ['/cfc_recorder', '/leader/*', '/f1/*', '/formation_monitor', '/lockstep_clock']
 SIDE_B = ['/f2/*']
@@ -107,6 +111,29 @@ def test_discovery_is_asked_for_or_taken_from_the_environment(choice, environ, v
                                                               text):
     got, said = discovery_environment(choice, environ)
     assert got == variables and text in said
+
+
+@pytest.mark.parametrize('environ, variables, text', [
+    ({}, {'FASTRTPS_DEFAULT_PROFILES_FILE': os.path.join(TOP, 'config', 'fastdds.xml')},
+     'Fast DDS profile ' + os.path.join(TOP, 'config', 'fastdds.xml')),
+    ({'FASTRTPS_DEFAULT_PROFILES_FILE': '/mine.xml'}, {},
+     'Fast DDS profile /mine.xml (from FASTRTPS_DEFAULT_PROFILES_FILE)'),
+    ({'FASTDDS_DEFAULT_PROFILES_FILE': '/mine.xml'}, {},
+     'Fast DDS profile /mine.xml (from FASTDDS_DEFAULT_PROFILES_FILE)')])
+def test_the_nodes_take_the_projects_dds_profile_unless_one_is_named(environ, variables,
+                                                                     text):
+    assert dds_profile_environment(environ) == (variables, text)
+
+
+def test_the_dds_profile_asks_for_acknowledgements_every_fifth_of_a_second():
+    # The one setting it makes, in the schema Fast DDS 2.x reads (a default writer profile).
+    namespace = {'dds': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+    root = ElementTree.parse(os.path.join(TOP, 'config', 'fastdds.xml')).getroot()
+    writers = root.findall('dds:profiles/dds:data_writer', namespace)
+    assert [writer.get('is_default_profile') for writer in writers] == ['true']
+    period = writers[0].find('dds:times/dds:heartbeatPeriod', namespace)
+    assert (int(period.find('dds:sec', namespace).text),
+            int(period.find('dds:nanosec', namespace).text)) == (0, 200_000_000)
 
 
 @pytest.mark.parametrize('args, message', [

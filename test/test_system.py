@@ -178,6 +178,11 @@ def test_three_robot_wedge_straight_line_recorded_run(straight_run):
     assert sorted(os.listdir(run / 'logs')) == sorted(
         f'{name}.log' for name in record['nodes'])
     assert_clean_logs(run)
+    # Each stopping node's subscribers had acknowledged all it sent: its writers asked
+    # every 0.2 s (the run's Fast DDS profile; with the default 3 s most waited out 2 s).
+    assert f'Fast DDS profile {os.path.join(CONFIG, "fastdds.xml")}' in result.stderr
+    assert not [log.name for log in (run / 'logs').glob('*.log')
+                if 'no acknowledgement within' in log.read_text()]
     with AnyReader([run / 'bag']) as reader:  # a standard reader opens the bag
         assert {c.msgtype for c in reader.connections} >= {
             'cfc_msgs/msg/FormationEnergy', 'cfc_msgs/msg/VehicleCommand',

@@ -156,17 +156,17 @@ def test_a_stopping_node_waits_for_its_subscribers_acknowledgements_within_a_bou
             time.sleep(0.05)
         for number in range(50):
             publisher.publish(Int32(data=number))
-        assert flush([node], limit=10.0) == 0  # every message acknowledged
+        assert flush([node], limit=10.0) == []  # every message acknowledged
         # A subscriber that cannot answer (stopped: its DDS threads too) holds the
         # publisher, and the stopping node, for the bound and no longer.
         listener.send_signal(signal.SIGSTOP)
         for number in range(50):
             publisher.publish(Int32(data=number))
         started = time.monotonic()
-        assert flush([node], limit=1.0) == 1  # the one publisher with a data reader
+        assert flush([node], limit=1.0) == ['/flushed']  # the one with a data reader
         assert 1.0 <= time.monotonic() - started < 3.0
         listener.send_signal(signal.SIGCONT)  # caught up, it acknowledges what it missed
-        assert flush([node], limit=10.0) == 0
+        assert flush([node], limit=10.0) == []
     finally:
         listener.send_signal(signal.SIGCONT)
         listener.kill()

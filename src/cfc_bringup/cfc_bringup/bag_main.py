@@ -140,7 +140,11 @@ def run(args):
         from mcap.exceptions import McapError
         from zstandard import ZstdError
 
+        from .nodes import dds_profile_environment
         from .replay import replay
+        # Before the first participant: its writers ask for acknowledgements as a run's do,
+        # so the flush at the end (every subscriber has it all) takes a moment, not 2 s.
+        os.environ.update(dds_profile_environment(os.environ)[0])
         try:
             sent = replay(folder, rate=args.rate, clock=args.clock, topics=args.topics,
                           start=args.start, duration=args.duration)

@@ -1,11 +1,14 @@
 """
-The nodes of an experiment by their names on the graph, and how discovery reaches them.
+The nodes of an experiment by their names on the graph, and how DDS reaches them.
 
 Free of ROS (no rclpy): the orchestrator, the clients (cfc-param, cfc-change) and the
 host options (``--nodes``, ``--discovery``) share these.
 """
 
 import fnmatch
+import os
+
+from .paths import config_dir
 
 RECORDER_NODE = 'cfc_recorder'
 _RANGES = {'localhost': 'LOCALHOST', 'subnet': 'SUBNET'}  # experiment.DISCOVERY
@@ -33,6 +36,27 @@ def discovery_environment(choice, environ, source='--discovery'):
     if peers:
         text += f', ROS_STATIC_PEERS={peers}'
     return variables, text
+
+
+# The Fast DDS profile variables; the first is the one Fast DDS 2.x (Jazzy's) reads.
+PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+
+
+def dds_profile_environment(environ):
+    """
+    Return (variables to set, a phrase saying which Fast DDS profile the processes take).
+
+    A profile already named in ``environ`` is honoured; else the project's
+    ``config/fastdds.xml`` (its reliable writers ask for acknowledgements every 0.2 s
+    instead of every 3 s: a stopping node's flush is done in a fraction of a second).
+    """
+    for variable in PROFILE_VARIABLES:
+        if environ.get(variable):
+            return {}, f'Fast DDS profile {environ[variable]} (from {variable})'
+    path = os.path.join(config_dir(), 'fastdds.xml')
+    if not os.path.isfile(path):
+        return {}, 'Fast DDS defaults (no config/fastdds.xml)'
+    return {PROFILE_VARIABLES[0]: path}, f'Fast DDS profile {path}'
 
 
 def experiment_nodes(experiment):

@@ -47,8 +47,8 @@ from rclpy.executors import SingleThreadedExecutor
 from std_srvs.srv import Trigger
 
 from .domain import claim_domain
-from .nodes import discovery_environment, experiment_nodes, node_name as _node_name, \
-    select_nodes
+from .nodes import (dds_profile_environment, discovery_environment, experiment_nodes,
+                    node_name as _node_name, select_nodes)
 from .plan import Plan
 from .processes import stop_all
 from .readiness import Readiness
@@ -79,6 +79,10 @@ class Run(Plan, Readiness, ScheduledChanges, Supervision):
         source = '--discovery' if discovery else 'the experiment'
         self.discovery, self.discovery_text = discovery_environment(
             discovery or experiment.discovery, os.environ, source)
+        # The nodes' DDS environment: discovery, and the Fast DDS profile (config/).
+        profile, profile_text = dds_profile_environment(os.environ)
+        self.discovery.update(profile)
+        self.discovery_text += f', {profile_text}'
         self.selected = set(select_nodes(experiment, nodes) if nodes
                             else experiment_nodes(experiment))
         self.output = os.path.abspath(output)

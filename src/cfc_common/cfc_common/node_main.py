@@ -99,7 +99,11 @@ def run_nodes(factories, name, args=None):
         pass
     finally:
         with bounded_teardown():
-            flush(nodes)
+            waiting = flush(nodes)
+            if waiting and nodes:  # what a lagging or vanished subscriber may miss
+                nodes[0].get_logger().warning(
+                    f'stopping: no acknowledgement within {FLUSH_AT_STOP:g} s on '
+                    f'{", ".join(sorted(set(waiting)))}')
             for node in nodes:
                 node.destroy_node()
             rclpy.try_shutdown()
@@ -112,19 +116,22 @@ def flush(nodes, limit=FLUSH_AT_STOP):
     """
     Wait until every subscriber has acknowledged what ``nodes`` published, or ``limit`` [s].
 
-    Returns the number of publishers that were still waiting for an acknowledgement
-    when the time was up (a subscriber that is gone, or starved of CPU).
+    Returns the topics of the publishers still waiting for an acknowledgement when the
+    time was up (a subscriber that is gone, or starved of CPU), in the nodes' order. An
+    acknowledgement answers the writer's heartbeat: the profile ``cfc-run`` gives its
+    nodes (``config/fastdds.xml``) sends one every 0.2 s, Fast DDS's default every 3 s.
     """
     deadline = time.monotonic() + limit
-    waiting = 0
+    waiting = []
     for node in nodes:
         for publisher in list(node.publishers):
             left = max(deadline - time.monotonic(), 0.0)
             try:
+                topic = publisher.topic_name
                 if not publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
-                    waiting += 1
+                    waiting.append(topic)
             except Exception:  # noqa: B902 (a destroyed publisher, a context shut down)
-                waiting += 1
+                waiting.append('(a publisher already destroyed)')
     return waiting
 
 
