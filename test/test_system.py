@@ -161,6 +161,13 @@ def test_three_robot_wedge_straight_line_recorded_run(straight_run):
         assert 2.0 * math.atan2(pose.orientation.z, pose.orientation.w) == pytest.approx(
             yaw, abs=1e-9)
         assert (twist.linear.x, twist.angular.z) == (0.0, 0.0), name
+    # ... and the leader drives off only once every vehicle has published its first state
+    # (a vehicle holds it until its readers match: on a busy machine 1.3 s after the
+    # leader's start was seen, with its follower held at rest meanwhile).
+    moving = next(stamp for stamp, speed in odometry_speeds(run / 'bag', '/leader/odom')
+                  if speed > 0.0)
+    for name in experiment.formation.vehicles:
+        assert stamps_of(run / 'bag', f'/{name}/odom')[0] < moving, name
     assert_diagnostics(run / 'bag', record['simulated_time'])
     # The monitor answers leader states, each at its stamp: all of them on a quiet machine;
     # beside stress-ng it missed 3 % (a state late to it is passed over), not the 90 % a
@@ -196,6 +203,14 @@ def first_message(bag, topic):
         for _, _, _, message in reader.iter_decoded_messages(topics=[topic]):
             return message
     raise AssertionError(f'no {topic} in {bag}')
+
+
+def odometry_speeds(bag, topic):
+    """Return [(header stamp [ns], forward speed [m/s])] of an odometry topic."""
+    with open(next(bag.glob('*.mcap')), 'rb') as handle:
+        reader = make_reader(handle, decoder_factories=[DecoderFactory()])
+        return [(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, m.twist.twist.linear.x)
+                for _, _, _, m in reader.iter_decoded_messages(topics=[topic])]
 
 
 def stamps_of(bag, topic):

@@ -1,8 +1,10 @@
 """
 Readiness and calls: a run starts once every node and the recorder have matched.
 
-Every node must have matched its inputs and the recorder every publisher; the
-orchestrator's service calls are resent while they may be lost.
+Every node must have matched its inputs and the recorder every publisher; in real time
+every vehicle must have published its first state too (a vehicle holds it until its
+readers have matched: the leader must not drive off without it). The orchestrator's
+service calls are resent while they may be lost.
 
 A mixin of `cfc_bringup.runner.Run`.
 """
@@ -13,7 +15,9 @@ from cfc_common.lockstep import ACK_TOPIC, START_SERVICE
 from cfc_common.status import MATCHED_KEY, WAITS_KEY
 from cfc_common.topics import (CHANGE_SERVICE, CLOCK_TOPIC, command_topic, ENERGY_TOPIC,
                                OBSTACLES_TOPIC, odom_topic, odometry_readers, path_topic,
-                               run_topics, start_service, TRANSITION_TOPIC)
+                               run_topics, start_service, TRANSITION_TOPIC,
+                               vehicle_state_topic)
+from cfc_msgs.msg import VehicleState
 from std_srvs.srv import Trigger
 
 from .nodes import RECORDER_NODE
@@ -25,6 +29,23 @@ START_RESEND = 5.0  # [s] without an answer before a start request goes again
 
 class Readiness:
     """Waiting until the graph is ready, and calling its services (`Run`)."""
+
+    def _watch_first_states(self):
+        """
+        In real time, subscribe to each vehicle's state until its first one is in.
+
+        Its ``vehicle_state`` (the diagnostics, from the first step on), not its odometry:
+        a vehicle holds its first state until a number of odometry subscriptions have
+        matched, and one of the orchestrator's would count among them.
+        """
+        self.first_states = set()
+        self.first_state_watches = []
+        if self.experiment.clock == 'lockstep' or not self.experiment.diagnostics_rate > 0:
+            return  # lockstep: the first state waits for the clock; else none to see
+        for name in self.experiment.formation.vehicles:
+            self.first_state_watches.append(self.node.create_subscription(
+                VehicleState, vehicle_state_topic(name),
+                lambda _, name=name: self.first_states.add(name), 10, raw=True))
 
     def _missing_inputs(self):
         """Return what is not matched yet, or an empty list when every node is ready."""
@@ -81,6 +102,10 @@ class Readiness:
                                f'publishers of {topic}')
         if not self.start_client.service_is_ready():
             missing.append(f'{start_service(formation.leader)} is not available')
+        if self.first_state_watches:
+            for name in formation.vehicles:
+                if name not in self.first_states:
+                    missing.append(f'/{name}/vehicle_sim has not published its first state')
         if self.clock is not None:
             if not self.clock_client.service_is_ready():
                 missing.append(f'{START_SERVICE} is not available')
@@ -108,6 +133,9 @@ class Readiness:
             self._check()
             missing = self._missing_inputs()
             if not missing:
+                for watch in self.first_state_watches:
+                    self.node.destroy_subscription(watch)
+                self.first_state_watches = []
                 return
             if time.monotonic() > deadline:
                 raise RuntimeError(f'nodes not ready after {READY_TIMEOUT:g} s: '

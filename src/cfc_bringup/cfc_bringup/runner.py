@@ -218,6 +218,7 @@ class Run(Plan, Readiness, ScheduledChanges, Supervision):
             self.start_client = self.node.create_client(Trigger, start_service(leader))
             self.clock_client = self.node.create_client(Trigger, START_SERVICE)
             self.change_client = self.node.create_client(ChangeFormation, CHANGE_SERVICE)
+            self._watch_first_states()
             self._wait_until_ready()
             self._sample(force=True)
             self.log(f'{self.experiment.name}: every node ready after '
