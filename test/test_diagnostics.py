@@ -39,7 +39,8 @@ def test_asking_twice_about_an_instant_and_a_clock_that_went_back():
 
 @pytest.mark.parametrize('rate', [-1.0, 100.5, math.nan, math.inf, 'fast', True, None])
 def test_a_rate_outside_0_to_100_or_not_a_number_is_refused(rate):
-    with pytest.raises(ValueError, match=r'diagnostics_rate must be a number in \[0, 100\]'):
+    with pytest.raises(ValueError,
+                       match=r'diagnostics_rate must be a finite number in \[0, 100\] Hz, not '):
         check_rate(rate)
     with pytest.raises(ValueError):
         Pacer(rate)

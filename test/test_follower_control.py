@@ -2,6 +2,7 @@
 
 import math
 import os
+import re
 
 from cfc_core.controller import ControllerGains, FollowerController
 from cfc_core.energy import orientation_error, ORIENTATION_HELD, ORIENTATION_ROTATED
@@ -107,12 +108,12 @@ def test_no_steering_chatter_when_the_force_is_near_zero():
 
 
 @pytest.mark.parametrize('field, value, message', [
-    ('force_gain', -1.0, 'force_gain must be >= 0'),
-    ('heading_gain', math.nan, 'heading_gain must be finite'),
-    ('max_desired_speed', 0.0, 'max_desired_speed must be > 0'),
+    ('force_gain', -1.0, 'force_gain must be a finite number in [0, 100], not -1.0'),
+    ('heading_gain', math.nan, 'heading_gain must be a finite number in [1e-06, 100], not nan'),
+    ('max_desired_speed', 0.0, 'max_desired_speed must be a finite number in [1e-06, 100]'),
 ])
 def test_bad_gains_are_refused(field, value, message):
-    with pytest.raises(ValueError, match=message):
+    with pytest.raises(ValueError, match=re.escape(message)):
         ControllerGains(**{field: value})
 
 

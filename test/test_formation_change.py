@@ -112,9 +112,9 @@ def test_the_schedule_has_no_step_in_any_desired_quantity():
     (VEE, 12.0, 5.0, 'a change to vee3 is under way or scheduled from 10 s to 15 s'),
     (load_formation(os.path.join(CONFIG, 'formations', 'wedge5.yaml')), 20.0, 5.0,
      'formation wedge5 has other vehicles than vee3 (with f3, f4)'),
-    (WEDGE, 20.0, 0.0, 'transition must be > 0 s'),
+    (WEDGE, 20.0, 0.0, 'transition must be a finite number > 0 s, not 0.0'),
     (WEDGE, 20.0, math.nan, 'transition must be a finite number'),
-    (WEDGE, -1.0, 2.0, 'start must be >= 0 s')])
+    (WEDGE, -1.0, 2.0, 'start must be a finite number >= 0 s, not -1.0')])
 def test_a_change_is_refused_with_its_reason_and_changes_nothing(
         target, start, duration, message):
     schedule = FormationSchedule(WEDGE)
@@ -184,7 +184,7 @@ def test_a_wedge_changed_into_a_vee_ends_within_the_vees_cruise_band(tmp_path):
     ([{'at': 10.0, 'formation': 'wedge5', 'transition': 5.0}],
      'changes[1].formation: formation wedge5 has other vehicles than wedge3'),
     ([{'at': 10.0, 'formation': 'vee3', 'transition': 0.0}],
-     'changes[1]: transition must be > 0'),
+     'changes[1]: transition must be a finite number > 0'),
     ([{'at': 70.0, 'formation': 'vee3', 'transition': 5.0}],
      'changes[1].at: 70 s is beyond the time limit (60 s)'),
     ([{'at': 58.0, 'formation': 'vee3', 'transition': 5.0}],
@@ -240,7 +240,7 @@ def test_a_scheduled_and_a_live_change_in_real_time_and_the_services_refusals(tm
                 (['wedge3', '5'], 'a change to vee3 is under way or scheduled'),
                 (['no_such_formation', '5'], 'no_such_formation.yaml'),
                 (['wedge5', '5'], 'formation wedge5 has other vehicles than vee3'),
-                (['wedge3', '0'], 'transition must be > 0 s'),
+                (['wedge3', '0'], 'transition must be a finite number > 0 s'),
                 (['wedge3', '5', '--start', '1.0'], 'is before the latest instant')):
             # cfc-change's main in this process (the wrapper runs for the accepted one)
             code, _, err = call_main(change_main, 'cfc-change', '--domain-id', domain,
@@ -330,7 +330,7 @@ def test_a_time_limit_not_finite_and_positive_is_one_line_and_exit_2(
     assert run_main.main() == 2
     err = capsys.readouterr().err
     assert err.strip().splitlines() == [
-        f'cfc-run: --time-limit must be a finite number > 0, not {float(limit):g}']
+        f'cfc-run: --time-limit must be a finite number > 0, not {float(limit)!r}']
 
 
 @pytest.mark.parametrize('node, reason', [
@@ -377,4 +377,4 @@ def test_cfc_change_refuses_a_wait_not_finite_and_positive(monkeypatch, capsys, 
     from cfc_bringup import change_main
     assert change_main.main(['--domain-id', '61', '--wait', wait, 'vee3', '5']) == 2
     assert capsys.readouterr().err.strip().splitlines() == [
-        f'cfc-change: --wait must be a finite number > 0, not {float(wait):g}']
+        f'cfc-change: --wait must be a finite number > 0, not {float(wait)!r}']

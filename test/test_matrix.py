@@ -118,7 +118,7 @@ def test_a_schema_without_the_clock_key_falls_back_to_real_time(monkeypatch):
 @pytest.mark.parametrize('args, message', [
     (['--jobs', '0'], '--jobs must be >= 1'),
     (['--seeds', '0'], '--seeds must be >= 1'),
-    (['--safety-margin', '-1'], '--safety-margin must be a number >= 0'),
+    (['--safety-margin', '-1'], '--safety-margin must be a finite number >= 0, not -1.0'),
     (['--only', 'nosuchrun'], 'no run of the matrix matches'),
     (['--clock', 'sundial'], 'invalid choice'),
     (['--engine', 'warp'], 'invalid choice'),

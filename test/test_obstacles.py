@@ -97,8 +97,9 @@ def test_the_force_is_minus_the_gradient_of_the_potential_and_both_are_continuou
 
 
 @pytest.mark.parametrize('kwargs, message', [
-    ({'gain': -1.0}, 'gain must be in [0, 10000]'),
-    ({'sensing_range': math.inf}, 'sensing_range must be in'),
+    ({'gain': -1.0}, 'gain must be a finite number in [0, 10000], not -1.0'),
+    ({'sensing_range': math.inf},
+     'sensing_range must be a finite number in [0.001, 100], not inf'),
     ({'min_clearance': 3.0}, 'min_clearance must be below sensing_range')])
 def test_bad_repulsion_parameters_are_refused(kwargs, message):
     with pytest.raises(ValueError, match=message.replace('[', r'\[').replace(']', r'\]')):
@@ -107,7 +108,8 @@ def test_bad_repulsion_parameters_are_refused(kwargs, message):
 
 @pytest.mark.parametrize('entries, message', [
     ([{'x': 1.0, 'y': 2.0, 'radius': float('nan')}], r'obstacles\[1\].radius must be a finite'),
-    ([{'x': 1.0, 'y': 2.0, 'radius': -1.0}], r'obstacles\[1\].radius must be > 0'),
+    ([{'x': 1.0, 'y': 2.0, 'radius': -1.0}],
+     r'obstacles\[1\].radius must be a finite number in \(0, 1e\+06\] m, not -1.0'),
     ([{'x': 1.0, 'y': 2.0}], r"obstacles\[1\]: missing key 'radius'"),
     ([{'x': 1.0, 'y': 2.0, 'radius': 1.0, 'r': 1}], r"obstacles\[1\]: unknown key 'r'"),
     ({'x': 1.0}, 'obstacles must be a list')])
@@ -135,7 +137,8 @@ def cfc_run(path, *args):
 
 @pytest.mark.parametrize('obstacles, message', [
     ([{'x': 60.0, 'y': 3.4, 'radius': float('inf')}], 'obstacles[1].radius must be a finite'),
-    ([{'x': 60.0, 'y': 3.4, 'radius': -1.0}], 'obstacles[1].radius must be > 0'),
+    ([{'x': 60.0, 'y': 3.4, 'radius': -1.0}],
+     'obstacles[1].radius must be a finite number in (0, 1e+06] m, not -1.0'),
     ([{'x': 150.0, 'y': 0.5, 'radius': 1.0}], 'obstacles[1] covers waypoint 2'),
     ([{'x': 60.0, 'y': 9.0, 'radius': 1.0}, {'x': 0.0, 'y': 0.0, 'radius': 0.5}],
      'obstacles[2] covers waypoint 1'),

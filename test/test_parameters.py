@@ -34,9 +34,12 @@ PARAM = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 @pytest.mark.parametrize('build, message', [
-    (lambda: ControllerGains(force_gain=500.0), 'force_gain must be in [0, 100], not 500.0'),
-    (lambda: ControllerGains(heading_gain=float('nan')), 'heading_gain must be finite'),
-    (lambda: SpeedLoopGains(integral_gain=2e6), 'integral_gain must be in [0, 1e+06]')])
+    (lambda: ControllerGains(force_gain=500.0),
+     'force_gain must be a finite number in [0, 100], not 500.0'),
+    (lambda: ControllerGains(heading_gain=float('nan')),
+     'heading_gain must be a finite number in [1e-06, 100], not nan'),
+    (lambda: SpeedLoopGains(integral_gain=2e6),
+     'integral_gain must be a finite number in [0, 1e+06], not 2000000.0')])
 def test_a_gain_outside_its_range_is_refused_with_the_reason(build, message):
     with pytest.raises(ValueError) as error:
         build()

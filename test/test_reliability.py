@@ -349,17 +349,18 @@ def vehicle_text(change=lambda text: text):
 BAD = {
     'diagnostics rate over 100 Hz': (
         lambda t: {'diagnostics_rate': 150},
-        r'x.yaml: diagnostics_rate must be a number in \[0, 100\] Hz, not 150'),
+        r'x.yaml: diagnostics_rate must be a finite number in \[0, 100\] Hz, not 150'),
     'a gain beyond its range (the one range definition)': (
         lambda t: {'controller': {'force_gain': 500}},
-        r'x.yaml: controller.force_gain must be in \[0, 100\], not 500'),
+        r'x.yaml: controller.force_gain must be a finite number in \[0, 100\], not 500'),
     'tf rate over 100 Hz': (
-        lambda t: {'tf_rate': 150}, r'x.yaml: tf_rate must be a number in \[0, 100\] Hz, not 150'),
+        lambda t: {'tf_rate': 150},
+        r'x.yaml: tf_rate must be a finite number in \[0, 100\] Hz, not 150'),
     'settle_time, no longer a key': (
         lambda t: {'settle_time': 30}, r'x.yaml: settle_time is no longer a key'),
     'diagnostics rate not a number': (
         lambda t: {'diagnostics_rate': 'fast'},
-        r"x.yaml: diagnostics_rate must be a number in \[0, 100\] Hz, not 'fast'"),
+        r"x.yaml: diagnostics_rate must be a finite number in \[0, 100\] Hz, not 'fast'"),
     'missing formation file': (
         lambda t: {'formation': str(t / 'nowhere.yaml')}, 'nowhere.yaml: cannot read'),
     'malformed formation YAML': (
@@ -378,17 +379,17 @@ BAD = {
     'negative spring': (
         lambda t: {'formation': write(t, 'f.yaml', formation_text(
             lambda s: s.replace('k: 1.0', 'k: -2.0', 1)))},
-        r'f.yaml: edges\[1\].k must be >= 0, not -2'),
+        r'f.yaml: edges\[1\].k must be a finite number in \[0, 10000\], not -2'),
     'non-finite damper': (
         lambda t: {'formation': write(t, 'f.yaml', formation_text(
             lambda s: s.replace('c: 0.2', 'c: .nan', 1)))},
-        r'f.yaml: edges\[1\].c must be finite'),
+        r'f.yaml: edges\[1\].c must be a finite number in \[0, 10000\], not nan'),
     'zero gain': (
         lambda t: {'controller': {'heading_gain': 0.0}},
-        r'x.yaml: controller.heading_gain must be > 0'),
+        r'x.yaml: controller.heading_gain must be a finite number in \[1e-06, 100\], not 0'),
     'negative gain': (
         lambda t: {'speed_loop': {'proportional_gain': -1.0}},
-        r'x.yaml: speed_loop.proportional_gain must be finite and >= 0'),
+        r'x.yaml: speed_loop.proportional_gain must be a finite number in \[0, 1e\+06\], not -'),
     'fewer than two waypoints': (
         lambda t: {'trajectory': write(t, 'w.yaml', 'frame_id: map\nwaypoints: [[0, 0]]\n')},
         r'w.yaml: waypoints: at least two are needed, got 1'),

@@ -257,7 +257,7 @@ def assert_stepping_laws(bag, vehicles, followers, duration, step=10_000_000,
 @pytest.mark.parametrize('arguments, message', [
     (['missing.yaml'], 'missing.yaml: cannot read'),
     (['--domain-id', '250'], '--domain-id 250 is out of range'),
-    (['--time-limit', '-1'], '--time-limit must be a finite number > 0, not -1'),
+    (['--time-limit', '-1'], '--time-limit must be a finite number > 0, not -1.0'),
 ])
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, monkeypatch, arguments,
                                                          message):
@@ -286,7 +286,8 @@ def test_bad_formation_in_an_experiment_names_the_file(tmp_path):
                       .replace('k: 1.0', 'k: -1.0', 1))
     code, _, err = call_main(main, 'cfc-run', experiment_file(tmp_path, formation=str(broken)))
     assert code == 2
-    assert err.strip() == (f'cfc-run: {broken}: edges[1].k must be >= 0, not -1')
+    assert err.strip() == (f'cfc-run: {broken}: edges[1].k must be a finite number in '
+                           '[0, 10000], not -1.0')
     assert not (tmp_path / 'run').exists()
 
 
@@ -299,8 +300,8 @@ def test_a_vehicle_value_outside_its_range_is_refused_by_both_engines(tmp_path, 
                        .replace('mass: 75.0', 'mass: 200000.0', 1))
     code, _, err = call_main(main, 'cfc-run', experiment_file(tmp_path, vehicle=str(vehicle)),
                              '--engine', engine)
-    assert (code, err) == (2, f'cfc-run: {vehicle}: mass must be in [0.001, 100000], '
-                              f'not 200000.0\n')
+    assert (code, err) == (2, f'cfc-run: {vehicle}: mass must be a finite number in '
+                              f'[0.001, 100000], not 200000.0\n')
     assert not (tmp_path / 'run').exists()
 
 

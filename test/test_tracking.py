@@ -150,9 +150,9 @@ def test_curvature_speed_limit_known_values():
     assert curvature_speed_limit(1.0, math.inf) == math.inf
 
 
-def test_speed_profile_without_a_lateral_bound_ignores_the_arcs():
-    path = trajectory('racetrack')
-    profile = SpeedProfile(path, SpeedLimits(max_lateral_acceleration=math.inf), VEHICLE)
+def test_speed_profile_with_the_loosest_lateral_bound_ignores_the_arcs():
+    path = trajectory('racetrack')  # at 1000 m/s^2 (its range's top) no arc slows it
+    profile = SpeedProfile(path, SpeedLimits(max_lateral_acceleration=1000.0), VEHICLE)
     assert np.max(profile.speeds) == SpeedLimits().cruise_speed
     assert profile.desired_speed(90.0) == SpeedLimits().cruise_speed  # the back straight
 

@@ -17,10 +17,10 @@ import argparse
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 import json
-import math
 import os
 import sys
 
+from cfc_core.checks import checked_number
 from cfc_core.parameters import VehicleParameters
 
 from .analysis import claim_metrics, read_run, run_formation, run_vehicle
@@ -502,10 +502,11 @@ def main(argv=None):
                              f"matrix's, else {SAFETY_MARGIN:g})")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     folder = args.folder
-    if args.safety_margin is not None and not (math.isfinite(args.safety_margin)
-                                               and args.safety_margin >= 0.0):
-        print(f'cfc-report: --safety-margin must be a number >= 0, not {args.safety_margin}',
-              file=sys.stderr)
+    try:
+        if args.safety_margin is not None:
+            checked_number(args.safety_margin, '--safety-margin', 0.0)
+    except ValueError as error:
+        print(f'cfc-report: {error}', file=sys.stderr)
         return 2
     if not os.path.isfile(os.path.join(folder, 'matrix.json')):
         print(f'cfc-report: {folder}: not a matrix folder (no matrix.json)', file=sys.stderr)

@@ -15,12 +15,12 @@ timing, by the schedule's own rules), 2 bad input (one line, before any DDS part
 a usage error, a domain out of range, a --wait not finite and > 0) or no monitor on the domain.
 """
 
-import math
 import os
 import sys
 import time
 
 from cfc_common.topics import CHANGE_SERVICE
+from cfc_core.checks import checked_number
 from cfc_msgs.srv import ChangeFormation
 
 from .client import add_domain_arguments, ArgumentParser, run_client, run_domain
@@ -52,8 +52,10 @@ def main(argv=None):
         print(f'cfc-change: {message}', file=sys.stderr)
         return 2
 
-    if not 0.0 < args.wait < math.inf:
-        return refuse(f'--wait must be a finite number > 0, not {args.wait:g}')
+    try:
+        checked_number(args.wait, '--wait', 0.0, low_open=True)
+    except ValueError as error:
+        return refuse(str(error))
     try:
         domain = run_domain(args.domain_id)
     except ValueError as error:

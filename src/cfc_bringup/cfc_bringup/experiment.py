@@ -59,6 +59,7 @@ import math
 import os
 import time
 
+from cfc_core.checks import checked_number
 from cfc_core.controller import ControllerGains
 from cfc_core.diagnostics import check_rate, DEFAULT_DIAGNOSTICS_RATE, DEFAULT_TF_RATE
 from cfc_core.formation import build_formation, formation_file, load_formation_text
@@ -209,8 +210,8 @@ def _changes(document, path, config, formation, formation_file_of, time_limit):
         for key in sorted(_CHANGE_KEYS):
             if key not in entry:
                 raise ValueError(f'{where}: missing key {key!r}')
-        at = _number(entry, 'at', None, where, 0.0)
-        transition = _number(entry, 'transition', None, where, 0.0)
+        at = _number(entry, 'at', None, where)
+        transition = _number(entry, 'transition', None, where)
         _check_within(at, transition, time_limit, where, 'the time limit')
         if at < free_from:
             raise ValueError(f'{where}.at: {at:g} s is before the change before it ends '
@@ -246,15 +247,9 @@ def seeded_errors(formation, seed=1):
     return errors
 
 
-def _number(document, key, default, where, minimum):
-    value = document.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) \
-            or not math.isfinite(value):
-        raise ValueError(f'{where}: {key} must be a finite number, not {value!r}')
-    if value <= minimum:
-        raise ValueError(f'{where}: {key} must be > {minimum:g}, '
-                         f'not {value!r}')
-    return float(value)
+def _number(document, key, default, where):
+    """Return ``document[key]`` (or ``default``) as a float; it must be finite and > 0."""
+    return checked_number(document.get(key, default), f'{where}: {key}', 0.0, low_open=True)
 
 
 def _choice(document, key, choices, path):
@@ -324,12 +319,12 @@ def load_experiment(path, top=None):
     damping = document.get('damping', True)
     if not isinstance(damping, bool):
         raise ValueError(f'{path}: damping must be true or false, not {damping!r}')
-    cruise = _number(document, 'cruise_speed', SpeedLimits().cruise_speed, path, 0.0)
+    cruise = _number(document, 'cruise_speed', SpeedLimits().cruise_speed, path)
     try:
         SpeedLimits(cruise_speed=cruise).check_vehicle(vehicle)
     except ValueError as error:
         raise ValueError(f'{path}: cruise_speed: {error}') from None
-    time_limit = _number(document, 'time_limit', 300.0, path, 0.0)
+    time_limit = _number(document, 'time_limit', 300.0, path)
 
     errors = document.get('initial_errors')
     if errors is None:
@@ -341,11 +336,11 @@ def load_experiment(path, top=None):
         if name not in formation.followers:
             raise ValueError(f'{path}: initial_errors: {name!r} is not a follower of '
                              f'{formation.name}')
-        if not isinstance(offset, (list, tuple)) or len(offset) != 2 or not all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                for v in offset):
-            raise ValueError(f'{path}: initial_errors.{name} must be [dx, dy], finite metres')
-        checked[name] = (float(offset[0]), float(offset[1]))
+        if not isinstance(offset, (list, tuple)) or len(offset) != 2:
+            raise ValueError(f'{path}: initial_errors.{name} must be [dx, dy] in metres, '
+                             f'not {offset!r}')
+        checked[name] = tuple(checked_number(value, f'{path}: initial_errors.{name}[{i}]')
+                              for i, value in enumerate(offset))
 
     controller = dataclass_from(ControllerGains, document.get('controller'),
                                 f'{path}: controller')

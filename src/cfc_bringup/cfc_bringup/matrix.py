@@ -53,7 +53,6 @@ import argparse
 from dataclasses import asdict, dataclass, replace
 import fnmatch
 import json
-import math
 import os
 import re
 import shutil
@@ -63,6 +62,7 @@ import sys
 import time
 
 from cfc_analysis.claims import SAFETY_MARGIN
+from cfc_core.checks import checked_number
 from cfc_core.formation import load_formation
 from cfc_core.obstacles import obstacles_document
 import yaml
@@ -640,8 +640,10 @@ def main():
         return refuse(f'--retries must be >= 0, not {args.retries}')
     if args.seeds < 1:
         return refuse(f'--seeds must be >= 1, not {args.seeds}')
-    if not (math.isfinite(args.safety_margin) and args.safety_margin >= 0.0):
-        return refuse(f'--safety-margin must be a number >= 0, not {args.safety_margin}')
+    try:
+        checked_number(args.safety_margin, '--safety-margin', 0.0)
+    except ValueError as error:
+        return refuse(str(error))
     try:
         runs = select_runs(matrix_runs(1 if args.short else args.seeds), args.only, args.short)
     except ValueError as error:

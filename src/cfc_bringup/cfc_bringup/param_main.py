@@ -28,6 +28,7 @@ import os
 import sys
 import time
 
+from cfc_core.checks import checked_number
 from cfc_core.formation import other_order
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
@@ -178,8 +179,10 @@ def main(argv=None):
         domain = run_domain(args.domain_id)
     except ValueError as error:
         return refuse(str(error))
-    if not 0.0 < args.wait < math.inf:
-        return refuse(f'--wait must be a finite number > 0, not {args.wait:g}')
+    try:
+        checked_number(args.wait, '--wait', 0.0, low_open=True)
+    except ValueError as error:
+        return refuse(str(error))
     if not args.node.startswith('/'):
         return refuse(f'{args.node}: give the fully qualified node name, e.g. /f1/follower')
     if not any(char in args.node for char in _PATTERN):

@@ -18,9 +18,10 @@ input, 130 interrupted (the bag is kept in every case).
 """
 
 import dataclasses
-import math
 import os
 import sys
+
+from cfc_core.checks import checked_number
 
 from .client import ArgumentParser
 from .direct import DirectRun
@@ -74,8 +75,11 @@ def main():
     if args.domain_id is not None and not FIRST_ID <= args.domain_id <= LAST_ID:
         return refuse(f'--domain-id {args.domain_id} is out of range '
                       f'({FIRST_ID}..{LAST_ID})')
-    if args.time_limit is not None and not 0.0 < args.time_limit < math.inf:
-        return refuse(f'--time-limit must be a finite number > 0, not {args.time_limit:g}')
+    try:
+        if args.time_limit is not None:
+            checked_number(args.time_limit, '--time-limit', 0.0, low_open=True)
+    except ValueError as error:
+        return refuse(str(error))
     try:
         experiment = load_experiment(args.experiment, top=TOP)
         if args.time_limit is not None:

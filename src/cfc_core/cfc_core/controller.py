@@ -34,7 +34,7 @@ Inner loop: throttle tracks the desired speed with the shared speed loop
 (`cfc_core.speed_control.SpeedController`, its own gains).
 """
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 import math
 
 from cfc_core.model import clamp
@@ -59,17 +59,6 @@ class ControllerGains:
         'Below this |v_d| [m/s] the follower holds its heading.', 0.0, 100.0))
 
     def __post_init__(self):
-        for spec in fields(self):
-            value = getattr(self, spec.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f'{spec.name} must be a number, not {value!r}')
-            if not math.isfinite(value):
-                raise ValueError(f'{spec.name} must be finite, not {value!r}')
-            if value < 0.0:
-                raise ValueError(f'{spec.name} must be >= 0, not {value!r}')
-        for name in ('heading_gain', 'max_desired_speed'):
-            if getattr(self, name) <= 0.0:
-                raise ValueError(f'{name} must be > 0, not {getattr(self, name)!r}')
         check_ranges(self)
 
 

@@ -9,8 +9,8 @@ markers) goes out at ``diagnostics_rate`` of simulated time: 10 Hz by default, 0
 the direct engine and a real-time run pick their instants by the same rule.
 """
 
-import math
 
+from .checks import checked_number
 from .timebase import NS_PER_S
 
 DEFAULT_DIAGNOSTICS_RATE = 10.0  # [Hz] of simulated time
@@ -22,11 +22,7 @@ _TOLERANCE_NS = 1_000
 
 def check_rate(rate, name='diagnostics_rate'):
     """Return ``rate`` as a float, or raise ValueError (naming ``name``) if not in [0, 100] Hz."""
-    if isinstance(rate, bool) or not isinstance(rate, (int, float)) \
-            or not math.isfinite(rate) or not 0.0 <= rate <= MAX_DIAGNOSTICS_RATE:
-        raise ValueError(f'{name} must be a number in [0, {MAX_DIAGNOSTICS_RATE:g}] '
-                         f'Hz, not {rate!r}')
-    return float(rate)
+    return checked_number(rate, name, 0.0, MAX_DIAGNOSTICS_RATE, unit='Hz')
 
 
 class Pacer:

@@ -34,6 +34,7 @@ from functools import cached_property
 import math
 import os
 
+from cfc_core.checks import checked_number
 from cfc_core.obstacles import RepulsionParameters
 from cfc_core.parameters import dataclass_from
 from cfc_core.yaml_io import check_keys, load_yaml
@@ -255,20 +256,6 @@ def other_order(name):
     return f'{CONSTANT_PREFIX}{b}-{a}.{kind}'
 
 
-def _number(value, where, minimum=0.0, strict=False, maximum=math.inf):
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f'{where} must be a number, not {value!r}')
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f'{where} must be finite, not {value!r}')
-    if value < minimum or (strict and value == minimum):
-        relation = '>' if strict else '>='
-        raise ValueError(f'{where} must be {relation} {minimum:g}, not {value:g}')
-    if value > maximum:
-        raise ValueError(f'{where} must be <= {maximum:g}, not {value:g}')
-    return value
-
-
 def check_constant(value, where):
     """
     Return a formation constant (k, c or k_t) as a float, or raise ValueError saying why.
@@ -277,7 +264,7 @@ def check_constant(value, where):
     against it, the nodes' parameter descriptors carry it, and a live set is checked
     against it again (`Formation.with_constants`).
     """
-    return _number(value, where, CONSTANT_RANGE[0], maximum=CONSTANT_RANGE[1])
+    return checked_number(value, where, *CONSTANT_RANGE)
 
 
 def _require_keys(mapping, keys, where):
@@ -328,7 +315,7 @@ def build_formation(document, source='formation'):
                              f'starting with a letter (it names a ROS namespace)')
         if not isinstance(position, (list, tuple)) or len(position) != 2:
             raise ValueError(f'{where} must be [x, y]')
-        x, y = (_number(value, where, minimum=-math.inf) for value in position)
+        x, y = (checked_number(value, where) for value in position)
         if name == leader:
             if (x, y) != (0.0, 0.0):
                 raise ValueError(f'{where} must be [0, 0]: positions are in the leader frame')
@@ -366,8 +353,8 @@ def build_formation(document, source='formation'):
         spring = check_constant(raw['k'], f'{where}.k')
         damping = check_constant(raw.get('c', 0.0), f'{where}.c')
         derived = math.dist(positions[a], positions[b])
-        desired = _number(raw.get('desired_length', derived), f'{where}.desired_length',
-                          strict=True)
+        desired = checked_number(raw.get('desired_length', derived),
+                                 f'{where}.desired_length', 0.0, low_open=True)
         edges.append(Edge(a, b, spring, damping, desired))
 
     for name in positions:

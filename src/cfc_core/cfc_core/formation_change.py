@@ -27,6 +27,7 @@ before the steps they act on, so a change gives the same result in both.
 from dataclasses import dataclass
 import math
 
+from .checks import checked_number
 from .formation import Edge, Formation, TorsionalSpring
 
 # Two vehicles' desired places closer than this [m] in a morph are refused: the edge
@@ -152,15 +153,8 @@ class FormationChange:
 
 def check_timing(start, duration):
     """Return (start, duration) as floats, or raise ValueError saying which is bad."""
-    for name, value in (('start', start), ('transition', duration)):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                or not math.isfinite(value):
-            raise ValueError(f'{name} must be a finite number, not {value!r}')
-    if duration <= 0.0:
-        raise ValueError(f'transition must be > 0 s, not {duration!r}')
-    if start < 0.0:
-        raise ValueError(f'start must be >= 0 s, not {start!r}')
-    return float(start), float(duration)
+    return (checked_number(start, 'start', 0.0, unit='s'),
+            checked_number(duration, 'transition', 0.0, low_open=True, unit='s'))
 
 
 def time_text(t):

@@ -40,8 +40,9 @@ from dataclasses import asdict, dataclass, field
 import math
 from typing import NamedTuple
 
+from .checks import checked_number
 from .parameters import check_ranges, described
-from .pose_track import MAX_COORDINATE, plausible_coordinate
+from .pose_track import MAX_COORDINATE
 from .yaml_io import check_keys, load_yaml
 
 _OBSTACLE_KEYS = {'x', 'y', 'radius'}
@@ -171,14 +172,9 @@ def repulsion(obstacles, x, y, yaw, vehicle, parameters):
 
 
 def _checked(value, where, positive=False):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) \
-            or not math.isfinite(value):
-        raise ValueError(f'{where} must be a finite number, not {value!r}')
-    if positive and value <= 0.0:
-        raise ValueError(f'{where} must be > 0, not {value!r}')
-    if not plausible_coordinate(value):
-        raise ValueError(f'{where} must be within +-{MAX_COORDINATE:g} m, not {value!r}')
-    return float(value)
+    # A coordinate within the plausible world (`cfc_core.pose_track`), a radius in it.
+    return checked_number(value, where, 0.0 if positive else -MAX_COORDINATE,
+                          MAX_COORDINATE, low_open=positive, unit='m')
 
 
 def obstacle(x, y, radius, where):

@@ -10,6 +10,7 @@ from dataclasses import asdict, dataclass, field, fields
 from functools import cached_property
 import math
 
+from .checks import checked_number
 from .yaml_io import check_keys, load_yaml
 
 _NOT_IN_SEED = ' (not in the seed: SPEC section 2)'
@@ -33,21 +34,22 @@ def described(description, low=None, high=None):
 
 def check_ranges(instance):
     """
-    Raise ValueError (one line, naming the field) for a field outside its `described` range.
+    Raise ValueError (one line, naming the field) for a field its declaration refuses.
 
-    The one definition of a parameter's range: the dataclasses' ``__post_init__`` call
-    this, so the range the ROS parameter descriptors carry is the range an experiment
-    file is checked against before a run starts and a live parameter set at run time.
+    The one check of a parameter dataclass: a bool field must be true or false, every
+    other field a finite number within its `described` range (`cfc_core.checks`), so
+    the range the ROS parameter descriptors carry is the range an experiment file is
+    checked against before a run starts and a live parameter set at run time.
     """
     for spec in fields(instance):
-        low, high = spec.metadata.get('range', (None, None))
-        if low is None or high is None:
-            continue
         value = getattr(instance, spec.name)
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f'{spec.name} must be a number, not {value!r}')
-        if not (math.isfinite(value) and low <= value <= high):
-            raise ValueError(f'{spec.name} must be in [{low:g}, {high:g}], not {value!r}')
+        if spec.type is bool or spec.type == 'bool':
+            if not isinstance(value, bool):
+                raise ValueError(f'{spec.name} must be true or false, not {value!r}')
+            continue
+        low, high = spec.metadata.get('range', (None, None))
+        checked_number(value, spec.name, -math.inf if low is None else low,
+                       math.inf if high is None else high)
 
 
 def dataclass_from(cls, values, where):
@@ -107,16 +109,8 @@ class VehicleParameters:
         'braking stops it at rest.'))
 
     def __post_init__(self):
-        for spec in fields(self):
-            value = getattr(self, spec.name)
-            if spec.type is bool or spec.type == 'bool':
-                if not isinstance(value, bool):
-                    raise ValueError(f'{spec.name} must be true or false, not {value!r}')
-                continue
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f'{spec.name} must be a number, not {value!r}')
-            if not math.isfinite(value):
-                raise ValueError(f'{spec.name} must be finite, not {value!r}')
+        # Where the model is singular, said as such (its range's end, 1.5707, is below).
+        checked_number(self.max_steering_angle, 'max_steering_angle')
         if self.max_steering_angle >= math.pi / 2:
             raise ValueError(
                 f'max_steering_angle must be below pi/2 (90 deg), where the model is '

@@ -8,7 +8,6 @@ speed loop of the project.
 """
 
 from dataclasses import dataclass, field
-import math
 
 from .model import friction_force
 from .parameters import check_ranges, described
@@ -45,14 +44,6 @@ class SpeedLoopGains:
         'Whether to add m a_d, the desired acceleration, as feed-forward.'))
 
     def __post_init__(self):
-        if not isinstance(self.acceleration_feedforward, bool):
-            raise ValueError(f'acceleration_feedforward must be true or false, '
-                             f'not {self.acceleration_feedforward!r}')
-        for name in ('proportional_gain', 'integral_gain'):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) \
-                    or not 0.0 <= value < math.inf:
-                raise ValueError(f'{name} must be finite and >= 0, not {value!r}')
         check_ranges(self)
 
 

@@ -32,7 +32,8 @@ import bisect
 from dataclasses import dataclass, field
 import math
 
-from cfc_core.parameters import described
+from cfc_core.checks import checked_number
+from cfc_core.parameters import check_ranges, described
 from cfc_core.speed_control import SpeedController, SpeedLoopGains
 import numpy as np
 
@@ -42,13 +43,6 @@ from .path import DEFAULT_SEARCH_AHEAD, wrap_angle
 def _require(condition, message):
     if not condition:
         raise ValueError(message)
-
-
-def _finite_fields(instance):
-    for name, value in vars(instance).items():
-        _require(isinstance(value, (int, float)) and not isinstance(value, bool),
-                 f'{name} must be a number, not {value!r}')
-        _require(not math.isnan(value), f'{name} must not be NaN')
 
 
 @dataclass(frozen=True)
@@ -84,16 +78,10 @@ class PurePursuitGains:
         'Ld_max: longest lookahead [m], >= Ld_min.', 1e-3, 1000.0))
 
     def __post_init__(self):
-        _finite_fields(self)
-        _require(0.0 <= self.lookahead_gain < math.inf,
-                 f'lookahead_gain must be finite and >= 0 s, not {self.lookahead_gain!r}')
-        _require(0.0 <= self.lookahead_offset < math.inf,
-                 f'lookahead_offset must be finite and >= 0 m, not {self.lookahead_offset!r}')
-        _require(0.0 < self.min_lookahead < math.inf,
-                 f'min_lookahead must be finite and > 0 m, not {self.min_lookahead!r}')
-        _require(self.min_lookahead <= self.max_lookahead < math.inf,
-                 f'max_lookahead must be finite and >= min_lookahead '
-                 f'({self.min_lookahead!r} m), not {self.max_lookahead!r}')
+        check_ranges(self)
+        _require(self.min_lookahead <= self.max_lookahead,
+                 f'max_lookahead must be >= min_lookahead ({self.min_lookahead!r} m), '
+                 f'not {self.max_lookahead!r}')
 
 
 def lookahead_distance(speed, gains):
@@ -193,8 +181,9 @@ class SpeedLimits:
     max_deceleration : float
         Deceleration before turns and before the end [m/s^2], > 0.
     max_lateral_acceleration : float
-        Bound on V^2 |kappa| in arcs [m/s^2], > 0; ``math.inf`` disables the slow-down
-        in arcs.
+        Bound on V^2 |kappa| in arcs [m/s^2], in [1e-3, 1000]: at 1000 an arc of radius
+        R slows the leader only above sqrt(1000 R) m/s (55 m/s for R = 3 m), which in
+        effect is no bound.
     start_speed : float
         Desired speed at the first waypoint [m/s], in (0, cruise_speed]: the ramp
         V = sqrt(V0^2 + 2 a s) starts from it, since V = sqrt(2 a s) would ask a vehicle
@@ -224,19 +213,10 @@ class SpeedLimits:
         'Arc-length step of the tabulated speed profile [m].', 1e-4, 10.0))
 
     def __post_init__(self):
-        _finite_fields(self)
-        for name in ('cruise_speed', 'max_acceleration', 'max_deceleration', 'resolution'):
-            value = getattr(self, name)
-            _require(0.0 < value < math.inf, f'{name} must be finite and > 0, not {value!r}')
-        _require(self.max_lateral_acceleration > 0.0,
-                 f'max_lateral_acceleration must be > 0 (inf disables it), '
-                 f'not {self.max_lateral_acceleration!r}')
-        _require(0.0 < self.start_speed <= self.cruise_speed,
+        check_ranges(self)
+        _require(self.start_speed <= self.cruise_speed,
                  f'start_speed must be in (0, cruise_speed = {self.cruise_speed!r}] m/s, '
                  f'not {self.start_speed!r}')
-        _require(0.0 <= self.curvature_preview < math.inf,
-                 f'curvature_preview must be finite and >= 0 m, '
-                 f'not {self.curvature_preview!r}')
 
     def check_vehicle(self, vehicle):
         """
@@ -445,8 +425,7 @@ class LeaderController:
             Remaining arc length [m] at which the run is over, > 0.
 
         """
-        _require(0.0 < arrival_tolerance < math.inf,
-                 f'arrival_tolerance must be finite and > 0 m, not {arrival_tolerance!r}')
+        checked_number(arrival_tolerance, 'arrival_tolerance', 0.0, low_open=True, unit='m')
         self.path = path
         self.vehicle = vehicle
         self.pursuit_gains = pursuit_gains or PurePursuitGains()
