@@ -315,3 +315,22 @@ def test_the_cfc_bag_script_refuses_a_bad_bag_in_one_line(bad_bags):
     assert result.returncode == 2
     assert result.stderr == f'cfc-bag: {folder}/good_0.mcap: not an MCAP file (it does not ' \
         'start with the MCAP magic)\n'
+
+
+def test_the_plain_qos_profiles_are_written_as_rclpys():
+    # The direct engine writes the offered QoS from the plain profiles; the nodes offer
+    # rclpy's, made of them: the bag's metadata must not tell the two apart.
+    from cfc_common import lockstep, qos, qos_profiles
+    pairs = [(qos_profiles.DATA, qos.DATA_QOS),
+             (qos_profiles.LOCKSTEP_DATA, qos.LOCKSTEP_DATA_QOS),
+             (qos_profiles.LATCHED, qos.LATCHED_QOS), (qos_profiles.CHANGES, qos.CHANGES_QOS),
+             (qos_profiles.MARKER, qos.MARKER_QOS), (qos_profiles.CLOCK, lockstep.CLOCK_QOS),
+             (qos_profiles.ACK, lockstep.ACK_QOS)]
+    for plain, ros in pairs:
+        assert qos_to_dict(plain) == qos_to_dict(ros), plain
+    zero = {'sec': 0, 'nsec': 0}
+    assert qos_to_dict(qos_profiles.LATCHED) == {
+        'history': 'keep_last', 'depth': 1, 'reliability': 'reliable',
+        'durability': 'transient_local', 'deadline': zero, 'lifespan': zero,
+        'liveliness': 'system_default', 'liveliness_lease_duration': zero,
+        'avoid_ros_namespace_conventions': False}

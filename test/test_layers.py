@@ -3,7 +3,7 @@ The layers of docs/ARCHITECTURE.md, checked on the installed packages (import-li
 
 ``lint-imports`` reads ``.importlinter``: each package imports only the layers below it,
 the laws, the bag and the analysis load no rclpy, and the direct engine's run imports
-nothing of the orchestrator or the nodes. A tree that breaks a layer is refused too, so
+nothing of the orchestrator or the nodes, nor rclpy. A tree that breaks a layer is refused too, so
 the check is known to fail when it should.
 """
 
@@ -26,7 +26,17 @@ def lint(config, cwd, path=None):
 def test_every_layer_imports_only_the_layers_below_it():
     done = lint(os.path.join(TOP, '.importlinter'), TOP)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
-    assert 'Contracts: 3 kept, 0 broken.' in done.stdout
+    assert 'Contracts: 4 kept, 0 broken.' in done.stdout
+
+
+def test_a_direct_run_from_its_command_line_loads_no_rclpy():
+    # At run time too: cfc-run's main and the direct engine, imported as `cfc-run
+    # --engine direct` imports them (the orchestrator only if the engine is ros).
+    code = ('import sys, cfc_bringup.run_main, cfc_bringup.direct; '
+            "print(sorted({m.split('.')[0] for m in sys.modules} & {'rclpy'}))")
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=120)
+    assert (done.returncode, done.stdout) == (0, '[]\n'), done.stderr[-2000:]
 
 
 def test_a_lower_layer_that_imports_a_higher_one_is_refused(tmp_path):

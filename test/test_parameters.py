@@ -16,6 +16,8 @@ import signal
 import subprocess
 import time
 
+from cfc_analysis.analysis import read_run, run_formation
+from cfc_analysis.live_constants import edge_constants, edge_energy_record_error
 from cfc_bag.bag import read_summary
 from cfc_bringup.param_main import main as param_main
 from cfc_core.controller import ControllerGains
@@ -231,6 +233,20 @@ def test_a_spring_constant_raised_mid_run_shows_in_the_energy(live_run):
     # The monitor's energy of the edge is k (DL - |L|)^2 / 2 with the k of its instant.
     assert all(k == pytest.approx(1.0, rel=1e-9) for k in before)
     assert all(k == pytest.approx(5.0, rel=1e-9) for k in after)
+    # The analysis, from the run folder alone: the formation the run started with and the
+    # sets recorded on /parameter_events, each from its instant on, give every recorded
+    # edge energy as k e^2 / 2 (eq. 4-29); the start's constants alone do not.
+    data, formation = read_run(str(bag)), run_formation(str(bag))
+    sets = [(s.node, s.name, s.value) for s in data.constant_sets]
+    assert sorted(sets) == [(node, 'formation.f1-leader.k', 5.0) for node in sorted(events)]
+    assert edge_energy_record_error(data, formation) < 1e-9
+    started = edge_constants(data, formation)[0]
+    assert list(started) == [1.0] * len(data.edge_names)  # wedge3's file: every k is 1
+    assert edge_energy_record_error(replace(data, constant_sets=[]),
+                                    formation) > 0.5 * 4.0 * 1e-3 ** 2
+    metrics = json.loads((run / 'metrics.json').read_text())
+    assert metrics['constants_set_live'] == 1  # the monitor's own
+    assert metrics['edge_energy_record_error'] < 1e-9
 
 
 @pytest.mark.system

@@ -8,7 +8,8 @@ recorded before the vehicles' one state message, with a ``pose`` topic
 edges come from ``/formation/energy``, the leader is the namespace with a ``progress``
 topic (cfc_msgs/LeaderProgress, a diagnostic: sent at the diagnostics rate), the
 obstacles come from ``/obstacles`` and the formation changes from
-``/formation/transition``. During a change the energy's edges are those of both
+``/formation/transition``, the formation constants set live from ``/parameter_events``
+(`cfc_analysis.live_constants`). During a change the energy's edges are those of both
 formations, and after it those of the new one: an edge's series is NaN where the
 formation in force has no such edge. Messages
 are decoded with ``rosbags`` from the schemas stored in the bag, so no ROS installation
@@ -34,6 +35,8 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag2 import ReaderError, storage_mcap
 import yaml
 
+from .live_constants import (constant_sets, edge_energy_record_error, MONITOR,
+                             PARAMETER_EVENTS_TOPIC)
 from .settling import (cruise_window, detrended, first_holding, SETTLING_BAND, SETTLING_HOLD,
                        SHAPE_TOLERANCE)
 
@@ -45,6 +48,7 @@ class RunData:
     poses: dict = field(default_factory=dict)  # name -> (N, 4) t, x, y, yaw
     speeds: dict = field(default_factory=dict)  # name -> (N, 2) t, forward speed (odom)
     energy_t: np.ndarray = None
+    energy_log_t: np.ndarray = None  # when the recorder received each energy [s]
     potential_energy: np.ndarray = None
     torsional_energy: np.ndarray = None
     edge_names: list = field(default_factory=list)  # 'a-b', every edge of the run
@@ -60,6 +64,8 @@ class RunData:
     start_time: float = 0.0  # the leader's start (`_moving_start`)
     final_edges: np.ndarray = None  # (edges,) bool: the edge is in the final formation
     counts: dict = field(default_factory=dict)  # topic -> messages in the bag
+    # formation constants set live (`live_constants.ConstantSet`), in the bag's order
+    constant_sets: list = field(default_factory=list)
 
     @property
     def vehicles(self):
@@ -98,20 +104,25 @@ def _read_run(bag_folder):
             kind = parts[1] if len(parts) == 2 else None
             if (kind, connection.msgtype) == ('progress', 'cfc_msgs/msg/LeaderProgress'):
                 data.leader = parts[0]
-            if connection.topic in (ENERGY_TOPIC, OBSTACLES_TOPIC, TRANSITION_TOPIC) \
+            if connection.topic in (ENERGY_TOPIC, OBSTACLES_TOPIC, TRANSITION_TOPIC,
+                                    PARAMETER_EVENTS_TOPIC) \
                     or (kind, connection.msgtype) in _READ:
                 wanted.append(connection)
         # (rosbags reads every message when given no connections)
-        for connection, _, raw in reader.messages(connections=wanted) if wanted else ():
+        for connection, log_time, raw in reader.messages(connections=wanted) if wanted \
+                else ():
             message = reader.deserialize(raw, connection.msgtype)
+            if connection.topic == PARAMETER_EVENTS_TOPIC:
+                data.constant_sets += constant_sets(message, log_time * 1e-9)
+                continue
             parts = connection.topic.strip('/').split('/')
-            t = stamp_to_seconds(message.header.stamp)  # every wanted type has a header
+            t = stamp_to_seconds(message.header.stamp)  # every other type has a header
             if connection.topic == ENERGY_TOPIC:
                 energy.append((t, message.potential_energy, message.torsional_energy,
                                getattr(message, 'obstacle_energy', 0.0),
                                {f'{e.vehicle_a}-{e.vehicle_b}': (
                                    e.free_length_error, e.potential_energy, e.desired_length)
-                                for e in message.edges}))
+                                for e in message.edges}, log_time * 1e-9))
             elif connection.topic == OBSTACLES_TOPIC:
                 try:
                     data.obstacles = obstacles_of(message)
@@ -148,6 +159,7 @@ def _read_run(bag_folder):
         data.edge_names = list(dict.fromkeys(name for row in energy for name in row[4]))
         series = np.array([row[:4] for row in energy])
         data.energy_t = series[:, 0]
+        data.energy_log_t = np.array([row[5] for row in energy])
         data.potential_energy = series[:, 1]
         data.torsional_energy = series[:, 2]
         data.obstacle_energy = series[:, 3]
@@ -301,13 +313,16 @@ def energy_oscillation(data, window):
     return float(np.sqrt(np.mean(residual[inside] ** 2))) if inside.any() else None
 
 
-def compute_metrics(data, vehicle=None):
+def compute_metrics(data, vehicle=None, formation=None):
     """
     Return the metrics of a run as a plain dict (for ``metrics.json``).
 
     "Cruise" is the run's window (`run_window`): from its measured settling time to the
     start of the leader's final stop. ``vehicle`` (`VehicleParameters`, default the
-    defaults) gives the bodies for the clearance.
+    defaults) gives the bodies for the clearance. With the run's ``formation`` (the run
+    folder's, `run_formation`), ``constants_set_live`` counts the formation constants
+    the monitor took while the run went and ``edge_energy_record_error`` [J] is
+    `live_constants.edge_energy_record_error`: the record against eq. 4-29 with them.
     """
     vehicle = vehicle or VehicleParameters()
     metrics = {'vehicles': data.vehicles, 'leader': data.leader,
@@ -356,6 +371,9 @@ def compute_metrics(data, vehicle=None):
         metrics.update(obstacle_metrics(data, vehicle))
     if data.changes:
         metrics.update(change_metrics(data))
+    if formation is not None:
+        metrics['constants_set_live'] = sum(s.node == MONITOR for s in data.constant_sets)
+        metrics['edge_energy_record_error'] = edge_energy_record_error(data, formation)
     return metrics
 
 
@@ -658,7 +676,7 @@ def claim_metrics(data, formation=None, vehicle=None):
     (`orientation_drift`); the orientation keys are None when the poses give no
     orientation errors.
     """
-    metrics = compute_metrics(data, vehicle)
+    metrics = compute_metrics(data, vehicle, formation)
     metrics['energies_finite'] = bool(
         data.potential_energy is not None and data.potential_energy.size
         and np.all(np.isfinite(data.potential_energy))

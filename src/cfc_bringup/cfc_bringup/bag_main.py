@@ -7,7 +7,9 @@ Inspect, repair and plot rosbag2 MCAP bags of cfc runs, without a ROS installati
     scripts/cfc-bag plot BAG [--output DIR] [--title T]
                                           positions, potential energy, free-length errors
     scripts/cfc-bag metrics BAG [--vehicle FILE]
-                                          the run's metrics as JSON (settling measured)
+                                          the run's metrics as JSON (settling measured;
+                                          the formation's constants, live sets included,
+                                          from the run folder)
     scripts/cfc-bag animate BAG [-o FILE] [--fps F] [--speed S] [--title T]
                                           the run as a GIF (or an MP4, with ffmpeg):
                                           bodies, springs coloured by their stretch,
@@ -157,7 +159,7 @@ def run(args):
         return EXIT_OK
     # The analysis and the figures (numpy, rosbags, matplotlib) only when they are needed:
     # a refused bag is refused at once.
-    from cfc_analysis.analysis import compute_metrics, read_run, run_vehicle
+    from cfc_analysis.analysis import compute_metrics, read_run, run_formation, run_vehicle
     data = read_run(folder)
     if args.command == 'metrics':
         from cfc_core.parameters import load_vehicle_parameters
@@ -165,7 +167,9 @@ def run(args):
             vehicle = load_vehicle_parameters(args.vehicle)
         else:
             vehicle = run_vehicle(folder)
-        print(json.dumps(compute_metrics(data, vehicle), indent=2, default=str))
+        # The run folder's formation (never the file it came from), with its live sets.
+        print(json.dumps(compute_metrics(data, vehicle, run_formation(folder)), indent=2,
+                         default=str))
         return EXIT_OK
     if args.command == 'animate':
         from cfc_analysis.animation import animate, AnimationError, progress_bar

@@ -9,7 +9,6 @@ before any DDS participant is created: a usage error (`ArgumentParser`), a domai
 range (`run_domain`), a name that is not a ROS node name (`check_node_name`).
 """
 
-import argparse
 import os
 import time
 
@@ -20,18 +19,12 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.validate_namespace import validate_namespace
 from rclpy.validate_node_name import validate_node_name
 
+from .arguments import ArgumentParser  # noqa: F401 (the clients' parser, from here)
 from .domain import FIRST_ID, LAST_ID
 from .nodes import discovery_environment
 
 QUIET_GRAPH = 0.5  # [s] without a discovery change before a client's participant goes
 QUIET_GRAPH_LIMIT = 5.0  # [s] at most of that wait
-
-
-class ArgumentParser(argparse.ArgumentParser):
-    """argparse's parser, but a usage error is one line (``prog: message``), exit 2."""
-
-    def error(self, message):
-        self.exit(2, f'{self.prog}: {message} (see --help)\n')
 
 
 def check_node_name(name):

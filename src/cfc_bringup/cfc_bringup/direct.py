@@ -26,19 +26,20 @@ import time
 
 from cfc_bag.bag import as_discovered, BagWriteError, BagWriter, qos_to_dict
 from cfc_bag.msgdefs import type_hash, type_name_of
-from cfc_common.lockstep import CLOCK_QOS
 from cfc_common.markers import formation_markers
 from cfc_common.messages import (change_message, clock_message, command_message,
                                  energy_message, formation_force_message, obstacles_message,
                                  path_message, path_points, PLAIN, progress_message,
                                  serialized, transform_message, vehicle_state_message)
 from cfc_common.odometry_wire import OdometryWriter
-from cfc_common.qos import CHANGES_QOS, LATCHED_QOS, LOCKSTEP_DATA_QOS
+from cfc_common.qos_profiles import CHANGES, CLOCK, LATCHED, LOCKSTEP_DATA
 from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC,
                                formation_force_topic, MARKERS_TOPIC, OBSTACLES_TOPIC,
                                odom_topic, path_topic, progress_topic, TF_TOPIC,
                                TRANSITION_TOPIC, vehicle_state_topic)
+from cfc_core.controller import ControllerGains
 from cfc_core.engine import EngineSettings, FormationEngine
+from cfc_core.speed_control import SpeedLoopGains
 from cfc_core.timebase import seconds
 from cfc_core.tracking import SpeedLimits
 from cfc_msgs.msg import (FormationChange, FormationEnergy, FormationForce, LeaderProgress,
@@ -48,6 +49,8 @@ from rosgraph_msgs.msg import Clock
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
+from .node_parameters import Consumed, node_parameters
+from .nodes import node_name
 from .run_folder import EXIT_FAILED, finish_run, ProgressDisplay, write_config, write_record
 
 # The bag is flushed at least this often [s, wall], as the recorder does: a killed run
@@ -56,13 +59,55 @@ FLUSH_PERIOD = 0.25
 
 
 def engine_settings(experiment):
-    """Return the `EngineSettings` of an experiment: what ``cfc-run`` gives the nodes."""
+    """
+    Return the `EngineSettings` of an experiment: what ``cfc-run`` gives the nodes.
+
+    Read from the nodes' own parameters (`node_parameters`), as each node reads its
+    own, so that the two engines cannot be given different settings; the formation, the
+    path and the obstacles are the objects the experiment loaded from the files those
+    parameters name.
+    """
+    return _settings(Consumed(node_parameters(experiment)), experiment)
+
+
+def _settings(nodes, experiment):
+    formation = experiment.formation
+
+    def each(names, executable, read, default=None):
+        # One value for every node of a kind (the engine takes one): the same in all.
+        values = {read(node_name(name, executable)) for name in names}
+        if not values:
+            return default  # a formation without followers
+        if len(values) != 1:
+            raise ValueError(f'the {executable} nodes differ: {sorted(map(str, values))}')
+        return values.pop()
+
+    vehicles = [node_name(name, 'vehicle_sim') for name in formation.vehicles]
+    followers = [node_name(name, 'follower') for name in formation.followers]
+    monitor = node_name(None, 'formation_monitor')
+    leader = node_name(formation.leader, 'leader')
+    rate = {nodes.get(name, 'diagnostics_rate') for name in vehicles + followers
+            + [monitor, leader]}
+    if len(rate) != 1:
+        raise ValueError(f'the nodes differ in diagnostics_rate: {sorted(rate)}')
     return EngineSettings(
-        formation=experiment.formation, path=experiment.path, vehicle=experiment.vehicle,
-        initial_poses=experiment.initial_poses(), damping=experiment.damping,
-        controller=experiment.controller, speed_loop=experiment.speed_loop,
-        speed_limits=SpeedLimits(cruise_speed=experiment.cruise_speed),
-        diagnostics_rate=experiment.diagnostics_rate, tf_rate=experiment.tf_rate,
+        formation=formation, path=experiment.path, vehicle=experiment.vehicle,
+        initial_poses={name: tuple(nodes.get(node, key) for key in (
+            'initial_x', 'initial_y', 'initial_yaw'))
+            for name, node in zip(formation.vehicles, vehicles)},
+        damping=each(formation.followers, 'follower', lambda node: nodes.get(node, 'damping'),
+                     True),
+        controller=each(formation.followers, 'follower',
+                        lambda node: nodes.gains(node, ControllerGains, 'controller'),
+                        ControllerGains()),
+        speed_loop=each(formation.followers, 'follower',
+                        lambda node: nodes.gains(node, SpeedLoopGains, 'speed_loop'),
+                        SpeedLoopGains()),
+        speed_limits=SpeedLimits(cruise_speed=nodes.get(leader,
+                                                        'speed_profile.cruise_speed')),
+        diagnostics_rate=rate.pop(),
+        tf_rate=each(formation.vehicles, 'vehicle_sim',
+                     lambda node: nodes.get(node, 'tf_rate')),
         obstacles=experiment.obstacles,
         changes=tuple(change.engine_change() for change in experiment.changes))
 
@@ -77,7 +122,7 @@ class _Topics:
         def offered(profile):
             return as_discovered(qos_to_dict(profile))
 
-        data = offered(LOCKSTEP_DATA_QOS)
+        data = offered(LOCKSTEP_DATA)
         self.entries = {}
 
         def add(topic, cls, qos):
@@ -85,9 +130,9 @@ class _Topics:
             self.entries[topic] = writer.add_topic(topic, type_name, [qos],
                                                    type_hash(type_name))
 
-        add(CLOCK_TOPIC, Clock, offered(CLOCK_QOS))
+        add(CLOCK_TOPIC, Clock, offered(CLOCK))
         leader = formation.leader
-        add(path_topic(leader), Path, offered(LATCHED_QOS))
+        add(path_topic(leader), Path, offered(LATCHED))
         add(progress_topic(leader), LeaderProgress, data)
         # One publisher per vehicle, all with the same QoS (a bag lists the profiles the
         # recorder saw, which on a live graph depends on discovery: one is what it means).
@@ -100,8 +145,8 @@ class _Topics:
             add(formation_force_topic(name), FormationForce, data)
         add(ENERGY_TOPIC, FormationEnergy, data)
         add(MARKERS_TOPIC, MarkerArray, data)  # in lockstep: as the data topics
-        add(OBSTACLES_TOPIC, ObstacleArray, offered(LATCHED_QOS))
-        add(TRANSITION_TOPIC, FormationChange, offered(CHANGES_QOS))
+        add(OBSTACLES_TOPIC, ObstacleArray, offered(LATCHED))
+        add(TRANSITION_TOPIC, FormationChange, offered(CHANGES))
 
     def write(self, topic, message):
         """Encode ``message``; it goes to the bag with the rest of its step (`flush`)."""

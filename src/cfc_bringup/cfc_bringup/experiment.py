@@ -67,9 +67,10 @@ from cfc_core.formation_change import check_morph
 from cfc_core.obstacles import (build_obstacles, check_course, load_obstacles,
                                 obstacles_document)
 from cfc_core.parameters import dataclass_from, load_vehicle_parameters
-from cfc_core.path import load_path
+from cfc_core.path import path_from
 from cfc_core.speed_control import SpeedLoopGains
 from cfc_core.tracking import SpeedLimits
+from cfc_core.waypoints import waypoints_from
 from cfc_core.yaml_io import check_keys, load_yaml
 import yaml
 
@@ -137,14 +138,6 @@ class Experiment:
         values['speed_loop'] = asdict(self.speed_loop)
         values['vehicle_parameters'] = self.vehicle.as_dict()
         values['path_length'] = self.path.length
-        return values
-
-    def follower_parameters(self):
-        """Return the followers' gain parameters (``controller.*``, ``speed_loop.*``)."""
-        values = {}
-        for prefix, gains in (('controller', self.controller), ('speed_loop', self.speed_loop)):
-            for key, value in asdict(gains).items():
-                values[f'{prefix}.{key}'] = value
         return values
 
     def initial_poses(self):
@@ -314,8 +307,9 @@ def load_experiment(path, top=None):
     formation_document = load_yaml(formation_file)
     formation = build_formation(formation_document, source=formation_file)
     trajectory_file = resolve('trajectory')
-    trajectory = load_path(trajectory_file, vehicle.min_turning_radius)
-    trajectory_document = load_yaml(trajectory_file)
+    trajectory_document = load_yaml(trajectory_file)  # read once: kept in config.yaml
+    trajectory = path_from(waypoints_from(trajectory_document, trajectory_file),
+                           vehicle.min_turning_radius)
     damping = document.get('damping', True)
     if not isinstance(damping, bool):
         raise ValueError(f'{path}: damping must be true or false, not {damping!r}')

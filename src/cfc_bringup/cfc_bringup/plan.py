@@ -10,10 +10,10 @@ import json
 import os
 import sys
 
-from cfc_common.topics import controller_node, odometry_readers
 from cfc_core.obstacles import obstacles_document
 import yaml
 
+from .node_parameters import node_parameters
 from .nodes import node_name as _node_name, RECORDER_NODE
 from .processes import executable, NodeProcess
 
@@ -62,13 +62,7 @@ class Plan:
 
     def _plan(self):
         experiment = self.experiment
-        formation = experiment.formation
         lockstep = experiment.clock == 'lockstep'
-        common = {'diagnostics_rate': float(experiment.diagnostics_rate)}
-        if lockstep:
-            # No use_sim_time: a node in lockstep takes its time from its inputs' stamps,
-            # and only the vehicles and the recorder receive /clock.
-            common['lockstep'] = True
         # The recorder yields the CPU to the nodes (RECORDER_NICENESS): what it takes
         # late waits in its subscriptions' histories, a vehicle's late step is lost.
         recorder = None
@@ -79,38 +73,19 @@ class Plan:
                 *(['--ros-args', *self._parameters('/' + RECORDER_NODE, {
                     'use_sim_time': True, 'lockstep': True}, vehicle=False)]
                   if lockstep else [])], niceness=RECORDER_NICENESS)
-
-        def node(robot, executable_name, values):
-            name = _node_name(robot, executable_name)
-            remap = ['-r', f'__ns:=/{robot}'] if robot else []
-            return (robot, executable_name, ['--ros-args', *remap, *self._parameters(
-                name, dict(common, **values))])
-
-        # (robot, executable, ROS arguments) of every node of the formation.
-        nodes = []
-        for name, (x, y, yaw) in experiment.initial_poses().items():
-            nodes.append(node(name, 'vehicle_sim', {
-                'controller': controller_node(formation, name),
-                'initial_x': float(x), 'initial_y': float(y), 'initial_yaw': float(yaw),
-                'tf_rate': float(experiment.tf_rate),
-                # Its first state reaches every reader, the recorder among them.
-                'wait_for_readers': len(odometry_readers(formation, name))}))
-        for name in formation.followers:
-            # The monitor publishes the obstacles at its start: the first step sees them.
-            nodes.append(node(name, 'follower', {
-                'formation_file': experiment.formation_file, 'wait_for_obstacles': True,
-                'damping': bool(experiment.damping), **experiment.follower_parameters()}))
-        monitor = {'formation_file': experiment.formation_file}
+        obstacles_file = None
         if experiment.obstacles:
             obstacles_file = os.path.join(self.output, 'obstacles.yaml')
             with open(obstacles_file, 'w') as handle:
                 yaml.safe_dump(obstacles_document(experiment.obstacles), handle,
                                sort_keys=False)
-            monitor['obstacles_file'] = obstacles_file
-        nodes.append(node(None, 'formation_monitor', monitor))
-        nodes.append(node(formation.leader, 'leader', {
-            'waypoint_file': experiment.trajectory_file,
-            'speed_profile.cruise_speed': float(experiment.cruise_speed)}))
+        # (robot, executable, ROS arguments) of every node of the formation: the
+        # parameters both engines take (`node_parameters`), in the node's parameter file.
+        nodes = []
+        for robot, executable_name, values in node_parameters(experiment, obstacles_file):
+            remap = ['-r', f'__ns:=/{robot}'] if robot else []
+            nodes.append((robot, executable_name, ['--ros-args', *remap, *self._parameters(
+                _node_name(robot, executable_name), values)]))
         nodes = [node for node in nodes if _node_name(*node[:2]) in self.selected]
         groups = self._layout(nodes)
         # Stopped in this order: the clock, the leader, the followers, the monitor, the

@@ -60,7 +60,7 @@ def finish_run(output, experiment, status, message, record, wall_time, sim_time,
         record['bag'] = bag
         try:
             data = read_run(bag)
-            metrics = compute_metrics(data, experiment.vehicle)
+            metrics = compute_metrics(data, experiment.vehicle, experiment.formation)
             metrics['status'] = status
             with open(os.path.join(output, 'metrics.json'), 'w') as handle:
                 json.dump(_plain(metrics), handle, indent=2)

@@ -23,7 +23,7 @@ import sys
 
 from cfc_core.checks import checked_number
 
-from .client import ArgumentParser
+from .arguments import ArgumentParser
 from .direct import DirectRun
 from .domain import FIRST_ID, LAST_ID
 from .experiment import (check_time_limit, CLOCKS, DISCOVERY, ENGINES, LAYOUTS,

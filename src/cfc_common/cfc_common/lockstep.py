@@ -9,9 +9,10 @@ recorded).
 """
 
 from cfc_msgs.msg import StepAck
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from . import qos_profiles as profiles
 from .messages import PLAIN, serialized, step_ack
+from .qos import ros_qos
 from .ros_parameters import declare_value
 
 ACK_TOPIC = '/_lockstep/ack'
@@ -19,13 +20,10 @@ START_SERVICE = '/lockstep_clock/start'
 STEP = 0.01  # [s]
 # Reliable: a lost /clock would stall the run until the resend. Compatible with the best
 # effort subscription of rclpy's TimeSource.
-CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
+CLOCK_QOS = ros_qos(profiles.CLOCK)
 # Transient-local: an acknowledgement sent before the clock's subscription matched its
 # publisher (each pair of processes discovers the other in its own time) still arrives.
-ACK_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                     history=HistoryPolicy.KEEP_LAST)
+ACK_QOS = ros_qos(profiles.ACK)
 
 
 class Acknowledger:

@@ -14,12 +14,18 @@ step; transient-local hands it to the late subscriber.
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-LOCKSTEP_DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                               reliability=ReliabilityPolicy.RELIABLE,
-                               durability=DurabilityPolicy.TRANSIENT_LOCAL)
+from . import qos_profiles as profiles
+
+
+def ros_qos(profile):
+    """Return rclpy's QoSProfile of a `qos_profiles.Profile`."""
+    return QoSProfile(history=HistoryPolicy(profile.history), depth=profile.depth,
+                      reliability=ReliabilityPolicy(profile.reliability),
+                      durability=DurabilityPolicy(profile.durability))
+
+
+DATA_QOS = ros_qos(profiles.DATA)
+LOCKSTEP_DATA_QOS = ros_qos(profiles.LOCKSTEP_DATA)
 
 
 def data_qos(lockstep, realtime=DATA_QOS):
@@ -28,16 +34,10 @@ def data_qos(lockstep, realtime=DATA_QOS):
 
 
 # Latched: the path, published once, reaches every subscriber that joins later.
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED_QOS = ros_qos(profiles.LATCHED)
 # Formation changes: latched too, and every one of a run kept, so that a late subscriber
 # learns them all, in order.
-CHANGES_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+CHANGES_QOS = ros_qos(profiles.CHANGES)
 # Markers: for viewers, at 10 Hz; a late one loses nothing that matters. In lockstep
 # they are recorded like the data topics (`data_qos`): the same in every run.
-MARKER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
+MARKER_QOS = ros_qos(profiles.MARKER)

@@ -619,7 +619,11 @@ def load_path(file_path, turning_radius):
         One line starting with the file path: any error of the file or of the path.
 
     """
-    waypoint_file = load_waypoints(file_path)
+    return path_from(load_waypoints(file_path), turning_radius)
+
+
+def path_from(waypoint_file, turning_radius):
+    """Build the path of a validated `WaypointFile`, as `load_path` does."""
     try:
         return generate_path(waypoint_file.waypoints, turning_radius,
                              frame_id=waypoint_file.frame_id, name=waypoint_file.name)

@@ -154,8 +154,16 @@ def load_waypoints(path):
         waypoints, two equal consecutive waypoints.
 
     """
-    path = str(path)
-    document = load_yaml(path)
+    return waypoints_from(load_yaml(str(path)), str(path))
+
+
+def waypoints_from(document, path):
+    """
+    Validate the parsed document of a waypoint file ``path``, as `load_waypoints` does.
+
+    For a caller that keeps the document too (the run folder's record): the file is
+    read once.
+    """
     if not isinstance(document, dict):
         raise ValueError(f'{path}: expected a mapping with the keys '
                          f'{", ".join(REQUIRED_KEYS)}, got {type(document).__name__}')
