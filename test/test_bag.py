@@ -334,3 +334,15 @@ def test_the_plain_qos_profiles_are_written_as_rclpys():
         'durability': 'transient_local', 'deadline': zero, 'lifespan': zero,
         'liveliness': 'system_default', 'liveliness_lease_duration': zero,
         'avoid_ros_namespace_conventions': False}
+
+
+def test_a_reader_that_leaves_early_ends_cfc_bag_quietly(tmp_path):
+    # `cfc-bag info BAG | head -1`: the pipe closed before the output is written is not
+    # an error of the bag: no message, the code of a tool SIGPIPE ends (128 + 13).
+    write_sample_bag(tmp_path / 'bag', 3)
+    process = subprocess.Popen([os.path.join(TOP, 'scripts', 'cfc-bag'), 'info',
+                                str(tmp_path / 'bag')], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    process.stdout.close()
+    err = process.stderr.read()
+    assert (process.wait(timeout=120), err) == (141, '')

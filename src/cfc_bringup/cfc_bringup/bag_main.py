@@ -38,8 +38,10 @@ import os
 import sys
 
 from cfc_bag.bag import BagError, BagWriteError, check_bag, recover_bag, recover_hint
+from cfc_core.checks import checked_number
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_PIPE = 128 + 13  # its output's reader went away (SIGPIPE's number)
 
 
 def bag_folder(path):
@@ -99,7 +101,13 @@ def main():
     command.add_argument('--title', default='')
     args = parser.parse_args()
     try:
-        return run(args)
+        code = run(args)
+        sys.stdout.flush()  # a reader that left (`| head`) shows here, not at the exit
+        return code
+    except BrokenPipeError:
+        # Not an error of the bag: quiet, with the code of a tool that SIGPIPE ends.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_PIPE
     except BagWriteError as error:  # recover's new bag could not be written
         print(f'cfc-bag: {error}', file=sys.stderr)
         return EXIT_FAILED
@@ -121,8 +129,8 @@ def run(args):
               f'{len(info["topics_with_message_count"])} topics) of {folder} into a new bag: '
               f'{os.path.abspath(output)}')
         return EXIT_OK
-    if args.command == 'replay' and not args.rate > 0.0:
-        raise ValueError(f'--rate must be > 0, not {args.rate:g}')
+    if args.command == 'replay':
+        checked_number(args.rate, '--rate', 0.0, low_open=True)
     bag = check_bag(folder)
     if args.command == 'info':
         info = bag.info
