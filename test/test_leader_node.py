@@ -2,6 +2,7 @@
 
 import os
 
+from cfc_common.status import WARN
 from cfc_leader.leader_node import LeaderNode
 from cfc_msgs.msg import LeaderProgress, VehicleCommand
 from helpers.ros_harness import Harness
@@ -90,6 +91,20 @@ def test_done_once_stopped_at_the_end(harness):
     send_odom(harness, x=150.0, speed=0.0)
     assert harness.progress[-1].done
     assert harness.progress[-1].fraction == pytest.approx(1.0)
+
+
+def test_a_non_finite_state_is_dropped_and_said_with_its_topic(harness):
+    bad = Odometry()
+    bad.header.stamp = harness.stamp()
+    bad.pose.pose.position.x = float('nan')
+    bad.pose.pose.orientation.w = 1.0
+    count = len(harness.commands)
+    harness.odom_pub.publish(bad)
+    send_odom(harness)  # answered: the bad one, sent before on the same topic, is in
+    assert len(harness.commands) == count + 1  # no command for the bad state
+    level, message, values = harness.leader._assess()
+    assert (level, message) == (WARN, 'dropped 1 non-finite odometry messages on /leader/odom')
+    assert values['dropped states'] == 1
 
 
 def test_refuses_a_waypoint_file_inside_the_turning_circle(ros_domain):

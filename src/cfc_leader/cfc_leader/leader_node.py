@@ -97,7 +97,8 @@ class LeaderNode(Node):
                   'cross-track error [m]': f'{step.cross_track_error:.3f}' if step else '-',
                   'dropped states': self.dropped}
         if self.dropped:
-            return WARN, f'dropped {self.dropped} non-finite odometry messages', values
+            return WARN, (f'dropped {self.dropped} non-finite odometry messages on '
+                          f'{odom_topic(self.name)}'), values
         if not self.core.started:
             return OK, 'waiting for start', values
         return OK, 'done' if step and step.done else 'driving the path', values
@@ -115,8 +116,9 @@ class LeaderNode(Node):
         step = self.core.update(*odometry_of_cdr(message))
         if step is None:
             self.dropped += 1
-            self.get_logger().warning('dropped a non-finite odometry message',
-                                      throttle_duration_sec=1.0)
+            self.get_logger().warning(
+                f'dropped a non-finite odometry message on {odom_topic(self.name)} '
+                f'({self.dropped} so far)', throttle_duration_sec=1.0)
             return
         self.last_step = step
         self.status.step()
