@@ -105,19 +105,23 @@ def test_sigkill_of_the_controllers_brakes_their_vehicles_and_names_them(tmp_pat
         states = messages(bag, f'/{dependent}/vehicle_state')
         received, command = messages(bag, f'/{dependent}/command')[-1]
         last_command = stamp_ns(command)
-        timed_out = [stamp_ns(m) for _, m in states if m.command_timed_out
-                     and stamp_ns(m) > last_command]
+        after = [(stamp_ns(m), m.command_timed_out) for _, m in states
+                 if stamp_ns(m) > last_command]
+        timed_out = [stamp for stamp, out in after if out]
         gap, after_receipt = timed_out[0] - last_command, timed_out[0] - received
         print(f'{node} killed: {dependent} braking {gap * 1e-9:.3f} s after its last '
               f"command's stamp, {after_receipt * 1e-9:.3f} s after the recorder got it")
         # The vehicle times out a command received over command_timeout (0.2 s) before one
         # of its 10 ms steps. The command carries the stamp of the state it answered, one
         # of those steps, so never less than 0.2 s before; a busy machine delays the
-        # controller's answer (seen: 0.8 s), so the upper bound is on the command's
-        # receipt (the recorder's, as the vehicle's, give or take scheduling), and a
-        # step's instant leads the wall clock by under half a step.
+        # controller's answer (seen: 0.8 s), so the bound the other way is on the
+        # command's receipt (the recorder's, as the vehicle's, give or take 0.3 s of
+        # scheduling): every step from then on brakes. On its stamps, not on the wall: a
+        # vehicle starved of the CPU (seen: 2 s beside stress-ng) brakes at its first step
+        # back, stamped 2 s on.
         assert gap >= 200_000_000 and gap % 10_000_000 == 0
-        assert after_receipt <= 500_000_000
+        late = [stamp for stamp, out in after if stamp >= received + 500_000_000 and not out]
+        assert not late, f'{len(late)} steps still driving 0.5 s after the last command'
         assert states[-1][1].speed == 0.0
         assert states[-1][1].command_timed_out
     assert record['removed_shared_memory'], 'the killed participants left no files?'
