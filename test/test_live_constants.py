@@ -85,14 +85,17 @@ def test_an_energy_next_to_a_set_may_have_either_constant():
     assert edge_energy_record_error(data, WEDGE) > 1e-3
 
 
-def test_a_change_window_is_not_judged():
-    # During a formation change the monitor blends the constants: no single k to check.
-    def blended(t):
-        return 3.0 if 2.0 <= t <= 6.0 else 1.0
+def test_from_the_first_formation_change_on_nothing_is_judged():
+    # During a change the monitor blends the constants, after it they are the new
+    # formation's: the starting formation's law holds until the change starts.
+    def changed(t):
+        return 3.0 if t >= 2.0 else 1.0  # blended from 2 s, the new one's from 6 s
     t = np.arange(0.0, 10.0, 0.01)
-    assert edge_energy_record_error(recorded(blended, t, changes=[(2.0, 6.0, 'vee3')]),
+    assert edge_energy_record_error(recorded(changed, t, changes=[(2.0, 6.0, 'vee3')]),
                                     WEDGE) == pytest.approx(0.0, abs=1e-15)
-    assert edge_energy_record_error(recorded(blended, t), WEDGE) > 1e-3
+    assert edge_energy_record_error(recorded(changed, t), WEDGE) > 1e-3
+    early = recorded(lambda s: 3.0 if s >= 1.0 else 1.0, t, changes=[(2.0, 6.0, 'vee3')])
+    assert edge_energy_record_error(early, WEDGE) > 1e-3  # before the change: judged
 
 
 def test_in_lockstep_a_set_is_placed_by_the_recorders_log_times():

@@ -9,10 +9,10 @@ energy uses its constants from its next step on, so the constants of the energy 
 instant are the start's (the run folder's formation) with every set the monitor took
 before that instant applied: `formation_at`.
 
-`edge_energy_record_error` holds a recorded run to that law, eq. 4-29: outside a
-formation change's transition (where the constants are blended) and `AMBIGUITY` about a
-set, each edge's recorded energy is k (DL - |L|)^2 / 2, with k the constant in effect and
-DL - |L| the recorded free-length error.
+`edge_energy_record_error` holds a recorded run to that law, eq. 4-29: before the run's
+first formation change (after it the constants are blended, then the new formation's)
+and outside `AMBIGUITY` about a set, each edge's recorded energy is k (DL - |L|)^2 / 2,
+with k the constant in effect and DL - |L| the recorded free-length error.
 
 The sets' instants are the nodes' clocks. In real time those are the stamps' clock; in
 lockstep the stamps are simulated time and the nodes' clocks wall time, so a set is
@@ -117,16 +117,17 @@ def edge_energy_record_error(data, formation, node=MONITOR):
     """
     Return the largest |recorded - k e^2 / 2| of an edge's energy [J], or None.
 
-    Over the instants outside every formation change's transition, for the edges in
-    force; k from `edge_constants` (the start's constants and the monitor's live sets).
-    None when the bag has no energy or no such instant.
+    Over the instants before the first formation change (the constants are the
+    starting formation's, with the monitor's live sets: `edge_constants`), less
+    `AMBIGUITY` about each set, for the edges in force. None when the bag has no energy
+    or no such instant.
     """
     if data.energy_t is None or not data.energy_t.size or not data.edge_names:
         return None
     constants = edge_constants(data, formation, node)
     quiet = np.ones(data.energy_t.size, dtype=bool)
-    for start, end, _ in data.changes:
-        quiet &= ~((data.energy_t >= start) & (data.energy_t <= end))
+    if data.changes:  # from then on another formation's constants, blended, then its own
+        quiet &= data.energy_t < min(start for start, _, _ in data.changes)
     for when in set_times(data, [s for s in data.constant_sets if s.node == node]):
         quiet &= np.abs(data.energy_t - when) > AMBIGUITY
     errors = data.free_length_errors[quiet]
