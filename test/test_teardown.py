@@ -173,3 +173,40 @@ def test_a_stopping_node_waits_for_its_subscribers_acknowledgements_within_a_bou
         listener.wait()
         node.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+THREADS = """
+import threading, time
+for _ in range(3):
+    threading.Thread(target=time.sleep, args=(60,), daemon=True).start()
+print('ready', flush=True)
+time.sleep(60)
+"""
+
+
+def test_a_lowered_process_has_every_thread_lowered(tmp_path):
+    # Linux keeps a nice value per thread: the recorder's DDS threads, started before the
+    # run is ready, must yield too (cfc_bringup.processes.NodeProcess.lower_priority).
+    import os
+
+    from cfc_bringup.processes import NodeProcess, stop_all
+
+    process = NodeProcess('threads', [sys.executable, '-u', '-c', THREADS], dict(os.environ),
+                          str(tmp_path / 'threads.log'), niceness=7)
+    process.start()
+    try:
+        deadline = time.monotonic() + 60
+        while 'ready' not in (tmp_path / 'threads.log').read_text():
+            assert time.monotonic() < deadline and process.poll() is None
+            time.sleep(0.05)
+        task = f'/proc/{process.pid}/task'
+
+        def nice_values():  # field 19 of /proc/<pid>/task/<tid>/stat, after the name
+            return [int(open(f'{task}/{tid}/stat').read().rsplit(')', 1)[1].split()[16])
+                    for tid in os.listdir(task)]
+        base = os.getpriority(os.PRIO_PROCESS, 0)
+        assert nice_values() == [base] * 4  # started at the orchestrator's own priority
+        assert process.lower_priority() == 4
+        assert nice_values() == [min(base + 7, 19)] * 4
+    finally:
+        stop_all([process], sigint_timeout=1.0)

@@ -18,10 +18,13 @@ from .nodes import node_name as _node_name, RECORDER_NODE
 from .processes import executable, NodeProcess
 
 RECORDER = 'recorder'
-# Added to the recorder's nice value: the nodes run first when the cores are busy (what
-# the recorder takes late waits in its subscriptions' histories). Not the monitor's: in
-# real time it computes the energy from its neighbours' latest states, and a monitor
-# that lags computes it from stale ones (seen beside two busy loops at +5).
+# Added to the recorder's nice value once every node is ready (`Run.execute`): while the
+# run goes the nodes run first when the cores are busy (what the recorder takes late
+# waits in its subscriptions' histories). Not before: matching some 30 publishers at its
+# start, a recorder niced from the first was starved past its participant's lease beside
+# stress-ng (20 s: its matches lost again, the run not ready after 60 s). Not the
+# monitor's: in real time it computes the energy from its neighbours' latest states, and
+# a monitor that lags computes it from stale ones (seen beside two busy loops at +5).
 RECORDER_NICENESS = 10
 
 
@@ -63,8 +66,8 @@ class Plan:
     def _plan(self):
         experiment = self.experiment
         lockstep = experiment.clock == 'lockstep'
-        # The recorder yields the CPU to the nodes (RECORDER_NICENESS): what it takes
-        # late waits in its subscriptions' histories, a vehicle's late step is lost.
+        # The recorder yields the CPU to the nodes once they are ready (RECORDER_NICENESS):
+        # what it takes late waits in its subscriptions' histories, a late step is lost.
         recorder = None
         if '/' + RECORDER_NODE in self.selected:
             recorder = self._node(RECORDER, [

@@ -20,7 +20,7 @@ class NodeProcess:
         self.argv = argv
         self.env = env
         self.log_path = log_path
-        self.niceness = niceness  # added to the orchestrator's: > 0 yields the CPU
+        self.niceness = niceness  # added to the orchestrator's by `lower_priority`
         self.process = None
         self.stopping = False
 
@@ -30,13 +30,30 @@ class NodeProcess:
                                         stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                         start_new_session=True)
         log.close()
-        if self.niceness:
-            try:
-                os.setpriority(os.PRIO_PROCESS, self.process.pid,
-                               os.getpriority(os.PRIO_PROCESS, 0) + self.niceness)
-            except OSError:
-                pass  # no lower priority, then: the run does not depend on it
         return self
+
+    def lower_priority(self):
+        """
+        Add ``niceness`` to the process's priority, each of its threads (Linux: per thread).
+
+        Return the threads lowered. A thread made later inherits it from the one that
+        makes it. Without the right to, the priority stays: the run does not depend on it.
+        """
+        if not self.niceness or self.process is None:
+            return 0
+        nice = os.getpriority(os.PRIO_PROCESS, 0) + self.niceness
+        try:
+            threads = [int(tid) for tid in os.listdir(f'/proc/{self.process.pid}/task')]
+        except OSError:
+            threads = [self.process.pid]
+        lowered = 0
+        for tid in threads:
+            try:
+                os.setpriority(os.PRIO_PROCESS, tid, nice)
+                lowered += 1
+            except OSError:
+                pass  # gone, or no right to
+        return lowered
 
     @property
     def pid(self):

@@ -220,6 +220,8 @@ class Run(Plan, Readiness, ScheduledChanges, Supervision):
             self.change_client = self.node.create_client(ChangeFormation, CHANGE_SERVICE)
             self._watch_first_states()
             self._wait_until_ready()
+            if self.recorder is not None:
+                self.recorder.lower_priority()  # matched: now the nodes first
             self._sample(force=True)
             self.log(f'{self.experiment.name}: every node ready after '
                      f'{time.monotonic() - started:.1f} s; starting the leader')
