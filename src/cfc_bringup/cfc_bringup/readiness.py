@@ -22,7 +22,9 @@ from std_srvs.srv import Trigger
 
 from .nodes import RECORDER_NODE
 
-READY_TIMEOUT = 60.0
+# [s] for every node to match: some 30 processes starting beside other work on 2 cores
+# (two runs side by side, another run, two busy loops) were not ready after 60 s.
+READY_TIMEOUT = 120.0
 CALL_TIMEOUT = 60.0  # [s] for a node's service to answer the orchestrator
 START_RESEND = 5.0  # [s] without an answer before a start request goes again
 
