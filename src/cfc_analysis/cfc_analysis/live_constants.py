@@ -89,23 +89,17 @@ def edge_constants(data, formation, node=MONITOR):
     Return the (N, edges) spring constants in effect at each energy instant [N/m].
 
     Columns as ``data.edge_names``; NaN for an edge the formation does not have. A set
-    counts from the first instant after it (the node's next step).
+    counts from the first instant after it (the node's next step: `formation_at`).
     """
     mine = [s for s in data.constant_sets if s.node == node]
-    times = set_times(data, mine)
-    edges = len(data.edge_names)
-    constants = np.full((data.energy_t.size, edges), np.nan)
-    # the instants at which the constants change: the start, then each set's
-    boundaries = sorted(set(times))
-    starts = [0] + [int(np.searchsorted(data.energy_t, when, side='right'))
-                    for when in boundaries]
-    stops = starts[1:] + [data.energy_t.size]
-    for k, (first, last) in enumerate(zip(starts, stops)):
+    constants = np.full((data.energy_t.size, len(data.edge_names)), np.nan)
+    # The instants at which the constants change: the start, then the first after each set.
+    starts = sorted({0} | {int(np.searchsorted(data.energy_t, when, side='right'))
+                           for when in set_times(data, mine)})
+    for first, last in zip(starts, starts[1:] + [data.energy_t.size]):
         if first >= last:
             continue
-        applied = {s.name: s.value for s, when in zip(mine, times)
-                   if k > 0 and when <= boundaries[k - 1]}
-        current = formation.with_constants(applied) if applied else formation
+        current = formation_at(data, formation, data.energy_t[first], node)
         by_pair = {frozenset((e.a, e.b)): e.spring_constant for e in current.edges}
         for j, name in enumerate(data.edge_names):
             a, _, b = name.partition('-')

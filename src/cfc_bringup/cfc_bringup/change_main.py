@@ -23,7 +23,8 @@ from cfc_common.topics import CHANGE_SERVICE
 from cfc_core.checks import checked_number
 from cfc_msgs.srv import ChangeFormation
 
-from .client import add_domain_arguments, ArgumentParser, run_client, run_domain
+from .arguments import ArgumentParser
+from .client import add_domain_arguments, run_client, run_domain
 
 TIMEOUT = 20.0  # [s] for the service to appear (discovery), and again to answer
 

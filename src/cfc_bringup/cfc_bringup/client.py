@@ -19,7 +19,6 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.validate_namespace import validate_namespace
 from rclpy.validate_node_name import validate_node_name
 
-from .arguments import ArgumentParser  # noqa: F401 (the clients' parser, from here)
 from .domain import FIRST_ID, LAST_ID
 from .nodes import discovery_environment
 

@@ -51,6 +51,7 @@ from visualization_msgs.msg import MarkerArray
 
 from .node_parameters import Consumed, node_parameters
 from .nodes import node_name
+from .processes import status_kib
 from .run_folder import EXIT_FAILED, finish_run, ProgressDisplay, write_config, write_record
 
 # The bag is flushed at least this often [s, wall], as the recorder does: a killed run
@@ -299,7 +300,7 @@ class DirectRun:
                   'wall_time': round(wall_time, 3), 'simulated_time': round(sim_time, 3),
                   'speed': round(sim_time / wall_time, 2) if wall_time > 0 else None,
                   'engine': 'direct', 'clock': 'lockstep', 'layout': None,
-                  'pid': os.getpid(), 'peak_memory_kib': _peak_memory_kib()}
+                  'pid': os.getpid(), 'peak_memory_kib': status_kib('self', 'VmHWM')}
         if write_error is not None:
             # No analysis of a run cut short by its disk (figures would not fit either):
             # the record says so, and the bag holds what reached it.
@@ -330,14 +331,3 @@ class DirectRun:
 
 def _reason(error):
     return error.strerror or str(error)
-
-
-def _peak_memory_kib():
-    try:
-        with open('/proc/self/status') as handle:
-            for line in handle:
-                if line.startswith('VmHWM:'):
-                    return int(line.split()[1])
-    except OSError:
-        return None
-    return None

@@ -34,7 +34,8 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
 import yaml
 
-from .client import (add_domain_arguments, ArgumentParser, check_node_name, run_client,
+from .arguments import ArgumentParser
+from .client import (add_domain_arguments, check_node_name, run_client,
                      run_domain)
 
 TIMEOUT = 20.0  # [s] by default for a node's parameter service to appear, and to answer

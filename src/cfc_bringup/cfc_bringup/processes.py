@@ -104,6 +104,18 @@ def stop_all(processes, sigint_timeout=5.0, sigterm_timeout=5.0):
     return results
 
 
+def status_kib(pid, key):
+    """Return a ``/proc/<pid>/status`` figure [KiB] (``VmRSS``, ``VmHWM``; pid 'self') or None."""
+    try:
+        with open(f'/proc/{pid}/status') as handle:
+            for line in handle:
+                if line.startswith(key + ':'):
+                    return int(line.split()[1])
+    except OSError:
+        return None
+    return None
+
+
 def executable(name):
     """Return the path of a console script of the environment this Python runs in."""
     import sys

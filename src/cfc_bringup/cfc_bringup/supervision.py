@@ -9,6 +9,7 @@ import time
 
 from cfc_common.topics import command_intruders, command_topic, controller_node
 
+from .processes import status_kib
 from .shm import files_of, remove_unused
 
 # Resident memory and CPU time of every process are sampled this often [s] (run.json,
@@ -54,7 +55,7 @@ class Supervision:
             if process.pid is None or process.poll() is not None:
                 continue
             self.shm_files.setdefault(process.name, set()).update(files_of(process.pid))
-            rss = _resident_kib(process.pid)
+            rss = status_kib(process.pid, 'VmRSS')
             if rss is not None:
                 self.memory.setdefault(process.name, []).append(
                     [round(now - self.started, 1), rss])
@@ -115,17 +116,6 @@ class Supervision:
             if code is not None and code < 0:  # ended by a signal: SIGKILL, SIGSEGV, ...
                 killed |= self.shm_files.get(process.name, set())
         return remove_unused(killed)
-
-
-def _resident_kib(pid):
-    try:
-        with open(f'/proc/{pid}/status') as handle:
-            for line in handle:
-                if line.startswith('VmRSS:'):
-                    return int(line.split()[1])
-    except OSError:
-        return None
-    return None
 
 
 def _cpu_seconds(pid):
