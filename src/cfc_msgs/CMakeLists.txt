@@ -7,6 +7,7 @@ find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 
+include("${CMAKE_CURRENT_LIST_DIR}/../../cmake/python_only.cmake")
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/VehicleCommand.msg"
   "msg/VehicleState.msg"

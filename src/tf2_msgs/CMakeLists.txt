@@ -8,6 +8,7 @@ find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(geometry_msgs REQUIRED)
 
+include("${CMAKE_CURRENT_LIST_DIR}/../../cmake/python_only.cmake")
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TFMessage.msg"
   DEPENDENCIES geometry_msgs

@@ -1,0 +1,19 @@
+# With -DCFC_PYTHON_ONLY=ON (scripts/setup sets it), rosidl_generate_interfaces generates
+# only what rclpy uses: the C structures, the C type supports (Fast DDS and
+# introspection, which rmw_fastrtps_cpp takes for a Python message) and the Python
+# module. The C++ headers and the three C++ type supports (30 of the 156 build steps of
+# cfc_msgs, and the costliest: Fast CDR's templates) are left out: 37 s -> 22 s here.
+# A colcon build of the workspace leaves the option off and builds everything, as
+# rosidl_default_generators asks. Include after the find_package calls, which register
+# each generator as an extension, and before rosidl_generate_interfaces, which runs them.
+option(CFC_PYTHON_ONLY "generate the interfaces for rclpy only (no C++)" OFF)
+if(CFC_PYTHON_ONLY)
+  set(_cfc_kept "")
+  foreach(_cfc_extension IN LISTS AMENT_EXTENSIONS_rosidl_generate_idl_interfaces)
+    # Each entry is "<package>:<file>"; the C++ generators are the *_cpp packages.
+    if(NOT _cfc_extension MATCHES "^[a-z_]+_cpp:")
+      list(APPEND _cfc_kept "${_cfc_extension}")
+    endif()
+  endforeach()
+  set(AMENT_EXTENSIONS_rosidl_generate_idl_interfaces "${_cfc_kept}")
+endif()
