@@ -2,7 +2,7 @@
 
 import math
 
-from cfc_core.body import body_corners, clearance
+from cfc_core.body import body_corners, clearance, separation
 from cfc_core.parameters import VehicleParameters
 import numpy as np
 import pytest
@@ -93,3 +93,53 @@ def test_clearance_is_continuous_through_contact():
     contact = 1.1 - corner_x
     assert contact == pytest.approx(1.284, abs=1e-3)
     assert np.interp(0.0, gaps, dx) == pytest.approx(contact, abs=1e-4)
+
+
+# --- separation: one pair on floats, with its direction ---------------------------------
+
+@pytest.mark.parametrize('dx, dy, yaw, expected, direction', [
+    (5.0, 0.0, 0.0, 3.8, (-1.0, 0.0)),   # B ahead in line: A backs away
+    (0.0, 2.0, 0.0, 1.4, (0.0, -1.0)),   # B on the left: A moves right
+    (1.1, 0.0, 0.0, -0.1, (-1.0, 0.0)),  # overlapping in line by 0.1 m
+    (0.0, -0.5, 0.0, -0.1, (0.0, 1.0)),  # overlapping side by side by 0.1 m
+    (1.2, 0.0, 0.0, 0.0, (-1.0, 0.0)),   # touching: the way out
+    # B turned 90 deg, its rear right corner 0.25 m ahead of A's front edge
+    (1.1 + 0.25 + 0.3, 0.2, math.pi / 2, 0.25, (-1.0, 0.0)),
+])
+def test_separation_of_known_poses(dx, dy, yaw, expected, direction):
+    gap, (nx, ny) = separation((0.0, 0.0, 0.0), (dx, dy, yaw), VEHICLE)
+    assert gap == pytest.approx(expected, abs=1e-12)
+    assert (nx, ny) == pytest.approx(direction, abs=1e-12)
+
+
+def test_separation_is_the_arrays_clearance_and_its_direction_is_the_gradient():
+    """Random poses, apart and overlapping: the same clearance; (nx, ny) = grad_A clearance."""
+    rng = np.random.default_rng(7)
+    h = 1e-6
+    overlapping = 0
+    for _ in range(400):
+        a = (*rng.uniform(-1.0, 1.0, 2), rng.uniform(-math.pi, math.pi))
+        b = (*rng.uniform(-2.5, 2.5, 2), rng.uniform(-math.pi, math.pi))
+        gap, (nx, ny) = separation(a, b, VEHICLE)
+        expected = float(clearance(body_corners(*a, VEHICLE), body_corners(*b, VEHICLE)))
+        assert gap == pytest.approx(expected, abs=1e-12), (a, b)
+        assert math.hypot(nx, ny) == pytest.approx(1.0, abs=1e-12)
+        overlapping += gap < 0.0
+        # The clearance's gradient with respect to translating A, by central differences
+        # on the arrays' clearance (an independent computation).
+        corners_b = body_corners(*b, VEHICLE)
+        gradient = [(float(clearance(body_corners(a[0] + ex * h, a[1] + ey * h, a[2], VEHICLE),
+                                     corners_b))
+                     - float(clearance(body_corners(a[0] - ex * h, a[1] - ey * h, a[2],
+                                                    VEHICLE), corners_b))) / (2.0 * h)
+                    for ex, ey in ((1.0, 0.0), (0.0, 1.0))]
+        assert gradient == pytest.approx([nx, ny], abs=1e-5), (a, b)
+    assert 50 < overlapping < 350  # both branches well exercised
+
+
+def test_separation_is_antisymmetric_in_direction_when_apart():
+    a, b = (0.0, 0.0, 0.3), (2.0, 1.5, -1.0)
+    gap_ab, n_ab = separation(a, b, VEHICLE)
+    gap_ba, n_ba = separation(b, a, VEHICLE)
+    assert gap_ab == pytest.approx(gap_ba, abs=1e-12) and gap_ab > 0.0
+    assert n_ab == pytest.approx((-n_ba[0], -n_ba[1]), abs=1e-12)
