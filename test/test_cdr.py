@@ -19,9 +19,11 @@ from cfc_core.forces import EdgeForces, FollowerForces
 from cfc_core.formation import build_formation, generate_formation
 from cfc_core.leader_core import LeaderStep
 from cfc_core.monitor_core import MarkerFrame, MonitorStep
+from cfc_core.obstacles import ObstacleForce
 from cfc_core.parameters import VehicleParameters
 from cfc_core.path import generate_path
 from cfc_core.vehicle_core import VehicleSample
+from cfc_core.vehicle_repulsion import VehicleForce
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
@@ -34,11 +36,15 @@ SAMPLE = VehicleSample(t_ns=12_345_678_901, x=1.25, y=-3.5, yaw=0.7, speed=2.4,
                        dropped_commands=3)
 
 
-def follower_step(edges):
+def follower_step(edges, obstacles=(), vehicles=()):
     forces = FollowerForces(
         edges=[EdgeForces(name, np.array([1.0, -2.0]), np.array([0.5, 0.25]),
                           np.array([-0.125, 3.0])) for name in edges],
-        resultant=np.array([4.5, -1.5]))
+        resultant=np.array([4.5, -1.5]),
+        obstacles=tuple(ObstacleForce(index, 0.25 * index, (1.5, -0.5), 0.1)
+                        for index in obstacles),
+        vehicles=tuple(VehicleForce(name, -0.05 + len(name), (-2.0, 0.75), 0.2)
+                       for name in vehicles))
     return FollowerStep(t_ns=10_000_000, throttle_force=3.0, steering_angle=0.2,
                         forces=forces, desired_speed=2.5, desired_heading=-0.3,
                         dropped_poses=7, stale=(), stale_before=None, non_finite=False,
@@ -48,7 +54,8 @@ def follower_step(edges):
 def energy_step(names, markers_on):
     edges = [EdgeState(a, b, 5.0 + i, 5.0, -i * 0.01, 0.5 * i) for i, (a, b) in
              enumerate(names)]
-    energy = FormationEnergy(potential_energy=1.5, torsional_energy=0.25, edges=edges)
+    energy = FormationEnergy(potential_energy=1.5, torsional_energy=0.25, edges=edges,
+                             obstacle_energy=0.125, vehicle_energy=0.375)
     frame = None
     if markers_on:
         vehicles = sorted({n for pair in names for n in pair})
@@ -72,7 +79,8 @@ CASES = {
     'forces, one edge': lambda t: messages.formation_force_message(
         'f1', follower_step(['leader']), t),
     'forces, three edges': lambda t: messages.formation_force_message(
-        'f12', follower_step(['leader', 'f1', 'f123']), t),
+        'f12', follower_step(['leader', 'f1', 'f123'], obstacles=(0, 3),
+                             vehicles=('f1', 'leader', 'f123')), t),
     'forces, no edge': lambda t: messages.formation_force_message('f1', follower_step([]), t),
     'progress': lambda t: messages.progress_message(LeaderStep(
         40_000_000, 1.0, 0.1, 12.5, 100.0, 0.125, -0.02, False, False, True), 'map', t),

@@ -6,6 +6,7 @@ direct engine, the same change over DDS in lockstep message for message, and the
 service's refusals.
 """
 
+from dataclasses import replace
 import json
 import math
 import os
@@ -21,6 +22,7 @@ from cfc_core.controller import ControllerGains
 from cfc_core.follower_core import FollowerCore
 from cfc_core.formation import build_formation, load_formation
 from cfc_core.formation_change import blend, FormationSchedule, smoothstep
+from cfc_core.obstacles import RepulsionParameters
 from cfc_core.parameters import VehicleParameters
 from helpers.cli import call_main
 import numpy as np
@@ -129,10 +131,17 @@ def test_a_change_is_refused_with_its_reason_and_changes_nothing(
 def test_a_change_to_other_neighbours_watches_them_from_its_acceptance():
     a = formation([(('f1', 'leader'), 1.0), (('f2', 'leader'), 1.0)])
     b = formation([(('f1', 'leader'), 1.0), (('f2', 'f1'), 1.0)])
-    core = FollowerCore(a, 'f2', VehicleParameters(), ControllerGains())
-    assert core.watched == ('leader',)
+    # Without the vehicles' repulsion f2 tracks only its neighbours: f1 is new to it.
+    off = replace(a, vehicle_repulsion=RepulsionParameters(gain=0.0))
+    core = FollowerCore(off, 'f2', VehicleParameters(), ControllerGains())
+    assert core.watched == ('leader',) and core.nearby == ()
     assert core.add_change(b, 5.0, 2.0) == ['f1']
     assert set(core.watched) == {'leader', 'f1'} and 'f1' in core.tracks
+    # With it (the default) f2 tracks f1 from the start, nearby; the change watches it.
+    core = FollowerCore(a, 'f2', VehicleParameters(), ControllerGains())
+    assert core.watched == ('leader',) and core.nearby == ('f1',)
+    assert core.add_change(b, 5.0, 2.0) == []  # nothing new to subscribe to
+    assert set(core.watched) == {'leader', 'f1'} and core.nearby == ()
 
 
 def direct_run(tmp_path, name, **settings):

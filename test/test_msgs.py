@@ -43,7 +43,7 @@ def test_every_cfc_type_crosses_processes_field_for_field(ros_domain):
     # Every .msg of the package, and each of them crossed (counted apart from the module).
     names = sorted(name[:-len('.msg')] for name in
                    os.listdir(os.path.join(TOP, 'src', 'cfc_msgs', 'msg')))
-    assert len(names) == 12
+    assert len(names) == 13
     assert [message_type.__name__ for message_type in types] == names
     assert sorted(received) == names
     for seed, message_type in enumerate(types, start=1):

@@ -20,6 +20,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Obstacle.msg"
   "msg/ObstacleArray.msg"
   "msg/ObstacleForce.msg"
+  "msg/VehicleForce.msg"
   "msg/FormationChange.msg"
   "srv/ChangeFormation.srv"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs

@@ -17,7 +17,8 @@ with the instant it was computed for (integer nanoseconds of the run's clock).
 from builtin_interfaces.msg import Time
 from cfc_msgs.msg import (EdgeForce, EdgeState, FormationChange, FormationEnergy,
                           FormationForce, LeaderProgress, Obstacle, ObstacleArray,
-                          ObstacleForce, StepAck, VehicleCommand, VehicleState)
+                          ObstacleForce, StepAck, VehicleCommand, VehicleForce,
+                          VehicleState)
 from geometry_msgs.msg import Point, PoseStamped, TransformStamped, Vector3
 from nav_msgs.msg import Odometry, Path
 from rosgraph_msgs.msg import Clock
@@ -36,7 +37,7 @@ MESSAGE_CLASSES = (Clock, ColorRGBA, EdgeForce, EdgeState, FormationChange, Form
                    FormationForce, LeaderProgress, Marker, MarkerArray, Obstacle,
                    ObstacleArray, ObstacleForce, Odometry, Path, Point, PoseStamped,
                    StepAck, TFMessage, Time, TransformStamped, Vector3, VehicleCommand,
-                   VehicleState)
+                   VehicleForce, VehicleState)
 
 
 class ROS:
@@ -158,6 +159,9 @@ def formation_force_message(follower, step, types=ROS):
         obstacles=[types.ObstacleForce(obstacle=entry.index, clearance=float(entry.clearance),
                                        force=_vector(entry.force, types))
                    for entry in forces.obstacles],
+        vehicles=[types.VehicleForce(vehicle=entry.vehicle, clearance=float(entry.clearance),
+                                     force=_vector(entry.force, types))
+                  for entry in forces.vehicles],
         resultant=_vector(forces.resultant, types), desired_speed=step.desired_speed,
         desired_heading=step.desired_heading, dropped_poses=step.dropped_poses)
     message.header.stamp = time_message(step.t_ns, types)
@@ -201,6 +205,7 @@ def energy_message(step, types=ROS):
         potential_energy=float(energy.potential_energy),
         torsional_energy=float(energy.torsional_energy),
         obstacle_energy=float(energy.obstacle_energy),
+        vehicle_energy=float(energy.vehicle_energy),
         edges=[types.EdgeState(vehicle_a=e.a, vehicle_b=e.b, length=float(e.length),
                                desired_length=float(e.desired_length),
                                free_length_error=float(e.free_length_error),

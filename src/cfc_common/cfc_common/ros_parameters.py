@@ -9,7 +9,6 @@ builds the dataclass from the values the node was given (its ``__post_init__`` v
 from dataclasses import fields, MISSING, replace
 
 from cfc_core.diagnostics import DEFAULT_DIAGNOSTICS_RATE, DEFAULT_TF_RATE, MAX_DIAGNOSTICS_RATE
-from cfc_core.formation import CONSTANT_RANGE
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 
@@ -95,15 +94,16 @@ def declare_formation_constants(node, formation, apply):
     Declare the formation's constants as parameters that may be set while the node runs.
 
     One double parameter per constant (`Formation.constants`: ``formation.<a>-<b>.k``,
-    ``.c``, ``formation.<f>-<r>.k_t``), its range `CONSTANT_RANGE`; a set is checked as
+    ``.c``, ``formation.<f>-<r>.k_t``, ``formation.vehicle_repulsion.*``), with its
+    range; a set is checked as
     a formation file is (`Formation.with_constants`), refused with the reason or passed
     as the new Formation to ``apply`` before the node's next step (which may refuse it,
     raising ValueError), and logged. Returns
     the formation with the start-up values (overrides included).
     """
     constants = formation.constants()
-    for name, (value, description) in constants.items():
-        node.declare_parameter(name, float(value), descriptor(description, CONSTANT_RANGE))
+    for name, (value, description, value_range) in constants.items():
+        node.declare_parameter(name, float(value), descriptor(description, value_range))
     current = [formation.with_constants(
         {name: node.get_parameter(name).value for name in constants})]
 

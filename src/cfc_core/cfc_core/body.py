@@ -87,6 +87,11 @@ def _vertex_edge_distance(points, polygon):
     return np.min(np.hypot(nearest[..., 0], nearest[..., 1]), axis=(-2, -1))
 
 
+def reach(vehicle):
+    """Return how far the farthest point of a body is from its reference point [m]."""
+    return math.hypot(vehicle.wheelbase + vehicle.body_overhang, 0.5 * vehicle.body_width)
+
+
 def _corners_xy(x, y, yaw, vehicle):
     """Return the four corners [(x, y)] of one body, counter-clockwise from rear right."""
     cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)

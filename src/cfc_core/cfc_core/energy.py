@@ -35,6 +35,7 @@ class FormationEnergy:
     The linear-spring energy of eq. 4-42 [J], the torsional energy [J], and the edges.
 
     ``obstacle_energy`` is the followers' repulsion potential (`cfc_core.obstacles`),
+    ``vehicle_energy`` that of the other vehicles (`cfc_core.vehicle_repulsion`), both
     kept apart from eq. 4-42 like the torsional energy.
     """
 
@@ -42,6 +43,7 @@ class FormationEnergy:
     torsional_energy: float
     edges: tuple
     obstacle_energy: float = 0.0
+    vehicle_energy: float = 0.0
 
 
 def formation_energy(formation, positions, leader_heading):

@@ -144,9 +144,9 @@ class FormationEngine:
                                                      leader.steering_angle)
         followers = {}
         for name, core in self.followers.items():
-            for watched in (name, *core.watched):
-                sample = samples[watched]
-                core.take_state(watched, t_ns, sample.x, sample.y, headings[watched],
+            for tracked in core.tracks:  # its own, its neighbours', the nearby vehicles'
+                sample = samples[tracked]
+                core.take_state(tracked, t_ns, sample.x, sample.y, headings[tracked],
                                 sample.speed)
             step = core.update(t_ns)
             self.vehicles[name].take_command(t_ns, step.throttle_force, step.steering_angle)

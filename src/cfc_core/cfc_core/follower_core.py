@@ -17,6 +17,12 @@ throttle and steering (`cfc_core.controller.FollowerController`):
   speed along its heading (the dampers' relative velocities);
 - *obstacles*: the repulsion of every obstacle in sensing range (`cfc_core.obstacles`,
   with the formation's `RepulsionParameters`) adds to the springs' resultant;
+- *other vehicles*: so does the repulsion of every other vehicle's body in sensing range
+  (`cfc_core.vehicle_repulsion`). With the formation's ``vehicle_repulsion`` on (gain
+  > 0) at the start the follower tracks every vehicle of the formation, not only its
+  neighbours and the leader (``nearby``, beside ``watched``): in lockstep and the direct
+  engine it waits for their states too; in real time a nearby vehicle never makes it
+  brake (only a watched one does), it repels from its latest state;
 - *formation changes*: the formation in force at ``t`` is that of its
   `cfc_core.formation_change.FormationSchedule`; a change to a formation with new
   neighbours adds them to the watched vehicles when it is accepted;
@@ -34,6 +40,7 @@ from .formation_change import FormationSchedule
 from .obstacles import repulsion
 from .pose_track import PoseTrack
 from .timebase import NS_PER_S, seconds
+from .vehicle_repulsion import vehicle_repulsion
 
 # A neighbour pose older than this [s] makes the follower brake. It is judged at each
 # control step (10 ms), so the follower brakes before a pose is 0.5 s old: a dead
@@ -118,8 +125,12 @@ class FollowerCore:
         self.pacer = Pacer(diagnostics_rate)
         self.leader = formation.leader
         self.watched = tuple(dict.fromkeys(formation.neighbours_of(name) + [self.leader]))
-        self.tracks = {vehicle_name: PoseTrack() for vehicle_name in (name, *self.watched)}
-        self.last_receipt = dict.fromkeys(self.watched)  # [ns]
+        self.nearby = tuple(other for other in formation.vehicles
+                            if other not in self.watched and other != name) \
+            if formation.vehicle_repulsion.gain > 0.0 else ()
+        self.tracks = {vehicle_name: PoseTrack()
+                       for vehicle_name in (name, *self.watched, *self.nearby)}
+        self.last_receipt = dict.fromkeys((*self.watched, *self.nearby))  # [ns]
         self.dropped_poses = 0
         self.stale = None  # the stale names at the last step; None before the first
         self.last_control_time = None  # [s]
@@ -143,16 +154,19 @@ class FollowerCore:
         Accept a change to formation ``target`` over ``duration`` s from ``start`` [s].
 
         Raises ValueError saying why it is refused (`FormationSchedule.add`). New
-        neighbours in ``target`` are watched from now on; returns them.
+        neighbours in ``target`` are watched from now on; returns those whose states
+        were not tracked before (a node subscribes to them).
         """
         self.schedule.add(target, start, duration)
         new = [name for name in dict.fromkeys(target.neighbours_of(self.name))
-               if name not in self.tracks]
+               if name not in self.watched]
         self.watched += tuple(new)
-        for name in new:
+        self.nearby = tuple(name for name in self.nearby if name not in new)
+        untracked = [name for name in new if name not in self.tracks]
+        for name in untracked:
             self.tracks[name] = PoseTrack()
             self.last_receipt[name] = None
-        return new
+        return untracked
 
     def set_obstacles(self, obstacles):
         """Be repelled by ``obstacles`` (`cfc_core.obstacles.Obstacle`) from the next update."""
@@ -192,8 +206,9 @@ class FollowerCore:
     def stale_neighbours(self, now_ns):
         """Return the watched names not received within ``stale_timeout`` of ``now_ns``."""
         limit = self.stale_timeout * NS_PER_S
-        return tuple(name for name, receipt in self.last_receipt.items()
-                     if receipt is None or now_ns - receipt > limit)
+        receipts = self.last_receipt
+        return tuple(name for name in self.watched
+                     if receipts[name] is None or now_ns - receipts[name] > limit)
 
     def update(self, t_ns, now_ns=None):
         """
@@ -220,18 +235,22 @@ class FollowerCore:
             positions = {name: state[0] for name, state in states.items()}
             headings = {name: state[1] for name, state in states.items()}
             velocities = {name: state[2] for name, state in states.items()}
-        else:
-            positions = {name: track.position_at(t) for name, track in self.tracks.items()}
-            headings = {name: track.heading for name, track in self.tracks.items()}
-            velocities = {name: track.velocity for name, track in self.tracks.items()}
+        else:  # a nearby vehicle not heard from yet is not there to repel
+            known = [(name, track) for name, track in self.tracks.items() if track.known]
+            positions = {name: track.position_at(t) for name, track in known}
+            headings = {name: track.heading for name, track in known}
+            velocities = {name: track.velocity for name, track in known}
         formation = self.schedule.at(t)
         forces = follower_forces(formation, self.name, positions, velocities,
                                  headings[self.leader], damping=self.damping)
-        if self.obstacles:
-            own_x, own_y = positions[self.name]
-            forces = forces.with_repulsion(repulsion(
-                self.obstacles, own_x, own_y, headings[self.name], self.vehicle,
-                formation.repulsion))
+        own_x, own_y = positions[self.name]
+        obstacles = repulsion(self.obstacles, own_x, own_y, headings[self.name],
+                              self.vehicle, formation.repulsion) if self.obstacles else ()
+        vehicles = vehicle_repulsion(
+            self.name, {name: (*positions[name], headings[name])
+                        for name in formation.vehicles if name in positions},
+            self.vehicle, formation.vehicle_repulsion)
+        forces = forces.with_repulsion(obstacles, vehicles)
         output = self.controller.update(forces.resultant, headings[self.name], self.speed,
                                         dt)
         values = (output.throttle_force, output.steering_angle, output.desired_speed,

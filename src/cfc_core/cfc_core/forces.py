@@ -192,22 +192,25 @@ class FollowerForces:
     Every edge's forces on one follower and their resultant (eq. 4-36, 4-40, 4-43).
 
     ``obstacles`` holds the obstacles' repulsion (`cfc_core.obstacles.ObstacleForce`),
-    which the resultant includes, when there is any (`with_repulsion`).
+    ``vehicles`` the other vehicles' (`cfc_core.vehicle_repulsion.VehicleForce`); the
+    resultant includes both (`with_repulsion`).
     """
 
     edges: list
     resultant: tuple  # (x, y) [N]
     obstacles: tuple = ()
+    vehicles: tuple = ()
 
-    def with_repulsion(self, repulsion):
-        """Return these forces with the obstacles' ``repulsion`` added to the resultant."""
-        if not repulsion:
+    def with_repulsion(self, obstacles=(), vehicles=()):
+        """Return these forces with the obstacles' and vehicles' repulsion added."""
+        if not obstacles and not vehicles:
             return self
         x, y = self.resultant
-        for entry in repulsion:
+        for entry in (*obstacles, *vehicles):
             x += entry.force[0]
             y += entry.force[1]
-        return FollowerForces(self.edges, (x, y), tuple(repulsion))
+        return FollowerForces(self.edges, (x, y), self.obstacles + tuple(obstacles),
+                              self.vehicles + tuple(vehicles))
 
 
 def follower_forces(formation, follower, positions, velocities, leader_heading,

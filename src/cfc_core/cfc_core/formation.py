@@ -23,13 +23,17 @@ frame (x forward, y left, origin at the leader's rear-axle centre)::
       gain: 1.0                       #   repulsion from obstacles (cfc_core.obstacles,
       sensing_range: 3.0              #   SPEC section 9); these are the defaults
       min_clearance: 0.1
+    vehicle_repulsion:                # optional: k_v, d_0, d_min of the followers'
+      gain: 5.0                       #   repulsion from the other vehicles' bodies
+      sensing_range: 2.0              #   (cfc_core.vehicle_repulsion); the defaults;
+      min_clearance: 0.1              #   gain 0 turns it off
 
 Every follower needs at least one edge, and the graph must connect every follower to the
 leader. A torsional spring's desired direction is that of its edge in the desired
 formation (follower to reference), turned by the leader's current heading.
 """
 
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from functools import cached_property
 import math
 import os
@@ -37,11 +41,12 @@ import os
 from cfc_core.checks import checked_number
 from cfc_core.obstacles import RepulsionParameters
 from cfc_core.parameters import dataclass_from
+from cfc_core.vehicle_repulsion import DEFAULT_VEHICLE_REPULSION
 from cfc_core.yaml_io import check_keys, load_yaml
 import yaml
 
 _TOP_KEYS = {'name', 'description', 'leader', 'positions', 'edges', 'torsional_springs',
-             'obstacle_repulsion'}
+             'obstacle_repulsion', 'vehicle_repulsion'}
 _EDGE_KEYS = {'vehicles', 'k', 'c', 'desired_length'}
 _TORSION_KEYS = {'follower', 'reference', 'k_t'}
 
@@ -50,6 +55,8 @@ _TORSION_KEYS = {'follower', 'reference', 'k_t'}
 CONSTANT_RANGE = (0.0, 1e4)
 # The nodes' parameters of the constants: formation.<a>-<b>.k, .c, formation.<f>-<r>.k_t.
 CONSTANT_PREFIX = 'formation.'
+# ... and formation.vehicle_repulsion.<gain|sensing_range|min_clearance>.
+VEHICLE_REPULSION_PREFIX = f'{CONSTANT_PREFIX}vehicle_repulsion.'
 
 
 @dataclass(frozen=True)
@@ -126,6 +133,8 @@ class Formation:
         In the file's order.
     repulsion : RepulsionParameters
         The followers' repulsion from obstacles (`cfc_core.obstacles`).
+    vehicle_repulsion : RepulsionParameters
+        The followers' repulsion from the other vehicles (`cfc_core.vehicle_repulsion`).
 
     """
 
@@ -136,6 +145,7 @@ class Formation:
     torsional_springs: tuple = ()
     description: str = ''
     repulsion: RepulsionParameters = field(default_factory=RepulsionParameters)
+    vehicle_repulsion: RepulsionParameters = DEFAULT_VEHICLE_REPULSION
 
     @property
     def vehicles(self):
@@ -183,21 +193,31 @@ class Formation:
 
     def constants(self):
         """
-        Return parameter name -> (value, description) of every constant of the formation.
+        Return parameter name -> (value, description, range) of every live constant.
 
         ``formation.<a>-<b>.k`` and ``.c`` of each edge, ``formation.<f>-<r>.k_t`` of each
-        torsional spring: the names the nodes declare them under, to be set live.
+        torsional spring (range `CONSTANT_RANGE`), and ``formation.vehicle_repulsion.``
+        ``gain``, ``sensing_range``, ``min_clearance`` (the ranges of
+        `RepulsionParameters`): the names the nodes declare them under, to be set live.
         """
         values = {}
         for edge in self.edges:
             values[f'{CONSTANT_PREFIX}{edge.a}-{edge.b}.k'] = (
-                edge.spring_constant, f'Spring constant k of edge {edge.a}-{edge.b} [N/m].')
+                edge.spring_constant, f'Spring constant k of edge {edge.a}-{edge.b} [N/m].',
+                CONSTANT_RANGE)
             values[f'{CONSTANT_PREFIX}{edge.a}-{edge.b}.c'] = (
-                edge.damping, f'Damper constant c of edge {edge.a}-{edge.b} [N s/m].')
+                edge.damping, f'Damper constant c of edge {edge.a}-{edge.b} [N s/m].',
+                CONSTANT_RANGE)
         for spring in self.torsional_springs:
             values[f'{CONSTANT_PREFIX}{spring.follower}-{spring.reference}.k_t'] = (
                 spring.constant, f'Torsional spring constant k_t of {spring.follower} about '
-                f'its edge to {spring.reference} [N m/rad].')
+                f'its edge to {spring.reference} [N m/rad].', CONSTANT_RANGE)
+        for item in fields(RepulsionParameters):
+            low, high = item.metadata['range']
+            values[VEHICLE_REPULSION_PREFIX + item.name] = (
+                getattr(self.vehicle_repulsion, item.name),
+                "The followers' repulsion from the other vehicles: "
+                + item.metadata['description'].replace('obstacles', 'vehicles'), (low, high))
         return values
 
     def with_constants(self, changes):
@@ -208,7 +228,14 @@ class Formation:
         naming the first one refused, or a name that is not a constant.
         """
         edges, springs = list(self.edges), list(self.torsional_springs)
+        repulsion = {}
         for name, value in changes.items():
+            if name.startswith(VEHICLE_REPULSION_PREFIX):
+                key = name[len(VEHICLE_REPULSION_PREFIX):]
+                if key not in {item.name for item in fields(RepulsionParameters)}:
+                    raise ValueError(f'{name}: not a constant of formation {self.name}')
+                repulsion[key] = value
+                continue
             body = name[len(CONSTANT_PREFIX):] if name.startswith(CONSTANT_PREFIX) else ''
             pair, _, kind = body.rpartition('.')
             value = check_constant(value, name)
@@ -225,7 +252,13 @@ class Formation:
                         break
                 else:
                     raise ValueError(f'{name}: not a constant of formation {self.name}')
-        return replace(self, edges=tuple(edges), torsional_springs=tuple(springs))
+        vehicle_repulsion = self.vehicle_repulsion
+        if repulsion:  # checked together: min_clearance must stay below sensing_range
+            vehicle_repulsion = dataclass_from(
+                RepulsionParameters, {**asdict(self.vehicle_repulsion), **repulsion},
+                VEHICLE_REPULSION_PREFIX[:-1])
+        return replace(self, edges=tuple(edges), torsional_springs=tuple(springs),
+                       vehicle_repulsion=vehicle_repulsion)
 
     def without_damping(self):
         """Return the same formation with every damper constant set to zero."""
@@ -398,11 +431,17 @@ def build_formation(document, source='formation'):
 
     repulsion = dataclass_from(RepulsionParameters, document.get('obstacle_repulsion'),
                                f'{source}: obstacle_repulsion')
+    raw = document.get('vehicle_repulsion')
+    if isinstance(raw, dict):  # the keys left out keep the defaults of vehicles, not obstacles
+        raw = {**asdict(DEFAULT_VEHICLE_REPULSION), **raw}
+    vehicle_repulsion = DEFAULT_VEHICLE_REPULSION if raw is None else dataclass_from(
+        RepulsionParameters, raw, f'{source}: vehicle_repulsion')
 
     name = document.get('name', os.path.splitext(os.path.basename(source))[0])
     return Formation(name=str(name), leader=leader, positions=positions, edges=tuple(edges),
                      torsional_springs=tuple(springs),
-                     description=str(document.get('description', '')), repulsion=repulsion)
+                     description=str(document.get('description', '')), repulsion=repulsion,
+                     vehicle_repulsion=vehicle_repulsion)
 
 
 def formation_file(name, folder):

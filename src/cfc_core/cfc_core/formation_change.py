@@ -13,7 +13,7 @@ From formation A to formation B over a transition time T from t_0, with
   lengths come from the positions, as in every formation file here);
 - an edge (or torsional spring) only in B is added with its constants ramped by s, one
   only in A removed with its constants ramped by 1 - s;
-- the obstacle repulsion's parameters go linearly from A's to B's.
+- the obstacle and vehicle repulsions' parameters go linearly from A's to B's.
 
 No desired quantity jumps: at s = 0 it is A exactly, at s = 1 B exactly, and smoothstep
 has no slope at either end. The vehicles (and the leader) must be the same.
@@ -135,7 +135,8 @@ def blend(a, b, s):
     return Formation(name=f'{a.name}->{b.name}', leader=a.leader, positions=positions,
                      edges=tuple(edges), torsional_springs=tuple(springs),
                      description=f'{s:.3f} of the way from {a.name} to {b.name}',
-                     repulsion=a.repulsion.blended(b.repulsion, s))
+                     repulsion=a.repulsion.blended(b.repulsion, s),
+                     vehicle_repulsion=a.vehicle_repulsion.blended(b.vehicle_repulsion, s))
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,8 @@ engine). Positions of other instants are moved to it along their measured veloci
 
 The formation in force at an instant is that of its
 `cfc_core.formation_change.FormationSchedule` (the same changes as the followers'); the
-obstacles' repulsion potential of every follower (`cfc_core.obstacles`) goes beside the
+obstacles' repulsion potential of every follower (`cfc_core.obstacles`) and the other
+vehicles' (`cfc_core.vehicle_repulsion`, given the vehicles' bodies) go beside the
 springs' energy.
 
 Markers are diagnostics (`cfc_core.diagnostics`): an energy step carries a
@@ -26,6 +27,7 @@ from .energy import formation_energy, FormationEnergy
 from .formation_change import FormationSchedule, time_text
 from .obstacles import repulsion
 from .pose_track import PoseTrack
+from .vehicle_repulsion import vehicle_energy
 from .timebase import seconds
 
 # The path marker is sent this often [s].
@@ -61,7 +63,8 @@ class MonitorCore:
     diagnostics_rate : float
         Marker frames per second of simulated time, in [0, 100]; 0 gives none.
     vehicle : cfc_core.parameters.VehicleParameters, optional
-        The vehicles' bodies, for the obstacles' repulsion potential.
+        The vehicles' bodies, for the obstacles' and the vehicles' repulsion potential
+        (without it, neither).
     obstacles : sequence of cfc_core.obstacles.Obstacle
 
     """
@@ -170,6 +173,11 @@ class MonitorCore:
                 for entry in repulsion(self.obstacles, *positions[name],
                                        self.tracks[name].heading, self.vehicle,
                                        formation.repulsion)))
+        if self.vehicle is not None and formation.vehicle_repulsion.gain > 0.0:
+            poses = {name: (*positions[name], track.heading)
+                     for name, track in self.tracks.items()}
+            energy = replace(energy, vehicle_energy=vehicle_energy(
+                poses, formation.followers, self.vehicle, formation.vehicle_repulsion))
         return MonitorStep(t_ns, energy, self.dropped_poses,
                            self._markers(t_ns, t, positions), formation)
 

@@ -40,6 +40,7 @@ from dataclasses import asdict, dataclass, field
 import math
 from typing import NamedTuple
 
+from .body import reach as body_reach
 from .checks import checked_number
 from .parameters import check_ranges, described
 from .pose_track import MAX_COORDINATE
@@ -145,11 +146,6 @@ def body_clearance(x, y, yaw, vehicle, obstacle):
             (cos_yaw * nu - sin_yaw * nv, sin_yaw * nu + cos_yaw * nv))
 
 
-def _reach(vehicle):
-    """Farthest a body point is from the reference point [m]."""
-    return math.hypot(vehicle.wheelbase + vehicle.body_overhang, 0.5 * vehicle.body_width)
-
-
 def repulsion(obstacles, x, y, yaw, vehicle, parameters):
     """
     Return the `ObstacleForce` of every obstacle within sensing range of the body.
@@ -157,7 +153,7 @@ def repulsion(obstacles, x, y, yaw, vehicle, parameters):
     Obstacles beyond the range give no entry (their force is zero); the rest come in
     the list's order.
     """
-    reach = _reach(vehicle) + parameters.sensing_range
+    reach = body_reach(vehicle) + parameters.sensing_range
     forces = []
     for index, obstacle in enumerate(obstacles):
         if math.hypot(obstacle.x - x, obstacle.y - y) - obstacle.radius >= reach:

@@ -9,6 +9,7 @@ The follower's name is the node's namespace (``/f1/follower`` drives ``f1``):
  in        ``/<self>/odom``                 nav_msgs/Odometry             own pose and speed
  in        ``/<neighbour>/odom``            nav_msgs/Odometry             per neighbour
  in        ``/<leader>/odom``               nav_msgs/Odometry             (its heading)
+ in        ``/<other>/odom``                nav_msgs/Odometry             every other vehicle
  in        ``/obstacles``                   cfc_msgs/ObstacleArray        latched
  in        ``/formation/transition``        cfc_msgs/FormationChange      latched, each change
  out       ``/<self>/command``              cfc_msgs/VehicleCommand       every own state
@@ -24,6 +25,11 @@ node's clock: a neighbour or leader state older than ``stale_timeout`` makes the
 follower brake to rest, said once in the log; control resumes when states return. A QoS
 deadline would measure wall time, which in a lockstep run faster than real time is not
 the simulation's time. The formation forces are a diagnostic (`cfc_core.diagnostics`).
+
+With the formation's vehicle repulsion on (its default), the follower also takes the
+odometry of every other vehicle of the formation: their bodies repel it
+(`cfc_core.vehicle_repulsion`). Only a neighbour's or the leader's silence makes it
+brake; another vehicle repels from its latest state.
 
 Obstacles (the latest ``/obstacles``) repel the follower (`cfc_core.obstacles`); with
 ``wait_for_obstacles`` it holds at rest until the first ``/obstacles`` is in (``cfc-run``
@@ -104,7 +110,7 @@ class FollowerNode(Node):
 
         self.inputs = data_qos(self.lockstep, realtime=10)
         outputs = data_qos(self.lockstep)
-        for name in self.core.watched:
+        for name in (*self.core.watched, *self.core.nearby):
             self._subscribe_neighbour(name)
         self.create_subscription(ObstacleArray, OBSTACLES_TOPIC, self._on_obstacles,
                                  LATCHED_QOS)

@@ -13,6 +13,11 @@ float64 torsional_energy
 # obstacles in sensing range [J] (SPEC section 9), also kept apart from the seed's sum.
 float64 obstacle_energy
 
+# The followers' repulsion potential from the other vehicles' bodies, 1/2 k_v (1/d - 1/d_0)^2
+# over every pair within sensing range that holds a follower, counted once [J] (README,
+# "No two vehicles touch"), also kept apart from the seed's sum.
+float64 vehicle_energy
+
 # One entry per edge of the formation graph, in the order of the formation file.
 EdgeState[] edges
 

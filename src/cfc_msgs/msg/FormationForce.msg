@@ -13,8 +13,12 @@ EdgeForce[] edges
 # resultant includes it.
 ObstacleForce[] obstacles
 
-# Resultant force on the follower [N]: the sum over its edges (seed eq. 4-36, 4-40, 4-43)
-# and its obstacles.
+# The repulsion of every other vehicle within the sensing range (README, "No two
+# vehicles touch"); the resultant includes it.
+VehicleForce[] vehicles
+
+# Resultant force on the follower [N]: the sum over its edges (seed eq. 4-36, 4-40, 4-43),
+# its obstacles and the other vehicles.
 geometry_msgs/Vector3 resultant
 
 # Speed the outer PI loop asks for [m/s] (seed eq. 4-41, the second one so numbered).

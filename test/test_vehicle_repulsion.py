@@ -1,0 +1,191 @@
+"""The followers' repulsion from the other vehicles' bodies (cfc_core.vehicle_repulsion)."""
+
+from dataclasses import replace
+import math
+
+from cfc_core.body import body_corners, clearance
+from cfc_core.controller import ControllerGains
+from cfc_core.follower_core import FollowerCore
+from cfc_core.formation import build_formation, load_formation
+from cfc_core.monitor_core import MonitorCore
+from cfc_core.obstacles import RepulsionParameters
+from cfc_core.parameters import VehicleParameters
+from cfc_core.vehicle_repulsion import (DEFAULT_VEHICLE_REPULSION, vehicle_energy,
+                                        vehicle_repulsion)
+import numpy as np
+import pytest
+from test_system import CONFIG
+
+VEHICLE = VehicleParameters()  # wheelbase 1 m, width 0.6 m, overhang 0.1 m
+FIELD = RepulsionParameters(gain=2.0, sensing_range=2.0, min_clearance=0.1)
+WEDGE = load_formation(f'{CONFIG}/formations/wedge3.yaml')
+
+
+def test_side_by_side_bodies_push_apart_with_the_field_of_their_clearance():
+    # f2 1.5 m to the right of f1, both heading along x: bodies 0.9 m apart.
+    poses = {'f1': (0.0, 0.0, 0.0), 'f2': (0.0, -1.5, 0.0)}
+    (entry,) = vehicle_repulsion('f1', poses, VEHICLE, FIELD)
+    d = 1.5 - 0.6
+    magnitude = 2.0 * (1.0 / d - 1.0 / 2.0) / d ** 2
+    assert entry.vehicle == 'f2' and entry.clearance == pytest.approx(d, abs=1e-12)
+    assert entry.force == pytest.approx((0.0, magnitude), abs=1e-12)  # f1 pushed left
+    assert entry.potential == pytest.approx(0.5 * 2.0 * (1.0 / d - 0.5) ** 2, abs=1e-12)
+
+
+def test_beyond_the_range_and_with_no_gain_nothing_acts():
+    near = {'f1': (0.0, 0.0, 0.0), 'f2': (0.0, -1.5, 0.0)}
+    far = {'f1': (0.0, 0.0, 0.0), 'f2': (0.0, -2.6 - 1e-9, 0.0)}  # bodies 2 m apart
+    assert vehicle_repulsion('f1', far, VEHICLE, FIELD) == ()
+    assert vehicle_energy(far, ['f1', 'f2'], VEHICLE, FIELD) == 0.0
+    off = replace(FIELD, gain=0.0)
+    assert vehicle_repulsion('f1', near, VEHICLE, off) == ()
+    assert vehicle_energy(near, ['f1', 'f2'], VEHICLE, off) == 0.0
+
+
+def test_overlapping_bodies_get_the_capped_finite_push_out():
+    poses = {'f1': (0.0, 0.0, 0.0), 'f2': (0.0, -0.5, 0.0)}  # overlapping by 0.1 m
+    (entry,) = vehicle_repulsion('f1', poses, VEHICLE, FIELD)
+    assert entry.clearance == pytest.approx(-0.1, abs=1e-12)
+    assert entry.force == pytest.approx((0.0, FIELD.magnitude(FIELD.min_clearance)),
+                                        abs=1e-9)
+    assert math.isfinite(entry.potential) and entry.potential > FIELD.potential(0.1)
+
+
+def test_the_force_is_minus_the_gradient_of_the_pairs_potential():
+    """F_i = -grad_i U(d_ij), by central differences of the energy (an independent path)."""
+    rng = np.random.default_rng(3)
+    checked = 0
+    h = 1e-6
+    for _ in range(300):
+        poses = {'leader': (0.0, 0.0, rng.uniform(-math.pi, math.pi)),
+                 'f1': (*rng.uniform(-3.0, 3.0, 2), rng.uniform(-math.pi, math.pi))}
+        forces = vehicle_repulsion('f1', poses, VEHICLE, FIELD)
+        if not forces or forces[0].clearance < FIELD.min_clearance + 1e-3:
+            continue  # the capped part's force is its value at d_min, not a gradient
+        x, y, yaw = poses['f1']
+        gradient = []
+        for ex, ey in ((1.0, 0.0), (0.0, 1.0)):
+            up = vehicle_energy({**poses, 'f1': (x + ex * h, y + ey * h, yaw)}, ['f1'],
+                                VEHICLE, FIELD)
+            down = vehicle_energy({**poses, 'f1': (x - ex * h, y - ey * h, yaw)}, ['f1'],
+                                  VEHICLE, FIELD)
+            gradient.append((up - down) / (2.0 * h))
+        assert forces[0].force == pytest.approx([-g for g in gradient], rel=1e-4, abs=1e-6)
+        checked += 1
+    assert checked > 30
+
+
+def test_the_energy_counts_each_pair_with_a_follower_once():
+    # Three bodies in a row 1 m apart (gaps 1.0 - 0.6 = 0.4 m): leader-f1, f1-f2 in range;
+    # leader-f2 (gap 1.4 m) too.
+    poses = {'leader': (0.0, 0.0, 0.0), 'f1': (0.0, -1.0, 0.0), 'f2': (0.0, -2.0, 0.0)}
+    expected = FIELD.potential(0.4) * 2 + FIELD.potential(1.4)
+    assert vehicle_energy(poses, ['f1', 'f2'], VEHICLE, FIELD) == pytest.approx(expected,
+                                                                                rel=1e-12)
+    # Only the followers' own entries, each pair once: f1's two plus f2's pair with the
+    # leader.
+    total = sum(e.potential for e in vehicle_repulsion('f1', poses, VEHICLE, FIELD)) + sum(
+        e.potential for e in vehicle_repulsion('f2', poses, VEHICLE, FIELD)
+        if e.vehicle == 'leader')
+    assert total == pytest.approx(expected, rel=1e-12)
+    # The clearances are the analysis's (cfc_core.body.clearance on the corners).
+    for entry in vehicle_repulsion('f2', poses, VEHICLE, FIELD):
+        assert entry.clearance == pytest.approx(float(clearance(
+            body_corners(*poses['f2'], VEHICLE), body_corners(*poses[entry.vehicle],
+                                                              VEHICLE))), abs=1e-12)
+
+
+def test_the_defaults_act_only_closer_than_the_seeds_spacing():
+    # The wedge's desired places, leader heading along x: every pair's bodies farther
+    # apart than the sensing range, so the seed's experiments are unchanged.
+    places = WEDGE.world_positions(0.0, 0.0, 0.0)
+    poses = {name: (*place, 0.0) for name, place in places.items()}
+    assert WEDGE.vehicle_repulsion == DEFAULT_VEHICLE_REPULSION
+    gaps = [float(clearance(body_corners(*poses[a], VEHICLE), body_corners(*poses[b], VEHICLE)))
+            for a, b in (('leader', 'f1'), ('leader', 'f2'), ('f1', 'f2'))]
+    assert min(gaps) > DEFAULT_VEHICLE_REPULSION.sensing_range
+    assert vehicle_energy(poses, WEDGE.followers, VEHICLE, DEFAULT_VEHICLE_REPULSION) == 0.0
+
+
+def test_a_follower_tracks_every_vehicle_and_is_pushed_off_a_close_one():
+    # A 5-robot wedge: f3's neighbours are f1 and f4; f2 and the leader (through its
+    # heading) are tracked too: f2 only for the repulsion.
+    wedge5 = load_formation(f'{CONFIG}/formations/wedge5.yaml')
+    core = FollowerCore(wedge5, 'f3', VEHICLE, ControllerGains())
+    assert set(core.watched) == {'f1', 'f4', 'leader'} and core.nearby == ('f2',)
+    places = wedge5.world_positions(0.0, 0.0, 0.0)
+    for name, (x, y) in places.items():
+        if name == 'f2':  # f2 1 m beside f3's desired place, on f3's right
+            x, y = places['f3'][0], places['f3'][1] - 1.0
+        core.take_state(name, 0, x, y, 0.0, 0.0)
+    assert core.ready(0)
+    step = core.update(0)
+    (entry,) = step.forces.vehicles
+    assert entry.vehicle == 'f2' and entry.clearance == pytest.approx(0.4, abs=1e-12)
+    magnitude = DEFAULT_VEHICLE_REPULSION.magnitude(0.4)
+    assert entry.force == pytest.approx((0.0, magnitude), abs=1e-9)
+    # f3 stands at its place: the springs pull nowhere, the resultant is the push.
+    assert step.forces.resultant == pytest.approx((0.0, magnitude), abs=1e-9)
+
+
+def test_a_silent_nearby_vehicle_does_not_make_the_follower_brake():
+    wedge5 = load_formation(f'{CONFIG}/formations/wedge5.yaml')
+    core = FollowerCore(wedge5, 'f3', VEHICLE, ControllerGains())
+    places = wedge5.world_positions(0.0, 0.0, 0.0)
+    now = 10_000_000_000
+    for name, (x, y) in places.items():
+        receipt = now - (2_000_000_000 if name == 'f2' else 0)  # f2 silent for 2 s
+        core.take_state(name, now, x, y, 0.0, 0.0, receipt_ns=receipt)
+    assert core.stale_neighbours(now) == ()
+    assert core.update(now, now_ns=now).forces is not None  # following, not braking
+
+
+def test_the_monitor_publishes_the_vehicles_potential_apart():
+    monitor = MonitorCore(WEDGE, 0.0, VEHICLE)
+    poses = {'leader': (0.0, 0.0, 0.0), 'f1': (-4.33, 2.5, 0.0), 'f2': (-4.33, 1.5, 0.0)}
+    for name, (x, y, yaw) in poses.items():
+        monitor.take_state(name, 0, x, y, yaw, 0.0)
+    step = monitor.poll(gated=True)
+    expected = vehicle_energy(poses, WEDGE.followers, VEHICLE, DEFAULT_VEHICLE_REPULSION)
+    assert expected == pytest.approx(DEFAULT_VEHICLE_REPULSION.potential(0.4), rel=1e-12)
+    assert step.energy.vehicle_energy == pytest.approx(expected, rel=1e-12)
+    # ... not in eq. 4-42's sum: the linear springs' energy alone.
+    assert step.energy.potential_energy == pytest.approx(
+        sum(edge.potential_energy for edge in step.energy.edges), rel=1e-12)
+
+
+def test_the_parameters_are_formation_keys_and_live_constants():
+    document = {'leader': 'leader', 'positions': {'leader': [0, 0], 'f1': [-5, 0]},
+                'edges': [{'vehicles': ['f1', 'leader'], 'k': 1.0}]}
+    assert build_formation(document).vehicle_repulsion == DEFAULT_VEHICLE_REPULSION
+    # a key left out keeps the vehicles' default, not the obstacles'
+    built = build_formation({**document, 'vehicle_repulsion': {'gain': 2}})
+    assert built.vehicle_repulsion == replace(DEFAULT_VEHICLE_REPULSION, gain=2.0)
+    constants = built.constants()
+    assert constants['formation.vehicle_repulsion.gain'][0] == 2.0
+    assert constants['formation.vehicle_repulsion.sensing_range'][2] == (1e-3, 100.0)
+    live = built.with_constants({'formation.vehicle_repulsion.sensing_range': 3.0})
+    assert live.vehicle_repulsion.sensing_range == 3.0 and live.vehicle_repulsion.gain == 2.0
+    with pytest.raises(ValueError, match=r'^formation.vehicle_repulsion.min_clearance must be '
+                                         r'below sensing_range \(2\), not 5$'):
+        built.with_constants({'formation.vehicle_repulsion.min_clearance': 5.0})
+    with pytest.raises(ValueError, match='not a constant'):
+        built.with_constants({'formation.vehicle_repulsion.reach': 1.0})
+
+
+@pytest.mark.parametrize('value, message', [
+    ({'gain': -1.0}, 'f.yaml: vehicle_repulsion.gain must be a finite number in [0, 10000], '
+                     'not -1.0'),
+    ({'gain': float('nan')}, 'f.yaml: vehicle_repulsion.gain must be a finite number'),
+    ({'sensing_range': 'far'}, 'f.yaml: vehicle_repulsion.sensing_range must be a finite '
+                               "number in [0.001, 100], not 'far'"),
+    ({'range': 1.0}, "f.yaml: vehicle_repulsion: unknown key 'range'"),
+    ([1.0], 'f.yaml: vehicle_repulsion: expected a mapping, not list'),
+])
+def test_bad_parameters_are_refused_naming_the_file_and_field(value, message):
+    document = {'leader': 'leader', 'positions': {'leader': [0, 0], 'f1': [-5, 0]},
+                'edges': [{'vehicles': ['f1', 'leader'], 'k': 1.0}],
+                'vehicle_repulsion': value}
+    with pytest.raises(ValueError) as error:
+        build_formation(document, 'f.yaml')
+    assert str(error.value).startswith(message) and '\n' not in str(error.value)
