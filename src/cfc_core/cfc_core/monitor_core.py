@@ -27,8 +27,8 @@ from .energy import formation_energy, FormationEnergy
 from .formation_change import FormationSchedule, time_text
 from .obstacles import repulsion
 from .pose_track import PoseTrack
-from .vehicle_repulsion import vehicle_energy
 from .timebase import seconds
+from .vehicle_repulsion import vehicle_energy
 
 # The path marker is sent this often [s].
 PATH_MARKER_PERIOD = 1.0
