@@ -56,6 +56,7 @@ class RunData:
     free_length_errors: np.ndarray = None  # (N, edges); NaN where the edge is not in force
     edge_energies: np.ndarray = None  # (N, edges) each spring's potential energy [J]
     obstacle_energy: np.ndarray = None  # (N,) the repulsion potential [J]
+    vehicle_energy: np.ndarray = None  # (N,) the vehicles' repulsion potential [J]
     obstacles: tuple = ()  # cfc_core.obstacles.Obstacle
     changes: list = field(default_factory=list)  # (start [s], end [s], formation name)
     leader: str = None
@@ -118,8 +119,10 @@ def _read_run(bag_folder):
             parts = connection.topic.strip('/').split('/')
             t = stamp_to_seconds(message.header.stamp)  # every other type has a header
             if connection.topic == ENERGY_TOPIC:
+                # (bags of older runs have neither repulsion's energy)
                 energy.append((t, message.potential_energy, message.torsional_energy,
                                getattr(message, 'obstacle_energy', 0.0),
+                               getattr(message, 'vehicle_energy', 0.0),
                                {f'{e.vehicle_a}-{e.vehicle_b}': (
                                    e.free_length_error, e.potential_energy, e.desired_length)
                                 for e in message.edges}, log_time * 1e-9))
@@ -156,18 +159,19 @@ def _read_run(bag_folder):
             data.poses[name] = np.array(sorted(old_poses[name]))
     if energy:
         energy.sort(key=lambda row: row[0])
-        data.edge_names = list(dict.fromkeys(name for row in energy for name in row[4]))
-        series = np.array([row[:4] for row in energy])
+        data.edge_names = list(dict.fromkeys(name for row in energy for name in row[5]))
+        series = np.array([row[:5] for row in energy])
         data.energy_t = series[:, 0]
-        data.energy_log_t = np.array([row[5] for row in energy])
+        data.energy_log_t = np.array([row[6] for row in energy])
         data.potential_energy = series[:, 1]
         data.torsional_energy = series[:, 2]
         data.obstacle_energy = series[:, 3]
+        data.vehicle_energy = series[:, 4]
         edges = np.full((len(energy), len(data.edge_names), 3), np.nan)
         for i, row in enumerate(energy):
             for j, name in enumerate(data.edge_names):
-                if name in row[4]:
-                    edges[i, j] = row[4][name]
+                if name in row[5]:
+                    edges[i, j] = row[5][name]
         data.free_length_errors = edges[:, :, 0]
         data.edge_energies = edges[:, :, 1]
         # each edge's last desired length (the formation's at the end, for an edge in it)
@@ -365,6 +369,10 @@ def compute_metrics(data, vehicle=None, formation=None):
     metrics['min_body_clearance'] = gap if math.isfinite(gap) else None
     metrics['min_body_clearance_pair'] = [a, b] if a else None
     metrics['min_body_clearance_time'] = when
+    # the vehicles' repulsion potential (cfc_core.vehicle_repulsion): 0 while no two
+    # bodies came within its sensing range
+    metrics['vehicle_energy_peak'] = None if data.vehicle_energy is None else \
+        float(np.max(data.vehicle_energy, initial=0.0))
     metrics['body'] = {'wheelbase': vehicle.wheelbase, 'body_width': vehicle.body_width,
                        'body_overhang': vehicle.body_overhang}
     if data.obstacles:

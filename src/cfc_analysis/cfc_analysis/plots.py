@@ -77,6 +77,8 @@ def plot_energy(data, path, title=''):
         axes.plot(t, data.torsional_energy, label='torsional springs', alpha=0.7)
         if data.obstacles:
             axes.plot(t, data.obstacle_energy, label='obstacle repulsion', alpha=0.7)
+        if data.vehicle_energy is not None and np.any(data.vehicle_energy > 0.0):
+            axes.plot(t, data.vehicle_energy, label='vehicle repulsion', alpha=0.7)
     _mark_changes(axes, data)
     _save(figure, axes, path, 'time since start [s]', 'potential energy [J]',
           title or 'Potential energy')
