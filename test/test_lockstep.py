@@ -164,7 +164,9 @@ def test_the_reference_run_has_every_step_its_obstacle_and_its_change(reference)
     _, run = reference
     messages = recorded(run)
     messages.update(decoded(run, topics=['/obstacles', '/f1/formation_force',
-                                         '/f2/formation_force', '/formation/markers']))
+                                         '/f2/formation_force', '/formation/markers',
+                                         '/leader/vehicle_state', '/f1/vehicle_state',
+                                         '/f2/vehicle_state']))
     for name in ('leader', 'f1', 'f2'):
         assert len(messages[f'/{name}/odom'][3]) == STEPS
         assert len(messages[f'/{name}/command'][3]) == STEPS
@@ -187,6 +189,15 @@ def test_the_reference_run_has_every_step_its_obstacle_and_its_change(reference)
                 if 'ObstacleForce(' in text]
     assert repelled == [5_500_000_000 + k * 100_000_000 for k in range(26)]
     assert not any('ObstacleForce(' in text for _, text in messages['/f2/formation_force'][3])
+    # f2 stalls from 2 s to 3 s: its commands of those instants are not applied, so its
+    # last applied one (of 1.99 s) times out after 0.2 s: every state from 2.20 s to
+    # 3.00 s brakes, and from 3.01 s its commands apply again. Its vehicle state (10 Hz)
+    # says so at exactly 2.2, 2.3, ..., 3.0 s; the others' only at 0 s, where every
+    # vehicle's initial state has no command yet.
+    timed_out = {name: [stamp for stamp, text in messages[f'/{name}/vehicle_state'][3]
+                        if 'command_timed_out=True' in text] for name in ('leader', 'f1', 'f2')}
+    assert timed_out == {'leader': [0], 'f1': [0],
+                         'f2': [0] + [2_200_000_000 + k * 100_000_000 for k in range(9)]}
     drawn = [stamp for stamp, text in messages['/formation/markers'][3]
              if 'ns=obstacles,' in text]
     assert drawn == [k * 1_000_000_000 for k in range(int(REFERENCE_SECONDS) + 1)]

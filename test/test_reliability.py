@@ -303,8 +303,11 @@ def test_two_runs_side_by_side_do_not_see_each_other(tmp_path):
     for name in ('one', 'two'):
         folder = tmp_path / name
         folder.mkdir()
+        # Run one also has a scheduled fault (checked below): f1 stalls from 3 s to 5 s.
+        faults = {'faults': [{'at': 3.0, 'vehicle': 'f1', 'stall': 2.0}]} \
+            if name == 'one' else {}
         runs.append((folder, subprocess.Popen(
-            [*RUN, experiment_file(folder, time_limit=8), '--no-progress'],
+            [*RUN, experiment_file(folder, time_limit=8, **faults), '--no-progress'],
             stderr=subprocess.DEVNULL)))
     for folder, process in runs:
         assert process.wait(timeout=180) == 0
@@ -334,6 +337,19 @@ def test_two_runs_side_by_side_do_not_see_each_other(tmp_path):
             assert all(b > a for a, b in zip(stamps, stamps[1:])), topic
             assert all((s - stamps[0]) % 10_000_000 == 0 for s in stamps), topic
             assert stamps[-1] - stamps[0] >= 7_500_000_000, topic
+    # The fault in real time: cfc-run set f1's stall windows as the leader started (2 s
+    # from 3 s after it, on the vehicle's clock); every state of f1 from 0.2 s into the
+    # window (its last applied command then timed out) to its end braked, whatever the
+    # machine's load: the law is on the vehicle's own stamps. Run two's f1 had none.
+    windows = [re.findall(r'stall windows \[([0-9.e+]+), ([0-9.e+]+)\]',
+                          (folder / 'run' / 'logs' / 'f1.vehicle_sim.log').read_text())
+               for folder, _ in runs]
+    assert len(windows[0]) == 1 and windows[1] == []
+    start, end = (int(round(float(t) * 1e9)) for t in windows[0][0])
+    assert end - start == 2_000_000_000
+    states = [m for _, m in messages(runs[0][0] / 'run' / 'bag', '/f1/vehicle_state')
+              if start + 210_000_000 <= stamp_ns(m) <= end]
+    assert len(states) >= 5 and all(m.command_timed_out for m in states)
 
 
 def write(tmp_path, name, text):

@@ -42,6 +42,7 @@ from cfc_core.engine import EngineSettings, FormationEngine
 from cfc_core.speed_control import SpeedLoopGains
 from cfc_core.timebase import seconds
 from cfc_core.tracking import SpeedLimits
+from cfc_core.vehicle_core import stall_pairs
 from cfc_msgs.msg import (FormationChange, FormationEnergy, FormationForce, LeaderProgress,
                           ObstacleArray, VehicleCommand, VehicleState)
 from nav_msgs.msg import Odometry, Path
@@ -110,7 +111,9 @@ def _settings(nodes, experiment):
         tf_rate=each(formation.vehicles, 'vehicle_sim',
                      lambda node: nodes.get(node, 'tf_rate')),
         obstacles=experiment.obstacles,
-        changes=tuple(change.engine_change() for change in experiment.changes))
+        changes=tuple(change.engine_change() for change in experiment.changes),
+        stalls={name: stall_pairs(nodes.get(node, 'stall_windows'))
+                for name, node in zip(formation.vehicles, vehicles)})
 
 
 class _Topics:

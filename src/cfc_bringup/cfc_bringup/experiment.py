@@ -47,6 +47,11 @@ Experiment files (``config/experiments/*.yaml``): what one recorded run is made 
                                    # beside the formation file (config/formations/) or a
                                    # file (relative to config/); the same vehicles,
                                    # in time order, none overlapping, done by time_limit
+    faults:                        # optional scheduled stalls: from ``at`` [s] for
+      - {at: 25.0, vehicle: f2, stall: 4.0}   # ``stall`` [s] > 0 the vehicle applies
+                                   # none of its controller's commands, so it brakes as
+                                   # on a command timeout (cfc_core.vehicle_core); done
+                                   # by time_limit, one vehicle's not overlapping
 
 Paths are relative to the folder that holds ``config/`` (the experiment file's parent's
 parent), so the files of a run are found wherever the repository is. `load_experiment`
@@ -77,8 +82,9 @@ import yaml
 _KEYS = {'name', 'description', 'formation', 'trajectory', 'vehicle', 'damping',
          'cruise_speed', 'time_limit', 'initial_errors', 'output',
          'controller', 'speed_loop', 'clock', 'layout', 'engine', 'diagnostics_rate',
-         'tf_rate', 'discovery', 'obstacles', 'changes'}
+         'tf_rate', 'discovery', 'obstacles', 'changes', 'faults'}
 _CHANGE_KEYS = {'at', 'formation', 'transition'}
+_FAULT_KEYS = {'at', 'vehicle', 'stall'}
 DISCOVERY = ('localhost', 'subnet')
 CLOCKS = ('realtime', 'lockstep')
 ENGINES = ('ros', 'direct')
@@ -114,6 +120,7 @@ class Experiment:
     vehicle: object = field(repr=False, compare=False)
     obstacles: tuple = ()  # cfc_core.obstacles.Obstacle
     changes: tuple = ()  # Change, in time order
+    faults: tuple = ()  # Fault, in time order
     # the formation and trajectory files as read, for the run folder to stand alone
     formation_document: dict = field(default=None, repr=False, compare=False)
     trajectory_document: dict = field(default=None, repr=False, compare=False)
@@ -170,6 +177,67 @@ class Change:
         return self.formation, self.at, self.transition
 
 
+@dataclass(frozen=True)
+class Fault:
+    """A scheduled stall: ``vehicle`` applies no command from ``at`` for ``stall`` [s]."""
+
+    at: float
+    vehicle: str
+    stall: float
+
+    def window(self, offset=0.0):
+        """Return the stall's [start, end) [s] with its times counted from ``offset``."""
+        return offset + self.at, offset + self.at + self.stall
+
+
+def stall_windows(faults, vehicle, offset=0.0):
+    """
+    Return a vehicle's ``stall_windows`` parameter: [start, end, ...] [s] of its faults.
+
+    The times count from ``offset``, the stamp of the leader's start (0 in lockstep and
+    the direct engine); [0, 0], a window of no length, when the vehicle has none (a ROS
+    parameter array cannot be empty in a parameter file).
+    """
+    values = [t for fault in faults if fault.vehicle == vehicle for t in fault.window(offset)]
+    return values or [0.0, 0.0]
+
+
+def _faults(document, path, formation, time_limit):
+    entries = document.get('faults') or []
+    if not isinstance(entries, list):
+        raise ValueError(f'{path}: faults must be a list of {{at, vehicle, stall}}')
+    faults = []
+    for index, entry in enumerate(entries, start=1):
+        where = f'{path}: faults[{index}]'
+        check_keys(entry, _FAULT_KEYS, where)
+        for key in sorted(_FAULT_KEYS):
+            if key not in entry:
+                raise ValueError(f'{where}: missing key {key!r}')
+        vehicle = entry['vehicle']
+        if vehicle not in formation.vehicles:
+            raise ValueError(f'{where}.vehicle: {vehicle!r} is not a vehicle of '
+                             f'{formation.name} ({", ".join(formation.vehicles)})')
+        fault = Fault(checked_number(entry['at'], f'{where}.at', 0.0, unit='s'), vehicle,
+                      checked_number(entry['stall'], f'{where}.stall', 0.0, low_open=True,
+                                     unit='s'))
+        _check_fault_within(fault, time_limit, where, 'the time limit')
+        for other in faults:
+            if other.vehicle == vehicle and fault.at < other.at + other.stall \
+                    and other.at < fault.at + fault.stall:
+                raise ValueError(f'{where}: overlaps the stall of {vehicle} from '
+                                 f'{other.at:g} s')
+        faults.append(fault)
+    return tuple(sorted(faults, key=lambda fault: fault.at))
+
+
+def _check_fault_within(fault, time_limit, where, limit):
+    if fault.at >= time_limit:
+        raise ValueError(f'{where}.at: {fault.at:g} s is beyond {limit} ({time_limit:g} s)')
+    if fault.at + fault.stall > time_limit:
+        raise ValueError(f'{where}.stall: the stall would end at {fault.at + fault.stall:g} '
+                         f's, after {limit} ({time_limit:g} s)')
+
+
 def _check_within(at, transition, time_limit, where, limit):
     """Raise ValueError (one line, ``where``) unless a change is done by ``time_limit``."""
     if at >= time_limit:
@@ -190,6 +258,9 @@ def check_time_limit(experiment, time_limit, path, limit='--time-limit'):
     for index, change in enumerate(experiment.changes, start=1):
         _check_within(change.at, change.transition, time_limit,
                       f'{os.path.abspath(path)}: changes[{index}]', limit)
+    for index, fault in enumerate(experiment.faults, start=1):
+        _check_fault_within(fault, time_limit, f'{os.path.abspath(path)}: faults[{index}]',
+                            limit)
 
 
 def _changes(document, path, config, formation, formation_file_of, time_limit):
@@ -360,6 +431,7 @@ def load_experiment(path, top=None):
     else:
         obstacles = build_obstacles(obstacles, path)
     changes = _changes(document, path, config, formation, formation_file, time_limit)
+    faults = _faults(document, path, formation, time_limit)
 
     name = document.get('name', os.path.splitext(os.path.basename(path))[0])
     output = document.get('output')
@@ -379,7 +451,7 @@ def load_experiment(path, top=None):
         discovery=_choice(document, 'discovery', DISCOVERY, path) if 'discovery' in document
         else None,
         formation=formation, path=trajectory, vehicle=vehicle, obstacles=obstacles,
-        changes=changes, formation_document=formation_document,
+        changes=changes, faults=faults, formation_document=formation_document,
         trajectory_document=trajectory_document)
     try:
         check_course(obstacles, trajectory, experiment.initial_poses(), vehicle)

@@ -15,6 +15,7 @@ from dataclasses import asdict, fields
 
 from cfc_common.topics import controller_node, odometry_readers
 
+from .experiment import stall_windows
 from .nodes import node_name
 
 # Keys only a node over DDS uses: whom a vehicle's commands come from and how many
@@ -50,6 +51,10 @@ def node_parameters(experiment, obstacles_file=None):
             'controller': controller_node(formation, name),
             'initial_x': float(x), 'initial_y': float(y), 'initial_yaw': float(yaw),
             'tf_rate': float(experiment.tf_rate),
+            # the scheduled faults: in real time the run sets them as the leader starts
+            # (their times count from its start, the stamps are the clock's)
+            'stall_windows': stall_windows(experiment.faults, name)
+            if experiment.clock == 'lockstep' else stall_windows((), name),
             # Its first state reaches every reader, the recorder among them.
             'wait_for_readers': len(odometry_readers(formation, name))})))
     for name in formation.followers:

@@ -231,6 +231,8 @@ class Run(Plan, Readiness, ScheduledChanges, Supervision):
                 self._schedule_changes(0.0)
                 self._wait_for_changes()
             self._call_start(self.start_client, 'leader')
+            if self.experiment.clock != 'lockstep' and self.experiment.faults:
+                self._schedule_faults(self.node.get_clock().now().nanoseconds * 1e-9)
             if self.experiment.clock != 'lockstep' and _node_name(
                     None, 'formation_monitor') in self.selected and self.experiment.changes:
                 # In real time the monitor refuses a change before it has the leader's

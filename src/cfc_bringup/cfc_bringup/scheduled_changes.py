@@ -1,5 +1,5 @@
 """
-Scheduled formation changes: handed out before the steps they act on.
+Scheduled formation changes and faults: handed out before the steps they act on.
 
 A mixin of `cfc_bringup.runner.Run`.
 """
@@ -10,8 +10,15 @@ from cfc_common.status import CHANGES_KEY, DIAGNOSTICS_TOPIC, PERIOD
 from cfc_common.topics import CHANGE_SERVICE, ENERGY_TOPIC, TRANSITION_TOPIC
 from cfc_msgs.srv import ChangeFormation
 from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
 
+from .experiment import stall_windows
+from .nodes import node_name
 from .readiness import READY_TIMEOUT
+
+# A set of parameters is idempotent: sent again after this long [s] without an answer.
+RESEND_PERIOD = 5.0
 
 
 class ScheduledChanges:
@@ -37,6 +44,32 @@ class ScheduledChanges:
                 raise RuntimeError(f'{CHANGE_SERVICE} refused changes[{index}]: '
                                    f'{result.message}')
             self.log(f'{self.experiment.name}: {result.message}')
+
+    def _schedule_faults(self, offset):
+        """
+        Set the stall windows of every faulted vehicle this host runs (real time).
+
+        ``offset`` [s] is the clock's stamp of the leader's start, from which the faults'
+        times count. (In lockstep the windows are the vehicles' start-up parameters.)
+        """
+        for name in dict.fromkeys(fault.vehicle for fault in self.experiment.faults):
+            node = node_name(name, 'vehicle_sim')
+            if node not in self.selected:
+                continue
+            client = self.node.create_client(SetParameters, f'{node}/set_parameters')
+            values = stall_windows(self.experiment.faults, name, offset)
+            request = SetParameters.Request(parameters=[Parameter(
+                name='stall_windows', value=ParameterValue(
+                    type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=values))])
+            result = self._call(client, request, f'{node}/set_parameters',
+                                resend=RESEND_PERIOD).results[0]
+            if not result.successful:
+                raise RuntimeError(f'{node} refused its stall windows: {result.reason}')
+            self.log(f'{self.experiment.name}: {name} stalls '
+                     + ', '.join(f'{fault.at:g}-{fault.at + fault.stall:g} s'
+                                 for fault in self.experiment.faults if fault.vehicle == name)
+                     + " from the leader's start")
+            self.node.destroy_client(client)
 
     def _wait_for_energy(self):
         """Wait until the monitor has published its first energy (it has every state)."""

@@ -60,6 +60,7 @@ class EngineSettings:
     step_ns: int = STEP_NS
     obstacles: tuple = ()  # cfc_core.obstacles.Obstacle
     changes: tuple = ()  # (target Formation, start [s], transition [s]), in time order
+    stalls: dict = field(default_factory=dict)  # name -> [(start_ns, end_ns)] (faults)
 
 
 class EngineStep(NamedTuple):
@@ -96,6 +97,8 @@ class FormationEngine:
                                            diagnostics_rate=rate,
                                            tf_rate=settings.tf_rate)
                          for name in formation.vehicles}
+        for name, windows in settings.stalls.items():
+            self.vehicles[name].set_stalls(windows)
         self.leader_name = formation.leader
         # A lockstep run starts the leader before the clock: it drives from the start.
         self.leader = LeaderCore(settings.path, settings.vehicle,

@@ -7,7 +7,10 @@ never read from a clock, so the same core runs in the ``vehicle_sim`` node (real
 or lockstep) and in the direct engine (`cfc_core.engine`):
 
 - `take_command` keeps a finite command and the time it counts from; a non-finite one is
-  dropped and counted.
+  dropped and counted. During a *stall* (a scheduled fault: `set_stalls`, windows
+  ``[start, end)`` of the core's time) a command is taken but not applied: the vehicle
+  holds the last command applied before, which times out, so it brakes as on a lost
+  controller; the lockstep step still counts it as the answer it waits for.
 - `advance` integrates whole steps up to ``t``. In every step the command counts as
   timed out when it is older than ``command_timeout`` (or there is none yet); the
   vehicle then brakes with the full force.
@@ -34,6 +37,30 @@ COMMAND_TIMEOUT = 0.2
 # In real time a stalled process catches up at most this many steps at once; beyond,
 # time is skipped.
 MAX_CATCH_UP_STEPS = 100
+
+
+def stall_pairs(values, name='stall_windows'):
+    """
+    Return the stall windows [(start_ns, end_ns)] of a flat [start, end, ...] list [s].
+
+    The one reading of the vehicle's ``stall_windows`` parameter, by its node and the
+    direct engine: pairs of finite times, each end at or after its start (a window of
+    no length, as the default [0, 0], stalls nothing). Raises ValueError of one line.
+    """
+    values = list(values)
+    if len(values) % 2:
+        raise ValueError(f'{name} must hold pairs [start, end, ...] [s], not {values!r}')
+    for value in values:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not math.isfinite(value):
+            raise ValueError(f'{name} must hold finite times [s], not {value!r}')
+    pairs = [(int(round(start * NS_PER_S)), int(round(end * NS_PER_S)))
+             for start, end in zip(values[::2], values[1::2])]
+    for (start, end), first in zip(pairs, values[::2]):
+        if end < start:
+            raise ValueError(f'{name}: a stall must end at or after its start '
+                             f'({first:g} s)')
+    return pairs
 
 
 class VehicleSample(NamedTuple):
@@ -95,7 +122,10 @@ class VehicleCore:
         self.timeout_ns = int(round(command_timeout * NS_PER_S))
         self.t_ns = None  # the instant of self.state; None until `start`
         self.command = (0.0, 0.0)
-        self.command_ns = None  # when the latest valid command counts from
+        self.command_ns = None  # when the latest applied command counts from
+        self.received_ns = None  # the latest valid command's instant, applied or not
+        self.stalls = ()  # [(start, end) ns): commands of these instants are not applied
+        self.stalled_commands = 0
         self.dropped_commands = 0
         self.timed_out = True
         self.throttle_force = 0.0
@@ -118,13 +148,36 @@ class VehicleCore:
         if not (math.isfinite(throttle_force) and math.isfinite(steering_angle)):
             self.dropped_commands += 1
             return False
+        self.received_ns = int(t_ns)
+        if self.stalled(t_ns):
+            self.stalled_commands += 1
+            return True
         self.command = (float(throttle_force), float(steering_angle))
         self.command_ns = int(t_ns)
         return True
 
+    def set_stalls(self, windows):
+        """
+        Stall in each window ``(start_ns, end_ns)`` (start < end) from now on.
+
+        Replaces the windows held; a window of no length stalls nothing.
+        """
+        stalls = []
+        for start, end in windows:
+            start, end = int(start), int(end)
+            if end < start:
+                raise ValueError(f'a stall must end after it starts, not {start} -> {end} ns')
+            if end > start:
+                stalls.append((start, end))
+        self.stalls = tuple(sorted(stalls))
+
+    def stalled(self, t_ns):
+        """Return whether instant ``t_ns`` is in a stall window."""
+        return any(start <= t_ns < end for start, end in self.stalls)
+
     def has_command_for(self, t_ns):
         """Return whether a command of instant ``t_ns`` or later has been taken."""
-        return self.command_ns is not None and self.command_ns >= t_ns
+        return self.received_ns is not None and self.received_ns >= t_ns
 
     def advance(self, t_ns, max_steps=None):
         """

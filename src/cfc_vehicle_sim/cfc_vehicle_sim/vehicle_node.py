@@ -38,6 +38,11 @@ comes only from the node's clock, so with ``use_sim_time`` the model advances wi
 ``/clock``. Each timer tick integrates as many fixed steps of 1/update_rate as the clock
 moved since the last one, so a late tick does not slow simulated time down.
 
+With ``stall_windows`` (the experiment's ``faults``: cfc-run sets it, at start in
+lockstep, as the leader starts in real time) the commands of those instants are taken
+(the lockstep step still gets its answer) but not applied, so the vehicle brakes once
+the last applied one times out, as on a lost controller (`cfc_core.vehicle_core`).
+
 With ``wait_for_readers`` (cfc-run sets it to the run's readers of the odometry, the
 recorder among them), a real-time vehicle publishes its first state only once that many
 subscriptions have matched its odometry: a message sent before a subscription matched
@@ -60,14 +65,16 @@ from cfc_common.node_main import run_node
 from cfc_common.odometry_wire import OdometryWriter
 from cfc_common.qos import data_qos
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
-                                       declare_tf_rate, declare_value)
+                                       declare_tf_rate, declare_value, descriptor)
 from cfc_common.status import ERROR, OK, StatusReporter, WAITS_KEY, WARN
 from cfc_common.topics import (CLOCK_TOPIC, command_intruders, command_topic, odom_topic,
                                TF_TOPIC, UNKNOWN_NAME, vehicle_state_topic)
 from cfc_core.parameters import VehicleParameters
-from cfc_core.vehicle_core import COMMAND_TIMEOUT, MAX_CATCH_UP_STEPS, VehicleCore
+from cfc_core.vehicle_core import (COMMAND_TIMEOUT, MAX_CATCH_UP_STEPS, stall_pairs,
+                                   VehicleCore)
 from cfc_msgs.msg import VehicleCommand, VehicleState
 from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock as WallClock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -115,6 +122,7 @@ class VehicleSimNode(Node):
             dt_ns=int(round(1e9 / update_rate)), command_timeout=command_timeout,
             diagnostics_rate=declare_diagnostics_rate(self), tf_rate=declare_tf_rate(self))
 
+        self._declare_stalls()
         self.lockstep = declare_lockstep(self)
         qos = data_qos(self.lockstep)
         self.create_subscription(VehicleCommand, command_topic(self.name), self._on_command,
@@ -140,12 +148,39 @@ class VehicleSimNode(Node):
             f'simulating {self.name} at {update_rate:g} Hz, '
             f'R_min {params.min_turning_radius:.3f} m')
 
+    def _declare_stalls(self):
+        """
+        Declare ``stall_windows``: the scheduled faults, [start, end, ...] of its clock [s].
+
+        Set at start (lockstep: the times from the leader's start are the stamps) or while
+        the run goes (real time: cfc-run sets them as the leader starts); a set replaces
+        the windows, checked by `stall_pairs` (refused with the reason otherwise).
+        """
+        self.declare_parameter('stall_windows', [0.0, 0.0], descriptor(
+            "Scheduled stalls [start, end, ...] of the node's clock [s]: commands of "
+            'these instants are not applied, so the vehicle brakes as on a command '
+            'timeout ([0, 0]: none).'))
+        self.core.set_stalls(stall_pairs(self.get_parameter('stall_windows').value))
+
+        def on_set(parameters):
+            for parameter in parameters:
+                if parameter.name == 'stall_windows':
+                    try:
+                        self.core.set_stalls(stall_pairs(parameter.value))
+                    except (TypeError, ValueError) as error:
+                        return SetParametersResult(successful=False, reason=str(error))
+                    self.get_logger().info(f'stall windows {list(parameter.value)}')
+            return SetParametersResult(successful=True)
+
+        self.add_on_set_parameters_callback(on_set)
+
     def _assess(self):
         """Return the vehicle's level, message and key values for /diagnostics."""
         core = self.core
         values = {'speed [m/s]': f'{core.state[3]:.3f}',
                   'dropped commands': core.dropped_commands,
                   'ignored commands': self.rejected_commands,
+                  'stalled commands': core.stalled_commands,
                   'controller': self.controller or '(anyone)'}
         if self.lockstep:
             values[WAITS_KEY] = self._lockstep_wait()
@@ -156,6 +191,8 @@ class VehicleSimNode(Node):
         if missing:
             return OK, (f'waiting for {missing} of {self.wait_for_readers} readers of '
                         f'{odom_topic(self.name)}'), values
+        if core.t_ns is not None and core.stalled(core.t_ns):
+            return WARN, 'stalled (a scheduled fault): applying no command', values
         if core.timed_out:
             return WARN, 'no valid command in command_timeout: braking to rest', values
         if core.dropped_commands:
