@@ -189,3 +189,21 @@ def test_bad_parameters_are_refused_naming_the_file_and_field(value, message):
     with pytest.raises(ValueError) as error:
         build_formation(document, 'f.yaml')
     assert str(error.value).startswith(message) and '\n' not in str(error.value)
+
+
+def test_every_follower_reads_every_vehicle_and_each_vehicle_waits_for_them_all():
+    # A vehicle's first state waits for every reader of its odometry (wait_for_readers):
+    # with the repulsion on, every follower reads every vehicle, so each counts them all;
+    # without it, only the followers that watch it (its neighbours, and all for the leader).
+    from cfc_common.topics import odometry_readers
+    wedge5 = load_formation(f'{CONFIG}/formations/wedge5.yaml')
+    followers = [f'/{name}/follower' for name in wedge5.followers]
+    for vehicle in wedge5.vehicles:
+        controller = '/leader/leader' if vehicle == 'leader' else f'/{vehicle}/follower'
+        assert odometry_readers(wedge5, vehicle) == sorted(
+            {'/cfc_recorder', '/formation_monitor', controller, *followers})
+    off = replace(wedge5, vehicle_repulsion=RepulsionParameters(gain=0.0))
+    # f3's neighbours are f1 and f4: f2 does not read it then.
+    assert odometry_readers(off, 'f3') == ['/cfc_recorder', '/f1/follower', '/f3/follower',
+                                           '/f4/follower', '/formation_monitor']
+    assert FollowerCore(off, 'f2', VEHICLE, ControllerGains()).nearby == ()

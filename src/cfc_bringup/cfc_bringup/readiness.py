@@ -138,6 +138,10 @@ class Readiness:
                 for watch in self.first_state_watches:
                     self.node.destroy_subscription(watch)
                 self.first_state_watches = []
+                # Every node of the run was matched, the other hosts' too: from now on
+                # their leaving the graph ends this host's part (`_watch_peers`), even
+                # where its periodic look came too late to see them (a busy host).
+                self._peers_seen = bool(self.peers)
                 return
             if time.monotonic() > deadline:
                 raise RuntimeError(f'nodes not ready after {READY_TIMEOUT:g} s: '

@@ -5,6 +5,8 @@ Every vehicle's name is its namespace: ``/<v>/odom``, ``/<v>/command``, ... The 
 the direct engine, the orchestrator and the bag analysis all take the names from here.
 """
 
+from cfc_core.follower_core import tracked_vehicles
+
 WORLD_FRAME = 'map'
 ENERGY_TOPIC = '/formation/energy'
 MARKERS_TOPIC = '/formation/markers'
@@ -72,14 +74,15 @@ def odometry_readers(formation, vehicle):
     """
     Return the nodes of a run that take ``/<vehicle>/odom``, by fully qualified name.
 
-    Its controller, every follower that watches it (the leader's: all of them), the
+    Its controller, every follower that tracks it (`tracked_vehicles`: the leader's and
+    a neighbour's, and with the vehicles' repulsion on every other vehicle's), the
     monitor and the recorder. In real time a vehicle publishes its first state only once
     that many subscriptions have matched its odometry (``wait_for_readers``), so none of
     them, the recorder above all, misses it.
     """
     readers = {controller_node(formation, vehicle), '/formation_monitor', '/cfc_recorder'}
     for follower in formation.followers:
-        if vehicle == formation.leader or vehicle in formation.neighbours_of(follower):
+        if follower != vehicle and vehicle in sum(tracked_vehicles(formation, follower), ()):
             readers.add(f'/{follower}/follower')
     return sorted(readers)
 

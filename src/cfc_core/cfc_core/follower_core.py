@@ -65,6 +65,23 @@ class FollowerStep(NamedTuple):
     diagnostics: bool  # the formation forces are due (`cfc_core.diagnostics`)
 
 
+def tracked_vehicles(formation, name):
+    """
+    Return (watched, nearby): the vehicles whose states follower ``name`` takes.
+
+    ``watched``: its spring neighbours and the leader (its heading turns the torsional
+    springs), whose silence makes it brake; ``nearby``: with the formation's vehicle
+    repulsion on (gain > 0), every other vehicle, only to be repelled by. The one rule:
+    the follower's core tracks these, the orchestrator counts each vehicle's readers by
+    it (`cfc_common.topics.odometry_readers`).
+    """
+    watched = tuple(dict.fromkeys(formation.neighbours_of(name) + [formation.leader]))
+    nearby = tuple(other for other in formation.vehicles
+                   if other not in watched and other != name) \
+        if formation.vehicle_repulsion.gain > 0.0 else ()
+    return watched, nearby
+
+
 def staleness_message(before, stale, stale_timeout):
     """Return (level, text) to log when the stale set changes from ``before``, else None."""
     if before is not None and tuple(before) == tuple(stale):
@@ -124,10 +141,7 @@ class FollowerCore:
         self.controller = FollowerController(controller_gains, vehicle, speed_gains)
         self.pacer = Pacer(diagnostics_rate)
         self.leader = formation.leader
-        self.watched = tuple(dict.fromkeys(formation.neighbours_of(name) + [self.leader]))
-        self.nearby = tuple(other for other in formation.vehicles
-                            if other not in self.watched and other != name) \
-            if formation.vehicle_repulsion.gain > 0.0 else ()
+        self.watched, self.nearby = tracked_vehicles(formation, name)
         self.tracks = {vehicle_name: PoseTrack()
                        for vehicle_name in (name, *self.watched, *self.nearby)}
         self.last_receipt = dict.fromkeys((*self.watched, *self.nearby))  # [ns]
