@@ -7,6 +7,7 @@ from cfc_core.body import body_corners, clearance
 from cfc_core.controller import ControllerGains
 from cfc_core.follower_core import FollowerCore
 from cfc_core.formation import build_formation, load_formation
+from cfc_core.formation_change import blend
 from cfc_core.monitor_core import MonitorCore
 from cfc_core.obstacles import RepulsionParameters
 from cfc_core.parameters import VehicleParameters
@@ -207,3 +208,26 @@ def test_every_follower_reads_every_vehicle_and_each_vehicle_waits_for_them_all(
     assert odometry_readers(off, 'f3') == ['/cfc_recorder', '/f1/follower', '/f3/follower',
                                            '/f4/follower', '/formation_monitor']
     assert FollowerCore(off, 'f2', VEHICLE, ControllerGains()).nearby == ()
+
+
+@pytest.mark.system
+def test_followers_whose_paths_cross_in_a_change_keep_their_bodies_apart(tmp_path):
+    from cfc_analysis.claims import SAFETY_MARGIN
+    from cfc_bringup.experiment import load_experiment
+    from test_obstacles import direct_metrics
+    experiment = load_experiment(f'{CONFIG}/experiments/crossing_change_straight.yaml')
+    (change,) = experiment.changes
+    # The paths do cross: halfway through the morph the followers' desired places are in
+    # line, their bodies closer than the safety margin (1.5 m - 1.2 m = 0.3 m).
+    halfway = blend(experiment.formation, change.formation, 0.5).world_positions(
+        0.0, 0.0, 0.0)
+    gap = float(clearance(body_corners(*halfway['f1'], 0.0, VEHICLE),
+                          body_corners(*halfway['f2'], 0.0, VEHICLE)))
+    assert gap == pytest.approx(0.3, abs=1e-9) and gap < SAFETY_MARGIN
+    metrics = direct_metrics(tmp_path, 'crossing_change_straight')
+    # Measured: 1.21 m with the repulsion, -0.02 m (touching) without it.
+    assert metrics['min_body_clearance'] >= SAFETY_MARGIN
+    assert metrics['min_body_clearance_pair'] == ['f1', 'f2']
+    assert 15.0 < metrics['min_body_clearance_time'] < 25.0  # during the change
+    assert metrics['vehicle_energy_peak'] > 0.0
+    assert metrics['changes'][0]['formation'] == 'wedge3_crossed'
