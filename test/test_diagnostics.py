@@ -60,3 +60,30 @@ def test_a_track_keeps_the_state_before_its_latest_for_an_exact_instant():
     assert not track.update(0.04, math.nan, 0.0, 0.0, 0.0)  # dropped, nothing changed
     assert not track.update(0.04, 0.0, 0.0, 0.0, math.inf)
     assert track.stamp == 0.03
+
+
+def test_a_node_on_simulated_time_reports_on_wall_time_before_any_clock(ros_domain):
+    """
+    A node on simulated time reports every second of wall time, /clock or not.
+
+    The recorder of a lockstep run has use_sim_time and no /clock until the run starts;
+    its reports (what it matched) must still come every second, or an orchestrator that
+    missed the reports made on each change waits for ever.
+    """
+    from cfc_common.status import DIAGNOSTICS_TOPIC, OK, PERIOD, StatusReporter
+    from diagnostic_msgs.msg import DiagnosticArray
+    from helpers.ros_harness import Harness
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    h = Harness(ros_domain)
+    try:
+        node = h.add(Node('sim_timed', context=h.context, parameter_overrides=[
+            Parameter('use_sim_time', value=True)]))
+        StatusReporter(node, '', lambda: (OK, 'fine', {}))
+        reports = h.collect(DiagnosticArray, DIAGNOSTICS_TOPIC)
+        h.spin_for(4.5 * PERIOD)  # no /clock: simulated time stays at 0
+        assert node.get_clock().now().nanoseconds == 0
+        assert len([r for r in reports if r.status[0].name == '/sim_timed']) >= 3
+    finally:
+        h.close()

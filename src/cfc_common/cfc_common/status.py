@@ -15,6 +15,7 @@ computed.
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
 
 DIAGNOSTICS_TOPIC = '/diagnostics'
 PERIOD = 1.0  # [s] of wall time
@@ -55,7 +56,12 @@ class StatusReporter:
         self.last_input = None  # monotonic [s]
         self._since = time.monotonic()
         self.publisher = node.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
-        node.create_timer(PERIOD, self.report)
+        # On the steady clock: a node with use_sim_time (the recorder in lockstep) would
+        # otherwise report only once /clock runs, and the orchestrator, which starts the
+        # clock only once the recorder's reports say it matched every publisher, missed
+        # the reports made on each change while its own subscription was still matching
+        # (a busy machine): it waited out its 120 s.
+        node.create_timer(PERIOD, self.report, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def step(self):
         """Count one step of the node's law."""
