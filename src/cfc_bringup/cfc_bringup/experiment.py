@@ -83,8 +83,8 @@ _KEYS = {'name', 'description', 'formation', 'trajectory', 'vehicle', 'damping',
          'cruise_speed', 'time_limit', 'initial_errors', 'output',
          'controller', 'speed_loop', 'clock', 'layout', 'engine', 'diagnostics_rate',
          'tf_rate', 'discovery', 'obstacles', 'changes', 'faults'}
-_CHANGE_KEYS = {'at', 'formation', 'transition'}
-_FAULT_KEYS = {'at', 'vehicle', 'stall'}
+_CHANGE_KEYS = ('at', 'formation', 'transition')  # as its messages list them
+_FAULT_KEYS = ('at', 'vehicle', 'stall')
 DISCOVERY = ('localhost', 'subnet')
 CLOCKS = ('realtime', 'lockstep')
 ENGINES = ('ros', 'direct')
@@ -202,17 +202,23 @@ def stall_windows(faults, vehicle, offset=0.0):
     return values or [0.0, 0.0]
 
 
-def _faults(document, path, formation, time_limit):
-    entries = document.get('faults') or []
+def _entries(document, key, keys, path):
+    """Yield (where, entry) of list ``key``: each a mapping of exactly ``keys``, all given."""
+    entries = document.get(key) or []
     if not isinstance(entries, list):
-        raise ValueError(f'{path}: faults must be a list of {{at, vehicle, stall}}')
-    faults = []
+        raise ValueError(f'{path}: {key} must be a list of {{{", ".join(keys)}}}')
     for index, entry in enumerate(entries, start=1):
-        where = f'{path}: faults[{index}]'
-        check_keys(entry, _FAULT_KEYS, where)
-        for key in sorted(_FAULT_KEYS):
-            if key not in entry:
-                raise ValueError(f'{where}: missing key {key!r}')
+        where = f'{path}: {key}[{index}]'
+        check_keys(entry, set(keys), where)
+        for name in sorted(keys):
+            if name not in entry:
+                raise ValueError(f'{where}: missing key {name!r}')
+        yield where, entry
+
+
+def _faults(document, path, formation, time_limit):
+    faults = []
+    for where, entry in _entries(document, 'faults', _FAULT_KEYS, path):
         vehicle = entry['vehicle']
         if vehicle not in formation.vehicles:
             raise ValueError(f'{where}.vehicle: {vehicle!r} is not a vehicle of '
@@ -264,16 +270,8 @@ def check_time_limit(experiment, time_limit, path, limit='--time-limit'):
 
 
 def _changes(document, path, config, formation, formation_file_of, time_limit):
-    entries = document.get('changes') or []
-    if not isinstance(entries, list):
-        raise ValueError(f'{path}: changes must be a list of {{at, formation, transition}}')
     changes, current, free_from = [], formation, 0.0
-    for index, entry in enumerate(entries, start=1):
-        where = f'{path}: changes[{index}]'
-        check_keys(entry, _CHANGE_KEYS, where)
-        for key in sorted(_CHANGE_KEYS):
-            if key not in entry:
-                raise ValueError(f'{where}: missing key {key!r}')
+    for where, entry in _entries(document, 'changes', _CHANGE_KEYS, path):
         at = _number(entry, 'at', None, where)
         transition = _number(entry, 'transition', None, where)
         _check_within(at, transition, time_limit, where, 'the time limit')

@@ -260,7 +260,7 @@ class FollowerCore:
         own_x, own_y = positions[self.name]
         obstacles = repulsion(self.obstacles, own_x, own_y, headings[self.name],
                               self.vehicle, formation.repulsion) if self.obstacles else ()
-        vehicles = vehicle_repulsion(
+        vehicles = () if formation.vehicle_repulsion.gain == 0.0 else vehicle_repulsion(
             self.name, {name: (*positions[name], headings[name])
                         for name in formation.vehicles if name in positions},
             self.vehicle, formation.vehicle_repulsion)

@@ -97,7 +97,8 @@ def vehicle_energy(poses, followers, vehicle, parameters):
     """
     if parameters.gain == 0.0:
         return 0.0
-    followers = [name for name in poses if name in set(followers)]
+    wanted = set(followers)
+    followers = [name for name in poses if name in wanted]
     total, seen = 0.0, set()
     for name in followers:
         seen.add(name)
