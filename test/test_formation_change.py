@@ -226,14 +226,17 @@ def pose_at(series, t):
     return series[i, 1], series[i, 2]
 
 
+WEDGE_SECONDS = 6.0  # [s] of the wedge judged after the live change back to it
+
+
 @pytest.mark.system
 def test_a_scheduled_and_a_live_change_in_real_time_and_the_services_refusals(tmp_path):
     # In real time the scheduled change goes out at the run's first instant; a live one
     # through scripts/cfc-change, refused with its reason while the first is under way.
     # At 2 m/s the leader reaches the path's end at about 80 s: time for the live
-    # change on a busy machine, and 8 s of the wedge after it.
+    # change on a busy machine, and 6 s of the wedge after it.
     path = experiment_file(tmp_path, time_limit=150, cruise_speed=2.0, changes=[
-        {'at': 1.0, 'formation': 'vee3', 'transition': 12.0}])
+        {'at': 1.0, 'formation': 'vee3', 'transition': 8.0}])
     process = subprocess.Popen([*RUN, path, '--no-progress'], stderr=subprocess.PIPE,
                                text=True)
     try:
@@ -255,16 +258,17 @@ def test_a_scheduled_and_a_live_change_in_real_time_and_the_services_refusals(tm
             code, _, err = call_main(change_main, 'cfc-change', '--domain-id', domain,
                                      '--wait', '60', *args)
             assert code == 1 and message in err, err
-        # The first is done at 13 s; the followers, which overtake the leader as it
-        # speeds up, are in the vee by about 25 s.
-        time.sleep(max(0.0, started + 30.0 - time.monotonic()))
-        accepted = cfc_change(domain, 'wedge3', '6')
+        # The first is done at 9 s; the followers, which overtake the leader as it
+        # speeds up (their terminal speed is 3.3 m/s), are 2.8 m ahead of it at 16 s and in
+        # the vee, 4.6 m ahead, by 18 s (the same run on the direct engine).
+        time.sleep(max(0.0, started + 20.0 - time.monotonic()))
+        accepted = cfc_change(domain, 'wedge3', '4')
         assert accepted.returncode == 0, accepted.stderr
         assert 'changing to wedge3' in accepted.stdout
-        # 8 s of the wedge after the change back (in real time its times are the clock's),
+        # 6 s of the wedge after the change back (in real time its times are the clock's),
         # however long the call took on a busy machine; then Ctrl-C, as a user ends it.
         ends = float(re.search(r' to ([0-9.]+) s \(change', accepted.stdout).group(1))
-        while time.time() < ends + 8.5 and process.poll() is None:
+        while time.time() < ends + WEDGE_SECONDS + 0.5 and process.poll() is None:
             time.sleep(0.1)
         stopped = process.poll() is None  # else the leader reached the path's end first
         if stopped:
@@ -279,12 +283,14 @@ def test_a_scheduled_and_a_live_change_in_real_time_and_the_services_refusals(tm
     leader = data.poses['leader']
     end = leader[-1, 0]
     # The live change waits for its service (seconds on a busy machine): the run must
-    # still hold 8 s of the wedge after it.
-    assert end >= wedge_done + 8.0, f'the change back ended at {wedge_done:.1f} s of {end:.1f}'
-    # Judged 8 s into the wedge, not at the bag's end: after the Ctrl-C the nodes stop one
-    # by one (seconds on a busy machine), and a leader braking to rest while its followers
-    # are still controlled lets them close up on it.
-    wedge = wedge_done + 8.0
+    # still hold 6 s of the wedge after it.
+    assert end >= wedge_done + WEDGE_SECONDS, \
+        f'the change back ended at {wedge_done:.1f} s of {end:.1f}'
+    # Judged 6 s into the wedge (on the direct engine the followers are then 7 m behind
+    # the leader), not at the bag's end: after the Ctrl-C the nodes stop one by one
+    # (seconds on a busy machine), and a leader braking to rest while its followers are
+    # still controlled lets them close up on it.
+    wedge = wedge_done + WEDGE_SECONDS
     for name in ('f1', 'f2'):  # ahead of the leader in the vee, behind it in the wedge
         assert pose_at(data.poses[name], back)[0] > pose_at(leader, back)[0] + 2.0
         assert pose_at(data.poses[name], wedge)[0] < pose_at(leader, wedge)[0] - 2.0

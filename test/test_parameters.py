@@ -81,8 +81,11 @@ def parameter_events(bag):
 LIVE_SECONDS = 240.0
 # A loaded machine's discovery can take many seconds: every call waits up to this long.
 WAIT = '60'
-# The leader's speed is judged from 8 s after the set, for 8 s, on its stamps; 2 s more.
-WINDOW_END = 18.5  # [s] after the set
+# The leader's speed is judged from 3 s after the set, for 5 s, on its stamps; 1 s more.
+# (On the direct engine it is within 0.05 m/s of the new speed 1 s after the set, within
+# 0.015 m/s 2 s after.)
+WINDOW_DELAY, WINDOW_LENGTH = 3.0, 5.0  # [s]
+WINDOW_END = WINDOW_DELAY + WINDOW_LENGTH + 1.5  # [s] after the set
 
 
 @pytest.fixture(scope='module')
@@ -112,13 +115,6 @@ def live_run(tmp_path_factory):
                              *args)
 
         calls['gain'] = param('set', '/f1/follower', 'controller.force_gain', '2')
-        # The leader's cruise speed, once it has reached the first (2.5 m/s, some 6 s
-        # after its start; the run is in real time): refused beyond what the vehicle can
-        # hold, else its speed profile is rebuilt from the next step.
-        time.sleep(max(0.0, started + 10.0 - time.monotonic()))
-        calls['fast'] = param('set', '/leader/leader', 'speed_profile.cruise_speed', '4.0')
-        calls['slow'] = param('set', '/leader/leader', 'speed_profile.cruise_speed', '2.0')
-        set_at = time.monotonic()
         done = subprocess.run([PARAM, '--domain-id', domain, '--wait', WAIT, 'set', '/*',
                                'formation.f1-leader.k', '1e6'],
                               capture_output=True, text=True, timeout=120)
@@ -130,6 +126,14 @@ def live_run(tmp_path_factory):
         calls['get'] = param('get', '/f1/follower', 'controller.force_gain')
         calls['list'] = param('list', '/f1/follower')
         calls['no such'] = param('get', '/f1/follower', 'controller.nosuch')
+        # The leader's cruise speed last (each call above takes a second or more: a new
+        # participant's discovery), once it is close to the first (2.5 m/s; 2.4 m/s 8 s
+        # after its start; the run is in real time): refused beyond what the vehicle can
+        # hold, else its speed profile is rebuilt from the next step.
+        time.sleep(max(0.0, started + 8.0 - time.monotonic()))
+        calls['fast'] = param('set', '/leader/leader', 'speed_profile.cruise_speed', '4.0')
+        calls['slow'] = param('set', '/leader/leader', 'speed_profile.cruise_speed', '2.0')
+        set_at = time.monotonic()
         time.sleep(max(0.0, set_at + WINDOW_END - time.monotonic()))
         assert run.poll() is None, 'the run ended before its Ctrl-C'
         run.send_signal(signal.SIGINT)
@@ -272,16 +276,17 @@ def test_the_cruise_speed_set_live_is_held_from_then_on(live_run):
                      if m.command_timed_out]
     stamps = np.array([s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 for s in states])
     speeds = np.array([s.twist.twist.linear.x for s in states])
-    assert speeds[stamps < set_at[0] * 1e-9].max() > 2.2  # it had reached 2.5 m/s first
-    # ... and holds 2.0 m/s from 8 s after the set for 8 s (a window on the stamps).
-    start = set_at[0] * 1e-9 + 8.0
-    window = (stamps > start) & (stamps < start + 8.0)
-    assert stamps[-1] > start + 10.0, 'the live sets took too long for the window to remain'
+    assert speeds[stamps < set_at[0] * 1e-9].max() > 2.2  # it was near 2.5 m/s first
+    # ... and holds 2.0 m/s from 3 s after the set for 5 s (a window on the stamps).
+    start = set_at[0] * 1e-9 + WINDOW_DELAY
+    window = (stamps > start) & (stamps < start + WINDOW_LENGTH)
+    assert stamps[-1] > start + WINDOW_LENGTH + 1.0, \
+        'the live sets took too long for the window to remain'
     assert speeds[window].mean() == pytest.approx(2.0, abs=0.05)
     # Within 0.1 m/s at every step, unless a busy machine held the leader's command past
     # the vehicle's command_timeout (0.2 s) in or shortly before the window: the vehicle
     # then brakes for safety, as it must, and the speed loop takes a few seconds to recover.
-    braked = [t for t in timed_out if start - 4.0 < t < start + 8.0]
+    braked = [t for t in timed_out if start - 4.0 < t < start + WINDOW_LENGTH]
     deviation = np.abs(speeds[window] - 2.0).max()
     print(f'the leader within {deviation:.3f} m/s of 2.0 m/s; '
           f'{len(braked)} of its steps timed out a command in or just before the window')

@@ -193,7 +193,18 @@ def test_hostile_commands_are_not_obeyed_and_hostile_states_are_dropped(
             if rogue.poll() is None:
                 rogue.kill()
                 rogue.wait()
-        assert process.wait(timeout=90) == 0
+        # Once the vehicle obeys its follower again, a second of that, then Ctrl-C (the
+        # time limit ends the run first if the machine was slow to get here).
+        log = tmp_path / 'run' / 'logs' / 'f1.vehicle_sim.log'
+        deadline = time.monotonic() + 60
+        while 'obeying /f1/follower again' not in log.read_text() \
+                and process.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(1.0)
+        stopped = process.poll() is None
+        if stopped:
+            process.send_signal(signal.SIGINT)
+        assert process.wait(timeout=90) == (130 if stopped else 0)
     finally:
         stop_run(process)  # Ctrl-C first: a killed cfc-run would leave its nodes running
     run = tmp_path / 'run'
