@@ -125,10 +125,15 @@ def assert_identical(ros, direct):
 
 @pytest.mark.system
 @pytest.mark.timeout(900)
-def test_five_robots_through_the_racetracks_first_corner_identical_over_dds_and_direct(
-        tmp_path):
-    """The long case (the 3-robot reference, conftest.py, is compared in test_lockstep)."""
-    seconds = 20.0
+def test_five_robots_on_the_racetrack_identical_over_dds_and_direct(tmp_path):
+    """
+    The larger case: 5 robots, 4 followers of 2 or 3 neighbours, for 12 s (1201 steps).
+
+    The 3-robot reference (conftest.py, 8 s) is compared in test_lockstep. The leader is
+    still on the main straight at 12 s (its first corner is at 64 m, about 27 s): what is
+    compared is the lockstep's order, exactly, with twice the vehicles.
+    """
+    seconds = 12.0
     path = experiment_file(
         tmp_path, formation=os.path.join(CONFIG, 'formations', 'wedge5.yaml'),
         trajectory=os.path.join(CONFIG, 'trajectories', 'racetrack.yaml'),

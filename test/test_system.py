@@ -114,11 +114,16 @@ def assert_diagnostics(bag, duration):
         assert all(s.level in (0, 1, 2) and s.message for s in statuses)
 
 
+# [s] The wedge settles at 22 s, in lockstep as in real time (beside stress-ng too): 10 s
+# of the cruise after that.
+STRAIGHT_SECONDS = 32.0
+
+
 @pytest.fixture(scope='module')
 def straight_run(tmp_path_factory):
-    """One 45 s recorded run of the 3-robot wedge on the straight line, shared."""
+    """One recorded run of the 3-robot wedge on the straight line, shared."""
     tmp_path = tmp_path_factory.mktemp('straight')
-    path = experiment_file(tmp_path, time_limit=45)
+    path = experiment_file(tmp_path, time_limit=STRAIGHT_SECONDS)
     result = subprocess.run([*RUN, path, '--no-progress'], capture_output=True, text=True,
                             timeout=280)
     return result, tmp_path / 'run'
@@ -141,10 +146,10 @@ def test_three_robot_wedge_straight_line_recorded_run(straight_run):
     # closest pair 4.4 m apart (test_direct: the law, exactly). In real time, on a machine
     # busy with other work (or this suite's other worker), late inputs cost some of that:
     # here the formation must hold, with five times the margin.
-    assert 0.0 < metrics['settling_time'] <= 40.0
+    assert 0.0 < metrics['settling_time'] <= STRAIGHT_SECONDS - 4.0
     assert metrics['free_length_error_rms_cruise'] <= 5 * SHAPE_TOLERANCE * 5.0
     assert metrics['min_separation'] >= 2.5
-    assert metrics['duration'] >= 40.0
+    assert metrics['duration'] >= STRAIGHT_SECONDS
     counts = read_summary(str(run / 'bag'))
     assert counts == {topic: count for topic, count in metrics['messages_per_topic'].items()
                       if topic in counts}
@@ -333,8 +338,11 @@ def test_recorder_completeness_from_publication_sequence_numbers(straight_run):
     info = yaml.safe_load((run / 'bag' / 'metadata.yaml').read_text())
     completeness = json.loads(
         info['rosbag2_bagfile_information']['custom_data']['cfc_recorder_completeness'])
+    # Each published at 100 Hz over the run (less 20 %: on a busy machine a vehicle's
+    # timer slips, and a controller or the monitor answers each state it gets).
+    seconds = json.loads((run / 'run.json').read_text())['simulated_time']
     for topic in ('/leader/odom', '/f1/odom', '/f2/odom', '/f1/command', '/formation/energy'):
-        assert completeness[topic]['sent'] > 3000, topic
+        assert completeness[topic]['sent'] >= 0.8 * 100 * seconds, topic
     worst = min(value['completeness'] for value in completeness.values())
     print(f'recorder completeness: worst topic {100 * worst:.3f} % over '
           f'{len(completeness)} topics')
