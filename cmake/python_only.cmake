@@ -17,3 +17,19 @@ if(CFC_PYTHON_ONLY)
   endforeach()
   set(AMENT_EXTENSIONS_rosidl_generate_idl_interfaces "${_cfc_kept}")
 endif()
+
+# And, after rosidl_generate_interfaces: the C type supports and the Python extension's
+# sources each compiled as one translation unit (CMake's unity build), so that the
+# headers they share (Fast CDR's above all) are compiled once per target, not once per
+# message: cfc_msgs 34 s -> 18 s of CPU, 26 s -> 15 s of wall here. The C structures'
+# sources (rosidl_generator_c) are left as they are: each message's type description
+# defines static names of its own that another's would clash with.
+function(cfc_python_only_unity_build)
+  if(CFC_PYTHON_ONLY)
+    foreach(_cfc_target rosidl_typesupport_fastrtps_c rosidl_typesupport_introspection_c
+                        rosidl_typesupport_c rosidl_generator_py)
+      set_target_properties(${PROJECT_NAME}__${_cfc_target} PROPERTIES
+                            UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 0)
+    endforeach()
+  endif()
+endfunction()

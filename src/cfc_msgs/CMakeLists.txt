@@ -25,6 +25,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/ChangeFormation.srv"
   DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
 )
+cfc_python_only_unity_build()
 
 ament_export_dependencies(rosidl_default_runtime)
 ament_package()

@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TFMessage.msg"
   DEPENDENCIES geometry_msgs
 )
+cfc_python_only_unity_build()
 
 ament_export_dependencies(rosidl_default_runtime)
 ament_package()
