@@ -7,7 +7,8 @@ import subprocess
 import sys
 
 from cfc_analysis.analysis import read_run
-from cfc_bag.bag import BagError, BagWriter, qos_to_dict, read_summary, recover_bag
+from cfc_bag.bag import (bag_messages, BagError, BagWriter, check_bag, Decoder, qos_to_dict,
+                         read_summary, recover_bag)
 from cfc_bag.msgdefs import DELIMITER, full_definition, type_hash
 from cfc_bringup.bag_main import main as bag_main
 from cfc_msgs.msg import FormationForce
@@ -279,6 +280,35 @@ def test_recover_writes_a_new_bag_and_leaves_its_input(tmp_path, kind, kept):
     assert read_summary(f'{folder}-recovered') == {'/f1/formation_force': kept}
 
 
+def test_the_messages_of_chosen_topics_decode_with_the_bags_own_definitions(tmp_path):
+    # Two topics, each message in a chunk of its own and interleaved: only the chosen
+    # topic's come back, in the order written, and decode to the fields written (the
+    # definitions from the bag alone: no type of this process is registered).
+    folder = tmp_path / 'two'
+    writer = BagWriter(str(folder), flush_period=0.0)
+    odom = writer.add_topic('/f1/odom', 'nav_msgs/msg/Odometry', [],
+                            type_hash('nav_msgs/msg/Odometry'))
+    force = writer.add_topic('/f1/formation_force', 'cfc_msgs/msg/FormationForce', [],
+                             type_hash('cfc_msgs/msg/FormationForce'))
+    for index in range(6):
+        message = Odometry()
+        message.header.stamp.sec = index
+        message.pose.pose.position.x = 0.5 * index
+        writer.write(odom, serialize_message(message), 10 * index, 10 * index)
+        writer.write(force, serialize_message(FormationForce()), 10 * index + 5,
+                     10 * index + 5)
+    writer.close()
+    bag = check_bag(str(folder))
+    chosen = list(bag_messages(bag, lambda topic, kind: kind == 'nav_msgs/msg/Odometry'))
+    assert [(topic, kind, time) for topic, kind, time, _, _ in chosen] == [
+        ('/f1/odom', 'nav_msgs/msg/Odometry', 10 * index) for index in range(6)]
+    decode = Decoder()
+    decoded = [decode(kind, definition, data) for _, kind, _, data, definition in chosen]
+    assert [(m.header.stamp.sec, m.pose.pose.position.x) for m in decoded] == [
+        (index, 0.5 * index) for index in range(6)]
+    assert list(bag_messages(bag, lambda topic, kind: False)) == []
+
+
 def test_a_bag_with_a_corrupt_chunk_is_refused_where_it_is_decoded(tmp_path):
     folder = tmp_path / 'corrupt'
     writer = BagWriter(str(folder), flush_period=0.0)  # a chunk for each message
@@ -297,9 +327,12 @@ def test_a_bag_with_a_corrupt_chunk_is_refused_where_it_is_decoded(tmp_path):
     data[middle:middle + 16] = bytes(b ^ 0xA5 for b in data[middle:middle + 16])
     path.write_bytes(bytes(data))
     before = _tree(folder)
-    # The summary is sound: info reads it; decoding the data meets the corrupt chunk.
+    # The summary is sound: info reads it; decoding the data meets the corrupt chunk. (The
+    # file is named where its records are wrong, the bag where a message is; which one
+    # the flipped bytes hit depends on where the chunk's records fall.)
     assert call_main(bag_main, 'cfc-bag', 'info', folder)[0] == 0
-    with pytest.raises(BagError, match=f'{folder}: unreadable .*cfc-bag recover'):
+    with pytest.raises(BagError,
+                       match=f'{folder}(/corrupt_0.mcap)?: unreadable .*cfc-bag recover'):
         read_run(str(folder))
     code, out, err = call_main(bag_main, 'cfc-bag', 'metrics', folder)
     assert (code, out) == (2, '') and len(err.strip().splitlines()) == 1, err

@@ -21,7 +21,7 @@ import math
 from pathlib import Path
 import struct
 
-from cfc_bag.bag import BagError, check_bag, recover_hint
+from cfc_bag.bag import bag_messages, BagError, check_bag, Decoder, recover_hint, topic_counts
 from cfc_common.conversions import obstacles_of, quaternion_to_yaw, stamp_to_seconds
 from cfc_common.topics import ENERGY_TOPIC, OBSTACLES_TOPIC, TRANSITION_TOPIC
 from cfc_core.body import body_corners, clearance
@@ -29,10 +29,9 @@ from cfc_core.energy import orientation_error
 from cfc_core.formation import build_formation, Formation
 from cfc_core.obstacles import body_clearance, obstacles_document
 from cfc_core.parameters import VehicleParameters
-from mcap.exceptions import McapError
 import numpy as np
-from rosbags.highlevel import AnyReader, AnyReaderError
-from rosbags.rosbag2 import ReaderError, storage_mcap
+from rosbags.serde import SerdeError
+from rosbags.typesys import TypesysError
 import yaml
 
 from .live_constants import (constant_sets, edge_energy_record_error, MONITOR,
@@ -79,77 +78,78 @@ def read_run(bag_folder):
 
     A folder that is not a complete, readable bag raises `bag.BagError` (one line).
     """
-    check_bag(bag_folder)
+    bag = check_bag(bag_folder)
     try:
-        return _read_run(bag_folder)
+        return _read_run(bag)
     except _UNREADABLE as error:
         raise BagError(f'{bag_folder}: unreadable ({type(error).__name__}: '
                        f'{" ".join(str(error).split())}); {recover_hint(bag_folder)}') \
             from error
 
 
-# What the readers raise on a bag whose summary is sound but whose data is not (rosbags
-# decompresses with the standard library's zstd or its backport).
-_UNREADABLE = (AnyReaderError, ReaderError, McapError, EOFError, struct.error,
-               storage_mcap.zstd.ZstdError)
+# What decoding raises on a bag whose records are sound but whose messages or
+# definitions are not (`bag.bag_messages` says which records are not).
+_UNREADABLE = (SerdeError, TypesysError, UnicodeDecodeError, struct.error)
 
 
-def _read_run(bag_folder):
+def _wanted(topic, type_name):
+    """Whether `read_run` decodes ``topic`` (of ``type_name``)."""
+    parts = topic.strip('/').split('/')
+    kind = parts[1] if len(parts) == 2 else None
+    return topic in (ENERGY_TOPIC, OBSTACLES_TOPIC, TRANSITION_TOPIC, PARAMETER_EVENTS_TOPIC) \
+        or (kind, type_name) in _READ
+
+
+def _read_run(bag):
     data = RunData()
     odometry, old_poses, energy, progress = {}, {}, [], []
-    with AnyReader([Path(bag_folder)]) as reader:
-        data.counts = {c.topic: c.msgcount for c in reader.connections}
-        wanted = []
-        for connection in reader.connections:
-            parts = connection.topic.strip('/').split('/')
-            kind = parts[1] if len(parts) == 2 else None
-            if (kind, connection.msgtype) == ('progress', 'cfc_msgs/msg/LeaderProgress'):
-                data.leader = parts[0]
-            if connection.topic in (ENERGY_TOPIC, OBSTACLES_TOPIC, TRANSITION_TOPIC,
-                                    PARAMETER_EVENTS_TOPIC) \
-                    or (kind, connection.msgtype) in _READ:
-                wanted.append(connection)
-        # (rosbags reads every message when given no connections)
-        for connection, log_time, raw in reader.messages(connections=wanted) if wanted \
-                else ():
-            message = reader.deserialize(raw, connection.msgtype)
-            if connection.topic == PARAMETER_EVENTS_TOPIC:
-                data.constant_sets += constant_sets(message, log_time * 1e-9)
-                continue
-            parts = connection.topic.strip('/').split('/')
-            t = stamp_to_seconds(message.header.stamp)  # every other type has a header
-            if connection.topic == ENERGY_TOPIC:
-                # (bags of older runs have neither repulsion's energy)
-                energy.append((t, message.potential_energy, message.torsional_energy,
-                               getattr(message, 'obstacle_energy', 0.0),
-                               getattr(message, 'vehicle_energy', 0.0),
-                               {f'{e.vehicle_a}-{e.vehicle_b}': (
-                                   e.free_length_error, e.potential_energy, e.desired_length)
-                                for e in message.edges}, log_time * 1e-9))
-            elif connection.topic == OBSTACLES_TOPIC:
-                try:
-                    data.obstacles = obstacles_of(message)
-                except ValueError:
-                    pass  # dropped, as the nodes drop it: the last good obstacles hold
-            elif connection.topic == TRANSITION_TOPIC:
-                data.changes.append((t, t + message.transition_time, message.formation))
-            elif parts[1] == 'odom':
-                p = message.pose.pose
-                q = p.orientation
-                odometry.setdefault(parts[0], []).append(
-                    [t, p.position.x, p.position.y, quaternion_to_yaw(q.x, q.y, q.z, q.w),
-                     message.twist.twist.linear.x])
-            elif parts[1] == 'pose':
-                p = message.pose
-                q = p.orientation
-                old_poses.setdefault(parts[0], []).append(
-                    [t, p.position.x, p.position.y, quaternion_to_yaw(q.x, q.y, q.z, q.w)])
-            elif parts[1] == 'progress':
-                progress.append([t, message.arc_length, message.fraction,
-                                 message.cross_track_error, float(message.done)])
-            else:
-                data.path = np.array([[q.pose.position.x, q.pose.position.y]
-                                      for q in message.poses])
+    data.counts = topic_counts(bag)
+    for topic, type_name in ((t['topic_metadata']['name'], t['topic_metadata']['type'])
+                             for t in bag.info['topics_with_message_count']):
+        parts = topic.strip('/').split('/')
+        if len(parts) == 2 and (parts[1], type_name) == ('progress',
+                                                         'cfc_msgs/msg/LeaderProgress'):
+            data.leader = parts[0]
+    decode = Decoder()
+    for topic, type_name, log_time, raw, definition in bag_messages(bag, _wanted):
+        message = decode(type_name, definition, raw)
+        if topic == PARAMETER_EVENTS_TOPIC:
+            data.constant_sets += constant_sets(message, log_time * 1e-9)
+            continue
+        parts = topic.strip('/').split('/')
+        t = stamp_to_seconds(message.header.stamp)  # every other type has a header
+        if topic == ENERGY_TOPIC:
+            # (bags of older runs have neither repulsion's energy)
+            energy.append((t, message.potential_energy, message.torsional_energy,
+                           getattr(message, 'obstacle_energy', 0.0),
+                           getattr(message, 'vehicle_energy', 0.0),
+                           {f'{e.vehicle_a}-{e.vehicle_b}': (
+                               e.free_length_error, e.potential_energy, e.desired_length)
+                            for e in message.edges}, log_time * 1e-9))
+        elif topic == OBSTACLES_TOPIC:
+            try:
+                data.obstacles = obstacles_of(message)
+            except ValueError:
+                pass  # dropped, as the nodes drop it: the last good obstacles hold
+        elif topic == TRANSITION_TOPIC:
+            data.changes.append((t, t + message.transition_time, message.formation))
+        elif parts[1] == 'odom':
+            p = message.pose.pose
+            q = p.orientation
+            odometry.setdefault(parts[0], []).append(
+                [t, p.position.x, p.position.y, quaternion_to_yaw(q.x, q.y, q.z, q.w),
+                 message.twist.twist.linear.x])
+        elif parts[1] == 'pose':
+            p = message.pose
+            q = p.orientation
+            old_poses.setdefault(parts[0], []).append(
+                [t, p.position.x, p.position.y, quaternion_to_yaw(q.x, q.y, q.z, q.w)])
+        elif parts[1] == 'progress':
+            progress.append([t, message.arc_length, message.fraction,
+                             message.cross_track_error, float(message.done)])
+        else:
+            data.path = np.array([[q.pose.position.x, q.pose.position.y]
+                                  for q in message.poses])
     for name in sorted(set(odometry) | set(old_poses), key=lambda n: (n != data.leader, n)):
         if name in odometry:
             series = np.array(sorted(odometry[name]))

@@ -18,7 +18,8 @@ writes the summary and ``metadata.yaml``, and raises `BagWriteError`, one line s
 Bags are read through `check_bag`: a folder that is not a complete rosbag2 MCAP bag (no
 MCAP magic at a file's start, none at its end: truncated, no or a wrong
 ``metadata.yaml``, an unreadable summary) raises `BagError`, one line naming the file and
-what is wrong.
+what is wrong. `bag_messages` then reads the messages of chosen topics and `Decoder`
+decodes them with the definitions stored in the bag.
 """
 
 from collections import defaultdict, namedtuple
@@ -35,7 +36,9 @@ from mcap.reader import make_reader
 from mcap.records import Channel, Message, MessageIndex, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
+from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 import yaml
+import zstandard
 
 from .msgdefs import full_definition
 
@@ -745,6 +748,11 @@ def check_bag(folder):
     return Bag(folder, files, info, counts)
 
 
+# libyaml's loader where PyYAML has it (its wheels do): a long run's metadata.yaml, its
+# QoS texts above all, takes the pure-Python loader a third of a second.
+_YAML_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
+
+
 def _read_metadata(folder):
     path = os.path.join(folder, 'metadata.yaml')
     if not os.path.isfile(path):
@@ -752,7 +760,7 @@ def _read_metadata(folder):
                        f'killed?); {recover_hint(folder)}')
     try:
         with open(path) as handle:
-            document = yaml.safe_load(handle)
+            document = yaml.load(handle, Loader=_YAML_LOADER)
     except yaml.YAMLError as error:
         mark = getattr(error, 'problem_mark', None)
         where = f'line {mark.line + 1}: ' if mark is not None else ''
@@ -788,6 +796,68 @@ def _read_metadata(folder):
 
 def _one_line(error):
     return ' '.join(str(error).split()) or type(error).__name__
+
+
+def topic_counts(bag):
+    """Return {topic: message count} of a checked `Bag` as its metadata.yaml gives them."""
+    return {t['topic_metadata']['name']: t.get('message_count', 0)
+            for t in bag.info['topics_with_message_count']}
+
+
+def bag_messages(bag, wanted):
+    """
+    Yield (topic, type name, log time [ns], CDR bytes, definition) of a checked `Bag`.
+
+    Only the channels for which ``wanted(topic, type name)`` is true, file by file, each
+    in the order written (chunk after chunk: the order received); the definition is the
+    schema's (``ros2msg`` text, for `Decoder`). Reads the MCAP files alone: rosbags' own
+    reader parses every channel's QoS (a YAML text) and every type definition in the bag
+    on opening it.
+    """
+    for path in bag.files:
+        try:
+            with open(path, 'rb') as handle:
+                reader = make_reader(handle)
+                summary = reader.get_summary()
+                topics = [channel.topic for channel in summary.channels.values()
+                          if channel.schema_id in summary.schemas
+                          and wanted(channel.topic, summary.schemas[channel.schema_id].name)]
+                if not topics:
+                    continue
+                for schema, channel, message in reader.iter_messages(topics=topics,
+                                                                     log_time_order=False):
+                    yield (channel.topic, schema.name, message.log_time, message.data,
+                           schema.data)
+        except _CORRUPT as error:
+            # A sound summary over data that is not: a corrupt chunk, a wrong length.
+            raise BagError(f'{path}: unreadable ({type(error).__name__}: '
+                           f'{_one_line(error)}); {recover_hint(bag.folder)}') from error
+
+
+# What mcap's reader raises on records that are not what their summary says (it
+# decompresses with zstandard and lz4, and parses with struct).
+_CORRUPT = (McapError, EOFError, struct.error, ValueError, OverflowError, IndexError,
+            KeyError, zstandard.ZstdError, RuntimeError)
+
+
+class Decoder:
+    """
+    CDR bytes to messages (rosbags' deserializer), by definitions stored in the bag.
+
+    Each type's definition (its schema's ``ros2msg`` text, its dependencies' with it) is
+    parsed once, the first time a message of it is decoded.
+    """
+
+    def __init__(self):
+        self.typestore = get_typestore(Stores.EMPTY)
+        self.known = set()
+
+    def __call__(self, type_name, definition, data):
+        """Return the message of ``type_name`` in ``data`` (``definition``: its schema's)."""
+        if type_name not in self.known:
+            self.typestore.register(get_types_from_msg(definition.decode(), type_name))
+            self.known.add(type_name)
+        return self.typestore.deserialize_cdr(data, type_name)
 
 
 def read_summary(folder):
