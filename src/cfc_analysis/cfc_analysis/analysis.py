@@ -21,7 +21,7 @@ import math
 from pathlib import Path
 import struct
 
-from cfc_bag.bag import bag_messages, BagError, check_bag, Decoder, recover_hint, topic_counts
+from cfc_bag.bag import bag_messages, BagError, check_bag, Decoder, recover_hint, topic_types
 from cfc_common.conversions import obstacles_of, quaternion_to_yaw, stamp_to_seconds
 from cfc_common.topics import ENERGY_TOPIC, OBSTACLES_TOPIC, TRANSITION_TOPIC
 from cfc_core.body import body_corners, clearance
@@ -103,9 +103,11 @@ def _wanted(topic, type_name):
 def _read_run(bag):
     data = RunData()
     odometry, old_poses, energy, progress = {}, {}, [], []
-    data.counts = topic_counts(bag)
-    for topic, type_name in ((t['topic_metadata']['name'], t['topic_metadata']['type'])
-                             for t in bag.info['topics_with_message_count']):
+    types = topic_types(bag)
+    # Every topic the bag lists, those without a message too (the MCAP summaries count
+    # only the channels that have some).
+    data.counts = {topic: bag.counts.get(topic, 0) for topic in types}
+    for topic, type_name in types.items():
         parts = topic.strip('/').split('/')
         if len(parts) == 2 and (parts[1], type_name) == ('progress',
                                                          'cfc_msgs/msg/LeaderProgress'):

@@ -798,9 +798,9 @@ def _one_line(error):
     return ' '.join(str(error).split()) or type(error).__name__
 
 
-def topic_counts(bag):
-    """Return {topic: message count} of a checked `Bag` as its metadata.yaml gives them."""
-    return {t['topic_metadata']['name']: t.get('message_count', 0)
+def topic_types(bag):
+    """Return {topic: type name} of a checked `Bag`, every topic its metadata.yaml lists."""
+    return {t['topic_metadata']['name']: t['topic_metadata']['type']
             for t in bag.info['topics_with_message_count']}
 
 
