@@ -339,15 +339,16 @@ def test_two_runs_side_by_side_do_not_see_each_other(tmp_path):
             entry = completeness[topic]
             assert entry['received'] == entry['sent'] == counts[topic], (topic, entry)
             # On the stamps: one publisher's 10 ms grid (another run's steps would fall
-            # between, on its own phase), in order, over about the run's 8 s (the vehicles
-            # publish from their start, before the time limit's clock, and the recording
-            # ends as the nodes stop; under load steps are merged, so the count is not the
-            # steps').
+            # between, on its own phase), in order, over the run's 8 s: its clock runs from
+            # the leader's start, which waits for the monitor's first energy (the vehicles
+            # publish from their own start), to the first progress or energy stamped 8 s
+            # later, and the recording ends after the nodes stop. Under load steps are
+            # merged, so the count is not the steps'.
             stamps = [stamp_ns(m) for _, m in messages(folder / 'run' / 'bag', topic)]
             assert len(stamps) == counts[topic], topic
             assert all(b > a for a, b in zip(stamps, stamps[1:])), topic
             assert all((s - stamps[0]) % 10_000_000 == 0 for s in stamps), topic
-            assert stamps[-1] - stamps[0] >= 7_500_000_000, topic
+            assert stamps[-1] - stamps[0] >= 7_900_000_000, topic
     # The fault in real time: cfc-run set f1's stall windows as the leader started (2 s
     # from 3 s after it, on the vehicle's clock); every state of f1 from 0.2 s into the
     # window (its last applied command then timed out) to its end braked, whatever the

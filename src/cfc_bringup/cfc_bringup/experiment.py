@@ -10,7 +10,8 @@ Experiment files (``config/experiments/*.yaml``): what one recorded run is made 
     vehicle: vehicle.yaml          # optional; default config/vehicle.yaml
     damping: true                  # the dampers act (seed: "with damping")
     cruise_speed: 2.5              # leader's cruise speed [m/s]
-    time_limit: 150                # stop after this long [s] of simulated time
+    time_limit: 150                # stop after this long [s] of simulated time (from
+                                   # the leader's start; in lockstep the first step)
     initial_errors:                # optional start offsets from the desired places [m]
       f1: [0.3, -0.2]
     output: runs/wedge3_straight   # optional, relative to the repository; default

@@ -119,12 +119,12 @@ class Run(Plan, Readiness, ScheduledChanges, Supervision):
             self.executor.spin_once(timeout_sec=min(0.05, max(end - time.monotonic(), 0.0)))
 
     def _note_time(self, stamp):
-        # The simulated time shown and limited: from the first stamp seen, progress (a
-        # diagnostic, at diagnostics_rate) or energy (every step).
-        t = stamp_to_seconds(stamp)
-        if self.start_stamp is None:
-            self.start_stamp = t
-        self.sim_time = max(self.sim_time, t - self.start_stamp)
+        # The simulated time shown and limited, on the stamps of progress (a diagnostic, at
+        # diagnostics_rate) and energy (every step): from the run's time 0, the first step
+        # in lockstep, the leader's start in real time (none before it: the vehicles
+        # publish from their own start, and the wait for discovery is not the run's).
+        if self.start_stamp is not None:
+            self.sim_time = max(self.sim_time, stamp_to_seconds(stamp) - self.start_stamp)
 
     def _on_progress(self, message):
         self.progress = message
@@ -230,15 +230,21 @@ class Run(Plan, Readiness, ScheduledChanges, Supervision):
             if self.clock is not None:
                 self._schedule_changes(0.0)
                 self._wait_for_changes()
-            self._call_start(self.start_client, 'leader')
-            if self.experiment.clock != 'lockstep' and self.experiment.faults:
-                self._schedule_faults(self.node.get_clock().now().nanoseconds * 1e-9)
-            if self.experiment.clock != 'lockstep' and _node_name(
-                    None, 'formation_monitor') in self.selected and self.experiment.changes:
-                # In real time the monitor refuses a change before it has the leader's
-                # state ("now" is its stamp): its first energy says it has every state.
+            real_time = self.experiment.clock != 'lockstep'
+            monitor_here = _node_name(None, 'formation_monitor') in self.selected
+            if real_time and monitor_here:
+                # The monitor's first energy says it has every vehicle's state: from the
+                # start on, every step has its energy (and the monitor takes a change,
+                # which it refuses before it has the leader's state: "now" is its stamp).
                 self._wait_for_energy()
-                self._schedule_changes(self.node.get_clock().now().nanoseconds * 1e-9)
+            self._call_start(self.start_client, 'leader')
+            if real_time:
+                # The run's time 0, on this host's clock (the one the stamps are on).
+                self.start_stamp = self.node.get_clock().now().nanoseconds * 1e-9
+                if self.experiment.faults:
+                    self._schedule_faults(self.start_stamp)
+                if monitor_here and self.experiment.changes:
+                    self._schedule_changes(self.start_stamp)
             if self.clock is not None:
                 # After the leader: in lockstep it starts driving at the first step.
                 self._call_start(self.clock_client, 'lockstep clock')

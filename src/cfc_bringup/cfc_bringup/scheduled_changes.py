@@ -77,8 +77,8 @@ class ScheduledChanges:
         while self.energy is None:
             self._check()
             if time.monotonic() > deadline:
-                raise RuntimeError(f'no {ENERGY_TOPIC} in {READY_TIMEOUT:g} s after the '
-                                   f'leader started')
+                raise RuntimeError(f'no {ENERGY_TOPIC} in {READY_TIMEOUT:g} s after every '
+                                   f'node was ready: the monitor lacks a vehicle\'s state')
             self._spin(0.05)
 
     def _wait_for_changes(self):
