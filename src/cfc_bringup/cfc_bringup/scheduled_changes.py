@@ -78,7 +78,7 @@ class ScheduledChanges:
             self._check()
             if time.monotonic() > deadline:
                 raise RuntimeError(f'no {ENERGY_TOPIC} in {READY_TIMEOUT:g} s after every '
-                                   f'node was ready: the monitor lacks a vehicle\'s state')
+                                   f'node was ready: the monitor lacks some vehicle state')
             self._spin(0.05)
 
     def _wait_for_changes(self):
