@@ -2,9 +2,12 @@
 
 import os
 
+from cfc_common.messages import obstacles_message
+from cfc_common.qos import LATCHED_QOS
 from cfc_common.status import WARN
+from cfc_core.obstacles import Obstacle
 from cfc_leader.leader_node import LeaderNode
-from cfc_msgs.msg import LeaderProgress, VehicleCommand
+from cfc_msgs.msg import LeaderProgress, ObstacleArray, VehicleCommand
 from helpers.ros_harness import Harness
 from nav_msgs.msg import Odometry, Path
 import pytest
@@ -137,3 +140,37 @@ def test_without_diagnostics_the_progress_is_sent_only_when_done(ros_domain):
             (True, h.commands[5].header.stamp)]
     finally:
         h.close()
+
+
+def test_it_stops_short_of_an_obstacle_published_on_its_path_and_drops_a_bad_one(harness):
+    # Driving at cruise at 40 m: a disc appears 4.5 m ahead of its body's front (its
+    # braking at full force takes 3.2 m: `test/test_yielding.py`), after a bad one.
+    publisher = harness.probe.create_publisher(ObstacleArray, '/obstacles', LATCHED_QOS)
+    harness.leader.core.start()
+    send_odom(harness, x=40.0, speed=2.5)
+    assert send_odom(harness, x=40.0, speed=2.5).throttle_force > 0.0  # cruising
+    bad = obstacles_message([Obstacle(46.6, 0.0, 1.0)])
+    bad.obstacles[0].radius = float('nan')
+    publisher.publish(bad)
+    harness.spin_until(lambda: harness.leader.inputs_dropped.counts)
+    assert send_odom(harness, x=40.0, speed=2.5).throttle_force > 0.0  # nothing held
+    level, message, _ = harness.leader._assess()
+    assert level == WARN and '1 on /obstacles (/obstacles: obstacles[1].radius' in message
+    publisher.publish(obstacles_message([Obstacle(40.0 + 1.1 + 4.5 + 1.0, 0.0, 1.0)]))
+    harness.spin_until(lambda: harness.leader.core.yielding.blocks)
+    command = send_odom(harness, x=40.0, speed=2.5)
+    # 4.5 - 0.5 (margin) m to its stop: its speed is capped at sqrt(2 * 0.3 * 4.0) =
+    # 1.55 m/s, so far below 2.5 m/s that the speed loop brakes at its limit.
+    assert command.throttle_force == -50.0
+    assert harness.leader.last_step.blocked_by == 0
+    # At rest at its stop it waits, with no force, and says why.
+    assert send_odom(harness, x=44.0, speed=0.0).throttle_force == 0.0
+    harness.leader.inputs_dropped.counts.clear()
+    level, message, _ = harness.leader._assess()
+    assert message.startswith('yielding to obstacle 0 on the path: stop 0.0')
+    # Gone: it drives on.
+    publisher.publish(obstacles_message([]))
+    harness.spin_until(lambda: not harness.leader.core.yielding.blocks)
+    send_odom(harness, x=44.0, speed=0.0)
+    assert send_odom(harness, x=44.0, speed=0.0).throttle_force > 0.0
+    assert harness.leader.last_step.blocked_by == -1

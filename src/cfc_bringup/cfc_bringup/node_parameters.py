@@ -19,9 +19,9 @@ from .experiment import stall_windows
 from .nodes import node_name
 
 # Keys only a node over DDS uses: whom a vehicle's commands come from and how many
-# readers it waits for, whether a follower waits for /obstacles, the lockstep switch, and
-# the files a node reads at its start (the direct engine has their contents already: the
-# experiment loaded those files).
+# readers it waits for, whether a follower or the leader waits for /obstacles, the
+# lockstep switch, and the files a node reads at its start (the direct engine has their
+# contents already: the experiment loaded those files).
 DDS_ONLY = frozenset({'controller', 'wait_for_readers', 'wait_for_obstacles', 'lockstep',
                       'formation_file', 'waypoint_file', 'obstacles_file'})
 
@@ -69,7 +69,7 @@ def node_parameters(experiment, obstacles_file=None):
         monitor['obstacles_file'] = obstacles_file
     nodes.append((None, 'formation_monitor', monitor))
     nodes.append((formation.leader, 'leader', dict(common, **{
-        'waypoint_file': experiment.trajectory_file,
+        'waypoint_file': experiment.trajectory_file, 'wait_for_obstacles': True,
         'speed_profile.cruise_speed': float(experiment.cruise_speed)})))
     return nodes
 

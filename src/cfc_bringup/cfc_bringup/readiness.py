@@ -87,6 +87,8 @@ class Readiness:
             for follower in formation.followers:
                 if (f'/{follower}', 'follower') not in subscribers(topic):
                     missing.append(f'{follower} does not receive {topic}')
+        if (f'/{formation.leader}', 'leader') not in subscribers(OBSTACLES_TOPIC):
+            missing.append(f'{formation.leader} does not receive {OBSTACLES_TOPIC}')
         if self.experiment.changes and not self.change_client.service_is_ready():
             missing.append(f'{CHANGE_SERVICE} is not available')
         # Matched, as the recorder's own subscriptions count them (its /diagnostics): a

@@ -12,8 +12,8 @@ the order of a lockstep run over DDS (`cfc_bringup.lockstep_clock`):
 3. the monitor computes the energy at the instant from every vehicle's state.
 
 The obstacles and the scheduled formation changes go to every follower's core and the
-monitor's before the first step, as a lockstep run over DDS hands them out before its
-clock starts.
+monitor's (the obstacles to the leader's too) before the first step, as a lockstep run
+over DDS hands them out before its clock starts.
 
 Each core also says which of its diagnostic messages are due (`cfc_core.diagnostics`).
 
@@ -105,7 +105,7 @@ class FormationEngine:
                                  pursuit_gains=settings.pure_pursuit,
                                  speed_limits=settings.speed_limits,
                                  speed_gains=settings.leader_speed_loop, started=True,
-                                 diagnostics_rate=rate)
+                                 diagnostics_rate=rate, obstacles=settings.obstacles)
         self.followers = {name: FollowerCore(formation, name, settings.vehicle,
                                              settings.controller, settings.speed_loop,
                                              damping=settings.damping,

@@ -6,7 +6,10 @@ one control step) and returns its command and its progress along the path:
 
 - before `start` it holds the vehicle at rest (brakes while it moves, else no force);
 - once started it drives with `cfc_core.tracking.LeaderController` (pure pursuit, speed
-  profile, speed loop);
+  profile, speed loop), and stops short of the obstacles on its path
+  (`cfc_core.yielding`: ``set_obstacles``);
+- with ``wait_for_obstacles`` it holds at rest, started or not, until the first
+  obstacles are set (`update` says so: ``waiting`` is true), as a follower does;
 - it is *done* once the controller has finished the path and the vehicle stands still;
 - its progress is a diagnostic (`cfc_core.diagnostics`): a step says whether it is due
   (`diagnostics`), at ``diagnostics_rate`` and, whatever the rate, at the step the leader
@@ -19,6 +22,7 @@ from typing import NamedTuple
 from .diagnostics import DEFAULT_DIAGNOSTICS_RATE, Pacer
 from .timebase import seconds
 from .tracking import LeaderController, SpeedProfile
+from .yielding import PathYield
 
 
 class LeaderStep(NamedTuple):
@@ -34,6 +38,9 @@ class LeaderStep(NamedTuple):
     done: bool
     just_done: bool  # done at this step for the first time
     diagnostics: bool  # the progress is due
+    blocked_by: int = -1  # the obstacle it stops short of (`cfc_core.yielding`), or -1
+    stop_distance: float = math.inf  # [m] to that stop
+    waiting: bool = False  # held at rest: the obstacles are not known yet
 
 
 class LeaderCore:
@@ -52,16 +59,27 @@ class LeaderCore:
         Drive at once instead of holding until `start`.
     diagnostics_rate : float
         [Hz] of the progress, `cfc_core.diagnostics`.
+    yield_parameters : cfc_core.yielding.YieldParameters, optional
+        How it stops short of an obstacle on its path.
+    obstacles : sequence of cfc_core.obstacles.Obstacle
+        The obstacles at the start (`set_obstacles` replaces them).
+    wait_for_obstacles : bool
+        Hold at rest until `set_obstacles` has been called.
 
     """
 
     def __init__(self, path, vehicle, pursuit_gains=None, speed_limits=None,
                  speed_gains=None, started=False,
-                 diagnostics_rate=DEFAULT_DIAGNOSTICS_RATE):
+                 diagnostics_rate=DEFAULT_DIAGNOSTICS_RATE, yield_parameters=None,
+                 obstacles=(), wait_for_obstacles=False):
         self.path = path
         self.vehicle = vehicle
+        self.yielding = PathYield(path, vehicle, yield_parameters)
+        self.yielding.set_obstacles(obstacles)
+        self.obstacles_known = not wait_for_obstacles
         self.controller = LeaderController(path, vehicle, pursuit_gains=pursuit_gains,
-                                           speed_limits=speed_limits, speed_gains=speed_gains)
+                                           speed_limits=speed_limits, speed_gains=speed_gains,
+                                           yielding=self.yielding)
         self.pacer = Pacer(diagnostics_rate)
         self.started = bool(started)
         self.done = False
@@ -75,6 +93,11 @@ class LeaderCore:
         """
         limits.check_vehicle(self.vehicle)
         self.controller.profile = SpeedProfile(self.path, limits, self.vehicle)
+
+    def set_obstacles(self, obstacles):
+        """Stop short of ``obstacles`` (`cfc_core.obstacles.Obstacle`) from the next update."""
+        self.yielding.set_obstacles(obstacles)
+        self.obstacles_known = True
 
     def start(self):
         """Start driving; return False if it was already driving."""
@@ -94,10 +117,12 @@ class LeaderCore:
         dt = None if self.last_t is None else t - self.last_t
         self.last_t = t
         just_done = False
-        if self.started and dt is not None and dt > 0.0:
+        blocked_by, stop_distance = -1, math.inf
+        if self.started and self.obstacles_known and dt is not None and dt > 0.0:
             output = self.controller.update(x, y, yaw, speed, dt)
             throttle, steering = float(output.throttle_force), float(output.steering_angle)
             arc_length, cross_track = output.arc_length, output.cross_track_error
+            blocked_by, stop_distance = output.blocked_by, output.stop_distance
             if output.finished and speed <= 0.0 and not self.done:
                 self.done = just_done = True
         else:
@@ -111,4 +136,5 @@ class LeaderCore:
             arc_length=float(arc_length), path_length=length,
             fraction=float(min(max(arc_length / length, 0.0), 1.0)),
             cross_track_error=float(cross_track), done=self.done, just_done=just_done,
-            diagnostics=self.pacer.due(t_ns) or just_done)
+            diagnostics=self.pacer.due(t_ns) or just_done, blocked_by=blocked_by,
+            stop_distance=float(stop_distance), waiting=not self.obstacles_known)

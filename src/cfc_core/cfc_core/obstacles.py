@@ -23,7 +23,8 @@ here is the rectangle the metrics measure clearance on; for an obstacle abeam of
 reference point the two agree exactly (``test/test_obstacles.py``).
 
 The leader is not repelled: its waypoints are the user's obstacle-free route, and
-`check_course` refuses obstacles on it.
+`check_course` refuses obstacles on it at the start; one that appears on it during the
+run (on ``/obstacles``) it stops short of (`cfc_core.yielding`).
 
 An obstacles file (YAML), or an experiment's ``obstacles`` key, holds::
 

@@ -391,6 +391,8 @@ class LeaderCommand:
     cross_track_error: float
     lookahead: float
     finished: bool
+    blocked_by: int = -1  # the obstacle the leader yields to (`cfc_core.yielding`)
+    stop_distance: float = math.inf  # [m] to where it stops short of it
 
 
 class LeaderController:
@@ -405,7 +407,7 @@ class LeaderController:
     """
 
     def __init__(self, path, vehicle, pursuit_gains=None, speed_limits=None,
-                 speed_gains=None, arrival_tolerance=0.02):
+                 speed_gains=None, arrival_tolerance=0.02, yielding=None):
         """
         Set up the three laws for ``path`` and ``vehicle``.
 
@@ -423,6 +425,8 @@ class LeaderController:
             Default `SpeedLoopGains()`.
         arrival_tolerance : float
             Remaining arc length [m] at which the run is over, > 0.
+        yielding : cfc_core.yielding.PathYield, optional
+            The obstacles on the path it stops short of; none by default.
 
         """
         checked_number(arrival_tolerance, 'arrival_tolerance', 0.0, low_open=True, unit='m')
@@ -432,6 +436,7 @@ class LeaderController:
         self.profile = SpeedProfile(path, speed_limits or SpeedLimits(), vehicle)
         self.speed_controller = SpeedController(speed_gains or SpeedLoopGains(), vehicle)
         self.arrival_tolerance = arrival_tolerance
+        self.yielding = yielding
         self.reset()
 
     def reset(self):
@@ -440,6 +445,8 @@ class LeaderController:
         self.finished = False
         self.steering_angle = 0.0
         self.speed_controller.reset()
+        if self.yielding is not None:
+            self.yielding.ramp = None
 
     def update(self, x, y, yaw, speed, dt):
         """
@@ -470,6 +477,7 @@ class LeaderController:
         if self.path.length - arc_length <= self.arrival_tolerance:
             self.finished = True
         lookahead = lookahead_distance(speed, self.pursuit_gains)
+        held = None  # a stop short of an obstacle
         if self.finished:
             desired_speed, desired_acceleration = 0.0, 0.0
         else:
@@ -479,11 +487,24 @@ class LeaderController:
                 pure_pursuit_steering(x, y, yaw, target_x, target_y, self.vehicle.wheelbase)))
             desired_speed = self.profile.desired_speed(arc_length)
             desired_acceleration = self.profile.desired_acceleration(arc_length)
+            if self.yielding is not None:
+                held = self.yielding.limit(arc_length, speed, desired_speed,
+                                           desired_acceleration, dt,
+                                           self.profile.limits.max_acceleration)
+                desired_speed, desired_acceleration = held[:2]
         throttle = self.speed_controller.update(desired_speed, speed, dt, desired_acceleration)
         if self.finished and speed > 0.0:
             # Brake hard to rest: the speed loop alone would only let V decay toward 0.
             throttle = -self.vehicle.max_throttle_force
+        if held is not None and held.brake:
+            # Brake hard short of an obstacle, or wait at rest. This replaces the loop's
+            # command: its integral would wind on an error it does not act on.
+            self.speed_controller.reset()
+            throttle = -self.vehicle.max_throttle_force if speed > 0.0 else 0.0
+        blocked_by, stop_distance = (held.blocked_by, held.stop_distance) if held \
+            else (-1, math.inf)
         return LeaderCommand(throttle_force=throttle, steering_angle=self.steering_angle,
                              desired_speed=desired_speed, arc_length=arc_length,
                              cross_track_error=cross_track_error, lookahead=lookahead,
-                             finished=self.finished)
+                             finished=self.finished, blocked_by=blocked_by,
+                             stop_distance=stop_distance)

@@ -7,6 +7,7 @@ The leader's name is the node's namespace (``/leader/leader`` drives ``leader``)
  dir       topic / service            type, QoS
 ========  =========================  ==============================================
  in        ``/<l>/odom``              nav_msgs/Odometry, from its vehicle (pose, speed)
+ in        ``/obstacles``             cfc_msgs/ObstacleArray, latched: it stops short
  out       ``/<l>/command``           cfc_msgs/VehicleCommand, reliable, depth 100
  out       ``/<l>/path``              nav_msgs/Path, reliable, transient local (latched)
  out       ``/<l>/progress``          cfc_msgs/LeaderProgress, reliable, depth 100,
@@ -21,8 +22,16 @@ once every node has matched its inputs. Every odometry message (taken as its CDR
 diagnostic (`cfc_core.diagnostics`), sent also at the step the leader is done. With
 ``lockstep`` (`cfc_bringup.lockstep_clock`) it sends no acknowledgement (its vehicle
 waits for the command), and the path is stamped at the run's start, 0.
+
+It stops short of an obstacle of the latest ``/obstacles`` on its path, waits while the
+path is blocked and goes on once it is clear (`cfc_core.yielding`, parameters
+``obstacle_yield.*``); with ``wait_for_obstacles`` (``cfc-run`` sets it) it holds at rest
+until the first ``/obstacles`` is in, and in lockstep answers no state before it. A bad
+``/obstacles`` message (`cfc_common.conversions.obstacles_of`) is dropped, counted on
+/diagnostics, and the obstacles held are kept.
 """
 
+from cfc_common.conversions import DroppedInputs, obstacles_of
 from cfc_common.lockstep import declare_lockstep
 from cfc_common.messages import (command_message, path_message, PLAIN, progress_message,
                                  serialized)
@@ -33,14 +42,15 @@ from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_ra
                                        declare_live_dataclass, declare_required_file,
                                        declare_value)
 from cfc_common.status import OK, StatusReporter, WARN
-from cfc_common.topics import command_topic, odom_topic, path_topic, progress_topic, \
-    start_service
+from cfc_common.topics import command_topic, OBSTACLES_TOPIC, odom_topic, path_topic, \
+    progress_topic, start_service
 from cfc_core.leader_core import LeaderCore
 from cfc_core.parameters import VehicleParameters
 from cfc_core.path import load_path
 from cfc_core.speed_control import SpeedLoopGains
 from cfc_core.tracking import PurePursuitGains, SpeedLimits
-from cfc_msgs.msg import LeaderProgress, VehicleCommand
+from cfc_core.yielding import YieldParameters
+from cfc_msgs.msg import LeaderProgress, ObstacleArray, VehicleCommand
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
 from std_srvs.srv import Trigger
@@ -68,7 +78,13 @@ class LeaderNode(Node):
             pursuit_gains=declare_dataclass(self, PurePursuitGains, prefix='pure_pursuit.'),
             speed_limits=limits,
             speed_gains=declare_dataclass(self, SpeedLoopGains, prefix='speed_loop.'),
-            started=autostart, diagnostics_rate=declare_diagnostics_rate(self))
+            started=autostart, diagnostics_rate=declare_diagnostics_rate(self),
+            yield_parameters=declare_dataclass(self, YieldParameters, prefix='obstacle_yield.'),
+            wait_for_obstacles=declare_value(
+                self, 'wait_for_obstacles', False,
+                'Hold at rest until the first /obstacles is in.'))
+        self.pending = None  # lockstep: the state that waits for the first /obstacles
+        self.inputs_dropped = DroppedInputs()  # bad /obstacles
         self.name = self.get_namespace().strip('/') or NODE_NAME
 
         outputs = data_qos(self.lockstep)
@@ -79,6 +95,8 @@ class LeaderNode(Node):
         self.path_pub = self.create_publisher(Path, path_topic(self.name), LATCHED_QOS)
         self.create_subscription(Odometry, odom_topic(self.name), self._on_odom,
                                  data_qos(self.lockstep, realtime=10), raw=True)
+        self.create_subscription(ObstacleArray, OBSTACLES_TOPIC, self._on_obstacles,
+                                 LATCHED_QOS)
         self.create_service(Trigger, start_service(self.name), self._on_start)
         self.path_pub.publish(path_message(
             self.path, 0 if self.lockstep else self.get_clock().now().nanoseconds))
@@ -95,12 +113,19 @@ class LeaderNode(Node):
         step = self.last_step
         values = {'progress': f'{step.fraction:.4f}' if step else '-',
                   'cross-track error [m]': f'{step.cross_track_error:.3f}' if step else '-',
-                  'dropped states': self.dropped}
+                  'dropped states': self.dropped, **self.inputs_dropped.values()}
         if self.dropped:
             return WARN, (f'dropped {self.dropped} non-finite odometry messages on '
                           f'{odom_topic(self.name)}'), values
+        if self.inputs_dropped.counts:
+            return WARN, self.inputs_dropped.warning(), values
         if not self.core.started:
             return OK, 'waiting for start', values
+        if not self.core.obstacles_known:
+            return OK, f'waiting for {OBSTACLES_TOPIC}', values
+        if step and step.blocked_by >= 0 and not step.done:
+            return OK, (f'yielding to obstacle {step.blocked_by} on the path: stop '
+                        f'{max(step.stop_distance, 0.0):.2f} m ahead'), values
         return OK, 'done' if step and step.done else 'driving the path', values
 
     def _on_start(self, request, response):
@@ -111,8 +136,23 @@ class LeaderNode(Node):
             response.success, response.message = True, 'already driving'
         return response
 
+    def _on_obstacles(self, message):
+        obstacles = self.inputs_dropped.take(OBSTACLES_TOPIC, obstacles_of, message)
+        if obstacles is None:
+            self.get_logger().warning(self.inputs_dropped.line(OBSTACLES_TOPIC),
+                                      throttle_duration_sec=1.0)
+            return
+        self.core.set_obstacles(obstacles)
+        self.get_logger().info(f'{len(obstacles)} obstacles on {OBSTACLES_TOPIC}')
+        if self.pending is not None:
+            pending, self.pending = self.pending, None
+            self._on_odom(pending)
+
     def _on_odom(self, message):
         self.status.heard()
+        if self.lockstep and not self.core.obstacles_known:
+            self.pending = message  # its command waits for the obstacles (lockstep)
+            return
         step = self.core.update(*odometry_of_cdr(message))
         if step is None:
             self.dropped += 1
@@ -120,6 +160,11 @@ class LeaderNode(Node):
                 f'dropped a non-finite odometry message on {odom_topic(self.name)} '
                 f'({self.dropped} so far)', throttle_duration_sec=1.0)
             return
+        if step.blocked_by != (self.last_step.blocked_by if self.last_step else -1):
+            self.get_logger().info(
+                f'yielding to obstacle {step.blocked_by} on the path: stopping '
+                f'{max(step.stop_distance, 0.0):.2f} m ahead' if step.blocked_by >= 0
+                else 'the path is clear: driving on')
         self.last_step = step
         self.status.step()
         if step.just_done:
