@@ -237,8 +237,9 @@ def check_following(harness, obstacle_energy):
 
 
 def test_bad_obstacles_from_another_process_do_not_halt_the_follower(harness):
-    harness.spin_until(lambda: harness.follower.core.obstacles == (GOOD,), 30.0)
-    assert harness.monitor.core.obstacles == (GOOD,)
+    harness.spin_until(lambda: harness.follower.core.obstacle_schedule.newest == (GOOD,),
+                       30.0)
+    assert harness.monitor.core.obstacle_schedule.newest == (GOOD,)
     harness.step()
     harness.step()
     _, energy = harness.step()

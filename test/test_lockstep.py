@@ -11,11 +11,15 @@ import json
 import os
 import subprocess
 
+from cfc_analysis.analysis import read_run
 from cfc_bringup.container import read_spec
 from cfc_bringup.recorder import clock_stamp, is_hidden
+from cfc_core.obstacles import body_clearance, Obstacle
+from cfc_core.parameters import VehicleParameters
 from cfc_core.step_barrier import StepBarrier
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
@@ -179,15 +183,29 @@ def test_the_reference_run_has_every_step_its_obstacle_and_its_change(reference)
     # type hash of a real ROS 2 Jazzy installation's tf2_msgs/msg/TFMessage.
     assert len(messages['/tf'][3]) == 3 * (int(REFERENCE_SECONDS * 50) + 1)
     assert messages['/tf'][2] == TF_MESSAGE_HASH
+    # The obstacles at the start, and the sets with and without the one on the leader's
+    # path, stamped from when each is in force (handed out before the clock started).
     obstacles = messages['/obstacles'][3]
-    assert len(obstacles) == 1 and 'radius=1.0' in obstacles[0][1]
+    assert [stamp for stamp, _ in obstacles] == [0, 3_000_000_000, 5_500_000_000]
+    assert [text.count('Obstacle(') for _, text in obstacles] == [1, 2, 1]
+    assert 'radius=0.5' in obstacles[1][1] and 'radius=0.5' not in obstacles[2][1]
+    # The leader yields to the one on its path: its straight-line profile only speeds it
+    # up until about 7.7 s, but it slows while the disc is there, keeping the margin.
+    leader = read_run(str(run / 'bag')).poses['leader']
+    t, x = leader[:, 0], leader[:, 1]
+    speed = np.gradient(x, t)
+    there = (t >= 3.0) & (t <= 5.5)
+    assert np.max(speed[there]) > speed[np.searchsorted(t, 5.5)] + 0.2
+    disc = Obstacle(8.0, 0.0, 0.5)
+    assert min(body_clearance(px, py, yaw, VehicleParameters(), disc)[0]
+               for px, py, yaw in leader[there, 1:4]) >= 0.5
     assert len(messages['/formation/transition'][3]) == 1
-    # The repulsion acts on f1 from 5.5 s (an ObstacleForce entry in its forces, at 10 Hz),
+    # The repulsion acts on f1 from 5.6 s (an ObstacleForce entry in its forces, at 10 Hz),
     # never on f2, on the far side; the markers draw the obstacle once a second, with the
     # path.
     repelled = [stamp for stamp, text in messages['/f1/formation_force'][3]
                 if 'ObstacleForce(' in text]
-    assert repelled == [5_500_000_000 + k * 100_000_000 for k in range(26)]
+    assert repelled == [5_600_000_000 + k * 100_000_000 for k in range(25)]
     assert not any('ObstacleForce(' in text for _, text in messages['/f2/formation_force'][3])
     # f2 stalls from 2 s to 3 s: its commands of those instants are not applied, so its
     # last applied one (of 1.99 s) times out after 0.2 s: every state from 2.20 s to

@@ -13,7 +13,8 @@ from cfc_analysis.analysis import free_length_error_rms, read_run
 from cfc_analysis.claims import SAFETY_MARGIN
 from cfc_bringup.experiment import load_experiment
 from cfc_bringup.run_main import main as run_main
-from cfc_core.obstacles import (body_clearance, build_obstacles, check_course, Obstacle,
+from cfc_core.obstacles import (body_clearance, build_obstacles, build_timed_obstacles,
+                                check_course, Obstacle, obstacle_sets, ObstacleSchedule,
                                 repulsion, RepulsionParameters)
 from cfc_core.parameters import VehicleParameters
 from cfc_core.path import load_path
@@ -233,3 +234,96 @@ def test_a_follower_is_kept_off_an_obstacle_beside_a_corner(tmp_path):
     assert metrics['obstacle_energy_peak'] == pytest.approx(
         potential(metrics['min_obstacle_clearance']), rel=1e-6)
     assert metrics['leader_done'] is True
+
+
+# Obstacles that appear and vanish, and sets that apply from their stamps.
+
+def test_the_sets_in_force_change_where_an_obstacle_appears_or_vanishes():
+    a, b, c = Obstacle(1.0, 1.0, 1.0), Obstacle(2.0, 2.0, 1.0), Obstacle(3.0, 3.0, 1.0)
+    timed = build_timed_obstacles([
+        {'x': 1.0, 'y': 1.0, 'radius': 1.0},
+        {'x': 2.0, 'y': 2.0, 'radius': 1.0, 'appear': 10.0, 'vanish': 20.0},
+        {'x': 3.0, 'y': 3.0, 'radius': 1.0, 'appear': 20.0}], 'e.yaml', time_limit=60.0)
+    assert obstacle_sets(timed) == ((0.0, (a,)), (10.0, (a, b)), (20.0, (a, c)))
+    assert obstacle_sets(()) == ((0.0, ()),)
+    # One that vanishes as another appears in its place: one set, not two.
+    swap = build_timed_obstacles([
+        {'x': 1.0, 'y': 1.0, 'radius': 1.0, 'vanish': 5.0},
+        {'x': 1.0, 'y': 1.0, 'radius': 1.0, 'appear': 5.0}], 'e.yaml')
+    assert obstacle_sets(swap) == ((0.0, (a,)),)
+    assert [o.entry() for o in timed[1:]] == [
+        {'x': 2.0, 'y': 2.0, 'radius': 1.0, 'appear': 10.0, 'vanish': 20.0},
+        {'x': 3.0, 'y': 3.0, 'radius': 1.0, 'appear': 20.0}]
+
+
+@pytest.mark.parametrize('extra, message', [
+    ({'appear': -1.0}, r'obstacles\[1\].appear must be a finite number >= 0 s'),
+    ({'appear': 60.0}, r'obstacles\[1\].appear: 60 s is at or beyond the time limit'),
+    ({'appear': 5.0, 'vanish': 5.0}, r'obstacles\[1\].vanish must be a finite number > 5'),
+    ({'vanish': float('inf')}, r'obstacles\[1\].vanish must be a finite number'),
+    ({'appear': 'soon'}, r'obstacles\[1\].appear must be a finite number'),
+    ({'appears': 1.0}, r"obstacles\[1\]: unknown key 'appears'")])
+def test_bad_times_of_an_obstacle_are_refused_naming_the_field(extra, message):
+    with pytest.raises(ValueError, match=message):
+        build_timed_obstacles([{'x': 1.0, 'y': 2.0, 'radius': 1.0, **extra}], 'e.yaml', 60.0)
+    # Times are an experiment's: a plain obstacles list (the monitor's file) has none.
+    with pytest.raises(ValueError, match='unknown key'):
+        build_obstacles([{'x': 1.0, 'y': 2.0, 'radius': 1.0, 'appear': 1.0}], 'o.yaml')
+
+
+def test_a_set_applies_from_its_stamp_and_one_stamped_before_from_the_next_instant():
+    a, b, c = (Obstacle(float(i), 0.0, 1.0) for i in range(3))
+    schedule = ObstacleSchedule([a])
+    schedule.add([b], 3_000)  # handed out early, in force from 3 us
+    assert [schedule.at(t) for t in (0, 1_000, 2_999, 3_000, 4_000)] == \
+        [(a,), (a,), (a,), (b,), (b,)]
+    # Stamped 0 (or anything up to the latest instant): from the next instant on.
+    schedule.add([c], 0)
+    assert schedule.at(4_000) == (b,) and schedule.at(4_001) == (c,)
+    # Of two sets from the same instant the last added holds.
+    schedule.add([a], 9_000)
+    schedule.add([b], 9_000)
+    assert schedule.at(9_000) == (b,)
+    assert schedule.count == 4
+    # Before any instant was asked for, None and 0 both mean from the start.
+    fresh = ObstacleSchedule()
+    fresh.add([a])
+    assert fresh.at(0) == (a,)
+
+
+def test_an_experiment_with_bad_obstacle_times_is_one_line_and_exit_2(tmp_path):
+    path = experiment_file(tmp_path, time_limit=30, obstacles=[
+        {'x': 60.0, 'y': 0.0, 'radius': 1.0, 'appear': 30.0}])
+    code, _, err = cfc_run(path, '--engine', 'direct')
+    assert code == 2, err
+    assert err == (f'cfc-run: {path}: obstacles[1].appear: 30 s is at or beyond the time '
+                   f'limit (30 s)\n')
+    assert not os.path.exists(tmp_path / 'run')
+
+
+@pytest.mark.system
+def test_an_obstacle_published_on_the_leaders_path_stops_the_formation_short(tmp_path):
+    # config/experiments/obstacle_on_path_straight.yaml: a disc on the leader's path from
+    # 25 s to 45 s, 14 m ahead of its body when it appears (the leader at cruise).
+    metrics = direct_metrics(tmp_path, 'obstacle_on_path_straight')
+    data = read_run(str(tmp_path / 'obstacle_on_path_straight' / 'bag'))
+    obstacle = Obstacle(68.0, 0.0, 1.0)
+    assert data.obstacles == (obstacle,)
+    assert [(round(t, 3), s) for t, s in data.obstacle_sets] == [
+        (0.0, ()), (25.0, (obstacle,)), (45.0, ())]
+    # Nobody came within the margin of it while it was there (the leader kept 0.5 m
+    # and one 0.1 m sample: `cfc_core.yielding`), however close they came afterwards.
+    assert metrics['min_obstacle_clearance_vehicle'] == 'leader'
+    assert SAFETY_MARGIN + 0.1 - 0.01 <= metrics['min_obstacle_clearance'] <= 0.7
+    assert 25.0 < metrics['min_obstacle_clearance_time'] <= 45.0
+    # While it was there the leader stood still for a while, short of it ...
+    leader = data.poses['leader']
+    t = leader[:, 0] - data.start_time
+    front = leader[:, 1] + VEHICLE.wheelbase + VEHICLE.body_overhang
+    assert np.max(front[t <= 45.0]) <= obstacle.x - obstacle.radius - SAFETY_MARGIN
+    still = (t > 25.0) & (t <= 45.0) & (np.abs(np.gradient(leader[:, 1], t)) < 1e-6)
+    assert still.sum() * 0.01 > 5.0
+    # ... and once it was gone drove through its place to the end of the line.
+    assert metrics['leader_done_time'] is not None and metrics['leader_done_time'] > 45.0
+    assert front[-1] > 140.0
+    assert metrics['min_body_clearance'] >= SAFETY_MARGIN

@@ -56,7 +56,10 @@ class RunData:
     edge_energies: np.ndarray = None  # (N, edges) each spring's potential energy [J]
     obstacle_energy: np.ndarray = None  # (N,) the repulsion potential [J]
     vehicle_energy: np.ndarray = None  # (N,) the vehicles' repulsion potential [J]
-    obstacles: tuple = ()  # cfc_core.obstacles.Obstacle
+    obstacles: tuple = ()  # cfc_core.obstacles.Obstacle, every one that was in force
+    # (from [s], obstacles): each /obstacles set, in force from its stamp (or, stamped
+    # before, from when it was logged: `cfc_core.obstacles.ObstacleSchedule`)
+    obstacle_sets: list = field(default_factory=list)
     changes: list = field(default_factory=list)  # (start [s], end [s], formation name)
     leader: str = None
     progress: np.ndarray = None  # (N, 5) t, arc_length, fraction, cross_track, done
@@ -130,7 +133,7 @@ def _read_run(bag):
                             for e in message.edges}, log_time * 1e-9))
         elif topic == OBSTACLES_TOPIC:
             try:
-                data.obstacles = obstacles_of(message)
+                data.obstacle_sets.append((max(t, log_time * 1e-9), obstacles_of(message)))
             except ValueError:
                 pass  # dropped, as the nodes drop it: the last good obstacles hold
         elif topic == TRANSITION_TOPIC:
@@ -182,6 +185,9 @@ def _read_run(bag):
         data.desired_lengths = edges[last, np.arange(len(data.edge_names)), 2]
         data.final_edges = ~np.isnan(edges[-1, :, 0])
     data.changes.sort()
+    # Every obstacle that was ever in force, in the order they came.
+    data.obstacles = tuple(dict.fromkeys(
+        obstacle for _, obstacles in data.obstacle_sets for obstacle in obstacles))
     if progress:
         data.progress = np.array(sorted(progress))
     data.start_time = _moving_start(data)
@@ -395,15 +401,30 @@ def obstacle_clearances(data, vehicle, rate=100.0):
     repelled by) from each obstacle, on a grid of ``rate``.
     """
     times = _grid(data, data.vehicles, rate)
+    present = obstacles_in_force(data, times)
     result = {}
     for name in data.vehicles:
         series = data.poses[name]
         x, y = _interpolate(series, times).T
         yaw = np.interp(times, series[:, 0], np.unwrap(series[:, 3]))
         result[name] = np.array([[body_clearance(xi, yi, wi, vehicle, obstacle)[0]
-                                  for obstacle in data.obstacles]
-                                 for xi, yi, wi in zip(x, y, yaw)])
+                                  if there else math.inf
+                                  for obstacle, there in zip(data.obstacles, row)]
+                                 for xi, yi, wi, row in zip(x, y, yaw, present)])
     return times - data.start_time, result
+
+
+def obstacles_in_force(data, times):
+    """Return (N, obstacles) booleans: whether each of ``data.obstacles`` is there then."""
+    present = np.zeros((len(times), len(data.obstacles)), dtype=bool)
+    sets = sorted(data.obstacle_sets, key=lambda entry: entry[0])  # stable: log order
+    for k, (start, obstacles) in enumerate(sets):
+        end = sets[k + 1][0] if k + 1 < len(sets) else math.inf
+        # The first set also holds before its stamp (the monitor's, as the run starts).
+        rows = (times < end) if k == 0 else (times >= start) & (times < end)
+        for obstacle in obstacles:
+            present[rows, data.obstacles.index(obstacle)] = True
+    return present
 
 
 def obstacle_metrics(data, vehicle):

@@ -32,7 +32,7 @@ from cfc_common.messages import (change_message, clock_message, command_message,
                                  path_message, path_points, PLAIN, progress_message,
                                  serialized, transform_message, vehicle_state_message)
 from cfc_common.odometry_wire import OdometryWriter
-from cfc_common.qos_profiles import CHANGES, CLOCK, LATCHED, LOCKSTEP_DATA
+from cfc_common.qos_profiles import CHANGES, CLOCK, LATCHED, LOCKSTEP_DATA, OBSTACLES
 from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC,
                                formation_force_topic, MARKERS_TOPIC, OBSTACLES_TOPIC,
                                odom_topic, path_topic, progress_topic, TF_TOPIC,
@@ -111,6 +111,8 @@ def _settings(nodes, experiment):
         tf_rate=each(formation.vehicles, 'vehicle_sim',
                      lambda node: nodes.get(node, 'tf_rate')),
         obstacles=experiment.obstacles,
+        obstacle_events=tuple((int(round(at * 1e9)), obstacles)
+                              for at, obstacles in experiment.obstacle_events),
         changes=tuple(change.engine_change() for change in experiment.changes),
         stalls={name: stall_pairs(nodes.get(node, 'stall_windows'))
                 for name, node in zip(formation.vehicles, vehicles)})
@@ -149,7 +151,7 @@ class _Topics:
             add(formation_force_topic(name), FormationForce, data)
         add(ENERGY_TOPIC, FormationEnergy, data)
         add(MARKERS_TOPIC, MarkerArray, data)  # in lockstep: as the data topics
-        add(OBSTACLES_TOPIC, ObstacleArray, offered(LATCHED))
+        add(OBSTACLES_TOPIC, ObstacleArray, offered(OBSTACLES))
         add(TRANSITION_TOPIC, FormationChange, offered(CHANGES))
 
     def write(self, topic, message):
@@ -198,7 +200,7 @@ def write_step(topics, step, engine, odometry_writers, path_frame, types=PLAIN):
         if step.monitor.markers is not None:
             write(MARKERS_TOPIC, formation_markers(
                 step.monitor, step.monitor.formation, engine.settings.vehicle, types,
-                engine.settings.obstacles))
+                engine.monitor.obstacles))
     topics.flush(t)
 
 
@@ -249,9 +251,11 @@ class DirectRun:
             topics = _Topics(writer, experiment.formation)
             path = path_message(experiment.path, 0, types=PLAIN)
             topics.write(path_topic(engine.leader_name), path)
-            # What the monitor publishes at its start, and every change the orchestrator
-            # has it accept before the first step.
+            # What the monitor publishes at its start, the later obstacle sets and every
+            # change the orchestrator hands out before the first step.
             topics.write(OBSTACLES_TOPIC, obstacles_message(experiment.obstacles, 0, PLAIN))
+            for from_ns, obstacles in engine.settings.obstacle_events:
+                topics.write(OBSTACLES_TOPIC, obstacles_message(obstacles, from_ns, PLAIN))
             for sequence, (change, scheduled) in enumerate(
                     zip(engine.monitor.schedule.changes, experiment.changes), start=1):
                 topics.write(TRANSITION_TOPIC, change_message(

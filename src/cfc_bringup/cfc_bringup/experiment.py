@@ -40,8 +40,12 @@ Experiment files (``config/experiments/*.yaml``): what one recorded run is made 
                                    # (other hosts may join: see the README on security)
     obstacles:                     # optional discs that repel the followers (map frame,
       - {x: 40.0, y: 3.5, radius: 1.0}   # cfc_core.obstacles), or an obstacles file's
-                                   # path; none may cover a waypoint, a vehicle's start
-                                   # or the leader's path
+                                   # path; none there at the start may cover a
+                                   # waypoint, a vehicle's start or the leader's path
+      - {x: 90.0, y: 0.0, radius: 1.0, appear: 20.0, vanish: 45.0}   # optional [s]
+                                   # from the leader's start (appear before time_limit):
+                                   # published then on /obstacles; on the leader's path
+                                   # it stops short of it (cfc_core.yielding)
     changes:                       # optional formation changes while driving (SPEC
       - {at: 40.0, formation: vee3, transition: 10.0}   # section 9): from ``at`` [s]
                                    # over ``transition`` [s] > 0, to a formation named
@@ -70,8 +74,8 @@ from cfc_core.controller import ControllerGains
 from cfc_core.diagnostics import check_rate, DEFAULT_DIAGNOSTICS_RATE, DEFAULT_TF_RATE
 from cfc_core.formation import build_formation, formation_file, load_formation_text
 from cfc_core.formation_change import check_morph
-from cfc_core.obstacles import (build_obstacles, check_course, load_obstacles,
-                                obstacles_document)
+from cfc_core.obstacles import (build_timed_obstacles, check_course, load_timed_obstacles,
+                                obstacle_sets, obstacles_document)
 from cfc_core.parameters import dataclass_from, load_vehicle_parameters
 from cfc_core.path import path_from
 from cfc_core.speed_control import SpeedLoopGains
@@ -119,7 +123,10 @@ class Experiment:
     formation: object = field(repr=False, compare=False)
     path: object = field(repr=False, compare=False)
     vehicle: object = field(repr=False, compare=False)
-    obstacles: tuple = ()  # cfc_core.obstacles.Obstacle
+    obstacles: tuple = ()  # cfc_core.obstacles.Obstacle, at the start
+    # (at [s], obstacles) the sets in force from later times (`obstacle_sets`)
+    obstacle_events: tuple = ()
+    timed_obstacles: tuple = ()  # cfc_core.obstacles.TimedObstacle, as the file holds them
     changes: tuple = ()  # Change, in time order
     faults: tuple = ()  # Fault, in time order
     # the formation and trajectory files as read, for the run folder to stand alone
@@ -137,9 +144,9 @@ class Experiment:
         here, never from the files, which may have been edited or be on another machine.
         """
         values = asdict(self)
-        for key in ('formation', 'path', 'vehicle'):
+        for key in ('formation', 'path', 'vehicle', 'obstacle_events', 'timed_obstacles'):
             values.pop(key)
-        values.update(obstacles_document(self.obstacles))
+        values.update(obstacles_document(self.timed_obstacles or self.obstacles))
         values['changes'] = [dict(change.resolved(), formation_document=yaml.safe_load(
             change.text)) for change in self.changes]
         values['controller'] = asdict(self.controller)
@@ -425,10 +432,11 @@ def load_experiment(path, top=None):
 
     obstacles = document.get('obstacles') or []
     if isinstance(obstacles, str):
-        obstacles = load_obstacles(obstacles if os.path.isabs(obstacles)
-                                   else os.path.join(config, obstacles))
+        timed = load_timed_obstacles(obstacles if os.path.isabs(obstacles)
+                                     else os.path.join(config, obstacles), time_limit)
     else:
-        obstacles = build_obstacles(obstacles, path)
+        timed = build_timed_obstacles(obstacles, path, time_limit)
+    (_, obstacles), *obstacle_events = obstacle_sets(timed)
     changes = _changes(document, path, config, formation, formation_file, time_limit)
     faults = _faults(document, path, formation, time_limit)
 
@@ -450,7 +458,8 @@ def load_experiment(path, top=None):
         discovery=_choice(document, 'discovery', DISCOVERY, path) if 'discovery' in document
         else None,
         formation=formation, path=trajectory, vehicle=vehicle, obstacles=obstacles,
-        changes=changes, faults=faults, formation_document=formation_document,
+        obstacle_events=tuple(obstacle_events), timed_obstacles=timed, changes=changes,
+        faults=faults, formation_document=formation_document,
         trajectory_document=trajectory_document)
     try:
         check_course(obstacles, trajectory, experiment.initial_poses(), vehicle)

@@ -218,6 +218,11 @@ class Run(Plan, Readiness, ScheduledChanges, Supervision):
             self.start_client = self.node.create_client(Trigger, start_service(leader))
             self.clock_client = self.node.create_client(Trigger, START_SERVICE)
             self.change_client = self.node.create_client(ChangeFormation, CHANGE_SERVICE)
+            # The later obstacle sets go out from the host that hands out the changes: in
+            # lockstep the clock's, in real time the monitor's (matched by the readiness).
+            self._create_obstacle_publisher(
+                self.clock is not None if self.experiment.clock == 'lockstep'
+                else _node_name(None, 'formation_monitor') in self.selected)
             self._watch_first_states()
             self._wait_until_ready()
             if self.recorder is not None:
@@ -227,11 +232,12 @@ class Run(Plan, Readiness, ScheduledChanges, Supervision):
                      f'{time.monotonic() - started:.1f} s; starting the leader')
             # In lockstep the host that starts the clock hands out the changes first; in
             # real time the monitor's host, as the leader starts.
-            if self.clock is not None:
-                self._schedule_changes(0.0)
-                self._wait_for_changes()
             real_time = self.experiment.clock != 'lockstep'
             monitor_here = _node_name(None, 'formation_monitor') in self.selected
+            if self.clock is not None:
+                self._schedule_changes(0.0)
+                self._schedule_obstacles(0.0)
+                self._wait_until_held()
             if real_time and monitor_here:
                 # The monitor's first energy says it has every vehicle's state: from the
                 # start on, every step has its energy (and the monitor takes a change,
@@ -245,6 +251,7 @@ class Run(Plan, Readiness, ScheduledChanges, Supervision):
                     self._schedule_faults(self.start_stamp)
                 if monitor_here and self.experiment.changes:
                     self._schedule_changes(self.start_stamp)
+                self._schedule_obstacles(self.start_stamp)
             if self.clock is not None:
                 # After the leader: in lockstep it starts driving at the first step.
                 self._call_start(self.clock_client, 'lockstep clock')

@@ -1,13 +1,16 @@
 """
-Scheduled formation changes and faults: handed out before the steps they act on.
+Scheduled formation changes, obstacle sets and faults: handed out before they act.
 
 A mixin of `cfc_bringup.runner.Run`.
 """
 
 import time
 
-from cfc_common.status import CHANGES_KEY, DIAGNOSTICS_TOPIC, PERIOD
-from cfc_common.topics import CHANGE_SERVICE, ENERGY_TOPIC, TRANSITION_TOPIC
+from cfc_common.messages import obstacles_message
+from cfc_common.qos import OBSTACLES_QOS
+from cfc_common.status import CHANGES_KEY, DIAGNOSTICS_TOPIC, OBSTACLE_SETS_KEY, PERIOD
+from cfc_common.topics import CHANGE_SERVICE, ENERGY_TOPIC, OBSTACLES_TOPIC
+from cfc_msgs.msg import ObstacleArray
 from cfc_msgs.srv import ChangeFormation
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -45,6 +48,32 @@ class ScheduledChanges:
                                    f'{result.message}')
             self.log(f'{self.experiment.name}: {result.message}')
 
+    def _create_obstacle_publisher(self, here):
+        """Publish the experiment's later obstacle sets on /obstacles if ``here``."""
+        self.obstacle_pub = None
+        if here and self.experiment.obstacle_events:
+            self.obstacle_pub = self.node.create_publisher(ObstacleArray, OBSTACLES_TOPIC,
+                                                           OBSTACLES_QOS)
+
+    def _schedule_obstacles(self, offset):
+        """
+        Publish every later obstacle set, stamped ``offset`` + its time [s].
+
+        Each applies from its stamp (`cfc_core.obstacles.ObstacleSchedule`), so they all
+        go out at once: before the clock starts in lockstep (``offset`` 0, and
+        `_wait_until_held` waits for every node to take them), as the leader starts in
+        real time.
+        """
+        if self.obstacle_pub is None:
+            return
+        for at, obstacles in self.experiment.obstacle_events:
+            self.obstacle_pub.publish(obstacles_message(
+                obstacles, int(round((offset + at) * 1e9))))
+        self.log(f'{self.experiment.name}: obstacle sets from '
+                 + ', '.join(f'{at:g} s ({len(obstacles)} obstacles)'
+                             for at, obstacles in self.experiment.obstacle_events)
+                 + " from the leader's start")
+
     def _schedule_faults(self, offset):
         """
         Set the stall windows of every faulted vehicle this host runs (real time).
@@ -81,34 +110,48 @@ class ScheduledChanges:
                                    f'node was ready: the monitor lacks some vehicle state')
             self._spin(0.05)
 
-    def _wait_for_changes(self):
+    def _wait_until_held(self):
         """
-        Wait until every follower holds the scheduled changes (its /diagnostics says so).
+        Wait until every node holds what was handed out before the clock (/diagnostics).
 
-        In lockstep a change must be in every follower before the steps it acts on, for
+        In lockstep a formation change must be in every follower, and a later obstacle set
+        in every follower, the leader and the monitor, before the steps they act on, for
         the run to give the same result every time (and the direct engine's).
         """
-        if not self.experiment.changes:
+        experiment = self.experiment
+        wanted = {}  # node -> {key: count}
+        if experiment.changes:
+            for name in experiment.formation.followers:
+                wanted.setdefault(f'/{name}/follower', {})[CHANGES_KEY] = \
+                    len(experiment.changes)
+        if experiment.obstacle_events:
+            sets = 1 + len(experiment.obstacle_events)  # the monitor's at its start too
+            for node in [f'/{name}/follower' for name in experiment.formation.followers] \
+                    + [f'/{experiment.formation.leader}/leader', '/formation_monitor']:
+                wanted.setdefault(node, {})[OBSTACLE_SETS_KEY] = sets
+        if not wanted:
             return
-        count = str(len(self.experiment.changes))
-        followers = {f'/{name}/follower' for name in self.experiment.formation.followers}
         holding = set()
 
         def on_diagnostics(message):
             for status in message.status:
+                if status.name not in wanted:
+                    continue
                 values = {pair.key: pair.value for pair in status.values}
-                if status.name in followers and values.get(CHANGES_KEY) == count:
+                if all(values.get(key, '').isdigit() and int(values[key]) >= count
+                       for key, count in wanted[status.name].items()):
                     holding.add(status.name)
 
         subscription = self.node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                                      on_diagnostics, 10)
         deadline = time.monotonic() + 3 * PERIOD + 5.0
         try:
-            while holding != followers:
+            while holding != set(wanted):
                 self._check()
                 if time.monotonic() > deadline:
-                    raise RuntimeError(f'{", ".join(sorted(followers - holding))} did not '
-                                       f'take the scheduled changes from {TRANSITION_TOPIC}')
+                    lacking = sorted(set(wanted) - holding)
+                    raise RuntimeError(f'{", ".join(lacking)} did not take the scheduled '
+                                       f'changes and obstacle sets')
                 self._spin(0.05)
         finally:
             self.node.destroy_subscription(subscription)

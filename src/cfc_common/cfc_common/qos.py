@@ -38,6 +38,9 @@ LATCHED_QOS = ros_qos(profiles.LATCHED)
 # Formation changes: latched too, and every one of a run kept, so that a late subscriber
 # learns them all, in order.
 CHANGES_QOS = ros_qos(profiles.CHANGES)
+# Obstacle sets: latched, every set of a run kept (a set applies from its stamp, so a
+# later one published early must not push out the one in force).
+OBSTACLES_QOS = ros_qos(profiles.OBSTACLES)
 # Markers: for viewers, at 10 Hz; a late one loses nothing that matters. In lockstep
 # they are recorded like the data topics (`data_qos`): the same in every run.
 MARKER_QOS = ros_qos(profiles.MARKER)

@@ -37,6 +37,8 @@ LOCKSTEP_DATA = Profile(depth=100, durability=TRANSIENT_LOCAL)
 LATCHED = Profile(depth=1, durability=TRANSIENT_LOCAL)
 # Formation changes: latched too, and every one of a run kept, in order.
 CHANGES = Profile(depth=100, durability=TRANSIENT_LOCAL)
+# Obstacle sets: likewise (each applies from its stamp: `cfc_core.obstacles`).
+OBSTACLES = Profile(depth=100, durability=TRANSIENT_LOCAL)
 # Markers: for viewers, at 10 Hz.
 MARKER = Profile(depth=10, durability=VOLATILE)
 # /clock in lockstep (`cfc_common.lockstep`): reliable, volatile.

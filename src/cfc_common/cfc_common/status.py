@@ -24,6 +24,9 @@ LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
 # A follower's key of the formation changes it holds: in lockstep cfc-run waits until
 # every follower holds the experiment's before it starts the clock.
 CHANGES_KEY = 'formation changes held'
+# The obstacle sets a follower, the leader or the monitor has taken (`cfc_core.obstacles.
+# ObstacleSchedule`): in lockstep cfc-run waits likewise for the experiment's later sets.
+OBSTACLE_SETS_KEY = 'obstacle sets taken'
 # In lockstep, what a node's next step waits for ('' when nothing): the clock names the
 # participants it lacks, a vehicle its command; a stalled run's run.json quotes them.
 WAITS_KEY = 'lockstep waits for'

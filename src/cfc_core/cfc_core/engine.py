@@ -11,9 +11,10 @@ the order of a lockstep run over DDS (`cfc_bringup.lockstep_clock`):
    watched poses of the instant are in, answers its own;
 3. the monitor computes the energy at the instant from every vehicle's state.
 
-The obstacles and the scheduled formation changes go to every follower's core and the
-monitor's (the obstacles to the leader's too) before the first step, as a lockstep run
-over DDS hands them out before its clock starts.
+The obstacles (those at the start and the later sets, each from its instant:
+`cfc_core.obstacles.ObstacleSchedule`) and the scheduled formation changes go to every
+follower's core and the monitor's (the obstacles to the leader's too) before the first
+step, as a lockstep run over DDS hands them out before its clock starts.
 
 Each core also says which of its diagnostic messages are due (`cfc_core.diagnostics`).
 
@@ -59,6 +60,7 @@ class EngineSettings:
     stale_timeout: float = STALE_TIMEOUT
     step_ns: int = STEP_NS
     obstacles: tuple = ()  # cfc_core.obstacles.Obstacle
+    obstacle_events: tuple = ()  # (from [ns], obstacles): the sets in force from then
     changes: tuple = ()  # (target Formation, start [s], transition [s]), in time order
     stalls: dict = field(default_factory=dict)  # name -> [(start_ns, end_ns)] (faults)
 
@@ -114,6 +116,9 @@ class FormationEngine:
                                              obstacles=settings.obstacles)
                           for name in formation.followers}
         self.monitor = MonitorCore(formation, rate, settings.vehicle, settings.obstacles)
+        for from_ns, obstacles in settings.obstacle_events:
+            for core in (self.leader, *self.followers.values(), self.monitor):
+                core.set_obstacles(obstacles, from_ns)
         for target, start, duration in settings.changes:
             self.monitor.add_change(target, start, duration)
             for core in self.followers.values():

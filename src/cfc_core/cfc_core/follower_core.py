@@ -37,7 +37,7 @@ from .controller import FollowerController
 from .diagnostics import DEFAULT_DIAGNOSTICS_RATE, Pacer
 from .forces import follower_forces, FollowerForces
 from .formation_change import FormationSchedule
-from .obstacles import repulsion
+from .obstacles import ObstacleSchedule, repulsion
 from .pose_track import PoseTrack
 from .timebase import NS_PER_S, seconds
 from .vehicle_repulsion import vehicle_repulsion
@@ -117,7 +117,8 @@ class FollowerCore:
     diagnostics_rate : float
         [Hz] of the formation forces, `cfc_core.diagnostics`.
     obstacles : sequence of cfc_core.obstacles.Obstacle
-        The obstacles that repel the follower (`set_obstacles` replaces them).
+        The obstacles that repel the follower (`set_obstacles` replaces them, from a
+        stamp: `cfc_core.obstacles.ObstacleSchedule`).
     wait_for_obstacles : bool
         Hold at rest (not `ready`; in real time: braking, with ``'obstacles'`` among the
         stale inputs) until `set_obstacles` has been called.
@@ -132,7 +133,8 @@ class FollowerCore:
             raise ValueError(f'{name or "(no namespace)"} is not a follower of formation '
                              f'{formation.name} (followers: {", ".join(formation.followers)})')
         self.schedule = FormationSchedule(formation)
-        self.obstacles = tuple(obstacles)
+        self.obstacle_schedule = ObstacleSchedule(obstacles)
+        self.obstacles = tuple(obstacles)  # in force at the last update
         self.obstacles_known = not wait_for_obstacles
         self.name = name
         self.vehicle = vehicle
@@ -182,9 +184,13 @@ class FollowerCore:
             self.last_receipt[name] = None
         return untracked
 
-    def set_obstacles(self, obstacles):
-        """Be repelled by ``obstacles`` (`cfc_core.obstacles.Obstacle`) from the next update."""
-        self.obstacles = tuple(obstacles)
+    def set_obstacles(self, obstacles, from_ns=None):
+        """
+        Be repelled by ``obstacles`` (`cfc_core.obstacles.Obstacle`) from ``from_ns``.
+
+        None, or an instant not after the last update's: from the next update on.
+        """
+        self.obstacle_schedule.add(obstacles, from_ns)
         self.obstacles_known = True
 
     def set_controller_gains(self, gains):
@@ -231,6 +237,7 @@ class FollowerCore:
         ``now_ns`` is the time staleness is judged at (real time); None judges none.
         """
         t = seconds(t_ns)
+        self.obstacles = self.obstacle_schedule.at(int(t_ns))
         stale = () if now_ns is None else self.stale_neighbours(now_ns)
         if not self.obstacles_known:
             stale += ('obstacles',)

@@ -20,6 +20,7 @@ import math
 from typing import NamedTuple
 
 from .diagnostics import DEFAULT_DIAGNOSTICS_RATE, Pacer
+from .obstacles import ObstacleSchedule
 from .timebase import seconds
 from .tracking import LeaderController, SpeedProfile
 from .yielding import PathYield
@@ -75,7 +76,10 @@ class LeaderCore:
         self.path = path
         self.vehicle = vehicle
         self.yielding = PathYield(path, vehicle, yield_parameters)
-        self.yielding.set_obstacles(obstacles)
+        self.obstacle_schedule = ObstacleSchedule(obstacles)
+        self.obstacles = self.obstacle_schedule.at(0)  # in force at the last update
+        self.obstacle_schedule.latest = None  # no update yet
+        self.yielding.set_obstacles(self.obstacles)
         self.obstacles_known = not wait_for_obstacles
         self.controller = LeaderController(path, vehicle, pursuit_gains=pursuit_gains,
                                            speed_limits=speed_limits, speed_gains=speed_gains,
@@ -94,9 +98,14 @@ class LeaderCore:
         limits.check_vehicle(self.vehicle)
         self.controller.profile = SpeedProfile(self.path, limits, self.vehicle)
 
-    def set_obstacles(self, obstacles):
-        """Stop short of ``obstacles`` (`cfc_core.obstacles.Obstacle`) from the next update."""
-        self.yielding.set_obstacles(obstacles)
+    def set_obstacles(self, obstacles, from_ns=None):
+        """
+        Stop short of ``obstacles`` (`cfc_core.obstacles.Obstacle`) from ``from_ns``.
+
+        None, or an instant not after the last update's: from the next update on
+        (`cfc_core.obstacles.ObstacleSchedule`).
+        """
+        self.obstacle_schedule.add(obstacles, from_ns)
         self.obstacles_known = True
 
     def start(self):
@@ -114,6 +123,10 @@ class LeaderCore:
         if not all(math.isfinite(value) for value in (x, y, yaw, speed)):
             return None
         t = seconds(t_ns)
+        obstacles = self.obstacle_schedule.at(int(t_ns))
+        if obstacles is not self.obstacles:
+            self.obstacles = obstacles
+            self.yielding.set_obstacles(obstacles)
         dt = None if self.last_t is None else t - self.last_t
         self.last_t = t
         just_done = False

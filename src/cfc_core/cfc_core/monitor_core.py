@@ -25,7 +25,7 @@ from typing import NamedTuple, Optional
 from .diagnostics import DEFAULT_DIAGNOSTICS_RATE, Pacer
 from .energy import formation_energy, FormationEnergy
 from .formation_change import FormationSchedule, time_text
-from .obstacles import repulsion
+from .obstacles import ObstacleSchedule, repulsion
 from .pose_track import PoseTrack
 from .timebase import seconds
 from .vehicle_repulsion import vehicle_energy
@@ -73,7 +73,9 @@ class MonitorCore:
                  obstacles=()):
         self.schedule = FormationSchedule(formation)
         self.vehicle = vehicle
-        self.obstacles = tuple(obstacles)
+        self.obstacle_schedule = ObstacleSchedule()
+        self.obstacles = ()  # in force at the last poll
+        self.set_obstacles(obstacles)
         self.pacer = Pacer(diagnostics_rate)
         self.tracks = {name: PoseTrack() for name in formation.vehicles}
         self.dropped_poses = 0
@@ -96,11 +98,16 @@ class MonitorCore:
         """
         self.schedule.set_base(formation)
 
-    def set_obstacles(self, obstacles):
-        """Take the obstacles (`cfc_core.obstacles.Obstacle`) for the next polls."""
+    def set_obstacles(self, obstacles, from_ns=None):
+        """
+        Take the obstacles (`cfc_core.obstacles.Obstacle`) from ``from_ns`` on.
+
+        None, or an instant not after the last poll's: from the next poll on
+        (`cfc_core.obstacles.ObstacleSchedule`).
+        """
         if obstacles and self.vehicle is None:
             raise ValueError('the monitor needs the vehicle parameters to weigh obstacles')
-        self.obstacles = tuple(obstacles)
+        self.obstacle_schedule.add(obstacles, from_ns)
 
     def add_change(self, target, start, duration):
         """Accept a formation change (`FormationSchedule.add`; ValueError when refused)."""
@@ -167,6 +174,7 @@ class MonitorCore:
         leader_heading = self.tracks[formation.leader].heading
         positions = {name: track.position_at(t) for name, track in self.tracks.items()}
         energy = formation_energy(formation, positions, leader_heading)
+        self.obstacles = self.obstacle_schedule.at(t_ns)
         if self.obstacles:
             energy = replace(energy, obstacle_energy=sum(
                 entry.potential for name in formation.followers

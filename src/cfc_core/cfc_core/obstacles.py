@@ -30,6 +30,16 @@ An obstacles file (YAML), or an experiment's ``obstacles`` key, holds::
 
     obstacles:                       # map frame [m]
       - {x: 60.0, y: 3.4, radius: 1.0}
+      - {x: 80.0, y: 0.0, radius: 1.0, appear: 20.0, vanish: 40.0}
+
+``appear`` and ``vanish`` [s] (an experiment's only, optional: from the start, never)
+count from the leader's start, as a formation change's ``at``: the obstacle is there
+from ``appear`` until ``vanish`` (`TimedObstacle`, `obstacle_sets`).
+
+Live, ``/obstacles`` holds the whole set, and a set applies from its stamp
+(`ObstacleSchedule`): a stamp at or before the latest instant a node has (0 included)
+means "from the next step", a later one "from then" (a run hands out its timed sets so,
+before they act: the same step in every run and in both engines).
 
 One rule says what an obstacle may be, `obstacle`: x and y finite and within
 ``MAX_COORDINATE`` of the origin (`cfc_core.pose_track`, the same bound as a vehicle's
@@ -48,6 +58,7 @@ from .pose_track import MAX_COORDINATE
 from .yaml_io import check_keys, load_yaml
 
 _OBSTACLE_KEYS = {'x', 'y', 'radius'}
+_TIMED_KEYS = _OBSTACLE_KEYS | {'appear', 'vanish'}
 
 
 @dataclass(frozen=True)
@@ -185,37 +196,146 @@ def obstacle(x, y, radius, where):
                     _checked(radius, f'{where}.radius', positive=True))
 
 
+@dataclass(frozen=True)
+class TimedObstacle:
+    """An obstacle of an experiment, there from ``appear`` until ``vanish`` [s]."""
+
+    obstacle: Obstacle
+    appear: float = 0.0
+    vanish: float = math.inf
+
+    def entry(self):
+        """Return its obstacles file entry, with ``appear`` and ``vanish`` where set."""
+        entry = asdict(self.obstacle)
+        if self.appear > 0.0:
+            entry['appear'] = self.appear
+        if math.isfinite(self.vanish):
+            entry['vanish'] = self.vanish
+        return entry
+
+
+def _entries(entries, source, keys):
+    if not isinstance(entries, list):
+        raise ValueError(f'{source}: obstacles must be a list of {{x, y, radius}}')
+    for index, entry in enumerate(entries, start=1):
+        where = f'{source}: obstacles[{index}]'
+        check_keys(entry, keys, where)
+        for key in _OBSTACLE_KEYS:
+            if key not in entry:
+                raise ValueError(f'{where}: missing key {key!r}')
+        yield where, entry, obstacle(entry['x'], entry['y'], entry['radius'], where)
+
+
 def build_obstacles(entries, source):
     """
     Return a tuple of `Obstacle` from a list of ``{x, y, radius}`` mappings.
 
     Raises ValueError of one line naming ``source`` and the entry's field.
     """
-    if not isinstance(entries, list):
-        raise ValueError(f'{source}: obstacles must be a list of {{x, y, radius}}')
-    obstacles = []
-    for index, entry in enumerate(entries, start=1):
-        where = f'{source}: obstacles[{index}]'
-        check_keys(entry, _OBSTACLE_KEYS, where)
-        for key in _OBSTACLE_KEYS:
-            if key not in entry:
-                raise ValueError(f'{where}: missing key {key!r}')
-        obstacles.append(obstacle(entry['x'], entry['y'], entry['radius'], where))
-    return tuple(obstacles)
+    return tuple(disc for _, _, disc in _entries(entries, source, _OBSTACLE_KEYS))
 
 
-def load_obstacles(path):
-    """Read an obstacles file (module docstring); raise ValueError of one line on bad input."""
+def build_timed_obstacles(entries, source, time_limit=math.inf):
+    """
+    Return a tuple of `TimedObstacle` from ``{x, y, radius[, appear][, vanish]}`` mappings.
+
+    ``appear`` finite, >= 0 and before ``time_limit`` [s]; ``vanish`` finite and after
+    ``appear``. Raises ValueError of one line naming ``source`` and the entry's field.
+    """
+    timed = []
+    for where, entry, disc in _entries(entries, source, _TIMED_KEYS):
+        appear = checked_number(entry.get('appear', 0.0), f'{where}.appear', 0.0, unit='s')
+        if appear >= time_limit:
+            raise ValueError(f'{where}.appear: {appear:g} s is at or beyond the time limit '
+                             f'({time_limit:g} s)')
+        vanish = math.inf
+        if 'vanish' in entry:
+            vanish = checked_number(entry['vanish'], f'{where}.vanish', appear,
+                                    low_open=True, unit='s')
+        timed.append(TimedObstacle(disc, appear, vanish))
+    return tuple(timed)
+
+
+def obstacle_sets(timed):
+    """
+    Return ((t [s], obstacles), ...): the set of ``timed`` in force from each time t.
+
+    The first is at 0; each later one where an obstacle appears or vanishes (and the set
+    changes), in time order; within a set the obstacles keep the list's order.
+    """
+    times = sorted({0.0} | {o.appear for o in timed}
+                   | {o.vanish for o in timed if math.isfinite(o.vanish)})
+    sets = []
+    for t in times:
+        present = tuple(o.obstacle for o in timed if o.appear <= t < o.vanish)
+        if not sets or sets[-1][1] != present:
+            sets.append((t, present))
+    return tuple(sets)
+
+
+def _load(path):
     document = load_yaml(path)
     if not isinstance(document, dict) or 'obstacles' not in document:
         raise ValueError(f'{path}: expected a mapping with the key obstacles')
     check_keys(document, {'obstacles'}, str(path))
-    return build_obstacles(document['obstacles'], str(path))
+    return document['obstacles']
+
+
+def load_obstacles(path):
+    """Read an obstacles file (module docstring); raise ValueError of one line on bad input."""
+    return build_obstacles(_load(path), str(path))
+
+
+def load_timed_obstacles(path, time_limit=math.inf):
+    """Read an experiment's obstacles file, ``appear`` and ``vanish`` allowed."""
+    return build_timed_obstacles(_load(path), str(path), time_limit)
 
 
 def obstacles_document(obstacles):
-    """Return the obstacles as an obstacles file's document (plain values)."""
-    return {'obstacles': [asdict(obstacle) for obstacle in obstacles]}
+    """Return obstacles (`Obstacle` or `TimedObstacle`) as an obstacles file's document."""
+    return {'obstacles': [o.entry() if isinstance(o, TimedObstacle) else asdict(o)
+                          for o in obstacles]}
+
+
+class ObstacleSchedule:
+    """
+    The obstacles in force at each instant: sets that apply from their stamps.
+
+    `add` takes a set from ``from_ns``; one from at or before the latest instant asked
+    for (`at`), or from None, applies from the next instant, so that a set published
+    live with any stamp replaces the one in force. Of sets from the same instant the
+    last added holds.
+    """
+
+    def __init__(self, obstacles=()):
+        self.sets = [(0, tuple(obstacles))]  # (from [ns], obstacles), in from order
+        self.latest = None  # [ns] the latest instant asked for
+        self.count = 0  # the sets added
+
+    def add(self, obstacles, from_ns=None):
+        """Take the set ``obstacles`` (`Obstacle`) from ``from_ns`` (module docstring)."""
+        if self.latest is not None and (from_ns is None or from_ns <= self.latest):
+            from_ns = self.latest + 1
+        elif from_ns is None:
+            from_ns = 0
+        entry = (int(from_ns), tuple(obstacles))
+        index = len(self.sets)
+        while index > 0 and self.sets[index - 1][0] > entry[0]:
+            index -= 1
+        self.sets.insert(index, entry)
+        self.count += 1
+
+    @property
+    def newest(self):
+        """Return the set in force last of those held (from the latest instant)."""
+        return self.sets[-1][1]
+
+    def at(self, t_ns):
+        """Return the set in force at ``t_ns`` (the sets before it are forgotten)."""
+        self.latest = t_ns if self.latest is None else max(self.latest, t_ns)
+        while len(self.sets) > 1 and self.sets[1][0] <= t_ns:
+            self.sets.pop(0)
+        return self.sets[0][1]
 
 
 def check_course(obstacles, path, start_poses, vehicle, where='obstacles', spacing=0.25):

@@ -51,17 +51,17 @@ extrapolated, and the result does not depend on delivery order. It sends no
 acknowledgement: the vehicle waits for its command before its next step.
 """
 
-from cfc_common.conversions import change_of, DroppedInputs, obstacles_of
+from cfc_common.conversions import change_of, DroppedInputs, obstacles_of, stamp_to_ns
 from cfc_common.lockstep import declare_lockstep
 from cfc_common.messages import command_message, formation_force_message, PLAIN, serialized
 from cfc_common.node_main import run_node
 from cfc_common.odometry_wire import odometry_of_cdr
-from cfc_common.qos import CHANGES_QOS, data_qos, LATCHED_QOS
+from cfc_common.qos import CHANGES_QOS, data_qos, OBSTACLES_QOS
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
                                        declare_formation_constants, declare_live_dataclass,
                                        declare_required_file,
                                        declare_value)
-from cfc_common.status import CHANGES_KEY, ERROR, OK, StatusReporter, WARN
+from cfc_common.status import CHANGES_KEY, ERROR, OBSTACLE_SETS_KEY, OK, StatusReporter, WARN
 from cfc_common.topics import (command_topic, formation_force_topic, OBSTACLES_TOPIC,
                                odom_topic, TRANSITION_TOPIC)
 from cfc_core.controller import ControllerGains
@@ -113,7 +113,7 @@ class FollowerNode(Node):
         for name in (*self.core.watched, *self.core.nearby):
             self._subscribe_neighbour(name)
         self.create_subscription(ObstacleArray, OBSTACLES_TOPIC, self._on_obstacles,
-                                 LATCHED_QOS)
+                                 OBSTACLES_QOS)
         self.create_subscription(FormationChange, TRANSITION_TOPIC, self._on_change,
                                  CHANGES_QOS)
         self.changes = 0  # the sequence number of the last change taken
@@ -146,7 +146,7 @@ class FollowerNode(Node):
         if obstacles is None:
             self._dropped_message(OBSTACLES_TOPIC)
             return
-        self.core.set_obstacles(obstacles)
+        self.core.set_obstacles(obstacles, stamp_to_ns(message.header.stamp))
         self.get_logger().info(f'{len(obstacles)} obstacles on {OBSTACLES_TOPIC}')
         if self.pending is not None:
             self._lockstep_step()
@@ -181,6 +181,7 @@ class FollowerNode(Node):
         step, core = self.last_step, self.core
         values = {'dropped states': core.dropped_poses, **self.dropped.values(),
                   CHANGES_KEY: len(core.schedule.changes),
+                  OBSTACLE_SETS_KEY: core.obstacle_schedule.count,
                   'stale neighbours': ', '.join(step.stale) if step else '',
                   'desired speed [m/s]': f'{step.desired_speed:.3f}' if step else '-'}
         if step is None:

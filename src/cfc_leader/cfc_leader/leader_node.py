@@ -31,17 +31,17 @@ until the first ``/obstacles`` is in, and in lockstep answers no state before it
 /diagnostics, and the obstacles held are kept.
 """
 
-from cfc_common.conversions import DroppedInputs, obstacles_of
+from cfc_common.conversions import DroppedInputs, obstacles_of, stamp_to_ns
 from cfc_common.lockstep import declare_lockstep
 from cfc_common.messages import (command_message, path_message, PLAIN, progress_message,
                                  serialized)
 from cfc_common.node_main import run_node
 from cfc_common.odometry_wire import odometry_of_cdr
-from cfc_common.qos import data_qos, LATCHED_QOS
+from cfc_common.qos import data_qos, LATCHED_QOS, OBSTACLES_QOS
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
                                        declare_live_dataclass, declare_required_file,
                                        declare_value)
-from cfc_common.status import OK, StatusReporter, WARN
+from cfc_common.status import OBSTACLE_SETS_KEY, OK, StatusReporter, WARN
 from cfc_common.topics import command_topic, OBSTACLES_TOPIC, odom_topic, path_topic, \
     progress_topic, start_service
 from cfc_core.leader_core import LeaderCore
@@ -96,7 +96,7 @@ class LeaderNode(Node):
         self.create_subscription(Odometry, odom_topic(self.name), self._on_odom,
                                  data_qos(self.lockstep, realtime=10), raw=True)
         self.create_subscription(ObstacleArray, OBSTACLES_TOPIC, self._on_obstacles,
-                                 LATCHED_QOS)
+                                 OBSTACLES_QOS)
         self.create_service(Trigger, start_service(self.name), self._on_start)
         self.path_pub.publish(path_message(
             self.path, 0 if self.lockstep else self.get_clock().now().nanoseconds))
@@ -113,7 +113,8 @@ class LeaderNode(Node):
         step = self.last_step
         values = {'progress': f'{step.fraction:.4f}' if step else '-',
                   'cross-track error [m]': f'{step.cross_track_error:.3f}' if step else '-',
-                  'dropped states': self.dropped, **self.inputs_dropped.values()}
+                  'dropped states': self.dropped, **self.inputs_dropped.values(),
+                  OBSTACLE_SETS_KEY: self.core.obstacle_schedule.count}
         if self.dropped:
             return WARN, (f'dropped {self.dropped} non-finite odometry messages on '
                           f'{odom_topic(self.name)}'), values
@@ -142,7 +143,7 @@ class LeaderNode(Node):
             self.get_logger().warning(self.inputs_dropped.line(OBSTACLES_TOPIC),
                                       throttle_duration_sec=1.0)
             return
-        self.core.set_obstacles(obstacles)
+        self.core.set_obstacles(obstacles, stamp_to_ns(message.header.stamp))
         self.get_logger().info(f'{len(obstacles)} obstacles on {OBSTACLES_TOPIC}')
         if self.pending is not None:
             pending, self.pending = self.pending, None

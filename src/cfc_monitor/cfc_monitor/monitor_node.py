@@ -46,18 +46,18 @@ the last good value, and its /diagnostics is WARN naming the topic.
 
 import os
 
-from cfc_common.conversions import checked_path, DroppedInputs, obstacles_of
+from cfc_common.conversions import checked_path, DroppedInputs, obstacles_of, stamp_to_ns
 from cfc_common.lockstep import Acknowledger, declare_lockstep
 from cfc_common.markers import formation_markers
 from cfc_common.messages import (change_message, energy_message, obstacles_message,
                                  path_points, PLAIN, serialized)
 from cfc_common.node_main import run_node
 from cfc_common.odometry_wire import odometry_of_cdr
-from cfc_common.qos import CHANGES_QOS, data_qos, LATCHED_QOS, MARKER_QOS
+from cfc_common.qos import CHANGES_QOS, data_qos, LATCHED_QOS, MARKER_QOS, OBSTACLES_QOS
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
                                        declare_formation_constants, declare_required_file,
                                        declare_value)
-from cfc_common.status import OK, StatusReporter, WARN
+from cfc_common.status import OBSTACLE_SETS_KEY, OK, StatusReporter, WARN
 from cfc_common.topics import (CHANGE_SERVICE, ENERGY_TOPIC, MARKERS_TOPIC, OBSTACLES_TOPIC,
                                odom_topic, path_topic, TRANSITION_TOPIC)
 from cfc_core.formation import formation_file, load_formation, load_formation_text
@@ -107,11 +107,11 @@ class MonitorNode(Node):
         self.marker_pub = self.create_publisher(
             MarkerArray, MARKERS_TOPIC, data_qos(lockstep, realtime=MARKER_QOS))
         # Stamped 0 in lockstep, like the path: the same in every run.
-        self.create_publisher(ObstacleArray, OBSTACLES_TOPIC, LATCHED_QOS).publish(
+        self.create_publisher(ObstacleArray, OBSTACLES_TOPIC, OBSTACLES_QOS).publish(
             obstacles_message(obstacles, 0 if lockstep else self.get_clock().now().nanoseconds))
         # The latest /obstacles, its own or another node's, as the followers take them.
         self.create_subscription(ObstacleArray, OBSTACLES_TOPIC, self._on_obstacles,
-                                 LATCHED_QOS)
+                                 OBSTACLES_QOS)
         self.lockstep = lockstep
         self.change_pub = self.create_publisher(FormationChange, TRANSITION_TOPIC, CHANGES_QOS)
         self.create_service(ChangeFormation, CHANGE_SERVICE, self._on_change)
@@ -134,7 +134,7 @@ class MonitorNode(Node):
         if obstacles is None:
             self._dropped_message(OBSTACLES_TOPIC)
             return
-        self.core.set_obstacles(obstacles)
+        self.core.set_obstacles(obstacles, stamp_to_ns(message.header.stamp))
 
     def _on_change(self, request, response):
         """Serve /formation/change: check, accept (and hand out), or refuse with the reason."""
@@ -160,7 +160,8 @@ class MonitorNode(Node):
     def _assess(self):
         """Return the monitor's level, message and key values for /diagnostics."""
         values = {'potential energy [J]': '-' if self.energy is None else f'{self.energy:.4f}',
-                  'dropped states': self.core.dropped_poses, **self.dropped.values()}
+                  'dropped states': self.core.dropped_poses, **self.dropped.values(),
+                  OBSTACLE_SETS_KEY: self.core.obstacle_schedule.count}
         if self.dropped.counts:
             return WARN, self.dropped.warning(), values
         return OK, 'waiting for every state' if self.energy is None else 'monitoring', values
