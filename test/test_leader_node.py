@@ -157,7 +157,7 @@ def test_it_stops_short_of_an_obstacle_published_on_its_path_and_drops_a_bad_one
     level, message, _ = harness.leader._assess()
     assert level == WARN and '1 on /obstacles (/obstacles: obstacles[1].radius' in message
     publisher.publish(obstacles_message([Obstacle(40.0 + 1.1 + 4.5 + 1.0, 0.0, 1.0)]))
-    harness.spin_until(lambda: harness.leader.core.yielding.blocks)
+    harness.spin_until(lambda: harness.leader.core.obstacle_schedule.newest)
     command = send_odom(harness, x=40.0, speed=2.5)
     # 4.5 - 0.5 (margin) m to its stop: its speed is capped at sqrt(2 * 0.3 * 4.0) =
     # 1.55 m/s, so far below 2.5 m/s that the speed loop brakes at its limit.
@@ -170,7 +170,7 @@ def test_it_stops_short_of_an_obstacle_published_on_its_path_and_drops_a_bad_one
     assert message.startswith('yielding to obstacle 0 on the path: stop 0.0')
     # Gone: it drives on.
     publisher.publish(obstacles_message([]))
-    harness.spin_until(lambda: not harness.leader.core.yielding.blocks)
+    harness.spin_until(lambda: harness.leader.core.obstacle_schedule.newest == ())
     send_odom(harness, x=44.0, speed=0.0)
     assert send_odom(harness, x=44.0, speed=0.0).throttle_force > 0.0
     assert harness.leader.last_step.blocked_by == -1
