@@ -65,7 +65,8 @@ def ros_domain():
 # The reference run: the 3-robot wedge on the straight line for 8 s, with an obstacle that
 # repels f1 from 5.6 s on, another published on the leader's path from 3 s to 5.5 s (it
 # slows for it: a later obstacle set), a change to the vee from 1 s to 6 s and f2 stalled
-# from 2 s to 3 s (a scheduled fault), on the direct engine.
+# from 2 s to 3 s (a scheduled fault), the leader paced by its followers' lag (tight
+# bounds, so that the stall slows it), on the direct engine.
 # Every lockstep run over DDS (each process layout, two hosts) must record its messages
 # exactly, so one direct run (a few seconds, in this process) serves them all.
 REFERENCE_SECONDS = 8.0
@@ -74,7 +75,8 @@ REFERENCE_SETTINGS = {'time_limit': REFERENCE_SECONDS,
                                     {'x': 8.0, 'y': 0.0, 'radius': 0.5, 'appear': 3.0,
                                      'vanish': 5.5}],
                       'changes': [{'at': 1.0, 'formation': 'vee3', 'transition': 5.0}],
-                      'faults': [{'at': 2.0, 'vehicle': 'f2', 'stall': 1.0}]}
+                      'faults': [{'at': 2.0, 'vehicle': 'f2', 'stall': 1.0}],
+                      'pacing': {'lag_start': 0.8, 'lag_stop': 3.0}}
 
 
 @pytest.fixture(scope='session')

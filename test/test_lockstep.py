@@ -191,8 +191,15 @@ def test_the_reference_run_has_every_step_its_obstacle_and_its_change(reference)
     assert 'radius=0.5' in obstacles[1][1] and 'radius=0.5' not in obstacles[2][1]
     # The leader yields to the one on its path: its straight-line profile only speeds it
     # up until about 7.7 s, but it slows while the disc is there, keeping the margin.
-    leader = read_run(str(run / 'bag')).poses['leader']
+    data = read_run(str(run / 'bag'))
+    leader = data.poses['leader']
     t, x = leader[:, 0], leader[:, 1]
+    # Its progress says so (the disc is obstacle 1 of its set), and that it was paced
+    # (by its followers' lag: the start's, f2's stall) for a while.
+    progress = data.progress
+    yielding = progress[progress[:, 6] >= 0.0]
+    assert set(yielding[:, 6]) == {1.0} and 3.0 <= yielding[0, 0] and yielding[-1, 0] < 5.5
+    assert 0.5 < np.sum(progress[:, 5]) * 0.1 < REFERENCE_SECONDS - 0.5
     speed = np.gradient(x, t)
     there = (t >= 3.0) & (t <= 5.5)
     assert np.max(speed[there]) > speed[np.searchsorted(t, 5.5)] + 0.2

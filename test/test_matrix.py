@@ -79,9 +79,10 @@ def test_a_beyond_run_takes_its_experiments_obstacles_and_changes(tmp_path):
     for name, path in paths.items():
         written = load_experiment(path)
         source = load_experiment(os.path.join(matrix.CONFIG, 'experiments', f'{name}.yaml'))
-        assert written.obstacles == source.obstacles
+        assert written.timed_obstacles == source.timed_obstacles
         assert [c.resolved() for c in written.changes] == [
             c.resolved() for c in source.changes]
+        assert (written.faults, written.pacing) == (source.faults, source.pacing)
         assert written.time_limit == matrix.SHORT_BEYOND_TIME
 
 

@@ -151,7 +151,9 @@ def _read_run(bag):
                 [t, p.position.x, p.position.y, quaternion_to_yaw(q.x, q.y, q.z, q.w)])
         elif parts[1] == 'progress':
             progress.append([t, message.arc_length, message.fraction,
-                             message.cross_track_error, float(message.done)])
+                             message.cross_track_error, float(message.done),
+                             float(getattr(message, 'paced', False)),
+                             float(getattr(message, 'yielding_to', -1))])
         else:
             data.path = np.array([[q.pose.position.x, q.pose.position.y]
                                   for q in message.poses])
@@ -350,6 +352,7 @@ def compute_metrics(data, vehicle=None, formation=None):
         metrics['leader_cross_track_rms'] = float(np.sqrt(np.mean(moving[:, 3] ** 2)))
         metrics['leader_cross_track_max'] = float(np.max(np.abs(moving[:, 3])))
         metrics['leader_final_fraction'] = float(data.progress[-1, 2])
+        metrics.update(slowed_metrics(data))
     if data.potential_energy is not None:
         window = run_window(data)
         cruise = window.contains(data.energy_t - data.start_time)
@@ -387,10 +390,60 @@ def compute_metrics(data, vehicle=None, formation=None):
         metrics.update(obstacle_metrics(data, vehicle))
     if data.changes:
         metrics.update(change_metrics(data))
+    if formation is not None and not data.changes:
+        metrics['follower_max_lag'] = follower_lags(data, formation)
     if formation is not None:
         metrics['constants_set_live'] = sum(s.node == MONITOR for s in data.constant_sets)
         metrics['edge_energy_record_error'] = edge_energy_record_error(data, formation)
     return metrics
+
+
+def slowed_metrics(data):
+    """
+    Return how long the leader said it was slowed, from its progress (at its rate).
+
+    ``leader_paced_time`` [s]: below its profile for its formation (`cfc_core.pacing`);
+    ``leader_yield_time`` [s]: slowing or waiting for an obstacle on its path
+    (`cfc_core.yielding`). Each progress message stands for the time to the next.
+    """
+    progress = data.progress
+    if len(progress) < 2:
+        return {'leader_paced_time': 0.0, 'leader_yield_time': 0.0}
+    spans = np.diff(progress[:, 0], append=progress[-1, 0])
+    return {'leader_paced_time': float(np.sum(spans[progress[:, 5] > 0.5])),
+            'leader_yield_time': float(np.sum(spans[progress[:, 6] >= 0.0]))}
+
+
+def follower_lags(data, formation, rate=10.0):
+    """
+    Return {follower: {'lag', 'time'}}: its largest lag behind its place, and when.
+
+    The lag is the distance from the follower back to its desired place along the
+    leader's heading ((P - p) . h, with P the place of ``formation`` at the leader's
+    pose), on a ``rate`` grid from the leader's start; negative: ahead of its place.
+    """
+    leader = data.poses.get(formation.leader)
+    if leader is None:
+        return {}
+    times = _grid(data, [name for name in (formation.leader, *formation.followers)
+                         if name in data.poses], rate)
+    times = times[times >= data.start_time]
+    if not times.size:
+        return {}
+    lx, ly = _interpolate(leader, times).T
+    yaw = np.interp(times, leader[:, 0], np.unwrap(leader[:, 3]))
+    hx, hy = np.cos(yaw), np.sin(yaw)
+    lags = {}
+    for name in formation.followers:
+        if name not in data.poses:
+            continue
+        ox, oy = formation.positions[name]
+        px, py = lx + hx * ox - hy * oy, ly + hy * ox + hx * oy  # its place
+        x, y = _interpolate(data.poses[name], times).T
+        lag = (px - x) * hx + (py - y) * hy
+        k = int(np.argmax(lag))
+        lags[name] = {'lag': float(lag[k]), 'time': float(times[k] - data.start_time)}
+    return lags
 
 
 def obstacle_clearances(data, vehicle, rate=100.0):

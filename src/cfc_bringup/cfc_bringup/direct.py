@@ -39,6 +39,7 @@ from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC,
                                TRANSITION_TOPIC, vehicle_state_topic)
 from cfc_core.controller import ControllerGains
 from cfc_core.engine import EngineSettings, FormationEngine
+from cfc_core.pacing import PacingParameters
 from cfc_core.speed_control import SpeedLoopGains
 from cfc_core.timebase import seconds
 from cfc_core.tracking import SpeedLimits
@@ -107,6 +108,8 @@ def _settings(nodes, experiment):
                         SpeedLoopGains()),
         speed_limits=SpeedLimits(cruise_speed=nodes.get(leader,
                                                         'speed_profile.cruise_speed')),
+        pacing=nodes.gains(leader, PacingParameters, 'pacing')
+        if nodes.get(leader, 'pacing') else None,
         diagnostics_rate=rate.pop(),
         tf_rate=each(formation.vehicles, 'vehicle_sim',
                      lambda node: nodes.get(node, 'tf_rate')),

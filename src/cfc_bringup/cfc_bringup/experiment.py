@@ -52,6 +52,10 @@ Experiment files (``config/experiments/*.yaml``): what one recorded run is made 
                                    # beside the formation file (config/formations/) or a
                                    # file (relative to config/); the same vehicles,
                                    # in time order, none overlapping, done by time_limit
+    pacing: false                  # optional: true, false (the default: the seed's
+                                   # leader) or {lag_start: 1.5, lag_stop: 4.0,
+                                   # stale_timeout: 0.45}: the leader slows while a
+                                   # follower lags behind its place (cfc_core.pacing)
     faults:                        # optional scheduled stalls: from ``at`` [s] for
       - {at: 25.0, vehicle: f2, stall: 4.0}   # ``stall`` [s] > 0 the vehicle applies
                                    # none of its controller's commands, so it brakes as
@@ -76,6 +80,7 @@ from cfc_core.formation import build_formation, formation_file, load_formation_t
 from cfc_core.formation_change import check_morph
 from cfc_core.obstacles import (build_timed_obstacles, check_course, load_timed_obstacles,
                                 obstacle_sets, obstacles_document)
+from cfc_core.pacing import PacingParameters
 from cfc_core.parameters import dataclass_from, load_vehicle_parameters
 from cfc_core.path import path_from
 from cfc_core.speed_control import SpeedLoopGains
@@ -87,7 +92,7 @@ import yaml
 _KEYS = {'name', 'description', 'formation', 'trajectory', 'vehicle', 'damping',
          'cruise_speed', 'time_limit', 'initial_errors', 'output',
          'controller', 'speed_loop', 'clock', 'layout', 'engine', 'diagnostics_rate',
-         'tf_rate', 'discovery', 'obstacles', 'changes', 'faults'}
+         'tf_rate', 'discovery', 'obstacles', 'changes', 'faults', 'pacing'}
 _CHANGE_KEYS = ('at', 'formation', 'transition')  # as its messages list them
 _FAULT_KEYS = ('at', 'vehicle', 'stall')
 DISCOVERY = ('localhost', 'subnet')
@@ -129,6 +134,7 @@ class Experiment:
     timed_obstacles: tuple = ()  # cfc_core.obstacles.TimedObstacle, as the file holds them
     changes: tuple = ()  # Change, in time order
     faults: tuple = ()  # Fault, in time order
+    pacing: object = None  # cfc_core.pacing.PacingParameters, None: off
     # the formation and trajectory files as read, for the run folder to stand alone
     formation_document: dict = field(default=None, repr=False, compare=False)
     trajectory_document: dict = field(default=None, repr=False, compare=False)
@@ -151,6 +157,7 @@ class Experiment:
             change.text)) for change in self.changes]
         values['controller'] = asdict(self.controller)
         values['speed_loop'] = asdict(self.speed_loop)
+        values['pacing'] = asdict(self.pacing) if self.pacing else False
         values['vehicle_parameters'] = self.vehicle.as_dict()
         values['path_length'] = self.path.length
         return values
@@ -222,6 +229,18 @@ def _entries(document, key, keys, path):
             if name not in entry:
                 raise ValueError(f'{where}: missing key {name!r}')
         yield where, entry
+
+
+def _pacing(value, path):
+    """Return the `PacingParameters` of ``pacing`` (true, false or a mapping), or None."""
+    if value is True:
+        return PacingParameters()
+    if value is False or value is None:
+        return None
+    if isinstance(value, dict):
+        return dataclass_from(PacingParameters, value, f'{path}: pacing')
+    raise ValueError(f'{path}: pacing must be true, false or a mapping of lag_start, '
+                     f'lag_stop, stale_timeout, not {value!r}')
 
 
 def _faults(document, path, formation, time_limit):
@@ -439,6 +458,7 @@ def load_experiment(path, top=None):
     (_, obstacles), *obstacle_events = obstacle_sets(timed)
     changes = _changes(document, path, config, formation, formation_file, time_limit)
     faults = _faults(document, path, formation, time_limit)
+    pacing = _pacing(document.get('pacing', False), path)
 
     name = document.get('name', os.path.splitext(os.path.basename(path))[0])
     output = document.get('output')
@@ -459,7 +479,7 @@ def load_experiment(path, top=None):
         else None,
         formation=formation, path=trajectory, vehicle=vehicle, obstacles=obstacles,
         obstacle_events=tuple(obstacle_events), timed_obstacles=timed, changes=changes,
-        faults=faults, formation_document=formation_document,
+        faults=faults, pacing=pacing, formation_document=formation_document,
         trajectory_document=trajectory_document)
     try:
         check_course(obstacles, trajectory, experiment.initial_poses(), vehicle)

@@ -21,10 +21,12 @@ The matrix (`matrix_runs`):
   `experiment.seeded_errors`, the same 0.3 m in other directions), so that the claims
   that compare runs can give the spread of their effect over the runs' only source of
   variation;
-- beyond the seed (3 runs, once each: new results, no claims of the seed): the
+- beyond the seed (7 runs, once each: new results, no claims of the seed): the
   experiments `BEYOND_RUNS` of ``config/experiments/``, the gate on the straight line,
-  the obstacle beside a racetrack corner and the wedge changed into a vee while driving
-  (their obstacles and scheduled changes, with the matrix's other settings).
+  the obstacle beside a racetrack corner, the wedge changed into a vee while driving,
+  the change whose paths cross, the obstacle published on the leader's path, and a
+  follower's stall without and with pacing (their obstacles, changes, faults and
+  pacing, with the matrix's other settings).
 
 Each run is an experiment file written to ``DIR/experiments/<name>.yaml`` and run by
 ``python -m cfc_bringup.run_main`` (what ``scripts/cfc-run`` runs) into
@@ -85,7 +87,9 @@ CRUISE_SPEED = 2.5  # [m/s], as config/experiments/: below the terminal speed 3.
 TIME_LIMITS = {'straight': 120.0, 'racetrack': 240.0}
 SHORT_TIME = 4.0  # [s] simulated per run with --short
 # The beyond-the-seed runs: config/experiments/<name>.yaml, their obstacles and changes.
-BEYOND_RUNS = ('gate_straight', 'corner_racetrack', 'wedge_to_vee_straight')
+BEYOND_RUNS = ('gate_straight', 'corner_racetrack', 'wedge_to_vee_straight',
+               'crossing_change_straight', 'obstacle_on_path_straight', 'stall_straight',
+               'stall_paced_straight')
 # [s] simulated of a beyond run with --short: past the gate (about 33 s), the corner's
 # obstacle (about 40 s) and the change (25 s to 35 s).
 SHORT_BEYOND_TIME = 45.0
@@ -95,7 +99,10 @@ SEEDS = 3  # runs of each experiment, with different initial errors
 # and a vee with the wedge's constants.
 SHORT_RUNS = ('wedge3_straight_undamped', 'vee3_racetrack_damped', 'wedge5_racetrack_undamped',
               'vee5_straight_damped', 'prelim1', 'prelim7', 'vee5_wedge_constants_racetrack',
-              *BEYOND_RUNS)
+              # beyond the seed: the obstacles, the change and the paced stall (the
+              # others have their own tests: test/test_obstacles.py, test_pacing.py)
+              'gate_straight', 'corner_racetrack', 'wedge_to_vee_straight',
+              'stall_paced_straight')
 CLOCKS = ('lockstep', 'realtime')
 # A progress line of cfc-run --no-progress: "<name>: t  12.3 s  leader  10.0 %  ...".
 _PROGRESS = re.compile(r': t\s+([0-9.]+) s\s+leader\s+([0-9.]+) %')
@@ -249,10 +256,14 @@ def experiment_document(run, short=False, clock=None, engine='ros'):
         document['description'] = f'cfc-matrix: beyond the seed, {source.description}'
         if short:
             document['time_limit'] = SHORT_BEYOND_TIME
-        if source.obstacles:
-            document.update(obstacles_document(source.obstacles))
+        if source.timed_obstacles:
+            document.update(obstacles_document(source.timed_obstacles))
         if source.changes:
             document['changes'] = [change.resolved() for change in source.changes]
+        if source.faults:
+            document['faults'] = [asdict(fault) for fault in source.faults]
+        if source.pacing is not None:
+            document['pacing'] = asdict(source.pacing)
     if run.seed != 1:
         formation = load_formation(document['formation'])
         document['initial_errors'] = {name: list(offset) for name, offset in

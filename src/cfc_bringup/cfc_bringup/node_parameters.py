@@ -56,7 +56,8 @@ def node_parameters(experiment, obstacles_file=None):
             'stall_windows': stall_windows(experiment.faults, name)
             if experiment.clock == 'lockstep' else stall_windows((), name),
             # Its first state reaches every reader, the recorder among them.
-            'wait_for_readers': len(odometry_readers(formation, name))})))
+            'wait_for_readers': len(odometry_readers(formation, name,
+                                                     experiment.pacing is not None))})))
     for name in formation.followers:
         # The monitor publishes the obstacles at its start: the first step sees them.
         nodes.append((name, 'follower', dict(common, **{
@@ -68,9 +69,14 @@ def node_parameters(experiment, obstacles_file=None):
     if experiment.obstacles and obstacles_file:
         monitor['obstacles_file'] = obstacles_file
     nodes.append((None, 'formation_monitor', monitor))
-    nodes.append((formation.leader, 'leader', dict(common, **{
+    leader = dict(common, **{
         'waypoint_file': experiment.trajectory_file, 'wait_for_obstacles': True,
-        'speed_profile.cruise_speed': float(experiment.cruise_speed)})))
+        'speed_profile.cruise_speed': float(experiment.cruise_speed),
+        'pacing': experiment.pacing is not None})
+    if experiment.pacing is not None:
+        leader.update(formation_file=experiment.formation_file,
+                      **prefixed('pacing', experiment.pacing))
+    nodes.append((formation.leader, 'leader', leader))
     return nodes
 
 

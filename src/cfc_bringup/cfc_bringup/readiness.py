@@ -70,7 +70,8 @@ class Readiness:
         for name in formation.vehicles:
             odom = odom_topic(name)
             readers = subscribers(odom)
-            for reader in odometry_readers(formation, name):  # the recorder's: below
+            for reader in odometry_readers(formation, name,  # the recorder's: below
+                                           self.experiment.pacing is not None):
                 namespace, _, node_name = reader.rpartition('/')
                 if reader != '/' + RECORDER_NODE and (namespace or '/', node_name) \
                         not in readers:

@@ -173,7 +173,8 @@ def progress_message(step, frame_id, types=ROS):
     """Return the cfc_msgs/LeaderProgress of a `LeaderStep` (path frame ``frame_id``)."""
     message = types.LeaderProgress(
         arc_length=step.arc_length, path_length=step.path_length, fraction=step.fraction,
-        cross_track_error=step.cross_track_error, done=step.done)
+        cross_track_error=step.cross_track_error, done=step.done, paced=step.paced,
+        yielding_to=step.blocked_by)
     message.header.stamp = time_message(step.t_ns, types)
     message.header.frame_id = frame_id
     return message

@@ -70,13 +70,14 @@ def controller_node(formation, vehicle):
     return f'/{vehicle}/{"leader" if vehicle == formation.leader else "follower"}'
 
 
-def odometry_readers(formation, vehicle):
+def odometry_readers(formation, vehicle, paced=False):
     """
     Return the nodes of a run that take ``/<vehicle>/odom``, by fully qualified name.
 
     Its controller, every follower that tracks it (`tracked_vehicles`: the leader's and
     a neighbour's, and with the vehicles' repulsion on every other vehicle's), the
-    monitor and the recorder. In real time a vehicle publishes its first state only once
+    leader for every follower with ``paced`` (`cfc_core.pacing`), the monitor and the
+    recorder. In real time a vehicle publishes its first state only once
     that many subscriptions have matched its odometry (``wait_for_readers``), so none of
     them, the recorder above all, misses it.
     """
@@ -84,6 +85,8 @@ def odometry_readers(formation, vehicle):
     for follower in formation.followers:
         if follower != vehicle and vehicle in sum(tracked_vehicles(formation, follower), ()):
             readers.add(f'/{follower}/follower')
+    if paced and vehicle in formation.followers:
+        readers.add(f'/{formation.leader}/leader')
     return sorted(readers)
 
 

@@ -7,8 +7,9 @@ the order of a lockstep run over DDS (`cfc_bringup.lockstep_clock`):
 
 1. every vehicle integrates from the previous instant to the new one with the command
    that answered its previous state (at the first step: its initial state);
-2. the leader answers its vehicle's state; every follower, once its own state and its
-   watched poses of the instant are in, answers its own;
+2. the leader answers its vehicle's state (with pacing, once every follower's of the
+   instant is in too); every follower, once its own state and its watched poses of the
+   instant are in, answers its own;
 3. the monitor computes the energy at the instant from every vehicle's state.
 
 The obstacles (those at the start and the later sets, each from its instant:
@@ -63,6 +64,7 @@ class EngineSettings:
     obstacle_events: tuple = ()  # (from [ns], obstacles): the sets in force from then
     changes: tuple = ()  # (target Formation, start [s], transition [s]), in time order
     stalls: dict = field(default_factory=dict)  # name -> [(start_ns, end_ns)] (faults)
+    pacing: object = None  # cfc_core.pacing.PacingParameters of the leader; None: off
 
 
 class EngineStep(NamedTuple):
@@ -107,7 +109,8 @@ class FormationEngine:
                                  pursuit_gains=settings.pure_pursuit,
                                  speed_limits=settings.speed_limits,
                                  speed_gains=settings.leader_speed_loop, started=True,
-                                 diagnostics_rate=rate, obstacles=settings.obstacles)
+                                 diagnostics_rate=rate, obstacles=settings.obstacles,
+                                 formation=formation, pacing=settings.pacing)
         self.followers = {name: FollowerCore(formation, name, settings.vehicle,
                                              settings.controller, settings.speed_loop,
                                              damping=settings.damping,
@@ -146,6 +149,11 @@ class FormationEngine:
         self.t_ns = t_ns
 
         leader_sample = samples[self.leader_name]
+        if self.leader.pacing is not None:  # every follower's state of the instant
+            for name in self.followers:
+                sample = samples[name]
+                self.leader.take_state(name, t_ns, sample.x, sample.y, headings[name],
+                                       sample.speed)
         leader = self.leader.update(t_ns, leader_sample.x, leader_sample.y,
                                     headings[self.leader_name], leader_sample.speed)
         self.vehicles[self.leader_name].take_command(t_ns, leader.throttle_force,

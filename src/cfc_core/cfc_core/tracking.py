@@ -393,6 +393,7 @@ class LeaderCommand:
     finished: bool
     blocked_by: int = -1  # the obstacle the leader yields to (`cfc_core.yielding`)
     stop_distance: float = math.inf  # [m] to where it stops short of it
+    paced: bool = False  # the speed cap (`cfc_core.pacing`) was below the profile's speed
 
 
 class LeaderController:
@@ -448,7 +449,7 @@ class LeaderController:
         if self.yielding is not None:
             self.yielding.ramp = None
 
-    def update(self, x, y, yaw, speed, dt):
+    def update(self, x, y, yaw, speed, dt, speed_cap=math.inf):
         """
         Return the command for the vehicle at the given pose, for the next ``dt`` seconds.
 
@@ -462,6 +463,9 @@ class LeaderController:
             Speed [m/s].
         dt : float
             Control period [s], > 0.
+        speed_cap : float
+            [m/s] a cap on the profile's speed (the formation's pacing: `cfc_core.pacing`);
+            while it binds the feed-forward acceleration is 0.
 
         Returns
         -------
@@ -478,6 +482,7 @@ class LeaderController:
             self.finished = True
         lookahead = lookahead_distance(speed, self.pursuit_gains)
         held = None  # a stop short of an obstacle
+        paced = False
         if self.finished:
             desired_speed, desired_acceleration = 0.0, 0.0
         else:
@@ -487,6 +492,8 @@ class LeaderController:
                 pure_pursuit_steering(x, y, yaw, target_x, target_y, self.vehicle.wheelbase)))
             desired_speed = self.profile.desired_speed(arc_length)
             desired_acceleration = self.profile.desired_acceleration(arc_length)
+            if speed_cap < desired_speed:
+                desired_speed, desired_acceleration, paced = speed_cap, 0.0, True
             if self.yielding is not None:
                 held = self.yielding.limit(arc_length, speed, desired_speed,
                                            desired_acceleration, dt,
@@ -507,4 +514,4 @@ class LeaderController:
                              desired_speed=desired_speed, arc_length=arc_length,
                              cross_track_error=cross_track_error, lookahead=lookahead,
                              finished=self.finished, blocked_by=blocked_by,
-                             stop_distance=stop_distance)
+                             stop_distance=stop_distance, paced=paced)

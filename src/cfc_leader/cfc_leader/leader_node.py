@@ -8,6 +8,7 @@ The leader's name is the node's namespace (``/leader/leader`` drives ``leader``)
 ========  =========================  ==============================================
  in        ``/<l>/odom``              nav_msgs/Odometry, from its vehicle (pose, speed)
  in        ``/obstacles``             cfc_msgs/ObstacleArray, latched: it stops short
+ in        ``/<f>/odom``              nav_msgs/Odometry of every follower, with ``pacing``
  out       ``/<l>/command``           cfc_msgs/VehicleCommand, reliable, depth 100
  out       ``/<l>/path``              nav_msgs/Path, reliable, transient local (latched)
  out       ``/<l>/progress``          cfc_msgs/LeaderProgress, reliable, depth 100,
@@ -29,6 +30,10 @@ path is blocked and goes on once it is clear (`cfc_core.yielding`, parameters
 until the first ``/obstacles`` is in, and in lockstep answers no state before it. A bad
 ``/obstacles`` message (`cfc_common.conversions.obstacles_of`) is dropped, counted on
 /diagnostics, and the obstacles held are kept.
+
+With ``pacing`` (and ``formation_file``) it slows while a follower lags behind its place
+(`cfc_core.pacing`, parameters ``pacing.*``): it takes every follower's odometry, and in
+lockstep answers a state once every follower's of that instant is in.
 """
 
 from cfc_common.conversions import DroppedInputs, obstacles_of, stamp_to_ns
@@ -44,7 +49,9 @@ from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_ra
 from cfc_common.status import OBSTACLE_SETS_KEY, OK, StatusReporter, WARN
 from cfc_common.topics import command_topic, OBSTACLES_TOPIC, odom_topic, path_topic, \
     progress_topic, start_service
+from cfc_core.formation import load_formation
 from cfc_core.leader_core import LeaderCore
+from cfc_core.pacing import PacingParameters
 from cfc_core.parameters import VehicleParameters
 from cfc_core.path import load_path
 from cfc_core.speed_control import SpeedLoopGains
@@ -73,6 +80,11 @@ class LeaderNode(Node):
         # The speed profile may be set while the run goes: rebuilt, from the next step.
         limits = declare_live_dataclass(self, SpeedLimits, 'speed_profile.',
                                         lambda new: self.core.set_speed_limits(new))
+        paced = declare_value(self, 'pacing', False,
+                              'Slow while a follower lags behind its place (cfc_core.pacing).')
+        formation = load_formation(declare_required_file(
+            self, 'formation_file', 'Path of the formation YAML file (for pacing)')) \
+            if paced else None
         self.core = LeaderCore(
             self.path, vehicle,
             pursuit_gains=declare_dataclass(self, PurePursuitGains, prefix='pure_pursuit.'),
@@ -82,8 +94,11 @@ class LeaderNode(Node):
             yield_parameters=declare_dataclass(self, YieldParameters, prefix='obstacle_yield.'),
             wait_for_obstacles=declare_value(
                 self, 'wait_for_obstacles', False,
-                'Hold at rest until the first /obstacles is in.'))
-        self.pending = None  # lockstep: the state that waits for the first /obstacles
+                'Hold at rest until the first /obstacles is in.'),
+            formation=formation,
+            pacing=declare_dataclass(self, PacingParameters, prefix='pacing.') if paced
+            else None)
+        self.pending = None  # lockstep: the state that waits for the obstacles or followers
         self.inputs_dropped = DroppedInputs()  # bad /obstacles
         self.name = self.get_namespace().strip('/') or NODE_NAME
 
@@ -97,6 +112,11 @@ class LeaderNode(Node):
                                  data_qos(self.lockstep, realtime=10), raw=True)
         self.create_subscription(ObstacleArray, OBSTACLES_TOPIC, self._on_obstacles,
                                  OBSTACLES_QOS)
+        for follower in formation.followers if paced else ():
+            self.create_subscription(
+                Odometry, odom_topic(follower),
+                lambda message, name=follower: self._on_follower_state(name, message),
+                data_qos(self.lockstep, realtime=10), raw=True)
         self.create_service(Trigger, start_service(self.name), self._on_start)
         self.path_pub.publish(path_message(
             self.path, 0 if self.lockstep else self.get_clock().now().nanoseconds))
@@ -124,6 +144,9 @@ class LeaderNode(Node):
             return OK, 'waiting for start', values
         if not self.core.obstacles_known:
             return OK, f'waiting for {OBSTACLES_TOPIC}', values
+        if step and step.paced and not step.done:
+            return OK, (f'pacing: slowed for {step.lagging}, {step.lag:.2f} m behind its '
+                        f'place'), values
         if step and step.blocked_by >= 0 and not step.done:
             return OK, (f'yielding to obstacle {step.blocked_by} on the path: stop '
                         f'{max(step.stop_distance, 0.0):.2f} m ahead'), values
@@ -145,16 +168,32 @@ class LeaderNode(Node):
             return
         self.core.set_obstacles(obstacles, stamp_to_ns(message.header.stamp))
         self.get_logger().info(f'{len(obstacles)} obstacles on {OBSTACLES_TOPIC}')
-        if self.pending is not None:
+        self._step_pending()
+
+    def _on_follower_state(self, name, message):
+        state = odometry_of_cdr(message)
+        receipt = None if self.lockstep else self.get_clock().now().nanoseconds
+        self.core.take_state(name, *state, receipt_ns=receipt)  # a bad one: stale in time
+        self._step_pending()
+
+    def _step_pending(self):
+        # Lockstep: the state that waited is answered once its inputs are in.
+        if self.pending is not None and self.core.obstacles_known \
+                and self.core.ready(self.pending[0]):
             pending, self.pending = self.pending, None
-            self._on_odom(pending)
+            self._step(pending)
 
     def _on_odom(self, message):
         self.status.heard()
-        if self.lockstep and not self.core.obstacles_known:
-            self.pending = message  # its command waits for the obstacles (lockstep)
+        state = odometry_of_cdr(message)
+        if self.lockstep and not (self.core.obstacles_known and self.core.ready(state[0])):
+            self.pending = state  # its command waits for the obstacles, the followers
             return
-        step = self.core.update(*odometry_of_cdr(message))
+        self._step(state)
+
+    def _step(self, state):
+        now = None if self.lockstep else self.get_clock().now().nanoseconds
+        step = self.core.update(*state, now_ns=now)
         if step is None:
             self.dropped += 1
             self.get_logger().warning(
@@ -166,6 +205,10 @@ class LeaderNode(Node):
                 f'yielding to obstacle {step.blocked_by} on the path: stopping '
                 f'{max(step.stop_distance, 0.0):.2f} m ahead' if step.blocked_by >= 0
                 else 'the path is clear: driving on')
+        if step.paced != (self.last_step.paced if self.last_step else False):
+            self.get_logger().info(
+                f'pacing: slowing for {step.lagging}, {step.lag:.2f} m behind its place'
+                if step.paced else 'pacing: the formation keeps up: back to the profile')
         self.last_step = step
         self.status.step()
         if step.just_done:

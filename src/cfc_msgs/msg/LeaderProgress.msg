@@ -17,3 +17,11 @@ float64 cross_track_error
 
 # True once the leader has stopped at the last waypoint.
 bool done
+
+# Whether the leader drives below its speed profile for its formation: a follower lags
+# behind its place (pacing on: cfc_core.pacing).
+bool paced
+
+# The obstacle (its index on /obstacles) the leader slows or waits for on its path
+# (cfc_core.yielding); -1 for none.
+int32 yielding_to
