@@ -37,7 +37,7 @@ FORMATIONS = os.path.join(TOP, 'config', 'formations')
 
 def test_the_matrix_is_the_seeds_sixteen_runs_eight_tests_the_vee_controls_and_beyond():
     runs = matrix.matrix_runs(1)
-    assert len({run.name for run in runs}) == len(runs) == 16 + 8 + 4 + 3
+    assert len({run.name for run in runs}) == len(runs) == 16 + 8 + 4 + 7
     beyond = [r for r in runs if r.kind == 'beyond']
     assert [r.name for r in beyond] == list(matrix.BEYOND_RUNS)
     main = {(r.trajectory, r.shape, r.robots, r.damping) for r in runs if r.kind == 'main'}
@@ -178,9 +178,18 @@ def test_short_matrix_runs_every_kind_and_reports(tmp_path):
     # the gate's followers passed it (45 s) without touching a post.
     beyond = text.split('## Beyond the seed: obstacles and formation change')[1].split('## ')[0]
     assert 'New results, not claims of the seed' in beyond
-    for name in matrix.BEYOND_RUNS:
+    short_beyond = [run.name for run in matrix.select_runs(matrix.matrix_runs(1), short=True)
+                    if run.kind == 'beyond']
+    assert 'stall_paced_straight' in short_beyond
+    for name in short_beyond:
         assert f'| {name} |' in beyond
         assert f'(figures/beyond_positions_{name}.png)' in text
+    # f2's stall with pacing: the leader waited (paced for seconds), f2 lagged less than
+    # lag_stop plus the leader's braking distance (4 + 3.2 m: test/test_pacing.py).
+    paced = [line.split(' | ') for line in beyond.splitlines()
+             if line.startswith('| stall_paced_straight |')][-1]
+    assert paced[2].startswith('f2, ') and 0.0 < float(paced[1]) < 7.2
+    assert float(paced[3]) > 5.0
     gate = next(line for line in beyond.splitlines() if line.startswith('| gate_straight |'))
     # The least clearance to a post [m]: a follower's, within the repulsion's 3 m range
     # (the leader passes 2.1 m off the posts), never down to its cap d_min = 0.1 m.

@@ -180,7 +180,8 @@ def draw_figures(results, folder):
                  [(_label(r), r.data) for r in runs], path,
                  f"Vee: own constants and the wedge's, {t}"))
     for run in (r for r in ok if r.entry['kind'] == 'beyond'):
-        what = 'with obstacles' if run.data.obstacles else 'with a formation change'
+        what = ('with obstacles' if run.data.obstacles else 'with a formation change'
+                if run.data.changes else 'with a stall')
         save(f'beyond_positions_{run.name}.png',
              f'Beyond the seed: positions over the path, {run.name} ({what}; obstacles in '
              f'grey) (`scripts/cfc-bag plot runs/{run.name}`: positions.png)',
@@ -211,7 +212,7 @@ def beyond_lines(results):
              'frameworks ask for first (SPEC section 9). Followers are repelled by every '
              "obstacle within the sensing range of their body (Khatib's potential field on "
              'the body clearance, capped below d_min; `cfc_core/obstacles.py`); the leader '
-             'keeps its planned path. A change morphs the desired places, free lengths and '
+             'keeps its planned path and stops short of what blocks it. A change morphs the desired places, free lengths and '
              'torsional references by smoothstep over its transition time '
              '(`cfc_core/formation_change.py`).', '']
     obstacles = [r for r in beyond if r.usable and r.metrics.get('obstacles')]
@@ -258,6 +259,29 @@ def beyond_lines(results):
                 'not within the run' if settled is None else number_text(settled, 1),
                 number_text(m.get('free_length_error_rms_after_change')),
                 number_text(m.get('settling_limit')),
+                number_text(m.get('min_body_clearance'), 2)]) + ' |')
+        lines.append('')
+    usable = [r for r in beyond if r.usable]
+    if usable:
+        lines += ["Lag and the leader's waiting. Largest lag: a follower's distance behind "
+                  "its desired place along the leader's heading (from the poses; - for a run "
+                  'with a change). Paced: the time the leader said it drove below its profile '
+                  'for its followers (`cfc_core/pacing.py`, on with `pacing`); yielding: the '
+                  'time it slowed or waited for an obstacle on its path '
+                  '(`cfc_core/yielding.py`). Body clearance: the least between any two '
+                  'vehicles.', '']
+        lines += _table_header(('run', 'largest lag [m]', 'follower, at [s]', 'paced [s]',
+                                'yielding [s]', 'leader done at [s]', 'body clearance [m]'))
+        for run in usable:
+            m = run.metrics
+            lags = m.get('follower_max_lag') or {}
+            worst = max(lags, key=lambda name: lags[name]['lag']) if lags else None
+            lines.append('| ' + ' | '.join([
+                run.name, number_text(lags[worst]['lag'], 2) if worst else '-',
+                f'{worst}, {number_text(lags[worst]["time"], 1)}' if worst else '-',
+                number_text(m.get('leader_paced_time'), 1),
+                number_text(m.get('leader_yield_time'), 1),
+                number_text(m.get('leader_done_time'), 1),
                 number_text(m.get('min_body_clearance'), 2)]) + ' |')
         lines.append('')
     missing = [r for r in beyond if not r.usable]
