@@ -212,9 +212,9 @@ def beyond_lines(results):
              'frameworks ask for first (SPEC section 9). Followers are repelled by every '
              "obstacle within the sensing range of their body (Khatib's potential field on "
              'the body clearance, capped below d_min; `cfc_core/obstacles.py`); the leader '
-             'keeps its planned path and stops short of what blocks it. A change morphs the desired places, free lengths and '
-             'torsional references by smoothstep over its transition time '
-             '(`cfc_core/formation_change.py`).', '']
+             'keeps its planned path and stops short of what blocks it. A change morphs the '
+             'desired places, free lengths and torsional references by smoothstep over its '
+             'transition time (`cfc_core/formation_change.py`).', '']
     obstacles = [r for r in beyond if r.usable and r.metrics.get('obstacles')]
     if obstacles:
         lines += ['Obstacles. Least clearance: between a body and an obstacle (negative: '
