@@ -130,3 +130,23 @@ def test_animate_draws_the_obstacles_and_the_springs_through_a_formation_change(
     grey = np.all(np.abs(seen - 122) < 20, axis=-1) & (np.ptp(seen, axis=-1) < 8)
     assert differs.sum() > 500  # a 1 m disc at about 30 pixels per metre
     assert (grey & differs).sum() > 0.8 * differs.sum()
+
+
+def test_an_obstacle_is_drawn_only_while_its_set_is_in_force():
+    from cfc_analysis.analysis import obstacles_in_force, RunData
+    from cfc_analysis.animation import repulsion_range_of
+    from cfc_core.formation import build_formation
+    from cfc_core.obstacles import Obstacle
+    a, b = Obstacle(1.0, 0.0, 1.0), Obstacle(5.0, 0.0, 1.0)
+    data = RunData()
+    # The monitor's set at 100 s (a real-time stamp), b handed out from 110 s, gone at 120.
+    data.obstacle_sets = [(100.0, (a,)), (110.0, (a, b)), (120.0, (a,))]
+    data.obstacles = (a, b)
+    present = obstacles_in_force(data, np.array([99.0, 105.0, 110.0, 119.99, 120.0, 200.0]))
+    assert present.tolist() == [[True, False], [True, False], [True, True], [True, True],
+                                [True, False], [True, False]]
+    document = {'leader': 'l', 'positions': {'l': [0, 0], 'f': [-5, 0]},
+                'edges': [{'vehicles': ['f', 'l'], 'k': 1.0, 'c': 0.1}]}
+    assert repulsion_range_of(build_formation(document)) == 2.0
+    document['vehicle_repulsion'] = {'gain': 0.0}
+    assert repulsion_range_of(build_formation(document)) == 0.0

@@ -4,17 +4,21 @@ A recorded run as a moving picture: ``scripts/cfc-bag animate BAG [-o FILE]``.
 Every frame shows, in the ``map`` frame, the leader's path, each vehicle's body as it
 was recorded (the rectangle of `cfc_core.body`, the leader in magenta), each spring as a
 line between its two vehicles coloured by its stretch (free-length error over desired
-length: blue compressed, red stretched, grey at rest) and the simulated time. The view
-follows the formation. GIF needs nothing more (Pillow, with matplotlib); MP4 needs an
-``ffmpeg`` on the PATH.
+length: blue compressed, red stretched, grey at rest), the obstacles while they are in
+force (an obstacle set applies from its stamp: `cfc_core.obstacles`), the vehicles'
+repulsion as a dotted line between two bodies closer than its sensing range
+(`cfc_core.vehicle_repulsion`, the run's formation's, else the default), and the
+simulated time. The view follows the formation. GIF needs nothing more (Pillow, with
+matplotlib); MP4 needs an ``ffmpeg`` on the PATH.
 """
 
 import math
 import os
 import sys
 
-from cfc_core.body import body_corners
+from cfc_core.body import body_corners, separation
 from cfc_core.parameters import VehicleParameters
+from cfc_core.vehicle_repulsion import DEFAULT_VEHICLE_REPULSION
 import matplotlib
 
 matplotlib.use('Agg')
@@ -24,6 +28,7 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .analysis import obstacles_in_force  # noqa: E402
 from .plots import draw_obstacles  # noqa: E402
 
 FORMATS = ('.gif', '.mp4')
@@ -51,9 +56,24 @@ def _pose_at(series, t):
             float(np.interp(t, series[:, 0], yaw)))
 
 
-def animate(data, path, vehicle=None, fps=10.0, speed=4.0, title='', progress=None):
+def repulsion_range_of(formation):
+    """
+    Return the sensing range [m] of ``formation``'s vehicle repulsion (0: it is off).
+
+    None (no formation on record) gives the default law's.
+    """
+    if formation is None:
+        return DEFAULT_VEHICLE_REPULSION.sensing_range
+    law = formation.vehicle_repulsion
+    return law.sensing_range if law.gain > 0.0 else 0.0
+
+
+def animate(data, path, vehicle=None, fps=10.0, speed=4.0, title='', progress=None,
+            repulsion_range=DEFAULT_VEHICLE_REPULSION.sensing_range):
     """
     Render the run in ``data`` (`analysis.RunData`) to ``path`` (.gif or .mp4).
+
+    ``repulsion_range`` [m]: the vehicles' repulsion's sensing range (0: none drawn).
 
     ``speed`` is simulated seconds per second of the animation; ``progress(done, total)``
     is called after each frame. Returns the number of frames. Raises AnimationError for
@@ -81,7 +101,11 @@ def animate(data, path, vehicle=None, fps=10.0, speed=4.0, title='', progress=No
     if data.path is not None and len(data.path):
         axes.plot(data.path[:, 0], data.path[:, 1], color='0.6', linewidth=1.0,
                   linestyle='--', label="leader's path")
-    draw_obstacles(axes, data.obstacles)
+    discs = draw_obstacles(axes, data.obstacles)
+    present = obstacles_in_force(data, times)
+    repelled = LineCollection([], colors='#d62728', linewidths=1.0, linestyles=':',
+                              zorder=2, label="vehicles' repulsion acts")
+    axes.add_collection(repelled)
     bodies = {}
     for name in names:
         leader = name == data.leader
@@ -118,6 +142,13 @@ def animate(data, path, vehicle=None, fps=10.0, speed=4.0, title='', progress=No
                     strains.append(error / data.desired_lengths[k])
         springs.set_segments(shown)
         springs.set_array(np.array(strains))
+        for disc, there in zip(discs, present[index]):
+            disc.set_visible(bool(there))
+        poses = {name: _pose_at(data.poses[name], t) for name in names}
+        repelled.set_segments([
+            (places[a], places[b]) for i, a in enumerate(names) for b in names[i + 1:]
+            if repulsion_range > 0.0
+            and separation(poses[a], poses[b], vehicle)[0] < repulsion_range])
         points = np.array(list(places.values()))
         centre = 0.5 * (points.min(axis=0) + points.max(axis=0))
         half = 0.5 * float(np.max(points.max(axis=0) - points.min(axis=0))) + MARGIN

@@ -48,11 +48,11 @@ def _mark_changes(axes, data):
 
 
 def draw_obstacles(axes, obstacles):
-    """Draw the `cfc_core.obstacles.Obstacle` discs (grey, labelled once)."""
-    for index, obstacle in enumerate(obstacles):
-        axes.add_patch(matplotlib.patches.Circle(
-            (obstacle.x, obstacle.y), obstacle.radius, color='0.35', alpha=0.8, zorder=1,
-            label='obstacles' if index == 0 else None))
+    """Draw the `cfc_core.obstacles.Obstacle` discs (grey, labelled once); return them."""
+    return [axes.add_patch(matplotlib.patches.Circle(
+        (obstacle.x, obstacle.y), obstacle.radius, color='0.35', alpha=0.8, zorder=1,
+        label='obstacles' if index == 0 else None))
+        for index, obstacle in enumerate(obstacles)]
 
 
 def plot_positions(data, path, title=''):

@@ -180,14 +180,16 @@ def run(args):
                          default=str))
         return EXIT_OK
     if args.command == 'animate':
-        from cfc_analysis.animation import animate, AnimationError, progress_bar
+        from cfc_analysis.animation import (animate, AnimationError, progress_bar,
+                                            repulsion_range_of)
         output = args.output or os.path.join(os.path.dirname(os.path.abspath(folder)),
                                              'animation.gif')
         try:
             frames = animate(data, output, run_vehicle(folder), args.fps, args.speed,
                              args.title or os.path.basename(
                                  os.path.dirname(os.path.abspath(folder))),
-                             progress_bar())
+                             progress_bar(),
+                             repulsion_range_of(run_formation(folder)))
         except AnimationError as error:
             print(f'cfc-bag: {error}', file=sys.stderr)
             return EXIT_BAD_INPUT
