@@ -180,16 +180,17 @@ def test_short_matrix_runs_every_kind_and_reports(tmp_path):
     assert 'New results, not claims of the seed' in beyond
     short_beyond = [run.name for run in matrix.select_runs(matrix.matrix_runs(1), short=True)
                     if run.kind == 'beyond']
-    assert 'stall_paced_straight' in short_beyond
     for name in short_beyond:
         assert f'| {name} |' in beyond
         assert f'(figures/beyond_positions_{name}.png)' in text
-    # f2's stall with pacing: the leader waited (paced for seconds), f2 lagged less than
-    # lag_stop plus the leader's braking distance (4 + 3.2 m: test/test_pacing.py).
-    paced = [line.split(' | ') for line in beyond.splitlines()
-             if line.startswith('| stall_paced_straight |')][-1]
-    assert paced[2].startswith('f2, ') and 0.0 < float(paced[1]) < 7.2
-    assert float(paced[3]) > 5.0
+    # The lag table: through the gate a follower fell behind its place (the posts hold
+    # it back: more than 0, less than its 5 m edge), the leader neither paced (off) nor
+    # yielding (no obstacle on its path); the change's run has no lag ('-').
+    lag = [line.split(' | ') for line in beyond.splitlines()
+           if line.startswith('| gate_straight |')][-1]
+    assert 0.0 < float(lag[1]) < 5.0 and lag[3:5] == ['0.0', '0.0']
+    assert [line for line in beyond.splitlines()
+            if line.startswith('| wedge_to_vee_straight | - | - |')]
     gate = next(line for line in beyond.splitlines() if line.startswith('| gate_straight |'))
     # The least clearance to a post [m]: a follower's, within the repulsion's 3 m range
     # (the leader passes 2.1 m off the posts), never down to its cap d_min = 0.1 m.

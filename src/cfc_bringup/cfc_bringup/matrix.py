@@ -99,10 +99,9 @@ SEEDS = 3  # runs of each experiment, with different initial errors
 # and a vee with the wedge's constants.
 SHORT_RUNS = ('wedge3_straight_undamped', 'vee3_racetrack_damped', 'wedge5_racetrack_undamped',
               'vee5_straight_damped', 'prelim1', 'prelim7', 'vee5_wedge_constants_racetrack',
-              # beyond the seed: the obstacles, the change and the paced stall (the
-              # others have their own tests: test/test_obstacles.py, test_pacing.py)
-              'gate_straight', 'corner_racetrack', 'wedge_to_vee_straight',
-              'stall_paced_straight')
+              # beyond the seed: the obstacles and the change (the others have tests of
+              # their own: test/test_obstacles.py, test_pacing.py, test_vehicle_repulsion.py)
+              'gate_straight', 'corner_racetrack', 'wedge_to_vee_straight')
 CLOCKS = ('lockstep', 'realtime')
 # A progress line of cfc-run --no-progress: "<name>: t  12.3 s  leader  10.0 %  ...".
 _PROGRESS = re.compile(r': t\s+([0-9.]+) s\s+leader\s+([0-9.]+) %')
