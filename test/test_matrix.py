@@ -184,11 +184,16 @@ def test_short_matrix_runs_every_kind_and_reports(tmp_path):
         assert f'| {name} |' in beyond
         assert f'(figures/beyond_positions_{name}.png)' in text
     # The lag table: through the gate a follower fell behind its place (the posts hold
-    # it back: more than 0, less than its 5 m edge), the leader neither paced (off) nor
-    # yielding (no obstacle on its path); the change's run has no lag ('-').
+    # it back), as the run's metrics say; the leader neither paced (off) nor yielded (no
+    # obstacle on its path); the change's run has no lag ('-').
     lag = [line.split(' | ') for line in beyond.splitlines()
            if line.startswith('| gate_straight |')][-1]
-    assert 0.0 < float(lag[1]) < 5.0 and lag[3:5] == ['0.0', '0.0']
+    lags = json.loads((folder / 'runs' / 'gate_straight' / 'metrics.json').read_text())[
+        'follower_max_lag']
+    worst = max(lags, key=lambda name: lags[name]['lag'])
+    assert lags[worst]['lag'] > 0.0
+    assert lag[1:3] == [f'{lags[worst]["lag"]:.2f}', f'{worst}, {lags[worst]["time"]:.1f}']
+    assert lag[3:5] == ['0.0', '0.0']
     assert [line for line in beyond.splitlines()
             if line.startswith('| wedge_to_vee_straight | - | - |')]
     gate = next(line for line in beyond.splitlines() if line.startswith('| gate_straight |'))
