@@ -235,8 +235,10 @@ def test_a_scheduled_and_a_live_change_in_real_time_and_the_services_refusals(tm
     # through scripts/cfc-change, refused with its reason while the first is under way.
     # At 2 m/s the leader reaches the path's end at about 80 s: time for the live
     # change on a busy machine, and 6 s of the wedge after it.
-    path = experiment_file(tmp_path, time_limit=150, cruise_speed=2.0, changes=[
-        {'at': 1.0, 'formation': 'vee3', 'transition': 8.0}])
+    # The robot layout: a process per robot (less CPU than one per node; the change's
+    # messages and services are the same in every layout).
+    path = experiment_file(tmp_path, time_limit=150, cruise_speed=2.0, layout='robot',
+                           changes=[{'at': 1.0, 'formation': 'vee3', 'transition': 8.0}])
     process = subprocess.Popen([*RUN, path, '--no-progress'], stderr=subprocess.PIPE,
                                text=True)
     try:

@@ -100,7 +100,10 @@ def live_run(tmp_path_factory):
     """
     tmp_path = tmp_path_factory.mktemp('live')
     # The vehicles' states at every step: a command timeout shows at the step it happens.
-    path = experiment_file(tmp_path, time_limit=LIVE_SECONDS, diagnostics_rate=100)
+    # The robot layout (a process per robot, its nodes' parameters as in any layout):
+    # less CPU than a process per node.
+    path = experiment_file(tmp_path, time_limit=LIVE_SECONDS, diagnostics_rate=100,
+                           layout='robot')
     run = subprocess.Popen([*RUN, path, '--no-progress'], stderr=subprocess.PIPE, text=True)
     calls = {}
     try:
@@ -176,7 +179,7 @@ def test_gains_are_set_live_refused_with_the_reason_and_recorded(live_run):
     assert 'controller.force_gain: 2.0' in listed
     code, _, err = calls['no such']
     assert code == 2 and "no parameter 'controller.nosuch'" in err
-    log = (run / 'logs' / 'f1.follower.log').read_text()
+    log = (run / 'logs' / 'f1.log').read_text()  # the robot's process: its nodes' logs
     assert 'controller.force_gain: 0.7 -> 2.0 (from the next step)' in log
     changes = [(event.node, p.name, p.value.double_value)
                for event in parameter_events(run / 'bag')

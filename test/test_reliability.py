@@ -310,6 +310,8 @@ rclpy.try_shutdown()
 @pytest.mark.system
 @pytest.mark.timeout(200)
 def test_two_runs_side_by_side_do_not_see_each_other(tmp_path):
+    # The robot layout (a process per robot: less CPU beside the other run; the node
+    # layout's runs are the straight run's and the SIGKILL tests').
     runs = []
     for name in ('one', 'two'):
         folder = tmp_path / name
@@ -318,7 +320,8 @@ def test_two_runs_side_by_side_do_not_see_each_other(tmp_path):
         faults = {'faults': [{'at': 3.0, 'vehicle': 'f1', 'stall': 2.0}]} \
             if name == 'one' else {}
         runs.append((folder, subprocess.Popen(
-            [*RUN, experiment_file(folder, time_limit=8, **faults), '--no-progress'],
+            [*RUN, experiment_file(folder, time_limit=8, layout='robot', **faults),
+             '--no-progress'],
             stderr=subprocess.DEVNULL)))
     for folder, process in runs:
         assert process.wait(timeout=180) == 0
@@ -354,7 +357,7 @@ def test_two_runs_side_by_side_do_not_see_each_other(tmp_path):
     # window (its last applied command then timed out) to its end braked, whatever the
     # machine's load: the law is on the vehicle's own stamps. Run two's f1 had none.
     windows = [re.findall(r'stall windows \[([0-9.e+]+), ([0-9.e+]+)\]',
-                          (folder / 'run' / 'logs' / 'f1.vehicle_sim.log').read_text())
+                          (folder / 'run' / 'logs' / 'f1.log').read_text())
                for folder, _ in runs]
     assert len(windows[0]) == 1 and windows[1] == []
     start, end = (int(round(float(t) * 1e9)) for t in windows[0][0])
