@@ -88,8 +88,7 @@ class LeaderCore:
         self.vehicle = vehicle
         self.yielding = PathYield(path, vehicle, yield_parameters)
         self.obstacle_schedule = ObstacleSchedule(obstacles)
-        self.obstacles = self.obstacle_schedule.at(0)  # in force at the last update
-        self.obstacle_schedule.latest = None  # no update yet
+        self.obstacles = self.obstacle_schedule.newest  # in force at the last update
         self.yielding.set_obstacles(self.obstacles)
         self.obstacles_known = not wait_for_obstacles
         self.controller = LeaderController(path, vehicle, pursuit_gains=pursuit_gains,
@@ -151,7 +150,7 @@ class LeaderCore:
         dt = None if self.last_t is None else t - self.last_t
         self.last_t = t
         just_done = False
-        blocked_by, stop_distance = -1, math.inf
+        blocked_by, stop_distance, paced = -1, math.inf, False
         pace = None
         if self.started and self.obstacles_known and dt is not None and dt > 0.0:
             if self.pacing is not None:
@@ -163,6 +162,7 @@ class LeaderCore:
             throttle, steering = float(output.throttle_force), float(output.steering_angle)
             arc_length, cross_track = output.arc_length, output.cross_track_error
             blocked_by, stop_distance = output.blocked_by, output.stop_distance
+            paced = output.paced
             if output.finished and speed <= 0.0 and not self.done:
                 self.done = just_done = True
         else:
@@ -178,5 +178,5 @@ class LeaderCore:
             cross_track_error=float(cross_track), done=self.done, just_done=just_done,
             diagnostics=self.pacer.due(t_ns) or just_done, blocked_by=blocked_by,
             stop_distance=float(stop_distance), waiting=not self.obstacles_known,
-            paced=bool(pace is not None and output.paced),
+            paced=paced,
             lagging=pace.worst if pace else '', lag=pace.lag if pace else -math.inf)
