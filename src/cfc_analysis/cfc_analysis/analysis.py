@@ -27,7 +27,8 @@ from cfc_common.topics import ENERGY_TOPIC, OBSTACLES_TOPIC, TRANSITION_TOPIC
 from cfc_core.body import body_corners, clearance
 from cfc_core.energy import orientation_error
 from cfc_core.formation import build_formation, Formation
-from cfc_core.obstacles import body_clearance, obstacles_document
+from cfc_core.obstacles import body_clearance, obstacles_document, ObstacleSchedule
+from cfc_core.pacing import formation_lags
 from cfc_core.parameters import VehicleParameters
 import numpy as np
 from rosbags.serde import SerdeError
@@ -418,29 +419,27 @@ def follower_lags(data, formation, rate=10.0):
     """
     Return {follower: {'lag', 'time'}}: its largest lag behind its place, and when.
 
-    The lag is the distance from the follower back to its desired place along the
-    leader's heading ((P - p) . h, with P the place of ``formation`` at the leader's
-    pose), on a ``rate`` grid from the leader's start; negative: ahead of its place.
+    The lag is the pacing's (`cfc_core.pacing.formation_lags`: the distance from the
+    follower back to its desired place along the leader's heading), from the recorded
+    poses on a ``rate`` grid from the leader's start; negative: ahead of its place.
     """
-    leader = data.poses.get(formation.leader)
-    if leader is None:
+    if formation.leader not in data.poses:
         return {}
-    times = _grid(data, [name for name in (formation.leader, *formation.followers)
-                         if name in data.poses], rate)
+    names = [name for name in formation.followers if name in data.poses]
+    times = _grid(data, [formation.leader, *names], rate)
     times = times[times >= data.start_time]
-    if not times.size:
+    if not times.size or not names:
         return {}
+    leader = data.poses[formation.leader]
     lx, ly = _interpolate(leader, times).T
     yaw = np.interp(times, leader[:, 0], np.unwrap(leader[:, 3]))
-    hx, hy = np.cos(yaw), np.sin(yaw)
+    positions = {name: _interpolate(data.poses[name], times) for name in names}
+    series = [formation_lags(formation, (lx[k], ly[k], yaw[k]),
+                             {name: positions[name][k] for name in names})
+              for k in range(times.size)]
     lags = {}
-    for name in formation.followers:
-        if name not in data.poses:
-            continue
-        ox, oy = formation.positions[name]
-        px, py = lx + hx * ox - hy * oy, ly + hy * ox + hx * oy  # its place
-        x, y = _interpolate(data.poses[name], times).T
-        lag = (px - x) * hx + (py - y) * hy
+    for name in names:
+        lag = np.array([row[name] for row in series])
         k = int(np.argmax(lag))
         lags[name] = {'lag': float(lag[k]), 'time': float(times[k] - data.start_time)}
     return lags
@@ -468,15 +467,24 @@ def obstacle_clearances(data, vehicle, rate=100.0):
 
 
 def obstacles_in_force(data, times):
-    """Return (N, obstacles) booleans: whether each of ``data.obstacles`` is there then."""
+    """
+    Return (N, obstacles) booleans: whether each of ``data.obstacles`` is there then.
+
+    The sets in force are the nodes' (`cfc_core.obstacles.ObstacleSchedule`), each from
+    when it was recorded as applying; the first also before (the monitor's, as the run
+    starts). ``times`` [s] in order.
+    """
     present = np.zeros((len(times), len(data.obstacles)), dtype=bool)
-    sets = sorted(data.obstacle_sets, key=lambda entry: entry[0])  # stable: log order
-    for k, (start, obstacles) in enumerate(sets):
-        end = sets[k + 1][0] if k + 1 < len(sets) else math.inf
-        # The first set also holds before its stamp (the monitor's, as the run starts).
-        rows = (times < end) if k == 0 else (times >= start) & (times < end)
-        for obstacle in obstacles:
-            present[rows, data.obstacles.index(obstacle)] = True
+    if not data.obstacle_sets:
+        return present
+    first, *later = data.obstacle_sets
+    schedule = ObstacleSchedule(first[1])
+    for start, obstacles in later:
+        schedule.add(obstacles, int(round(start * 1e9)))
+    columns = {obstacle: j for j, obstacle in enumerate(data.obstacles)}
+    for i, t in enumerate(times):
+        for obstacle in schedule.at(int(round(t * 1e9))):
+            present[i, columns[obstacle]] = True
     return present
 
 

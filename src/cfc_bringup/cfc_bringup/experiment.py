@@ -128,9 +128,6 @@ class Experiment:
     formation: object = field(repr=False, compare=False)
     path: object = field(repr=False, compare=False)
     vehicle: object = field(repr=False, compare=False)
-    obstacles: tuple = ()  # cfc_core.obstacles.Obstacle, at the start
-    # (at [s], obstacles) the sets in force from later times (`obstacle_sets`)
-    obstacle_events: tuple = ()
     timed_obstacles: tuple = ()  # cfc_core.obstacles.TimedObstacle, as the file holds them
     changes: tuple = ()  # Change, in time order
     faults: tuple = ()  # Fault, in time order
@@ -138,6 +135,16 @@ class Experiment:
     # the formation and trajectory files as read, for the run folder to stand alone
     formation_document: dict = field(default=None, repr=False, compare=False)
     trajectory_document: dict = field(default=None, repr=False, compare=False)
+
+    @property
+    def obstacles(self):
+        """Return the `cfc_core.obstacles.Obstacle` discs there at the start."""
+        return obstacle_sets(self.timed_obstacles)[0][1]
+
+    @property
+    def obstacle_events(self):
+        """Return ((at [s], obstacles), ...): the sets in force from later times."""
+        return obstacle_sets(self.timed_obstacles)[1:]
 
     def resolved(self):
         """
@@ -150,9 +157,9 @@ class Experiment:
         here, never from the files, which may have been edited or be on another machine.
         """
         values = asdict(self)
-        for key in ('formation', 'path', 'vehicle', 'obstacle_events', 'timed_obstacles'):
+        for key in ('formation', 'path', 'vehicle', 'timed_obstacles'):
             values.pop(key)
-        values.update(obstacles_document(self.timed_obstacles or self.obstacles))
+        values.update(obstacles_document(self.timed_obstacles))
         values['changes'] = [dict(change.resolved(), formation_document=yaml.safe_load(
             change.text)) for change in self.changes]
         values['controller'] = asdict(self.controller)
@@ -455,7 +462,6 @@ def load_experiment(path, top=None):
                                      else os.path.join(config, obstacles), time_limit)
     else:
         timed = build_timed_obstacles(obstacles, path, time_limit)
-    (_, obstacles), *obstacle_events = obstacle_sets(timed)
     changes = _changes(document, path, config, formation, formation_file, time_limit)
     faults = _faults(document, path, formation, time_limit)
     pacing = _pacing(document.get('pacing', False), path)
@@ -477,12 +483,12 @@ def load_experiment(path, top=None):
         engine=engine, diagnostics_rate=diagnostics_rate, tf_rate=tf_rate,
         discovery=_choice(document, 'discovery', DISCOVERY, path) if 'discovery' in document
         else None,
-        formation=formation, path=trajectory, vehicle=vehicle, obstacles=obstacles,
-        obstacle_events=tuple(obstacle_events), timed_obstacles=timed, changes=changes,
+        formation=formation, path=trajectory, vehicle=vehicle, timed_obstacles=timed,
+        changes=changes,
         faults=faults, pacing=pacing, formation_document=formation_document,
         trajectory_document=trajectory_document)
     try:
-        check_course(obstacles, trajectory, experiment.initial_poses(), vehicle)
+        check_course(experiment.obstacles, trajectory, experiment.initial_poses(), vehicle)
     except ValueError as error:
         raise ValueError(f'{path}: {error}') from None
     return experiment

@@ -218,11 +218,12 @@ class Run(Plan, Readiness, ScheduledChanges, Supervision):
             self.start_client = self.node.create_client(Trigger, start_service(leader))
             self.clock_client = self.node.create_client(Trigger, START_SERVICE)
             self.change_client = self.node.create_client(ChangeFormation, CHANGE_SERVICE)
+            real_time = self.experiment.clock != 'lockstep'
+            monitor_here = _node_name(None, 'formation_monitor') in self.selected
             # The later obstacle sets go out from the host that hands out the changes: in
             # lockstep the clock's, in real time the monitor's (matched by the readiness).
-            self._create_obstacle_publisher(
-                self.clock is not None if self.experiment.clock == 'lockstep'
-                else _node_name(None, 'formation_monitor') in self.selected)
+            self._create_obstacle_publisher(monitor_here if real_time
+                                            else self.clock is not None)
             self._watch_first_states()
             self._wait_until_ready()
             if self.recorder is not None:
@@ -232,8 +233,6 @@ class Run(Plan, Readiness, ScheduledChanges, Supervision):
                      f'{time.monotonic() - started:.1f} s; starting the leader')
             # In lockstep the host that starts the clock hands out the changes first; in
             # real time the monitor's host, as the leader starts.
-            real_time = self.experiment.clock != 'lockstep'
-            monitor_here = _node_name(None, 'formation_monitor') in self.selected
             if self.clock is not None:
                 self._schedule_changes(0.0)
                 self._schedule_obstacles(0.0)

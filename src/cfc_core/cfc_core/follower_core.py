@@ -134,7 +134,7 @@ class FollowerCore:
                              f'{formation.name} (followers: {", ".join(formation.followers)})')
         self.schedule = FormationSchedule(formation)
         self.obstacle_schedule = ObstacleSchedule(obstacles)
-        self.obstacles = tuple(obstacles)  # in force at the last update
+        self.obstacles = self.obstacle_schedule.newest  # in force at the last update
         self.obstacles_known = not wait_for_obstacles
         self.name = name
         self.vehicle = vehicle

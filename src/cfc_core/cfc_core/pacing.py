@@ -58,6 +58,20 @@ class PacingParameters:
         return min(max((self.lag_stop - lag) / (self.lag_stop - self.lag_start), 0.0), 1.0)
 
 
+def formation_lags(formation, leader_pose, positions):
+    """
+    Return {name: lag [m]} of the followers at ``positions`` ({name: (x, y)}).
+
+    A follower's lag (module docstring): ``(P - p) . h``, its distance behind its place in
+    ``formation`` at ``leader_pose`` (x, y, yaw), along the leader's heading.
+    """
+    x, y, yaw = leader_pose
+    places = formation.world_positions(x, y, yaw)
+    hx, hy = math.cos(yaw), math.sin(yaw)
+    return {name: (places[name][0] - px) * hx + (places[name][1] - py) * hy
+            for name, (px, py) in positions.items()}
+
+
 class Pace(NamedTuple):
     """The pacing of one leader step."""
 
@@ -105,10 +119,8 @@ class FormationPacer:
         counts as ``lag_stop``; None (gated) takes the states of instant ``t_ns``.
         """
         t = seconds(t_ns)
-        places = self.formation.world_positions(x, y, yaw)
-        hx, hy = math.cos(yaw), math.sin(yaw)
         limit = self.parameters.stale_timeout * NS_PER_S
-        lags = {}
+        positions = {}
         for name, track in self.tracks.items():
             if now_ns is None:
                 state = track.at(t)
@@ -117,12 +129,10 @@ class FormationPacer:
                 receipt = self.receipts[name]
                 fresh = track.known and receipt is not None and now_ns - receipt <= limit
                 position = track.position_at(t) if fresh else None
-            if position is None:
-                lags[name] = self.parameters.lag_stop
-                continue
-            px, py = places[name]
-            lags[name] = (px - position[0]) * hx + (py - position[1]) * hy
-        return lags
+            if position is not None:
+                positions[name] = position
+        lags = formation_lags(self.formation, (x, y, yaw), positions)
+        return {name: lags.get(name, self.parameters.lag_stop) for name in self.tracks}
 
     def pace(self, t_ns, x, y, yaw, cruise_speed, max_acceleration, dt, now_ns=None):
         """Return the `Pace` of the leader at pose (x, y, yaw) at ``t_ns``."""

@@ -192,7 +192,9 @@ class LeaderNode(Node):
         self._step(state)
 
     def _step(self, state):
-        now = None if self.lockstep else self.get_clock().now().nanoseconds
+        # Real time with pacing: its followers' states are judged stale against "now".
+        now = None if self.lockstep or self.core.pacing is None \
+            else self.get_clock().now().nanoseconds
         step = self.core.update(*state, now_ns=now)
         if step is None:
             self.dropped += 1
