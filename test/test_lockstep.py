@@ -8,13 +8,14 @@ stamp; so any two lockstep runs agree with each other too.
 """
 
 import json
+import math
 import os
 import subprocess
 
 from cfc_analysis.analysis import read_run
 from cfc_bringup.container import read_spec
 from cfc_bringup.recorder import clock_stamp, is_hidden
-from cfc_core.obstacles import body_clearance, Obstacle
+from cfc_core.obstacles import body_clearance, Obstacle, RepulsionParameters
 from cfc_core.parameters import VehicleParameters
 from cfc_core.step_barrier import StepBarrier
 from mcap.reader import make_reader
@@ -207,12 +208,24 @@ def test_the_reference_run_has_every_step_its_obstacle_and_its_change(reference)
     assert min(body_clearance(px, py, yaw, VehicleParameters(), disc)[0]
                for px, py, yaw in leader[there, 1:4]) >= 0.5
     assert len(messages['/formation/transition'][3]) == 1
-    # The repulsion acts on f1 from 5.6 s (an ObstacleForce entry in its forces, at 10 Hz),
-    # never on f2, on the far side; the markers draw the obstacle once a second, with the
-    # path.
-    repelled = [stamp for stamp, text in messages['/f1/formation_force'][3]
-                if 'ObstacleForce(' in text]
-    assert repelled == [5_600_000_000 + k * 100_000_000 for k in range(25)]
+    # The repulsion acts on f1 (an ObstacleForce entry in its forces, at 10 Hz) at exactly
+    # the instants its clearance from the disc at (5, 5), less the lookahead times its
+    # closing speed (from its recorded pose and speed), is within the sensing range;
+    # never on f2, on the far side. The markers draw the obstacle once a second, with
+    # the path.
+    law, disc = RepulsionParameters(), Obstacle(5.0, 5.0, 1.0)
+    pose, speed = data.poses['f1'], data.speeds['f1']
+
+    def anticipated(stamp):
+        k = int(np.argmin(np.abs(pose[:, 0] - stamp * 1e-9)))
+        d, (nx, ny) = body_clearance(*pose[k, 1:4], VehicleParameters(), disc)
+        closing = -speed[k, 1] * (math.cos(pose[k, 3]) * nx + math.sin(pose[k, 3]) * ny)
+        return law.anticipated(d, closing)
+
+    forces = messages['/f1/formation_force'][3]
+    repelled = [stamp for stamp, text in forces if 'ObstacleForce(' in text]
+    assert repelled and repelled == [stamp for stamp, _ in forces
+                                     if anticipated(stamp) < law.sensing_range]
     assert not any('ObstacleForce(' in text for _, text in messages['/f2/formation_force'][3])
     # f2 stalls from 2 s to 3 s: its commands of those instants are not applied, so its
     # last applied one (of 1.99 s) times out after 0.2 s: every state from 2.20 s to

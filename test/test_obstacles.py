@@ -99,11 +99,44 @@ def test_the_force_is_minus_the_gradient_of_the_potential_and_both_are_continuou
     assert max(abs(np.diff(gaps))) < 0.011
 
 
+def test_a_body_closing_on_an_obstacle_is_repelled_at_its_anticipated_clearance():
+    law = RepulsionParameters(gain=1.0, sensing_range=3.0, min_clearance=0.1, lookahead=0.25)
+    front = VEHICLE.wheelbase + VEHICLE.body_overhang
+    # dead ahead, the front 1 m from the disc, closing at 2 m/s: d - tau v = 0.5 m
+    ahead = Obstacle(front + 1.5, 0.0, 0.5)
+    (entry,) = repulsion([ahead], 0.0, 0.0, 0.0, VEHICLE, law, speed=2.0)
+    assert entry.clearance == pytest.approx(1.0)
+    assert entry.force == pytest.approx((-khatib(0.5, law), 0.0))
+    assert entry.potential == pytest.approx(0.5 * (1.0 / 1.0 - 1.0 / 3.0) ** 2)  # the pose's
+    # off the front corner, n = (-0.6, -0.8): closing at 0.6 of the speed, d = 0.4 m
+    (corner,) = repulsion([Obstacle(front + 0.3, HALF + 0.4, 0.1)], 0.0, 0.0, 0.0, VEHICLE,
+                          law, speed=1.0)
+    assert corner.force == pytest.approx((-0.6 * khatib(0.4 - 0.25 * 0.6, law),
+                                          -0.8 * khatib(0.4 - 0.25 * 0.6, law)))
+    # abeam, the clearance does not change as the vehicle drives: the field of the pose
+    (side,) = repulsion([Obstacle(0.0, 1.5, 0.5)], 0.0, 0.0, 0.0, VEHICLE, law, speed=2.0)
+    assert side.force == pytest.approx((0.0, -khatib(1.5 - 0.5 - HALF, law)))
+    # beyond d_0 = 3 m but within d_0 + tau v: a force and no potential
+    (early,) = repulsion([Obstacle(front + 3.7, 0.0, 0.5)], 0.0, 0.0, 0.0, VEHICLE, law,
+                         speed=2.0)
+    assert early.clearance == pytest.approx(3.2)
+    assert early.force == pytest.approx((-khatib(2.7, law), 0.0)) and early.potential == 0.0
+    assert repulsion([Obstacle(front + 4.0 + 1e-9, 0.0, 0.5)], 0.0, 0.0, 0.0, VEHICLE, law,
+                     speed=2.0) == ()
+    # tau = 0: the field of the pose alone, whatever the speed
+    static = RepulsionParameters(gain=1.0, sensing_range=3.0, min_clearance=0.1, lookahead=0.0)
+    assert repulsion([ahead], 0.0, 0.0, 0.0, VEHICLE, static, speed=2.0) == \
+        repulsion([ahead], 0.0, 0.0, 0.0, VEHICLE, static)
+    assert repulsion([ahead], 0.0, 0.0, 0.0, VEHICLE, static)[0].force == pytest.approx(
+        (-khatib(1.0), 0.0))
+
+
 @pytest.mark.parametrize('kwargs, message', [
     ({'gain': -1.0}, 'gain must be a finite number in [0, 10000], not -1.0'),
     ({'sensing_range': math.inf},
      'sensing_range must be a finite number in [0.001, 100], not inf'),
-    ({'min_clearance': 3.0}, 'min_clearance must be below sensing_range')])
+    ({'min_clearance': 3.0}, 'min_clearance must be below sensing_range'),
+    ({'lookahead': -0.5}, 'lookahead must be a finite number in [0, 10], not -0.5')])
 def test_bad_repulsion_parameters_are_refused(kwargs, message):
     with pytest.raises(ValueError, match=message.replace('[', r'\[').replace(']', r'\]')):
         RepulsionParameters(**kwargs)

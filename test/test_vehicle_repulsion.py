@@ -52,6 +52,29 @@ def test_overlapping_bodies_get_the_capped_finite_push_out():
     assert math.isfinite(entry.potential) and entry.potential > FIELD.potential(0.1)
 
 
+def test_closing_vehicles_are_repelled_at_their_anticipated_clearance():
+    law = replace(FIELD, lookahead=0.5)
+    poses = {'f1': (0.0, 0.0, 0.0), 'f2': (0.0, -1.5, 0.0)}  # bodies 0.9 m apart
+    # f1 drifts right toward f2 at 0.4 m/s: the force of 0.9 - 0.5 * 0.4 = 0.7 m
+    (entry,) = vehicle_repulsion('f1', poses, VEHICLE, law,
+                                 {'f1': (2.0, -0.4), 'f2': (0.0, 0.0)})
+    assert entry.clearance == pytest.approx(0.9, abs=1e-12)
+    assert entry.force == pytest.approx((0.0, 2.0 * (1.0 / 0.7 - 0.5) / 0.7 ** 2), abs=1e-12)
+    assert entry.potential == pytest.approx(law.potential(0.9), abs=1e-12)  # the poses'
+    # moving together, or apart: the field of the poses alone
+    static = vehicle_repulsion('f1', poses, VEHICLE, law)
+    assert vehicle_repulsion('f1', poses, VEHICLE, law,
+                             {'f1': (2.0, -0.4), 'f2': (2.0, -0.4)}) == static
+    assert vehicle_repulsion('f1', poses, VEHICLE, law, {'f1': (0.0, 1.0)}) == static
+    # f2 beyond the range (bodies 2.5 m apart) coming at 2 m/s: the force of 1.5 m
+    far = {'f1': (0.0, 0.0, 0.0), 'f2': (0.0, -3.1, 0.0)}
+    (entry,) = vehicle_repulsion('f1', far, VEHICLE, law, {'f1': (0.0, 0.0), 'f2': (0.0, 2.0)})
+    assert entry.clearance == pytest.approx(2.5, abs=1e-12)
+    assert entry.force == pytest.approx((0.0, law.magnitude(1.5)), abs=1e-12)
+    assert entry.potential == 0.0
+    assert vehicle_repulsion('f1', far, VEHICLE, law) == ()
+
+
 def test_the_force_is_minus_the_gradient_of_the_pairs_potential():
     """F_i = -grad_i U(d_ij), by central differences of the energy (an independent path)."""
     rng = np.random.default_rng(3)

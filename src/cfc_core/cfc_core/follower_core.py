@@ -266,11 +266,12 @@ class FollowerCore:
                                  headings[self.leader], damping=self.damping)
         own_x, own_y = positions[self.name]
         obstacles = repulsion(self.obstacles, own_x, own_y, headings[self.name],
-                              self.vehicle, formation.repulsion) if self.obstacles else ()
+                              self.vehicle, formation.repulsion,
+                              self.speed) if self.obstacles else ()
         vehicles = () if formation.vehicle_repulsion.gain == 0.0 else vehicle_repulsion(
             self.name, {name: (*positions[name], headings[name])
                         for name in formation.vehicles if name in positions},
-            self.vehicle, formation.vehicle_repulsion)
+            self.vehicle, formation.vehicle_repulsion, velocities)
         forces = forces.with_repulsion(obstacles, vehicles)
         output = self.controller.update(forces.resultant, headings[self.name], self.speed,
                                         dt)

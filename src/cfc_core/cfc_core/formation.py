@@ -19,14 +19,16 @@ frame (x forward, y left, origin at the leader's rear-axle centre)::
       - {vehicles: [f1, f2], k: 1.0, c: 0.2, desired_length: 5.0}  # else from positions
     torsional_springs:                # seed 4-30/4-31; each sits on an edge
       - {follower: f1, reference: leader, k_t: 3.0}
-    obstacle_repulsion:               # optional: k_o, d_0, d_min of the followers'
+    obstacle_repulsion:               # optional: k_o, d_0, d_min, tau of the followers'
       gain: 1.0                       #   repulsion from obstacles (cfc_core.obstacles,
       sensing_range: 3.0              #   SPEC section 9); these are the defaults
       min_clearance: 0.1
-    vehicle_repulsion:                # optional: k_v, d_0, d_min of the followers'
+      lookahead: 1.0
+    vehicle_repulsion:                # optional: k_v, d_0, d_min, tau of the followers'
       gain: 5.0                       #   repulsion from the other vehicles' bodies
       sensing_range: 2.0              #   (cfc_core.vehicle_repulsion); the defaults;
       min_clearance: 0.1              #   gain 0 turns it off
+      lookahead: 1.0
 
 Every follower needs at least one edge, and the graph must connect every follower to the
 leader. A torsional spring's desired direction is that of its edge in the desired
@@ -55,7 +57,7 @@ _TORSION_KEYS = {'follower', 'reference', 'k_t'}
 CONSTANT_RANGE = (0.0, 1e4)
 # The nodes' parameters of the constants: formation.<a>-<b>.k, .c, formation.<f>-<r>.k_t.
 CONSTANT_PREFIX = 'formation.'
-# ... and formation.vehicle_repulsion.<gain|sensing_range|min_clearance>.
+# ... and formation.vehicle_repulsion.<gain|sensing_range|min_clearance|lookahead>.
 VEHICLE_REPULSION_PREFIX = f'{CONSTANT_PREFIX}vehicle_repulsion.'
 
 
@@ -197,7 +199,7 @@ class Formation:
 
         ``formation.<a>-<b>.k`` and ``.c`` of each edge, ``formation.<f>-<r>.k_t`` of each
         torsional spring (range `CONSTANT_RANGE`), and ``formation.vehicle_repulsion.``
-        ``gain``, ``sensing_range``, ``min_clearance`` (the ranges of
+        ``gain``, ``sensing_range``, ``min_clearance``, ``lookahead`` (the ranges of
         `RepulsionParameters`): the names the nodes declare them under, to be set live.
         """
         values = {}

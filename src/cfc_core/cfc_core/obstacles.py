@@ -17,6 +17,24 @@ the disc's nearest point to the body's nearest point (the direction in which a
 translation of the body raises the clearance fastest); with the centre inside the body
 it points so that the body moves off the disc through its nearest side.
 
+The field is taken at the *anticipated* clearance ``d_a = d - tau max(c, 0)``, with
+``c = -v . n_hat`` the speed at which the body's translation closes on the disc (``v``
+its velocity, along its heading) and ``tau`` the lookahead [s]; ``U`` stays that of
+``d`` itself (the pose's potential, what the monitor publishes)::
+
+    F = F_Khatib(d - tau max(c, 0)) n_hat       (d_a below d_min: capped, as above)
+
+Why: the field of ``d`` alone rises as ``1/d^3`` and is 0.5 N at 1.1 m, so a follower
+that drives at a post head-on at 2.5 m/s began to turn only about 1 m from it, and a
+front-steered vehicle, which cannot move sideways, then needs more than that to get
+round: it came within 0.34 m of a post of ``config/experiments/gate_straight.yaml``.
+With the lookahead the follower turns (and its desired speed falls) where it would
+reach the post within ``tau``: ``d_dot >= -(d - d*) / tau`` near the balance ``d*``, the
+condition of a control barrier function, which the field enforces softly. Passing
+abeam (``c = 0``) and moving away nothing changes; ``tau = 0`` is the field of the pose.
+The rotation of the body is left out of ``c`` (its rear corners swing by at most
+``body_overhang`` times the yaw rate).
+
 SPEC section 9 writes the clearance of a disc body of diameter w about the reference
 point, ``|r_i - c_o| - R_o - w/2``, with ``n_hat`` from ``c_o`` to ``r_i``. The body
 here is the rectangle the metrics measure clearance on; for an obstacle abeam of the
@@ -75,9 +93,10 @@ class RepulsionParameters:
     """
     k_o, d_0 and d_min of the repulsion law (module docstring); formation parameters.
 
-    The defaults keep the gate and corner experiments (``config/experiments/
-    gate_straight.yaml``, ``corner_racetrack.yaml``) free of contact with the obstacles;
-    without the repulsion a follower drives into each.
+    The defaults keep the followers of the gate and corner experiments (``config/
+    experiments/gate_straight.yaml``, ``corner_racetrack.yaml``) 0.5 m or more off the
+    obstacles (0.73 m and 1.03 m; 0.34 m and 0.37 m without the lookahead; without the
+    repulsion a follower drives into each).
     """
 
     gain: float = field(default=1.0, metadata=described(
@@ -86,12 +105,22 @@ class RepulsionParameters:
         'd_0: obstacles whose body clearance is below this repel [m].', 1e-3, 100.0))
     min_clearance: float = field(default=0.1, metadata=described(
         'd_min: below this clearance the force stays at its value there [m].', 1e-3, 100.0))
+    lookahead: float = field(default=1.0, metadata=described(
+        'tau: the force acts at the clearance d - tau * (closing speed) [s].', 0.0, 10.0))
 
     def __post_init__(self):
         check_ranges(self)
         if self.min_clearance >= self.sensing_range:
             raise ValueError(f'min_clearance must be below sensing_range '
                              f'({self.sensing_range:g}), not {self.min_clearance:g}')
+
+    def anticipated(self, clearance, closing_speed):
+        """Return the clearance [m] the force acts at: ``d - tau max(closing, 0)``."""
+        return clearance - self.lookahead * max(closing_speed, 0.0)
+
+    def reach(self, speed):
+        """Return the largest clearance [m] at which a body closing at ``speed`` is repelled."""
+        return self.sensing_range + self.lookahead * abs(speed)
 
     def magnitude(self, clearance):
         """Return |F| [N] at body clearance ``clearance`` [m] (capped below d_min)."""
@@ -118,7 +147,7 @@ class RepulsionParameters:
             return other
         return RepulsionParameters(
             *((1.0 - s) * getattr(self, name) + s * getattr(other, name)
-              for name in ('gain', 'sensing_range', 'min_clearance')))
+              for name in ('gain', 'sensing_range', 'min_clearance', 'lookahead')))
 
 
 class ObstacleForce(NamedTuple):
@@ -158,22 +187,28 @@ def body_clearance(x, y, yaw, vehicle, obstacle):
             (cos_yaw * nu - sin_yaw * nv, sin_yaw * nu + cos_yaw * nv))
 
 
-def repulsion(obstacles, x, y, yaw, vehicle, parameters):
+def repulsion(obstacles, x, y, yaw, vehicle, parameters, speed=0.0):
     """
     Return the `ObstacleForce` of every obstacle within sensing range of the body.
 
-    Obstacles beyond the range give no entry (their force is zero); the rest come in
-    the list's order.
+    ``speed`` [m/s] is the vehicle's along its heading ``yaw``: the force acts at the
+    anticipated clearance (`RepulsionParameters.anticipated`); 0 gives the field of the
+    pose alone. Obstacles that exert no force give no entry; the rest come in the
+    list's order. The potential is that of the clearance itself.
     """
-    reach = body_reach(vehicle) + parameters.sensing_range
+    far = parameters.reach(speed)
+    reach = body_reach(vehicle) + far
     forces = []
     for index, obstacle in enumerate(obstacles):
         if math.hypot(obstacle.x - x, obstacle.y - y) - obstacle.radius >= reach:
             continue  # too far for any body point to sense it
         clearance, (nx, ny) = body_clearance(x, y, yaw, vehicle, obstacle)
-        if clearance >= parameters.sensing_range:
+        if clearance >= far:
             continue
-        magnitude = parameters.magnitude(clearance)
+        closing = -speed * (math.cos(yaw) * nx + math.sin(yaw) * ny)
+        magnitude = parameters.magnitude(parameters.anticipated(clearance, closing))
+        if magnitude == 0.0:
+            continue
         forces.append(ObstacleForce(index, clearance, (magnitude * nx, magnitude * ny),
                                     parameters.potential(clearance)))
     return tuple(forces)

@@ -19,18 +19,27 @@ fastest, so ``F_i = -grad_i U_ij``: the pair's potential, counted once per pair 
 holds a follower (the leader follows its path and is not repelled), is what the
 monitor publishes as ``vehicle_energy``, apart from the springs' eq. 4-42.
 
+As for obstacles, the force is taken at the anticipated clearance
+``d - tau max(c_ij, 0)``, with ``c_ij = -(v_i - v_j) . n_hat_i`` the speed at which the
+two bodies close (`RepulsionParameters.anticipated`; ``tau`` its ``lookahead``): a
+follower turns away from another vehicle it is closing on before the field of the
+poses would make it. Two vehicles driving alike (a formation that holds its shape)
+close at 0: the field of their poses, as before; the potential stays that of the poses.
+
 Why a field and not a safety filter on the commands: the field is the law the
 followers already obey for obstacles (one more term of the resultant that the
 controller turns into throttle and steering, so the formation's law stays one sum of
 forces, which `/formation_force` shows), it is zero beyond ``d_0`` (the seed's
 experiments, whose bodies stay farther apart, are unchanged) and it needs no model of
-the others' next commands. A filter (a control barrier function) would guarantee the
-margin for a known model of every vehicle; this field makes contact costly, not
-impossible: ``scripts/cfc-matrix``'s report measures the least clearance of every run.
+the others' next commands. The lookahead gives it the barrier condition's form,
+``d_dot >= -(d - d*) / tau``, softly. A filter (a control barrier function on a known
+model of every vehicle) would guarantee the margin; this field makes contact costly,
+not impossible: ``scripts/cfc-matrix``'s report measures the least clearance of every
+run.
 
 The parameters are a formation's ``vehicle_repulsion`` (`RepulsionParameters`; gain 0
 turns it off), set live like the spring constants (``formation.vehicle_repulsion.gain``,
-``.sensing_range``, ``.min_clearance``).
+``.sensing_range``, ``.min_clearance``, ``.lookahead``).
 """
 
 import math
@@ -41,9 +50,10 @@ from .obstacles import RepulsionParameters
 
 # The defaults, chosen by measurement (README, "No two vehicles touch"): zero at the
 # seed's spacing (the bodies of a 5 m wedge are 3.8 m or more apart, so the seed's
-# experiments are unchanged), and strong enough that the two followers squeezed through
-# config/experiments/gate_straight.yaml's 4.8 m gate stay 0.5 m apart (0.34 m without
-# it, 0.46 m at gain 1, 0.50 m at 3, 0.51 m at 5).
+# experiments are unchanged), and, with the lookahead of 1 s (obstacles' too), the two
+# followers squeezed through config/experiments/gate_straight.yaml's 4.8 m gate stay
+# 1.97 m apart (1.95 m without the vehicles' lookahead, 0.51 m without either, 0.34 m
+# without the vehicles' repulsion).
 DEFAULT_VEHICLE_REPULSION = RepulsionParameters(gain=5.0, sensing_range=2.0,
                                                 min_clearance=0.1)
 
@@ -70,21 +80,41 @@ def _pairs_in_range(poses, first, vehicle, parameters):
             yield other, gap, direction
 
 
-def vehicle_repulsion(name, poses, vehicle, parameters):
+def vehicle_repulsion(name, poses, vehicle, parameters, velocities=None):
     """
-    Return the `VehicleForce` of every other vehicle within sensing range of ``name``.
+    Return the `VehicleForce` of every other vehicle that repels ``name``.
 
     ``poses`` maps vehicle names (``name`` among them) to (x, y, yaw); every vehicle's
-    body is ``vehicle``'s (`VehicleParameters`). Vehicles beyond the range, and every
-    vehicle when the gain is 0, give no entry; the rest come in ``poses``' order.
+    body is ``vehicle``'s (`VehicleParameters`). ``velocities`` maps names to (v_x, v_y)
+    [m/s]: the force acts at the clearance anticipated from the pair's closing speed
+    (`RepulsionParameters.anticipated`); None (or a name left out: at rest) gives the
+    field of the poses alone. Vehicles that exert no force, and every vehicle when the
+    gain is 0, give no entry; the rest come in ``poses``' order.
     """
     if parameters.gain == 0.0:
         return ()
+    velocities = velocities or {}
+    own_vx, own_vy = velocities.get(name, (0.0, 0.0))
+    centres = 2.0 * reach(vehicle)  # the farthest two reference points of touching bodies
+    x, y, _ = pose = poses[name]
     forces = []
-    for other, gap, (nx, ny) in _pairs_in_range(poses, name, vehicle, parameters):
-        magnitude = parameters.magnitude(gap)
-        forces.append(VehicleForce(other, gap, (magnitude * nx, magnitude * ny),
-                                   parameters.potential(gap)))
+    for other, other_pose in poses.items():
+        if other == name:
+            continue
+        other_vx, other_vy = velocities.get(other, (0.0, 0.0))
+        relative_x, relative_y = own_vx - other_vx, own_vy - other_vy
+        # the pair closes no faster than its relative speed: no force beyond this
+        far = parameters.reach(math.hypot(relative_x, relative_y))
+        if math.hypot(other_pose[0] - x, other_pose[1] - y) >= centres + far:
+            continue
+        gap, (nx, ny) = separation(pose, other_pose, vehicle)
+        if gap >= far:
+            continue
+        closing = -(relative_x * nx + relative_y * ny)
+        magnitude = parameters.magnitude(parameters.anticipated(gap, closing))
+        if magnitude > 0.0:
+            forces.append(VehicleForce(other, gap, (magnitude * nx, magnitude * ny),
+                                       parameters.potential(gap)))
     return tuple(forces)
 
 
