@@ -225,11 +225,10 @@ def test_the_followers_squeeze_through_a_gate_narrower_than_the_formation(tmp_pa
     across = max(p[1] for p in gate.formation.positions.values()) - min(
         p[1] for p in gate.formation.positions.values()) + VEHICLE.body_width
     assert width < across  # the gate is narrower than the formation
-    # No body ever touched a post, nor came within the repulsion's cap d_min = 0.1 m; the
-    # closest was a follower (the leader passes 3.4 - 1 - 0.3 = 2.1 m off each post),
-    # inside the 3 m sensing range.
-    law = RepulsionParameters()
-    assert law.min_clearance < metrics['min_obstacle_clearance'] < 2.1
+    # No body came within the safety margin of a post (0.34 m without the lookahead, which
+    # makes the followers turn before they reach the posts head-on); the closest was a
+    # follower (the leader passes 3.4 - 1 - 0.3 = 2.1 m off each post).
+    assert SAFETY_MARGIN <= metrics['min_obstacle_clearance'] < 2.1
     assert metrics['min_obstacle_clearance_vehicle'] in ('f1', 'f2')
     # The followers, pushed toward each other by the posts as they pass abreast, are kept
     # the safety margin apart by the vehicles' repulsion (0.34 m without it).
@@ -248,20 +247,20 @@ def test_the_followers_squeeze_through_a_gate_narrower_than_the_formation(tmp_pa
     assert leader_at(60.0) == pytest.approx(27.53, abs=0.01)
     assert leader_at(60.0 - 4.0 - 1.1 + 4.33) - 0.1 <= passage[0] < leader_at(64.33)
     assert leader_at(64.33) < passage[1] < leader_at(64.33) + 5.0
-    # ... and the shape came back within the settling band after the gate, before the
-    # leader brakes at the path's end (at about 60 s). Falling into line and spreading
-    # again takes longer than the band's hold time leaves before that stop, so the run
-    # records no recovery_time; the band is reached, not held.
+    # ... and the shape came back within the settling band after the gate and held it,
+    # before the leader brakes at the path's end (at about 60 s).
     rms = free_length_error_rms(data)
     t = data.energy_t - data.start_time
     back = (t > passage[1]) & (rms <= metrics['recovery_limit'])
     assert back.any() and t[back][0] < passage[1] + 30.0
+    assert metrics['recovery_time'] is not None
+    assert t[back][0] <= passage[1] + metrics['recovery_time'] + 1e-9
 
 
 @pytest.mark.system
 def test_a_follower_is_kept_off_an_obstacle_beside_a_corner(tmp_path):
     metrics = direct_metrics(tmp_path, 'corner_racetrack')
-    assert RepulsionParameters().min_clearance < metrics['min_obstacle_clearance'] < 3.0
+    assert SAFETY_MARGIN <= metrics['min_obstacle_clearance'] < 3.0  # 0.37 m without tau
     assert metrics['min_obstacle_clearance_vehicle'] == 'f2'  # the outer follower
     # f2 alone comes within range: the peak energy is the potential at its least clearance.
     assert metrics['obstacle_energy_peak'] == pytest.approx(

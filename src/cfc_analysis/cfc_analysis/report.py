@@ -211,7 +211,9 @@ def beyond_lines(results):
              'the next step, and formation change while driving is what users of formation '
              'frameworks ask for first (SPEC section 9). Followers are repelled by every '
              "obstacle within the sensing range of their body (Khatib's potential field on "
-             'the body clearance, capped below d_min; `cfc_core/obstacles.py`); the leader '
+             'the body clearance, capped below d_min, taken at the clearance anticipated '
+             'over a lookahead at the closing speed; `cfc_core/obstacles.py`), and by the '
+             "other vehicles' bodies alike (`cfc_core/vehicle_repulsion.py`); the leader "
              'keeps its planned path and stops short of what blocks it. A change morphs the '
              'desired places, free lengths and torsional references by smoothstep over its '
              'transition time (`cfc_core/formation_change.py`).', '']

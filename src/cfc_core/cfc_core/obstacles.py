@@ -95,7 +95,7 @@ class RepulsionParameters:
 
     The defaults keep the followers of the gate and corner experiments (``config/
     experiments/gate_straight.yaml``, ``corner_racetrack.yaml``) 0.5 m or more off the
-    obstacles (0.73 m and 1.03 m; 0.34 m and 0.37 m without the lookahead; without the
+    obstacles (0.71 m and 1.03 m; 0.34 m and 0.37 m without the lookahead; without the
     repulsion a follower drives into each).
     """
 
