@@ -18,10 +18,11 @@ import sys
 import time
 
 from cfc_bringup.experiment import load_experiment, seeded_errors
+from cfc_bringup.portable import write_files
 from cfc_core.formation import load_formation
 from cfc_sweep import sweep_main, tune_main
 from cfc_sweep.results import flatten, write_results
-from cfc_sweep.spec import load_spec, point_files, SpecError, write_files
+from cfc_sweep.spec import load_spec, point_files, SpecError
 from cfc_sweep.tune import best_trial, load_tune_spec
 from helpers.cli import call_main
 import pytest
@@ -155,6 +156,19 @@ def test_an_unreachable_scheduler_is_one_line_after_a_bounded_wait(tmp_path):
     assert err.startswith(f'cfc-sweep: --scheduler tcp://127.0.0.1:{port}: cannot reach '
                           'the scheduler within 2 s') and err.count('\n') == 1
     assert not (tmp_path / 'out').exists()
+
+
+def test_the_matrix_refuses_an_unreachable_scheduler_before_writing(tmp_path):
+    from cfc_bringup import matrix
+    with socket.socket() as free:
+        free.bind(('127.0.0.1', 0))
+        port = free.getsockname()[1]
+    code, _, err = call_main(matrix.main, 'cfc-matrix', '--short', '--scheduler',
+                             f'tcp://127.0.0.1:{port}', '--connect-timeout', '1',
+                             '--output', tmp_path / 'matrix')
+    assert code == 2 and err.count('\n') == 1
+    assert err.startswith(f'cfc-matrix: --scheduler tcp://127.0.0.1:{port}: cannot reach')
+    assert not (tmp_path / 'matrix').exists()
 
 
 @pytest.mark.parametrize('text, message', [
@@ -340,6 +354,11 @@ def test_the_same_sweep_on_a_dask_cluster_gives_the_same_results_with_a_worker_k
         time.sleep(1.0)
         workers[0].kill()
         out, err = process.communicate(timeout=600)
+        # The matrix on the same cluster (the one worker left): a short run of it.
+        matrix = subprocess.run([sys.executable, '-m', 'cfc_bringup.matrix', '--short',
+                                 '--only', 'wedge3_straight_undamped', '--scheduler',
+                                 address, '--output', top / 'matrix'],
+                                capture_output=True, text=True, timeout=600)
     finally:
         for child in (*workers, scheduler):
             if child.poll() is None:
@@ -358,6 +377,17 @@ def test_the_same_sweep_on_a_dask_cluster_gives_the_same_results_with_a_worker_k
              for r in ('p1-s1', 'p4-s1')}
     assert hosts == {socket.gethostname()}
     assert (folder / 'runs' / 'p4-s1' / 'bag' / 'metadata.yaml').exists()
+    assert matrix.returncode == 0, matrix.stdout[-2000:] + matrix.stderr[-2000:]
+    assert f'on the Dask scheduler {address}' in matrix.stdout
+    run = top / 'matrix' / 'runs' / 'wedge3_straight_undamped'
+    assert (top / 'matrix' / 'report.md').exists() and (run / 'bag' / 'metadata.yaml').exists()
+    again = subprocess.run([sys.executable, '-m', 'cfc_bringup.run_main',
+                            top / 'matrix' / 'experiments' / 'wedge3_straight_undamped.yaml',
+                            '--output', top / 'matrix-again', '--no-progress'],
+                           capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert json.loads((run / 'metrics.json').read_text()) == json.loads(
+        (top / 'matrix-again' / 'metrics.json').read_text())
 
 
 @pytest.mark.system

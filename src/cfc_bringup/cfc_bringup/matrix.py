@@ -5,6 +5,7 @@ The seed's experiments in one command: every run of the matrix, side by side, an
                        [--engine direct|ros] [--clock lockstep|realtime] [--retries N]
                        [--safety-margin M] [--overwrite] [--list]
     scripts/cfc-matrix --resume DIR [--jobs N] [--retries N]
+    scripts/cfc-matrix ... --scheduler tcp://HOST:PORT   (the runs on a Dask cluster)
 
 The matrix (`matrix_runs`):
 
@@ -35,6 +36,10 @@ the direct engine by default (``--engine direct``: every node's core in the run'
 process, no middleware, the messages of a lockstep run over DDS); ``--engine ros`` with
 ``--clock lockstep|realtime`` runs the nodes over DDS, each run on a ROS domain of its
 own.
+With ``--scheduler`` the runs go to a Dask distributed cluster instead
+(`cfc_bringup.execution`, the layer ``cfc-sweep`` runs on): each experiment made
+self-contained (`cfc_bringup.portable`), its run folder and log brought back through
+Dask; ``--jobs`` then defaults to the workers' threads.
 Its output goes to ``DIR/logs/<name>.log``. A table of the matrix shows each run's
 status, simulated time and wall time. At the end ``DIR/matrix.json`` records the runs,
 `report.write_report` writes ``DIR/report.md`` and ``DIR/figures/``, and the total wall
@@ -70,8 +75,10 @@ from cfc_core.obstacles import obstacles_document
 import yaml
 
 from . import experiment as experiment_schema
+from .execution import DaskExecutor, result_of, SchedulerError, unpack
 from .experiment import ENGINES, load_experiment, seeded_errors
 from .paths import project_root
+from .portable import experiment_files
 from .run_folder import write_json
 
 TOP = project_root()
@@ -327,6 +334,8 @@ class Job:
         self.attempt = 1
         self.failed_attempts = []
         self.previous_wall_time = None
+        self.cluster = None  # a `cfc_bringup.execution.DaskExecutor`: the run goes there
+        self.future = None
 
     @classmethod
     def restored(cls, run, entry, folder):
@@ -371,7 +380,7 @@ class Job:
             'folder': os.path.relpath(kept, top),
             'log': os.path.relpath(log, top)})
         self.attempt += 1
-        self.process = self.started = self.ended = self.exit_code = None
+        self.process = self.future = self.started = self.ended = self.exit_code = None
         self.simulated_time = self.fraction = self.message = self.previous_wall_time = None
         self.status = f'pending #{self.attempt}'
 
@@ -387,6 +396,12 @@ class Job:
         return TIME_LIMITS[self.run.trajectory] * (1.0 + 0.1 * self.run.robots)
 
     def start(self, env):
+        if self.cluster is not None:  # on a worker, perhaps another host: a portable tree
+            files = experiment_files(self.experiment_file, self.run.name)
+            self.future = self.cluster.submit(files, self.run.name, None)
+            self.started = time.monotonic()
+            self.status = 'running' if self.attempt == 1 else f'running #{self.attempt}'
+            return
         with open(self.log_path, 'w') as log:
             self.process = subprocess.Popen(
                 [sys.executable, '-m', 'cfc_bringup.run_main', self.experiment_file,
@@ -398,6 +413,8 @@ class Job:
 
     def poll(self):
         """Update the state from the child; return True once it has ended."""
+        if self.future is not None and self.ended is None:
+            return self._poll_future()
         if self.process is None or self.ended is not None:
             return self.ended is not None
         self._read_progress()
@@ -422,6 +439,38 @@ class Job:
                 'completed', 'time limit'):
             self.status = f'failed (exit {code})'
         return True
+
+    def _poll_future(self):
+        if not self.future.done():
+            return False
+        result = result_of(self.future, self.run.name)
+        self.ended = time.monotonic()
+        if result.archive:
+            unpack(result.archive, self.folder)
+        with open(self.log_path, 'w') as log:
+            log.write(result.log)
+        self.exit_code, self.status, self.message = (result.exit_code, result.status,
+                                                     result.message or None)
+        record = os.path.join(self.folder, 'run.json')
+        if os.path.exists(record):
+            with open(record) as handle:
+                self.simulated_time = json.load(handle).get('simulated_time')
+        if self.status == 'completed':
+            self.fraction = 1.0
+        self.future = None
+        return True
+
+    def cancel(self):
+        """Stop the run: SIGINT to its process, or its task cancelled on the cluster."""
+        if self.future is not None:
+            self.future.cancel()
+            self.future, self.ended = None, time.monotonic()
+            self.status, self.exit_code = 'interrupted', EXIT_INTERRUPTED
+        elif self.ended is None and self.process is not None and self.process.poll() is None:
+            try:
+                self.process.send_signal(signal.SIGINT)
+            except ProcessLookupError:
+                pass
 
     def _read_progress(self):
         try:
@@ -542,11 +591,7 @@ def run_jobs(jobs, max_jobs, display, retries=0):
     def on_signal(signum, frame):
         interrupted.append(signum)
         for job in jobs:
-            if job.ended is None and job.process is not None and job.process.poll() is None:
-                try:
-                    job.process.send_signal(signal.SIGINT)
-                except ProcessLookupError:
-                    pass
+            job.cancel()
 
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     queue = sorted((job for job in jobs if job.ended is None),
@@ -598,8 +643,8 @@ def _arguments():
         epilog='Exit codes: 0 done, 1 a run failed (with --short: or a short-mode claim '
                'failed), 2 bad input, 130 interrupted.')
     parser.add_argument('--output', help='matrix folder (default: runs/matrix-<date>-<time>)')
-    parser.add_argument('--jobs', type=int, default=os.cpu_count() or 2,
-                        help='runs side by side (default: one per core, %(default)s)')
+    parser.add_argument('--jobs', type=int,
+                        help=f'runs side by side (default: one per core, {os.cpu_count()})')
     parser.add_argument('--short', action='store_true',
                         help=f'one run of each kind, {SHORT_TIME:g} simulated seconds each '
                              f'(the CI smoke test)')
@@ -628,6 +673,12 @@ def _arguments():
                         help='in the matrix folder DIR, run again the runs that did not end '
                              'normally (failed, interrupted, not started), keep the others, '
                              "and write the report anew; DIR's experiment files are used")
+    parser.add_argument('--scheduler', metavar='ADDRESS',
+                        help='run on a Dask distributed cluster (tcp://HOST:PORT; the run '
+                             'folders come back through it); --jobs then defaults to its '
+                             "workers' threads")
+    parser.add_argument('--connect-timeout', type=float, default=10.0,
+                        help='seconds to wait for the scheduler (default: %(default)s)')
     parser.add_argument('--list', action='store_true', help='list the runs and exit')
     return parser.parse_args()
 
@@ -641,7 +692,7 @@ def main():
         print(f'cfc-matrix: {message}', file=sys.stderr)
         return EXIT_BAD_INPUT
 
-    if args.jobs < 1:
+    if args.jobs is not None and args.jobs < 1:
         return refuse(f'--jobs must be >= 1, not {args.jobs}')
     if args.engine == 'direct' and args.clock == 'realtime':
         return refuse('--clock realtime: the direct engine runs in lockstep only '
@@ -663,6 +714,14 @@ def main():
             print(f'{run.name:36s} {run.kind:11s} {run.formation:22s} {run.trajectory:10s} '
                   f'{"damped" if run.damping else "undamped"}')
         return EXIT_OK
+    cluster = None  # the Dask cluster's, before anything is written
+    if args.scheduler:
+        try:
+            cluster = DaskExecutor(args.scheduler, timeout=args.connect_timeout)
+        except SchedulerError as error:
+            return refuse(str(error))
+        args.jobs = args.jobs or max(1, cluster.threads)
+    args.jobs = args.jobs or os.cpu_count() or 2
     try:
         if args.resume:
             folder, jobs, settings = _resume(args)
@@ -670,13 +729,19 @@ def main():
             folder, jobs, settings = _start(args, runs)
     except (OSError, ValueError) as error:
         return refuse(str(error))
+    for job in jobs:
+        job.cluster = cluster
     pending = sum(job.ended is None for job in jobs)
     print(f'cfc-matrix: {len(jobs)} runs{" (short)" if settings["short"] else ""}'
           f'{f", {pending} to run" if args.resume else ""}, {args.jobs} at a time, engine '
           f'{settings.get("engine", "ros")}, clock {settings["clock"]}; matrix folder '
           f'{folder}', flush=True)
     display = Display(jobs)
-    interrupted = run_jobs(jobs, args.jobs, display, args.retries)
+    try:
+        interrupted = run_jobs(jobs, args.jobs, display, args.retries)
+    finally:
+        if cluster is not None:
+            cluster.close()
     display.close()
     session = time.monotonic() - started
     settings['runs_wall_time'] = round(settings.pop('earlier_runs_wall_time', 0.0) + session, 1)
@@ -701,8 +766,9 @@ def main():
     if failed:
         print(f'cfc-matrix: {len(failed)} run(s) failed: {", ".join(failed)} (logs in '
               f'{os.path.join(folder, "logs")})', file=sys.stderr)
+    where = cluster.where if cluster else f'{os.cpu_count()} cores'
     print(f'cfc-matrix: wall time {wall_time:.1f} s ({_clock_text(wall_time)}) for '
-          f'{len(jobs) if not args.resume else pending} runs on {os.cpu_count()} cores, '
+          f'{len(jobs) if not args.resume else pending} runs on {where}, '
           f'--jobs {args.jobs}', flush=True)
     if earlier:
         total = earlier + wall_time

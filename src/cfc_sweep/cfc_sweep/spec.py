@@ -38,14 +38,13 @@ import shutil
 import tempfile
 
 from cfc_bringup.experiment import load_experiment, seeded_errors
+from cfc_bringup.portable import experiment_files, write_files
 from cfc_core.controller import ControllerGains
-from cfc_core.formation import build_formation
-from cfc_core.obstacles import obstacles_document, RepulsionParameters
+from cfc_core.obstacles import RepulsionParameters
 from cfc_core.pacing import PacingParameters
 from cfc_core.speed_control import SpeedLoopGains
 from cfc_core.yaml_io import check_keys, load_yaml
 import numpy as np
-import yaml
 
 SPEC_KEYS = {'experiment', 'vary', 'seeds', 'samples', 'sample_seed', 'engine', 'metrics'}
 EXPERIMENT_NUMBERS = ('cruise_speed', 'time_limit', 'diagnostics_rate', 'tf_rate')
@@ -288,64 +287,31 @@ def point_files(spec, point):
     """
     Return {relative path: text}: the ``config/`` tree of one point's experiment.
 
-    ``config/experiments/<id>.yaml`` names ``formations/<id>.yaml`` (the base formation
-    with the point's constants), the trajectory, the vehicle file and any change's
-    formation, all copied in; the obstacles are written out in the experiment.
+    The base experiment made self-contained (`cfc_bringup.portable.experiment_files`),
+    with the point's values in it: ``formations/<id>.yaml`` holds the formation
+    constants, the experiment file the rest, the seed's initial errors and the engine.
     """
     base = spec.base or load_experiment(spec.experiment_file)
-    document = dict(load_yaml(spec.experiment_file))
-    formation = yaml.safe_load(yaml.safe_dump(base.formation_document))
-    files = {}
-    trajectory = f'trajectories/{os.path.basename(base.trajectory_file)}'
-    with open(base.trajectory_file) as handle:
-        files[f'config/{trajectory}'] = handle.read()
-    with open(base.vehicle_file) as handle:
-        files['config/vehicle.yaml'] = handle.read()
-    changes = []
-    for change in base.changes:
-        name = f'formations/{os.path.basename(change.formation_file)}'
-        files[f'config/{name}'] = change.text
-        changes.append({'at': change.at, 'formation': name, 'transition': change.transition})
-    document.update(name=point.id, formation=f'formations/{point.id}.yaml',
-                    trajectory=trajectory, vehicle='vehicle.yaml', changes=changes,
-                    obstacles=obstacles_document(base.timed_obstacles)['obstacles'])
-    for key in ('output',):
-        document.pop(key, None)
-    if not changes:
-        document.pop('changes')
-    if point.seed > 1:
-        document['initial_errors'] = {name: list(offset) for name, offset in
-                                      seeded_errors(base.formation, point.seed).items()}
-    document['engine'] = spec.engine
-    if spec.engine == 'ros':
-        document['clock'] = 'lockstep'
-    for key, value in point.values.items():
-        if key.startswith('formation.'):
-            _set_formation(formation, key, value)
-        elif '.' in key:
-            group, name = key.split('.', 1)
-            current = document.get(group)
-            current = {} if current in (None, True, False) else dict(current)
-            document[group] = dict(current, **{name: value})
-        else:
-            document[key] = value
-    build_formation(formation, source=f'formations/{point.id}.yaml')  # fails early, named
-    files[f'config/formations/{point.id}.yaml'] = yaml.safe_dump(formation, sort_keys=False)
-    files[f'config/experiments/{point.id}.yaml'] = yaml.safe_dump(document, sort_keys=False)
-    return files
 
+    def edit(document, formation):
+        if point.seed > 1:
+            document['initial_errors'] = {name: list(offset) for name, offset in
+                                          seeded_errors(base.formation, point.seed).items()}
+        document['engine'] = spec.engine
+        if spec.engine == 'ros':
+            document['clock'] = 'lockstep'
+        for key, value in point.values.items():
+            if key.startswith('formation.'):
+                _set_formation(formation, key, value)
+            elif '.' in key:
+                group, name = key.split('.', 1)
+                current = document.get(group)
+                current = {} if current in (None, True, False) else dict(current)
+                document[group] = dict(current, **{name: value})
+            else:
+                document[key] = value
 
-def write_files(files, top):
-    """Write `point_files`' tree under ``top``; return the experiment file's path."""
-    experiment = None
-    for relative, text in files.items():
-        target = os.path.join(top, relative)
-        os.makedirs(os.path.dirname(target), exist_ok=True)
-        with open(target, 'w') as handle:
-            handle.write(text)
-        if relative.startswith('config/experiments/'):
-            experiment = target
-    return experiment
+    return experiment_files(spec.experiment_file, point.id, edit, base)
 
 
 def check_points(spec):

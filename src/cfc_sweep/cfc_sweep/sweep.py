@@ -24,9 +24,11 @@ import os
 import shutil
 import time
 
-from .execution import result_of, unpack
+from cfc_bringup.execution import result_of, unpack
+from cfc_bringup.portable import write_files
+
 from .results import OK, write_figures, write_results
-from .spec import point_files, write_files
+from .spec import point_files
 
 STATE = 'sweep.json'
 

@@ -18,7 +18,8 @@ import os
 import sys
 import time
 
-from .execution import DaskExecutor, LocalExecutor, SchedulerError
+from cfc_bringup.execution import DaskExecutor, LocalExecutor, SchedulerError
+
 from .results import OK
 from .spec import load_spec, SpecError
 from .sweep import finish, load_state, pending, prepare, run_points

@@ -37,9 +37,11 @@ import math
 import os
 import re
 
+from cfc_bringup.portable import write_files
+
 from .results import OK
 from .spec import (base_experiment, canonical_key, parse_range, Point, point_files,
-                   read_spec_document, SpecError, SweepSpec, write_files)
+                   read_spec_document, SpecError, SweepSpec)
 from .sweep import add_points, metrics_of, run_points, save_state
 
 TUNE_KEYS = {'experiment', 'tune', 'objective', 'constraints', 'trials', 'parallel',

@@ -15,7 +15,8 @@ import os
 import sys
 import time
 
-from .execution import SchedulerError
+from cfc_bringup.execution import SchedulerError
+
 from .spec import SpecError
 from .sweep import finish, load_state, prepare
 from .sweep_main import (add_execution_arguments, executor_from, EXIT_BAD_INPUT,

@@ -2,7 +2,7 @@
 Where a sweep's runs go: processes on this machine, or a Dask distributed cluster.
 
 One function runs one point wherever it is (`run_point`): it writes the point's
-``config/`` tree (`cfc_sweep.spec.point_files`) into a folder of its own, runs
+``config/`` tree (`cfc_bringup.portable.experiment_files`) into a folder of its own, runs
 ``python -m cfc_bringup.run_main`` on it (what ``scripts/cfc-run`` runs) and returns a
 `RunResult`: the run's status from its ``run.json``, its ``metrics.json``, the end of its
 log and, on a cluster, the whole run folder as a gzipped tar (no shared file system is
@@ -31,7 +31,7 @@ import threading
 import time
 from typing import NamedTuple
 
-from .spec import write_files
+from .portable import write_files
 
 LOG_TAIL = 20_000  # [bytes] of a run's log brought back with its result
 _PR_SET_PDEATHSIG = 1
@@ -182,8 +182,9 @@ class DaskExecutor:
             reason = str(error).splitlines()[0] if str(error) else type(error).__name__
             raise SchedulerError(f'--scheduler {address}: cannot reach the scheduler '
                                  f'within {timeout:g} s ({reason})') from None
-        workers = len(self.client.scheduler_info().get('workers', {}))
-        self.where = f'the Dask scheduler {address} ({workers} workers now)'
+        workers = self.client.scheduler_info().get('workers', {})
+        self.threads = sum(worker.get('nthreads', 1) for worker in workers.values())
+        self.where = f'the Dask scheduler {address} ({len(workers)} workers now)'
 
     def submit(self, files, run_id, output):
         # The folder is written here, from the archive: a worker may be another machine.
