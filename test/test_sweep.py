@@ -249,11 +249,13 @@ def wait_for(predicate, timeout, what):
 
 
 def finished_runs(folder):
+    """Return how many runs of a sweep folder ended normally so far."""
     try:
         with open(os.path.join(folder, 'sweep.json')) as handle:
-            return len(json.load(handle)['runs'])
+            runs = json.load(handle)['runs']
     except (OSError, ValueError):
         return 0
+    return sum(1 for run in runs.values() if run['status'] in ('completed', 'time limit'))
 
 
 @pytest.fixture(scope='module')
@@ -308,7 +310,7 @@ def test_an_interrupted_sweep_resumes_and_leaves_every_run(local_sweep):
     names = sorted(os.listdir(folder / 'figures'))
     assert 'leader_done_time_vs_cruise_speed.png' not in names  # not a chosen metric
     assert 'free_length_error_rms_cruise_vs_formation.k.png' in names
-    assert 'free_length_error_rms_cruise_map.png' in names  # two keys on a grid
+    assert 'min_body_clearance_map.png' in names  # two keys on a grid
     state = json.loads((folder / 'sweep.json').read_text())
     assert [session['interrupted'] for session in state['sessions']] == [True, False]
 
