@@ -8,8 +8,8 @@ simulated time at most, the runs differing in their spring constant) goes
 
 1. on this machine, ``--jobs`` one per core: the overhead is the sweep's wall time over
    the runs' own wall times divided by the jobs (issue 28's target: at most 1.10);
-2. on a Dask scheduler of this machine with one worker, then with two (``--nthreads 1``
-   each, no nanny): the speed-up is the first wall time over the second (target: at
+2. on a Dask scheduler of this machine with one worker, then with two (each started by
+   ``scripts/cfc-worker``, one thread, no nanny): the speed-up is the first wall time over the second (target: at
    least 1.7 on two cores).
 
 Each sweep is the real command (``python -m cfc_sweep.sweep_main``, its wall time from
@@ -26,7 +26,8 @@ import sys
 import tempfile
 import time
 
-CONFIG = os.path.join(os.environ.get('CFC_HOME', os.getcwd()), 'config')
+TOP = os.environ.get('CFC_HOME', os.getcwd())
+CONFIG = os.path.join(TOP, 'config')
 PATH = 'name: short\nframe_id: map\nwaypoints:\n  - [0.0, 0.0]\n  - [20.0, 0.0]\n'
 
 
@@ -71,11 +72,10 @@ def _cluster(top, workers):
     time.sleep(0.5)
     with open(scheduler_file) as handle:
         address = json.load(handle)['address']
-    for index in range(workers):
+    for index in range(workers):  # as a user starts them: scripts/cfc-worker
         processes.append(subprocess.Popen(
-            [os.path.join(bin_dir, 'dask'), 'worker', address, '--nthreads', '1',
-             '--no-nanny', '--no-dashboard', '--local-directory',
-             os.path.join(top, f'w{workers}-{index}')],
+            [os.path.join(TOP, 'scripts', 'cfc-worker'), address, '--no-nanny',
+             '--no-dashboard', '--local-directory', os.path.join(top, f'w{workers}-{index}')],
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=top))
     from distributed import Client
     with Client(address, timeout='30s') as client:

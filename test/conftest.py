@@ -95,7 +95,7 @@ def reference(tmp_path_factory):
 
 # Module fixtures that start a run: the tests sharing one go to one xdist worker
 # (scripts/test runs `--dist loadgroup`), so each run is made once.
-SHARED_RUNS = ('straight_run', 'lockstep_runs', 'live_run', 'run_folder')
+SHARED_RUNS = ('straight_run', 'lockstep_runs', 'live_run', 'run_folder', 'local_sweep')
 
 
 def pytest_collection_modifyitems(items):

@@ -28,6 +28,8 @@ from helpers.cli import call_main
 import pytest
 from test_system import CONFIG
 
+TOP = os.path.dirname(CONFIG)
+
 VENV = os.path.dirname(sys.executable)
 SHORT_PATH = 'name: short\nframe_id: map\nwaypoints:\n  - [0.0, 0.0]\n  - [20.0, 0.0]\n'
 
@@ -150,11 +152,11 @@ def test_an_unreachable_scheduler_is_one_line_after_a_bounded_wait(tmp_path):
         port = free.getsockname()[1]
     started = time.monotonic()
     code, _, err = call_main(sweep_main.main, 'cfc-sweep', spec, '--scheduler',
-                             f'tcp://127.0.0.1:{port}', '--connect-timeout', '2',
+                             f'tcp://127.0.0.1:{port}', '--connect-timeout', '1',
                              '--output', tmp_path / 'out')
     assert code == 2 and time.monotonic() - started < 30.0
     assert err.startswith(f'cfc-sweep: --scheduler tcp://127.0.0.1:{port}: cannot reach '
-                          'the scheduler within 2 s') and err.count('\n') == 1
+                          'the scheduler within 1 s') and err.count('\n') == 1
     assert not (tmp_path / 'out').exists()
 
 
@@ -331,9 +333,14 @@ def start_cluster(folder):
                       '--scheduler-file', scheduler_file, name='scheduler')
     wait_for(scheduler_file.exists, 120, 'the scheduler')
     address = json.loads(scheduler_file.read_text())['address']
-    workers = [start('worker', address, '--nthreads', '1', '--no-nanny', '--no-dashboard',
-                     '--name', f'w{i}', '--local-directory', folder / f'w{i}',
-                     name=f'worker{i}') for i in (1, 2)]
+    workers = []
+    for i in (1, 2):  # as a user starts them
+        log = open(folder / f'worker{i}.log', 'w')
+        logs.append(log)
+        workers.append(subprocess.Popen(
+            [os.path.join(TOP, 'scripts', 'cfc-worker'), address, '--no-nanny',
+             '--no-dashboard', '--name', f'w{i}', '--local-directory', folder / f'w{i}'],
+            stdout=log, stderr=subprocess.STDOUT, cwd=folder))
     wait_for(lambda: all((folder / f'worker{i}.log').read_text().count('Registered to')
                          for i in (1, 2)), 120, 'two workers')
     return address, scheduler, workers, logs

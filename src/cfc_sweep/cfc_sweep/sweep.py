@@ -22,6 +22,7 @@ from dataclasses import asdict
 import json
 import os
 import shutil
+import threading
 import time
 
 from cfc_bringup.execution import result_of, unpack
@@ -116,9 +117,12 @@ def run_points(folder, state, executor, points, say=print):
     executor._futures = list(futures)
     total, ended = len(futures), 0
     interrupted = False
+    slots = getattr(executor, 'jobs', None) or getattr(executor, 'threads', 1) or 1
     try:
         for future in executor.as_completed(list(futures)):
             ended += 1
+            if total - ended == slots - 1:  # a slot is idle from now on: the figures' turn
+                threading.Thread(target=_load_figures, daemon=True).start()
             _record(folder, state, futures[future], result_of(future, futures[future]['id']))
             _say_progress(say, state, futures[future]['id'], ended, total)
     except KeyboardInterrupt:
@@ -130,6 +134,13 @@ def run_points(folder, state, executor, points, say=print):
                 _record(folder, state, point, result_of(future, point['id']))
         save_state(folder, state)
     return not interrupted
+
+
+def _load_figures():
+    """Import matplotlib (0.5-1 s) on a core the last runs leave idle, not after them."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot  # noqa: F401
 
 
 def _record(folder, state, point, result):
