@@ -9,8 +9,8 @@ simulated time at most, the runs differing in their spring constant) goes
 1. on this machine, ``--jobs`` one per core: the overhead is the sweep's wall time over
    the runs' own wall times divided by the jobs (issue 28's target: at most 1.10);
 2. on a Dask scheduler of this machine with one worker, then with two (each started by
-   ``scripts/cfc-worker``, one thread, no nanny): the speed-up is the first wall time over the second (target: at
-   least 1.7 on two cores).
+   ``scripts/cfc-worker``, one thread, no nanny): the speed-up is the first wall time
+   over the second (target: at least 1.7 on two cores).
 
 Each sweep is the real command (``python -m cfc_sweep.sweep_main``, its wall time from
 start to exit, the spec's checks and the results included). Prints the figures as a
