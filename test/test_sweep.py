@@ -240,7 +240,8 @@ def read_results(folder):
 
 
 def sweep_command(*arguments):
-    return [sys.executable, '-m', 'cfc_sweep.sweep_main', *map(str, arguments)]
+    """Return the command of scripts/cfc-sweep (the wrapper execs the main: its pid)."""
+    return [os.path.join(TOP, 'scripts', 'cfc-sweep'), *map(str, arguments)]
 
 
 def wait_for(predicate, timeout, what):
@@ -315,6 +316,19 @@ def test_an_interrupted_sweep_resumes_and_leaves_every_run(local_sweep):
     assert 'min_body_clearance_map.png' in names  # two keys on a grid
     state = json.loads((folder / 'sweep.json').read_text())
     assert [session['interrupted'] for session in state['sessions']] == [True, False]
+
+
+@pytest.mark.system
+def test_a_run_that_fails_is_recorded_with_its_reason(tmp_path):
+    from cfc_bringup.execution import run_point
+    write_experiment(tmp_path)
+    spec = load_spec(write_spec(tmp_path, GRID))
+    files = point_files(spec, spec.points[0])
+    files['config/trajectories/short.yaml'] = 'name: short\n'  # no waypoints: refused
+    result = run_point(files, 'p1-s1', None)
+    assert (result.status, result.exit_code) == ('failed (exit 2)', 2)
+    assert result.message.startswith('cfc-run: ') and 'short.yaml' in result.message
+    assert result.metrics is None and result.archive is None
 
 
 def start_cluster(folder):
@@ -412,7 +426,7 @@ def test_a_tuning_study_finds_the_known_optimum_and_writes_a_runnable_best(tmp_p
         "constraints: ['min_body_clearance >= 0.5']\n"
         'trials: 3\nparallel: 2\nsampler: random\nseed: 3\n'))
     folder = tmp_path / 'study'
-    result = subprocess.run([sys.executable, '-m', 'cfc_sweep.tune_main', spec, '--output',
+    result = subprocess.run([os.path.join(TOP, 'scripts', 'cfc-tune'), spec, '--output',
                              folder, '--jobs', '2'], capture_output=True, text=True,
                             timeout=600)
     assert result.returncode == 0, result.stderr

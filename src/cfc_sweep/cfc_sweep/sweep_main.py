@@ -14,6 +14,7 @@ completes it).
 """
 
 from argparse import ArgumentParser
+from dataclasses import replace
 import os
 import sys
 import time
@@ -21,7 +22,7 @@ import time
 from cfc_bringup.execution import DaskExecutor, LocalExecutor, SchedulerError
 
 from .results import OK
-from .spec import load_spec, SpecError
+from .spec import ENGINES, load_spec, SpecError
 from .sweep import finish, load_state, pending, prepare, run_points
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -45,6 +46,9 @@ def add_execution_arguments(parser):
                         help='without --scheduler: runs at once (default: one per core)')
     parser.add_argument('--connect-timeout', type=float, default=10.0,
                         help='seconds to wait for the scheduler (default: %(default)s)')
+    parser.add_argument('--engine', choices=ENGINES,
+                        help="the runs' engine: direct, or ros (the nodes over DDS, in "
+                        "lockstep) (default: the spec's, else direct)")
 
 
 def main(argv=None):
@@ -66,6 +70,8 @@ def main(argv=None):
 
     if bool(args.spec) == bool(args.resume):
         return refuse('give a spec file or --resume DIR (one of them)')
+    if args.resume and args.engine:
+        return refuse('--engine: a resumed sweep runs on the engine it was made for')
     if args.jobs is not None and args.jobs < 1:
         return refuse(f'--jobs must be at least 1, not {args.jobs}')
     try:
@@ -74,6 +80,8 @@ def main(argv=None):
             state = load_state(folder)
         else:
             spec = load_spec(args.spec)
+            if args.engine:
+                spec = replace(spec, engine=args.engine)
             name = os.path.splitext(os.path.basename(spec.source))[0]
             folder = os.path.abspath(args.output or os.path.join(
                 'runs', f'sweep-{name}-{time.strftime("%Y%m%d-%H%M%S")}'))

@@ -11,6 +11,7 @@ on with the stored study).
 """
 
 from argparse import ArgumentParser
+from dataclasses import replace
 import os
 import sys
 import time
@@ -42,6 +43,8 @@ def main(argv=None):
 
     if bool(args.spec) == bool(args.resume):
         return refuse('give a spec file or --resume DIR (one of them)')
+    if args.resume and args.engine:
+        return refuse('--engine: a resumed study runs on the engine it was made for')
     if args.jobs is not None and args.jobs < 1:
         return refuse(f'--jobs must be at least 1, not {args.jobs}')
     try:
@@ -49,8 +52,11 @@ def main(argv=None):
             folder = os.path.abspath(args.resume)
             state = load_state(folder)
             spec, settings = load_tune_spec(state['spec_file'])
+            spec = replace(spec, engine=state['engine'])
         else:
             spec, settings = load_tune_spec(args.spec)
+            if args.engine:
+                spec = replace(spec, engine=args.engine)
             name = os.path.splitext(os.path.basename(spec.source))[0]
             folder = os.path.abspath(args.output or os.path.join(
                 'runs', f'tune-{name}-{time.strftime("%Y%m%d-%H%M%S")}'))
