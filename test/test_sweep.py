@@ -263,12 +263,17 @@ def finished_runs(folder):
 
 @pytest.fixture(scope='module')
 def local_sweep(tmp_path_factory):
-    """Run a 4-run sweep on this machine, interrupt it after its first run, resume it."""
+    """
+    Run a 4-run sweep on this machine, interrupt it after its first run, resume it.
+
+    One run at a time until the interruption: three runs are left when the first ends,
+    time enough (however loaded the machine, which slows them alike) to interrupt it.
+    """
     top = tmp_path_factory.mktemp('sweep')
     write_experiment(top)
     spec = write_spec(top, GRID)
     folder = top / 'local'
-    process = subprocess.Popen(sweep_command(spec, '--output', folder, '--jobs', '2'),
+    process = subprocess.Popen(sweep_command(spec, '--output', folder, '--jobs', '1'),
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         wait_for(lambda: finished_runs(folder) >= 1 or process.poll() is not None, 600,
