@@ -261,6 +261,24 @@ def finished_runs(folder):
     return sum(1 for run in runs.values() if run['status'] in ('completed', 'time limit'))
 
 
+def foreground_signals():
+    """In the child: SIGINT and SIGTERM as a shell's foreground command has them."""
+    # A test worker may hold them blocked or ignored (left so by a library in process);
+    # both are inherited across exec, and Python keeps an inherited SIG_IGN.
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def signal_masks(pid):
+    """Return the SigBlk and SigIgn lines of a process, for a failure's message."""
+    try:
+        with open(f'/proc/{pid}/status') as handle:
+            return ''.join(line for line in handle if line.startswith(('SigBlk', 'SigIgn')))
+    except OSError:
+        return ''
+
+
 @pytest.fixture(scope='module')
 def local_sweep(tmp_path_factory):
     """
@@ -274,16 +292,18 @@ def local_sweep(tmp_path_factory):
     spec = write_spec(top, GRID)
     folder = top / 'local'
     process = subprocess.Popen(sweep_command(spec, '--output', folder, '--jobs', '1'),
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=foreground_signals)
     try:
         wait_for(lambda: finished_runs(folder) >= 1 or process.poll() is not None, 600,
                  'the first run')
+        dispositions = signal_masks(process.pid)
         process.send_signal(signal.SIGINT)
         out, err = process.communicate(timeout=120)
     finally:
         if process.poll() is None:
             process.kill()
-    interrupted = (process.returncode, out, err, finished_runs(folder))
+    interrupted = (process.returncode, out, err + dispositions, finished_runs(folder))
     resumed = subprocess.run(sweep_command('--resume', folder, '--jobs', '2'),
                              capture_output=True, text=True, timeout=600)
     return top, spec, folder, interrupted, resumed

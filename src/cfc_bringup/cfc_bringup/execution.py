@@ -156,11 +156,10 @@ class LocalExecutor:
         return as_completed(futures)
 
     def close(self, interrupted=False):
-        if interrupted:
-            for future in list(getattr(self.pool, '_pending', ())):
-                future.cancel()
-            stop_runs()
-        self.pool.shutdown(wait=True, cancel_futures=interrupted)
+        if interrupted:  # the queued are cancelled first, then the runs going stopped
+            self.pool.shutdown(wait=False, cancel_futures=True)
+            stop_runs()  # SIGINT: each run stops its nodes and keeps a readable bag
+        self.pool.shutdown(wait=True)
 
 
 class SchedulerError(ValueError):
@@ -197,7 +196,7 @@ class DaskExecutor:
 
     def close(self, interrupted=False):
         if interrupted:
-            for future in getattr(self, '_futures', ()):
+            for future in getattr(self, 'futures', ()):
                 future.cancel()
         self.client.close()
 

@@ -51,20 +51,26 @@ def main():
     except BagWriteError as error:  # the writer has closed the bag with what it could
         failed = error
     finally:
-        # Closing must not be cut short by a second signal.
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        if node is not None:
-            writer.custom_data['cfc_recorder_completeness'] = json.dumps(
-                node.completeness(), sort_keys=True)
-        try:  # the bag first: the participant's teardown is bounded, not sure
-            writer.close()
-        except BagWriteError as error:
-            failed = error
-        with bounded_teardown():
+        # Closing must not be cut short by a second signal. The handlers come back after
+        # it: a caller in the same process (a test) and every child it starts later would
+        # otherwise ignore SIGINT and SIGTERM for good (SIG_IGN is inherited across exec).
+        previous = {sig: signal.signal(sig, signal.SIG_IGN)
+                    for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:
             if node is not None:
-                node.destroy_node()
-            rclpy.try_shutdown()
+                writer.custom_data['cfc_recorder_completeness'] = json.dumps(
+                    node.completeness(), sort_keys=True)
+            try:  # the bag first: the participant's teardown is bounded, not sure
+                writer.close()
+            except BagWriteError as error:
+                failed = error
+            with bounded_teardown():
+                if node is not None:
+                    node.destroy_node()
+                rclpy.try_shutdown()
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
     if failed is not None:
         print(f'cfc-record: {failed}', file=sys.stderr)
         return 1

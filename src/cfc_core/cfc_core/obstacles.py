@@ -91,7 +91,7 @@ class Obstacle:
 @dataclass(frozen=True)
 class RepulsionParameters:
     """
-    k_o, d_0 and d_min of the repulsion law (module docstring); formation parameters.
+    k_o, d_0, d_min and tau of the repulsion law (module docstring); formation parameters.
 
     The defaults keep the followers of the gate and corner experiments (``config/
     experiments/gate_straight.yaml``, ``corner_racetrack.yaml``) 0.5 m or more off the

@@ -114,8 +114,8 @@ def run_points(folder, state, executor, points, say=print):
         run_folder = os.path.join(folder, 'runs', point['id'])
         shutil.rmtree(run_folder, ignore_errors=True)  # a failed attempt's
         futures[executor.submit(_files(folder, point), point['id'], run_folder)] = point
-    executor._futures = list(futures)
-    total, ended = len(futures), 0
+    executor.futures = list(futures)  # what an interrupted cluster executor cancels
+    total, ended, recorded = len(futures), 0, set()
     interrupted = False
     slots = getattr(executor, 'jobs', None) or getattr(executor, 'threads', 1) or 1
     try:
@@ -124,13 +124,13 @@ def run_points(folder, state, executor, points, say=print):
             if total - ended == slots - 1:  # a slot is idle from now on: the figures' turn
                 threading.Thread(target=_load_figures, daemon=True).start()
             _record(folder, state, futures[future], result_of(future, futures[future]['id']))
+            recorded.add(future)
             _say_progress(say, state, futures[future]['id'], ended, total)
     except KeyboardInterrupt:
         interrupted = True
         executor.close(interrupted=True)
         for future, point in futures.items():
-            if future.done() and not future.cancelled() and \
-                    point['id'] not in state['runs']:
+            if future.done() and not future.cancelled() and future not in recorded:
                 _record(folder, state, point, result_of(future, point['id']))
         save_state(folder, state)
     return not interrupted
