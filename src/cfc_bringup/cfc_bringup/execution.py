@@ -19,6 +19,7 @@ failed). The child of a run dies with the thread that started it (Linux
 
 import ctypes
 import io
+import json
 import os
 import shutil
 import signal
@@ -63,7 +64,6 @@ _LOCK = threading.Lock()
 
 
 def _read_json(path):
-    import json
     try:
         with open(path) as handle:
             return json.load(handle)

@@ -65,7 +65,8 @@ def write_results(folder, keys, points, runs):
     return rows
 
 
-def _number(value):
+def metric_value(value):
+    """Return a metric's value as a float if it is a finite number, else None."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return None
     return float(value) if math.isfinite(value) else None
@@ -82,7 +83,7 @@ def write_figures(folder, keys, rows, metrics):
     written = []
     done = [row for row in rows if row.get('status') in OK]
     for metric in metrics:
-        values = [(row, _number(row.get(metric))) for row in done]
+        values = [(row, metric_value(row.get(metric))) for row in done]
         values = [(row, value) for row, value in values if value is not None]
         if not values:
             continue

@@ -31,7 +31,6 @@ any run starts: a bad spec is one line naming the file and field (`SpecError`).
 
 from dataclasses import dataclass, field, fields
 import itertools
-import math
 import os
 import re
 import shutil
@@ -39,6 +38,7 @@ import tempfile
 
 from cfc_bringup.experiment import load_experiment, seeded_errors
 from cfc_bringup.portable import experiment_files, write_files
+from cfc_core.checks import checked_number, range_text
 from cfc_core.controller import ControllerGains
 from cfc_core.obstacles import RepulsionParameters
 from cfc_core.pacing import PacingParameters
@@ -124,20 +124,20 @@ def canonical_key(key, formation, where):
     return key
 
 
-def _number(value, where):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-            not math.isfinite(value):
-        raise SpecError(f'{where} must be a finite number, not {value!r}')
-    return float(value)
-
-
-def _count(document, key, default, where, low=1):
+def count(document, key, default, where, low=1, high=MAX_POINTS):
+    """Return the integer ``document[key]`` (or ``default``) in [low, high]; or refuse it."""
     value = document.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, int) or not \
-            low <= value <= MAX_POINTS:
-        raise SpecError(f'{where}: {key} must be an integer in [{low}, {MAX_POINTS}], '
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise SpecError(f'{where}: {key} must be an integer{range_text(low, high)}, '
                         f'not {value!r}')
     return value
+
+
+def _number(value, where):
+    try:
+        return checked_number(value, where)
+    except ValueError as error:
+        raise SpecError(str(error)) from None
 
 
 def _hypercube(ranges, samples, seed):
@@ -214,7 +214,7 @@ def load_spec(path):
     """Read and check a sweep spec and every point it makes; raise `SpecError`."""
     path, document = read_spec_document(path, SPEC_KEYS)
     experiment_file, base, engine, metrics = base_experiment(document, path)
-    seeds = _count(document, 'seeds', 1, path)
+    seeds = count(document, 'seeds', 1, path)
 
     vary = document.get('vary')
     if not isinstance(vary, dict) or not vary:
@@ -241,8 +241,8 @@ def load_spec(path):
     if ranges:
         if 'samples' not in document:
             raise SpecError(f'{path}: samples: ranges need the number of samples')
-        rows = _hypercube(ranges, _count(document, 'samples', 0, path),
-                          _count(document, 'sample_seed', 0, path, low=0))
+        rows = _hypercube(ranges, count(document, 'samples', 0, path),
+                          count(document, 'sample_seed', 0, path, low=0))
     else:
         if 'samples' in document:
             raise SpecError(f'{path}: samples: only with ranges ({{low, high}})')
@@ -314,20 +314,20 @@ def point_files(spec, point):
     return experiment_files(spec.experiment_file, point.id, edit, base)
 
 
-def check_points(spec):
-    """Load every point's experiment as a run would; raise `SpecError` naming the first bad."""
+def check_point(spec, point, where):
+    """Load one point's experiment as a run would; raise `SpecError` prefixed ``where``."""
     top = tempfile.mkdtemp(prefix='cfc-sweep-check-')
     try:
-        for point in spec.points:
-            where = f'{spec.source}: vary: ' + ', '.join(
-                f'{key}={value:g}' for key, value in point.values.items())
-            if point.seed > 1:
-                where += f' (seed {point.seed})'
-            try:
-                files = point_files(spec, point)
-                load_experiment(write_files(files, top))
-            except ValueError as error:
-                text = str(error).replace(top + os.sep, '')
-                raise SpecError(f'{where}: {text}') from None
+        load_experiment(write_files(point_files(spec, point), top))
+    except ValueError as error:
+        raise SpecError(f'{where}: {str(error).replace(top + os.sep, "")}') from None
     finally:
         shutil.rmtree(top, ignore_errors=True)
+
+
+def check_points(spec):
+    """Check every point of a sweep (`check_point`); the first bad one is named."""
+    for point in spec.points:
+        where = f'{spec.source}: vary: ' + ', '.join(
+            f'{key}={value:g}' for key, value in point.values.items())
+        check_point(spec, point, where + (f' (seed {point.seed})' if point.seed > 1 else ''))

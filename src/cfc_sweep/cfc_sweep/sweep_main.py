@@ -19,23 +19,55 @@ import os
 import sys
 import time
 
-from cfc_bringup.execution import DaskExecutor, LocalExecutor, SchedulerError
+from cfc_bringup.execution import DaskExecutor, LocalExecutor
 
 from .results import OK
-from .spec import ENGINES, load_spec, SpecError
+from .spec import ENGINES, load_spec
 from .sweep import finish, load_state, pending, prepare, run_points
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
-def executor_from(args, prog):
-    """Return the executor the arguments ask for; raise SchedulerError or ValueError."""
+def executor_from(args):
+    """Return the executor the arguments ask for; raise SchedulerError if unreachable."""
     if args.scheduler:
         return DaskExecutor(args.scheduler, timeout=args.connect_timeout)
-    jobs = args.jobs or os.cpu_count() or 1
-    if jobs < 1:
-        raise ValueError(f'--jobs must be at least 1, not {jobs}')
-    return LocalExecutor(jobs)
+    return LocalExecutor(args.jobs or os.cpu_count() or 1)
+
+
+def open_folder(args, tool, kind, load):
+    """
+    Check the arguments both mains share; return (folder, state, spec, extra, executor).
+
+    ``load(spec_file, state)`` reads the spec (``state`` None: a new folder; else the
+    resumed folder's ``sweep.json``) and returns (spec, extra). A new folder is made
+    (`prepare`) only once everything is checked and the executor reached. Raises
+    ValueError (`SpecError`, `SchedulerError`): the one-line refusal.
+    """
+    if bool(args.spec) == bool(args.resume):
+        raise ValueError('give a spec file or --resume DIR (one of them)')
+    if args.resume and args.engine:
+        raise ValueError(f'--engine: a resumed {kind} runs on the engine it was made for')
+    if args.jobs is not None and args.jobs < 1:
+        raise ValueError(f'--jobs must be at least 1, not {args.jobs}')
+    if args.resume:
+        folder = os.path.abspath(args.resume)
+        state = load_state(folder)
+        spec, extra = load(state['spec_file'], state)
+        return folder, state, spec, extra, executor_from(args)
+    spec, extra = load(args.spec, None)
+    if args.engine:
+        spec = replace(spec, engine=args.engine)
+    name = os.path.splitext(os.path.basename(spec.source))[0]
+    folder = os.path.abspath(args.output or os.path.join(
+        'runs', f'{tool}-{name}-{time.strftime("%Y%m%d-%H%M%S")}'))
+    if os.path.exists(folder) and os.listdir(folder):
+        raise ValueError(f'--output {folder} exists and is not empty '
+                         '(--resume it, or choose another)')
+    executor = executor_from(args)
+    if os.path.isdir(folder):
+        os.rmdir(folder)
+    return folder, prepare(spec, folder, tool=f'cfc-{tool}'), spec, extra, executor
 
 
 def add_execution_arguments(parser):
@@ -64,37 +96,13 @@ def main(argv=None):
     add_execution_arguments(parser)
     args = parser.parse_args(argv)
 
-    def refuse(message):
-        print(f'cfc-sweep: {message}', file=sys.stderr)
-        return EXIT_BAD_INPUT
-
-    if bool(args.spec) == bool(args.resume):
-        return refuse('give a spec file or --resume DIR (one of them)')
-    if args.resume and args.engine:
-        return refuse('--engine: a resumed sweep runs on the engine it was made for')
-    if args.jobs is not None and args.jobs < 1:
-        return refuse(f'--jobs must be at least 1, not {args.jobs}')
     try:
-        if args.resume:
-            folder = os.path.abspath(args.resume)
-            state = load_state(folder)
-        else:
-            spec = load_spec(args.spec)
-            if args.engine:
-                spec = replace(spec, engine=args.engine)
-            name = os.path.splitext(os.path.basename(spec.source))[0]
-            folder = os.path.abspath(args.output or os.path.join(
-                'runs', f'sweep-{name}-{time.strftime("%Y%m%d-%H%M%S")}'))
-            if os.path.exists(folder) and os.listdir(folder):
-                return refuse(f'--output {folder} exists and is not empty '
-                              '(--resume it, or choose another)')
-        executor = executor_from(args, 'cfc-sweep')
-    except (SpecError, SchedulerError, ValueError) as error:
-        return refuse(str(error))
-    if not args.resume:
-        if os.path.isdir(folder):
-            os.rmdir(folder)
-        state = prepare(spec, folder)
+        folder, state, _, _, executor = open_folder(
+            args, 'sweep', 'sweep',
+            lambda path, state: (None if state else load_spec(path), None))
+    except ValueError as error:
+        print(f'cfc-sweep: {error}', file=sys.stderr)
+        return EXIT_BAD_INPUT
     started = time.time()
     todo = pending(state)
     print(f'cfc-sweep: {len(todo)} of {len(state["points"])} runs to do, on '

@@ -39,9 +39,9 @@ import re
 
 from cfc_bringup.portable import write_files
 
-from .results import OK
-from .spec import (base_experiment, canonical_key, parse_range, Point, point_files,
-                   read_spec_document, SpecError, SweepSpec)
+from .results import flatten, metric_value, OK
+from .spec import (base_experiment, canonical_key, check_point, count, parse_range, Point,
+                   point_files, read_spec_document, SpecError, SweepSpec)
 from .sweep import add_points, metrics_of, run_points, save_state
 
 TUNE_KEYS = {'experiment', 'tune', 'objective', 'constraints', 'trials', 'parallel',
@@ -51,15 +51,8 @@ _CONSTRAINT = re.compile(r'^\s*([A-Za-z0-9_.]+)\s*(<=|>=)\s*(\S+)\s*$')
 
 
 def _flat(metrics, name):
-    value = metrics
-    for part in name.split('.'):
-        if not isinstance(value, dict) or part not in value:
-            return None
-        value = value[part]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-            not math.isfinite(value):
-        return None
-    return float(value)
+    """Return the metric ``name`` (dotted, as results.csv names it) as a float, or None."""
+    return metric_value(flatten(metrics).get(name))
 
 
 def load_tune_spec(path):
@@ -100,10 +93,7 @@ def load_tune_spec(path):
     settings = {'ranges': ranges, 'metric': objective['metric'], 'direction': direction,
                 'constraints': constraints}
     for key, default, low in (('trials', None, 1), ('parallel', 0, 0), ('seed', 0, 0)):
-        value = document.get(key, default)
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise SpecError(f'{path}: {key} must be an integer >= {low}, not {value!r}')
-        settings[key] = value
+        settings[key] = count(document, key, default, path, low, math.inf)
     sampler = document.get('sampler', 'tpe')
     if sampler not in SAMPLERS:
         raise SpecError(f'{path}: sampler must be one of {", ".join(SAMPLERS)}, '
@@ -118,21 +108,8 @@ def load_tune_spec(path):
     for corner in ('low', 'high'):  # the ranges' ends, by the one experiment path
         point = Point(f'check-{corner}', {key: value[0 if corner == 'low' else 1]
                                           for key, value in ranges.items()})
-        _check_point(spec, point, f'{path}: tune ({corner} ends)')
+        check_point(spec, point, f'{path}: tune ({corner} ends)')
     return spec, settings
-
-
-def _check_point(spec, point, where):
-    import shutil
-    import tempfile
-    from cfc_bringup.experiment import load_experiment
-    top = tempfile.mkdtemp(prefix='cfc-tune-check-')
-    try:
-        load_experiment(write_files(point_files(spec, point), top))
-    except ValueError as error:
-        raise SpecError(f'{where}: {str(error).replace(top + os.sep, "")}') from None
-    finally:
-        shutil.rmtree(top, ignore_errors=True)
 
 
 def _storage(settings, folder):

@@ -16,12 +16,9 @@ import os
 import sys
 import time
 
-from cfc_bringup.execution import SchedulerError
-
-from .spec import SpecError
-from .sweep import finish, load_state, prepare
-from .sweep_main import (add_execution_arguments, executor_from, EXIT_BAD_INPUT,
-                         EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK)
+from .sweep import finish
+from .sweep_main import (add_execution_arguments, EXIT_BAD_INPUT, EXIT_FAILED,
+                         EXIT_INTERRUPTED, EXIT_OK, open_folder)
 from .tune import load_tune_spec, run_study, write_best, write_trials
 
 
@@ -37,39 +34,16 @@ def main(argv=None):
     add_execution_arguments(parser)
     args = parser.parse_args(argv)
 
-    def refuse(message):
-        print(f'cfc-tune: {message}', file=sys.stderr)
-        return EXIT_BAD_INPUT
+    def load(path, state):
+        spec, settings = load_tune_spec(path)
+        return (spec, settings) if state is None else (
+            replace(spec, engine=state['engine']), settings)
 
-    if bool(args.spec) == bool(args.resume):
-        return refuse('give a spec file or --resume DIR (one of them)')
-    if args.resume and args.engine:
-        return refuse('--engine: a resumed study runs on the engine it was made for')
-    if args.jobs is not None and args.jobs < 1:
-        return refuse(f'--jobs must be at least 1, not {args.jobs}')
     try:
-        if args.resume:
-            folder = os.path.abspath(args.resume)
-            state = load_state(folder)
-            spec, settings = load_tune_spec(state['spec_file'])
-            spec = replace(spec, engine=state['engine'])
-        else:
-            spec, settings = load_tune_spec(args.spec)
-            if args.engine:
-                spec = replace(spec, engine=args.engine)
-            name = os.path.splitext(os.path.basename(spec.source))[0]
-            folder = os.path.abspath(args.output or os.path.join(
-                'runs', f'tune-{name}-{time.strftime("%Y%m%d-%H%M%S")}'))
-            if os.path.exists(folder) and os.listdir(folder):
-                return refuse(f'--output {folder} exists and is not empty '
-                              '(--resume it, or choose another)')
-        executor = executor_from(args, 'cfc-tune')
-    except (SpecError, SchedulerError, ValueError) as error:
-        return refuse(str(error))
-    if not args.resume:
-        if os.path.isdir(folder):
-            os.rmdir(folder)
-        state = prepare(spec, folder, tool='cfc-tune')
+        folder, state, spec, settings, executor = open_folder(args, 'tune', 'study', load)
+    except ValueError as error:
+        print(f'cfc-tune: {error}', file=sys.stderr)
+        return EXIT_BAD_INPUT
     started = time.time()
     name = os.path.splitext(os.path.basename(spec.source))[0]
     print(f'cfc-tune: {settings["trials"]} trials of {settings["metric"]} '
