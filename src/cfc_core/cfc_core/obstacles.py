@@ -198,6 +198,7 @@ def repulsion(obstacles, x, y, yaw, vehicle, parameters, speed=0.0):
     """
     far = parameters.reach(speed)
     reach = body_reach(vehicle) + far
+    velocity_x, velocity_y = speed * math.cos(yaw), speed * math.sin(yaw)
     forces = []
     for index, obstacle in enumerate(obstacles):
         if math.hypot(obstacle.x - x, obstacle.y - y) - obstacle.radius >= reach:
@@ -205,7 +206,7 @@ def repulsion(obstacles, x, y, yaw, vehicle, parameters, speed=0.0):
         clearance, (nx, ny) = body_clearance(x, y, yaw, vehicle, obstacle)
         if clearance >= far:
             continue
-        closing = -speed * (math.cos(yaw) * nx + math.sin(yaw) * ny)
+        closing = -(velocity_x * nx + velocity_y * ny)
         magnitude = parameters.magnitude(parameters.anticipated(clearance, closing))
         if magnitude == 0.0:
             continue
