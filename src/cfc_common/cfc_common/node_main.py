@@ -38,6 +38,7 @@ from rclpy.signals import SignalHandlerOptions
 EXIT_BAD_INPUT = 2
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 FLUSH_AT_STOP = 2.0  # [s] every publisher of a process waits, in all, for acknowledgements
+SLOW_TEARDOWN = FLUSH_AT_STOP + 1.0  # [s] a stop slower than this says where its time went
 
 
 def _one_line(error):
@@ -99,14 +100,22 @@ def run_nodes(factories, name, args=None):
         pass
     finally:
         with bounded_teardown():
+            began = time.monotonic()
             waiting = flush(nodes)
             if waiting and nodes:  # what a lagging or vanished subscriber may miss
                 nodes[0].get_logger().warning(
                     f'stopping: no acknowledgement within {FLUSH_AT_STOP:g} s on '
                     f'{", ".join(sorted(set(waiting)))}')
+            flushed = time.monotonic()
             for node in nodes:
                 node.destroy_node()
+            destroyed = time.monotonic()
             rclpy.try_shutdown()
+            ended = time.monotonic()
+            if ended - began > SLOW_TEARDOWN:  # the evidence if the orchestrator's wait is short
+                print(f'{name}: slow stop: {flushed - began:.1f} s flushing, '
+                      f'{destroyed - flushed:.1f} s destroying the nodes, '
+                      f'{ended - destroyed:.1f} s shutting rclpy down', file=sys.stderr)
         for number, handler in previous.items():
             signal.signal(number, handler)
     return 0
