@@ -12,10 +12,13 @@ import os
 
 from cfc_analysis import claims, uncertainty
 from cfc_analysis.analysis import (claim_metrics, min_body_clearance, orientation_drift,
-                                   orientation_errors, run_window, RunData, strain_energy)
+                                   orientation_errors, run_shape, run_window, RunData,
+                                   strain_energy)
 from cfc_analysis.claims import INCOMPLETE, NOT_CHECKED, RunResult
 from cfc_analysis.settling import cruise_window, detrended
+from cfc_analysis.shape import corner_lag, corners, FIT_MIN, longest, wrong_side
 from cfc_analysis.uncertainty import Estimate, FAIL, INCONCLUSIVE, PASS
+from cfc_core.energy import ORIENTATION_HELD, orientation_fit
 from cfc_core.formation import load_formation
 from cfc_core.parameters import VehicleParameters
 import numpy as np
@@ -42,29 +45,30 @@ def noise(duration, rate, seed, smoothing=0.2):
 
 
 def synthetic_run(shape, rotation_rate=0.0, leader_turn_rate=0.0, error=None, energy=None,
-                  duration=60.0, rate=100.0, stop=0.0):
+                  duration=60.0, rate=100.0, stop=0.0, heading=None, turn=None):
     """
     Return a RunData of a leader driving at 2 m/s and followers on its formation's places.
 
-    The followers' places turn with the leader's heading (``leader_turn_rate`` [rad/s])
-    and, on top of that, rotate about the leader at ``rotation_rate`` [rad/s]. One edge
+    The followers' places turn with the leader's heading (``leader_turn_rate`` [rad/s],
+    or ``heading(t)`` [rad]) and, on top of that, rotate about the leader at
+    ``rotation_rate`` [rad/s], and each by ``turn(name, t)`` [rad] if given. One edge
     (DL = 5 m, k = 1 N/m) has the free-length error ``error(t)`` [m], or the one whose
     energy is ``energy(t)`` [J]. With ``stop`` > 0 the leader brakes to rest over the
     last ``stop`` seconds.
     """
     t = np.arange(0.0, duration, 1.0 / rate)
     speed = np.where(t < duration - stop, 2.0, 2.0 * (duration - t) / max(stop, 1e-9))
-    heading = leader_turn_rate * t
+    heading = leader_turn_rate * t if heading is None else np.asarray(heading(t), dtype=float)
     step = speed / rate
     leader_xy = np.column_stack([np.cumsum(step * np.cos(heading)),
                                  np.cumsum(step * np.sin(heading))])
     poses = {shape.leader: np.column_stack([t, leader_xy, heading])}
     for name in shape.followers:
         x, y = shape.positions[name]
-        turn = heading + rotation_rate * t
+        turn_of = heading + rotation_rate * t + (0.0 if turn is None else turn(name, t))
         poses[name] = np.column_stack([
-            t, leader_xy[:, 0] + np.cos(turn) * x - np.sin(turn) * y,
-            leader_xy[:, 1] + np.sin(turn) * x + np.cos(turn) * y, heading])
+            t, leader_xy[:, 0] + np.cos(turn_of) * x - np.sin(turn_of) * y,
+            leader_xy[:, 1] + np.sin(turn_of) * x + np.cos(turn_of) * y, heading])
     if energy is not None:
         errors = np.sqrt(2.0 * np.asarray(energy(t), dtype=float) / SPRING)
     else:
@@ -231,6 +235,115 @@ def test_without_the_formation_file_the_start_shape_is_the_reference():
     np.testing.assert_allclose(from_start, with_file, atol=1e-6)
 
 
+def folding(shape, angle, start=10.0, length=20.0):
+    """
+    Return turn(name, t): the left side swept by +angle, the right by -angle.
+
+    Ramped in over 5 s from ``start``, out over the last 5 s of ``length``.
+    """
+    def turn(name, t):
+        side = 1.0 if shape.positions[name][1] > 0.0 else -1.0
+        ramp = np.clip((t - start) / 5.0, 0.0, 1.0) * np.clip((start + length - t) / 5.0,
+                                                              0.0, 1.0)
+        return side * angle * ramp
+    return turn
+
+
+def vee5_fold(angle=math.radians(130.0)):
+    shape = formation('vee5')
+    return shape, synthetic_run(shape, turn=folding(shape, angle))
+
+
+def test_two_followers_turned_opposite_ways_fit_no_rotation_and_read_pi_by_least_squares():
+    shape = formation('vee3')
+    leader, f1, f2 = (0.0, 0.0), shape.positions['f1'], shape.positions['f2']
+    phi = math.radians(120.0)  # each swept back past the leader: a fold
+    turned = {'leader': leader,
+              'f1': (math.cos(phi) * f1[0] - math.sin(phi) * f1[1],
+                     math.sin(phi) * f1[0] + math.cos(phi) * f1[1]),
+              'f2': (math.cos(phi) * f2[0] + math.sin(phi) * f2[1],
+                     -math.sin(phi) * f2[0] + math.cos(phi) * f2[1])}
+    angle, fit, errors = orientation_fit(shape, turned, 0.0)
+    assert fit == pytest.approx(abs(math.cos(phi)))  # the mean resultant: cos(phi)
+    assert errors['f1'] == pytest.approx(phi) and errors['f2'] == pytest.approx(-phi)
+    assert abs(angle) == pytest.approx(math.pi)  # what a bare least-squares angle claims
+    assert fit < FIT_MIN
+
+
+def test_a_fold_does_not_read_as_a_rotation_past_a_quarter_turn_and_loses_the_shape():
+    shape, data = vee5_fold()
+    found = run_shape(data, shape)
+    folded = (found.t > 15.0) & (found.t < 25.0)  # fully folded: +-130 deg
+    assert np.all(np.isnan(found.rotation[folded]))
+    assert np.nanmax(np.abs(found.rotation)) < ORIENTATION_HELD  # symmetric: no turn at all
+    np.testing.assert_allclose(found.error[folded], math.radians(130.0), rtol=1e-9)
+    assert found.wrong_side[folded].all()  # every vee follower behind the leader
+    metrics = claim_metrics(data, shape, VEHICLE)
+    assert metrics['orientation_error_max'] < ORIENTATION_HELD
+    # Lost from when the followers cross the leader's lateral axis or the fit fails until
+    # they are back: within the 20 s of the fold, over the 10 s it is complete.
+    assert 10.0 < metrics['shape_lost_time'] < 20.0
+
+
+def test_a_rigid_rotation_fits_and_puts_a_follower_across_once_past_45_degrees():
+    shape = formation('wedge3')
+    rate = math.radians(2.0)  # 120 deg in 60 s
+    found = run_shape(synthetic_run(shape, rotation_rate=rate), shape)
+    np.testing.assert_allclose(found.fit, 1.0)
+    np.testing.assert_allclose(found.rotation, rate * found.t, atol=1e-6)
+    across = np.any(found.wrong_side, axis=1)
+    # f1's place (-4.33, 2.5) turned by a has y = -4.33 sin a + 2.5 cos a = 5 cos(a + 60
+    # deg): more than 1 m across the leader's path (y < -1 m) from a = 41.5 deg.
+    a = math.acos(-1.0 / 5.0) - math.atan2(4.330127, 2.5)
+    assert found.t[np.argmax(across)] == pytest.approx(a / rate, abs=0.11)
+    assert not across[found.t < a / rate - 0.2].any()
+
+
+@pytest.mark.parametrize('body, across', [((-4.33, -0.9), False), ((-4.33, -1.1), True),
+                                          ((0.9, 2.5), False), ((1.1, 2.5), True),
+                                          ((-9.0, 6.0), False)])
+def test_a_follower_is_across_when_more_than_the_margin_beyond_an_axis(body, across):
+    assert wrong_side((-4.330127, 2.5), body) is across
+    assert not wrong_side((0.0, 2.5), (5.0, 2.5))  # on the axis: no side ahead or behind
+
+
+def corner_heading(starts, turn=math.radians(90.0), length=3.0):
+    """Return heading(t): a turn of ``turn`` over ``length`` s from each of ``starts``."""
+    return lambda t: sum(turn * np.clip((t - start) / length, 0.0, 1.0) for start in starts)
+
+
+def test_turns_closer_than_the_gap_are_one_corner():
+    t = np.arange(0.0, 60.0, 0.1)
+    spans = corners(t, corner_heading([10.0, 13.5, 30.0])(t))
+    assert len(spans) == 2
+    assert spans[0][0] == pytest.approx(10.0, abs=0.11) and spans[0][1] == pytest.approx(
+        16.5, abs=0.11)
+    assert spans[1][0] == pytest.approx(30.0, abs=0.11)
+    assert corners(t, np.zeros_like(t)) == []
+
+
+@pytest.mark.parametrize('next_corner, recovery', [(25.0, 2.0), (16.0, None)])
+def test_a_corner_recovers_when_back_within_the_bound_for_the_hold_before_the_next(
+        next_corner, recovery):
+    t = np.arange(0.0, 40.0, 0.1)
+    error = np.where((t >= 10.0) & (t < 15.0), math.radians(20.0), math.radians(2.0))
+    spans = [(10.0, 13.0), (next_corner, next_corner + 3.0)]
+    first = corner_lag(t, error, spans, ORIENTATION_HELD)[0]
+    assert first.peak == pytest.approx(math.radians(20.0))
+    if recovery is None:
+        assert first.recovery is None
+    else:
+        assert first.recovery == pytest.approx(recovery, abs=1e-9)
+
+
+def test_longest_counts_the_longest_stretch_on_the_grid():
+    t = np.arange(0.0, 10.0, 0.5)
+    mask = np.zeros(t.size, dtype=bool)
+    mask[2:5] = mask[10:16] = True
+    assert longest(t, mask) == pytest.approx(3.0)
+    assert longest(t, np.zeros(t.size, dtype=bool)) == 0.0
+
+
 def test_the_strain_energy_is_read_back_from_the_edges_energies():
     data = synthetic_run(formation('wedge3'), error=decaying())
     # k (0.01 DL)^2 / 2 with k = 1 N/m, DL = 5 m
@@ -274,32 +387,92 @@ def test_a_run_that_never_settles_fails_the_settled_energy_claim():
     assert claim.verdict == FAIL and 'did not settle' in str(claim.rows)
 
 
-@pytest.mark.parametrize('free_rate, held_rate, verdict', [
-    (math.radians(3.0), 0.0, PASS),     # k_t = 0 turns 180 deg, k_t > 0 holds
-    (0.0, 0.0, FAIL),                   # k_t = 0 does not turn: no rotation seen
-    (math.radians(3.0), math.radians(0.5), FAIL)])  # k_t > 0 turns 30 deg: not held
-def test_torsion_claim_uses_the_tests_bounds(free_rate, held_rate, verdict):
+def torsion_runs(trajectory, free, held, count=3, kind='preliminary'):
+    """
+    Return the preliminary tests 2 (k_t = 0) and 3 (k_t > 0) in ``count`` seeds.
+
+    ``free(seed)`` and ``held(seed)`` give each run's synthetic_run settings.
+    """
     runs = []
-    for test, rate in ((1, free_rate), (3, held_rate)):
+    for test, make in ((2, free), (3, held)):
         shape = formation(f'prelim{test}')
-        runs.append(result(f'prelim{test}', synthetic_run(shape, rotation_rate=rate), shape,
-                           kind='preliminary', test=test, trajectory='racetrack'))
-    claim = claims.claim_torsion(runs)
+        name = f'prelim{test}' + ('_straight' if kind == 'torsion' else '')
+        runs += seeds(name, lambda seed, shape=shape, make=make: synthetic_run(
+            shape, **make(seed)), shape, count=count, kind=kind, test=test,
+            trajectory=trajectory)
+    return runs
+
+
+def rotating(degrees_per_second):
+    return lambda seed: {'rotation_rate': math.radians(degrees_per_second * (1 + 0.1 * seed))}
+
+
+def wobbling(degrees):
+    """A shape that swings +-``degrees`` about its place (a held shape's residual)."""
+    return lambda seed: {'turn': lambda name, t: math.radians(degrees) * np.sin(
+        0.5 * t + seed)}
+
+
+def lagging_corners(lag=20.0, settle=2.0):
+    """Two corners of the racetrack's kind; the shape lags by ``lag`` deg, then recovers."""
+    starts = (15.0, 35.0)
+
+    def turn(name, t):
+        inside = sum(((t >= s) & (t < s + 3.0 + settle)).astype(float) for s in starts)
+        return -math.radians(lag) * inside
+    return lambda seed: {'heading': corner_heading(starts, math.radians(45.0)),
+                         'turn': turn}
+
+
+def test_torsion_pairs_are_the_tests_alike_but_for_their_torsional_springs():
+    runs = torsion_runs('straight', wobbling(1.0), wobbling(1.0), count=1)
+    prelim1 = formation('prelim1')
+    runs.append(result('prelim1', synthetic_run(prelim1), prelim1, kind='preliminary',
+                       test=1))  # other springs than test 3's: no pair
+    assert [(a.name, b.name) for a, b in claims.torsion_pairs(runs)] == [('prelim2', 'prelim3')]
+
+
+@pytest.mark.parametrize('free, held, verdict', [
+    (rotating(1.0), wobbling(1.0), PASS),   # k_t = 0 turns 60 deg and more, k_t > 0 holds
+    (wobbling(1.0), wobbling(1.0), INCONCLUSIVE),  # alike: no effect of the spring
+    (rotating(0.1), rotating(1.0), FAIL),   # the spring's run turns more
+    (rotating(2.0), rotating(0.5), FAIL)])  # less than without, but 30 deg: not held
+def test_torsion_on_the_straight_line_compares_and_judges_held(free, held, verdict):
+    claim = claims.claim_torsion(torsion_runs('straight', free, held, kind='torsion'))
     assert claim.verdict == verdict, claim.summary
+    assert claim.cases == [('prelim2_straight -> prelim3_straight', verdict)]
+    assert 'used 6 of 6 runs' in claim.summary
+
+
+def test_a_corners_lag_with_full_recovery_passes_on_the_racetrack():
+    # With the spring the shape lags 20 deg through each corner and is back 2 s after;
+    # without it, it turns away. The lag is reported, not judged.
+    claim = claims.claim_torsion(torsion_runs('racetrack', rotating(1.0), lagging_corners()))
+    assert claim.verdict == PASS, claim.summary
+    row = claim.rows[0]
+    assert row[7] == '20.0'  # the corners' peak error, mean [deg]
+    assert row[8].startswith('6 of 6')  # two corners in each of three seeds, recovered
+    # ... a real rotation with the spring fails though its corners recover:
+    claim = claims.claim_torsion(torsion_runs('racetrack', rotating(0.1), rotating(1.0)))
+    assert claim.verdict == FAIL, claim.summary
 
 
 def test_a_held_shape_without_orientation_data_fails_the_torsion_claim():
-    free, held = formation('prelim1'), formation('prelim3')
-    blind = synthetic_run(held)
-    blind.poses = {held.leader: blind.poses[held.leader]}  # the followers' poses are gone
-    runs = [result('prelim1', synthetic_run(free, rotation_rate=math.radians(3.0)), free,
-                   kind='preliminary', test=1, trajectory='racetrack'),
-            result('prelim3', blind, held, kind='preliminary', test=3,
-                   trajectory='racetrack')]
-    assert runs[1].metrics['orientation_error_max_cruise'] is None
+    runs = torsion_runs('straight', rotating(1.0), wobbling(1.0), kind='torsion')
+    blind = runs[3]  # prelim3_straight, seed 1: the followers' poses are gone
+    blind.data.poses = {blind.formation.leader: blind.data.poses[blind.formation.leader]}
+    blind.metrics = claim_metrics(blind.data, blind.formation, VEHICLE)
+    assert blind.metrics['follow_angle_error_rms_cruise'] is None
     claim = claims.claim_torsion(runs)
     assert claim.verdict == FAIL, claim.summary
-    assert 'no orientation data' in str(claim.rows)
+
+
+def test_a_torsion_pair_missing_a_seed_is_incomplete_and_named():
+    runs = [run for run in torsion_runs('racetrack', rotating(1.0), wobbling(1.0))
+            if run.name != 'prelim2_seed2']
+    claim = claims.claim_torsion(runs)
+    assert claim.verdict == INCOMPLETE
+    assert 'prelim2_seed2 (not in this matrix)' in claim.summary
 
 
 def damping_runs(undamped, damped):
@@ -354,41 +527,66 @@ def test_a_seed_missing_from_a_pair_makes_the_damping_claim_incomplete():
     assert 'wedge3_straight_damped_seed3 (not in this matrix)' in claim.summary
 
 
-def vee_runs(own_error, weak_error, weak_rotation=0.0):
-    """Return the pair's runs in three seeds; the errors are functions of the seed."""
-    own, weak = formation('vee3'), formation('vee3_wedge_constants')
-    settings = {'damping': True, 'shape': 'vee', 'trajectory': 'racetrack'}
-    return (seeds('vee3_racetrack_damped',
-                  lambda seed: synthetic_run(own, error=own_error(seed)), own, **settings)
-            + seeds('vee3_wedge_constants_racetrack',
-                    lambda seed: synthetic_run(weak, error=weak_error(seed),
-                                               rotation_rate=weak_rotation), weak,
-                    kind='constants', **settings))
+def vee_runs(own=None, weak=None, trajectory='racetrack', robots=3):
+    """
+    Return the pair's runs in three seeds; ``own(seed)``, ``weak(seed)`` their settings.
+    """
+    own_shape = formation(f'vee{robots}')
+    weak_shape = formation(f'vee{robots}_wedge_constants')
+    settings = {'damping': True, 'shape': 'vee', 'trajectory': trajectory, 'robots': robots}
+
+    def runs(name, shape, make, **entry):
+        return seeds(name, lambda seed: synthetic_run(shape, **(make or kept)(seed)), shape,
+                     **settings, **entry)
+
+    return (runs(f'vee{robots}_{trajectory}_damped', own_shape, own)
+            + runs(f'vee{robots}_wedge_constants_{trajectory}', weak_shape, weak,
+                   kind='constants'))
 
 
-def constant(value):
-    return lambda seed: (lambda t: value + 0.0 * t)
+def kept(seed):
+    return {'error': lambda t: 0.05 + 0.0 * t}
 
 
-def near_bound(seed):
-    # RMS within a few % of the 0.5 m bound, a different side for different seeds.
-    return lambda t: 0.5 * (1.0 + 0.03 * (seed - 2)) + 0.0 * t
+def folds(seed):
+    return {'turn': folding(formation('vee3'), math.radians(130.0), start=5.0 + seed)}
 
 
-@pytest.mark.parametrize('weak_error, rotation, verdict', [
-    (constant(1.0), 0.0, PASS),     # 20 % of the 5 m: lost
-    (constant(0.1), 0.0, FAIL),     # 2 %: kept the shape
-    (near_bound, 0.0, INCONCLUSIVE),  # at the 10 %
-    (constant(0.1), math.radians(8.0), PASS)])  # lengths kept, but it turned round
-def test_vee_claim_compares_with_a_stated_criterion(weak_error, rotation, verdict):
-    claim = claims.claim_vee_constants(vee_runs(constant(0.05), weak_error, rotation))
+def folds_in_seed(which):
+    return lambda seed: folds(seed) if seed == which else kept(seed)
+
+
+@pytest.mark.parametrize('weak, verdict', [
+    (folds, PASS),              # every seed folds back past the leader for 10 s and more
+    (kept, FAIL),               # every seed keeps its sides and fits a rotation
+    (folds_in_seed(2), INCONCLUSIVE),  # one seed of three folds
+    (lambda seed: {'rotation_rate': math.radians(8.0)}, PASS)])  # turns round: across
+def test_vee_claim_loses_the_shape_by_sides_and_fit_not_by_a_bound(weak, verdict):
+    claim = claims.claim_vee_constants(vee_runs(weak=weak))
     assert claim.verdict == verdict, claim.summary
+    assert claim.cases == [('3 robots, racetrack', verdict)]
     assert 'used 6 of 6 runs' in claim.summary
 
 
-def test_vee_claim_fails_when_the_own_constants_lose_the_shape_too():
-    claim = claims.claim_vee_constants(vee_runs(constant(1.0), constant(1.0)))
+def test_a_large_length_error_that_keeps_its_sides_keeps_the_shape():
+    # 20 % of the 5 m free length, steady: deformed, but every follower on its side.
+    claim = claims.claim_vee_constants(vee_runs(
+        weak=lambda seed: {'error': lambda t: 1.0 + 0.0 * t}))
     assert claim.verdict == FAIL, claim.summary
+    assert claim.rows[0][4].startswith('20.00')  # the FLE ratio wedge's / own
+
+
+def test_vee_claim_fails_when_the_own_constants_lose_the_shape_too():
+    claim = claims.claim_vee_constants(vee_runs(own=folds, weak=folds))
+    assert claim.verdict == FAIL, claim.summary
+
+
+def test_vee_claim_counts_the_cases_that_agree():
+    runs = vee_runs(weak=folds) + vee_runs(weak=kept, trajectory='straight')
+    claim = claims.claim_vee_constants(runs)
+    assert claim.cases == [('3 robots, racetrack', PASS), ('3 robots, straight', FAIL)]
+    assert claim.summary.startswith('1 of 2 cases agree with the seed; not: 3 robots, '
+                                    'straight (FAIL)')
 
 
 def test_a_needed_run_that_failed_makes_the_claim_incomplete_and_is_named():
@@ -405,7 +603,7 @@ def test_a_needed_run_that_failed_makes_the_claim_incomplete_and_is_named():
 
 
 def test_a_vee_without_its_partner_in_the_matrix_is_incomplete():
-    runs = [run for run in vee_runs(constant(0.05), constant(1.0))
+    runs = [run for run in vee_runs(weak=folds)
             if run.base != 'vee3_racetrack_damped']
     claim = claims.claim_vee_constants(runs)
     assert claim.verdict == INCOMPLETE and 'not in this matrix' in claim.summary

@@ -37,13 +37,16 @@ FORMATIONS = os.path.join(TOP, 'config', 'formations')
 
 def test_the_matrix_is_the_seeds_sixteen_runs_eight_tests_the_vee_controls_and_beyond():
     runs = matrix.matrix_runs(1)
-    assert len({run.name for run in runs}) == len(runs) == 16 + 8 + 4 + 7
+    assert len({run.name for run in runs}) == len(runs) == 16 + 8 + 4 + 4 + 7
     beyond = [r for r in runs if r.kind == 'beyond']
     assert [r.name for r in beyond] == list(matrix.BEYOND_RUNS)
     main = {(r.trajectory, r.shape, r.robots, r.damping) for r in runs if r.kind == 'main'}
     assert len(main) == 16
     assert {r.formation for r in runs if r.kind == 'preliminary'} == {
         f'prelim{i}' for i in range(1, 9)}
+    # The torsion pairs (tests 2 -> 3, 6 -> 7) again on the straight line.
+    assert {(r.name, r.formation, r.trajectory) for r in runs if r.kind == 'torsion'} == {
+        (f'prelim{i}_straight', f'prelim{i}', 'straight') for i in (2, 3, 6, 7)}
     for run in runs:
         assert os.path.isfile(os.path.join(FORMATIONS, f'{run.formation}.yaml'))
 
@@ -59,7 +62,7 @@ def test_the_short_matrix_has_one_run_of_each_kind():
 def test_every_run_is_repeated_with_other_initial_errors(tmp_path):
     runs = matrix.matrix_runs()
     # the seed's runs with every seed; the runs beyond the seed once (no claim compares them)
-    assert len(runs) == 28 * matrix.SEEDS + len(matrix.BEYOND_RUNS)
+    assert len(runs) == 32 * matrix.SEEDS + len(matrix.BEYOND_RUNS)
     first = {run.name: run for run in runs if run.seed == 1}
     for run in runs:
         assert run.base in first

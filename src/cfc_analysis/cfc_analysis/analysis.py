@@ -25,7 +25,7 @@ from cfc_bag.bag import bag_messages, BagError, check_bag, Decoder, recover_hint
 from cfc_common.conversions import obstacles_of, quaternion_to_yaw, stamp_to_seconds
 from cfc_common.topics import ENERGY_TOPIC, OBSTACLES_TOPIC, TRANSITION_TOPIC
 from cfc_core.body import body_corners, clearance
-from cfc_core.energy import orientation_error
+from cfc_core.energy import ORIENTATION_HELD
 from cfc_core.formation import build_formation, Formation
 from cfc_core.obstacles import body_clearance, obstacles_document, ObstacleSchedule
 from cfc_core.pacing import formation_lags
@@ -39,6 +39,7 @@ from .live_constants import (constant_sets, edge_energy_record_error, MONITOR,
                              PARAMETER_EVENTS_TOPIC)
 from .settling import (cruise_window, detrended, first_holding, SETTLING_BAND, SETTLING_HOLD,
                        SHAPE_TOLERANCE)
+from .shape import corner_lag, corners, longest, shape_series
 
 
 @dataclass
@@ -633,15 +634,39 @@ def start_formation(data):
     return Formation(name='start', leader=data.leader, positions=positions, edges=())
 
 
+def run_shape(data, formation=None, rate=ORIENTATION_RATE):
+    """
+    Return the formation's shape over the run (`shape.ShapeSeries`), or None.
+
+    At every instant of a ``rate`` grid over the time all its vehicles were recorded,
+    their positions (interpolated from their poses) and the leader's heading (its pose's
+    yaw) give each follower's follow-angle error and side and the rotation that fits them
+    (`shape.shape_series`); times are since the leader's start. ``formation`` is the
+    run's (default `start_formation`: the shape at the start). None when the poses of the
+    leader or of every follower are missing.
+    """
+    formation = formation or (start_formation(data) if data.leader in data.poses else None)
+    names = [formation.leader] + list(formation.followers) if formation else []
+    if not formation or not formation.followers or any(n not in data.poses for n in names):
+        return None
+    start = max(data.poses[name][0, 0] for name in names)
+    end = min(data.poses[name][-1, 0] for name in names)
+    times = np.arange(start, end, 1.0 / rate) if end > start else np.array([start])
+    positions = {name: _interpolate(data.poses[name], times) for name in names}
+    leader = data.poses[formation.leader]
+    heading = np.interp(times, leader[:, 0], np.unwrap(leader[:, 3]))
+    return shape_series(formation, times - data.start_time, positions, heading)
+
+
 def orientation_errors(data, formation=None, rate=ORIENTATION_RATE):
     """
     Return the rotation of the formation's shape about the leader over time.
 
-    At every instant of a ``rate`` grid, the vehicles' positions (interpolated from their
-    poses) and the leader's heading (its pose's yaw) give
-    `cfc_core.energy.orientation_error`: the least-squares angle of the rotation about
-    the leader from the desired offsets, turned by the leader's heading, to the actual
-    ones. The angles are unwrapped, so a shape that turns round keeps growing past pi.
+    `run_shape`'s rotation: the least-squares angle of the rotation about the leader
+    from the desired offsets, turned by the leader's heading, to the actual ones
+    (`cfc_core.energy.orientation_fit`), unwrapped, so that a shape that turns round
+    keeps growing past pi; NaN where no rotation fits the followers (a fold,
+    `shape.FIT_MIN`).
 
     Parameters
     ----------
@@ -658,19 +683,10 @@ def orientation_errors(data, formation=None, rate=ORIENTATION_RATE):
         Times since the leader's start [s] and orientation errors [rad].
 
     """
-    if data.leader not in data.poses or len(data.poses) < 2:
+    found = run_shape(data, formation, rate)
+    if found is None:
         return np.zeros(0), np.zeros(0)
-    formation = formation or start_formation(data)
-    names = [formation.leader] + formation.followers
-    start = max(data.poses[name][0, 0] for name in names)
-    end = min(data.poses[name][-1, 0] for name in names)
-    times = np.arange(start, end, 1.0 / rate) if end > start else np.array([start])
-    positions = {name: _interpolate(data.poses[name], times) for name in names}
-    leader = data.poses[formation.leader]
-    heading = np.interp(times, leader[:, 0], np.unwrap(leader[:, 3]))
-    angles = [orientation_error(formation, {name: positions[name][k] for name in names},
-                                heading[k]) for k in range(times.size)]
-    return times - data.start_time, np.unwrap(np.array(angles))
+    return found.t, found.rotation
 
 
 def orientation_drift(t, angles, window=20.0):
@@ -678,16 +694,82 @@ def orientation_drift(t, angles, window=20.0):
     Return how much the shape's rotation grew over a run [rad].
 
     The mean of ``|angle|`` over the last ``window`` seconds minus its mean over the first
-    ``window`` seconds after the leader's start (t >= 0). Positive when the shape ends
-    more rotated than it started: it turned away from the leader's heading.
+    ``window`` seconds after the leader's start (t >= 0), over the instants where a
+    rotation fits (NaN elsewhere). Positive when the shape ends more rotated than it
+    started: it turned away from the leader's heading.
     """
-    moving = t >= 0.0
+    moving = (t >= 0.0) & np.isfinite(angles)
     t, magnitude = t[moving], np.abs(angles[moving])
     if t.size == 0:
         return math.nan
     first = magnitude[t <= t[0] + window]
     last = magnitude[t >= t[-1] - window]
     return float(np.mean(last) - np.mean(first))
+
+
+LATE_WINDOW = 20.0  # [s] the end of the cruise, where a drifting error has drifted to
+
+
+def shape_metrics(shape, cruise=None):
+    """
+    Return the measures of the shape (`run_shape`) after the leader's start, as a dict.
+
+    Over the instants where a rotation fits: ``orientation_error_max`` and
+    ``orientation_error_final`` [rad], ``orientation_error_max_cruise`` [rad] (in the
+    ``cruise`` window, a `settling.CruiseWindow`) and ``orientation_error_drift`` [rad]
+    (`orientation_drift`). Of the followers' follow-angle errors: ``follow_angle_error_
+    rms_cruise`` and ``follow_angle_error_max_cruise`` [rad] (RMS and largest over the
+    cruise and the followers), ``follow_angle_error_late`` [rad] (RMS over the cruise's
+    last `LATE_WINDOW` seconds: where a drift has taken it). Of the shape's loss:
+    ``shape_lost_time`` [s], the longest stretch with a follower on the wrong side of the
+    leader or no rotation fitting (`shape.ShapeSeries.lost`), and the same for each
+    cause (``wrong_side_time``, ``unfit_time``). Of the corners (`shape.corners`):
+    ``corners``, [{start, end, peak, recovery}] with the peak of the followers' RMS
+    error and the recovery within `ORIENTATION_HELD` (`shape.corner_lag`, None: not
+    before the next corner), and ``held_fraction_after_corner``, the fraction of the
+    cruise from the first corner on with that error within `ORIENTATION_HELD`. None
+    where there is nothing to measure (no poses, no cruise, no corner).
+    """
+    keys = ('orientation_error_max', 'orientation_error_final', 'orientation_error_max_cruise',
+            'orientation_error_drift', 'follow_angle_error_rms_cruise',
+            'follow_angle_error_max_cruise', 'follow_angle_error_late', 'shape_lost_time',
+            'wrong_side_time', 'unfit_time', 'held_fraction_after_corner')
+    metrics = dict.fromkeys(keys)
+    metrics['corners'] = []
+    if shape is None:
+        return metrics
+    t = shape.t
+    moving = t >= 0.0
+    claimed = moving & np.isfinite(shape.rotation)
+    if claimed.any():
+        metrics['orientation_error_max'] = float(np.max(np.abs(shape.rotation[claimed])))
+        metrics['orientation_error_final'] = float(shape.rotation[claimed][-1])
+        metrics['orientation_error_drift'] = _finite(orientation_drift(t, shape.rotation))
+    inside = cruise.contains(t) if cruise is not None else np.zeros(t.shape, dtype=bool)
+    if (inside & claimed).any():
+        metrics['orientation_error_max_cruise'] = float(
+            np.max(np.abs(shape.rotation[inside & claimed])))
+    if inside.any():
+        errors = shape.errors[inside]
+        metrics['follow_angle_error_rms_cruise'] = float(np.sqrt(np.mean(errors ** 2)))
+        metrics['follow_angle_error_max_cruise'] = float(np.max(np.abs(errors)))
+        late = inside & (t >= t[inside][-1] - LATE_WINDOW)
+        metrics['follow_angle_error_late'] = float(np.sqrt(np.mean(shape.errors[late] ** 2)))
+    lost, sides = shape.lost, np.any(shape.wrong_side, axis=1)
+    metrics['shape_lost_time'] = longest(t[moving], lost[moving])
+    metrics['wrong_side_time'] = longest(t[moving], sides[moving])
+    metrics['unfit_time'] = longest(t[moving], lost[moving] & ~sides[moving])
+    spans = [span for span in corners(t, shape.heading) if span[0] >= 0.0]
+    error = shape.error
+    metrics['corners'] = [{'start': lag.start, 'end': lag.end, 'peak': lag.peak,
+                           'recovery': lag.recovery}
+                          for lag in corner_lag(t, error, spans, ORIENTATION_HELD)]
+    if spans and inside.any():
+        after = inside & (t >= spans[0][0])
+        if after.any():
+            metrics['held_fraction_after_corner'] = float(
+                np.mean(error[after] <= ORIENTATION_HELD))
+    return metrics
 
 
 def free_length_error_rms(data):
@@ -762,11 +844,7 @@ def claim_metrics(data, formation=None, vehicle=None):
     Added keys: ``energies_finite`` (every energy sample finite), ``strain_energy``
     (`strain_energy`: the energy of a shape held within `SHAPE_TOLERANCE`),
     ``mean_desired_length`` [m], ``pose_rate_min`` [Hz] and ``pose_gap_max`` [s]
-    (`pose_recording`), ``orientation_error_max`` and ``orientation_error_final`` [rad]
-    (after the leader's start; `orientation_errors`), ``orientation_error_max_cruise``
-    [rad] (in the cruise window) and ``orientation_error_drift`` [rad]
-    (`orientation_drift`); the orientation keys are None when the poses give no
-    orientation errors.
+    (`pose_recording`) and the shape's measures (`shape_metrics`).
     """
     metrics = compute_metrics(data, vehicle, formation)
     metrics['energies_finite'] = bool(
@@ -776,13 +854,6 @@ def claim_metrics(data, formation=None, vehicle=None):
     metrics['strain_energy'] = _finite(strain_energy(data))
     metrics['mean_desired_length'] = _finite(mean_desired_length(data))
     metrics['pose_rate_min'], metrics['pose_gap_max'] = pose_recording(data)
-    t, angles = orientation_errors(data, formation)
-    moving = angles[t >= 0.0]
-    metrics['orientation_error_max'] = float(np.max(np.abs(moving))) if moving.size else None
-    metrics['orientation_error_final'] = float(moving[-1]) if moving.size else None
-    cruise = run_window(data).contains(t) if data.potential_energy is not None else t < 0
-    metrics['orientation_error_max_cruise'] = (
-        float(np.max(np.abs(angles[cruise]))) if cruise.any() else None)
-    drift = orientation_drift(t, angles) if moving.size else math.nan
-    metrics['orientation_error_drift'] = drift if math.isfinite(drift) else None
+    cruise = run_window(data) if data.potential_energy is not None else None
+    metrics.update(shape_metrics(run_shape(data, formation), cruise))
     return metrics

@@ -18,18 +18,18 @@ from dataclasses import dataclass, field
 from functools import cached_property
 import math
 
-from cfc_core.energy import ORIENTATION_HELD, ORIENTATION_ROTATED
+from cfc_core.energy import ORIENTATION_HELD
 import numpy as np
 
 from . import uncertainty
 from .analysis import run_window
 from .settling import detrended, SHAPE_TOLERANCE
+from .shape import SIDE_MARGIN
 from .uncertainty import FAIL, INCONCLUSIVE, PASS
 
 INCOMPLETE, NOT_CHECKED = 'INCOMPLETE', 'NOT CHECKED'
 SAFETY_MARGIN = 0.5  # [m] default least clearance between two bodies
-SHAPE_LOST = 0.10  # the shape is lost beyond a 10 % free-length error RMS ...
-TURNED_ROUND = math.pi  # ... or once it turned half round the leader
+LOST_TIME = 5.0  # [s] a shape lost for this long in one stretch could not be maintained
 # The vehicles publish their state (odometry: pose and speed) at 100 Hz; a run recorded
 # below these is degraded.
 MIN_POSE_RATE = 90.0  # [Hz]
@@ -96,6 +96,14 @@ class RunResult:
                 tuple((s.follower, s.reference, s.constant)
                       for s in formation.torsional_springs))
 
+    def alike_but_torsion(self):
+        """Return what the run is, its torsional constants aside (for pairing runs)."""
+        formation = self.formation
+        return (self.entry['trajectory'], self.entry['damping'],
+                tuple(formation.positions.items()),
+                tuple((e.a, e.b, e.spring_constant, e.damping) for e in formation.edges),
+                tuple((s.follower, s.reference) for s in formation.torsional_springs))
+
     @cached_property
     def window(self):
         """Return the run's cruise window, by `analysis.run_window`."""
@@ -114,6 +122,7 @@ class Claim:
     columns: tuple = ()
     used: int = 0
     needed: int = 0
+    cases: list = field(default_factory=list)  # [(case, verdict)]: what agrees with the seed
 
 
 def number_text(value, digits=3, scale=1.0):
@@ -133,7 +142,7 @@ def _why_not(short):
             else 'the runs it needs are not in this matrix')
 
 
-def _checked(title, method, needed, verdict, summary, rows, columns):
+def _checked(title, method, needed, verdict, summary, rows, columns, cases=()):
     """
     Return the Claim with the runs it needed accounted for.
 
@@ -147,7 +156,7 @@ def _checked(title, method, needed, verdict, summary, rows, columns):
         summary += (f'; INCOMPLETE (on the usable runs: {verdict}), not usable: '
                     + ', '.join(f'{run.name} ({run.why_not})' for run in missing))
         verdict = INCOMPLETE
-    return Claim(title, verdict, summary, method, rows, columns, used, len(needed))
+    return Claim(title, verdict, summary, method, rows, columns, used, len(needed), list(cases))
 
 
 def claim_settled_energy(results, short=False):
@@ -177,63 +186,140 @@ def claim_settled_energy(results, short=False):
                      number_text(mean, 5) if mean is not None else 'did not settle',
                      number_text(limit, 5), number_text(m['potential_energy_peak']), verdict])
     verdict = uncertainty.combine(verdicts)
-    summary = f'{verdicts.count(PASS)} of {len(verdicts)} runs within the bound'
+    by_case = {}
+    for run, run_verdict in zip((r for r in needed if r.usable), verdicts):
+        by_case.setdefault(run.base, []).append(run_verdict)
+    cases = [(case, PASS if all(v == PASS for v in found) else FAIL)
+             for case, found in by_case.items()]
+    summary = (f'{_cases_text(cases)}, all seeds within the bound; '
+               f'{verdicts.count(PASS)} of {len(verdicts)} runs')
     return _checked(title, method, needed, verdict, summary, rows,
                     ('run', 'settled at [s]', 'stop at [s]', 'PE mean, cruise [J]',
-                     f'PE at {tolerance} strain [J]', 'PE peak (start) [J]', 'verdict'))
+                     f'PE at {tolerance} strain [J]', 'PE peak (start) [J]', 'verdict'), cases)
+
+
+def torsion_pairs(results):
+    """
+    Return (without, with) pairs of runs (seed 1) alike in all but their torsional springs.
+
+    Alike: the same trajectory, places, springs and dampers, and torsional springs on the
+    same followers and references; ``without`` has every k_t = 0, ``with`` some k_t > 0.
+    """
+    runs = [r for r in results if r.formation is not None and r.seed == 1]
+    pairs = []
+    for without in (r for r in runs if r.torsional_constant == 0.0):
+        for held in (r for r in runs if r.torsional_constant > 0.0):
+            if held.alike_but_torsion() == without.alike_but_torsion():
+                pairs.append((without, held))
+    return pairs
+
+
+def _ratios(pairs, key):
+    """Return the per-seed ratios b / a of metric ``key`` (None where either lacks it)."""
+    values = []
+    for a, b in pairs:
+        first, second = a.metrics.get(key), b.metrics.get(key)
+        values.append(second / first if first and second is not None else None)
+    return values
+
+
+def _mean_of(runs, key, digits=1, scale=180.0 / math.pi):
+    values = [run.metrics.get(key) for run in runs]
+    values = [v for v in values if v is not None]
+    return number_text(float(np.mean(values)), digits, scale) if values else '-'
+
+
+def _corner_text(runs):
+    """Return the corners' mean peak [deg] and how many recovered, over ``runs``."""
+    lags = [lag for run in runs for lag in run.metrics.get('corners') or []]
+    if not lags:
+        return '-', '-'
+    peak = degrees_text(float(np.mean([lag['peak'] for lag in lags])))
+    recovered = [lag['recovery'] for lag in lags if lag['recovery'] is not None]
+    text = f'{len(recovered)} of {len(lags)}'
+    if recovered:
+        text += f', median {float(np.median(recovered)):.1f} s'
+    return peak, text
 
 
 def claim_torsion(results, short=False):
-    """Check that the shape rotates with k_t = 0 and is held with k_t > 0 (the tests' bounds)."""
-    held, rotated = math.degrees(ORIENTATION_HELD), math.degrees(ORIENTATION_ROTATED)
-    method = ('For every preliminary test (Tables 4-1, 4-2; the 3-robot wedge), each seed: '
-              'the orientation error is the rotation about the leader that best maps the '
-              "desired offsets of the followers, turned by the leader's heading, onto "
-              'their actual offsets (least squares, `cfc_core.energy.orientation_error`'
-              '), evaluated at 10 Hz from the recorded poses and unwrapped. The bounds are '
-              "the closed-loop tests' (`cfc_core.energy.ORIENTATION_HELD` and "
-              '`ORIENTATION_ROTATED`): a test with k_t = 0 must reach '
-              f'{rotated:g} deg after the start (the shape rotated off its sides); a test '
-              f'with k_t > 0 must stay within {held:g} deg over its cruise window (held). A '
-              'test whose poses give no orientation error, or that never settled, fails '
-              'the claim. The table also gives the growth of the error (mean |error| over the '
-              'last 20 s less over the first 20 s after the start). The tests run on the '
-              "racetrack, whose corners swing the shape; the tests' bounds are for a shape "
-              'that is held, not one that lags a turn.')
-    title = 'k_t = 0: the shape rotates about the leader; k_t > 0: its orientation is held'
-    needed = [r for r in results if r.entry['kind'] == 'preliminary']
-    if short or not needed:
+    """Check that without torsional springs the shape turns more, and with them it is held."""
+    held = math.degrees(ORIENTATION_HELD)
+    method = ("A follower's orientation is its follow angle referenced from the leader's "
+              'heading (seed ch. 4, force modeling); its error the angle from its desired '
+              "offset (its place turned by the leader's heading) to its actual offset "
+              '(`cfc_core.energy.orientation_fit`, at 10 Hz from the recorded poses). The '
+              "seed's claim is comparative: without the torsional spring the shape can "
+              'rotate about the leader, with it the orientation is maintained. Runs are '
+              'paired when they are alike in all but their torsional springs (same '
+              'trajectory, places, springs and dampers; k_t = 0 against k_t > 0): '
+              'preliminary tests 2 -> 3 (Table 4-1) and 6 -> 7 (Table 4-2), on the '
+              'straight line and on the racetrack. In each seed, the ratio with / without '
+              'of the RMS follow-angle error over the cruise window and over its last 20 s '
+              '(where a drift has taken it), each as a geometric mean over the seeds with '
+              'its 95 % interval: the spring reduces both when the interval is below 1. '
+              '"Held" is judged on the straight line, where nothing forces the shape to '
+              f'turn: the cruise RMS error with the spring within {held:g} deg over the '
+              f'seeds (`cfc_core.energy.ORIENTATION_HELD`; {held:g} deg moves a follower '
+              'at the 5 m follow distance 0.87 m off its place, less than a body length, '
+              "so that every follower keeps its own side of its neighbours; the seed's "
+              'torsional springs hold 1-2 deg there). On the racetrack every corner kinks '
+              'the shape, by a lag no follower within the vehicle limits can avoid (a place '
+              '5 m out moves at about 3 m/s, a follower accelerates at 0.4-0.67 m/s^2): '
+              "there the corners' peak error and the time to recover within the bound "
+              '(`shape.corner_lag`: back within it for 2 s before the next corner) are '
+              'given as measures of their own, not as the verdict. A pair PASSES when both '
+              'ratios are below 1 beyond their intervals and, on the straight line, the '
+              'shape with the spring is held; FAILS when a ratio is above 1 or the shape '
+              'is not held; INCONCLUSIVE otherwise.')
+    title = 'k_t > 0 holds the orientation that k_t = 0 lets turn (seed ch. 4, ch. 7)'
+    pairs = torsion_pairs([r for r in results
+                          if r.entry['kind'] in ('preliminary', 'torsion')])
+    if short or not pairs:
         return Claim(title, NOT_CHECKED, _why_not(short), method)
-    rows, verdicts = [], []
-    for run in (r for r in needed if r.usable):
-        m = run.metrics
-        free = run.torsional_constant == 0.0
-        if run.formation is None:
-            verdict, why = FAIL, 'formation unknown'
-        elif free:
-            value = m['orientation_error_max']
-            verdict = FAIL if value is None else (PASS if value >= ORIENTATION_ROTATED
-                                                  else FAIL)
-            why = 'no orientation data' if value is None else (
-                f'reached {degrees_text(value)} deg, needs {rotated:g}')
-        else:
-            value = m['orientation_error_max_cruise']
-            verdict = FAIL if value is None else (PASS if value < ORIENTATION_HELD else FAIL)
-            why = ('no orientation data or never settled' if value is None
-                   else f'{degrees_text(value)} deg in the cruise, bound {held:g}')
+    groups = replicates(results)
+    rows, verdicts, needed, cases = [], [], [], []
+    for without, spring in pairs:
+        seeded, runs = _paired(without, spring, groups)
+        needed += runs
+        usable = [(a, b) for a, b in seeded if a.usable and b.usable]
+        rms = uncertainty.over_runs(_ratios(usable, 'follow_angle_error_rms_cruise'))
+        late = uncertainty.over_runs(_ratios(usable, 'follow_angle_error_late'))
+        parts = [uncertainty.below(rms, 1.0), uncertainty.below(late, 1.0)]
+        straight = spring.entry['trajectory'] == 'straight'
+        held_text = '-'
+        if straight:
+            values = [b.metrics.get('follow_angle_error_rms_cruise') for _, b in usable]
+            estimate = uncertainty.over_runs(values)
+            held_text = estimate.text(1, 180.0 / math.pi)
+            parts.append(FAIL if None in values else uncertainty.below(estimate,
+                                                                       ORIENTATION_HELD))
+        verdict = uncertainty.combine(parts)
         verdicts.append(verdict)
-        rows.append([run.name, f'{run.torsional_constant:g}',
-                     degrees_text(m['orientation_error_max']),
-                     degrees_text(m['orientation_error_max_cruise']),
-                     degrees_text(m['orientation_error_drift']),
-                     f'>= {rotated:g}' if free else f'< {held:g} (cruise)', why, verdict])
+        cases.append((f'{without.name} -> {spring.name}', verdict))
+        peak, recovered = _corner_text([b for _, b in usable])
+        rows.append([without.name, spring.name,
+                     _mean_of([a for a, _ in usable], 'follow_angle_error_rms_cruise'),
+                     _mean_of([b for _, b in usable], 'follow_angle_error_rms_cruise'),
+                     rms.text(3), late.text(3), held_text, peak, recovered,
+                     _mean_of([b for _, b in usable], 'held_fraction_after_corner', 2, 1.0),
+                     verdict])
     verdict = uncertainty.combine(verdicts)
-    summary = (f'{verdicts.count(PASS)} of {len(verdicts)} runs within their bounds '
-               f'(k_t = 0: reach {rotated:g} deg; k_t > 0: within {held:g} deg)')
-    return _checked(title, method, needed, verdict, summary, rows,
-                    ('run', 'k_t [N m/rad]', 'largest abs. error [deg]',
-                     'largest in the cruise [deg]', 'growth [deg]', 'bound [deg]', 'found',
-                     'verdict'))
+    summary = _cases_text(cases)
+    return _checked(title, method, _unique(needed), verdict, summary, rows,
+                    ('k_t = 0', 'k_t > 0', 'RMS error without [deg]', 'RMS error with [deg]',
+                     'ratio with / without, cruise [95 %]', 'ratio, last 20 s [95 %]',
+                     f'held: RMS with [deg, 95 %], bound {held:g}',
+                     'with: corner peak, mean [deg]', 'with: corners recovered',
+                     'with: held fraction after 1st corner', 'verdict'), cases)
+
+
+def _cases_text(cases):
+    """Return 'k of n cases agree with the seed', naming those that do not and why."""
+    agree = sum(verdict == PASS for _, verdict in cases)
+    text = f'{agree} of {len(cases)} cases agree with the seed'
+    others = [f'{case} ({verdict})' for case, verdict in cases if verdict != PASS]
+    return text + ('; not: ' + ', '.join(others) if others else '')
 
 
 def replicates(results):
@@ -316,7 +402,7 @@ def claim_damping(results, short=False):
     if short or not pairs:
         return Claim(title, NOT_CHECKED, _why_not(short), method)
     groups = replicates(results)
-    rows, verdicts, needed = [], [], []
+    rows, verdicts, needed, cases = [], [], [], []
     for without, damped in pairs:
         seeded, runs = _paired(without, damped, groups)
         needed += runs
@@ -325,14 +411,13 @@ def claim_damping(results, short=False):
         estimate = uncertainty.over_runs(ratios)
         verdict = uncertainty.below(estimate, 1.0)
         verdicts.append(verdict)
+        cases.append((f'{without.name} -> {damped.name}', verdict))
         rows.append([without.name, damped.name, ', '.join(number_text(r, 3) for r in ratios),
                      estimate.text(3), verdict])
     verdict = uncertainty.combine(verdicts)
-    summary = (f'{len(pairs)} pairs: {verdicts.count(PASS)} PASS, {verdicts.count(FAIL)} '
-               f'FAIL, {verdicts.count(INCONCLUSIVE)} INCONCLUSIVE')
-    return _checked(title, method, _unique(needed), verdict, summary, rows,
+    return _checked(title, method, _unique(needed), verdict, _cases_text(cases), rows,
                     ('without dampers', 'with dampers', 'ratio with / without, per seed',
-                     'mean [95 % interval]', 'verdict'))
+                     'mean [95 % interval]', 'verdict'), cases)
 
 
 def _unique(runs):
@@ -341,48 +426,44 @@ def _unique(runs):
 
 def shape_lost(runs):
     """
-    Return (verdict, estimate, reason): whether the seeds of a run lost their shape.
+    Return (verdict, reason): whether the seeds of a run lost their shape.
 
-    PASS (lost) when every seed turned `TURNED_ROUND` about the leader after the start, or
-    their cruise free-length error RMS over `SHAPE_LOST` of the mean desired length is
-    above 1 beyond its interval; FAIL (kept) when that is below 1 beyond its interval and
-    no seed turned round; INCONCLUSIVE otherwise.
+    A seed lost it when, after the leader's start, a follower was on the wrong side of
+    the leader or no rotation fitted the followers (`shape.ShapeSeries.lost`) for
+    `LOST_TIME` or longer in one stretch. PASS (lost) when every seed lost it, FAIL (kept)
+    when none did, INCONCLUSIVE when some did.
     """
-    turned = [run.metrics['orientation_error_max'] or 0.0 for run in runs]
-    if runs and all(angle >= TURNED_ROUND for angle in turned):
-        return PASS, None, f'turned {degrees_text(min(turned))} deg or more about the leader'
-    relative = [None if run.metrics['free_length_error_rms_cruise'] is None else
-                run.metrics['free_length_error_rms_cruise']
-                / (SHAPE_LOST * run.metrics['mean_desired_length']) for run in runs]
-    estimate = uncertainty.over_runs(relative)
-    verdict = uncertainty.above(estimate, 1.0)
-    reason = f'FLE RMS / bound {estimate.text(2)}'
-    if any(angle >= TURNED_ROUND for angle in turned):
-        reason += '; some seeds turned round'
-        verdict = PASS if verdict == PASS else INCONCLUSIVE
-    if None in relative:
-        reason += '; some seeds never settled'
-        verdict = INCONCLUSIVE if verdict == FAIL else verdict
-    return verdict, estimate, reason
+    times = [run.metrics.get('shape_lost_time') for run in runs]
+    lost = [t is not None and t >= LOST_TIME for t in times]
+    verdict = PASS if all(lost) else (FAIL if not any(lost) else INCONCLUSIVE)
+    longest = max((t for t in times if t is not None), default=None)
+    reason = (f'{"lost" if verdict == PASS else "kept" if verdict == FAIL else "lost in"}'
+              f'{"" if verdict != INCONCLUSIVE else f" {sum(lost)} of {len(lost)} seeds"}'
+              f' (longest {number_text(longest, 1)} s with a follower on the wrong side or '
+              'no rotation fitting)')
+    return verdict, reason
 
 
 def claim_vee_constants(results, short=False):
     """Check that the vee could not maintain its shape with the wedge's constants."""
-    lost = f'{100 * SHAPE_LOST:g} %'
     method = ("Each vee run with the wedge's constants (Table 5-2) is compared with the vee "
               'of the same size on the same trajectory with its own constants (Table 5-3), '
               'both with damping, seed by seed. A run "could not maintain the shape" when, '
-              'over its cruise window, the RMS free-length error DL - |L| over all edges (a '
-              'measure of the shape that does not depend on the spring constants, unlike the '
-              f'energy) is above {lost} of the mean desired length: its ratio to that bound, '
-              'geometric mean over the seeds with the 95 % Student t interval, above 1 beyond '
-              'the interval; or when every seed turned half round the leader at some time '
-              f'after the start (orientation error {math.degrees(TURNED_ROUND):g} deg: no '
-              'lag in a corner does that, and a shape that did was lost, whatever it '
-              'settled into). It '
-              'kept the shape when the interval is below 1 and no seed turned round. A pair '
-              "PASSES when the wedge's constants lost the shape and the vee's own kept it, "
-              'FAILS when either is the other way, and is INCONCLUSIVE otherwise.')
+              f'for {LOST_TIME:g} s or longer in one stretch after the start, a follower was '
+              "on the wrong side of the leader (its position in the leader's body frame "
+              f'more than {SIDE_MARGIN:g} m across the axis from its place: a follower '
+              'swept back past the leader, or across its path) or no one rotation about '
+              'the leader fitted the followers (their follow-angle errors spread by more '
+              'than 45 deg: a fold, `shape.FIT_MIN`). A fold is not a rotation: the vee '
+              'folding back symmetrically turns its two sides opposite ways, and no angle of '
+              'the shape is claimed then. '
+              f'{LOST_TIME:g} s is longer than any corner takes to pass. It kept the shape '
+              'when no seed lost it. A pair PASSES when every seed with the '
+              "wedge's constants lost the shape and every seed with the vee's own kept "
+              'it, FAILS when either is the other way in every seed, and is INCONCLUSIVE '
+              'otherwise. Beside it: the ratio of the cruise free-length error RMS, '
+              "wedge's / own, with its 95 % interval over the seeds (how much more the "
+              'weaker constants deform the shape while it keeps its sides).')
     title = "The vee needs the stiffer constants (with the wedge's it cannot keep its shape)"
     by_name = {r.name: r for r in results}
     groups = replicates(results)
@@ -395,25 +476,25 @@ def claim_vee_constants(results, short=False):
             pairs.append((own, run))
     if short or not pairs:
         return Claim(title, NOT_CHECKED, _why_not(short), method)
-    rows, verdicts, needed = [], [], []
+    rows, verdicts, needed, cases = [], [], [], []
     for own, weak in pairs:
         seeded, runs = _paired(own, weak, groups)
         needed += runs
         usable = [(a, b) for a, b in seeded if a.usable and b.usable]
         if not usable:
             continue
-        weak_lost, _, weak_why = shape_lost([b for _, b in usable])
-        own_lost, _, own_why = shape_lost([a for a, _ in usable])
+        weak_lost, weak_why = shape_lost([b for _, b in usable])
+        own_lost, own_why = shape_lost([a for a, _ in usable])
         own_kept = {PASS: FAIL, FAIL: PASS}.get(own_lost, INCONCLUSIVE)
         verdict = uncertainty.combine([weak_lost, own_kept])
+        ratio = uncertainty.over_runs(_ratios(usable, 'free_length_error_rms_cruise'))
         verdicts.append(verdict)
-        rows.append([own.name, weak.name, own_why, weak_why, verdict])
+        cases.append((f'{weak.entry["robots"]} robots, {weak.entry["trajectory"]}', verdict))
+        rows.append([own.name, weak.name, own_why, weak_why, ratio.text(2), verdict])
     verdict = uncertainty.combine(verdicts)
-    summary = (f'{len(pairs)} pairs: {verdicts.count(PASS)} PASS, {verdicts.count(FAIL)} '
-               f'FAIL, {verdicts.count(INCONCLUSIVE)} INCONCLUSIVE')
-    return _checked(title, method, _unique(needed), verdict, summary, rows,
+    return _checked(title, method, _unique(needed), verdict, _cases_text(cases), rows,
                     ('own constants', "wedge's constants", 'own: shape', "wedge's: shape",
-                     'verdict'))
+                     "FLE RMS wedge's / own [95 %]", 'verdict'), cases)
 
 
 def claim_clearance(results, short=False, safety_margin=SAFETY_MARGIN):

@@ -16,13 +16,17 @@ free-length error of each run (Figs. 4-10, 4-11), and the orientation error of e
 run's shape about its leader (the seed's claim about the torsional springs).
 """
 
+import math
 import os
 
+from cfc_core.body import body_corners
+from cfc_core.energy import ORIENTATION_HELD
+from cfc_core.parameters import VehicleParameters
 import matplotlib
 import matplotlib.patches
 import numpy as np
 
-from .analysis import free_length_error_rms, orientation_errors
+from .analysis import free_length_error_rms, orientation_errors, run_shape
 
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402, I100
@@ -55,18 +59,70 @@ def draw_obstacles(axes, obstacles):
         for index, obstacle in enumerate(obstacles)]
 
 
-def plot_positions(data, path, title=''):
-    figure, axes = plt.subplots(figsize=(8, 6))
+SNAPSHOT_EVERY = 10.0  # [s] the formation's bodies drawn this often along the path
+FIGURE_WIDTH = 11.0  # [in] of a positions figure; its height follows the data's extent
+VIEW_MARGIN = 4.0  # [m] around the data
+
+
+def plot_positions(data, path, title='', vehicle=None, every=SNAPSHOT_EVERY):
+    """
+    Draw the vehicles' paths at equal aspect, the view fitted to them, with snapshots.
+
+    Every ``every`` seconds from the leader's start, each vehicle's body outline
+    (`cfc_core.body.body_corners`, ``vehicle`` a `VehicleParameters`, default the
+    defaults) and thin lines from the leader to each vehicle show the formation's shape.
+    The figure's height follows the extent of the paths and obstacles, so that a long
+    straight run is a wide strip rather than a thin band in a tall frame.
+    """
+    vehicle = vehicle or VehicleParameters()
+    series = {name: poses for name, poses in data.poses.items() if len(poses)}
+    points = [poses[:, 1:3] for poses in series.values()]
+    points += [np.array([[o.x - o.radius, o.y - o.radius], [o.x + o.radius, o.y + o.radius]])
+               for o in data.obstacles]
+    if points:
+        every_point = np.vstack(points)
+        low, high = every_point.min(axis=0) - VIEW_MARGIN, every_point.max(axis=0) + VIEW_MARGIN
+    else:
+        low, high = np.array([-1.0, -1.0]), np.array([1.0, 1.0])
+    span = np.maximum(high - low, 1.0)
+    height = float(np.clip(FIGURE_WIDTH * span[1] / span[0], 2.0, 9.0)) + 1.2
+    figure, axes = plt.subplots(figsize=(FIGURE_WIDTH, height))
     draw_obstacles(axes, data.obstacles)
     if data.path is not None:
         axes.plot(data.path[:, 0], data.path[:, 1], color='0.7', linewidth=3,
                   label='path', zorder=0)
-    for name, series in data.poses.items():
-        axes.plot(series[:, 1], series[:, 2], linewidth=1.2, label=name)
-        axes.plot(series[0, 1], series[0, 2], 'o', color=axes.lines[-1].get_color(),
-                  markersize=4)
-    axes.set_aspect('equal', adjustable='datalim')
-    _save(figure, axes, path, 'x [m]', 'y [m]', title or 'Vehicle positions')
+    colours = {}
+    for name, poses in series.items():
+        axes.plot(poses[:, 1], poses[:, 2], linewidth=1.0, label=name)
+        colours[name] = axes.lines[-1].get_color()
+        axes.plot(poses[0, 1], poses[0, 2], 'o', color=colours[name], markersize=3)
+    leader = series.get(data.leader)
+    if leader is not None and every > 0.0:
+        end = min(poses[-1, 0] for poses in series.values())
+        for instant in np.arange(data.start_time, end, every):
+            _draw_snapshot(axes, series, data.leader, instant, vehicle, colours)
+    axes.set_xlim(low[0], high[0])
+    axes.set_ylim(low[1], high[1])
+    axes.set_aspect('equal', adjustable='box')
+    _save(figure, axes, path, 'x [m]', 'y [m]', title or 'Vehicle positions', columns=4)
+
+
+def _draw_snapshot(axes, series, leader, instant, vehicle, colours):
+    """Draw every body at ``instant`` [s] and a line from the leader to each vehicle."""
+    at = {}
+    for name, poses in series.items():
+        if poses[0, 0] <= instant <= poses[-1, 0]:
+            at[name] = [np.interp(instant, poses[:, 0], poses[:, k]) for k in (1, 2)]
+            at[name].append(np.interp(instant, poses[:, 0], np.unwrap(poses[:, 3])))
+    if leader not in at:
+        return
+    for name, (x, y, yaw) in at.items():
+        if name != leader:
+            axes.plot([at[leader][0], x], [at[leader][1], y], color='0.55', linewidth=0.5,
+                      zorder=2)
+        axes.add_patch(matplotlib.patches.Polygon(body_corners(x, y, yaw, vehicle), closed=True,
+                                                  fill=False, edgecolor=colours[name],
+                                                  linewidth=0.8, zorder=3))
 
 
 def plot_energy(data, path, title=''):
@@ -160,6 +216,25 @@ def plot_orientation_comparison(runs, path, title=''):
     _save(figure, axes, path, 'time since start [s]', 'orientation error [deg]',
           title or "Rotation of the shape about the leader, from the leader's heading",
           columns=2)
+
+
+def plot_follow_angle_comparison(runs, path, title=''):
+    """
+    Draw each run's follow-angle error, RMS over its followers (`analysis.run_shape`) [deg].
+
+    ``runs`` is a list of (label, RunData, Formation or None); the torsion claim's held
+    bound (`cfc_core.energy.ORIENTATION_HELD`) is drawn dashed. The figure goes to ``path``.
+    """
+    figure, axes = plt.subplots(figsize=(8, 4))
+    for label, data, formation in runs:
+        shape = run_shape(data, formation)
+        if shape is not None and shape.t.size:
+            axes.plot(shape.t, np.degrees(shape.error), label=label, linewidth=1.0)
+    axes.axhline(math.degrees(ORIENTATION_HELD), color='0.4', linestyle='--', linewidth=0.8,
+                 label='held bound')
+    _save(figure, axes, path, 'time since start [s]',
+          'follow-angle error, RMS over followers [deg]',
+          title or "Followers' follow-angle errors, from the leader's heading", columns=2)
 
 
 def plot_comparison(runs, folder, title=''):

@@ -25,8 +25,8 @@ from cfc_core.parameters import VehicleParameters
 
 from .analysis import claim_metrics, read_run, run_formation, run_vehicle
 from .claims import check_claims, degrees_text, number_text, RunResult, SAFETY_MARGIN
-from .plots import (plot_energy, plot_energy_comparison, plot_free_length_error_comparison,
-                    plot_free_length_errors, plot_orientation_comparison, plot_positions)
+from .plots import (plot_energy, plot_energy_comparison, plot_follow_angle_comparison,
+                    plot_free_length_error_comparison, plot_free_length_errors, plot_positions)
 from .settling import RULE
 
 # Seed figures of positions: (trajectory, damping, shape, robots) -> figure number.
@@ -159,14 +159,18 @@ def draw_figures(results, folder):
                  lambda path, runs=runs, w=which: plot_free_length_error_comparison(
                      [(_label(r), r.data) for r in runs], path,
                      f'Free-length errors, preliminary tests {w} damping'))
-    if prelim:
-        save('extra_orientation_errors_prelim.png',
-             'Not a seed figure: the orientation error of the shape about the leader in '
-             'every preliminary test (the torsional-spring claim)'
-             + _compare_command(prelim),
-             lambda path: plot_orientation_comparison(
-                 [(_label(r), r.data, r.formation) for r in prelim], path,
-                 'Orientation error, preliminary tests'))
+    straight = sorted((r for r in ok if r.entry['kind'] == 'torsion'),
+                      key=lambda r: r.entry['test'])
+    for runs, where, stem in ((prelim, 'the racetrack', 'prelim'),
+                              (straight, 'the straight line', 'prelim_straight')):
+        if runs:
+            save(f'extra_follow_angle_errors_{stem}.png',
+                 "Not a seed figure: the followers' RMS follow-angle error in the "
+                 f'preliminary tests on {where} (the torsional-spring claim)'
+                 + _compare_command(runs),
+                 lambda path, runs=runs, where=where: plot_follow_angle_comparison(
+                     [(_label(r), r.data, r.formation) for r in runs], path,
+                     f'Follow-angle error, preliminary tests, {where}'))
     constants = [r for r in ok if r.entry['kind'] == 'constants']
     for trajectory in sorted({r.entry['trajectory'] for r in constants}):
         runs = []
@@ -334,7 +338,7 @@ def _figure_stem(number):
 
 def _label(run):
     entry = run.entry
-    if entry['kind'] == 'preliminary':
+    if entry['kind'] in ('preliminary', 'torsion'):
         return f'test {entry["test"]} (k_t = {run.torsional_constant:g})'
     if entry['kind'] == 'constants':
         return f'{entry["shape"]}{entry["robots"]}, wedge constants'

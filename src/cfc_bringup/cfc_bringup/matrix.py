@@ -13,6 +13,9 @@ The matrix (`matrix_runs`):
   robots x without and with damping, the constants of Tables 5-2 (wedge) and 5-3 (vee);
 - preliminary (seed ch. 4, 8 runs): tests 1-8 of Tables 4-1 and 4-2, the 3-robot wedge,
   on `PRELIMINARY_TRAJECTORY`;
+- torsion (4 runs, not in the seed): the preliminary tests 2, 3, 6 and 7 (two pairs
+  alike but for their torsional springs) on the straight line, ``prelim<n>_straight``,
+  where the torsion claim judges whether the orientation is held;
 - constants (4 runs, not in the seed): the vee of 3 and 5 robots with the wedge's
   constants (``config/formations/vee*_wedge_constants.yaml``) on both trajectories, with
   damping, beside the vee with its own: the seed's claim that the vee needs the stiffer
@@ -89,6 +92,9 @@ TRAJECTORIES = ('straight', 'racetrack')
 # The seed's ch. 4 does not name the preliminary tests' path, but blames their spikes on
 # "rapid changes in direction of the trajectory": a path that turns, the racetrack.
 PRELIMINARY_TRAJECTORY = 'racetrack'
+# The preliminary tests alike but for their torsional springs (2 -> 3, 6 -> 7), again on
+# the straight line: the torsion claim judges "held" where nothing forces the shape to turn.
+TORSION_TESTS = (2, 3, 6, 7)
 CRUISE_SPEED = 2.5  # [m/s], as config/experiments/: below the terminal speed 3.33 m/s
 # Simulated seconds; the leader is done after about 68 s (straight) and 138 s (racetrack).
 TIME_LIMITS = {'straight': 120.0, 'racetrack': 240.0}
@@ -105,7 +111,8 @@ SEEDS = 3  # runs of each experiment, with different initial errors
 # damping, a preliminary test without torsional springs and dampers and one with both,
 # and a vee with the wedge's constants.
 SHORT_RUNS = ('wedge3_straight_undamped', 'vee3_racetrack_damped', 'wedge5_racetrack_undamped',
-              'vee5_straight_damped', 'prelim1', 'prelim7', 'vee5_wedge_constants_racetrack',
+              'vee5_straight_damped', 'prelim1', 'prelim7', 'prelim7_straight',
+              'vee5_wedge_constants_racetrack',
               # beyond the seed: the obstacles and the change (the others have tests of
               # their own: test/test_obstacles.py, test_pacing.py, test_vehicle_repulsion.py)
               'gate_straight', 'corner_racetrack', 'wedge_to_vee_straight')
@@ -124,8 +131,9 @@ class MatrixRun:
     name : str
         The run's name: its experiment file, run folder and log are named after it.
     kind : str
-        ``main`` (seed ch. 6), ``preliminary`` (seed ch. 4), ``constants`` (the vee
-        with the wedge's constants) or ``beyond`` (obstacles and formation change).
+        ``main`` (seed ch. 6), ``preliminary`` (seed ch. 4), ``torsion`` (preliminary
+        tests on the straight line), ``constants`` (the vee with the wedge's constants)
+        or ``beyond`` (obstacles and formation change).
     formation : str
         Stem of the formation file in ``config/formations/``.
     trajectory : str
@@ -203,6 +211,10 @@ def _seed_runs():
     for test in range(1, 9):
         runs.append(MatrixRun(f'prelim{test}', 'preliminary', f'prelim{test}',
                               PRELIMINARY_TRAJECTORY, test >= 5, 'wedge', 3,
+                              'table 4-1' if test <= 4 else 'table 4-2', test))
+    for test in TORSION_TESTS:
+        runs.append(MatrixRun(f'prelim{test}_straight', 'torsion', f'prelim{test}', 'straight',
+                              test >= 5, 'wedge', 3,
                               'table 4-1' if test <= 4 else 'table 4-2', test))
     for robots in (3, 5):
         for trajectory in TRAJECTORIES:

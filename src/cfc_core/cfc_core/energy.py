@@ -77,22 +77,49 @@ def formation_energy(formation, positions, leader_heading):
                            tuple(edges))
 
 
+def orientation_fit(formation, positions, leader_heading):
+    """
+    Return the shape's rotation about the leader, how well it fits, each follow angle's error.
+
+    A follower's follow-angle error is the angle from its desired offset from the leader
+    (its place, turned by the leader's heading) to its actual offset, in (-pi, pi]: the
+    seed's "orientation" of a follower (ch. 4, force modeling). The rotation is the angle
+    that best maps the desired offsets onto the actual ones in the least-squares sense,
+    ``atan2(sum d_i x a_i, sum d_i . a_i)``; the fit ``|sum (d_i x a_i, d_i . a_i)| /
+    sum |d_i| |a_i|`` in [0, 1] is the length-weighted mean resultant of the followers'
+    errors: 1 when they all turned alike (a rigid rotation), cos(phi) when two turned by
+    +phi and -phi (a fold), 0 when they cancel.
+
+    Returns
+    -------
+    tuple
+        (rotation in (-pi, pi], fit, {follower: follow-angle error}).
+
+    """
+    leader_x, leader_y = positions[formation.leader][0], positions[formation.leader][1]
+    cross = dot = weight = 0.0
+    errors = {}
+    for name in formation.followers:
+        place = formation.positions[name]
+        dx, dy = rotate_xy(float(place[0]), float(place[1]), leader_heading)
+        ax, ay = positions[name][0] - leader_x, positions[name][1] - leader_y
+        c, d = dx * ay - dy * ax, dx * ax + dy * ay
+        cross += c
+        dot += d
+        weight += math.hypot(dx, dy) * math.hypot(ax, ay)
+        errors[name] = math.atan2(c, d)
+    fit = math.hypot(cross, dot) / weight if weight > 0.0 else 0.0
+    return math.atan2(cross, dot), fit, errors
+
+
 def orientation_error(formation, positions, leader_heading):
     """
     Return the rotation of the formation's shape about the leader [rad], in (-pi, pi].
 
     The angle of the rotation about the leader that best maps the desired offsets of the
     followers (turned by the leader's heading) onto their actual offsets from the leader,
-    in the least-squares sense: ``atan2(sum d_i x a_i, sum d_i . a_i)``. Zero when the
-    shape points where the leader does; it grows when the shape rotates (seed,
-    Preliminary Experiments: without torsional springs).
+    in the least-squares sense (`orientation_fit`). Zero when the shape points where the
+    leader does; it grows when the shape rotates (seed, Preliminary Experiments: without
+    torsional springs). Only meaningful while the fit is good: a folded shape has none.
     """
-    leader_x, leader_y = positions[formation.leader][0], positions[formation.leader][1]
-    cross = dot = 0.0
-    for name in formation.followers:
-        place = formation.positions[name]
-        dx, dy = rotate_xy(float(place[0]), float(place[1]), leader_heading)
-        ax, ay = positions[name][0] - leader_x, positions[name][1] - leader_y
-        cross += dx * ay - dy * ax
-        dot += dx * ax + dy * ay
-    return math.atan2(cross, dot)
+    return orientation_fit(formation, positions, leader_heading)[0]
