@@ -18,7 +18,7 @@ from cfc_analysis.claims import INCOMPLETE, NOT_CHECKED, RunResult
 from cfc_analysis.settling import cruise_window, detrended
 from cfc_analysis.shape import corner_lag, corners, FIT_MIN, longest, wrong_side
 from cfc_analysis.uncertainty import Estimate, FAIL, INCONCLUSIVE, PASS
-from cfc_core.energy import ORIENTATION_HELD, orientation_fit
+from cfc_core.energy import orientation_fit, ORIENTATION_HELD
 from cfc_core.formation import load_formation
 from cfc_core.parameters import VehicleParameters
 import numpy as np
@@ -408,7 +408,7 @@ def rotating(degrees_per_second):
 
 
 def wobbling(degrees):
-    """A shape that swings +-``degrees`` about its place (a held shape's residual)."""
+    """Return settings of a shape that swings +-``degrees`` about its place (held)."""
     return lambda seed: {'turn': lambda name, t: math.radians(degrees) * np.sin(
         0.5 * t + seed)}
 
@@ -528,9 +528,7 @@ def test_a_seed_missing_from_a_pair_makes_the_damping_claim_incomplete():
 
 
 def vee_runs(own=None, weak=None, trajectory='racetrack', robots=3):
-    """
-    Return the pair's runs in three seeds; ``own(seed)``, ``weak(seed)`` their settings.
-    """
+    """Return the pair's runs in three seeds; ``own(seed)``, ``weak(seed)`` their settings."""
     own_shape = formation(f'vee{robots}')
     weak_shape = formation(f'vee{robots}_wedge_constants')
     settings = {'damping': True, 'shape': 'vee', 'trajectory': trajectory, 'robots': robots}
