@@ -638,3 +638,28 @@ def test_recording_check_fails_on_a_run_recorded_below_its_rate_or_with_gaps():
     for name, data in (('slow', slow), ('gappy', gappy)):
         claim = claims.claim_recording(runs + [result(name, data, shape)])
         assert claim.verdict == FAIL and name in claim.summary, claim.summary
+
+
+# -- the figures -------------------------------------------------------------------------
+
+def test_a_straight_runs_positions_figure_is_fitted_to_its_strip_with_the_bodies(
+        tmp_path, monkeypatch):
+    from cfc_analysis import plots
+    shape = formation('wedge3')
+    data = synthetic_run(shape)  # 120 m along x, the wedge 5 m wide
+    drawn = []
+    monkeypatch.setattr(plots, '_draw_snapshot', lambda axes, series, leader, instant,
+                        vehicle, colours: drawn.append(instant))
+    path = tmp_path / 'positions.png'
+    plots.plot_positions(data, str(path))
+    height, width = plt_image_size(path)
+    # 120 m + 8 m by 9.3 m + 8 m of view at equal aspect: the figure is a wide strip
+    # (its height the 2 in minimum plus the labels' 1.2 in, against 11 in of width).
+    assert width / height == pytest.approx(11.0 / 3.2, rel=0.02)
+    assert drawn == pytest.approx([0.0, 10.0, 20.0, 30.0, 40.0, 50.0])
+
+
+def plt_image_size(path):
+    import matplotlib.image
+    image = matplotlib.image.imread(str(path))
+    return image.shape[0], image.shape[1]

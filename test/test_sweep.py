@@ -112,7 +112,23 @@ def test_a_point_is_a_self_contained_experiment_with_its_values(tmp_path):
                                              for name, offset in expected.items()}
 
 
+def test_the_scale_key_scales_every_place_and_so_every_free_length(tmp_path):
+    write_experiment(tmp_path)
+    spec = load_spec(write_spec(tmp_path, (
+        'experiment: config/experiments/short.yaml\nvary:\n  formation.scale: [0.6, 2.0]\n')))
+    wedge = load_formation(os.path.join(CONFIG, 'formations', 'wedge3.yaml'))
+    for point, scale in zip(spec.points, (0.6, 2.0)):
+        formation = load_experiment(write_files(point_files(spec, point),
+                                                str(tmp_path / point.id))).formation
+        for name, place in wedge.positions.items():
+            assert formation.positions[name] == pytest.approx(tuple(scale * c for c in place))
+        for edge, base in zip(formation.edges, wedge.edges):
+            assert edge.desired_length == pytest.approx(scale * base.desired_length)
+
+
 @pytest.mark.parametrize('text, message', [
+    ('vary:\n  formation.scale: [1.0, 0.0]\n',
+     r'vary: formation.scale=0: formation.scale must be a finite number in \(0, 10\]'),
     ('vary:\n  cruise_sped: [2.0]\n', r"vary: unknown key 'cruise_sped' \(did you mean "
      r"'cruise_speed'\?\)"),
     ('vary:\n  formation.k: [1.0, -1.0]\n', r'vary: formation.k=-1: .*k must be a finite '

@@ -339,6 +339,8 @@ def compute_metrics(data, vehicle=None, formation=None):
     folder's, `run_formation`), ``constants_set_live`` counts the formation constants
     the monitor took while the run went and ``edge_energy_record_error`` [J] is
     `live_constants.edge_energy_record_error`: the record against eq. 4-29 with them.
+    The shape's measures (`shape_metrics`) are against ``formation`` (default: the shape
+    at the start), None for a run with a formation change.
     """
     vehicle = vehicle or VehicleParameters()
     metrics = {'vehicles': data.vehicles, 'leader': data.leader,
@@ -392,6 +394,10 @@ def compute_metrics(data, vehicle=None, formation=None):
         metrics.update(obstacle_metrics(data, vehicle))
     if data.changes:
         metrics.update(change_metrics(data))
+    # The shape against the run's formation; a change moves the places (change_metrics).
+    metrics.update(shape_metrics(None if data.changes else run_shape(data, formation),
+                                 run_window(data) if data.potential_energy is not None
+                                 else None))
     if formation is not None and not data.changes:
         metrics['follower_max_lag'] = follower_lags(data, formation)
     if formation is not None:
@@ -726,14 +732,17 @@ def shape_metrics(shape, cruise=None):
     cause (``wrong_side_time``, ``unfit_time``). Of the corners (`shape.corners`):
     ``corners``, [{start, end, peak, recovery}] with the peak of the followers' RMS
     error and the recovery within `ORIENTATION_HELD` (`shape.corner_lag`, None: not
-    before the next corner), and ``held_fraction_after_corner``, the fraction of the
-    cruise from the first corner on with that error within `ORIENTATION_HELD`. None
-    where there is nothing to measure (no poses, no cruise, no corner).
+    before the next corner), their summary ``corner_peak_mean`` [rad],
+    ``corners_recovered`` (the fraction that did) and ``corner_recovery_median`` [s], and
+    ``held_fraction_after_corner``, the fraction of the cruise from the first corner on
+    with that error within `ORIENTATION_HELD`. None where there is nothing to measure
+    (no poses, no cruise, no corner).
     """
     keys = ('orientation_error_max', 'orientation_error_final', 'orientation_error_max_cruise',
             'orientation_error_drift', 'follow_angle_error_rms_cruise',
             'follow_angle_error_max_cruise', 'follow_angle_error_late', 'shape_lost_time',
-            'wrong_side_time', 'unfit_time', 'held_fraction_after_corner')
+            'wrong_side_time', 'unfit_time', 'held_fraction_after_corner', 'corner_peak_mean',
+            'corners_recovered', 'corner_recovery_median')
     metrics = dict.fromkeys(keys)
     metrics['corners'] = []
     if shape is None:
@@ -761,9 +770,15 @@ def shape_metrics(shape, cruise=None):
     metrics['unfit_time'] = longest(t[moving], lost[moving] & ~sides[moving])
     spans = [span for span in corners(t, shape.heading) if span[0] >= 0.0]
     error = shape.error
+    lags = corner_lag(t, error, spans, ORIENTATION_HELD)
     metrics['corners'] = [{'start': lag.start, 'end': lag.end, 'peak': lag.peak,
-                           'recovery': lag.recovery}
-                          for lag in corner_lag(t, error, spans, ORIENTATION_HELD)]
+                           'recovery': lag.recovery} for lag in lags]
+    if lags:
+        recovered = [lag.recovery for lag in lags if lag.recovery is not None]
+        metrics['corner_peak_mean'] = float(np.mean([lag.peak for lag in lags]))
+        metrics['corners_recovered'] = len(recovered) / len(lags)
+        metrics['corner_recovery_median'] = (float(np.median(recovered)) if recovered
+                                             else None)
     if spans and inside.any():
         after = inside & (t >= spans[0][0])
         if after.any():
@@ -844,7 +859,7 @@ def claim_metrics(data, formation=None, vehicle=None):
     Added keys: ``energies_finite`` (every energy sample finite), ``strain_energy``
     (`strain_energy`: the energy of a shape held within `SHAPE_TOLERANCE`),
     ``mean_desired_length`` [m], ``pose_rate_min`` [Hz] and ``pose_gap_max`` [s]
-    (`pose_recording`) and the shape's measures (`shape_metrics`).
+    (`pose_recording`).
     """
     metrics = compute_metrics(data, vehicle, formation)
     metrics['energies_finite'] = bool(
@@ -854,6 +869,4 @@ def claim_metrics(data, formation=None, vehicle=None):
     metrics['strain_energy'] = _finite(strain_energy(data))
     metrics['mean_desired_length'] = _finite(mean_desired_length(data))
     metrics['pose_rate_min'], metrics['pose_gap_max'] = pose_recording(data)
-    cruise = run_window(data) if data.potential_energy is not None else None
-    metrics.update(shape_metrics(run_shape(data, formation), cruise))
     return metrics

@@ -229,7 +229,7 @@ def _mean_of(runs, key, digits=1, scale=180.0 / math.pi):
     return number_text(float(np.mean(values)), digits, scale) if values else '-'
 
 
-def _corner_text(runs):
+def corner_text(runs):
     """Return the corners' mean peak [deg] and how many recovered, over ``runs``."""
     lags = [lag for run in runs for lag in run.metrics.get('corners') or []]
     if not lags:
@@ -297,7 +297,7 @@ def claim_torsion(results, short=False):
         verdict = uncertainty.combine(parts)
         verdicts.append(verdict)
         cases.append((f'{without.name} -> {spring.name}', verdict))
-        peak, recovered = _corner_text([b for _, b in usable])
+        peak, recovered = corner_text([b for _, b in usable])
         rows.append([without.name, spring.name,
                      _mean_of([a for a, _ in usable], 'follow_angle_error_rms_cruise'),
                      _mean_of([b for _, b in usable], 'follow_angle_error_rms_cruise'),

@@ -27,6 +27,7 @@ import matplotlib.patches
 import numpy as np
 
 from .analysis import free_length_error_rms, orientation_errors, run_shape
+from .shape import corners
 
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402, I100
@@ -218,18 +219,26 @@ def plot_orientation_comparison(runs, path, title=''):
           columns=2)
 
 
-def plot_follow_angle_comparison(runs, path, title=''):
+def plot_follow_angle_comparison(runs, path, title='', shade_corners=False):
     """
     Draw each run's follow-angle error, RMS over its followers (`analysis.run_shape`) [deg].
 
     ``runs`` is a list of (label, RunData, Formation or None); the torsion claim's held
-    bound (`cfc_core.energy.ORIENTATION_HELD`) is drawn dashed. The figure goes to ``path``.
+    bound (`cfc_core.energy.ORIENTATION_HELD`) is drawn dashed, and with
+    ``shade_corners`` the first run's corners (`shape.corners`) are shaded. The figure
+    goes to ``path``.
     """
-    figure, axes = plt.subplots(figsize=(8, 4))
+    figure, axes = plt.subplots(figsize=(10, 4))
+    shaded = not shade_corners
     for label, data, formation in runs:
         shape = run_shape(data, formation)
         if shape is not None and shape.t.size:
             axes.plot(shape.t, np.degrees(shape.error), label=label, linewidth=1.0)
+            if not shaded:
+                for index, (start, end) in enumerate(corners(shape.t, shape.heading)):
+                    axes.axvspan(start, end, color='0.85', zorder=0,
+                                 label='corners' if index == 0 else None)
+                shaded = True
     axes.axhline(math.degrees(ORIENTATION_HELD), color='0.4', linestyle='--', linewidth=0.8,
                  label='held bound')
     _save(figure, axes, path, 'time since start [s]',

@@ -17,14 +17,18 @@ import argparse
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 import json
+import math
 import os
 import sys
 
 from cfc_core.checks import checked_number
+from cfc_core.energy import ORIENTATION_HELD
 from cfc_core.parameters import VehicleParameters
+import numpy as np
 
 from .analysis import claim_metrics, read_run, run_formation, run_vehicle
-from .claims import check_claims, degrees_text, number_text, RunResult, SAFETY_MARGIN
+from .claims import (check_claims, corner_text, degrees_text, number_text, replicates,
+                     RunResult, SAFETY_MARGIN)
 from .plots import (plot_energy, plot_energy_comparison, plot_follow_angle_comparison,
                     plot_free_length_error_comparison, plot_free_length_errors, plot_positions)
 from .settling import RULE
@@ -159,6 +163,16 @@ def draw_figures(results, folder):
                  lambda path, runs=runs, w=which: plot_free_length_error_comparison(
                      [(_label(r), r.data) for r in runs], path,
                      f'Free-length errors, preliminary tests {w} damping'))
+    racetrack = [main[key] for key in sorted(main) if key[:2] == ('racetrack', True)]
+    if racetrack:
+        save('finding_follow_angle_racetrack.png',
+             "A finding, not a seed figure: the followers' RMS follow-angle error of the "
+             'damped runs on the racetrack, its corners shaded, against the 10 deg held '
+             'bound: the shape is not back within it before the next corner'
+             + _compare_command(racetrack),
+             lambda path: plot_follow_angle_comparison(
+                 [(_label(r), r.data, r.formation) for r in racetrack], path,
+                 'Follow-angle error on the racetrack, with damping', shade_corners=True))
     straight = sorted((r for r in ok if r.entry['kind'] == 'torsion'),
                       key=lambda r: r.entry['test'])
     for runs, where, stem in ((prelim, 'the racetrack', 'prelim'),
@@ -203,6 +217,37 @@ def draw_figures(results, folder):
                  lambda path, run=run: plot_free_length_errors(
                      run.data, path, f'{run.name}: free-length errors'))
     return figures
+
+
+def finding_lines(results):
+    """Return the report's section on the shape between the racetrack's corners."""
+    runs = [r for r in _ok(results) if r.entry['trajectory'] == 'racetrack'
+            and r.entry['kind'] in ('main', 'preliminary', 'constants')
+            and r.torsional_constant > 0.0]
+    if not runs:
+        return []
+    held = math.degrees(ORIENTATION_HELD)
+    lines = ['', '## A finding: on the racetrack the shape does not settle between corners',
+             '', 'Not a claim of the seed, which says "the formations are maintained as the '
+             'robots traverse the given trajectory" (ch. 6). Every corner kinks the shape '
+             "(each follower's follow-angle error, RMS over the followers; `shape.corners`: "
+             "where the leader turns faster than 0.05 rad/s); a corner's recovery is the "
+             f'time from its end until the error is back within {held:g} deg for 2 s, '
+             'before the next corner starts (`shape.corner_lag`). The held fraction is the '
+             'share of the cruise from the first corner on within the bound. What it '
+             'depends on (the follow distance, k_t, the cruise speed): '
+             '`scripts/cfc-sweep config/sweeps/racetrack_settling.yaml`, and the README.', '',
+             '| run (all seeds) | corners | peak, mean [deg] | recovered before the next | '
+             'held fraction after the first corner |', '|---|---|---|---|---|']
+    for base, seeds in replicates(runs).items():
+        peak, recovered = corner_text(seeds)
+        count = [len(run.metrics.get('corners') or []) for run in seeds]
+        fractions = [run.metrics.get('held_fraction_after_corner') for run in seeds]
+        fractions = [f for f in fractions if f is not None]
+        lines.append(f'| {base} ({len(seeds)}) | {", ".join(map(str, count))} | {peak} | '
+                     f'{recovered} | '
+                     f'{number_text(float(np.mean(fractions)), 2) if fractions else "-"} |')
+    return lines
 
 
 def beyond_lines(results):
@@ -429,6 +474,7 @@ def render(record, results, claims, figures, animations=()):
             lines += _table_header(claim.columns)
             lines += ['| ' + ' | '.join(str(cell) for cell in row) + ' |'
                       for row in claim.rows]
+    lines += finding_lines(results)
     lines += beyond_lines(results)
     lines += ['', '## How the runs were made', '',
               '- Main runs (seed ch. 6): straight line (`config/trajectories/straight.yaml`, '
@@ -441,7 +487,10 @@ def render(record, results, claims, figures, animations=()):
               'without dampers, 5-8 with. The seed does not say which trajectory they used; '
               'it blames their spikes on "rapid changes in direction of the trajectory", so '
               'they run on the racetrack (on the straight line a shape without torsional '
-              'springs has nothing to turn it).',
+              'springs has nothing to turn it). Tests 2, 3, 6 and 7, the two pairs alike '
+              'but for their torsional springs, run again on the straight line '
+              '(`prelim<N>_straight`, not seed runs), where the torsion claim judges whether '
+              'the orientation is held.',
               "- Vee with the wedge's constants (not a seed run): "
               '`config/formations/vee3_wedge_constants.yaml`, `vee5_wedge_constants.yaml`, '
               'on both trajectories with damping, for the claim that the vee needs Table '

@@ -8,6 +8,8 @@ A sweep's specification: a base experiment, the keys to vary and how, made into 
       cruise_speed: [2.0, 2.5]       # an experiment key (dotted for nested ones:
                                      # controller.force_gain, speed_loop.*, pacing.*)
       formation.k: [0.5, 1.0, 2.0]   # every edge's k; formation.c, formation.k_t alike;
+                                     # formation.scale: every desired place (the follow
+                                     # distances, the free lengths) times the value;
                                      # formation.<a>-<b>.k (.c) one edge, formation.<f>-<r>.k_t
                                      # one torsional spring, as the live parameters name them;
                                      # formation.vehicle_repulsion.<field>,
@@ -51,6 +53,8 @@ EXPERIMENT_NUMBERS = ('cruise_speed', 'time_limit', 'diagnostics_rate', 'tf_rate
 NESTED = {'controller': ControllerGains, 'speed_loop': SpeedLoopGains,
           'pacing': PacingParameters}
 FORMATION_ALL = ('formation.k', 'formation.c', 'formation.k_t')
+FORMATION_SCALE = 'formation.scale'  # the follow distances: every desired place scaled
+MAX_SCALE = 10.0
 REPULSIONS = ('vehicle_repulsion', 'obstacle_repulsion')
 ENGINES = ('direct', 'ros')
 DEFAULT_METRICS = ('free_length_error_rms_cruise', 'potential_energy_mean_cruise',
@@ -90,7 +94,7 @@ def known_keys(formation):
     keys = list(EXPERIMENT_NUMBERS)
     for prefix, cls in NESTED.items():
         keys += [f'{prefix}.{item.name}' for item in fields(cls)]
-    keys += list(FORMATION_ALL)
+    keys += list(FORMATION_ALL) + [FORMATION_SCALE]
     for edge in formation.edges:
         keys += [f'formation.{edge.a}-{edge.b}.k', f'formation.{edge.a}-{edge.b}.c']
     keys += [f'formation.{s.follower}-{s.reference}.k_t' for s in formation.torsional_springs]
@@ -261,6 +265,11 @@ def load_spec(path):
 
 def _set_formation(document, key, value):
     """Put a formation key's value into a formation document (a dict, changed in place)."""
+    if key == FORMATION_SCALE:  # every place (so every free length) times the value
+        scale = checked_number(value, key, 0.0, MAX_SCALE, low_open=True)
+        document['positions'] = {name: [scale * float(c) for c in place]
+                                 for name, place in (document.get('positions') or {}).items()}
+        return
     if key in FORMATION_ALL:
         field_name = key.split('.')[1]
         entries = document.get('torsional_springs' if field_name == 'k_t' else 'edges') or []
