@@ -285,18 +285,28 @@ def test_a_fold_does_not_read_as_a_rotation_past_a_quarter_turn_and_loses_the_sh
     assert 10.0 < metrics['shape_lost_time'] < 20.0
 
 
-def test_a_rigid_rotation_fits_and_puts_a_follower_across_once_past_45_degrees():
+def test_a_rigid_rotation_fits_and_keeps_its_sides_in_the_shapes_own_frame():
     shape = formation('wedge3')
     rate = math.radians(2.0)  # 120 deg in 60 s
     found = run_shape(synthetic_run(shape, rotation_rate=rate), shape)
     np.testing.assert_allclose(found.fit, 1.0)
     np.testing.assert_allclose(found.rotation, rate * found.t, atol=1e-6)
-    across = np.any(found.wrong_side, axis=1)
-    # f1's place (-4.33, 2.5) turned by a has y = -4.33 sin a + 2.5 cos a = 5 cos(a + 60
-    # deg): more than 1 m across the leader's path (y < -1 m) from a = 41.5 deg.
-    a = math.acos(-1.0 / 5.0) - math.atan2(4.330127, 2.5)
-    assert found.t[np.argmax(across)] == pytest.approx(a / rate, abs=0.11)
-    assert not across[found.t < a / rate - 0.2].any()
+    assert not found.wrong_side.any() and not found.lost.any()
+
+
+def test_followers_that_swapped_places_are_across_though_a_rotation_fits():
+    # The 5-robot wedge with its inner pair swapped (f1 <-> f2) and the outer pair in
+    # place: weighted by |d| |a| (25 m^2 inner, 100 m^2 outer), the fit is (2 x 100 +
+    # 2 x 25 cos 60 deg) / 250 = 0.9 and claims no turn, but f1 and f2 are each across
+    # the leader's path from their places.
+    shape = formation('wedge5')
+    data = synthetic_run(shape)
+    data.poses['f1'], data.poses['f2'] = data.poses['f2'].copy(), data.poses['f1'].copy()
+    found = run_shape(data, shape)
+    np.testing.assert_allclose(found.fit, 0.9, rtol=1e-6)
+    np.testing.assert_allclose(found.rotation, 0.0, atol=1e-9)
+    assert found.wrong_side[:, :2].all() and not found.wrong_side[:, 2:].any()
+    assert found.lost.all()
 
 
 @pytest.mark.parametrize('body, across', [((-4.33, -0.9), False), ((-4.33, -1.1), True),
@@ -558,7 +568,7 @@ def folds_in_seed(which):
     (folds, PASS),              # every seed folds back past the leader for 10 s and more
     (kept, FAIL),               # every seed keeps its sides and fits a rotation
     (folds_in_seed(2), INCONCLUSIVE),  # one seed of three folds
-    (lambda seed: {'rotation_rate': math.radians(8.0)}, PASS)])  # turns round: across
+    (lambda seed: {'rotation_rate': math.radians(8.0)}, FAIL)])  # turns round, as a whole
 def test_vee_claim_loses_the_shape_by_sides_and_fit_not_by_a_bound(weak, verdict):
     claim = claims.claim_vee_constants(vee_runs(weak=weak))
     assert claim.verdict == verdict, claim.summary

@@ -488,3 +488,13 @@ def test_a_tuning_study_finds_the_known_optimum_and_writes_a_runnable_best(tmp_p
     assert metrics['leader_done_time'] == float(fastest['leader_done_time'])
     assert (folder / 'figures' / 'optimisation_history.png').exists()
     assert len(read_results(folder)) == 2  # the trials as a sweep's runs
+
+
+def test_the_shipped_sweep_specs_load_with_their_points():
+    folder = os.path.join(CONFIG, 'sweeps')
+    for name in sorted(os.listdir(folder)):
+        spec = load_spec(os.path.join(folder, name))
+        assert spec.points and spec.engine == 'direct', name
+    spec = load_spec(os.path.join(folder, 'racetrack_settling.yaml'))
+    assert len(spec.points) == 3 * 3 * 2
+    assert {p.values['formation.scale'] for p in spec.points} == {0.6, 1.0, 1.5}

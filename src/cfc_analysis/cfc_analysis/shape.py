@@ -16,10 +16,12 @@ heading (ch. 4, force modeling). At every instant of a grid `shape_series` takes
   followers swept back past the leader, one side turned by +phi, the other by -phi) has
   a fit of cos(phi) and a least-squares angle that jumps between 0 and pi: it reads as no
   rotation, not as a half turn;
-- each follower's **side**: the signs of its position in the leader's body frame against
-  its place's, on each axis where the place is more than `SIDE_MARGIN` off it; a
-  follower is on the wrong side when either sign is the other one by more than
-  `SIDE_MARGIN` (ahead of the leader instead of behind it, or across its path).
+- each follower's **side**: the signs of its position in the shape's own frame (the
+  leader's heading turned by the fitted rotation, where one fits) against its place's,
+  on each axis where the place is more than `SIDE_MARGIN` off it; a follower is on the
+  wrong side when either sign is the other one by more than `SIDE_MARGIN` (ahead of the
+  leader instead of behind it, or across its path). A shape turned as a whole, as a
+  corner's lag turns it, keeps its sides; followers that swapped places do not.
 
 The shape is **lost** at an instant when a follower is on the wrong side or no rotation
 fits; `longest` gives the longest such stretch. For the corners of a path (`corners`,
@@ -116,11 +118,13 @@ def shape_series(formation, t, positions, headings):
         angle, fit[k], per_follower = orientation_fit(formation, here, headings[k])
         if fit[k] >= FIT_MIN:
             rotation[k] = angle
+        # The shape's own frame: the leader's heading turned by the fitted rotation, so
+        # that a shape turned as a whole (a corner's lag) keeps its sides.
+        frame = headings[k] + (angle if fit[k] >= FIT_MIN else 0.0)
         for j, name in enumerate(followers):
             errors[k, j] = per_follower[name]
             dx, dy = here[name][0] - leader[k][0], here[name][1] - leader[k][1]
-            body = rotate_xy(dx, dy, -headings[k])
-            wrong[k, j] = wrong_side(formation.positions[name], body)
+            wrong[k, j] = wrong_side(formation.positions[name], rotate_xy(dx, dy, -frame))
     claimed = np.isfinite(rotation)
     rotation[claimed] = np.unwrap(rotation[claimed])
     return ShapeSeries(np.asarray(t, dtype=float), followers, errors, wrong, fit, rotation,
