@@ -663,9 +663,9 @@ def test_a_straight_runs_positions_figure_is_fitted_to_its_strip_with_the_bodies
     path = tmp_path / 'positions.png'
     plots.plot_positions(data, str(path))
     height, width = plt_image_size(path)
-    # 120 m + 8 m by 9.3 m + 8 m of view at equal aspect: the figure is a wide strip
-    # (its height the 2 in minimum plus the labels' 1.2 in, against 11 in of width).
-    assert width / height == pytest.approx(11.0 / 3.2, rel=0.02)
+    # 128 m by 17 m of paths and margin at equal aspect: a strip at the least aspect,
+    # 0.2, plus 1.6 in for the labels and the legend, 11 in wide.
+    assert width / height == pytest.approx(11.0 / (11.0 * 0.2 + 1.6), rel=0.02)
     assert drawn == pytest.approx([0.0, 10.0, 20.0, 30.0, 40.0, 50.0])
 
 

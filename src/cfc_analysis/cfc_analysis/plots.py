@@ -32,15 +32,27 @@ from .shape import corners
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402, I100
 
+SNAPSHOT_EVERY = 10.0  # [s] the formation's bodies drawn this often along the path
+FIGURE_WIDTH = 11.0  # [in] of a positions figure; its height follows the data's extent
+VIEW_MARGIN = 4.0  # [m] around the data
+MIN_ASPECT, MAX_ASPECT = 0.2, 0.8  # the view's height over its width
+LEGEND_ROW = 0.35  # [in] at the foot of a figure whose legend is below its axes
 
-def _save(figure, axes, path, xlabel, ylabel, title, columns=1):
+
+def _save(figure, axes, path, xlabel, ylabel, title, columns=1, below=False):
     axes.set_xlabel(xlabel)
     axes.set_ylabel(ylabel)
     axes.set_title(title)
     axes.grid(True, alpha=0.3)
-    if axes.get_legend_handles_labels()[0]:
+    handles, labels = axes.get_legend_handles_labels()
+    room = 0.0
+    if handles and below:  # off the data: a row along the figure's foot
+        figure.legend(handles, labels, loc='lower center', fontsize='small', ncol=columns,
+                      frameon=False)
+        room = LEGEND_ROW / figure.get_size_inches()[1]
+    elif handles:
         axes.legend(loc='best', fontsize='small', ncol=columns)
-    figure.tight_layout()
+    figure.tight_layout(rect=(0.0, room, 1.0, 1.0))
     figure.savefig(path, dpi=120)
     plt.close(figure)
 
@@ -60,11 +72,6 @@ def draw_obstacles(axes, obstacles):
         for index, obstacle in enumerate(obstacles)]
 
 
-SNAPSHOT_EVERY = 10.0  # [s] the formation's bodies drawn this often along the path
-FIGURE_WIDTH = 11.0  # [in] of a positions figure; its height follows the data's extent
-VIEW_MARGIN = 4.0  # [m] around the data
-
-
 def plot_positions(data, path, title='', vehicle=None, every=SNAPSHOT_EVERY):
     """
     Draw the vehicles' paths at equal aspect, the view fitted to them, with snapshots.
@@ -72,8 +79,9 @@ def plot_positions(data, path, title='', vehicle=None, every=SNAPSHOT_EVERY):
     Every ``every`` seconds from the leader's start, each vehicle's body outline
     (`cfc_core.body.body_corners`, ``vehicle`` a `VehicleParameters`, default the
     defaults) and thin lines from the leader to each vehicle show the formation's shape.
-    The figure's height follows the extent of the paths and obstacles, so that a long
-    straight run is a wide strip rather than a thin band in a tall frame.
+    The view fits the paths and obstacles at equal aspect, its height between
+    `MIN_ASPECT` and `MAX_ASPECT` of its width (a long straight run is a wide strip, not
+    a thin band in a tall frame), and the figure takes the view's shape.
     """
     vehicle = vehicle or VehicleParameters()
     series = {name: poses for name, poses in data.poses.items() if len(poses)}
@@ -86,8 +94,16 @@ def plot_positions(data, path, title='', vehicle=None, every=SNAPSHOT_EVERY):
     else:
         low, high = np.array([-1.0, -1.0]), np.array([1.0, 1.0])
     span = np.maximum(high - low, 1.0)
-    height = float(np.clip(FIGURE_WIDTH * span[1] / span[0], 2.0, 9.0)) + 1.2
-    figure, axes = plt.subplots(figsize=(FIGURE_WIDTH, height))
+    # At equal aspect; a strip thinner than MIN_ASPECT of its length gets more y about its
+    # middle, so that the formation stays readable and the frame is not mostly margin.
+    aspect = float(np.clip(span[1] / span[0], MIN_ASPECT, MAX_ASPECT))
+    if span[1] < aspect * span[0]:
+        middle = 0.5 * (low[1] + high[1])
+        low[1], high[1] = middle - 0.5 * aspect * span[0], middle + 0.5 * aspect * span[0]
+    elif span[1] > aspect * span[0]:
+        middle = 0.5 * (low[0] + high[0])
+        low[0], high[0] = middle - 0.5 * span[1] / aspect, middle + 0.5 * span[1] / aspect
+    figure, axes = plt.subplots(figsize=(FIGURE_WIDTH, FIGURE_WIDTH * aspect + 1.6))
     draw_obstacles(axes, data.obstacles)
     if data.path is not None:
         axes.plot(data.path[:, 0], data.path[:, 1], color='0.7', linewidth=3,
@@ -105,7 +121,8 @@ def plot_positions(data, path, title='', vehicle=None, every=SNAPSHOT_EVERY):
     axes.set_xlim(low[0], high[0])
     axes.set_ylim(low[1], high[1])
     axes.set_aspect('equal', adjustable='box')
-    _save(figure, axes, path, 'x [m]', 'y [m]', title or 'Vehicle positions', columns=4)
+    _save(figure, axes, path, 'x [m]', 'y [m]', title or 'Vehicle positions', columns=8,
+          below=True)
 
 
 def _draw_snapshot(axes, series, leader, instant, vehicle, colours):
