@@ -384,8 +384,8 @@ def claim_damping(results, short=False):
     method = ('Runs are paired when they are alike in all but their dampers (same '
               'trajectory, places, springs and torsional springs; one without dampers '
               'acting, one with): the 8 main pairs, the preliminary tests 1 -> 5 and 1 -> 6, '
-              'and the undamped 3-robot wedge on the racetrack -> test 7 (the same springs, '
-              'c = 0.4). The oscillation of a run is the RMS of its eq. 4-42 potential energy '
+              'and the undamped 3-robot wedge -> test 7 on each trajectory (the same '
+              'springs, c = 0.4). The oscillation of a run is the RMS of its eq. 4-42 potential energy '
               "less the energy's 5 s moving mean (`settling.detrended`), over the window the "
               'pair shares (the later settling time to the earlier start of the final stop). '
               "Detrended, because the racetrack's corners deform the shape by force over "
