@@ -387,7 +387,8 @@ def claim_damping(results, short=False):
               'and the undamped 3-robot wedge -> test 7 on each trajectory (the same '
               'springs, c = 0.4). The oscillation of a run is the RMS of its eq. 4-42 '
               "potential energy less the energy's 5 s moving mean (`settling.detrended`), "
-              'over the window the pair shares (the later settling time to the earlier start of the final stop). '
+              'over the window the pair shares (the later settling time to the earlier '
+              'start of the final stop). '
               "Detrended, because the racetrack's corners deform the shape by force over "
               'several seconds, which is no oscillation and which dampers on the relative '
               'velocities are not meant to remove; the energy rather than the decay rate of '
