@@ -396,6 +396,11 @@ class BagWriter:
         The bag folder; must not exist yet (or be empty).
     flush_period : float
         Longest time [s] a message waits in memory before it reaches the file.
+    mirror : object, optional
+        A live view of the bag (`cfc_bringup.live_view.FoxgloveView`): told of every
+        topic, ``mirror.add_topic(topic, schema bytes)``, and given every batch of
+        messages before it is written, ``mirror.log([(channel id, sequence, log time,
+        publish time, data)])``.
 
     A write that fails (`OSError`: a full disk, an I/O error) closes the bag with what
     reached the file before it (`_fail`) and raises `BagWriteError`; so does every write
@@ -403,7 +408,8 @@ class BagWriter:
 
     """
 
-    def __init__(self, folder, flush_period=0.25, chunk_size=256 * 1024):
+    def __init__(self, folder, flush_period=0.25, chunk_size=256 * 1024, mirror=None):
+        self.mirror = mirror  # a live view of what is written (`add_topic`, `log`)
         self.folder = os.path.abspath(folder)
         os.makedirs(self.folder, exist_ok=True)
         if os.listdir(self.folder):
@@ -415,6 +421,7 @@ class BagWriter:
         self._last_flush = time.monotonic()
         self._pending = False  # messages written since the last flush
         self._schemas = {}
+        self._definitions = {}  # type name -> its ros2msg schema's bytes
         self.topics = {}
         self.start_time = None
         self.end_time = None
@@ -456,6 +463,7 @@ class BagWriter:
                     full_definition(type_name).encode()
                 self._schemas[type_name] = self._writer.register_schema(
                     name=type_name, encoding='ros2msg', data=data)
+                self._definitions[type_name] = data
                 self._topic_bytes += len(data) + 100
             channel_id = self._writer.register_channel(
                 topic=name, message_encoding='cdr', schema_id=self._schemas[type_name],
@@ -467,6 +475,8 @@ class BagWriter:
             raise self._fail(error) from error
         topic = Topic(name, type_name, offered_qos, type_hash, channel_id)
         self.topics[name] = topic
+        if self.mirror is not None:
+            self.mirror.add_topic(topic, self._definitions[type_name])
         return topic
 
     def write(self, topic, data, log_time, publish_time):
@@ -504,6 +514,8 @@ class BagWriter:
     def _add(self, messages, first_log, last_log):
         if self.closed:
             self._check_open()
+        if self.mirror is not None:  # (channel, sequence, log time, publish time, data)
+            self.mirror.log(messages)
         try:
             self._writer.add_messages(messages, first_log, last_log)
             self._pending = True

@@ -51,6 +51,7 @@ from rosgraph_msgs.msg import Clock
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
+from .live_view import FoxgloveView, LiveViewError
 from .node_parameters import Consumed, node_parameters
 from .nodes import node_name
 from .processes import status_kib
@@ -230,15 +231,24 @@ class DirectRun:
         previous = {sig: signal.signal(sig, self._on_signal)
                     for sig in (signal.SIGINT, signal.SIGTERM)}
         experiment, engine = self.experiment, self.engine
+        view = None
         try:
             write_config(self.output, experiment, time_limit=self.time_limit)
             write_record(self.output, {'experiment': experiment.name, 'status': 'running',
                                        'engine': 'direct', 'pid': os.getpid()})
+            if experiment.foxglove is not None:  # before the bag: it mirrors every topic
+                view = FoxgloveView(experiment.foxglove, pace=experiment.foxglove_pace,
+                                    name=f'cfc: {experiment.name}')
+                self.log(f'{experiment.name}: live view for Foxglove at {view.url} '
+                         f'(paced {experiment.foxglove_pace}; {view.server.app_url()})')
             writer = BagWriter(os.path.join(self.output, 'bag'), flush_period=FLUSH_PERIOD,
-                               chunk_size=1024 * 1024)
-        except OSError as error:  # a full disk, a read-only one: the run cannot start
-            message = f'cannot write the run folder {self.output}: {_reason(error)}'
+                               chunk_size=1024 * 1024, mirror=view)
+        except (OSError, LiveViewError) as error:  # a full disk, a taken port: no run
+            message = (str(error) if isinstance(error, LiveViewError) else
+                       f'cannot write the run folder {self.output}: {_reason(error)}')
             self.log(f'{experiment.name}: {message}')
+            if view is not None:
+                view.close()
             self._record_failure({'experiment': experiment.name, 'engine': 'direct',
                                   'pid': os.getpid()}, message)
             for sig, handler in previous.items():
@@ -303,6 +313,9 @@ class DirectRun:
                 writer.close()  # nothing more on a bag a failed write has closed
             except BagWriteError as error:
                 write_error = error
+            if view is not None:
+                self.log(f'{experiment.name}: live view: {view.sent} messages sent')
+                view.close()
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
         wall_time = time.monotonic() - started

@@ -56,6 +56,11 @@ Experiment files (``config/experiments/*.yaml``): what one recorded run is made 
                                    # leader) or {lag_start: 1.5, lag_stop: 4.0,
                                    # stale_timeout: 0.45}: the leader slows while a
                                    # follower lags behind its place (cfc_core.pacing)
+    foxglove: 8765                 # optional: a live view for Foxglove on this port
+                                   # (true: 8765; cfc_bringup.live_view), every recorded
+                                   # topic as the bag gets it
+    foxglove_pace: sim             # the direct engine's stream: sim (as fast as it
+                                   # runs, the default) or real (paced to the wall)
     faults:                        # optional scheduled stalls: from ``at`` [s] for
       - {at: 25.0, vehicle: f2, stall: 4.0}   # ``stall`` [s] > 0 the vehicle applies
                                    # none of its controller's commands, so it brakes as
@@ -89,10 +94,13 @@ from cfc_core.waypoints import waypoints_from
 from cfc_core.yaml_io import check_keys, load_yaml
 import yaml
 
+from .live_view import check_port, DEFAULT_PORT, LiveViewError, PACES
+
 _KEYS = {'name', 'description', 'formation', 'trajectory', 'vehicle', 'damping',
          'cruise_speed', 'time_limit', 'initial_errors', 'output',
          'controller', 'speed_loop', 'clock', 'layout', 'engine', 'diagnostics_rate',
-         'tf_rate', 'discovery', 'obstacles', 'changes', 'faults', 'pacing'}
+         'tf_rate', 'discovery', 'obstacles', 'changes', 'faults', 'pacing', 'foxglove',
+         'foxglove_pace'}
 _CHANGE_KEYS = ('at', 'formation', 'transition')  # as its messages list them
 _FAULT_KEYS = ('at', 'vehicle', 'stall')
 DISCOVERY = ('localhost', 'subnet')
@@ -132,6 +140,8 @@ class Experiment:
     changes: tuple = ()  # Change, in time order
     faults: tuple = ()  # Fault, in time order
     pacing: object = None  # cfc_core.pacing.PacingParameters, None: off
+    foxglove: int = None  # the live view's port (`live_view`), None: none
+    foxglove_pace: str = 'sim'  # the direct engine's stream: sim (as fast as it runs), real
     # the formation and trajectory files as read, for the run folder to stand alone
     formation_document: dict = field(default=None, repr=False, compare=False)
     trajectory_document: dict = field(default=None, repr=False, compare=False)
@@ -374,6 +384,20 @@ def run_mode(engine, clock, layout, names):
     return 'ros', clock or CLOCKS[0], layout or LAYOUTS[0]
 
 
+def _foxglove(document, path):
+    """Return (port or None, pace) of the ``foxglove`` and ``foxglove_pace`` keys."""
+    value = document.get('foxglove')
+    if value is True:
+        value = DEFAULT_PORT
+    elif value is False:
+        value = None
+    try:
+        port = None if value is None else check_port(value, check_free=False)
+    except LiveViewError as error:
+        raise ValueError(f'{path}: {error}') from None
+    return port, _choice(document, 'foxglove_pace', PACES, path)
+
+
 def load_experiment(path, top=None):
     """
     Read and validate an experiment file and everything it names.
@@ -465,6 +489,7 @@ def load_experiment(path, top=None):
     changes = _changes(document, path, config, formation, formation_file, time_limit)
     faults = _faults(document, path, formation, time_limit)
     pacing = _pacing(document.get('pacing', False), path)
+    foxglove, foxglove_pace = _foxglove(document, path)
 
     name = document.get('name', os.path.splitext(os.path.basename(path))[0])
     output = document.get('output')
@@ -485,7 +510,8 @@ def load_experiment(path, top=None):
         else None,
         formation=formation, path=trajectory, vehicle=vehicle, timed_obstacles=timed,
         changes=changes,
-        faults=faults, pacing=pacing, formation_document=formation_document,
+        faults=faults, pacing=pacing, foxglove=foxglove, foxglove_pace=foxglove_pace,
+        formation_document=formation_document,
         trajectory_document=trajectory_document)
     try:
         check_course(experiment.obstacles, trajectory, experiment.initial_poses(), vehicle)

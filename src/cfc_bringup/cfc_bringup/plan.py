@@ -73,6 +73,8 @@ class Plan:
             recorder = self._node(RECORDER, [
                 sys.executable, '-m', 'cfc_bringup.record_main',
                 os.path.join(self.output, 'bag'),
+                *(['--foxglove', str(experiment.foxglove)] if experiment.foxglove is not None
+                  else []),
                 *(['--ros-args', *self._parameters('/' + RECORDER_NODE, {
                     'use_sim_time': True, 'lockstep': True}, vehicle=False)]
                   if lockstep else [])], niceness=RECORDER_NICENESS)

@@ -1,11 +1,13 @@
 """
 Record every topic of the ROS graph into a rosbag2 bag with MCAP storage.
 
-    scripts/cfc-record BAG_FOLDER [--ros-args ...]
+    scripts/cfc-record BAG_FOLDER [--foxglove PORT] [--ros-args ...]
 
 Stops on SIGINT or SIGTERM and closes the bag (summary, footer, metadata.yaml). A write
 that fails (a full disk) stops it too: the bag is closed with what reached the file, one
-line says so, exit code 1. Exit code 2 on bad input (an existing, non-empty bag folder).
+line says so, exit code 1. Exit code 2 on bad input (an existing, non-empty bag folder,
+a ``--foxglove`` port that is taken or out of range). With ``--foxglove`` every recorded
+message also goes out live to Foxglove clients (`cfc_bringup.live_view`).
 """
 
 import argparse
@@ -18,23 +20,38 @@ from cfc_common.teardown import bounded_teardown
 import rclpy
 from rclpy.executors import ExternalShutdownException
 
+from .live_view import check_port, FoxgloveView
 from .recorder import Recorder
+
+
+def _close(view):
+    if view is not None:
+        view.close()
 
 
 def main():
     parser = argparse.ArgumentParser(prog='cfc-record',
                                      description=__doc__.strip().splitlines()[0])
     parser.add_argument('bag', help='bag folder to create')
+    parser.add_argument('--foxglove', type=int, metavar='PORT',
+                        help='serve what is recorded live to Foxglove on this port')
     args, ros_args = parser.parse_known_args(rclpy.utilities.remove_ros_args(sys.argv)[1:])
     if ros_args:
         parser.error(f'unknown arguments: {" ".join(ros_args)}')
+    view = None
     try:
-        writer = BagWriter(args.bag)
+        if args.foxglove is not None:
+            view = FoxgloveView(check_port(args.foxglove), name='cfc recorder')
+            print(f'cfc-record: live view for Foxglove at {view.url} '
+                  f'({view.server.app_url()})', file=sys.stderr, flush=True)
+        writer = BagWriter(args.bag, mirror=view)
     except BagWriteError as error:  # no room for the bag to start
         print(f'cfc-record: {error}', file=sys.stderr)
+        _close(view)
         return 1
-    except (OSError, ValueError) as error:
+    except (OSError, ValueError) as error:  # LiveViewError too
         print(f'cfc-record: {error}', file=sys.stderr)
+        _close(view)
         return 2
     rclpy.init(args=sys.argv)
     node = None
@@ -64,6 +81,7 @@ def main():
                 writer.close()
             except BagWriteError as error:
                 failed = error
+            _close(view)
             with bounded_teardown():
                 if node is not None:
                     node.destroy_node()
@@ -74,6 +92,8 @@ def main():
     if failed is not None:
         print(f'cfc-record: {failed}', file=sys.stderr)
         return 1
+    if view is not None:
+        print(f'cfc-record: live view: {view.sent} messages sent', file=sys.stderr)
     counts = ', '.join(f'{t.name} {t.count}' for t in writer.topics.values())
     print(f'cfc-record: wrote {sum(t.count for t in writer.topics.values())} messages '
           f'to {writer.path} ({counts})', file=sys.stderr)

@@ -4,7 +4,8 @@ Run one recorded formation experiment: every robot its own ROS 2 node and proces
     scripts/cfc-run [EXPERIMENT] [--output DIR] [--overwrite] [--domain-id N]
                     [--time-limit S] [--engine ros|direct] [--clock realtime|lockstep]
                     [--layout node|robot|single] [--discovery localhost|subnet]
-                    [--nodes PATTERN ...] [--no-progress]
+                    [--nodes PATTERN ...] [--foxglove [PORT]] [--foxglove-pace sim|real]
+                    [--no-progress]
 
 EXPERIMENT is a file of config/experiments/ (default: wedge3_racetrack.yaml). The run
 folder (default: the experiment's output, else runs/<name>-<date>-<time>) receives the
@@ -13,11 +14,13 @@ bag, the resolved configuration, a log per node, metrics.json and the figures.
 (`cfc_bringup.direct`), in lockstep order. ``--discovery subnet`` lets other hosts join
 the run's domain; ``--nodes`` starts only the matching nodes (fully qualified names,
 shell patterns: ``'/f2/*'``, ``/cfc_recorder``), so that one experiment can run across
-hosts, each with ``--domain-id`` the same. Exit codes: 0 done, 1 a node failed, 2 bad
-input, 130 interrupted (the bag is kept in every case).
+hosts, each with ``--domain-id`` the same. ``--foxglove [PORT]`` serves the run live to
+Foxglove (`cfc_bringup.live_view`) from the process that writes the bag. Exit codes: 0
+done, 1 a node failed, 2 bad input, 130 interrupted (the bag is kept in every case).
 """
 
 import dataclasses
+import fnmatch
 import os
 import sys
 
@@ -28,7 +31,8 @@ from .direct import DirectRun
 from .domain import FIRST_ID, LAST_ID
 from .experiment import (check_time_limit, CLOCKS, DISCOVERY, ENGINES, LAYOUTS,
                          load_experiment, run_mode)
-from .nodes import select_nodes
+from .live_view import check_port, DEFAULT_PORT, PACES
+from .nodes import RECORDER_NODE, select_nodes
 from .paths import project_root
 from .run_folder import EXIT_BAD_INPUT, prepare_output
 
@@ -64,6 +68,12 @@ def main():
     parser.add_argument('--nodes', nargs='+', metavar='PATTERN',
                         help="start only the experiment's nodes whose fully qualified names "
                         "match (e.g. '/f2/*' /cfc_recorder); needs --domain-id")
+    parser.add_argument('--foxglove', nargs='?', type=int, const=DEFAULT_PORT, metavar='PORT',
+                        help='serve the run live to Foxglove on this port (default '
+                        f"{DEFAULT_PORT}; the experiment's foxglove key otherwise)")
+    parser.add_argument('--foxglove-pace', choices=PACES,
+                        help="the direct engine's live stream: sim (as fast as it runs) or "
+                        "real (paced to the wall) (default: the experiment's, else sim)")
     parser.add_argument('--no-progress', action='store_true',
                         help='no progress bar, a line every 10 s instead')
     args = parser.parse_args()
@@ -99,8 +109,14 @@ def main():
             engine, args.clock or (experiment.clock if engine == 'ros' else None),
             args.layout or (experiment.layout if engine == experiment.engine else None),
             {'clock': f'--clock {args.clock}', 'layout': '--layout'})
-        experiment = dataclasses.replace(experiment, engine=engine, clock=clock,
-                                         layout=layout)
+        experiment = dataclasses.replace(
+            experiment, engine=engine, clock=clock, layout=layout,
+            foxglove=args.foxglove if args.foxglove is not None else experiment.foxglove,
+            foxglove_pace=args.foxglove_pace or experiment.foxglove_pace)
+        if experiment.foxglove is not None and (
+                not args.nodes or any(fnmatch.fnmatchcase('/' + RECORDER_NODE, pattern)
+                                      for pattern in args.nodes)):
+            check_port(experiment.foxglove)  # on the host with the recorder, before any node
         if args.nodes:
             select_nodes(experiment, args.nodes)  # refuses a pattern that matches none
         output = os.path.abspath(args.output or experiment.output)
@@ -111,7 +127,7 @@ def main():
             run = DirectRun(experiment, output, time_limit=args.time_limit,
                             show_progress=show, log=log)
         prepare_output(output, args.overwrite)
-    except ValueError as error:
+    except ValueError as error:  # LiveViewError too
         return refuse(str(error))
     if engine == 'direct':
         return run.execute()

@@ -192,6 +192,10 @@ class Run(Plan, Readiness, ScheduledChanges, Supervision):
                          f'elsewhere on domain {self.domain.domain_id}')
             if self.recorder:
                 self.recorder.start()
+                if self.experiment.foxglove is not None:
+                    self.log(f'{self.experiment.name}: live view for Foxglove at '
+                             f'ws://127.0.0.1:{self.experiment.foxglove} (the recorder '
+                             'serves it; its log says when it is up)')
             for group in self.stop_order[::-1]:
                 for process in group:
                     if process is not self.recorder:

@@ -1,0 +1,215 @@
+"""
+The live view for Foxglove (`cfc_bringup.live_view`), seen by a real client of its protocol.
+
+A small ``websockets`` client speaks the Foxglove WebSocket protocol (``foxglove.sdk.v1``,
+the name foxglove-sdk gives it; it refuses ``foxglove.websocket.v1``) to a run started by
+``scripts/cfc-run --foxglove PORT``: it receives ``serverInfo`` and the channels'
+advertisements with their ``ros2msg`` schemas, subscribes, and decodes what it receives
+with rosbags' CDR reader (no code of ours, no rclpy), from the advertised schema text.
+Every message received is the bag's, byte for byte, at the bag's log time. Clients that
+send garbage or go away mid-stream do not stop the run.
+"""
+
+import asyncio
+import json
+import os
+import re
+import socket
+import struct
+import subprocess
+import threading
+
+from mcap.reader import make_reader
+import pytest
+from rosbags.typesys import get_types_from_msg, get_typestore, Stores
+from test_system import experiment_file, RUN
+import websockets
+
+PROTOCOL = 'foxglove.sdk.v1'  # the SDK's name of the Foxglove WebSocket protocol
+MESSAGE_DATA = 0x01  # a binary frame: opcode, subscription id (u32), log time (u64), payload
+WATCHED = ('/leader/odom', '/f1/odom', '/formation/energy')
+
+
+def free_port():
+    with socket.socket() as probe:
+        probe.bind(('127.0.0.1', 0))
+        return probe.getsockname()[1]
+
+
+def bag_messages(bag):
+    """Return {(topic, log time): [data]} and {topic: (schema name, schema text)} of a bag."""
+    path = next(os.path.join(bag, name) for name in os.listdir(bag) if name.endswith('.mcap'))
+    messages, schemas = {}, {}
+    with open(path, 'rb') as stream:
+        for schema, channel, message in make_reader(stream).iter_messages():
+            messages.setdefault((channel.topic, message.log_time), []).append(message.data)
+            schemas[channel.topic] = (schema.name, schema.data.decode())
+    return messages, schemas
+
+
+async def watch(url, topics, received, advertised, done):
+    """Be a Foxglove client of ``url`` until the server goes: subscribe to ``topics``."""
+    for _ in range(200):  # the server comes up with the run's process
+        try:
+            connection = await websockets.connect(url, subprotocols=[PROTOCOL],
+                                                  max_size=None)
+            break
+        except OSError:
+            await asyncio.sleep(0.1)
+    else:
+        raise AssertionError(f'no server at {url}')
+    by_subscription = {}
+    async with connection:
+        assert connection.subprotocol == PROTOCOL
+        try:
+            async for frame in connection:
+                if isinstance(frame, str):
+                    message = json.loads(frame)
+                    received.setdefault('ops', []).append(message['op'])
+                    if message['op'] == 'advertise':
+                        wanted = []
+                        for channel in message['channels']:
+                            advertised[channel['topic']] = channel
+                            if channel['topic'] in topics:
+                                by_subscription[channel['id']] = channel['topic']
+                                wanted.append({'id': channel['id'],
+                                               'channelId': channel['id']})
+                        if wanted:
+                            await connection.send(json.dumps({'op': 'subscribe',
+                                                              'subscriptions': wanted}))
+                elif frame[0] == MESSAGE_DATA:
+                    subscription, log_time = struct.unpack_from('<IQ', frame, 1)
+                    received.setdefault('data', []).append(
+                        (by_subscription[subscription], log_time, bytes(frame[13:])))
+        except websockets.ConnectionClosed:
+            pass
+    done.set()
+
+
+async def unruly(url):
+    """Connect, send garbage, subscribe to a channel that is not there, and leave."""
+    for _ in range(200):
+        try:
+            async with websockets.connect(url, subprotocols=[PROTOCOL]) as connection:
+                await connection.recv()
+                await connection.send('this is not json')
+                await connection.send(b'\x07garbage')
+                await connection.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                    {'id': 9, 'channelId': 123456}]}))
+                await connection.recv()
+            return True
+        except OSError:
+            await asyncio.sleep(0.1)
+    return False
+
+
+def client(url, topics=WATCHED):
+    """Start a watching client in a thread; return (received, advertised, done, thread)."""
+    received, advertised, done = {}, {}, threading.Event()
+    thread = threading.Thread(target=lambda: asyncio.run(
+        watch(url, topics, received, advertised, done)), daemon=True)
+    thread.start()
+    return received, advertised, done, thread
+
+
+def check_received(received, advertised, bag):
+    messages, schemas = bag_messages(bag)
+    assert received['ops'][0] == 'serverInfo'
+    for topic in WATCHED:
+        channel = advertised[topic]
+        assert channel['encoding'] == 'cdr' and channel['schemaEncoding'] == 'ros2msg'
+        assert (channel['schemaName'], channel['schema']) == schemas[topic], topic
+    data = received['data']
+    assert {topic for topic, _, _ in data} == set(WATCHED)
+    for topic, log_time, payload in data:
+        assert payload in messages[(topic, log_time)], (topic, log_time)
+    odometry = [(t, p) for topic, t, p in data if topic == '/leader/odom']
+    name, text = schemas['/leader/odom']
+    store = get_typestore(Stores.EMPTY)
+    store.register(types_of(name, text))
+    first = store.deserialize_cdr(odometry[0][1], name)
+    last = store.deserialize_cdr(odometry[-1][1], name)
+    assert first.child_frame_id == 'leader/base_link'
+    assert last.pose.pose.position.x > first.pose.pose.position.x  # it drove
+    return len(data)
+
+
+def types_of(name, text):
+    """Return rosbags' types of a ros2msg schema: the message and each it embeds."""
+    parts = re.split(r'^=+\nMSG: (\S+)\n', text, flags=re.M)
+    types = get_types_from_msg(parts[0], name)
+    for embedded, body in zip(parts[1::2], parts[2::2]):
+        types.update(get_types_from_msg(body, embedded))
+    return types
+
+
+@pytest.mark.system
+@pytest.mark.timeout(240)
+def test_a_direct_run_streams_the_bags_messages_to_a_foxglove_client(tmp_path):
+    port = free_port()
+    url = f'ws://127.0.0.1:{port}'
+    path = experiment_file(tmp_path, time_limit=6.0, engine='direct', diagnostics_rate=10)
+    received, advertised, done, thread = client(url)
+    unruly_done = []
+    garbage = threading.Thread(target=lambda: unruly_done.append(asyncio.run(unruly(url))),
+                               daemon=True)
+    garbage.start()
+    run = subprocess.run([*RUN, path, '--no-progress', '--foxglove', str(port),
+                          '--foxglove-pace', 'real'], capture_output=True, text=True,
+                         timeout=180)
+    assert run.returncode == 0, run.stderr
+    assert f'live view for Foxglove at {url}' in run.stderr
+    done.wait(30)
+    thread.join(30)
+    garbage.join(30)
+    assert unruly_done == [True]  # it sent its garbage and left while the run went on
+    count = check_received(received, advertised, str(tmp_path / 'run' / 'bag'))
+    # Paced to the wall, the client subscribed within the run's 6 s: most of its
+    # 600 odometry messages of each vehicle and 60 energies reached it.
+    assert count > len(WATCHED) * 100, count
+    sent = int(re.search(r'live view: (\d+) messages sent', run.stderr).group(1))
+    assert sent >= count
+
+
+@pytest.mark.system
+@pytest.mark.timeout(240)
+def test_a_run_over_dds_streams_from_the_recorder(tmp_path):
+    port = free_port()
+    url = f'ws://127.0.0.1:{port}'
+    path = experiment_file(tmp_path, time_limit=6.0, clock='lockstep', layout='single')
+    received, advertised, done, thread = client(url)
+    run = subprocess.run([*RUN, path, '--no-progress', '--foxglove', str(port)],
+                         capture_output=True, text=True, timeout=180)
+    assert run.returncode == 0, run.stderr
+    done.wait(30)
+    thread.join(30)
+    check_received(received, advertised, str(tmp_path / 'run' / 'bag'))
+    log = (tmp_path / 'run' / 'logs' / 'recorder.log').read_text()
+    assert f'live view for Foxglove at {url}' in log
+
+
+@pytest.mark.parametrize('port, message', [
+    ('70000', r'foxglove: port must be an integer in \[1, 65535\], not 70000'),
+    ('taken', r'foxglove: port \d+ on 127.0.0.1 is taken')])
+def test_a_bad_or_taken_port_is_refused_before_anything_starts(tmp_path, port, message):
+    path = experiment_file(tmp_path, time_limit=2.0, engine='direct')
+    with socket.socket() as holder:
+        holder.bind(('127.0.0.1', 0))
+        holder.listen()
+        if port == 'taken':
+            port = str(holder.getsockname()[1])
+        run = subprocess.run([*RUN, path, '--foxglove', port], capture_output=True,
+                             text=True, timeout=120)
+    assert run.returncode == 2
+    assert re.fullmatch(f'cfc-run: {message}\n', run.stderr), run.stderr
+    assert not (tmp_path / 'run').exists()
+
+
+def test_an_experiments_foxglove_keys_are_checked(tmp_path):
+    from cfc_bringup.experiment import load_experiment
+    assert load_experiment(experiment_file(tmp_path, foxglove=True)).foxglove == 8765
+    assert load_experiment(experiment_file(tmp_path)).foxglove is None
+    with pytest.raises(ValueError, match=r'foxglove_pace must be one of sim, real'):
+        load_experiment(experiment_file(tmp_path, foxglove=9000, foxglove_pace='fast'))
+    with pytest.raises(ValueError, match=r'foxglove: port must be an integer'):
+        load_experiment(experiment_file(tmp_path, foxglove='8765'))
