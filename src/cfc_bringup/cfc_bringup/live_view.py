@@ -111,7 +111,7 @@ class FoxgloveView:
                 continue
             if self.pace == 'real':
                 self._wait_for(log_time)
-            channel.log(bytes(data), log_time=int(log_time))
+            channel.log(data if isinstance(data, bytes) else bytes(data), log_time=log_time)
             self.sent += 1
 
     def _wait_for(self, log_time):
