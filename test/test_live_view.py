@@ -19,6 +19,8 @@ import struct
 import subprocess
 import threading
 
+from cfc_bringup.run_main import main
+from helpers.cli import call_main
 from mcap.reader import make_reader
 import pytest
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
@@ -199,10 +201,9 @@ def test_a_bad_or_taken_port_is_refused_before_anything_starts(tmp_path, port, m
         holder.listen()
         if port == 'taken':
             port = str(holder.getsockname()[1])
-        run = subprocess.run([*RUN, path, '--foxglove', port], capture_output=True,
-                             text=True, timeout=120)
-    assert run.returncode == 2
-    assert re.fullmatch(f'cfc-run: {message}\n', run.stderr), run.stderr
+        code, _, err = call_main(main, 'cfc-run', path, '--foxglove', port)
+    assert code == 2
+    assert re.fullmatch(f'cfc-run: {message}\n', err), err
     assert not (tmp_path / 'run').exists()
 
 
