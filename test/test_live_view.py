@@ -79,6 +79,17 @@ async def watch(url, topics, received, advertised, done):
                         if wanted:
                             await connection.send(json.dumps({'op': 'subscribe',
                                                               'subscriptions': wanted}))
+                    elif message['op'] == 'status':
+                        # foxglove-sdk 0.30 can answer a subscription to a channel it has
+                        # just advertised with "unknown channel" (seen once under the
+                        # suite's load): subscribe to it again, as a client that wants it.
+                        unknown = re.search(r'unknown channel: (\d+)', message['message'])
+                        received.setdefault('status', []).append(message['message'])
+                        if unknown and int(unknown.group(1)) in by_subscription:
+                            await asyncio.sleep(0.1)
+                            channel = int(unknown.group(1))
+                            await connection.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                                {'id': channel, 'channelId': channel}]}))
                 elif frame[0] == MESSAGE_DATA:
                     subscription, log_time = struct.unpack_from('<IQ', frame, 1)
                     received.setdefault('data', []).append(
