@@ -262,8 +262,8 @@ def claim_torsion(results, short=False):
               f'turn: the cruise RMS error with the spring within {held:g} deg over the '
               f'seeds (`cfc_core.energy.ORIENTATION_HELD`; {held:g} deg moves a follower '
               'at the 5 m follow distance 0.87 m off its place, less than a body length, '
-              "so that every follower keeps its own side of its neighbours; the seed's "
-              'torsional springs hold 1-2 deg there). On the racetrack every corner kinks '
+              'so that every follower keeps its own side of its neighbours). On the '
+              'racetrack every corner kinks '
               'the shape, by a lag no follower within the vehicle limits can avoid (a place '
               '5 m out moves at about 3 m/s, a follower accelerates at 0.4-0.67 m/s^2): '
               "there the corners' peak error and the time to recover within the bound "
