@@ -83,7 +83,8 @@ async def watch(url, topics, received, advertised, done):
                         # foxglove-sdk 0.30 can answer a subscription to a channel it has
                         # just advertised with "unknown channel" (seen once under the
                         # suite's load): subscribe to it again, as a client that wants it.
-                        unknown = re.search(r'unknown channel: (\d+)', message['message'])
+                        unknown = re.search(r'[Uu]nknown channel(?: ID)?: (\d+)',
+                                            message['message'])
                         received.setdefault('status', []).append(message['message'])
                         if unknown and int(unknown.group(1)) in by_subscription:
                             await asyncio.sleep(0.1)

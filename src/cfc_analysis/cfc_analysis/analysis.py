@@ -725,8 +725,9 @@ def shape_metrics(shape, cruise=None):
     ``cruise`` window, a `settling.CruiseWindow`) and ``orientation_error_drift`` [rad]
     (`orientation_drift`). Of the followers' follow-angle errors:
     ``follow_angle_error_rms_cruise`` and ``follow_angle_error_max_cruise`` [rad] (RMS and
-    largest over the cruise and the followers), ``follow_angle_error_late`` [rad] (RMS over the cruise's
-    last `LATE_WINDOW` seconds: where a drift has taken it). Of the shape's loss:
+    largest over the cruise and the followers), ``follow_angle_error_late`` [rad] (RMS
+    over the cruise's last `LATE_WINDOW` seconds: where a drift has taken it). Of the
+    shape's loss:
     ``shape_lost_time`` [s], the longest stretch with a follower on the wrong side of the
     leader or no rotation fitting (`shape.ShapeSeries.lost`), and the same for each
     cause (``wrong_side_time``, ``unfit_time``). Of the corners (`shape.corners`):
