@@ -490,6 +490,17 @@ def test_a_tuning_study_finds_the_known_optimum_and_writes_a_runnable_best(tmp_p
     assert len(read_results(folder)) == 2  # the trials as a sweep's runs
 
 
+def test_a_points_experiment_has_no_live_view_of_the_base_experiments(tmp_path):
+    write_experiment(tmp_path, foxglove=8765, foxglove_pace='real')
+    spec = load_spec(write_spec(tmp_path, (
+        'experiment: config/experiments/short.yaml\nvary:\n  cruise_speed: [1.5, 2.0]\n')))
+    assert load_experiment(spec.experiment_file).foxglove == 8765
+    for point in spec.points:
+        experiment = load_experiment(write_files(point_files(spec, point),
+                                                 str(tmp_path / point.id)))
+        assert (experiment.foxglove, experiment.foxglove_pace) == (None, 'sim')
+
+
 def test_the_shipped_sweep_specs_load_with_their_points():
     folder = os.path.join(CONFIG, 'sweeps')
     for name in sorted(os.listdir(folder)):

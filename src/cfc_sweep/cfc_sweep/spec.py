@@ -55,6 +55,7 @@ NESTED = {'controller': ControllerGains, 'speed_loop': SpeedLoopGains,
 FORMATION_ALL = ('formation.k', 'formation.c', 'formation.k_t')
 FORMATION_SCALE = 'formation.scale'  # the follow distances: every desired place scaled
 MAX_SCALE = 10.0
+LIVE_VIEW_KEYS = ('foxglove', 'foxglove_pace')  # a base experiment's, left out of points
 REPULSIONS = ('vehicle_repulsion', 'obstacle_repulsion')
 ENGINES = ('direct', 'ros')
 DEFAULT_METRICS = ('free_length_error_rms_cruise', 'potential_energy_mean_cruise',
@@ -298,7 +299,8 @@ def point_files(spec, point):
 
     The base experiment made self-contained (`cfc_bringup.portable.experiment_files`),
     with the point's values in it: ``formations/<id>.yaml`` holds the formation
-    constants, the experiment file the rest, the seed's initial errors and the engine.
+    constants, the experiment file the rest, the seed's initial errors and the engine;
+    a live view of the base experiment (`LIVE_VIEW_KEYS`) is left out.
     """
     base = spec.base or load_experiment(spec.experiment_file)
 
@@ -309,6 +311,10 @@ def point_files(spec, point):
         document['engine'] = spec.engine
         if spec.engine == 'ros':
             document['clock'] = 'lockstep'
+        # No live view: the points run side by side, and would all take one port. A point
+        # is watched by running it again: cfc-run <its experiment> --foxglove.
+        for key in LIVE_VIEW_KEYS:
+            document.pop(key, None)
         for key, value in point.values.items():
             if key.startswith('formation.'):
                 _set_formation(formation, key, value)
