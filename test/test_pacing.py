@@ -61,6 +61,23 @@ def test_a_state_missing_or_stale_counts_as_lag_stop():
     assert pacer.ready(0) and not pacer.ready(10_000_000)
 
 
+def test_a_state_dropped_as_non_finite_is_in_and_counts_as_lag_stop():
+    # In lockstep the leader answers instant t once every follower's state of t is in; a
+    # follower's non-finite state of t is dropped, and must not hold the leader for ever.
+    pacer = FormationPacer(WEDGE)
+    pacer.take_state('f1', 0, *place('f1', 0.0, 0.0, 0.0), 0.0, 0.0)
+    assert pacer.take_state('f2', 0, math.nan, 0.0, 0.0, 0.0) is False
+    assert pacer.ready(0) and not pacer.ready(10_000_000)
+    lags = pacer.lags(0, 0.0, 0.0, 0.0)
+    assert lags == {'f1': pytest.approx(0.0), 'f2': PacingParameters().lag_stop}
+    assert pacer.pace(0, 0.0, 0.0, 0.0, 2.5, 0.3, 0.01).cap == 0.0
+    # Its next good state counts again.
+    pacer.take_state('f1', 10_000_000, *place('f1', 0.0, 0.0, 0.0), 0.0, 0.0)
+    pacer.take_state('f2', 10_000_000, *place('f2', 0.0, 0.0, 0.0), 0.0, 0.0)
+    assert pacer.ready(10_000_000)
+    assert pacer.lags(10_000_000, 0.0, 0.0, 0.0)['f2'] == pytest.approx(0.0)
+
+
 def test_the_cap_falls_at_once_and_rises_at_the_profiles_acceleration():
     pacer = FormationPacer(WEDGE)
     pacer.take_state('f1', 0, *place('f1', 0.0, 0.0, 0.0), 0.0, 0.0)

@@ -11,7 +11,8 @@ slows while the formation lags and stops while it lags too far. The law (SPEC-st
   and moved to the leader's pose (`cfc_core.formation.Formation.world_positions`),
   ``p_i`` its position and ``h`` the leader's heading (a follower ahead of its place
   has a negative lag; one beside it none). A follower whose state is older than
-  ``stale_timeout`` (real time), or not known yet, counts as lagging by ``lag_stop``.
+  ``stale_timeout`` (real time), not known yet, or of the instant but dropped as
+  non-finite (lockstep), counts as lagging by ``lag_stop``.
 - The worst lag ``l`` gives the leader's speed cap ``V_p = s V_c`` with the scale
   ``s = clamp((lag_stop - l) / (lag_stop - lag_start), 0, 1)`` and ``V_c`` the cruise
   speed: the cruise speed while every follower is within ``lag_start`` of its place,
@@ -96,20 +97,30 @@ class FormationPacer:
         self.parameters = parameters or PacingParameters()
         self.tracks = {name: PoseTrack() for name in formation.followers}
         self.receipts = dict.fromkeys(formation.followers)  # [ns] real time
+        # [s] the stamp of each follower's last state dropped as non-finite: in lockstep
+        # that instant's state is in, known to be bad (it counts as lag_stop)
+        self.dropped_at = dict.fromkeys(formation.followers)
         self.cap = None  # [m/s] the last cap
 
     def take_state(self, name, stamp_ns, x, y, yaw, speed, receipt_ns=None):
         """Take a follower's state; return False if it was dropped (non-finite)."""
         if not self.tracks[name].update(seconds(stamp_ns), x, y, yaw, speed):
+            self.dropped_at[name] = seconds(stamp_ns)
             return False
         if receipt_ns is not None:
             self.receipts[name] = int(receipt_ns)
         return True
 
     def ready(self, t_ns):
-        """Return whether every follower's state of instant ``t_ns`` is in (lockstep)."""
+        """
+        Return whether every follower's state of instant ``t_ns`` is in (lockstep).
+
+        A state of that instant dropped as non-finite is in too: it counts as
+        ``lag_stop`` (`lags`), so the leader stops for it rather than waiting for ever.
+        """
         t = seconds(t_ns)
-        return all(track.at(t) is not None for track in self.tracks.values())
+        return all(track.at(t) is not None or self.dropped_at[name] == t
+                   for name, track in self.tracks.items())
 
     def lags(self, t_ns, x, y, yaw, now_ns=None):
         """
