@@ -11,6 +11,7 @@ a subscriber, or after `MATCH_WAIT` seconds.
 import os
 import time
 
+from cfc_bag.bag import check_bag
 from cfc_bag.msgdefs import message_class
 from cfc_common.messages import clock_message
 from cfc_common.node_main import flush
@@ -19,7 +20,6 @@ from mcap.reader import make_reader
 import rclpy
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
-import yaml
 
 MATCH_WAIT = 5.0  # [s]
 REPLAY_DEPTH = 100
@@ -51,10 +51,10 @@ def replay(folder, rate=1.0, clock=False, topics=None, context=None, start=0.0,
 
     Only messages from ``start`` seconds after the bag's first message, for ``duration``
     seconds (default: to the end), like ``ros2 bag play --start-offset`` and
-    ``--playback-duration``.
+    ``--playback-duration``. A bag that is not a complete one raises
+    `cfc_bag.bag.BagError` before any participant is made.
     """
-    info = yaml.safe_load(open(os.path.join(folder, 'metadata.yaml')))
-    info = info['rosbag2_bagfile_information']
+    info = check_bag(folder).info  # the one reading of a bag's metadata.yaml (BagError)
     metadata = {t['topic_metadata']['name']: t['topic_metadata']
                 for t in info['topics_with_message_count']}
     own_context = context is None
