@@ -227,6 +227,14 @@ def _interpolate(series, times):
     return np.column_stack([np.interp(times, series[:, 0], series[:, k]) for k in (1, 2)])
 
 
+def pose_at(series, t):
+    """Return (x, y, yaw) of a (N, 4) pose series at time ``t``, the yaw unwrapped."""
+    yaw = np.unwrap(series[:, 3])
+    return (float(np.interp(t, series[:, 0], series[:, 1])),
+            float(np.interp(t, series[:, 0], series[:, 2])),
+            float(np.interp(t, series[:, 0], yaw)))
+
+
 def _grid(data, names, rate=100.0):
     start = max(data.poses[name][0, 0] for name in names)
     end = min(data.poses[name][-1, 0] for name in names)

@@ -28,7 +28,7 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .analysis import obstacles_in_force  # noqa: E402
+from .analysis import obstacles_in_force, pose_at  # noqa: E402
 from .plots import draw_obstacles  # noqa: E402
 
 FORMATS = ('.gif', '.mp4')
@@ -47,13 +47,6 @@ def frame_times(data, fps, speed):
     if end <= start:
         return np.array([start])
     return np.arange(start, end + 1e-9, speed / fps)
-
-
-def _pose_at(series, t):
-    yaw = np.unwrap(series[:, 3])
-    return (float(np.interp(t, series[:, 0], series[:, 1])),
-            float(np.interp(t, series[:, 0], series[:, 2])),
-            float(np.interp(t, series[:, 0], yaw)))
 
 
 def repulsion_range_of(formation):
@@ -126,7 +119,7 @@ def animate(data, path, vehicle=None, fps=10.0, speed=4.0, title='', progress=No
         t = times[index]
         places = {}
         for name in names:
-            x, y, yaw = _pose_at(data.poses[name], t)
+            x, y, yaw = pose_at(data.poses[name], t)
             places[name] = (x, y)
             bodies[name].set_xy(body_corners(x, y, yaw, vehicle))
             labels[name].set_position((x + 0.8, y + 0.8))
@@ -144,7 +137,7 @@ def animate(data, path, vehicle=None, fps=10.0, speed=4.0, title='', progress=No
         springs.set_array(np.array(strains))
         for disc, there in zip(discs, present[index]):
             disc.set_visible(bool(there))
-        poses = {name: _pose_at(data.poses[name], t) for name in names}
+        poses = {name: pose_at(data.poses[name], t) for name in names}
         repelled.set_segments([
             (places[a], places[b]) for i, a in enumerate(names) for b in names[i + 1:]
             if repulsion_range > 0.0

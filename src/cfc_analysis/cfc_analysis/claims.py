@@ -198,6 +198,19 @@ def claim_settled_energy(results, short=False):
                      f'PE at {tolerance} strain [J]', 'PE peak (start) [J]', 'verdict'), cases)
 
 
+def alike_pairs(results, constant, alike):
+    """
+    Return (without, with) pairs of runs (seed 1) alike in all but one kind of constant.
+
+    ``constant(run)`` is the largest constant of that kind acting in the run (0 without
+    it), ``alike(run)`` what the run is with those constants aside; a pair is a run with
+    0 and one with more whose ``alike`` are equal.
+    """
+    runs = [r for r in results if r.formation is not None and r.seed == 1]
+    return [(without, other) for without in runs if constant(without) == 0.0
+            for other in runs if constant(other) > 0.0 and alike(other) == alike(without)]
+
+
 def torsion_pairs(results):
     """
     Return (without, with) pairs of runs (seed 1) alike in all but their torsional springs.
@@ -205,13 +218,8 @@ def torsion_pairs(results):
     Alike: the same trajectory, places, springs and dampers, and torsional springs on the
     same followers and references; ``without`` has every k_t = 0, ``with`` some k_t > 0.
     """
-    runs = [r for r in results if r.formation is not None and r.seed == 1]
-    pairs = []
-    for without in (r for r in runs if r.torsional_constant == 0.0):
-        for held in (r for r in runs if r.torsional_constant > 0.0):
-            if held.alike_but_torsion() == without.alike_but_torsion():
-                pairs.append((without, held))
-    return pairs
+    return alike_pairs(results, lambda run: run.torsional_constant,
+                       RunResult.alike_but_torsion)
 
 
 def _ratios(pairs, key):
@@ -280,9 +288,8 @@ def claim_torsion(results, short=False):
     groups = replicates(results)
     rows, verdicts, needed, cases = [], [], [], []
     for without, spring in pairs:
-        seeded, runs = _paired(without, spring, groups)
+        usable, runs = _paired(without, spring, groups)
         needed += runs
-        usable = [(a, b) for a, b in seeded if a.usable and b.usable]
         rms = uncertainty.over_runs(_ratios(usable, 'follow_angle_error_rms_cruise'))
         late = uncertainty.over_runs(_ratios(usable, 'follow_angle_error_late'))
         parts = [uncertainty.below(rms, 1.0), uncertainty.below(late, 1.0)]
@@ -331,7 +338,12 @@ def replicates(results):
 
 
 def _paired(first, second, groups):
-    """Return [(a, b)] of the runs of ``first`` and ``second`` with the same seed, and all."""
+    """
+    Return the usable [(a, b)] of ``first`` and ``second`` with the same seed, and all runs.
+
+    All runs: those of both in every seed, and for a seed one of them lacks, a stand-in
+    named after it, "not in this matrix" (so that the claim is INCOMPLETE and names it).
+    """
     mine = {run.seed: run for run in groups.get(first.base, [first])}
     theirs = {run.seed: run for run in groups.get(second.base, [second])}
     seeds = sorted(set(mine) | set(theirs))
@@ -339,20 +351,13 @@ def _paired(first, second, groups):
                for seed in seeds for base, runs in ((first.base, mine), (second.base, theirs))
                if seed not in runs]
     pairs = [(mine[seed], theirs[seed]) for seed in seeds if seed in mine and seed in theirs]
-    return pairs, list(mine.values()) + list(theirs.values()) + missing
+    usable = [(a, b) for a, b in pairs if a.usable and b.usable]
+    return usable, list(mine.values()) + list(theirs.values()) + missing
 
 
 def damping_pairs(results):
     """Return (without, with) pairs of runs (seed 1) alike in all but their dampers."""
-    runs = [r for r in results if r.formation is not None and r.seed == 1]
-    pairs = []
-    for without in runs:
-        if without.damping_constant > 0.0:
-            continue
-        for damped in runs:
-            if damped.damping_constant > 0.0 and damped.springs() == without.springs():
-                pairs.append((without, damped))
-    return pairs
+    return alike_pairs(results, lambda run: run.damping_constant, RunResult.springs)
 
 
 def oscillation_ratio(without, damped):
@@ -405,9 +410,8 @@ def claim_damping(results, short=False):
     groups = replicates(results)
     rows, verdicts, needed, cases = [], [], [], []
     for without, damped in pairs:
-        seeded, runs = _paired(without, damped, groups)
+        usable, runs = _paired(without, damped, groups)
         needed += runs
-        usable = [(a, b) for a, b in seeded if a.usable and b.usable]
         ratios = [oscillation_ratio(a, b) for a, b in usable]
         estimate = uncertainty.over_runs(ratios)
         verdict = uncertainty.below(estimate, 1.0)
@@ -479,9 +483,8 @@ def claim_vee_constants(results, short=False):
         return Claim(title, NOT_CHECKED, _why_not(short), method)
     rows, verdicts, needed, cases = [], [], [], []
     for own, weak in pairs:
-        seeded, runs = _paired(own, weak, groups)
+        usable, runs = _paired(own, weak, groups)
         needed += runs
-        usable = [(a, b) for a, b in seeded if a.usable and b.usable]
         if not usable:
             continue
         weak_lost, weak_why = shape_lost([b for _, b in usable])

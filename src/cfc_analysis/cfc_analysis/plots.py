@@ -26,7 +26,7 @@ import matplotlib
 import matplotlib.patches
 import numpy as np
 
-from .analysis import free_length_error_rms, orientation_errors, run_shape
+from .analysis import free_length_error_rms, orientation_errors, pose_at, run_shape
 from .shape import corners
 
 matplotlib.use('Agg')
@@ -127,11 +127,8 @@ def plot_positions(data, path, title='', vehicle=None, every=SNAPSHOT_EVERY):
 
 def _draw_snapshot(axes, series, leader, instant, vehicle, colours):
     """Draw every body at ``instant`` [s] and a line from the leader to each vehicle."""
-    at = {}
-    for name, poses in series.items():
-        if poses[0, 0] <= instant <= poses[-1, 0]:
-            at[name] = [np.interp(instant, poses[:, 0], poses[:, k]) for k in (1, 2)]
-            at[name].append(np.interp(instant, poses[:, 0], np.unwrap(poses[:, 3])))
+    at = {name: pose_at(poses, instant) for name, poses in series.items()
+          if poses[0, 0] <= instant <= poses[-1, 0]}
     if leader not in at:
         return
     for name, (x, y, yaw) in at.items():
