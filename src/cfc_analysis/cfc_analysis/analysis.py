@@ -365,6 +365,7 @@ def compute_metrics(data, vehicle=None, formation=None):
         metrics['leader_cross_track_max'] = float(np.max(np.abs(moving[:, 3])))
         metrics['leader_final_fraction'] = float(data.progress[-1, 2])
         metrics.update(slowed_metrics(data))
+    window = None
     if data.potential_energy is not None:
         window = run_window(data)
         cruise = window.contains(data.energy_t - data.start_time)
@@ -404,8 +405,7 @@ def compute_metrics(data, vehicle=None, formation=None):
         metrics.update(change_metrics(data))
     # The shape against the run's formation; a change moves the places (change_metrics).
     metrics.update(shape_metrics(None if data.changes else run_shape(data, formation),
-                                 run_window(data) if data.potential_energy is not None
-                                 else None))
+                                 window))
     if formation is not None and not data.changes:
         metrics['follower_max_lag'] = follower_lags(data, formation)
     if formation is not None:

@@ -20,7 +20,6 @@ done, 1 a node failed, 2 bad input, 130 interrupted (the bag is kept in every ca
 """
 
 import dataclasses
-import fnmatch
 import os
 import sys
 
@@ -113,12 +112,11 @@ def main():
             experiment, engine=engine, clock=clock, layout=layout,
             foxglove=args.foxglove if args.foxglove is not None else experiment.foxglove,
             foxglove_pace=args.foxglove_pace or experiment.foxglove_pace)
-        if experiment.foxglove is not None and (
-                not args.nodes or any(fnmatch.fnmatchcase('/' + RECORDER_NODE, pattern)
-                                      for pattern in args.nodes)):
+        # (refuses a pattern that matches none)
+        selected = select_nodes(experiment, args.nodes) if args.nodes else None
+        if experiment.foxglove is not None and (selected is None
+                                                or '/' + RECORDER_NODE in selected):
             check_port(experiment.foxglove)  # on the host with the recorder, before any node
-        if args.nodes:
-            select_nodes(experiment, args.nodes)  # refuses a pattern that matches none
         output = os.path.abspath(args.output or experiment.output)
         log = lambda text: print(text, file=sys.stderr, flush=True)  # noqa: E731
         show = False if args.no_progress else None

@@ -47,6 +47,7 @@ from rclpy.executors import SingleThreadedExecutor
 from std_srvs.srv import Trigger
 
 from .domain import claim_domain
+from .live_view import DEFAULT_HOST as LIVE_VIEW_HOST
 from .nodes import (dds_profile_environment, discovery_environment, experiment_nodes,
                     node_name as _node_name, select_nodes)
 from .plan import Plan
@@ -194,7 +195,7 @@ class Run(Plan, Readiness, ScheduledChanges, Supervision):
                 self.recorder.start()
                 if self.experiment.foxglove is not None:
                     self.log(f'{self.experiment.name}: live view for Foxglove at '
-                             f'ws://127.0.0.1:{self.experiment.foxglove} (the recorder '
+                             f'ws://{LIVE_VIEW_HOST}:{self.experiment.foxglove} (the recorder '
                              'serves it; its log says when it is up)')
             for group in self.stop_order[::-1]:
                 for process in group:
