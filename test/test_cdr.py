@@ -17,6 +17,7 @@ from cfc_core.energy import EdgeState, FormationEnergy
 from cfc_core.follower_core import FollowerStep
 from cfc_core.forces import EdgeForces, FollowerForces
 from cfc_core.formation import build_formation, generate_formation
+from cfc_core.frames import IDENTITY, start_frame
 from cfc_core.leader_core import LeaderStep
 from cfc_core.monitor_core import MarkerFrame, MonitorStep
 from cfc_core.obstacles import ObstacleForce
@@ -66,14 +67,19 @@ def energy_step(names, markers_on):
     return MonitorStep(t_ns=2_000_000_000, energy=energy, dropped_poses=1, markers=frame)
 
 
+ORIGIN = start_frame(-4.0, 2.5, 0.75)  # map -> <v>/odom of a start off the origin
 FORMATION = build_formation(generate_formation('wedge', 3))
 PATH = generate_path([(0.0, 0.0), (30.0, 0.0), (30.0, 30.0)], 1.8)
 
 CASES = {
     'clock': lambda t: messages.clock_message(1_500_000_000, t),
     'step acknowledgement': lambda t: messages.step_ack(20_000_000, '/formation_monitor', t),
-    'odometry': lambda t: messages.odometry_message(SAMPLE, 'f1', t),
-    'odometry, long name': lambda t: messages.odometry_message(SAMPLE, 'follower_12', t),
+    'odometry': lambda t: messages.odometry_message(SAMPLE, 'f1', ORIGIN, t),
+    'odometry, long name': lambda t: messages.odometry_message(SAMPLE, 'follower_12', ORIGIN,
+                                                               t),
+    'transform': lambda t: messages.transform_message(SAMPLE, 'f1', ORIGIN, t),
+    'static transform': lambda t: messages.static_transform_message(
+        'follower_12', (12.0, -3.5, 2.75), 0, t),
     'vehicle state': lambda t: messages.vehicle_state_message(SAMPLE, 'leader', t),
     'command': lambda t: messages.command_message(30_000_000, -50.0, 0.35, t),
     'forces, one edge': lambda t: messages.formation_force_message(
@@ -119,9 +125,10 @@ def test_plain_classes_have_the_fields_defaults_and_constants_of_rclpy():
 
 
 def test_a_non_finite_value_is_encoded_as_rclpy_does():
-    sample = SAMPLE._replace(x=math.inf, y=math.nan)
-    ros = messages.odometry_message(sample, 'f1')
-    decoded = deserialize_message(
-        encoder(type(ros))(messages.odometry_message(sample, 'f1', PLAIN)), type(ros))
+    ros = messages.odometry_message(SAMPLE, 'f1', IDENTITY)
+    plain = messages.odometry_message(SAMPLE, 'f1', IDENTITY, PLAIN)
+    for message in (ros, plain):
+        message.pose.pose.position.x, message.pose.pose.position.y = math.inf, math.nan
+    decoded = deserialize_message(encoder(type(ros))(plain), type(ros))
     position = decoded.pose.pose.position
     assert position.x == math.inf and math.isnan(position.y)

@@ -6,7 +6,8 @@ import struct
 
 from cfc_common.conversions import odometry_of
 from cfc_common.messages import odometry_message
-from cfc_common.odometry_wire import odometry_of_cdr, OdometryWriter
+from cfc_common.odometry_wire import frame_of_cdr, odometry_of_cdr, OdometryWriter
+from cfc_core.frames import IDENTITY, start_frame
 from cfc_core.vehicle_core import VehicleSample
 from nav_msgs.msg import Odometry
 import pytest
@@ -29,23 +30,46 @@ def samples(count, seed):
 @pytest.mark.parametrize('vehicle', ['f', 'f1', 'f12', 'lead', 'f1234', 'leader', 'f123456',
                                      'follower', 'follower_12'])
 def test_the_bytes_are_rclpys_and_read_back_to_the_same_numbers(vehicle):
-    write = OdometryWriter(vehicle)
+    origin = start_frame(25.0, -7.5, 2.0)
+    write = OdometryWriter(vehicle, origin)
     for sample in samples(40, vehicle):
         data = write(sample)
-        message = odometry_message(sample, vehicle)
+        message = odometry_message(sample, vehicle, origin)
         expected = serialize_message(message)
         assert len(data) == len(expected)
         assert deserialize_message(data, Odometry) == message
+        assert (message.header.frame_id, message.child_frame_id) == (
+            f'{vehicle}/odom', f'{vehicle}/base_link')
+        assert frame_of_cdr(data) == frame_of_cdr(expected) == f'{vehicle}/odom'.encode()
         # rclpy leaves its padding bytes as it found them; the writer writes zeros.
         assert all(data[i] == 0 for i, (a, b) in enumerate(zip(data, expected)) if a != b)
         assert odometry_of_cdr(data) == odometry_of(message)
         assert odometry_of_cdr(expected) == odometry_of(message)
+        # In the odom frame; composed with map -> odom, the map pose again.
+        t_ns, x, y, yaw, speed = odometry_of_cdr(data)
+        assert origin.to_parent(x, y, yaw) == pytest.approx(
+            (sample.x, sample.y, math.remainder(sample.yaw, math.tau)), abs=1e-9)
+        assert (t_ns, speed) == (sample.t_ns, sample.speed)
+
+
+def test_at_the_start_the_odometry_is_at_the_odom_frames_origin():
+    origin = start_frame(-3.0, 4.0, -2.5)
+    start = next(samples(1, 's'))._replace(x=-3.0, y=4.0, yaw=-2.5)
+    _, x, y, yaw, _ = odometry_of_cdr(OdometryWriter('f1', origin)(start))
+    assert (x, y) == (0.0, 0.0) and yaw == pytest.approx(0.0, abs=1e-15)
+    # ... and with the identity, the map pose itself, to the bit but for the quaternion.
+    _, x, y, yaw, _ = odometry_of_cdr(OdometryWriter('f1', IDENTITY)(start))
+    assert (x, y) == (-3.0, 4.0) and yaw == pytest.approx(-2.5, abs=1e-15)
 
 
 def test_non_finite_values_survive_the_round_trip():
     sample = next(samples(1, 'x'))._replace(x=math.nan, y=math.inf, speed=-math.inf)
-    t_ns, x, y, _, speed = odometry_of_cdr(OdometryWriter('f1')(sample))
-    assert t_ns == sample.t_ns and math.isnan(x) and y == math.inf and speed == -math.inf
+    for origin in (IDENTITY, start_frame(3.0, -1.0, 0.4)):
+        t_ns, x, y, _, speed = odometry_of_cdr(OdometryWriter('f1', origin)(sample))
+        # Through the frame's rotation a non-finite coordinate stays non-finite (inf may
+        # become NaN: inf * 0 is): the readers drop the state either way.
+        assert t_ns == sample.t_ns and not math.isfinite(x) and not math.isfinite(y)
+        assert speed == -math.inf
 
 
 def test_big_endian_bytes_are_read_too():
@@ -57,3 +81,4 @@ def test_big_endian_bytes_are_read_too():
     t_ns, x, y, yaw, speed = odometry_of_cdr(b'\x00\x00\x00\x00' + payload)
     assert (t_ns, x, y, speed) == (12_000_000_345, 1.5, -2.5, 1.75)
     assert yaw == pytest.approx(0.5)
+    assert frame_of_cdr(b'\x00\x00\x00\x00' + payload) == b'map'

@@ -4,7 +4,10 @@ Time series and metrics of a recorded run, read from its bag alone.
 Everything here needs only the bag (any rosbag2 MCAP bag of a cfc run): the vehicles are
 the namespaces that publish ``odom`` (nav_msgs/Odometry: pose and forward speed; a bag
 recorded before the vehicles' one state message, with a ``pose`` topic
-(geometry_msgs/PoseStamped) and no ``odom``, is read from its poses), the formation's
+(geometry_msgs/PoseStamped) and no ``odom``, is read from its poses). The poses are in
+map: each odometry message's pose composed with map -> its frame (``<v>/odom``, from
+``/tf_static``: REP-105, `cfc_core.frames`); odometry recorded in ``map`` (bags of the
+layout before the odom frames) is taken as it is. The formation's
 edges come from ``/formation/energy``, the leader is the namespace with a ``progress``
 topic (cfc_msgs/LeaderProgress, a diagnostic: sent at the diagnostics rate), the
 obstacles come from ``/obstacles`` and the formation changes from
@@ -22,11 +25,14 @@ from pathlib import Path
 import struct
 
 from cfc_bag.bag import bag_messages, BagError, check_bag, Decoder, recover_hint, topic_types
-from cfc_common.conversions import obstacles_of, quaternion_to_yaw, stamp_to_seconds
-from cfc_common.topics import ENERGY_TOPIC, OBSTACLES_TOPIC, TRANSITION_TOPIC
+from cfc_common.conversions import (map_transforms_of, obstacles_of, quaternion_to_yaw,
+                                   stamp_to_seconds)
+from cfc_common.topics import (ENERGY_TOPIC, OBSTACLES_TOPIC, TF_STATIC_TOPIC,
+                               TRANSITION_TOPIC, WORLD_FRAME)
 from cfc_core.body import body_corners, clearance
 from cfc_core.energy import ORIENTATION_HELD
 from cfc_core.formation import build_formation, Formation
+from cfc_core.frames import Frame
 from cfc_core.obstacles import body_clearance, obstacles_document, ObstacleSchedule
 from cfc_core.pacing import formation_lags
 from cfc_core.parameters import VehicleParameters
@@ -101,13 +107,14 @@ def _wanted(topic, type_name):
     """Whether `read_run` decodes ``topic`` (of ``type_name``)."""
     parts = topic.strip('/').split('/')
     kind = parts[1] if len(parts) == 2 else None
-    return topic in (ENERGY_TOPIC, OBSTACLES_TOPIC, TRANSITION_TOPIC, PARAMETER_EVENTS_TOPIC) \
-        or (kind, type_name) in _READ
+    return topic in (ENERGY_TOPIC, OBSTACLES_TOPIC, TRANSITION_TOPIC, PARAMETER_EVENTS_TOPIC,
+                     TF_STATIC_TOPIC) or (kind, type_name) in _READ
 
 
 def _read_run(bag):
     data = RunData()
     odometry, old_poses, energy, progress = {}, {}, [], []
+    statics = {}  # frame -> [(log time [s], x, y, yaw)]: each map -> frame on /tf_static
     types = topic_types(bag)
     # Every topic the bag lists, those without a message too (the MCAP summaries count
     # only the channels that have some).
@@ -122,6 +129,13 @@ def _read_run(bag):
         message = decode(type_name, definition, raw)
         if topic == PARAMETER_EVENTS_TOPIC:
             data.constant_sets += constant_sets(message, log_time * 1e-9)
+            continue
+        if topic == TF_STATIC_TOPIC:
+            try:
+                for frame, x, y, yaw in map_transforms_of(message):
+                    statics.setdefault(frame, []).append((log_time * 1e-9, x, y, yaw))
+            except ValueError:
+                pass  # dropped, as the nodes drop it: the transforms held are kept
             continue
         parts = topic.strip('/').split('/')
         t = stamp_to_seconds(message.header.stamp)  # every other type has a header
@@ -143,7 +157,7 @@ def _read_run(bag):
         elif parts[1] == 'odom':
             p = message.pose.pose
             q = p.orientation
-            odometry.setdefault(parts[0], []).append(
+            odometry.setdefault((parts[0], message.header.frame_id.lstrip('/')), []).append(
                 [t, p.position.x, p.position.y, quaternion_to_yaw(q.x, q.y, q.z, q.w),
                  message.twist.twist.linear.x])
         elif parts[1] == 'pose':
@@ -159,9 +173,10 @@ def _read_run(bag):
         else:
             data.path = np.array([[q.pose.position.x, q.pose.position.y]
                                   for q in message.poses])
+    odometry = _in_map(odometry, statics, bag)
     for name in sorted(set(odometry) | set(old_poses), key=lambda n: (n != data.leader, n)):
         if name in odometry:
-            series = np.array(sorted(odometry[name]))
+            series = odometry[name]
             data.poses[name] = series[:, :4]
             data.speeds[name] = series[:, [0, 4]]
         else:
@@ -196,6 +211,40 @@ def _read_run(bag):
         data.progress = np.array(sorted(progress))
     data.start_time = _moving_start(data)
     return data
+
+
+def _in_map(odometry, statics, bag):
+    """
+    Return name -> (N, 5) t, x, y, yaw, speed in map, sorted by time, of every vehicle.
+
+    ``odometry`` maps (name, frame) to its rows in that frame; each frame's rows are
+    composed with map -> frame (`cfc_core.frames.Frame`), the transform in force when
+    they were stamped (the latest logged before; the first for rows before it). A
+    vehicle's odometry in a frame the bag gives no transform for cannot be put on the
+    map: BagError (one line).
+    """
+    rows = {}
+    for (name, frame), values in odometry.items():
+        series = np.array(values, dtype=float)
+        if frame != WORLD_FRAME:
+            transforms = statics.get(frame)
+            if not transforms:
+                raise BagError(f'{bag.folder}: the odometry of {name} is in {frame}, and '
+                               f'{TF_STATIC_TOPIC} holds no transform map -> {frame}')
+            transforms.sort(key=lambda row: row[0])
+            which = np.maximum(np.searchsorted([row[0] for row in transforms],
+                                               series[:, 0], side='right') - 1, 0)
+            for index, (_, x, y, yaw) in enumerate(transforms):
+                at = which == index
+                if at.any():
+                    series[at, 1], series[at, 2], series[at, 3] = Frame(x, y, yaw).to_parent(
+                        series[at, 1], series[at, 2], series[at, 3])
+        rows.setdefault(name, []).append(series)
+    in_map = {}
+    for name, parts in rows.items():
+        series = np.concatenate(parts)
+        in_map[name] = series[np.argsort(series[:, 0], kind='stable')]
+    return in_map
 
 
 # (topic's last name part, type) of what `read_run` decodes, besides the energy.

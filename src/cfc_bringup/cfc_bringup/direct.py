@@ -30,13 +30,15 @@ from cfc_common.markers import formation_markers
 from cfc_common.messages import (change_message, clock_message, command_message,
                                  energy_message, formation_force_message, obstacles_message,
                                  path_message, path_points, PLAIN, progress_message,
-                                 serialized, transform_message, vehicle_state_message)
+                                 serialized, static_transform_message, transform_message,
+                                 vehicle_state_message)
 from cfc_common.odometry_wire import OdometryWriter
-from cfc_common.qos_profiles import CHANGES, CLOCK, LATCHED, LOCKSTEP_DATA, OBSTACLES
+from cfc_common.qos_profiles import (CHANGES, CLOCK, LATCHED, LOCKSTEP_DATA, OBSTACLES,
+                                     TF_STATIC)
 from cfc_common.topics import (CLOCK_TOPIC, command_topic, ENERGY_TOPIC,
                                formation_force_topic, MARKERS_TOPIC, OBSTACLES_TOPIC,
-                               odom_topic, path_topic, progress_topic, TF_TOPIC,
-                               TRANSITION_TOPIC, vehicle_state_topic)
+                               odom_topic, path_topic, progress_topic, TF_STATIC_TOPIC,
+                               TF_TOPIC, TRANSITION_TOPIC, vehicle_state_topic)
 from cfc_core.controller import ControllerGains
 from cfc_core.engine import EngineSettings, FormationEngine
 from cfc_core.pacing import PacingParameters
@@ -147,6 +149,7 @@ class _Topics:
         # One publisher per vehicle, all with the same QoS (a bag lists the profiles the
         # recorder saw, which on a live graph depends on discovery: one is what it means).
         add(TF_TOPIC, TFMessage, data)
+        add(TF_STATIC_TOPIC, TFMessage, offered(TF_STATIC))
         for name in formation.vehicles:
             add(odom_topic(name), Odometry, data)
             add(vehicle_state_topic(name), VehicleState, data)
@@ -188,7 +191,7 @@ def write_step(topics, step, engine, odometry_writers, path_frame, types=PLAIN):
         if name in step.vehicle_diagnostics:
             write(vehicle_state_topic(name), vehicle_state_message(sample, name, types))
         if name in step.vehicle_transforms:
-            write(TF_TOPIC, transform_message(sample, name, types))
+            write(TF_TOPIC, transform_message(sample, name, write_odometry.origin, types))
     leader = engine.leader_name
     write(command_topic(leader), command_message(
         t, step.leader.throttle_force, step.leader.steering_angle, types))
@@ -273,9 +276,14 @@ class DirectRun:
                     zip(engine.monitor.schedule.changes, experiment.changes), start=1):
                 topics.write(TRANSITION_TOPIC, change_message(
                     change, scheduled.text, sequence, PLAIN))
+            # Each vehicle's map -> <v>/odom, latched at its start (stamped 0 in lockstep).
+            for name in experiment.formation.vehicles:
+                topics.write(TF_STATIC_TOPIC, static_transform_message(
+                    name, engine.settings.initial_poses[name], 0, PLAIN))
             topics.flush(0)
             engine.take_path(path_points(path))
-            vehicles = {name: OdometryWriter(name) for name in experiment.formation.vehicles}
+            vehicles = {name: OdometryWriter(name, engine.origins[name])
+                        for name in experiment.formation.vehicles}
             frame = experiment.path.frame_id
             energy = None
             next_show = 0.0

@@ -8,6 +8,8 @@ per topic for the node's /diagnostics; the node hands its core only what was dec
 so the core keeps the last good value.
 """
 
+import math
+
 from cfc_core.formation import build_formation
 from cfc_core.formation_change import check_timing
 from cfc_core.geometry import quaternion_to_yaw, yaw_to_quaternion
@@ -16,10 +18,11 @@ from cfc_core.pose_track import MAX_COORDINATE, plausible_coordinate
 from cfc_core.timebase import seconds
 import yaml
 
-from .topics import OBSTACLES_TOPIC, TRANSITION_TOPIC
+from .topics import OBSTACLES_TOPIC, TF_STATIC_TOPIC, TRANSITION_TOPIC, WORLD_FRAME
 
-__all__ = ['change_of', 'checked_path', 'DroppedInputs', 'obstacles_of', 'odometry_of',
-           'quaternion_to_yaw', 'stamp_to_ns', 'stamp_to_seconds', 'yaw_to_quaternion']
+__all__ = ['change_of', 'checked_path', 'DroppedInputs', 'map_transforms_of', 'obstacles_of',
+           'odometry_of', 'quaternion_to_yaw', 'stamp_to_ns', 'stamp_to_seconds',
+           'yaw_to_quaternion']
 
 
 def stamp_to_seconds(stamp):
@@ -38,6 +41,32 @@ def odometry_of(odometry):
     q = pose.orientation
     return (stamp_to_ns(odometry.header.stamp), pose.position.x, pose.position.y,
             quaternion_to_yaw(q.x, q.y, q.z, q.w), odometry.twist.twist.linear.x)
+
+
+def map_transforms_of(message, source=TF_STATIC_TOPIC):
+    """
+    Return [(child frame, x [m], y [m], yaw [rad])] of a TFMessage's transforms from map.
+
+    The transforms whose parent is ``map`` (a leading ``/`` aside, as tf2 reads a frame's
+    name); the others are not the vehicles' odom frames and are left out. One with a
+    translation that is not finite and within ``MAX_COORDINATE``, or a rotation that is
+    not a finite, non-zero quaternion, refuses the whole message (ValueError, one line
+    naming ``source`` and ``transforms[i]``).
+    """
+    frames = []
+    for index, entry in enumerate(message.transforms, start=1):
+        if entry.header.frame_id.lstrip('/') != WORLD_FRAME:
+            continue
+        t, q = entry.transform.translation, entry.transform.rotation
+        norm = q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w
+        if not (plausible_coordinate(t.x) and plausible_coordinate(t.y)
+                and math.isfinite(norm) and norm > 0.0):
+            raise ValueError(f'{source}: transforms[{index}] ({entry.child_frame_id}) is not '
+                             f'a finite translation within +-{MAX_COORDINATE:g} m and a '
+                             f'non-zero quaternion')
+        frames.append((entry.child_frame_id.lstrip('/'), t.x, t.y,
+                       quaternion_to_yaw(q.x, q.y, q.z, q.w)))
+    return frames
 
 
 def obstacles_of(message, source=OBSTACLES_TOPIC):

@@ -28,7 +28,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from .cdr import encoder, plain_types
 from .conversions import yaw_to_quaternion
-from .topics import body_frame, WORLD_FRAME
+from .topics import body_frame, odom_frame, WORLD_FRAME
 
 # Spacing of the poses of the published path [m].
 PATH_SPACING = 0.25
@@ -85,39 +85,57 @@ def _set_pose(pose, x, y, yaw):
     o.x, o.y, o.z, o.w = yaw_to_quaternion(yaw)
 
 
-def odometry_message(sample, vehicle, types=ROS):
+def odometry_message(sample, vehicle, origin, types=ROS):
     """
     Return the nav_msgs/Odometry of a `VehicleSample` of ``vehicle``.
 
-    Pose in map; twist in the body frame ``<vehicle>/base_link`` (REP-105): forward
-    speed and yaw rate.
+    Pose in the vehicle's odom frame ``<vehicle>/odom``, whose origin in map is
+    ``origin`` (a `cfc_core.frames.Frame`: its start); twist in the body frame
+    ``<vehicle>/base_link`` (REP-105): forward speed and yaw rate.
     """
     message = types.Odometry()
     message.header.stamp = time_message(sample.t_ns, types)
-    message.header.frame_id = WORLD_FRAME
+    message.header.frame_id = odom_frame(vehicle)
     message.child_frame_id = body_frame(vehicle)
-    _set_pose(message.pose.pose, sample.x, sample.y, sample.yaw)
+    _set_pose(message.pose.pose, *origin.from_parent(sample.x, sample.y, sample.yaw))
     message.twist.twist.linear.x = sample.speed
     message.twist.twist.angular.z = sample.yaw_rate
     return message
 
 
-def transform_message(sample, vehicle, types=ROS):
+def _transform(t_ns, parent, child, x, y, yaw, types):
+    transform = types.TransformStamped()
+    transform.header.stamp = time_message(t_ns, types)
+    transform.header.frame_id = parent
+    transform.child_frame_id = child
+    transform.transform.translation.x = x
+    transform.transform.translation.y = y
+    rotation = transform.transform.rotation
+    rotation.x, rotation.y, rotation.z, rotation.w = yaw_to_quaternion(yaw)
+    return transform
+
+
+def transform_message(sample, vehicle, origin, types=ROS):
     """
-    Return the tf2_msgs/TFMessage of a `VehicleSample`: map -> ``<vehicle>/base_link``.
+    Return the tf2_msgs/TFMessage of a `VehicleSample`: ``<v>/odom`` -> ``<v>/base_link``.
 
     REP-105: the body frame's origin at the rear axle's centre, x forward, as the
-    odometry's pose.
+    odometry's pose (in the odom frame whose origin in map is ``origin``).
     """
-    transform = types.TransformStamped()
-    transform.header.stamp = time_message(sample.t_ns, types)
-    transform.header.frame_id = WORLD_FRAME
-    transform.child_frame_id = body_frame(vehicle)
-    transform.transform.translation.x = sample.x
-    transform.transform.translation.y = sample.y
-    rotation = transform.transform.rotation
-    rotation.x, rotation.y, rotation.z, rotation.w = yaw_to_quaternion(sample.yaw)
-    return types.TFMessage(transforms=[transform])
+    return types.TFMessage(transforms=[_transform(
+        sample.t_ns, odom_frame(vehicle), body_frame(vehicle),
+        *origin.from_parent(sample.x, sample.y, sample.yaw), types)])
+
+
+def static_transform_message(vehicle, start, t_ns=0, types=ROS):
+    """
+    Return the tf2_msgs/TFMessage of map -> ``<vehicle>/odom`` for /tf_static.
+
+    The odom frame's origin is the vehicle's ``start`` pose (x, y, yaw), whose reading
+    is `cfc_core.frames.start_frame`.
+    """
+    return types.TFMessage(transforms=[_transform(
+        t_ns, WORLD_FRAME, odom_frame(vehicle), *start, types)])
 
 
 def vehicle_state_message(sample, vehicle, types=ROS):

@@ -10,7 +10,8 @@ message (`OdometryWriter`, a raw publish) and the nodes take them raw and read t
 numbers they need (`odometry_of_cdr`), about 13 us in all. The bytes are those of
 rclpy's serialization (XCDR1, little endian; `test/test_odometry_wire.py` compares them
 for every field), so any ROS 2 subscriber, ``ros2 topic echo`` or a bag reader sees an
-ordinary nav_msgs/Odometry: pose in ``map``, twist in ``<v>/base_link``, covariances 0.
+ordinary nav_msgs/Odometry: pose in ``<v>/odom`` (REP-105; map -> ``<v>/odom`` is on
+``/tf_static``: `cfc_common.map_odometry`), twist in ``<v>/base_link``, covariances 0.
 """
 
 import struct
@@ -43,10 +44,12 @@ class OdometryWriter:
     and twist over them, where the fixed-size tail after the frame names puts them.
     """
 
-    def __init__(self, vehicle):
-        at_rest = VehicleSample(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                                False, 0)
-        self._template = bytearray(serialized(odometry_message(at_rest, vehicle, PLAIN)))
+    def __init__(self, vehicle, origin):
+        at_rest = VehicleSample(0, origin.x, origin.y, origin.yaw, 0.0, 0.0, 0.0, 0.0, 0.0,
+                                0.0, 0.0, 0.0, False, 0)
+        self.origin = origin  # map -> <vehicle>/odom: the `cfc_core.frames.Frame` of its start
+        self._template = bytearray(serialized(odometry_message(at_rest, vehicle, origin,
+                                                               PLAIN)))
         self._twist = len(self._template) - _TWIST_TO_END
         self._pose = self._twist - _POSE_TO_TWIST
 
@@ -55,16 +58,26 @@ class OdometryWriter:
         data = self._template
         sec, nanosec = divmod(int(sample.t_ns), 1_000_000_000)
         _STAMP_LE.pack_into(data, 4, sec, nanosec)
-        qx, qy, qz, qw = yaw_to_quaternion(sample.yaw)
-        _POSE_LE.pack_into(data, self._pose, sample.x, sample.y, 0.0, qx, qy, qz, qw)
+        x, y, yaw = self.origin.from_parent(sample.x, sample.y, sample.yaw)
+        qx, qy, qz, qw = yaw_to_quaternion(yaw)
+        _POSE_LE.pack_into(data, self._pose, x, y, 0.0, qx, qy, qz, qw)
         _TWIST_LE.pack_into(data, self._twist, sample.speed, 0.0, 0.0, 0.0, 0.0,
                             sample.yaw_rate)
         return bytes(data)
 
 
+def frame_of_cdr(data):
+    """Return the frame (``header.frame_id``) of serialized odometry, as its bytes."""
+    order = '<' if data[1] & 1 else '>'
+    length = _READ[order][1].unpack_from(data, 12)[0]
+    return bytes(data[16:15 + length])  # without the terminating NUL
+
+
 def odometry_of_cdr(data):
     """
     Return (t [ns], x [m], y [m], yaw [rad], forward speed [m/s]) of serialized odometry.
+
+    The pose in the message's own frame (`frame_of_cdr`).
 
     What `cfc_common.conversions.odometry_of` returns for the decoded message. Offsets
     follow XCDR1: after the 4-byte encapsulation header, each primitive aligned to its

@@ -41,6 +41,9 @@ CHANGES_QOS = ros_qos(profiles.CHANGES)
 # Obstacle sets: latched, every set of a run kept (a set applies from its stamp, so a
 # later one published early must not push out the one in force).
 OBSTACLES_QOS = ros_qos(profiles.OBSTACLES)
+# map -> <v>/odom on /tf_static: tf2_ros's static broadcaster and listener.
+TF_STATIC_QOS = ros_qos(profiles.TF_STATIC)
+TF_STATIC_LISTENER_QOS = ros_qos(profiles.TF_STATIC_LISTENER)
 # Markers: for viewers, at 10 Hz; a late one loses nothing that matters. In lockstep
 # they are recorded like the data topics (`data_qos`): the same in every run.
 MARKER_QOS = ros_qos(profiles.MARKER)

@@ -39,6 +39,10 @@ LATCHED = Profile(depth=1, durability=TRANSIENT_LOCAL)
 CHANGES = Profile(depth=100, durability=TRANSIENT_LOCAL)
 # Obstacle sets: likewise (each applies from its stamp: `cfc_core.obstacles`).
 OBSTACLES = Profile(depth=100, durability=TRANSIENT_LOCAL)
+# /tf_static as tf2_ros has it: each broadcaster latches its transforms (depth 1: one
+# message of them all), a listener keeps up to 100 publishers' messages.
+TF_STATIC = Profile(depth=1, durability=TRANSIENT_LOCAL)
+TF_STATIC_LISTENER = Profile(depth=100, durability=TRANSIENT_LOCAL)
 # Markers: for viewers, at 10 Hz.
 MARKER = Profile(depth=10, durability=VOLATILE)
 # /clock in lockstep (`cfc_common.lockstep`): reliable, volatile.

@@ -6,12 +6,14 @@ the direct engine, the orchestrator and the bag analysis all take the names from
 """
 
 from cfc_core.follower_core import tracked_vehicles
+from cfc_core.frames import MAP_FRAME
 
-WORLD_FRAME = 'map'
+WORLD_FRAME = MAP_FRAME
 ENERGY_TOPIC = '/formation/energy'
 MARKERS_TOPIC = '/formation/markers'
 CLOCK_TOPIC = '/clock'
-TF_TOPIC = '/tf'  # every vehicle's map -> <v>/base_link (REP-105)
+TF_TOPIC = '/tf'  # every vehicle's <v>/odom -> <v>/base_link (REP-105)
+TF_STATIC_TOPIC = '/tf_static'  # latched: every vehicle's map -> <v>/odom, from its start
 OBSTACLES_TOPIC = '/obstacles'  # latched: the run's obstacles
 TRANSITION_TOPIC = '/formation/transition'  # latched: every accepted formation change
 CHANGE_SERVICE = '/formation/change'  # the monitor's: change the formation while driving
@@ -20,6 +22,11 @@ CHANGE_SERVICE = '/formation/change'  # the monitor's: change the formation whil
 def body_frame(vehicle):
     """Return the body frame of ``vehicle`` (REP-105 ``base_link`` in its namespace)."""
     return f'{vehicle}/base_link'
+
+
+def odom_frame(vehicle):
+    """Return the odometry frame of ``vehicle`` (REP-105 ``odom`` in its namespace)."""
+    return f'{vehicle}/odom'
 
 
 def odom_topic(vehicle):

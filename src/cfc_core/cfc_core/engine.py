@@ -31,7 +31,7 @@ from typing import NamedTuple, Optional
 from .controller import ControllerGains
 from .diagnostics import DEFAULT_DIAGNOSTICS_RATE, DEFAULT_TF_RATE
 from .follower_core import FollowerCore, STALE_TIMEOUT
-from .geometry import transmitted_yaw
+from .frames import start_frame
 from .leader_core import LeaderCore, LeaderStep
 from .monitor_core import MonitorCore, MonitorStep
 from .speed_control import SpeedLoopGains
@@ -101,6 +101,9 @@ class FormationEngine:
                                            diagnostics_rate=rate,
                                            tf_rate=settings.tf_rate)
                          for name in formation.vehicles}
+        # map -> <v>/odom of every vehicle: its start (REP-105), as /tf_static carries it.
+        self.origins = {name: start_frame(*settings.initial_poses[name])
+                        for name in formation.vehicles}
         for name, windows in settings.stalls.items():
             self.vehicles[name].set_stalls(windows)
         self.leader_name = formation.leader
@@ -135,7 +138,7 @@ class FormationEngine:
     def step(self):
         """Advance every core by one step; the first call gives the initial instant."""
         t_ns = 0 if self.t_ns is None else self.t_ns + self.step_ns
-        samples, headings, diagnostics, transforms = {}, {}, [], []
+        samples, poses, diagnostics, transforms = {}, {}, [], []
         for name, core in self.vehicles.items():
             # Every vehicle took its command of the last instant in the last step.
             core.lockstep_to(t_ns)
@@ -144,32 +147,28 @@ class FormationEngine:
                 diagnostics.append(name)
             if core.tf_due():
                 transforms.append(name)
-            # The heading as the odometry message carries it to the other nodes.
-            headings[name] = transmitted_yaw(sample.yaw)
+            # The map pose as the nodes compose it from the odometry (in the vehicle's
+            # odom frame, its heading a quaternion) and map -> odom.
+            poses[name] = self.origins[name].transmitted(sample.x, sample.y, sample.yaw)
         self.t_ns = t_ns
 
         leader_sample = samples[self.leader_name]
         if self.leader.pacing is not None:  # every follower's state of the instant
             for name in self.followers:
-                sample = samples[name]
-                self.leader.take_state(name, t_ns, sample.x, sample.y, headings[name],
-                                       sample.speed)
-        leader = self.leader.update(t_ns, leader_sample.x, leader_sample.y,
-                                    headings[self.leader_name], leader_sample.speed)
+                self.leader.take_state(name, t_ns, *poses[name], samples[name].speed)
+        leader = self.leader.update(t_ns, *poses[self.leader_name], leader_sample.speed)
         self.vehicles[self.leader_name].take_command(t_ns, leader.throttle_force,
                                                      leader.steering_angle)
         followers = {}
         for name, core in self.followers.items():
             for tracked in core.tracks:  # its own, its neighbours', the nearby vehicles'
-                sample = samples[tracked]
-                core.take_state(tracked, t_ns, sample.x, sample.y, headings[tracked],
-                                sample.speed)
+                core.take_state(tracked, t_ns, *poses[tracked], samples[tracked].speed)
             step = core.update(t_ns)
             self.vehicles[name].take_command(t_ns, step.throttle_force, step.steering_angle)
             followers[name] = step
 
         monitor = self.monitor
         for name, sample in samples.items():
-            monitor.take_state(name, t_ns, sample.x, sample.y, headings[name], sample.speed)
+            monitor.take_state(name, t_ns, *poses[name], sample.speed)
         return EngineStep(t_ns, samples, frozenset(diagnostics), frozenset(transforms),
                           leader, followers, monitor.poll(gated=True))

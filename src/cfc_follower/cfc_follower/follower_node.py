@@ -10,6 +10,7 @@ The follower's name is the node's namespace (``/f1/follower`` drives ``f1``):
  in        ``/<neighbour>/odom``            nav_msgs/Odometry             per neighbour
  in        ``/<leader>/odom``               nav_msgs/Odometry             (its heading)
  in        ``/<other>/odom``                nav_msgs/Odometry             every other vehicle
+ in        ``/tf_static``                   tf2_msgs/TFMessage            latched: map -> odom
  in        ``/obstacles``                   cfc_msgs/ObstacleArray        latched
  in        ``/formation/transition``        cfc_msgs/FormationChange      latched, each change
  out       ``/<self>/command``              cfc_msgs/VehicleCommand       every own state
@@ -18,7 +19,9 @@ The follower's name is the node's namespace (``/f1/follower`` drives ``f1``):
 
 All reliable, depth 100. An adapter around `cfc_core.follower_core.FollowerCore`: the
 state callbacks store (the odometry taken as its CDR bytes and read by
-`cfc_common.odometry_wire`; the dampers take each neighbour's measured speed), every own
+`cfc_common.odometry_wire`, each in its vehicle's ``<v>/odom`` and composed with map ->
+``<v>/odom`` from ``/tf_static``: `cfc_common.map_odometry`; the dampers take each
+neighbour's measured speed), every own
 odometry message is one control step at its stamp, so the command answers the newest
 state at once and the controller's time is the simulation's. Staleness is judged on the
 node's clock: a neighbour or leader state older than ``stale_timeout`` makes the
@@ -55,7 +58,7 @@ from cfc_common.conversions import change_of, DroppedInputs, obstacles_of, stamp
 from cfc_common.lockstep import declare_lockstep
 from cfc_common.messages import command_message, formation_force_message, PLAIN, serialized
 from cfc_common.node_main import run_node
-from cfc_common.odometry_wire import odometry_of_cdr
+from cfc_common.map_odometry import MapOdometry
 from cfc_common.qos import CHANGES_QOS, data_qos, OBSTACLES_QOS
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
                                        declare_formation_constants, declare_live_dataclass,
@@ -110,6 +113,8 @@ class FollowerNode(Node):
 
         self.inputs = data_qos(self.lockstep, realtime=10)
         outputs = data_qos(self.lockstep)
+        self.dropped = DroppedInputs()  # bad messages, per topic
+        self.odometry = MapOdometry(self, self.dropped)
         for name in (*self.core.watched, *self.core.nearby):
             self._subscribe_neighbour(name)
         self.create_subscription(ObstacleArray, OBSTACLES_TOPIC, self._on_obstacles,
@@ -117,10 +122,9 @@ class FollowerNode(Node):
         self.create_subscription(FormationChange, TRANSITION_TOPIC, self._on_change,
                                  CHANGES_QOS)
         self.changes = 0  # the sequence number of the last change taken
-        self.dropped = DroppedInputs()  # bad messages, per topic
         self.refused_change = None  # why the last change was refused, for /diagnostics
-        self.create_subscription(Odometry, odom_topic(self.name), self._on_own_odom,
-                                 self.inputs, raw=True)
+        self.create_subscription(Odometry, odom_topic(self.name),
+                                 self.odometry.reader(self._on_own_odom), self.inputs, raw=True)
         self.command_pub = self.create_publisher(VehicleCommand, command_topic(self.name),
                                                  outputs)
         self.force_pub = self.create_publisher(
@@ -135,8 +139,8 @@ class FollowerNode(Node):
     def _subscribe_neighbour(self, name):
         self.create_subscription(
             Odometry, odom_topic(name),
-            lambda message, name=name: self._on_neighbour_state(name, message), self.inputs,
-            raw=True)
+            self.odometry.reader(lambda state, name=name: self._on_neighbour_state(name, state)),
+            self.inputs, raw=True)
 
     def _dropped_message(self, topic):
         self.get_logger().warning(self.dropped.line(topic), throttle_duration_sec=1.0)
@@ -203,17 +207,16 @@ class FollowerNode(Node):
             f'dropped a state of {name} with a non-finite or implausible value '
             f'({self.core.dropped_poses} so far)', throttle_duration_sec=1.0)
 
-    def _on_neighbour_state(self, name, message):
+    def _on_neighbour_state(self, name, state):
         self.status.heard()
         # Staleness is judged in real time only: in lockstep the step waits for its inputs.
         receipt = None if self.lockstep else self.get_clock().now().nanoseconds
-        if not self.core.take_state(name, *odometry_of_cdr(message), receipt_ns=receipt):
+        if not self.core.take_state(name, *state, receipt_ns=receipt):
             self._dropped(name)
         elif self.pending is not None:
             self._lockstep_step()
 
-    def _on_own_odom(self, message):
-        state = odometry_of_cdr(message)
+    def _on_own_odom(self, state):
         if not self.core.take_state(self.name, *state):
             self._dropped(self.name)
             return

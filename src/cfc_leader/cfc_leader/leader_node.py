@@ -9,6 +9,7 @@ The leader's name is the node's namespace (``/leader/leader`` drives ``leader``)
  in        ``/<l>/odom``              nav_msgs/Odometry, from its vehicle (pose, speed)
  in        ``/obstacles``             cfc_msgs/ObstacleArray, latched: it stops short
  in        ``/<f>/odom``              nav_msgs/Odometry of every follower, with ``pacing``
+ in        ``/tf_static``             tf2_msgs/TFMessage, latched: map -> each ``<v>/odom``
  out       ``/<l>/command``           cfc_msgs/VehicleCommand, reliable, depth 100
  out       ``/<l>/path``              nav_msgs/Path, reliable, transient local (latched)
  out       ``/<l>/progress``          cfc_msgs/LeaderProgress, reliable, depth 100,
@@ -19,7 +20,8 @@ The leader's name is the node's namespace (``/leader/leader`` drives ``leader``)
 An adapter around `cfc_core.leader_core.LeaderCore`. Until ``start`` is called (or with
 ``autostart``) the leader holds its vehicle at rest, so an orchestrator can start it
 once every node has matched its inputs. Every odometry message (taken as its CDR bytes,
-`cfc_common.odometry_wire`) is one control step at its stamp. The progress is a
+`cfc_common.odometry_wire`, in map through ``/tf_static``: `cfc_common.map_odometry`) is
+one control step at its stamp. The progress is a
 diagnostic (`cfc_core.diagnostics`), sent also at the step the leader is done. With
 ``lockstep`` (`cfc_bringup.lockstep_clock`) it sends no acknowledgement (its vehicle
 waits for the command), and the path is stamped at the run's start, 0.
@@ -41,7 +43,7 @@ from cfc_common.lockstep import declare_lockstep
 from cfc_common.messages import (command_message, path_message, PLAIN, progress_message,
                                  serialized)
 from cfc_common.node_main import run_node
-from cfc_common.odometry_wire import odometry_of_cdr
+from cfc_common.map_odometry import MapOdometry
 from cfc_common.qos import data_qos, LATCHED_QOS, OBSTACLES_QOS
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
                                        declare_live_dataclass, declare_required_file,
@@ -99,7 +101,7 @@ class LeaderNode(Node):
             pacing=declare_dataclass(self, PacingParameters, prefix='pacing.') if paced
             else None)
         self.pending = None  # lockstep: the state that waits for the obstacles or followers
-        self.inputs_dropped = DroppedInputs()  # bad /obstacles
+        self.inputs_dropped = DroppedInputs()  # bad /obstacles, /tf_static
         self.name = self.get_namespace().strip('/') or NODE_NAME
 
         outputs = data_qos(self.lockstep)
@@ -108,14 +110,17 @@ class LeaderNode(Node):
         self.progress_pub = self.create_publisher(LeaderProgress, progress_topic(self.name),
                                                   outputs)
         self.path_pub = self.create_publisher(Path, path_topic(self.name), LATCHED_QOS)
-        self.create_subscription(Odometry, odom_topic(self.name), self._on_odom,
+        self.odometry = MapOdometry(self, self.inputs_dropped)
+        self.create_subscription(Odometry, odom_topic(self.name),
+                                 self.odometry.reader(self._on_odom),
                                  data_qos(self.lockstep, realtime=10), raw=True)
         self.create_subscription(ObstacleArray, OBSTACLES_TOPIC, self._on_obstacles,
                                  OBSTACLES_QOS)
         for follower in formation.followers if paced else ():
             self.create_subscription(
                 Odometry, odom_topic(follower),
-                lambda message, name=follower: self._on_follower_state(name, message),
+                self.odometry.reader(
+                    lambda state, name=follower: self._on_follower_state(name, state)),
                 data_qos(self.lockstep, realtime=10), raw=True)
         self.create_service(Trigger, start_service(self.name), self._on_start)
         self.path_pub.publish(path_message(
@@ -170,8 +175,7 @@ class LeaderNode(Node):
         self.get_logger().info(f'{len(obstacles)} obstacles on {OBSTACLES_TOPIC}')
         self._step_pending()
 
-    def _on_follower_state(self, name, message):
-        state = odometry_of_cdr(message)
+    def _on_follower_state(self, name, state):
         receipt = None if self.lockstep else self.get_clock().now().nanoseconds
         self.core.take_state(name, *state, receipt_ns=receipt)  # a bad one: stale in time
         self._step_pending()
@@ -183,9 +187,8 @@ class LeaderNode(Node):
             pending, self.pending = self.pending, None
             self._step(pending)
 
-    def _on_odom(self, message):
+    def _on_odom(self, state):
         self.status.heard()
-        state = odometry_of_cdr(message)
         if self.lockstep and not (self.core.obstacles_known and self.core.ready(state[0])):
             self.pending = state  # its command waits for the obstacles, the followers
             return

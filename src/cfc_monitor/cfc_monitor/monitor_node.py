@@ -4,7 +4,8 @@ The formation monitor: every vehicle's state in, the formation's energy and mark
 ========  ===========================  ==============================================
  dir       topic                        type, QoS
 ========  ===========================  ==============================================
- in        ``/<vehicle>/odom``          nav_msgs/Odometry, every vehicle
+ in        ``/<vehicle>/odom``          nav_msgs/Odometry, every vehicle (in ``<v>/odom``)
+ in        ``/tf_static``               tf2_msgs/TFMessage, latched: map -> each ``<v>/odom``
  in        ``/<leader>/path``           nav_msgs/Path, transient local (for markers)
  out       ``/formation/energy``        cfc_msgs/FormationEnergy, reliable, depth 100
  out       ``/formation/markers``       visualization_msgs/MarkerArray, reliable, depth 10,
@@ -52,7 +53,7 @@ from cfc_common.markers import formation_markers
 from cfc_common.messages import (change_message, energy_message, obstacles_message,
                                  path_points, PLAIN, serialized)
 from cfc_common.node_main import run_node
-from cfc_common.odometry_wire import odometry_of_cdr
+from cfc_common.map_odometry import MapOdometry
 from cfc_common.qos import CHANGES_QOS, data_qos, LATCHED_QOS, MARKER_QOS, OBSTACLES_QOS
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
                                        declare_formation_constants, declare_required_file,
@@ -95,10 +96,12 @@ class MonitorNode(Node):
                                 obstacles)
         lockstep = declare_lockstep(self)
         self.acknowledger = Acknowledger(self) if lockstep else None
+        self.dropped = DroppedInputs()  # bad messages, per topic
+        self.odometry = MapOdometry(self, self.dropped)
         for name in self.formation.vehicles:
             self.create_subscription(
                 Odometry, odom_topic(name),
-                lambda message, name=name: self._on_state(name, message),
+                self.odometry.reader(lambda state, name=name: self._on_state(name, state)),
                 data_qos(lockstep, realtime=10), raw=True)
         self.create_subscription(Path, path_topic(self.formation.leader), self._on_path,
                                  LATCHED_QOS)
@@ -116,7 +119,6 @@ class MonitorNode(Node):
         self.change_pub = self.create_publisher(FormationChange, TRANSITION_TOPIC, CHANGES_QOS)
         self.create_service(ChangeFormation, CHANGE_SERVICE, self._on_change)
         self.energy = None
-        self.dropped = DroppedInputs()  # bad messages, per topic
         self.status = StatusReporter(self, '', self._assess)
         self.get_logger().info(
             f'monitoring {self.formation.name}: {len(self.formation.vehicles)} vehicles, '
@@ -176,9 +178,9 @@ class MonitorNode(Node):
         if self.acknowledger is not None:
             self._step()  # a step may have waited for the path (lockstep)
 
-    def _on_state(self, name, message):
+    def _on_state(self, name, state):
         self.status.heard()
-        if not self.core.take_state(name, *odometry_of_cdr(message)):
+        if not self.core.take_state(name, *state):
             self.dropped.drop(odom_topic(name), 'a non-finite or implausible state')
             self.get_logger().warning(f'dropped a non-finite or implausible state of {name} '
                                       f'({self.core.dropped_poses} so far)',

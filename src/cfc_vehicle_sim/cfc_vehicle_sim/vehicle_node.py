@@ -10,14 +10,20 @@ The vehicle's name is the node's namespace (``/f1/vehicle_sim`` simulates ``f1``
  out       ``/<v>/odom``               nav_msgs/Odometry              every step
  out       ``/<v>/vehicle_state``      cfc_msgs/VehicleState          ``diagnostics_rate``
  out       ``/tf``                     tf2_msgs/TFMessage             ``tf_rate`` (50 Hz)
+ out       ``/tf_static``              tf2_msgs/TFMessage             latched, at start
 ========  ==========================  =============================  ===================
 
-All reliable, depth 100. The odometry is the vehicle's one state message: pose in
-``map``, forward speed and yaw rate in ``<v>/base_link``; it is all the followers, the
-leader, the monitor and the recorder need, published as its CDR bytes
-(`cfc_common.odometry_wire`). The vehicle state (forces, steering) is a diagnostic
-(`cfc_core.diagnostics`). On ``/tf`` the same pose is the transform ``map`` ->
-``<v>/base_link`` (REP-105), for RViz, Foxglove and tf2 listeners.
+All reliable, depth 100 (``/tf_static``: transient local, depth 1, as tf2_ros's static
+broadcaster). The frames are REP-105's: the odometry is the vehicle's one state message,
+pose in its odom frame ``<v>/odom``, forward speed and yaw rate in ``<v>/base_link``; it
+is all the followers, the leader, the monitor and the recorder need, published as its CDR
+bytes (`cfc_common.odometry_wire`). The odom frame's origin is the vehicle's start pose:
+map -> ``<v>/odom`` goes out once on ``/tf_static`` (`cfc_core.frames.start_frame`), and
+every reader composes the two (`cfc_common.map_odometry`). With ``publish_map_odom``
+false it does not: a localiser owns map -> ``<v>/odom`` then (on ``/tf_static``). The
+vehicle state (forces, steering) is a diagnostic (`cfc_core.diagnostics`). On ``/tf``
+the odometry's pose is the transform ``<v>/odom`` -> ``<v>/base_link``, for RViz,
+Foxglove and tf2 listeners.
 
 With ``controller`` set (the orchestrator sets it: ``/<v>/follower``, or the leader's
 ``/<v>/leader``), the vehicle obeys only that node. DDS here is unauthenticated and
@@ -59,16 +65,18 @@ import sys
 
 from cfc_common.conversions import stamp_to_ns
 from cfc_common.lockstep import CLOCK_QOS, declare_lockstep
-from cfc_common.messages import (PLAIN, serialized, transform_message,
-                                 vehicle_state_message)
+from cfc_common.messages import (PLAIN, serialized, static_transform_message,
+                                 transform_message, vehicle_state_message)
 from cfc_common.node_main import run_node
 from cfc_common.odometry_wire import OdometryWriter
-from cfc_common.qos import data_qos
+from cfc_common.qos import data_qos, TF_STATIC_QOS
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
                                        declare_tf_rate, declare_value, descriptor)
 from cfc_common.status import ERROR, OK, StatusReporter, WAITS_KEY, WARN
 from cfc_common.topics import (CLOCK_TOPIC, command_intruders, command_topic, odom_topic,
-                               TF_TOPIC, UNKNOWN_NAME, vehicle_state_topic)
+                               TF_STATIC_TOPIC, TF_TOPIC, UNKNOWN_NAME,
+                               vehicle_state_topic)
+from cfc_core.frames import start_frame
 from cfc_core.parameters import VehicleParameters
 from cfc_core.vehicle_core import (COMMAND_TIMEOUT, MAX_CATCH_UP_STEPS, stall_pairs,
                                    VehicleCore)
@@ -114,11 +122,17 @@ class VehicleSimNode(Node):
         self.unnamed = False  # a publisher whose node's name the graph does not know yet
         self.rejected_commands = 0
         self.held = None  # (received ns, message): a command whose publisher is not named yet
+        start = (declare_value(self, 'initial_x', 0.0, 'Initial x of the rear axle [m], map.'),
+                 declare_value(self, 'initial_y', 0.0, 'Initial y of the rear axle [m], map.'),
+                 declare_value(self, 'initial_yaw', 0.0, 'Initial heading [rad], map.'))
+        # map -> <v>/odom: the start pose (REP-105), the frame of the odometry's pose.
+        self.origin = start_frame(*start)
+        publish_map_odom = declare_value(
+            self, 'publish_map_odom', True,
+            'Publish map -> <v>/odom (the start pose) on /tf_static; false when a '
+            'localiser owns that transform.')
         self.core = VehicleCore(
-            params,
-            x=declare_value(self, 'initial_x', 0.0, 'Initial x of the rear axle [m], map.'),
-            y=declare_value(self, 'initial_y', 0.0, 'Initial y of the rear axle [m], map.'),
-            yaw=declare_value(self, 'initial_yaw', 0.0, 'Initial heading [rad], map.'),
+            params, *start,
             dt_ns=int(round(1e9 / update_rate)), command_timeout=command_timeout,
             diagnostics_rate=declare_diagnostics_rate(self), tf_rate=declare_tf_rate(self))
 
@@ -128,11 +142,15 @@ class VehicleSimNode(Node):
         self.create_subscription(VehicleCommand, command_topic(self.name), self._on_command,
                                  qos)
         self.odom_pub = self.create_publisher(Odometry, odom_topic(self.name), qos)
-        self.write_odometry = OdometryWriter(self.name)
+        self.write_odometry = OdometryWriter(self.name, self.origin)
         self.state_pub = self.create_publisher(VehicleState, vehicle_state_topic(self.name),
                                                qos)
         # reliable, volatile, depth 100: tf2_ros's DynamicBroadcasterQoS
         self.tf_pub = self.create_publisher(TFMessage, TF_TOPIC, qos)
+        if publish_map_odom:  # latched; stamped 0 in lockstep, as the path: every run alike
+            self.static_pub = self.create_publisher(TFMessage, TF_STATIC_TOPIC, TF_STATIC_QOS)
+            self.static_pub.publish(static_transform_message(
+                self.name, start, 0 if self.lockstep else self.get_clock().now().nanoseconds))
         if not self.lockstep:
             self.create_timer(self.core.dt, self._on_timer)
         else:
@@ -319,7 +337,8 @@ class VehicleSimNode(Node):
         if self.core.diagnostics_due():
             self.state_pub.publish(serialized(vehicle_state_message(sample, self.name, PLAIN)))
         if self.core.tf_due():
-            self.tf_pub.publish(serialized(transform_message(sample, self.name, PLAIN)))
+            self.tf_pub.publish(serialized(transform_message(sample, self.name, self.origin,
+                                                             PLAIN)))
 
 
 def main(args=None):
