@@ -78,14 +78,14 @@ def test_the_chain_holds_poses_until_their_frame_comes_in_order():
     assert chain.hold('f1/odom', 'a') is True
     assert chain.hold('f1/odom', 'b') is False
     assert chain.hold('f2/odom', 'z') is True
-    assert chain.set('f1/odom', 1.0, 2.0, 0.0) == ['a', 'b']
+    assert chain.take('f1/odom', 1.0, 2.0, 0.0) == ['a', 'b']
     assert chain.get('f1/odom') == Frame(1.0, 2.0, 0.0)
-    assert chain.set('f1/odom', 5.0, 2.0, 0.0) == []  # a later transform replaces it
+    assert chain.take('f1/odom', 5.0, 2.0, 0.0) == []  # a later transform replaces it
     assert chain.get('f1/odom') == Frame(5.0, 2.0, 0.0)
     for item in 'wxy':
         chain.hold('f2/odom', item)
     assert chain.dropped == 1  # 'z', the oldest, made room
-    assert chain.set('f2/odom', 0.0, 0.0, 1.0) == ['w', 'x', 'y']
+    assert chain.take('f2/odom', 0.0, 0.0, 1.0) == ['w', 'x', 'y']
 
 
 def test_map_transforms_of_keeps_map_parents_and_refuses_a_bad_one():
@@ -136,7 +136,7 @@ def test_map_odometry_holds_what_comes_before_its_transform_and_drops_a_bad_one(
     node, dropped = _Node(), DroppedInputs()
     odometry = MapOdometry(node, dropped)
     taken = []
-    read = odometry.reader(taken.append)
+    read = odometry.reader('/f1/odom', taken.append)
     start = (20.0, -5.0, 1.0)
     origin = start_frame(*start)
     write = OdometryWriter('f1', origin)
@@ -160,3 +160,8 @@ def test_map_odometry_holds_what_comes_before_its_transform_and_drops_a_bad_one(
     in_map.header.frame_id = 'map'
     read(serialize_message(in_map))
     assert taken[-1][1:3] == (7.0, 8.0)
+    # Odometry without a frame has no pose: dropped and counted on its topic.
+    in_map.header.frame_id = ''
+    read(serialize_message(in_map))
+    assert len(taken) == 4 and dropped.counts == {TF_STATIC_TOPIC: 1, '/f1/odom': 1}
+    assert 'without a header.frame_id' in dropped.warning()

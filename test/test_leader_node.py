@@ -45,6 +45,7 @@ def send_odom(h, x=0.0, speed=0.0, progress=True):
     h.set_clock(h.now_ns + 10_000_000)
     odom = Odometry()
     odom.header.stamp = h.stamp()
+    odom.header.frame_id = 'map'  # a vehicle that localises itself: no odom frame
     odom.pose.pose.position.x = x
     odom.pose.pose.orientation.w = 1.0
     odom.twist.twist.linear.x = speed
@@ -99,6 +100,7 @@ def test_done_once_stopped_at_the_end(harness):
 def test_a_non_finite_state_is_dropped_and_said_with_its_topic(harness):
     bad = Odometry()
     bad.header.stamp = harness.stamp()
+    bad.header.frame_id = 'map'
     bad.pose.pose.position.x = float('nan')
     bad.pose.pose.orientation.w = 1.0
     count = len(harness.commands)

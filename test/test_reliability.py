@@ -294,6 +294,7 @@ for k in range(100):
     commands.publish(VehicleCommand(throttle_force=value, steering_angle=value))
     state = Odometry()
     state.header.stamp = node.get_clock().now().to_msg()
+    state.header.frame_id = 'map'
     state.pose.pose.position.x = value if value != 1e308 else 1e300
     state.pose.pose.orientation.w = 1.0
     states.publish(state)

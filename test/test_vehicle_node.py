@@ -5,6 +5,7 @@ import os
 import subprocess
 
 from cfc_core import model
+from cfc_core.frames import Frame
 from cfc_core.parameters import VehicleParameters
 from cfc_msgs.msg import VehicleCommand, VehicleState
 from cfc_vehicle_sim.vehicle_node import VehicleSimNode
@@ -14,6 +15,8 @@ import pytest
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from tf2_msgs.msg import TFMessage
 
 TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 STEP_NS = 10_000_000
@@ -70,7 +73,8 @@ def test_commands_in_odometry_out_matching_the_model(sim):
         sim.advance()
         x, _, _ = model.step(x, 40.0, 0.25, 0.01, params)
     odom = sim.odoms[-1]
-    assert odom.header.frame_id == 'map'
+    # Started at the map's origin: its odom frame is the map's, the pose the same.
+    assert odom.header.frame_id == 'f1/odom'
     assert odom.child_frame_id == 'f1/base_link'
     assert odom.header.stamp.sec == 1 and odom.header.stamp.nanosec == 510_000_000
     assert odom.pose.pose.position.x == pytest.approx(x[model.X], abs=1e-12)
@@ -84,6 +88,49 @@ def test_commands_in_odometry_out_matching_the_model(sim):
     assert not state.command_timed_out
     assert state.throttle_force == 40.0
     assert state.friction_force == pytest.approx(0.2 * 75.0 * state.speed)
+
+
+def test_the_odometry_is_in_the_odom_frame_of_its_start_latched_on_tf_static(ros_domain):
+    start = (5.0, -2.0, 0.5)
+    sim = SimHarness(ros_domain, initial_x=start[0], initial_y=start[1],
+                     initial_yaw=start[2])
+    try:
+        statics = []  # latched: published when the node started, before this subscription
+        latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        sim.probe.create_subscription(TFMessage, '/tf_static', statics.append, latched)
+        sim.spin_until(lambda: statics, timeout=30.0)
+        (transform,), = [message.transforms for message in statics]
+        assert (transform.header.frame_id, transform.child_frame_id) == ('map', 'f1/odom')
+        t, q = transform.transform.translation, transform.transform.rotation
+        assert (t.x, t.y, q.z, q.w) == (5.0, -2.0, math.sin(0.25), math.cos(0.25))
+        first = sim.odoms[0].pose.pose  # the start: the odom frame's origin
+        assert (first.position.x, first.position.y, first.orientation.z) == (0.0, 0.0, 0.0)
+        x = model.make_state(*start)
+        for _ in range(100):
+            sim.send(40.0, 0.2)
+            sim.advance()
+            x, _, _ = model.step(x, 40.0, 0.2, 0.01, VehicleParameters())
+        pose = sim.odoms[-1].pose.pose
+        frame = Frame(t.x, t.y, 2.0 * math.atan2(q.z, q.w))
+        in_map = frame.to_parent(pose.position.x, pose.position.y,
+                                 2.0 * math.atan2(pose.orientation.z, pose.orientation.w))
+        assert in_map == pytest.approx((x[model.X], x[model.Y], x[model.YAW]), abs=1e-9)
+        # In the odom frame it moved 0.5 rad less than in map, from (0, 0).
+        assert 2.0 * math.atan2(pose.orientation.z, pose.orientation.w) == pytest.approx(
+            x[model.YAW] - 0.5, abs=1e-9)
+    finally:
+        sim.close()
+
+
+def test_a_localiser_owns_map_to_odom_when_the_vehicle_does_not_publish_it(ros_domain):
+    sim = SimHarness(ros_domain, publish_map_odom=False, initial_x=3.0)
+    try:
+        assert sim.vehicle.count_publishers('/tf_static') == 0
+        assert sim.odoms[-1].header.frame_id == 'f1/odom'
+        assert sim.odoms[-1].pose.pose.position.x == 0.0
+    finally:
+        sim.close()
 
 
 def test_no_command_for_the_timeout_brakes_to_rest(sim):

@@ -26,7 +26,7 @@ import struct
 
 from cfc_bag.bag import bag_messages, BagError, check_bag, Decoder, recover_hint, topic_types
 from cfc_common.conversions import (map_transforms_of, obstacles_of, quaternion_to_yaw,
-                                   stamp_to_seconds)
+                                    stamp_to_seconds)
 from cfc_common.topics import (ENERGY_TOPIC, OBSTACLES_TOPIC, TF_STATIC_TOPIC,
                                TRANSITION_TOPIC, WORLD_FRAME)
 from cfc_core.body import body_corners, clearance

@@ -11,9 +11,10 @@ itself needs none. A message whose frame has no transform yet is held (`FrameCha
 handed on, in order, once it comes: a lockstep step waits for it, and no state is lost to
 the order in which discovery delivers the two topics.
 
-A ``/tf_static`` message with a transform from map that is not finite (or not a rotation)
-is dropped whole and counted on the node's `DroppedInputs`, as every other bad input;
-the transforms held are kept.
+Odometry without a frame (an empty ``header.frame_id``) has no pose to take: it is
+dropped and counted on the node's `DroppedInputs`. So is a ``/tf_static`` message with
+a transform from map that is not finite (or not a rotation), whole, as every other bad
+input; the transforms held are kept.
 """
 
 from cfc_core.frames import FrameChain
@@ -36,23 +37,28 @@ class MapOdometry:
         node.create_subscription(TFMessage, TF_STATIC_TOPIC, self._on_static,
                                  TF_STATIC_LISTENER_QOS)
 
-    def reader(self, handler):
+    def reader(self, topic, handler):
         """
-        Return a raw odometry callback that calls ``handler(state)`` with the map state.
+        Return a raw callback of ``topic`` that calls ``handler(state)`` with the map state.
 
-        At once, or once its frame's transform has come.
+        At once, or once its frame's transform has come. Odometry without a frame is
+        dropped and counted on ``topic``.
         """
         def on_odometry(data):
             frame = self._frames.get(frame_of_cdr(data))
             if frame is None:
-                self._hold(data, handler)
+                self._hold(topic, data, handler)
                 return
             handler(_map_state(frame, data))
 
         return on_odometry
 
-    def _hold(self, data, handler):
+    def _hold(self, topic, data, handler):
         name = frame_of_cdr(data).decode(errors='replace')
+        if not name:  # no frame is no pose (REP-105): dropped, as every bad input
+            self.dropped.drop(topic, 'odometry without a header.frame_id')
+            self.node.get_logger().warning(self.dropped.line(topic), throttle_duration_sec=1.0)
+            return
         if self.chain.hold(name, (data, handler)):
             self.node.get_logger().info(f'holding odometry in {name} until {TF_STATIC_TOPIC} '
                                         f'gives map -> {name}')
@@ -64,7 +70,7 @@ class MapOdometry:
                                            throttle_duration_sec=1.0)
             return
         for name, x, y, yaw in transforms:
-            released = self.chain.set(name, x, y, yaw)
+            released = self.chain.take(name, x, y, yaw)
             frame = self._frames[name.encode()] = self.chain.get(name)
             if released:
                 self.node.get_logger().info(f'map -> {name} is in: {len(released)} held '

@@ -100,7 +100,7 @@ class FrameChain:
     """
     The transforms from ``map`` a node knows, and the poses waiting for theirs.
 
-    ``map`` itself is known (the identity). `set` takes map -> frame (from
+    ``map`` itself is known (the identity). `take` takes map -> frame (from
     ``/tf_static``; a later one replaces it) and returns what was held for that frame,
     in the order it came; `hold` keeps an item (whatever the node needs to take the
     pose later) until then, at most ``limit`` per frame (the oldest go first, counted
@@ -117,7 +117,7 @@ class FrameChain:
         """Return the `Frame` map -> ``frame``, None while it is not known."""
         return self.frames.get(frame)
 
-    def set(self, frame, x, y, yaw):
+    def take(self, frame, x, y, yaw):
         """Take map -> ``frame``; return the items held for it, oldest first."""
         self.frames[frame] = Frame(x, y, yaw)
         return list(self.held.pop(frame, ()))

@@ -56,9 +56,9 @@ acknowledgement: the vehicle waits for its command before its next step.
 
 from cfc_common.conversions import change_of, DroppedInputs, obstacles_of, stamp_to_ns
 from cfc_common.lockstep import declare_lockstep
+from cfc_common.map_odometry import MapOdometry
 from cfc_common.messages import command_message, formation_force_message, PLAIN, serialized
 from cfc_common.node_main import run_node
-from cfc_common.map_odometry import MapOdometry
 from cfc_common.qos import CHANGES_QOS, data_qos, OBSTACLES_QOS
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
                                        declare_formation_constants, declare_live_dataclass,
@@ -123,8 +123,9 @@ class FollowerNode(Node):
                                  CHANGES_QOS)
         self.changes = 0  # the sequence number of the last change taken
         self.refused_change = None  # why the last change was refused, for /diagnostics
-        self.create_subscription(Odometry, odom_topic(self.name),
-                                 self.odometry.reader(self._on_own_odom), self.inputs, raw=True)
+        own = odom_topic(self.name)
+        self.create_subscription(Odometry, own, self.odometry.reader(own, self._on_own_odom),
+                                 self.inputs, raw=True)
         self.command_pub = self.create_publisher(VehicleCommand, command_topic(self.name),
                                                  outputs)
         self.force_pub = self.create_publisher(
@@ -137,9 +138,10 @@ class FollowerNode(Node):
             f'damping {"on" if damping else "off"}')
 
     def _subscribe_neighbour(self, name):
+        topic = odom_topic(name)
         self.create_subscription(
-            Odometry, odom_topic(name),
-            self.odometry.reader(lambda state, name=name: self._on_neighbour_state(name, state)),
+            Odometry, topic, self.odometry.reader(
+                topic, lambda state, name=name: self._on_neighbour_state(name, state)),
             self.inputs, raw=True)
 
     def _dropped_message(self, topic):

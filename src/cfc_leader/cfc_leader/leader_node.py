@@ -40,10 +40,10 @@ lockstep answers a state once every follower's of that instant is in.
 
 from cfc_common.conversions import DroppedInputs, obstacles_of, stamp_to_ns
 from cfc_common.lockstep import declare_lockstep
+from cfc_common.map_odometry import MapOdometry
 from cfc_common.messages import (command_message, path_message, PLAIN, progress_message,
                                  serialized)
 from cfc_common.node_main import run_node
-from cfc_common.map_odometry import MapOdometry
 from cfc_common.qos import data_qos, LATCHED_QOS, OBSTACLES_QOS
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
                                        declare_live_dataclass, declare_required_file,
@@ -112,15 +112,15 @@ class LeaderNode(Node):
         self.path_pub = self.create_publisher(Path, path_topic(self.name), LATCHED_QOS)
         self.odometry = MapOdometry(self, self.inputs_dropped)
         self.create_subscription(Odometry, odom_topic(self.name),
-                                 self.odometry.reader(self._on_odom),
+                                 self.odometry.reader(odom_topic(self.name), self._on_odom),
                                  data_qos(self.lockstep, realtime=10), raw=True)
         self.create_subscription(ObstacleArray, OBSTACLES_TOPIC, self._on_obstacles,
                                  OBSTACLES_QOS)
         for follower in formation.followers if paced else ():
             self.create_subscription(
                 Odometry, odom_topic(follower),
-                self.odometry.reader(
-                    lambda state, name=follower: self._on_follower_state(name, state)),
+                self.odometry.reader(odom_topic(follower), lambda state, name=follower:
+                                     self._on_follower_state(name, state)),
                 data_qos(self.lockstep, realtime=10), raw=True)
         self.create_service(Trigger, start_service(self.name), self._on_start)
         self.path_pub.publish(path_message(

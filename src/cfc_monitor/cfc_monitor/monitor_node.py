@@ -49,11 +49,11 @@ import os
 
 from cfc_common.conversions import checked_path, DroppedInputs, obstacles_of, stamp_to_ns
 from cfc_common.lockstep import Acknowledger, declare_lockstep
+from cfc_common.map_odometry import MapOdometry
 from cfc_common.markers import formation_markers
 from cfc_common.messages import (change_message, energy_message, obstacles_message,
                                  path_points, PLAIN, serialized)
 from cfc_common.node_main import run_node
-from cfc_common.map_odometry import MapOdometry
 from cfc_common.qos import CHANGES_QOS, data_qos, LATCHED_QOS, MARKER_QOS, OBSTACLES_QOS
 from cfc_common.ros_parameters import (declare_dataclass, declare_diagnostics_rate,
                                        declare_formation_constants, declare_required_file,
@@ -101,7 +101,8 @@ class MonitorNode(Node):
         for name in self.formation.vehicles:
             self.create_subscription(
                 Odometry, odom_topic(name),
-                self.odometry.reader(lambda state, name=name: self._on_state(name, state)),
+                self.odometry.reader(odom_topic(name),
+                                     lambda state, name=name: self._on_state(name, state)),
                 data_qos(lockstep, realtime=10), raw=True)
         self.create_subscription(Path, path_topic(self.formation.leader), self._on_path,
                                  LATCHED_QOS)
