@@ -81,13 +81,38 @@ def test_the_foxglove_layout_shows_what_a_run_records(run_folder):
     panels = layout['configById']
     scene = next(config for key, config in panels.items() if key.startswith('3D!'))
     assert scene['followTf'] == 'map'
+    parents, odometry_frames = {}, {}  # the bag's tf tree: child -> parent
     with AnyReader([run_folder / 'bag']) as reader:
         topics = {c.topic: c for c in reader.connections}
         energy = topics['/formation/energy']
         message = reader.deserialize(next(reader.messages([energy]))[2], energy.msgtype)
+        wanted = [topics['/tf'], topics['/tf_static']] + [
+            c for c in reader.connections if c.topic.endswith('/odom')]
+        for connection, _, raw in reader.messages(wanted):
+            decoded = reader.deserialize(raw, connection.msgtype)
+            if connection.topic.endswith('/odom'):
+                odometry_frames[connection.topic] = decoded.header.frame_id
+                continue
+            for transform in decoded.transforms:
+                parents[transform.child_frame_id] = transform.header.frame_id
+
+    def root(frame):
+        while frame in parents:
+            frame = parents[frame]
+        return frame
+
+    # REP-105: map -> <v>/odom (static) -> <v>/base_link (each vehicle's /tf)
+    assert {frame: parents[frame] for frame in parents if frame.endswith('/base_link')} == {
+        f'{v}/base_link': f'{v}/odom' for v in ('leader', 'f1', 'f2')}
+    assert {parents[f'{v}/odom'] for v in ('leader', 'f1', 'f2')} == {'map'}
     for topic in scene['topics']:
         # the odometry of followers a 3-robot run does not have (the layout serves 5)
         assert topic in topics or re.fullmatch(r'/f[3-9]/odom', topic), topic
+        if topic in odometry_frames:  # drawn in its frame, which the tree puts on the map
+            assert root(odometry_frames[topic]) == scene['followTf'], topic
+    for key in scene['transforms']:
+        frame = key.removeprefix('frame:')
+        assert frame == 'map' or frame in parents or re.fullmatch(r'f[3-9]/\w+', frame), key
     plotted = [path['value'] for key, config in panels.items() if key.startswith('Plot!')
                for path in config['paths']]
     assert plotted

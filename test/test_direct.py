@@ -259,7 +259,7 @@ def test_the_wedge_settles_on_the_straight_line(tmp_path):
 
 
 @pytest.mark.system
-def test_without_diagnostics_only_states_commands_energy_and_clock_are_recorded(tmp_path):
+def test_without_diagnostics_only_states_frames_commands_energy_and_clock_are_recorded(tmp_path):
     path = experiment_file(tmp_path, time_limit=5, diagnostics_rate=0, tf_rate=0)
     run(path, '--engine', 'direct')
     metrics = json.loads((tmp_path / 'run' / 'metrics.json').read_text())
@@ -267,6 +267,8 @@ def test_without_diagnostics_only_states_commands_energy_and_clock_are_recorded(
     steps = 501
     assert {topic: count for topic, count in counts.items() if count} == {
         '/clock': steps, '/leader/path': 1, '/obstacles': 1, '/formation/energy': steps,
+        # each vehicle's map -> odom, once: without it its odometry has no map pose
+        '/tf_static': 3,
         **{f'/{name}/{kind}': steps for name in ('leader', 'f1', 'f2')
            for kind in ('odom', 'command')}}
     # The analysis still finds the leader (its progress topic, with no message) and

@@ -1,7 +1,12 @@
 """REP-105 frames: map -> <v>/odom -> <v>/base_link, composed as the nodes and the bags do."""
 
+import cmath
 import math
 
+from cfc_analysis.analysis import compute_metrics, read_run
+from cfc_bag.bag import BagError, BagWriter
+from cfc_bringup.experiment import load_experiment
+from cfc_bringup.run_main import main as run_main
 from cfc_common.conversions import DroppedInputs, map_transforms_of
 from cfc_common.map_odometry import MapOdometry
 from cfc_common.messages import odometry_message, static_transform_message
@@ -11,9 +16,15 @@ from cfc_core.frames import (Frame, FrameChain, IDENTITY, MAP_FRAME, start_frame
                              wrap_angle)
 from cfc_core.geometry import transmitted_yaw
 from cfc_core.vehicle_core import VehicleSample
+from helpers.cli import call_main
+from mcap.reader import make_reader
+from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
+from test_system import experiment_file
+from tf2_msgs.msg import TFMessage
+import yaml
 
 
 def test_a_quarter_turn_frame_maps_its_axes_to_the_parents():
@@ -165,3 +176,77 @@ def test_map_odometry_holds_what_comes_before_its_transform_and_drops_a_bad_one(
     read(serialize_message(in_map))
     assert len(taken) == 4 and dropped.counts == {TF_STATIC_TOPIC: 1, '/f1/odom': 1}
     assert 'without a header.frame_id' in dropped.warning()
+
+
+def _old_layout(new, old, to_map=True):
+    """
+    Copy the bag in ``new`` to ``old`` as the layout before the odom frames wrote it.
+
+    Each odometry message's pose put in map by complex numbers (z = z0 + e^(i yaw0) z',
+    not `cfc_core.frames`), its frame ``map``; no ``/tf_static``. Without ``to_map`` the
+    odometry is left in its odom frames (a bag that lost its ``/tf_static``).
+    """
+    origins = {}
+    with open(next(new.glob('*.mcap')), 'rb') as handle:
+        for _, channel, message in make_reader(handle).iter_messages():
+            if channel.topic == TF_STATIC_TOPIC:
+                for entry in deserialize_message(message.data, TFMessage).transforms:
+                    t, q = entry.transform.translation, entry.transform.rotation
+                    origins[entry.child_frame_id] = (complex(t.x, t.y),
+                                                     2.0 * math.atan2(q.z, q.w))
+    writer = BagWriter(str(old), flush_period=0.0)
+    entries = {}
+    with open(next(new.glob('*.mcap')), 'rb') as handle:
+        for schema, channel, message in make_reader(handle).iter_messages():
+            if channel.topic == TF_STATIC_TOPIC:
+                continue
+            if channel.topic not in entries:
+                entries[channel.topic] = writer.add_topic(
+                    channel.topic, schema.name,
+                    yaml.safe_load(channel.metadata['offered_qos_profiles']),
+                    channel.metadata['topic_type_hash'])
+            data = message.data
+            if schema.name == 'nav_msgs/msg/Odometry' and to_map:
+                odometry = deserialize_message(data, Odometry)
+                z0, yaw0 = origins[odometry.header.frame_id]
+                pose = odometry.pose.pose
+                yaw = 2.0 * math.atan2(pose.orientation.z, pose.orientation.w) + yaw0
+                z = z0 + cmath.exp(1j * yaw0) * complex(pose.position.x, pose.position.y)
+                pose.position.x, pose.position.y = z.real, z.imag
+                pose.orientation.z, pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+                odometry.header.frame_id = 'map'
+                data = serialize_message(odometry)
+            writer.write(entries[channel.topic], data, message.log_time, message.publish_time)
+    writer.close()
+
+
+def test_a_run_reads_in_map_and_a_bag_of_the_old_frames_reads_the_same(tmp_path):
+    trajectory = tmp_path / 'diagonal.yaml'  # a start heading of 45 deg: rotated odom frames
+    trajectory.write_text('frame_id: map\nwaypoints: [[0, 0], [40, 40], [80, 40]]\n')
+    path = experiment_file(tmp_path, trajectory=str(trajectory), time_limit=6)
+    code, _, err = call_main(run_main, 'cfc-run', path, '--engine', 'direct', '--no-progress')
+    assert code == 0, err
+    new = tmp_path / 'run' / 'bag'
+    data = read_run(str(new))
+    starts = load_experiment(path).initial_poses()
+    # At the start every vehicle is where the run put it, 45 deg to the map's x axis.
+    for name, series in data.poses.items():
+        assert series[0, 3] == pytest.approx(math.pi / 4, abs=1e-12), name
+        assert series[0, 1:3] == pytest.approx(starts[name][:2], abs=1e-12), name
+        assert starts[name][2] == pytest.approx(math.pi / 4, abs=1e-12)
+    old = tmp_path / 'old'
+    _old_layout(new, old)
+    before = read_run(str(old))
+    assert TF_STATIC_TOPIC not in before.counts and data.counts[TF_STATIC_TOPIC] == 3
+    assert list(before.poses) == list(data.poses) == ['leader', 'f1', 'f2']
+    for name in data.poses:
+        assert np.allclose(before.poses[name], data.poses[name], rtol=0, atol=1e-9), name
+        assert np.array_equal(before.speeds[name], data.speeds[name])
+    _old_layout(new, tmp_path / 'lost', to_map=False)
+    with pytest.raises(BagError, match=r'lost: the odometry of \w+ is in \w+/odom, and '
+                                       r'/tf_static holds no transform map -> \w+/odom$'):
+        read_run(str(tmp_path / 'lost'))
+    metrics, old_metrics = compute_metrics(data), compute_metrics(before)
+    for key in ('min_separation', 'potential_energy_final', 'min_body_clearance',
+                'orientation_error_final'):
+        assert old_metrics[key] == pytest.approx(metrics[key], abs=1e-6), key

@@ -18,6 +18,7 @@ import socket
 import struct
 import subprocess
 import threading
+import time
 
 from cfc_bringup.run_main import main
 from helpers.cli import call_main
@@ -29,7 +30,7 @@ import websockets
 
 PROTOCOL = 'foxglove.sdk.v1'  # the SDK's name of the Foxglove WebSocket protocol
 MESSAGE_DATA = 0x01  # a binary frame: opcode, subscription id (u32), log time (u64), payload
-WATCHED = ('/leader/odom', '/f1/odom', '/formation/energy')
+WATCHED = ('/leader/odom', '/f1/odom', '/formation/energy', '/tf_static')
 
 
 def free_port():
@@ -146,6 +147,8 @@ def check_received(received, advertised, bag, every_topic=True):
         (topics, received.get('status'))
     for topic, log_time, payload in data:
         assert payload in messages[(topic, log_time)], (topic, log_time)
+    if every_topic:  # the frames' root for the 3D panel: each vehicle's map -> odom
+        assert static_frames(received, schemas) == {'leader/odom', 'f1/odom', 'f2/odom'}
     topic = '/leader/odom' if '/leader/odom' in topics else '/f1/odom'
     odometry = [(t, p) for name, t, p in data if name == topic]
     if not odometry:  # only the energy came through
@@ -158,6 +161,20 @@ def check_received(received, advertised, bag, every_topic=True):
     assert first.child_frame_id == topic.split('/')[1] + '/base_link'
     assert last.pose.pose.position.x > first.pose.pose.position.x  # it drove
     return len(data)
+
+
+def static_frames(received, schemas):
+    """Return the child frames of the /tf_static messages a client received (from map)."""
+    name, text = schemas['/tf_static']
+    store = get_typestore(Stores.EMPTY)
+    store.register(types_of(name, text))
+    frames = set()
+    for topic, _, payload in received.get('data', ()):
+        if topic == '/tf_static':
+            for transform in store.deserialize_cdr(payload, name).transforms:
+                assert transform.header.frame_id == 'map'
+                frames.add(transform.child_frame_id)
+    return frames
 
 
 def types_of(name, text):
@@ -180,19 +197,30 @@ def test_a_direct_run_streams_the_bags_messages_to_a_foxglove_client(tmp_path):
     garbage = threading.Thread(target=lambda: unruly_done.append(asyncio.run(unruly(url))),
                                daemon=True)
     garbage.start()
-    run = subprocess.run([*RUN, path, '--no-progress', '--foxglove', str(port),
-                          '--foxglove-pace', 'real'], capture_output=True, text=True,
-                         timeout=180)
-    assert run.returncode == 0, run.stderr
-    assert f'live view for Foxglove at {url}' in run.stderr
-    done.wait(30)
-    thread.join(30)
+    run = subprocess.Popen([*RUN, path, '--no-progress', '--foxglove', str(port),
+                            '--foxglove-pace', 'real'], stderr=subprocess.PIPE, text=True)
+    # A second client comes once the run is 1 s in, long after /tf_static went out.
+    deadline = time.monotonic() + 120
+    while not any(log_time >= 1_000_000_000 for _, log_time, _ in received.get('data', ())):
+        assert run.poll() is None and time.monotonic() < deadline, 'no data 1 s into the run'
+        time.sleep(0.05)
+    late, late_advertised, late_done, late_thread = client(url, ('/tf_static',))
+    _, stderr = run.communicate(timeout=180)
+    assert run.returncode == 0, stderr
+    assert f'live view for Foxglove at {url}' in stderr
+    for event, worker in ((done, thread), (late_done, late_thread)):
+        event.wait(30)
+        worker.join(30)
     garbage.join(30)
     assert unruly_done == [True]  # it sent its garbage and left while the run went on
-    count = check_received(received, advertised, str(tmp_path / 'run' / 'bag'))
+    bag = str(tmp_path / 'run' / 'bag')
+    count = check_received(received, advertised, bag)
+    # The latched map -> odom reached the late client too, as a transient-local topic
+    # reaches a late subscriber.
+    assert static_frames(late, bag_messages(bag)[1]) == {'leader/odom', 'f1/odom', 'f2/odom'}
     # Paced to the wall, the run lasts its 6 s; how much of it the client saw depends on
     # when it subscribed (a busy machine), so the figure is printed, not bounded.
-    sent = int(re.search(r'live view: (\d+) messages sent', run.stderr).group(1))
+    sent = int(re.search(r'live view: (\d+) messages sent', stderr).group(1))
     print(f'the client received {count} messages of its three topics; the view sent '
           f'{sent} in all')
     assert sent >= count

@@ -161,12 +161,14 @@ def test_three_robot_wedge_straight_line_recorded_run(straight_run):
     # vehicle's states from before it moved, the first at rest at its initial pose.
     experiment = load_experiment(str(run.parent / 'config' / 'experiments'
                                      / 'wedge3_straight.yaml'))
+    poses = read_run(str(run / 'bag')).poses  # in map, through the bag's /tf_static
     for name, (x, y, yaw) in experiment.initial_poses().items():
         first = first_message(run / 'bag', f'/{name}/odom')
         pose, twist = first.pose.pose, first.twist.twist
-        assert (pose.position.x, pose.position.y) == pytest.approx((x, y), abs=1e-9), name
-        assert 2.0 * math.atan2(pose.orientation.z, pose.orientation.w) == pytest.approx(
-            yaw, abs=1e-9)
+        # REP-105: at the origin of its odom frame, whose origin in map is its start
+        assert first.header.frame_id == f'{name}/odom'
+        assert (pose.position.x, pose.position.y, pose.orientation.z) == (0.0, 0.0, 0.0)
+        assert tuple(poses[name][0, 1:]) == pytest.approx((x, y, yaw), abs=1e-9), name
         assert (twist.linear.x, twist.angular.z) == (0.0, 0.0), name
     # ... and the leader drives off only once every vehicle has published its first state
     # (a vehicle holds it until its readers match: on a busy machine 1.3 s after the
