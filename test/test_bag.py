@@ -7,14 +7,15 @@ import subprocess
 import sys
 
 from cfc_analysis.analysis import read_run
-from cfc_bag.bag import (bag_messages, BagError, BagWriter, check_bag, Decoder, qos_to_dict,
-                         read_summary, recover_bag)
+from cfc_bag.bag import (Bag, bag_messages, BagError, BagWriter, check_bag, Decoder,
+                         qos_to_dict, read_summary, recover_bag)
 from cfc_bag.msgdefs import DELIMITER, full_definition, type_hash
 from cfc_bringup.bag_main import main as bag_main
 from cfc_msgs.msg import FormationForce
 from helpers.cli import call_main
 from helpers.ros_messages import fill_sample
 from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
 from mcap_ros2.decoder import DecoderFactory
 from nav_msgs.msg import Odometry
 import pytest
@@ -379,3 +380,29 @@ def test_a_reader_that_leaves_early_ends_cfc_bag_quietly(tmp_path):
     process.stdout.close()
     err = process.stderr.read()
     assert (process.wait(timeout=120), err) == (141, '')
+
+
+@pytest.mark.parametrize('compression', ['zstd', 'lz4', 'none'])
+def test_bag_messages_yields_what_mcaps_reader_does_in_file_order(tmp_path, compression):
+    """Our chunk reader (bag_messages) against mcap's own, on a file of many small chunks."""
+    path = tmp_path / 'many.mcap'
+    with open(path, 'wb') as stream:
+        writer = Writer(stream, chunk_size=300, compression=CompressionType[compression.upper()])
+        writer.start('ros2', 'test')
+        schema = writer.register_schema('nav_msgs/msg/Odometry', 'ros2msg', b'odometry')
+        other = writer.register_schema('cfc_msgs/msg/FormationForce', 'ros2msg', b'force')
+        odometry = [writer.register_channel(f'/f{i}/odom', 'cdr', schema) for i in (1, 2)]
+        force = writer.register_channel('/f1/formation_force', 'cdr', other)
+        for index in range(400):
+            channel = (odometry[index % 2], force)[index % 5 == 4]
+            writer.add_message(channel, log_time=1000 + index, publish_time=index,
+                               data=bytes([index % 256]) * (index % 37 + 1), sequence=index)
+        writer.finish()
+    with open(path, 'rb') as handle:
+        expected = [(c.topic, s.name, m.log_time, m.data, s.data) for s, c, m in
+                    make_reader(handle).iter_messages(log_time_order=False)
+                    if c.topic.endswith('/odom')]
+    bag = Bag(str(tmp_path), [str(path)], {}, {})
+    got = list(bag_messages(bag, lambda topic, kind: topic.endswith('/odom')))
+    assert len(got) == 320 and got == expected
+    assert list(bag_messages(bag, lambda topic, kind: False)) == []

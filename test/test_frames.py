@@ -220,6 +220,7 @@ def _old_layout(new, old, to_map=True):
     writer.close()
 
 
+@pytest.mark.system
 def test_a_run_reads_in_map_and_a_bag_of_the_old_frames_reads_the_same(tmp_path):
     trajectory = tmp_path / 'diagonal.yaml'  # a start heading of 45 deg: rotated odom frames
     trajectory.write_text('frame_id: map\nwaypoints: [[0, 0], [40, 40], [80, 40]]\n')

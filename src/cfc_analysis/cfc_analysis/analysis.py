@@ -16,7 +16,9 @@ obstacles come from ``/obstacles`` and the formation changes from
 formations, and after it those of the new one: an edge's series is NaN where the
 formation in force has no such edge. Messages
 are decoded with ``rosbags`` from the schemas stored in the bag, so no ROS installation
-is needed to analyse one.
+is needed to analyse one; the odometry, most of a bag, is read from its CDR bytes
+(`cfc_common.odometry_wire`, as the nodes read it; ``test/test_odometry_wire.py``
+compares it with a decoder's).
 """
 
 from dataclasses import dataclass, field
@@ -27,6 +29,7 @@ import struct
 from cfc_bag.bag import bag_messages, BagError, check_bag, Decoder, recover_hint, topic_types
 from cfc_common.conversions import (map_transforms_of, obstacles_of, quaternion_to_yaw,
                                     stamp_to_seconds)
+from cfc_common.odometry_wire import frame_of_cdr, odometry_of_cdr
 from cfc_common.topics import (ENERGY_TOPIC, OBSTACLES_TOPIC, TF_STATIC_TOPIC,
                                TRANSITION_TOPIC, WORLD_FRAME)
 from cfc_core.body import body_corners, clearance
@@ -46,6 +49,7 @@ from .live_constants import (constant_sets, edge_energy_record_error, MONITOR,
 from .settling import (cruise_window, detrended, first_holding, SETTLING_BAND, SETTLING_HOLD,
                        SHAPE_TOLERANCE)
 from .shape import corner_lag, corners, longest, shape_series
+from .wire import energy_of_cdr, EnergyReader
 
 
 @dataclass
@@ -124,8 +128,19 @@ def _read_run(bag):
         if len(parts) == 2 and (parts[1], type_name) == ('progress',
                                                          'cfc_msgs/msg/LeaderProgress'):
             data.leader = parts[0]
-    decode = Decoder()
+    decode, energy_reader = Decoder(), EnergyReader()
     for topic, type_name, log_time, raw, definition in bag_messages(bag, _wanted):
+        if type_name == ODOMETRY_TYPE and topic.endswith('/odom'):
+            # Most of a bag: read from its bytes (`odometry_wire`, what the nodes read).
+            t_ns, x, y, yaw, speed = odometry_of_cdr(raw)
+            sec, nanosec = divmod(t_ns, 1_000_000_000)
+            frame = frame_of_cdr(raw).decode().lstrip('/')
+            odometry.setdefault((topic.strip('/').split('/')[0], frame), []).append(
+                [sec + nanosec * 1e-9, x, y, yaw, speed])
+            continue
+        if topic == ENERGY_TOPIC and energy_reader.knows(definition):
+            energy.append((*energy_of_cdr(raw), log_time * 1e-9))  # read from its bytes too
+            continue
         message = decode(type_name, definition, raw)
         if topic == PARAMETER_EVENTS_TOPIC:
             data.constant_sets += constant_sets(message, log_time * 1e-9)
@@ -154,12 +169,6 @@ def _read_run(bag):
                 pass  # dropped, as the nodes drop it: the last good obstacles hold
         elif topic == TRANSITION_TOPIC:
             data.changes.append((t, t + message.transition_time, message.formation))
-        elif parts[1] == 'odom':
-            p = message.pose.pose
-            q = p.orientation
-            odometry.setdefault((parts[0], message.header.frame_id.lstrip('/')), []).append(
-                [t, p.position.x, p.position.y, quaternion_to_yaw(q.x, q.y, q.z, q.w),
-                 message.twist.twist.linear.x])
         elif parts[1] == 'pose':
             p = message.pose
             q = p.orientation
@@ -247,8 +256,9 @@ def _in_map(odometry, statics, bag):
     return in_map
 
 
+ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
 # (topic's last name part, type) of what `read_run` decodes, besides the energy.
-_READ = {('odom', 'nav_msgs/msg/Odometry'), ('pose', 'geometry_msgs/msg/PoseStamped'),
+_READ = {('odom', ODOMETRY_TYPE), ('pose', 'geometry_msgs/msg/PoseStamped'),
          ('progress', 'cfc_msgs/msg/LeaderProgress'), ('path', 'nav_msgs/msg/Path')}
 
 

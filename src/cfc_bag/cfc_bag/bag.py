@@ -28,6 +28,7 @@ import os
 import struct
 import tempfile
 import time
+import zlib
 
 from mcap.data_stream import RecordBuilder
 from mcap.exceptions import McapError
@@ -824,26 +825,84 @@ def bag_messages(bag, wanted):
     in the order written (chunk after chunk: the order received); the definition is the
     schema's (``ros2msg`` text, for `Decoder`). Reads the MCAP files alone: rosbags' own
     reader parses every channel's QoS (a YAML text) and every type definition in the bag
-    on opening it.
+    on opening it. The summary comes from mcap's reader; the chunks are read here
+    (`_chunk_messages`), which skips the records of channels not wanted without making
+    an object of each, several times faster than mcap's reader over a whole bag.
     """
     for path in bag.files:
         try:
             with open(path, 'rb') as handle:
-                reader = make_reader(handle)
-                summary = reader.get_summary()
-                topics = [channel.topic for channel in summary.channels.values()
-                          if channel.schema_id in summary.schemas
-                          and wanted(channel.topic, summary.schemas[channel.schema_id].name)]
-                if not topics:
+                summary = make_reader(handle).get_summary()
+                channels = {}
+                for channel_id, channel in summary.channels.items():
+                    schema = summary.schemas.get(channel.schema_id)
+                    if schema is not None and wanted(channel.topic, schema.name):
+                        channels[channel_id] = (channel.topic, schema.name, schema.data)
+                if not channels:
                     continue
-                for schema, channel, message in reader.iter_messages(topics=topics,
-                                                                     log_time_order=False):
-                    yield (channel.topic, schema.name, message.log_time, message.data,
-                           schema.data)
+                chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+                for chunk in chunks:
+                    indexed = chunk.message_index_offsets
+                    if indexed and not channels.keys() & indexed.keys():
+                        continue  # its message indexes say: no message of a wanted channel
+                    handle.seek(chunk.chunk_start_offset)
+                    for channel_id, log_time, data in _chunk_messages(
+                            handle.read(chunk.chunk_length), channels):
+                        topic, type_name, definition = channels[channel_id]
+                        yield topic, type_name, log_time, data, definition
         except _CORRUPT as error:
             # A sound summary over data that is not: a corrupt chunk, a wrong length.
             raise BagError(f'{path}: unreadable ({type(error).__name__}: '
                            f'{_one_line(error)}); {recover_hint(bag.folder)}') from error
+
+
+_U64 = struct.Struct('<Q')
+_CHUNK_HEAD = struct.Struct('<QQQII')  # start, end, uncompressed size, crc, compression
+_MESSAGE_HEAD = struct.Struct('<HIQQ')  # channel id, sequence, log time, publish time
+_RECORD_HEAD = struct.Struct('<BQ')  # opcode, length
+
+
+def _chunk_messages(record, channels):
+    """
+    Yield (channel id, log time, data) of the messages of ``channels`` in a Chunk record.
+
+    ``record`` is the whole record (opcode, length, content: MCAP's chunk layout). The
+    records are decompressed (zstd, lz4 or none) and their CRC checked when it is set;
+    a record that is not a chunk, a CRC that does not match, a compression unknown here
+    or a record running past the chunk's end raises McapError.
+    """
+    opcode, length = _RECORD_HEAD.unpack_from(record, 0)
+    if opcode != Opcode.CHUNK or 9 + length > len(record):
+        raise McapError(f'not a whole chunk record at its index (opcode {opcode:#x})')
+    _, _, size, crc, name_length = _CHUNK_HEAD.unpack_from(record, 9)
+    offset = 9 + _CHUNK_HEAD.size
+    compression = bytes(record[offset:offset + name_length]).decode()
+    offset += name_length
+    records_length = _U64.unpack_from(record, offset)[0]
+    compressed = record[offset + 8:offset + 8 + records_length]
+    if compression == 'zstd':
+        data = zstandard.ZstdDecompressor().decompress(compressed, max_output_size=size)
+    elif compression == 'lz4':
+        import lz4.frame  # the mcap package's dependency, for bags written by others
+        data = lz4.frame.decompress(compressed)
+    elif compression == '':
+        data = bytes(compressed)
+    else:
+        raise McapError(f'chunk compression {compression!r} is not known here')
+    if len(data) != size or (crc and zlib.crc32(data) != crc):
+        raise McapError('chunk records do not match their size or CRC')
+    offset, end = 0, len(data)
+    message = Opcode.MESSAGE
+    head = _MESSAGE_HEAD.unpack_from
+    while offset < end:
+        opcode, length = _RECORD_HEAD.unpack_from(data, offset)
+        start, offset = offset + 9, offset + 9 + length
+        if offset > end:
+            raise McapError('a record runs past the end of its chunk')
+        if opcode == message:
+            channel_id, _, log_time, _ = head(data, start)
+            if channel_id in channels:
+                yield channel_id, log_time, data[start + 22:offset]
 
 
 # What mcap's reader raises on records that are not what their summary says (it
