@@ -154,8 +154,8 @@ def test_an_existing_folder_that_is_not_a_matrix_is_never_replaced(tmp_path):
 @pytest.mark.timeout(400)
 def test_short_matrix_runs_every_kind_and_reports(tmp_path):
     folder = tmp_path / 'matrix'
-    done = subprocess.run([MATRIX, '--short', '--output', str(folder)], capture_output=True,
-                          text=True, timeout=380)
+    done = subprocess.run([MATRIX, '--short', '--animations', '--output', str(folder)],
+                          capture_output=True, text=True, timeout=380)
     print(done.stdout[-2000:], done.stderr[-1000:])
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     assert re.search(r'wall time [0-9.]+ s', done.stdout)
@@ -223,6 +223,8 @@ def test_short_matrix_runs_every_kind_and_reports(tmp_path):
     assert f'{gone} (no complete bag: runs/{gone}/bag)' in text
     assert f'{corrupt} (bag unreadable: runs/{corrupt}/bag' in text
     assert f'used {len(matrix.SHORT_RUNS) - 2} of {len(matrix.SHORT_RUNS)} runs' in text
+    # Written again without --animations: none drawn or linked, the way to draw them said.
+    assert '(figures/animation_' not in text and '--animations' in text
 
 
 def test_the_report_of_a_folder_that_is_not_a_matrix_is_refused_in_one_line(tmp_path):

@@ -1,7 +1,7 @@
 """
 The report of a matrix folder (`cfc_bringup.matrix`): ``report.md`` and ``figures/*.png``.
 
-    python -m cfc_analysis.report MATRIX_FOLDER [--safety-margin M]
+    python -m cfc_analysis.report MATRIX_FOLDER [--safety-margin M] [--animations]
 
 Everything is computed from the run folders' bags (`analysis.read_run`), with the
 formation and the vehicle parameters each run's ``config.yaml`` records (the run
@@ -516,6 +516,10 @@ def render(record, results, claims, figures, animations=()):
                   "leader's path and the time (`scripts/cfc-bag animate runs/<run>` draws "
                   'one, finer).', '']
         lines += [f'- [{run}](figures/{name})' for name, run in animations] + ['']
+    else:
+        lines += ['Animations of the runs: `scripts/cfc-bag animate runs/<run>` draws one; '
+                  '`cfc-matrix --animations` (or `python -m cfc_analysis.report DIR '
+                  '--animations`) draws one per main run with the report.', '']
     lines += ['## Metrics of every run', '',
               "Times are since the leader's start. PE: the linear-spring potential energy of "
               'eq. 4-42; cruise: the window from the settling time to the start of the final '
@@ -541,12 +545,14 @@ def render(record, results, claims, figures, animations=()):
     return '\n'.join(lines) + '\n'
 
 
-def write_report(folder, safety_margin=None):
+def write_report(folder, safety_margin=None, animations=False):
     """
     Write ``report.md`` and ``figures/`` of the matrix in ``folder``; return a `Report`.
 
     ``safety_margin`` [m]: the least body clearance of the collision claim; default the
-    matrix's (``matrix.json``), else `claims.SAFETY_MARGIN`.
+    matrix's (``matrix.json``), else `claims.SAFETY_MARGIN`. With ``animations`` one GIF
+    per main run is drawn too (`draw_animations`: more than the rest of the report's
+    time); without, the report says how to draw them.
 
     Raises
     ------
@@ -562,7 +568,8 @@ def write_report(folder, safety_margin=None):
         safety_margin = record.get('safety_margin', SAFETY_MARGIN)
     claims = check_claims(results, short, safety_margin)
     figures = draw_figures(results, os.path.join(folder, 'figures'))
-    animations = draw_animations(results, os.path.join(folder, 'figures'))
+    animations = draw_animations(results, os.path.join(folder, 'figures')) \
+        if animations else ()
     path = os.path.join(folder, 'report.md')
     with open(path + '.tmp', 'w') as handle:
         handle.write(render(record, results, claims, figures, animations))
@@ -579,6 +586,8 @@ def main(argv=None):
     parser.add_argument('--safety-margin', type=float, metavar='M',
                         help='least clearance between two bodies [m] (default: the '
                              f"matrix's, else {SAFETY_MARGIN:g})")
+    parser.add_argument('--animations', action='store_true',
+                        help='draw one animation per main run too (figures/animation_*.gif)')
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     folder = args.folder
     try:
@@ -591,7 +600,7 @@ def main(argv=None):
         print(f'cfc-report: {folder}: not a matrix folder (no matrix.json)', file=sys.stderr)
         return 2
     try:
-        report = write_report(folder, args.safety_margin)
+        report = write_report(folder, args.safety_margin, args.animations)
     except (OSError, ValueError, KeyError, TypeError) as error:
         print(f'cfc-report: {folder}: not a matrix folder ({error})', file=sys.stderr)
         return 2

@@ -681,6 +681,9 @@ def _arguments():
                              'bodies [m] (default: %(default)s)')
     parser.add_argument('--overwrite', action='store_true',
                         help='replace an earlier matrix in the output folder')
+    parser.add_argument('--animations', action='store_true',
+                        help="the report draws one animation per main run too (more than "
+                             "the rest of the report's time)")
     parser.add_argument('--resume', metavar='DIR',
                         help='in the matrix folder DIR, run again the runs that did not end '
                              'normally (failed, interrupted, not started), keep the others, '
@@ -762,7 +765,7 @@ def main():
 
     from cfc_analysis.report import write_report
     print('cfc-matrix: writing the report from the bags', flush=True)
-    report = write_report(folder)
+    report = write_report(folder, animations=args.animations)
     wall_time = time.monotonic() - started
     write_record(folder, jobs, settings, earlier + wall_time)
     for claim in report.claims:
