@@ -682,7 +682,7 @@ def _arguments():
     parser.add_argument('--overwrite', action='store_true',
                         help='replace an earlier matrix in the output folder')
     parser.add_argument('--animations', action='store_true',
-                        help="the report draws one animation per main run too (more than "
+                        help='the report draws one animation per main run too (more than '
                              "the rest of the report's time)")
     parser.add_argument('--resume', metavar='DIR',
                         help='in the matrix folder DIR, run again the runs that did not end '
