@@ -34,7 +34,9 @@ from .follower_core import FollowerCore, STALE_TIMEOUT
 from .frames import start_frame
 from .leader_core import LeaderCore, LeaderStep
 from .monitor_core import MonitorCore, MonitorStep
+from .pose_track import PoseTrack
 from .speed_control import SpeedLoopGains
+from .timebase import seconds
 from .tracking import PurePursuitGains, SpeedLimits
 from .vehicle_core import COMMAND_TIMEOUT, VehicleCore
 
@@ -114,12 +116,16 @@ class FormationEngine:
                                  speed_gains=settings.leader_speed_loop, started=True,
                                  diagnostics_rate=rate, obstacles=settings.obstacles,
                                  formation=formation, pacing=settings.pacing)
+        # Every follower takes every state of an instant as the others do: one track per
+        # vehicle, updated once per step, serves them all (`FollowerCore`'s shared_tracks).
+        self.tracks = {name: PoseTrack() for name in formation.vehicles}
         self.followers = {name: FollowerCore(formation, name, settings.vehicle,
                                              settings.controller, settings.speed_loop,
                                              damping=settings.damping,
                                              stale_timeout=settings.stale_timeout,
                                              diagnostics_rate=rate,
-                                             obstacles=settings.obstacles)
+                                             obstacles=settings.obstacles,
+                                             shared_tracks=self.tracks)
                           for name in formation.followers}
         self.monitor = MonitorCore(formation, rate, settings.vehicle, settings.obstacles)
         for from_ns, obstacles in settings.obstacle_events:
@@ -160,9 +166,16 @@ class FormationEngine:
         self.vehicles[self.leader_name].take_command(t_ns, leader.throttle_force,
                                                      leader.steering_angle)
         followers = {}
+        t = seconds(t_ns)
+        dropped = [name for name, track in self.tracks.items()
+                   if not track.update(t, *poses[name], samples[name].speed)]
         for name, core in self.followers.items():
-            for tracked in core.tracks:  # its own, its neighbours', the nearby vehicles'
-                core.take_state(tracked, t_ns, *poses[tracked], samples[tracked].speed)
+            # What take_state says of its own, its neighbours' and the nearby vehicles'
+            for tracked in dropped:
+                if tracked in core.tracks:
+                    core.took_state(tracked, False, samples[tracked].speed)
+            if name not in dropped:
+                core.took_state(name, True, samples[name].speed)
             step = core.update(t_ns)
             self.vehicles[name].take_command(t_ns, step.throttle_force, step.steering_angle)
             followers[name] = step

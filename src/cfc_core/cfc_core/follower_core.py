@@ -122,13 +122,19 @@ class FollowerCore:
     wait_for_obstacles : bool
         Hold at rest (not `ready`; in real time: braking, with ``'obstacles'`` among the
         stale inputs) until `set_obstacles` has been called.
+    shared_tracks : dict, optional
+        name -> `PoseTrack` of every vehicle, shared by every core that takes the same
+        states at the same instants (the direct engine's, in lockstep): whoever owns them
+        updates each once per step and tells each core with `took_state`, instead of
+        every core updating a track of its own with `take_state`. The tracks' law is the
+        same either way.
 
     """
 
     def __init__(self, formation, name, vehicle, controller_gains, speed_gains=None,
                  damping=True, stale_timeout=STALE_TIMEOUT,
                  diagnostics_rate=DEFAULT_DIAGNOSTICS_RATE, obstacles=(),
-                 wait_for_obstacles=False):
+                 wait_for_obstacles=False, shared_tracks=None):
         if name not in formation.followers:
             raise ValueError(f'{name or "(no namespace)"} is not a follower of formation '
                              f'{formation.name} (followers: {", ".join(formation.followers)})')
@@ -144,7 +150,8 @@ class FollowerCore:
         self.pacer = Pacer(diagnostics_rate)
         self.leader = formation.leader
         self.watched, self.nearby = tracked_vehicles(formation, name)
-        self.tracks = {vehicle_name: PoseTrack()
+        self.shared_tracks = shared_tracks
+        self.tracks = {vehicle_name: self._new_track(vehicle_name)
                        for vehicle_name in (name, *self.watched, *self.nearby)}
         self.last_receipt = dict.fromkeys((*self.watched, *self.nearby))  # [ns]
         self.dropped_poses = 0
@@ -180,7 +187,7 @@ class FollowerCore:
         self.nearby = tuple(name for name in self.nearby if name not in new)
         untracked = [name for name in new if name not in self.tracks]
         for name in untracked:
-            self.tracks[name] = PoseTrack()
+            self.tracks[name] = self._new_track(name)
             self.last_receipt[name] = None
         return untracked
 
@@ -201,6 +208,9 @@ class FollowerCore:
         """Use ``gains`` (`SpeedLoopGains`, checked) in the speed loop from the next update."""
         self.controller.speed_loop.gains = gains
 
+    def _new_track(self, name):
+        return PoseTrack() if self.shared_tracks is None else self.shared_tracks[name]
+
     def take_state(self, name, stamp_ns, x, y, yaw, speed, receipt_ns=None):
         """
         Take a vehicle's state at ``stamp_ns``; return False if it was dropped.
@@ -208,7 +218,17 @@ class FollowerCore:
         ``name`` is a watched vehicle or the follower itself; ``speed`` [m/s] is along
         the heading. ``receipt_ns`` is when it arrived, for staleness (real time only).
         """
-        if not self.tracks[name].update(seconds(stamp_ns), x, y, yaw, speed):
+        taken = self.tracks[name].update(seconds(stamp_ns), x, y, yaw, speed)
+        return self.took_state(name, taken, speed, receipt_ns)
+
+    def took_state(self, name, taken, speed, receipt_ns=None):
+        """
+        Count a state of ``name`` its track has ``taken`` (or dropped); return ``taken``.
+
+        What `take_state` does after the track's update: with shared tracks (see the
+        class), the owner of the tracks calls it for each core that tracks ``name``.
+        """
+        if not taken:
             self.dropped_poses += 1
             return False
         if name == self.name:
@@ -252,10 +272,9 @@ class FollowerCore:
                                 stale_before=before, non_finite=False, diagnostics=False)
 
         if now_ns is None:  # gated: the states of this very instant
-            states = {name: track.at(t) for name, track in self.tracks.items()}
-            positions = {name: state[0] for name, state in states.items()}
-            headings = {name: state[1] for name, state in states.items()}
-            velocities = {name: state[2] for name, state in states.items()}
+            positions, headings, velocities = {}, {}, {}
+            for name, track in self.tracks.items():
+                positions[name], headings[name], velocities[name] = track.at(t)
         else:  # a nearby vehicle not heard from yet is not there to repel
             known = [(name, track) for name, track in self.tracks.items() if track.known]
             positions = {name: track.position_at(t) for name, track in known}

@@ -98,13 +98,15 @@ def vehicle_repulsion(name, poses, vehicle, parameters, velocities=None):
     centres = 2.0 * reach(vehicle)  # the farthest two reference points of touching bodies
     x, y, _ = pose = poses[name]
     forces = []
+    sensing, lookahead, rest = parameters.sensing_range, parameters.lookahead, (0.0, 0.0)
     for other, other_pose in poses.items():
         if other == name:
             continue
-        other_vx, other_vy = velocities.get(other, (0.0, 0.0))
+        other_vx, other_vy = velocities.get(other, rest)
         relative_x, relative_y = own_vx - other_vx, own_vy - other_vy
         # the pair closes no faster than its relative speed: no force beyond this
-        far = parameters.reach(math.hypot(relative_x, relative_y))
+        # (`RepulsionParameters.reach`, written out: this loop runs for every pair)
+        far = sensing + lookahead * math.hypot(relative_x, relative_y)
         if math.hypot(other_pose[0] - x, other_pose[1] - y) >= centres + far:
             continue
         gap, (nx, ny) = separation(pose, other_pose, vehicle)
