@@ -224,12 +224,15 @@ def test_every_follower_reads_every_vehicle_and_each_vehicle_waits_for_them_all(
     followers = [f'/{name}/follower' for name in wedge5.followers]
     for vehicle in wedge5.vehicles:
         controller = '/leader/leader' if vehicle == 'leader' else f'/{vehicle}/follower'
-        assert odometry_readers(wedge5, vehicle) == sorted(
+        assert odometry_readers(wedge5)[vehicle] == sorted(
             {'/cfc_recorder', '/formation_monitor', controller, *followers})
     off = replace(wedge5, vehicle_repulsion=RepulsionParameters(gain=0.0))
     # f3's neighbours are f1 and f4: f2 does not read it then.
-    assert odometry_readers(off, 'f3') == ['/cfc_recorder', '/f1/follower', '/f3/follower',
+    assert odometry_readers(off)['f3'] == ['/cfc_recorder', '/f1/follower', '/f3/follower',
                                            '/f4/follower', '/formation_monitor']
+    # with pacing the leader reads every follower (and only them) too
+    paced = odometry_readers(off, paced=True)
+    assert [v for v in off.vehicles if '/leader/leader' in paced[v]] == ['leader', *off.followers]
     assert FollowerCore(off, 'f2', VEHICLE, ControllerGains()).nearby == ()
 
 

@@ -32,7 +32,7 @@ from cfc_common.conversions import (map_transforms_of, obstacles_of, quaternion_
 from cfc_common.odometry_wire import frame_of_cdr, odometry_of_cdr
 from cfc_common.topics import (ENERGY_TOPIC, OBSTACLES_TOPIC, TF_STATIC_TOPIC,
                                TRANSITION_TOPIC, WORLD_FRAME)
-from cfc_core.body import body_corners, clearance
+from cfc_core.body import body_corners, clearance, reach
 from cfc_core.energy import ORIENTATION_HELD
 from cfc_core.formation import build_formation, Formation
 from cfc_core.frames import Frame
@@ -327,15 +327,24 @@ def min_body_clearance(data, vehicle):
     if len(names) < 2:
         return math.inf, None, None, None
     times = _grid(data, names)
-    corners = {}
+    corners, points = {}, []
     for name in names:
         series = data.poses[name]
         x, y = _interpolate(series, times).T
         yaw = np.interp(times, series[:, 0], np.unwrap(series[:, 3]))
         corners[name] = body_corners(x, y, yaw, vehicle)
+        points.append(x + 1j * y)
+    points = np.array(points)
+    # No pair is nearer than its reference points' least distance less twice the reach
+    # of a body (each lies in that disc): a pair whose bound exceeds the least clearance
+    # found so far cannot hold the least; the rest are measured, in order, as all were.
+    far = 2.0 * reach(vehicle) + 1e-9
     best = (math.inf, None, None, None)
     for i, a in enumerate(names):
-        for b in names[i + 1:]:
+        bounds = np.abs(points[i + 1:] - points[i]).min(axis=1) - far
+        for b, bound in zip(names[i + 1:], bounds.tolist()):
+            if bound > best[0]:
+                continue
             gaps = clearance(corners[a], corners[b])
             k = int(np.argmin(gaps))
             if gaps[k] < best[0]:

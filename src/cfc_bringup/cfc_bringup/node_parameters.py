@@ -46,6 +46,7 @@ def node_parameters(experiment, obstacles_file=None):
         # only the vehicles and the recorder receive /clock.
         common['lockstep'] = True
     nodes = []
+    readers = odometry_readers(formation, experiment.pacing is not None)
     for name, (x, y, yaw) in experiment.initial_poses().items():
         nodes.append((name, 'vehicle_sim', dict(common, **{
             'controller': controller_node(formation, name),
@@ -56,8 +57,7 @@ def node_parameters(experiment, obstacles_file=None):
             'stall_windows': stall_windows(experiment.faults, name)
             if experiment.clock == 'lockstep' else stall_windows((), name),
             # Its first state reaches every reader, the recorder among them.
-            'wait_for_readers': len(odometry_readers(formation, name,
-                                                     experiment.pacing is not None))})))
+            'wait_for_readers': len(readers[name])})))
     for name in formation.followers:
         # The monitor publishes the obstacles at its start: the first step sees them.
         nodes.append((name, 'follower', dict(common, **{

@@ -67,11 +67,11 @@ class Readiness:
                 missing.append(f'{command} has no subscriber')
             if node.count_publishers(command) == 0:
                 missing.append(f'{command} has no publisher')
+        expected = odometry_readers(formation, self.experiment.pacing is not None)
         for name in formation.vehicles:
             odom = odom_topic(name)
             readers = subscribers(odom)
-            for reader in odometry_readers(formation, name,  # the recorder's: below
-                                           self.experiment.pacing is not None):
+            for reader in expected[name]:  # the recorder's: below
                 namespace, _, node_name = reader.rpartition('/')
                 if reader != '/' + RECORDER_NODE and (namespace or '/', node_name) \
                         not in readers:

@@ -77,24 +77,27 @@ def controller_node(formation, vehicle):
     return f'/{vehicle}/{"leader" if vehicle == formation.leader else "follower"}'
 
 
-def odometry_readers(formation, vehicle, paced=False):
+def odometry_readers(formation, paced=False):
     """
-    Return the nodes of a run that take ``/<vehicle>/odom``, by fully qualified name.
+    Return {vehicle: the nodes of a run that take ``/<vehicle>/odom``, by full name}.
 
     Its controller, every follower that tracks it (`tracked_vehicles`: the leader's and
     a neighbour's, and with the vehicles' repulsion on every other vehicle's), the
     leader for every follower with ``paced`` (`cfc_core.pacing`), the monitor and the
     recorder. In real time a vehicle publishes its first state only once
     that many subscriptions have matched its odometry (``wait_for_readers``), so none of
-    them, the recorder above all, misses it.
+    them, the recorder above all, misses it. Each follower's tracked set is made once:
+    the whole map costs a formation of N vehicles N^2 steps, not N^3.
     """
-    readers = {controller_node(formation, vehicle), '/formation_monitor', '/cfc_recorder'}
+    readers = {vehicle: {controller_node(formation, vehicle), '/formation_monitor',
+                         '/cfc_recorder'} for vehicle in formation.vehicles}
     for follower in formation.followers:
-        if follower != vehicle and vehicle in sum(tracked_vehicles(formation, follower), ()):
-            readers.add(f'/{follower}/follower')
-    if paced and vehicle in formation.followers:
-        readers.add(f'/{formation.leader}/leader')
-    return sorted(readers)
+        for vehicle in dict.fromkeys(sum(tracked_vehicles(formation, follower), ())):
+            if vehicle != follower:
+                readers[vehicle].add(f'/{follower}/follower')
+        if paced:
+            readers[follower].add(f'/{formation.leader}/leader')
+    return {vehicle: sorted(names) for vehicle, names in readers.items()}
 
 
 def command_intruders(publishers, controller):
