@@ -209,3 +209,37 @@ def test_without_torsional_springs_the_shape_rotates_about_the_leader():
     # Either way the linear springs keep the distances.
     for run in (free_run, held_run):
         assert np.abs(np.array(run.free_length_errors)[3000:]).max() < 0.5
+
+
+def test_shared_tracks_give_each_core_what_its_own_tracks_would_drops_counted():
+    """Shared tracks (one update per vehicle, then `took_state` per core) = `take_state`."""
+    from cfc_core.follower_core import FollowerCore
+    from cfc_core.pose_track import PoseTrack
+    from cfc_core.timebase import seconds
+    formation = load_formation(os.path.join(CONFIG, 'formations', 'wedge5.yaml'))
+    own = {name: FollowerCore(formation, name, VEHICLE, ControllerGains())
+           for name in formation.followers}
+    tracks = {name: PoseTrack() for name in formation.vehicles}
+    shared = {name: FollowerCore(formation, name, VEHICLE, ControllerGains(),
+                                 shared_tracks=tracks) for name in formation.followers}
+    places = {name: (-6.0 * i, 3.0 * (i % 3 - 1)) for i, name in enumerate(formation.vehicles)}
+    for step in range(40):
+        t_ns = step * 10_000_000
+        states = {name: (x + 0.025 * step, y, 0.01 * step, 2.5)
+                  for name, (x, y) in places.items()}
+        if step in (7, 8):
+            states['f2'] = (math.nan, 0.0, 0.0, 2.5)  # dropped by every follower
+        for core in own.values():
+            for name in core.tracks:
+                core.take_state(name, t_ns, *states[name], receipt_ns=t_ns)
+        taken = {name: track.update(seconds(t_ns), *states[name])
+                 for name, track in tracks.items()}
+        for core in shared.values():
+            for name in core.tracks:
+                core.took_state(name, taken[name], states[name][3], receipt_ns=t_ns)
+        for name in formation.followers:  # in real time: the latest states, not gated
+            a, b = own[name].update(t_ns, t_ns), shared[name].update(t_ns, t_ns)
+            assert (a.throttle_force, a.steering_angle, a.dropped_poses) == (
+                b.throttle_force, b.steering_angle, b.dropped_poses), (step, name)
+    assert own['f1'].dropped_poses == shared['f1'].dropped_poses == 2
+    assert own['f2'].dropped_poses == shared['f2'].dropped_poses == 2  # its own state
