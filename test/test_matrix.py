@@ -18,8 +18,10 @@ import math
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
+import time
 
 from cfc_analysis import report
 from cfc_bringup import experiment, matrix
@@ -280,3 +282,30 @@ def test_resume_keeps_the_runs_that_ended_and_sets_the_others_aside(tmp_path):
     assert not (tmp_path / 'runs' / failed.name).exists()
     assert (tmp_path / 'logs' / f'{failed.name}.attempt1.log').is_file()
     assert jobs[2].ended is None and jobs[2].attempt == 1 and not jobs[2].failed_attempts
+
+
+@pytest.mark.system
+def test_a_forked_run_is_the_run_and_stops_on_sigint_with_its_bag(tmp_path):
+    """`cfc_bringup.forked`: what the matrix starts on the direct engine."""
+    from cfc_bag.bag import check_bag
+    from cfc_bringup.forked import ForkedRun, preload
+    from test_system import experiment_file
+    preload()
+    path = experiment_file(tmp_path, time_limit=3000, engine='direct')
+    log = tmp_path / 'run.log'
+    run = ForkedRun(['cfc-run', path, '--no-progress'], str(log), dict(os.environ))
+    deadline = time.monotonic() + 120
+    while 'vehicles on the direct engine' not in (log.read_text() if log.exists() else ''):
+        assert run.poll() is None and time.monotonic() < deadline, log.read_text()
+        time.sleep(0.05)
+    time.sleep(1.0)  # well into the run
+    run.send_signal(signal.SIGINT)
+    assert run.wait() == 130, log.read_text()
+    record = json.loads((tmp_path / 'run' / 'run.json').read_text())
+    assert record['status'] == 'interrupted' and record['exit_code'] == 130
+    assert check_bag(str(tmp_path / 'run' / 'bag')).counts['/clock'] > 1
+    # Bad input: the run's own refusal, its exit code, into the log.
+    refused = ForkedRun(['cfc-run', str(tmp_path / 'missing.yaml')], str(log),
+                        dict(os.environ))
+    assert refused.wait() == 2
+    assert log.read_text().startswith('cfc-run: ') and len(log.read_text().splitlines()) == 1

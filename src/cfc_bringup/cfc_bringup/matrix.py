@@ -34,7 +34,9 @@ The matrix (`matrix_runs`):
 
 Each run is an experiment file written to ``DIR/experiments/<name>.yaml`` and run by
 ``python -m cfc_bringup.run_main`` (what ``scripts/cfc-run`` runs) into
-``DIR/runs/<name>/``, at most ``--jobs`` at once (default: one per core). The runs use
+``DIR/runs/<name>/``, at most ``--jobs`` at once (default: one per core); on the direct
+engine each run is that main in a child forked from the matrix's process, which has
+imported it once (`cfc_bringup.forked`). The runs use
 the direct engine by default (``--engine direct``: every node's core in the run's
 process, no middleware, the messages of a lockstep run over DDS); ``--engine ros`` with
 ``--clock lockstep|realtime`` runs the nodes over DDS, each run on a ROS domain of its
@@ -80,6 +82,7 @@ import yaml
 from . import experiment as experiment_schema
 from .execution import DaskExecutor, result_of, SchedulerError, unpack
 from .experiment import ENGINES, load_experiment, seeded_errors
+from .forked import ForkedRun, preload
 from .paths import project_root
 from .portable import experiment_files
 from .run_folder import write_json
@@ -407,19 +410,23 @@ class Job:
         """Return the simulated seconds the run may take (for the order of the queue)."""
         return TIME_LIMITS[self.run.trajectory] * (1.0 + 0.1 * self.run.robots)
 
-    def start(self, env):
+    def start(self, env, forked=False):
+        """Start the run: on the cluster, forked from this process (`forked`), or anew."""
         if self.cluster is not None:  # on a worker, perhaps another host: a portable tree
             files = experiment_files(self.experiment_file, self.run.name)
             self.future = self.cluster.submit(files, self.run.name, None)
             self.started = time.monotonic()
             self.status = 'running' if self.attempt == 1 else f'running #{self.attempt}'
             return
-        with open(self.log_path, 'w') as log:
-            self.process = subprocess.Popen(
-                [sys.executable, '-m', 'cfc_bringup.run_main', self.experiment_file,
-                 '--output', self.folder, '--no-progress'],
-                env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                start_new_session=True)  # Ctrl-C reaches the matrix, which forwards it
+        arguments = [self.experiment_file, '--output', self.folder, '--no-progress']
+        if forked:  # the direct engine: its modules are imported already (`forked`)
+            self.process = ForkedRun(['cfc-run', *arguments], self.log_path, env)
+        else:
+            with open(self.log_path, 'w') as log:
+                self.process = subprocess.Popen(
+                    [sys.executable, '-m', 'cfc_bringup.run_main', *arguments],
+                    env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                    start_new_session=True)  # Ctrl-C reaches the matrix, which forwards it
         self.started = time.monotonic()
         self.status = 'running' if self.attempt == 1 else f'running #{self.attempt}'
 
@@ -589,9 +596,12 @@ def child_environment():
     return env
 
 
-def run_jobs(jobs, max_jobs, display, retries=0):
+def run_jobs(jobs, max_jobs, display, retries=0, forked=False):
     """
     Run the jobs, at most ``max_jobs`` at once, the longest first; return True if interrupted.
+
+    With ``forked`` each run is forked from this process (`cfc_bringup.forked`: the
+    direct engine's runs, their imports paid once), else started as a new interpreter.
 
     A run that fails is run again, up to ``retries`` times; each failed attempt's run
     folder and log are kept beside the next (``<name>.attempt<N>``). SIGINT or SIGTERM
@@ -614,7 +624,7 @@ def run_jobs(jobs, max_jobs, display, retries=0):
         while queue or running:
             while queue and len(running) < max_jobs and not interrupted:
                 job = queue.pop(0)
-                job.start(env)
+                job.start(env, forked)
                 running.append(job)
                 display.event(job)
             if interrupted and not running:
@@ -752,8 +762,12 @@ def main():
           f'{settings.get("engine", "ros")}, clock {settings["clock"]}; matrix folder '
           f'{folder}', flush=True)
     display = Display(jobs)
+    # A direct run's start (its imports) is paid once, here, not once per run.
+    forked = cluster is None and settings.get('engine') == 'direct' and hasattr(os, 'fork')
+    if forked:
+        preload()
     try:
-        interrupted = run_jobs(jobs, args.jobs, display, args.retries)
+        interrupted = run_jobs(jobs, args.jobs, display, args.retries, forked)
     finally:
         if cluster is not None:
             cluster.close()
