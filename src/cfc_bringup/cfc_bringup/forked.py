@@ -47,7 +47,6 @@ class ForkedRun:
             _child(argv, log_path, env)
         self.pid = pid
         self.returncode = None
-        self.args = argv
 
     def poll(self):
         """Return the exit code (negative: the signal), or None while it runs."""

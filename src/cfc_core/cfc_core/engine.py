@@ -30,13 +30,12 @@ from typing import NamedTuple, Optional
 
 from .controller import ControllerGains
 from .diagnostics import DEFAULT_DIAGNOSTICS_RATE, DEFAULT_TF_RATE
-from .follower_core import FollowerCore, STALE_TIMEOUT
+from .follower_core import FollowerCore, STALE_TIMEOUT, take_shared_states
 from .frames import start_frame
 from .leader_core import LeaderCore, LeaderStep
 from .monitor_core import MonitorCore, MonitorStep
 from .pose_track import PoseTrack
 from .speed_control import SpeedLoopGains
-from .timebase import seconds
 from .tracking import PurePursuitGains, SpeedLimits
 from .vehicle_core import COMMAND_TIMEOUT, VehicleCore
 
@@ -166,16 +165,10 @@ class FormationEngine:
         self.vehicles[self.leader_name].take_command(t_ns, leader.throttle_force,
                                                      leader.steering_angle)
         followers = {}
-        t = seconds(t_ns)
-        dropped = [name for name, track in self.tracks.items()
-                   if not track.update(t, *poses[name], samples[name].speed)]
+        take_shared_states(self.followers.values(), self.tracks, t_ns,
+                           {name: (*poses[name], sample.speed)
+                            for name, sample in samples.items()})
         for name, core in self.followers.items():
-            # What take_state says of its own, its neighbours' and the nearby vehicles'
-            for tracked in dropped:
-                if tracked in core.tracks:
-                    core.took_state(tracked, False, samples[tracked].speed)
-            if name not in dropped:
-                core.took_state(name, True, samples[name].speed)
             step = core.update(t_ns)
             self.vehicles[name].take_command(t_ns, step.throttle_force, step.steering_angle)
             followers[name] = step

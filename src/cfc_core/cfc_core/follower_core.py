@@ -308,3 +308,25 @@ class FollowerCore:
                             desired_heading=float(output.desired_heading),
                             dropped_poses=self.dropped_poses, stale=stale, stale_before=before,
                             non_finite=False, diagnostics=self.pacer.due(t_ns))
+
+
+def take_shared_states(cores, tracks, t_ns, states):
+    """
+    Update shared ``tracks`` once with ``states`` of instant ``t_ns``; tell each core.
+
+    ``states`` maps every vehicle to (x, y, yaw, speed); ``cores`` share ``tracks``
+    (`FollowerCore`'s ``shared_tracks``) and take states gated, without receipts, as in
+    a lockstep step. Each core counts what its `take_state` would have: every dropped
+    state of a vehicle it tracks, and its own speed. (A taken state of another vehicle
+    changes nothing else without a receipt, so only the dropped ones are told.) Returns
+    the names whose state was dropped.
+    """
+    t = seconds(t_ns)
+    dropped = [name for name, track in tracks.items() if not track.update(t, *states[name])]
+    for core in cores:
+        for name in dropped:
+            if name in core.tracks:
+                core.took_state(name, False, states[name][3])
+        if core.name not in dropped:
+            core.took_state(core.name, True, states[core.name][3])
+    return dropped
