@@ -18,18 +18,28 @@ if(CFC_PYTHON_ONLY)
   set(AMENT_EXTENSIONS_rosidl_generate_idl_interfaces "${_cfc_kept}")
 endif()
 
-# And, after rosidl_generate_interfaces: the C type supports and the Python extension's
-# sources each compiled as one translation unit (CMake's unity build), so that the
+# And, after rosidl_generate_interfaces: each type support and the Python extension's
+# sources compiled as one translation unit per target (CMake's unity build), so that the
 # headers they share (Fast CDR's above all) are compiled once per target, not once per
-# message: cfc_msgs 34 s -> 18 s of CPU, 26 s -> 15 s of wall here. The C structures'
-# sources (rosidl_generator_c) are left as they are: each message's type description
-# defines static names of its own that another's would clash with.
+# message. For rclpy only: cfc_msgs 34 s -> 18 s of CPU, 26 s -> 15 s of wall here. In
+# the full build (colcon's) the three C++ type supports too. The C structures' sources
+# (rosidl_generator_c) are left as they are: each message's type description defines
+# static names of its own that another's would clash with.
 function(cfc_python_only_unity_build)
-  if(CFC_PYTHON_ONLY)
-    foreach(_cfc_target rosidl_typesupport_fastrtps_c rosidl_typesupport_introspection_c
-                        rosidl_typesupport_c rosidl_generator_py)
+  set(_cfc_targets rosidl_typesupport_fastrtps_c rosidl_typesupport_introspection_c
+                   rosidl_typesupport_c rosidl_generator_py)
+  if(NOT CFC_PYTHON_ONLY)
+    list(APPEND _cfc_targets rosidl_typesupport_cpp rosidl_typesupport_fastrtps_cpp)
+  endif()
+  foreach(_cfc_target IN LISTS _cfc_targets)
+    if(TARGET ${PROJECT_NAME}__${_cfc_target})
       set_target_properties(${PROJECT_NAME}__${_cfc_target} PROPERTIES
                             UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 0)
-    endforeach()
-  endif()
+      if(_cfc_target STREQUAL "rosidl_typesupport_fastrtps_cpp"
+         AND CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+        # Each message's file declares its fields' serializers again: one unit, no news.
+        target_compile_options(${PROJECT_NAME}__${_cfc_target} PRIVATE -Wno-redundant-decls)
+      endif()
+    endif()
+  endforeach()
 endfunction()

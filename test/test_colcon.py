@@ -5,7 +5,9 @@ colcon (``colcon-common-extensions`` from PyPI, in ``.venv``) builds every packa
 ``src/`` against the wheels, the two interface packages with CMake and the others as
 ament_python packages, into ``install/``; a node then starts from ``install/`` with its
 ``setup.bash``, its modules and messages taken from there. The workspace is a copy of the
-tracked files, as a clone holds them.
+tracked files, as a clone holds them. Every message and service has its type support
+handle in each of the six type support libraries (C and C++; the C++ ones are unity
+builds, `cmake/python_only.cmake`, which must drop none).
 """
 
 import os
@@ -21,6 +23,8 @@ TOP = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 VENV = sys.prefix
 BUILD_TIMEOUT = 480  # [s]
 STARTED = 'simulating leader at 100 Hz'
+TYPE_SUPPORTS = [f'rosidl_typesupport{kind}{language}' for language in ('_c', '_cpp')
+                 for kind in ('', '_fastrtps', '_introspection')]
 
 
 def tracked_files():
@@ -44,6 +48,22 @@ def workspace(tmp_path):
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(os.path.join(TOP, name), target)
     return root
+
+
+def interfaces(package):
+    """Return (kind, name) of each interface of an interface package: ('msg', 'Obstacle')."""
+    folder = os.path.join(TOP, 'src', package)
+    return sorted((kind, name[:-len(kind) - 1]) for kind in ('msg', 'srv')
+                  if os.path.isdir(os.path.join(folder, kind))
+                  for name in os.listdir(os.path.join(folder, kind))
+                  if name.endswith('.' + kind))
+
+
+def exported(library):
+    """Return the names a shared library defines (its dynamic symbols)."""
+    listed = subprocess.run(['nm', '-D', '--defined-only', str(library)], capture_output=True,
+                            text=True, check=True).stdout
+    return {line.split()[-1] for line in listed.splitlines() if line.strip()}
 
 
 def build_environment():
@@ -71,6 +91,15 @@ def test_colcon_builds_every_package_and_a_node_starts_from_install(tmp_path, ro
     assert f'Summary: {len(expected)} packages finished' in built.stdout, built.stdout[-2000:]
     for name in expected:
         assert (root / 'install' / name / 'share' / name / 'package.xml').is_file(), name
+    for package in ('cfc_msgs', 'tf2_msgs'):
+        kinds = interfaces(package)
+        assert kinds, package
+        for support in TYPE_SUPPORTS:
+            names = exported(root / 'install' / package / 'lib' / f'lib{package}__{support}.so')
+            for kind, name in kinds:
+                what = 'message' if kind == 'msg' else 'service'
+                handle = f'{support}__get_{what}_type_support_handle__{package}__{kind}__{name}'
+                assert handle in names, handle
 
     install = root / 'install'
     environment = dict(environment, ROS_DOMAIN_ID=str(ros_domain.domain_id))
