@@ -241,9 +241,10 @@ class DirectRun:
                                        'engine': 'direct', 'pid': os.getpid()})
             if experiment.foxglove is not None:  # before the bag: it mirrors every topic
                 view = FoxgloveView(experiment.foxglove, pace=experiment.foxglove_pace,
-                                    name=f'cfc: {experiment.name}')
+                                    name=f'cfc: {experiment.name}',
+                                    log=lambda text: self.log(f'{experiment.name}: {text}'))
                 self.log(f'{experiment.name}: live view for Foxglove at {view.url} '
-                         f'(paced {experiment.foxglove_pace}; {view.server.app_url()})')
+                         f'(paced {experiment.foxglove_pace}; {view.app_url})')
             writer = BagWriter(os.path.join(self.output, 'bag'), flush_period=FLUSH_PERIOD,
                                chunk_size=1024 * 1024, mirror=view)
         except (OSError, LiveViewError) as error:  # a full disk, a taken port: no run
@@ -322,8 +323,8 @@ class DirectRun:
             except BagWriteError as error:
                 write_error = error
             if view is not None:
-                self.log(f'{experiment.name}: live view: {view.sent} messages sent')
                 view.close()
+                self.log(f'{experiment.name}: {view.report()}')
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
         wall_time = time.monotonic() - started

@@ -2,10 +2,10 @@
 A live view of a run for Foxglove: every topic the bag records, served as it is written.
 
 `FoxgloveView` is the bag writer's mirror (`cfc_bag.bag.BagWriter`): each topic the bag
-registers is advertised on a Foxglove WebSocket server (``foxglove-sdk``; the Foxglove
-WebSocket protocol, subprotocol ``foxglove.sdk.v1``) with the same ``ros2msg`` schema
-the bag holds and ``cdr`` encoding, and each message goes out as the bag gets it, with
-its log time. So the live
+registers is advertised on a Foxglove WebSocket server (`cfc_bringup.foxglove_server`;
+the Foxglove WebSocket protocol v1, subprotocol ``foxglove.sdk.v1`` or
+``foxglove.websocket.v1``) with the same ``ros2msg`` schema the bag holds and ``cdr``
+encoding, and each message goes out as the bag gets it, with its log time. So the live
 view is the bag's content, in both engines: in the recorder's process for a run over
 DDS (on the host with the recorder, with ``--nodes``), in the run's own process for the
 direct engine, which streams at the simulated pace or, with ``pace='real'``, waits so
@@ -14,31 +14,33 @@ that the simulated time never runs ahead of the wall's.
 The run's latched topics (``/tf_static``, the leader's path, ``/obstacles``,
 ``/formation/transition``: published once or seldom, transient local; in lockstep the
 data topics are transient local too, but a late viewer wants them live, not again) keep
-their messages, as a transient-local writer keeps its history (at most `LATCHED_KEPT`),
-and a client that subscribes to one later gets them with the next messages sent: the 3D
-panel of a client that connects while a run goes still has map -> ``<v>/odom``. The SDK
-sends to every subscriber of a channel, so those already subscribed get them again (the
-same messages, with their log times).
+their last messages, as a transient-local writer keeps its history (at most
+`foxglove_server.KEPT`), and a client that subscribes to one later gets them first: the
+3D panel of a client that connects while a run goes still has map -> ``<v>/odom``.
 
-A client too slow for the stream loses the oldest messages (the SDK keeps a backlog of
-`BACKLOG` per client and drops the oldest data first), so the run is never slowed by a
-viewer; the server is bound to ``host`` (default this machine only).
+A client too slow for the stream loses its oldest messages (each client has a queue of
+its own, of `foxglove_server.BACKLOG` messages), so the run is never slowed by a viewer:
+the drops are counted, the client is told by a status warning, the run's log gets a WARN
+and, at the end, each client's figures (`report`). The server is bound to ``host``
+(default this machine only).
 
 The port is checked before anything starts (`check_port`): out of range, or taken, one
 line and exit 2.
 """
 
-from collections import deque
 import errno
 import socket
+import sys
 import time
+from urllib.parse import quote
 
 from cfc_common.topics import OBSTACLES_TOPIC, TF_STATIC_TOPIC, TRANSITION_TOPIC
 
+from .foxglove_server import FoxgloveServer, ServerError
+
 DEFAULT_PORT = 8765
 DEFAULT_HOST = '127.0.0.1'
-BACKLOG = 1024  # messages queued per client before the oldest are dropped
-LATCHED_KEPT = 100  # messages of a latched topic kept for clients that subscribe later
+APP = 'https://app.foxglove.dev'  # the Foxglove app, which opens a server's address
 LATCHED_TOPICS = (TF_STATIC_TOPIC, OBSTACLES_TOPIC, TRANSITION_TOPIC)
 PATH_TYPE = 'nav_msgs/msg/Path'  # the leader's path, latched
 PACES = ('sim', 'real')
@@ -86,29 +88,28 @@ class FoxgloveView:
         until as much wall time has passed since the first as log time has.
     name : str
         The server's name, as clients show it.
+    log : callable
+        ``log(text)``: clients coming and going, slow clients' drops, bad messages (a
+        WARN is marked so in the text). Default: standard error.
 
     """
 
-    def __init__(self, port=DEFAULT_PORT, host=DEFAULT_HOST, pace='sim', name='cfc'):
-        import foxglove  # only a run that asks for a live view needs the SDK
+    def __init__(self, port=DEFAULT_PORT, host=DEFAULT_HOST, pace='sim', name='cfc',
+                 log=None):
         if pace not in PACES:
             raise LiveViewError(f'foxglove pace must be one of {", ".join(PACES)}, '
                                 f'not {pace!r}')
-        self._foxglove = foxglove
-        self.context = foxglove.Context()
+        say = log or (lambda text: print(text, file=sys.stderr, flush=True))
         try:
-            self.server = foxglove.start_server(name=name, host=host, port=port,
-                                                context=self.context,
-                                                server_listener=_Subscriptions(self),
-                                                message_backlog_size=BACKLOG)
-        except Exception as error:  # noqa: B902 (the SDK's own error type)
-            raise LiveViewError(f'foxglove: cannot serve on {host}:{port} ({error})') from None
+            self.server = FoxgloveServer(
+                host, port, name,
+                log=lambda level, text: say(f'live view: {"WARN: " if level == "WARN" else ""}'
+                                            f'{text}'))
+        except ServerError as error:
+            raise LiveViewError(f'foxglove: {error}') from None
         self.host, self.port, self.pace = host, self.server.port, pace
-        self.channels = {}  # bag channel id -> foxglove Channel
-        self.latched = {}  # bag channel id -> deque of (data, log time) of a latched topic
-        self._by_sdk_id = {}  # the SDK's channel id -> bag channel id
-        self.resend = set()  # bag channel ids of latched topics with a new subscriber
-        self.sent = 0
+        self.channels = {}  # bag channel id -> the server's channel id
+        self.sent = 0  # messages streamed (to every subscriber they had)
         self._first = None  # (log time [ns], wall time [s]) of the first message
 
     @property
@@ -116,46 +117,40 @@ class FoxgloveView:
         """Return the address a Foxglove client opens."""
         return f'ws://{self.host}:{self.port}'
 
+    @property
+    def app_url(self):
+        """Return the Foxglove app's address that opens this server."""
+        return f'{APP}?ds=foxglove-websocket&ds.url={quote(self.url, safe="")}'
+
     def add_topic(self, topic, schema):
         """Advertise a bag topic (`cfc_bag.bag.Topic`) with its ros2msg schema's bytes."""
-        foxglove = self._foxglove
-        channel = self.channels[topic.channel_id] = foxglove.Channel(
-            topic.name, message_encoding='cdr', context=self.context,
-            schema=foxglove.Schema(name=topic.type_name, encoding='ros2msg', data=schema))
-        if topic.name in LATCHED_TOPICS or topic.type_name == PATH_TYPE:
-            self.latched[topic.channel_id] = deque(maxlen=LATCHED_KEPT)
-        self._by_sdk_id[channel.id()] = topic.channel_id
+        latched = topic.name in LATCHED_TOPICS or topic.type_name == PATH_TYPE
+        self.channels[topic.channel_id] = self.server.add_channel(
+            topic.name, 'cdr', topic.type_name, bytes(schema).decode(), 'ros2msg',
+            latched=latched)
 
     def log(self, messages):
         """Send ``messages``: (channel id, sequence, log time [ns], publish time, data)."""
-        if self.resend:
-            self._resend()
-        for channel_id, _, log_time, _, data in messages:
-            channel = self.channels.get(channel_id)
-            if channel is None:
-                continue
-            if self.pace == 'real':
-                self._wait_for(log_time)
-            data = data if isinstance(data, bytes) else bytes(data)
-            kept = self.latched.get(channel_id)
-            if kept is not None:
-                kept.append((data, log_time))
-            channel.log(data, log_time=log_time)
-            self.sent += 1
+        channels = self.channels
+        batch = [(channels[channel_id], log_time, bytes(data))
+                 for channel_id, _, log_time, _, data in messages if channel_id in channels]
+        if self.pace == 'real':
+            for message in batch:
+                self._wait_for(message[1])
+                self.server.send((message,))
+        else:
+            self.server.send(batch)
+        self.sent += len(batch)
 
-    def subscribed(self, sdk_channel_id):
-        """Note a client's subscription (the SDK's thread): a latched topic is sent again."""
-        channel_id = self._by_sdk_id.get(sdk_channel_id)
-        if channel_id in self.latched:
-            self.resend.add(channel_id)
-
-    def _resend(self):
-        while self.resend:
-            channel_id = self.resend.pop()
-            channel = self.channels[channel_id]
-            for data, log_time in list(self.latched[channel_id]):
-                channel.log(data, log_time=log_time)
-                self.sent += 1
+    def report(self):
+        """Return one line: what was streamed, and each client's share and drops."""
+        clients = self.server.clients
+        line = f'live view: {self.sent} messages sent'
+        if not clients:
+            return line + '; no client connected'
+        return line + '; ' + '; '.join(
+            f'client {c.name}: {c.sent} of {c.queued} sent, {c.dropped} dropped, '
+            f'{c.unsent} unsent' for c in clients)
 
     def _wait_for(self, log_time):
         now = time.monotonic()
@@ -167,20 +162,5 @@ class FoxgloveView:
             time.sleep(due - now)
 
     def close(self):
-        """Stop the server (its clients are disconnected)."""
-        for channel in self.channels.values():
-            channel.close()
-        self.server.stop()
-
-
-class _Subscriptions:
-    """The server's listener (`foxglove.websocket.ServerListener`): new subscriptions."""
-
-    def __init__(self, view):
-        self.view = view
-
-    def on_subscribe(self, client, channel):
-        self.view.subscribed(channel.id)
-
-    def on_unsubscribe(self, client, channel):
-        pass
+        """Stop the server (its clients have `foxglove_server.CLOSE_DRAIN` s to take what is theirs)."""
+        self.server.close()

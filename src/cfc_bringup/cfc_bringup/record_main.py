@@ -41,9 +41,11 @@ def main():
     view = None
     try:
         if args.foxglove is not None:
-            view = FoxgloveView(check_port(args.foxglove), name='cfc recorder')
-            print(f'cfc-record: live view for Foxglove at {view.url} '
-                  f'({view.server.app_url()})', file=sys.stderr, flush=True)
+            view = FoxgloveView(check_port(args.foxglove), name='cfc recorder',
+                                log=lambda text: print(f'cfc-record: {text}', file=sys.stderr,
+                                                       flush=True))
+            print(f'cfc-record: live view for Foxglove at {view.url} ({view.app_url})',
+                  file=sys.stderr, flush=True)
         writer = BagWriter(args.bag, mirror=view)
     except BagWriteError as error:  # no room for the bag to start
         print(f'cfc-record: {error}', file=sys.stderr)
@@ -93,7 +95,7 @@ def main():
         print(f'cfc-record: {failed}', file=sys.stderr)
         return 1
     if view is not None:
-        print(f'cfc-record: live view: {view.sent} messages sent', file=sys.stderr)
+        print(f'cfc-record: {view.report()}', file=sys.stderr)
     counts = ', '.join(f'{t.name} {t.count}' for t in writer.topics.values())
     print(f'cfc-record: wrote {sum(t.count for t in writer.topics.values())} messages '
           f'to {writer.path} ({counts})', file=sys.stderr)
