@@ -1,6 +1,8 @@
 """
-The Foxglove WebSocket server (`cfc_bringup.foxglove_server`), in process, seen by real
-``websockets`` clients: the protocol's messages, and the law of a slow client's queue.
+The Foxglove WebSocket server, in process, seen by real ``websockets`` clients.
+
+The protocol's messages (`cfc_bringup.foxglove_server`), and the law of a slow client's
+queue.
 
 Every message a client is given is sent, dropped (its queue full, oldest first) or left
 unsent when it goes: queued = sent + dropped + unsent, exactly, and what it received is
@@ -13,8 +15,8 @@ import struct
 import threading
 import time
 
-from cfc_bringup.foxglove_server import (BACKLOG, FoxgloveServer, KEPT, MESSAGE_DATA,
-                                         ServerError, STATUS_ERROR, STATUS_WARNING)
+from cfc_bringup.foxglove_server import (FoxgloveServer, KEPT, MESSAGE_DATA, ServerError,
+                                         STATUS_ERROR, STATUS_WARNING)
 import pytest
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 from websockets.sync.client import connect

@@ -2,12 +2,13 @@
 The live view for Foxglove (`cfc_bringup.live_view`), seen by a real client of its protocol.
 
 A small ``websockets`` client speaks the Foxglove WebSocket protocol (``foxglove.sdk.v1``,
-the name foxglove-sdk gives it; it refuses ``foxglove.websocket.v1``) to a run started by
-``scripts/cfc-run --foxglove PORT``: it receives ``serverInfo`` and the channels'
-advertisements with their ``ros2msg`` schemas, subscribes, and decodes what it receives
-with rosbags' CDR reader (no code of ours, no rclpy), from the advertised schema text.
-Every message received is the bag's, byte for byte, at the bag's log time. Clients that
-send garbage or go away mid-stream do not stop the run.
+the name the Foxglove app gives it) to a run started by ``scripts/cfc-run --foxglove
+PORT``: it receives ``serverInfo`` and the channels' advertisements with their
+``ros2msg`` schemas, subscribes, and decodes what it receives with rosbags' CDR reader
+(no code of ours, no rclpy), from the advertised schema text. Every message received is
+the bag's, byte for byte, at the bag's log time. Clients that send garbage or go away
+mid-stream do not stop the run, and one that reads nothing until the run has ended loses
+messages, counted in the run's report, rather than slowing it.
 """
 
 import asyncio
@@ -28,7 +29,7 @@ from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 from test_system import experiment_file, RUN
 import websockets
 
-PROTOCOL = 'foxglove.sdk.v1'  # the SDK's name of the Foxglove WebSocket protocol
+PROTOCOL = 'foxglove.sdk.v1'  # the Foxglove app's name of the Foxglove WebSocket protocol
 MESSAGE_DATA = 0x01  # a binary frame: opcode, subscription id (u32), log time (u64), payload
 WATCHED = ('/leader/odom', '/f1/odom', '/formation/energy', '/tf_static')
 
@@ -81,17 +82,7 @@ async def watch(url, topics, received, advertised, done):
                             await connection.send(json.dumps({'op': 'subscribe',
                                                               'subscriptions': wanted}))
                     elif message['op'] == 'status':
-                        # foxglove-sdk 0.30 can answer a subscription to a channel it has
-                        # just advertised with "unknown channel" (seen once under the
-                        # suite's load): subscribe to it again, as a client that wants it.
-                        unknown = re.search(r'[Uu]nknown channel(?: ID)?: (\d+)',
-                                            message['message'])
                         received.setdefault('status', []).append(message['message'])
-                        if unknown and int(unknown.group(1)) in by_subscription:
-                            await asyncio.sleep(0.1)
-                            channel = int(unknown.group(1))
-                            await connection.send(json.dumps({'op': 'subscribe', 'subscriptions': [
-                                {'id': channel, 'channelId': channel}]}))
                 elif frame[0] == MESSAGE_DATA:
                     subscription, log_time = struct.unpack_from('<IQ', frame, 1)
                     received.setdefault('data', []).append(
@@ -118,6 +109,52 @@ async def unruly(url):
     return False
 
 
+def sluggard(url, result, pause=4.0):
+    """
+    Be a client that subscribes to every channel and then reads nothing for ``pause`` s.
+
+    It then reads everything until the server goes; ``result`` gets its port, the data
+    frames it received and the status messages.
+    """
+    import websockets.sync.client
+    sock = socket.socket()
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 16384)  # the kernel holds little
+    for _ in range(200):
+        try:
+            sock.connect(('127.0.0.1', int(url.rsplit(':', 1)[1])))
+            break
+        except OSError:
+            time.sleep(0.1)
+    result['port'] = sock.getsockname()[1]
+    frames, statuses = result.setdefault('frames', []), result.setdefault('status', [])
+    with websockets.sync.client.connect(url, sock=sock, subprotocols=[PROTOCOL],
+                                        max_size=None) as connection:
+        reading_until = None
+        while True:
+            timeout = None if reading_until is None else reading_until - time.monotonic()
+            try:
+                frame = connection.recv(timeout=max(timeout, 0.0) if timeout is not None
+                                        else 60)
+            except TimeoutError:
+                break
+            if isinstance(frame, str):
+                message = json.loads(frame)
+                if message['op'] == 'advertise':
+                    connection.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+                        {'id': c['id'], 'channelId': c['id']} for c in message['channels']]}))
+            elif reading_until is None:  # the first data: read on a little, then stop
+                reading_until = time.monotonic() + 0.5
+        time.sleep(pause)
+        try:
+            for frame in connection:
+                if isinstance(frame, str):
+                    statuses.append(json.loads(frame))
+                else:
+                    frames.append(frame)
+        except websockets.ConnectionClosed:
+            pass
+
+
 def client(url, topics=WATCHED):
     """Start a watching client in a thread; return (received, advertised, done, thread)."""
     received, advertised, done = {}, {}, threading.Event()
@@ -127,14 +164,8 @@ def client(url, topics=WATCHED):
     return received, advertised, done, thread
 
 
-def check_received(received, advertised, bag, every_topic=True):
-    """
-    Check what a client received against the bag; return how many messages it got.
-
-    With ``every_topic``, messages of each watched topic must have come; without, of one
-    at least (over DDS the recorder creates its channels while the client is connected,
-    and foxglove-sdk 0.30 can refuse a subscription to one it has just advertised).
-    """
+def check_received(received, advertised, bag):
+    """Check what a client received against the bag; return how many messages it got."""
     messages, schemas = bag_messages(bag)
     assert received['ops'][0] == 'serverInfo'
     for topic in WATCHED:
@@ -143,16 +174,13 @@ def check_received(received, advertised, bag, every_topic=True):
         assert (channel['schemaName'], channel['schema']) == schemas[topic], topic
     data = received['data']
     topics = {topic for topic, _, _ in data}
-    assert topics == set(WATCHED) if every_topic else topics <= set(WATCHED) and topics, \
-        (topics, received.get('status'))
+    assert topics == set(WATCHED), (topics, received.get('status'))
     for topic, log_time, payload in data:
         assert payload in messages[(topic, log_time)], (topic, log_time)
-    if every_topic:  # the frames' root for the 3D panel: each vehicle's map -> odom
-        assert static_frames(received, schemas) == {'leader/odom', 'f1/odom', 'f2/odom'}
-    topic = '/leader/odom' if '/leader/odom' in topics else '/f1/odom'
+    # The frames' root for the 3D panel: each vehicle's map -> odom.
+    assert static_frames(received, schemas) == {'leader/odom', 'f1/odom', 'f2/odom'}
+    topic = '/leader/odom'
     odometry = [(t, p) for name, t, p in data if name == topic]
-    if not odometry:  # only the energy came through
-        return len(data)
     name, text = schemas[topic]
     store = get_typestore(Stores.EMPTY)
     store.register(types_of(name, text))
@@ -193,6 +221,9 @@ def test_a_direct_run_streams_the_bags_messages_to_a_foxglove_client(tmp_path):
     url = f'ws://127.0.0.1:{port}'
     path = experiment_file(tmp_path, time_limit=6.0, engine='direct', diagnostics_rate=10)
     received, advertised, done, thread = client(url)
+    slow = {}
+    slow_thread = threading.Thread(target=sluggard, args=(url, slow), daemon=True)
+    slow_thread.start()
     unruly_done = []
     garbage = threading.Thread(target=lambda: unruly_done.append(asyncio.run(unruly(url))),
                                daemon=True)
@@ -211,6 +242,7 @@ def test_a_direct_run_streams_the_bags_messages_to_a_foxglove_client(tmp_path):
     for event, worker in ((done, thread), (late_done, late_thread)):
         event.wait(30)
         worker.join(30)
+    slow_thread.join(60)
     garbage.join(30)
     assert unruly_done == [True]  # it sent its garbage and left while the run went on
     bag = str(tmp_path / 'run' / 'bag')
@@ -220,10 +252,21 @@ def test_a_direct_run_streams_the_bags_messages_to_a_foxglove_client(tmp_path):
     assert static_frames(late, bag_messages(bag)[1]) == {'leader/odom', 'f1/odom', 'f2/odom'}
     # Paced to the wall, the run lasts its 6 s; how much of it the client saw depends on
     # when it subscribed (a busy machine), so the figure is printed, not bounded.
-    sent = int(re.search(r'live view: (\d+) messages sent', stderr).group(1))
-    print(f'the client received {count} messages of its three topics; the view sent '
-          f'{sent} in all')
+    report = re.search(r'live view: (\d+) messages sent; (.*)', stderr)
+    sent = int(report.group(1))
+    print(f'the client received {count} messages of its three topics; {report.group(0)}')
     assert sent >= count
+    # The client that read nothing for 4 s of the run lost messages, each counted: its
+    # queue's oldest, dropped; what it was sent, it received (at most: the close may cut
+    # the socket's last bytes); it was told of the drops, and the run went on.
+    figures = re.search(rf'client 127.0.0.1:{slow["port"]}: (\d+) of (\d+) sent, (\d+) '
+                        r'dropped, (\d+) unsent', report.group(2))
+    assert figures, (slow.get('port'), report.group(0))
+    to_it, queued, dropped, unsent = map(int, figures.groups())
+    assert dropped > 0 and to_it + dropped + unsent == queued <= sent
+    assert 0 < len(slow['frames']) <= to_it
+    assert any(status.get('id') == 'cfc.dropped' for status in slow['status']), slow['status']
+    assert re.search(rf'live view: WARN: client 127.0.0.1:{slow["port"]} reads slower', stderr)
 
 
 @pytest.mark.system
@@ -238,8 +281,7 @@ def test_a_run_over_dds_streams_from_the_recorder(tmp_path):
     assert run.returncode == 0, run.stderr
     done.wait(30)
     thread.join(30)
-    count = check_received(received, advertised, str(tmp_path / 'run' / 'bag'),
-                           every_topic=False)
+    count = check_received(received, advertised, str(tmp_path / 'run' / 'bag'))
     print(f'the client received {count} messages; status messages: '
           f'{received.get("status", [])}')
     log = (tmp_path / 'run' / 'logs' / 'recorder.log').read_text()

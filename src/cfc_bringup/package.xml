@@ -17,6 +17,7 @@
   <exec_depend>cfc_leader</exec_depend>
   <exec_depend>cfc_follower</exec_depend>
   <exec_depend>cfc_monitor</exec_depend>
+  <exec_depend>python3-websockets</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

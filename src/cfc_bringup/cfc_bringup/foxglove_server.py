@@ -16,7 +16,8 @@ has its oldest queued messages dropped, and every drop counted: the client is to
 first, and `clients` and `finished` hold each client's figures (queued = sent + dropped +
 still queued). So the process that streams (a run) is never slowed by a viewer, and a
 viewer never waits on another. Control messages (``advertise``, ``status``) are never
-dropped.
+dropped. The kernel's send buffer of a client is bounded (`SEND_BUFFER`), so that what
+waits for a slow client waits in its queue, where it is counted, and is fresh when sent.
 
 A channel made ``latched`` keeps its last messages (as a transient-local writer keeps
 its history) and a new subscription to it gets them first: a viewer that connects while
@@ -33,6 +34,7 @@ and no run: `cfc_bringup.live_view` puts a bag on it.
 import asyncio
 from collections import deque
 import json
+import socket
 import struct
 import threading
 import time
@@ -42,7 +44,9 @@ MESSAGE_DATA = 0x01
 STATUS_INFO, STATUS_WARNING, STATUS_ERROR = 0, 1, 2
 BACKLOG = 1024  # messages queued per client before the oldest are dropped
 DROP_STATUS_PERIOD = 1.0  # [s] at most one status a client is sent about its drops
-CLOSE_DRAIN = 2.0  # [s] at the close, the time the clients have to take their queues
+CLOSE_DRAIN = 2.0  # [s] at the close, the time the clients have to take their queues (and
+# then to answer the close: a run ends at most twice this after its last message)
+SEND_BUFFER = 256 * 1024  # [bytes] the kernel's part of a client's backlog (SO_SNDBUF)
 WARNINGS_LOGGED = 5  # of each client's bad messages
 KEPT = 100  # messages of a latched channel kept for later subscribers
 _HEAD = struct.Struct('<BIQ')
@@ -261,7 +265,8 @@ class FoxgloveServer:
     async def _listen(self, host, port):
         from websockets.asyncio.server import serve
         return await serve(self._handle, host, port, subprotocols=list(PROTOCOLS),
-                           compression=None, max_size=2 ** 20, logger=_Quiet())
+                           compression=None, max_size=2 ** 20, close_timeout=CLOSE_DRAIN,
+                           logger=_Quiet())
 
     async def _shutdown(self):
         deadline = self._loop.time() + CLOSE_DRAIN
@@ -273,6 +278,11 @@ class FoxgloveServer:
 
     async def _handle(self, connection):
         import websockets
+        # The backlog is the client's queue, not the kernel's: left to itself, Linux lets
+        # a socket's send buffer grow to megabytes, where old messages wait uncounted.
+        sock = connection.transport.get_extra_info('socket')
+        if sock is not None:
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER)
         client = _Client(connection, self._loop, self.backlog)
         with self._lock:
             self._clients.append(client)

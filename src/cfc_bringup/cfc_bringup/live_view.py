@@ -162,5 +162,5 @@ class FoxgloveView:
             time.sleep(due - now)
 
     def close(self):
-        """Stop the server (its clients have `foxglove_server.CLOSE_DRAIN` s to take what is theirs)."""
+        """Stop the server: its clients have `foxglove_server.CLOSE_DRAIN` s to take theirs."""
         self.server.close()
