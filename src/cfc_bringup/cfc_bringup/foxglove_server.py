@@ -49,6 +49,8 @@ CLOSE_DRAIN = 2.0  # [s] at the close, the time the clients have to take their q
 SEND_BUFFER = 256 * 1024  # [bytes] the kernel's part of a client's backlog (SO_SNDBUF)
 WARNINGS_LOGGED = 5  # of each client's bad messages
 KEPT = 100  # messages of a latched channel kept for later subscribers
+BATCH, BATCH_BYTES = 256, 256 * 1024  # at most this many messages written at once
+COALESCE = 0.01  # [s] a woken client's task waits this long for more before it writes
 _HEAD = struct.Struct('<BIQ')
 _U32_MAX = 2 ** 32 - 1
 
@@ -324,34 +326,40 @@ class FoxgloveServer:
     async def _pump(self, client):
         """Write a client's queues to its socket, control first, until it goes."""
         import websockets
-        send = client.connection.send
-        figures = client.figures
+        from websockets.exceptions import InvalidState
+        connection, figures = client.connection, client.figures
         while True:
             with client.lock:
-                if client.control:
-                    frame, data = client.control.popleft(), False
-                elif client.data and not client.closed:
-                    frame, data = client.data.popleft(), True
-                elif client.closed:
-                    return
+                control = list(client.control)
+                client.control.clear()
+                data = []
+                if client.closed:
+                    if not control:
+                        return
                 else:
+                    size = 0
+                    while client.data and len(data) < BATCH and size < BATCH_BYTES:
+                        data.append(client.data.popleft())
+                        size += len(data[-1])
+                if not control and not data:
                     client.waiting = True
                     client.wake.clear()
-                    frame = None
-            if frame is None:
+            if not control and not data:
                 await client.wake.wait()
+                # What comes in the next moment goes in the same write: a run hands its
+                # messages over a few at a time, and each write costs a system call.
+                await asyncio.sleep(COALESCE)
                 continue
             try:
-                await send(frame)
-            except websockets.ConnectionClosed:
+                _write(connection, control, data)
+                await connection.drain()
+            except (websockets.ConnectionClosed, InvalidState, OSError):
                 with client.lock:
-                    if data:
-                        client.data.appendleft(frame)  # not sent: counted as unsent
+                    client.data.extendleft(reversed(data))  # not sent: counted as unsent
                     client.closed = True
                     client.control.clear()
                 return
-            if data:
-                figures.sent += 1
+            figures.sent += len(data)
 
     def _on_message(self, client, message):
         if isinstance(message, bytes):
@@ -415,6 +423,30 @@ class FoxgloveServer:
             more = ' (its further bad messages are not logged)' \
                 if client.warnings == WARNINGS_LOGGED else ''
             self._log('WARN', f'client {client.name} {problem}{more}')
+
+
+def _write(connection, control, data):
+    """
+    Frame ``control`` (text) and ``data`` (binary) messages and write them at once.
+
+    ``websockets``' own ``send`` writes each frame with a system call of its own, which
+    on this machine's loopback costs about 75 us a message (the receiver's wake-up is
+    paid there): its sans-I/O protocol frames them here, and one write takes them all,
+    as its ``send_data`` would but joined. Raises ``InvalidState`` if the connection is
+    no longer open.
+    """
+    protocol = connection.protocol
+    for message in control:
+        protocol.send_text(message.encode())
+    for message in data:
+        protocol.send_binary(message)
+    chunks = protocol.data_to_send()
+    transport = connection.transport
+    written = b''.join(chunks)
+    if written:
+        transport.write(written)
+    if not all(chunks) and transport.can_write_eof():  # b'': the protocol's half-close
+        transport.write_eof()
 
 
 def _is_u32(value):
