@@ -114,8 +114,12 @@ def test_a_client_is_told_the_channels_and_gets_what_it_subscribed(server):
         _, between = receive_until(connection, is_op('status'))
         assert between == []  # nothing of the channel it left
     wait_for(lambda: server.finished)
-    # It was given the two messages of its subscription and took them.
+    # It was given the two messages of its subscription and took them, and it left while
+    # the server went on: a WARN with its figures.
     assert [(c.queued, c.sent, c.dropped, c.unsent) for c in server.clients] == [(2, 2, 0, 0)]
+    name = server.clients[0].name
+    assert ('WARN', f'client {name} left mid-stream: 2 of its 2 messages sent, 0 dropped, '
+            '0 unsent') in server.logged
 
 
 def test_a_client_without_the_protocol_is_refused_at_the_handshake(server):
@@ -161,6 +165,8 @@ def test_a_slow_client_loses_its_oldest_and_every_message_is_accounted_for(serve
                 assert time.monotonic() < deadline, counts
         server.close()  # the fast one has its queue's rest before it is closed
         reader.join(60)
+    closed = [text for level, text in server.logged if ' closed: ' in text]
+    assert len(closed) == 2, server.logged  # both were there until the server closed
     for connection in (fast, slow):
         counts = figures[connection]
         print(counts)

@@ -245,6 +245,9 @@ def test_a_direct_run_streams_the_bags_messages_to_a_foxglove_client(tmp_path):
     slow_thread.join(60)
     garbage.join(30)
     assert unruly_done == [True]  # it sent its garbage and left while the run went on
+    assert re.search(r'live view: WARN: client 127.0.0.1:\d+ sent a message that is not JSON',
+                     stderr)
+    assert re.search(r'live view: WARN: client 127.0.0.1:\d+ left mid-stream', stderr)
     bag = str(tmp_path / 'run' / 'bag')
     count = check_received(received, advertised, bag)
     # The latched map -> odom reached the late client too, as a transient-local topic

@@ -25,7 +25,8 @@ a run goes still has what was sent once at the start.
 
 What a client sends that the protocol does not allow here (not JSON, a binary frame, an
 unknown operation or channel) is answered with a ``status`` error and logged as a WARN
-(the first `WARNINGS_LOGGED` of each client); the server goes on.
+(the first `WARNINGS_LOGGED` of each client), and a client that leaves before the server
+closes is logged as a WARN with its figures; the server goes on.
 
 The server runs an asyncio loop (``websockets``) in a thread of its own. It holds no ROS
 and no run: `cfc_bringup.live_view` puts a bag on it.
@@ -318,10 +319,11 @@ class FoxgloveServer:
                 self.finished.append(figures)
             lost = figures.dropped + figures.unsent
             why = ' (it read slower than they came)' if figures.dropped else ''
-            self._log('WARN' if lost else 'INFO',
-                      f'client {client.name} left: {figures.sent} of its {figures.queued} '
-                      f'messages sent, {figures.dropped} dropped{why}, {figures.unsent} '
-                      f'unsent')
+            midstream = not self._closed  # it went while the stream goes on
+            self._log('WARN' if lost or midstream else 'INFO',
+                      f'client {client.name} {"left mid-stream" if midstream else "closed"}: '
+                      f'{figures.sent} of its {figures.queued} messages sent, '
+                      f'{figures.dropped} dropped{why}, {figures.unsent} unsent')
 
     async def _pump(self, client):
         """Write a client's queues to its socket, control first, until it goes."""
