@@ -279,3 +279,29 @@ def test_a_taken_port_is_one_line():
         port = holder.getsockname()[1]
         with pytest.raises(ServerError, match=rf'^cannot serve on 127.0.0.1:{port} \(.+\)$'):
             FoxgloveServer('127.0.0.1', port, 'test')
+
+
+def test_a_fault_in_a_clients_handling_is_a_warn_and_the_others_are_served_on(
+        server, monkeypatch):
+    data = channel(server, '/data')
+
+    def fault(client, message):
+        raise RuntimeError('a fault of ours')
+
+    with client(server) as healthy:
+        receive_until(healthy, is_op('advertise'))
+        healthy.send(json.dumps({'op': 'subscribe', 'subscriptions': [
+            {'id': 1, 'channelId': data}]}))
+        healthy.send(json.dumps({'op': 'ping'}))
+        receive_until(healthy, is_op('status'))
+        monkeypatch.setattr(server, '_on_message', fault)
+        with client(server) as faulty:
+            receive(faulty)
+            faulty.send('anything')
+            with pytest.raises(ConnectionClosed):
+                while True:
+                    receive(faulty)
+        server.send([(data, 9, payload(9))])
+        assert receive(healthy) == (1, 9, payload(9))
+    assert ('WARN', "a client's connection failed: RuntimeError('a fault of ours')") \
+        in server.logged

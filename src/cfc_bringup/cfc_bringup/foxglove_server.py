@@ -35,8 +35,10 @@ and no run: `cfc_bringup.live_view` puts a bag on it.
 import asyncio
 from collections import deque
 import json
+import logging
 import socket
 import struct
+import sys
 import threading
 import time
 
@@ -240,8 +242,11 @@ class FoxgloveServer:
         if self._closed:
             return
         self._closed = True
-        asyncio.run_coroutine_threadsafe(self._shutdown(), self._loop).result(
-            CLOSE_DRAIN + 30)
+        try:
+            asyncio.run_coroutine_threadsafe(self._shutdown(), self._loop).result(
+                2 * CLOSE_DRAIN + 30)
+        except Exception as error:  # noqa: B902 (a close must not fail the run's end)
+            self._log('WARN', f'the server did not close cleanly ({error!r})')
         self._loop.call_soon_threadsafe(self._loop.stop)
         self._thread.join(30)
 
@@ -269,7 +274,7 @@ class FoxgloveServer:
         from websockets.asyncio.server import serve
         return await serve(self._handle, host, port, subprotocols=list(PROTOCOLS),
                            compression=None, max_size=2 ** 20, close_timeout=CLOSE_DRAIN,
-                           logger=_Quiet())
+                           logger=_Logger(self._log))
 
     async def _shutdown(self):
         deadline = self._loop.time() + CLOSE_DRAIN
@@ -455,11 +460,29 @@ def _is_u32(value):
     return isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= _U32_MAX
 
 
-class _Quiet:
-    """websockets' logger: its handshake failures (a port scan, a bad client) unlogged."""
+class _Logger:
+    """
+    websockets' logger: a failed handler (a fault of ours) is a WARN, the rest unsaid.
+
+    Its handshake failures (a port scan, a client without the protocol) and its debug
+    lines are not the run's business. (websockets logs through a ``LoggerAdapter``,
+    which asks `isEnabledFor` and then calls `log`.)
+    """
+
+    def __init__(self, log):
+        self._log = log
+
+    def isEnabledFor(self, level):  # noqa: N802 (logging's name)
+        return level >= logging.ERROR
+
+    def log(self, level, message, *args, **kwargs):
+        if level >= logging.ERROR and str(message).startswith('connection handler failed'):
+            self._log('WARN', f"a client's connection failed: {sys.exc_info()[1]!r}")
+
+    def error(self, message, *args, **kwargs):
+        self.log(logging.ERROR, message, *args, **kwargs)
+
+    exception = error
 
     def __getattr__(self, name):
         return lambda *args, **kwargs: None
-
-    def isEnabledFor(self, level):  # noqa: N802 (logging's name)
-        return False
