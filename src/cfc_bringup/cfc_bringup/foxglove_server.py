@@ -95,7 +95,7 @@ class _Client:
         self.waiting = False
         self.closed = False
         self.loop = loop
-        self.told = (0, -DROP_STATUS_PERIOD)  # (drops told, when)
+        self.told_at = -DROP_STATUS_PERIOD  # when it was last told of its drops
         self.warnings = 0
 
     @property
@@ -114,8 +114,8 @@ class _Client:
             self.data.popleft()
             figures.dropped += 1
             now = time.monotonic()
-            if now - self.told[1] >= DROP_STATUS_PERIOD:
-                self.told = (figures.dropped, now)
+            if now - self.told_at >= DROP_STATUS_PERIOD:
+                self.told_at = now
                 self.control.append(_status(
                     STATUS_WARNING, f'{figures.dropped} messages dropped: this client takes '
                     f'them slower than they come (at most {self.backlog} are kept for it)',
@@ -130,6 +130,17 @@ class _Client:
         if self.waiting:
             self.waiting = False
             self.loop.call_soon_threadsafe(self.wake.set)
+
+    def put_control(self, frame):
+        """Queue a control frame (never dropped) and wake the client's task."""
+        with self.lock:
+            self.control.append(frame)
+            self.wake_up()
+
+
+def _message_data(subscription, log_time, data):
+    """Return a ``messageData`` frame: opcode, subscription id, log time [ns], payload."""
+    return _HEAD.pack(MESSAGE_DATA, subscription, log_time) + data
 
 
 def _status(level, message, status_id=None):
@@ -201,9 +212,7 @@ class FoxgloveServer:
                 self._kept[channel_id] = deque(maxlen=KEPT)
             frame = json.dumps({'op': 'advertise', 'channels': [channel]})
             for client in self._clients:
-                with client.lock:
-                    client.control.append(frame)
-                    client.wake_up()
+                client.put_control(frame)
         return channel_id
 
     def send(self, messages):
@@ -221,7 +230,7 @@ class FoxgloveServer:
                     latched.append((log_time, data))
                 for client, subscription in subscribers.get(channel_id, {}).items():
                     with client.lock:
-                        if client.put(_HEAD.pack(MESSAGE_DATA, subscription, log_time) + data):
+                        if client.put(_message_data(subscription, log_time, data)):
                             slow.append(client)
                     woken.add(client)
             for client in woken:
@@ -314,8 +323,7 @@ class FoxgloveServer:
                     subscribers.pop(client, None)
                 with client.lock:
                     client.closed = True
-                    client.waiting = True
-                    client.wake_up()
+            client.wake.set()  # this thread's: its task ends
             await pump
             figures = client.figures
             figures.unsent = len(client.data)
@@ -403,8 +411,7 @@ class FoxgloveServer:
                     self._subscribers.setdefault(channel_id, {})[client] = subscription_id
                     with client.lock:  # a latched channel's history first, in order
                         for log_time, data in self._kept.get(channel_id, ()):
-                            client.put(_HEAD.pack(MESSAGE_DATA, subscription_id, log_time)
-                                       + data)
+                            client.put(_message_data(subscription_id, log_time, data))
                         client.wake_up()
             if problem:
                 self._refuse(client, f'subscribed to {problem}')
@@ -422,9 +429,7 @@ class FoxgloveServer:
                 self._refuse(client, f'unsubscribed from no subscription: {subscription_id!r}')
 
     def _refuse(self, client, problem):
-        with client.lock:
-            client.control.append(_status(STATUS_ERROR, problem[0].upper() + problem[1:]))
-            client.wake_up()
+        client.put_control(_status(STATUS_ERROR, problem[0].upper() + problem[1:]))
         client.warnings += 1
         if client.warnings <= WARNINGS_LOGGED:
             more = ' (its further bad messages are not logged)' \
