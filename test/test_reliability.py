@@ -334,12 +334,14 @@ def test_two_runs_side_by_side_do_not_see_each_other(tmp_path):
         # Run one also has a scheduled fault (checked below): f1 stalls from 3 s to 5 s.
         faults = {'faults': [{'at': 3.0, 'vehicle': 'f1', 'stall': 2.0}]} \
             if name == 'one' else {}
-        runs.append((folder, subprocess.Popen(
-            [*RUN, experiment_file(folder, time_limit=8, layout='robot', **faults),
-             '--no-progress'],
-            stderr=subprocess.DEVNULL)))
+        with open(folder / 'stderr.txt', 'wb') as stderr:
+            runs.append((folder, subprocess.Popen(
+                [*RUN, experiment_file(folder, time_limit=8, layout='robot', **faults),
+                 '--no-progress'],
+                stderr=stderr)))
     for folder, process in runs:
-        assert process.wait(timeout=180) == 0
+        code = process.wait(timeout=180)
+        assert code == 0, (folder.name, code, (folder / 'stderr.txt').read_text()[-4000:])
     records = [json.loads((f / 'run' / 'run.json').read_text()) for f, _ in runs]
     assert records[0]['domain_id'] != records[1]['domain_id']
     for folder, _ in runs:
