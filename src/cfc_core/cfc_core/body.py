@@ -92,40 +92,6 @@ def reach(vehicle):
     return math.hypot(vehicle.wheelbase + vehicle.body_overhang, 0.5 * vehicle.body_width)
 
 
-def _corners_xy(x, y, yaw, vehicle):
-    """Return the four corners [(x, y)] of one body, counter-clockwise from rear right."""
-    cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)
-    rear = -vehicle.body_overhang
-    front = vehicle.wheelbase + vehicle.body_overhang
-    half = 0.5 * vehicle.body_width
-    return [(x + cos_yaw * u - sin_yaw * v, y + sin_yaw * u + cos_yaw * v)
-            for u, v in ((rear, -half), (front, -half), (front, half), (rear, half))]
-
-
-def _nearest_on_segment(px, py, ax, ay, bx, by):
-    """Return the point of segment a-b nearest to p."""
-    ex, ey = bx - ax, by - ay
-    length2 = ex * ex + ey * ey
-    s = 0.0 if length2 == 0.0 else min(max(((px - ax) * ex + (py - ay) * ey) / length2,
-                                           0.0), 1.0)
-    return ax + s * ex, ay + s * ey
-
-
-def _closest_points(first, second):
-    """Return (distance, point of first, point of second) of two disjoint quadrilaterals."""
-    best = (math.inf, None, None)
-    for points, polygon, flip in ((first, second, False), (second, first, True)):
-        for px, py in points:
-            for k in range(4):
-                (ax, ay), (bx, by) = polygon[k], polygon[(k + 1) % 4]
-                qx, qy = _nearest_on_segment(px, py, ax, ay, bx, by)
-                distance = math.hypot(px - qx, py - qy)
-                if distance < best[0]:
-                    best = (distance, (qx, qy), (px, py)) if flip else \
-                        (distance, (px, py), (qx, qy))
-    return best
-
-
 def separation(pose_a, pose_b, vehicle):
     """
     Return (clearance [m], (nx, ny)) of body A at ``pose_a`` from body B at ``pose_b``.
@@ -135,26 +101,61 @@ def separation(pose_a, pose_b, vehicle):
     apart, minus the penetration depth when they overlap. (nx, ny) is the unit vector in
     which a translation of A raises it fastest: from B's nearest point to A's when apart,
     along the shortest way out when they overlap or touch.
+
+    On plain floats, for one pair at every step: the separating axis test on each
+    body's two axes with each box's projection as its centre's plus its half extents',
+    and, when apart, each corner of one against the other box in that box's frame (the
+    closest points of two disjoint convex polygons include a vertex of one).
     """
-    first, second = _corners_xy(*pose_a, vehicle), _corners_xy(*pose_b, vehicle)
+    rear = -vehicle.body_overhang
+    front = vehicle.wheelbase + vehicle.body_overhang
+    half = 0.5 * vehicle.body_width
+    half_length = 0.5 * (front - rear)
+    middle = 0.5 * (front + rear)  # the box's centre ahead of the reference point
+    (xa, ya, yaw_a), (xb, yb, yaw_b) = pose_a, pose_b
+    ca, sa, cb, sb = math.cos(yaw_a), math.sin(yaw_a), math.cos(yaw_b), math.sin(yaw_b)
+    # the boxes' centres
+    mxa, mya, mxb, myb = xa + middle * ca, ya + middle * sa, xb + middle * cb, yb + middle * sb
     depth, axis = math.inf, (1.0, 0.0)
-    for polygon in (first, second):
-        for k in (0, 1):  # a rectangle's two edge directions
-            (ax, ay), (bx, by) = polygon[k], polygon[k + 1]
-            norm = math.hypot(bx - ax, by - ay)
-            if norm == 0.0:
-                continue  # a body of no length or width gives no axis
-            nx, ny = -(by - ay) / norm, (bx - ax) / norm
-            pa = [px * nx + py * ny for px, py in first]
-            pb = [px * nx + py * ny for px, py in second]
-            # how far A must move along +n, or along -n, to clear B on this axis
-            forward, backward = max(pb) - min(pa), max(pa) - min(pb)
-            if min(forward, backward) < depth:
-                depth = min(forward, backward)
-                axis = (nx, ny) if forward <= backward else (-nx, -ny)
+    # Each body's axes in the order of its edges from the rear right corner: across its
+    # heading (the normal of a side, none for a body of no length), then back along it
+    # (the normal of the front, none for a body of no width).
+    axes = []
+    for cos_yaw, sin_yaw in ((ca, sa), (cb, sb)):
+        if half_length > 0.0:
+            axes.append((-sin_yaw, cos_yaw))
+        if half > 0.0:
+            axes.append((-cos_yaw, -sin_yaw))
+    for nx, ny in axes:
+        # each box's projection on n: its centre's, give or take its half extents'
+        ra = half_length * abs(ca * nx + sa * ny) + half * abs(ca * ny - sa * nx)
+        rb = half_length * abs(cb * nx + sb * ny) + half * abs(cb * ny - sb * nx)
+        pa, pb = mxa * nx + mya * ny, mxb * nx + myb * ny
+        # how far A must move along +n, or along -n, to clear B on this axis
+        forward, backward = (pb + rb) - (pa - ra), (pa + ra) - (pb - rb)
+        if min(forward, backward) < depth:
+            depth = min(forward, backward)
+            axis = (nx, ny) if forward <= backward else (-nx, -ny)
     if depth > 0.0:
         return -depth, axis
-    distance, (ax, ay), (bx, by) = _closest_points(first, second)
+    # Apart or touching: each corner of one body against the other body, taken in that
+    # body's frame, where it is the box [rear, front] x [-half, half]; the corner's
+    # nearest point of it is the corner clamped to the box.
+    best, nearest = math.inf, None  # squared distance, (A's point, B's point)
+    bodies = ((xa, ya, ca, sa), (xb, yb, cb, sb))
+    for flip in (False, True):  # A's corners against B, then B's against A
+        (x, y, c, s), (ox, oy, oc, osin) = bodies[flip], bodies[not flip]
+        for u, v in ((rear, -half), (front, -half), (front, half), (rear, half)):
+            dx, dy = x + c * u - s * v - ox, y + s * u + c * v - oy
+            lu, lv = oc * dx + osin * dy, oc * dy - osin * dx  # in the other's frame
+            nu, nv = min(max(lu, rear), front), min(max(lv, -half), half)
+            squared = (lu - nu) ** 2 + (lv - nv) ** 2
+            if squared < best:
+                corner = (ox + dx, oy + dy)
+                point = (ox + oc * nu - osin * nv, oy + osin * nu + oc * nv)
+                best, nearest = squared, (point, corner) if flip else (corner, point)
+    distance = math.sqrt(best)
+    (ax, ay), (bx, by) = nearest
     if distance == 0.0:  # touching: the separating axis is the way out
         return 0.0, axis
     return distance, ((ax - bx) / distance, (ay - by) / distance)
