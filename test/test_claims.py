@@ -658,8 +658,8 @@ def test_a_straight_runs_positions_figure_is_fitted_to_its_strip_with_the_bodies
     shape = formation('wedge3')
     data = synthetic_run(shape)  # 120 m along x, the wedge 5 m wide
     drawn = []
-    monkeypatch.setattr(plots, '_draw_snapshot', lambda axes, series, leader, instant,
-                        vehicle, colours: drawn.append(instant))
+    monkeypatch.setattr(plots, '_snapshot', lambda series, leader, instant, vehicle,
+                        colours: drawn.append(instant) or [])
     path = tmp_path / 'positions.png'
     plots.plot_positions(data, str(path))
     height, width = plt_image_size(path)
@@ -667,6 +667,26 @@ def test_a_straight_runs_positions_figure_is_fitted_to_its_strip_with_the_bodies
     # 0.2, plus 1.6 in for the labels and the legend, 11 in wide.
     assert width / height == pytest.approx(11.0 / (11.0 * 0.2 + 1.6), rel=0.02)
     assert drawn == pytest.approx([0.0, 10.0, 20.0, 30.0, 40.0, 50.0])
+
+
+def test_a_snapshot_is_a_line_from_the_leader_to_each_follower_and_every_body():
+    from cfc_analysis import plots
+    from cfc_core.body import body_corners
+    vehicle = VehicleParameters()
+    t = np.array([0.0, 2.0])
+    series = {  # t, x, y, yaw: the leader along x at 1 m/s, f1 1 m behind, 2 m left
+        'leader': np.column_stack([t, t, np.zeros(2), np.zeros(2)]),
+        'f1': np.column_stack([t, t - 1.0, np.full(2, 2.0), np.full(2, 0.5)]),
+        'f2': np.column_stack([t + 1.5, t, np.zeros(2), np.zeros(2)]),  # from 1.5 s
+    }
+    drawn = plots._snapshot(series, 'leader', 1.0, vehicle, {'leader': 'a', 'f1': 'b',
+                                                             'f2': 'c'})
+    assert [(line is None, colour) for line, _, colour in drawn] == [(True, 'a'),
+                                                                      (False, 'b')]
+    np.testing.assert_allclose(drawn[1][0], [[1.0, 0.0], [0.0, 2.0]])
+    np.testing.assert_allclose(drawn[0][1], body_corners(1.0, 0.0, 0.0, vehicle))
+    np.testing.assert_allclose(drawn[1][1], body_corners(0.0, 2.0, 0.5, vehicle))
+    assert plots._snapshot(series, 'leader', 2.5, vehicle, {}) == []  # the leader ended
 
 
 def plt_image_size(path):

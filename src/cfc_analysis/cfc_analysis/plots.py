@@ -23,6 +23,7 @@ from cfc_core.body import body_corners
 from cfc_core.energy import ORIENTATION_HELD
 from cfc_core.parameters import VehicleParameters
 import matplotlib
+import matplotlib.collections
 import matplotlib.patches
 import numpy as np
 
@@ -116,8 +117,21 @@ def plot_positions(data, path, title='', vehicle=None, every=SNAPSHOT_EVERY):
     leader = series.get(data.leader)
     if leader is not None and every > 0.0:
         end = min(poses[-1, 0] for poses in series.values())
+        lines, bodies, edges = [], [], []
         for instant in np.arange(data.start_time, end, every):
-            _draw_snapshot(axes, series, data.leader, instant, vehicle, colours)
+            for line, body, colour in _snapshot(series, data.leader, instant, vehicle,
+                                                colours):
+                if line is not None:
+                    lines.append(line)
+                bodies.append(body)
+                edges.append(colour)
+        # One artist for every line and one for every body: drawn as the separate lines
+        # and outlines would be, in a fraction of the time.
+        axes.add_collection(matplotlib.collections.LineCollection(
+            lines, colors='0.55', linewidths=0.5, zorder=2))
+        axes.add_collection(matplotlib.collections.PolyCollection(
+            bodies, closed=True, facecolors='none', edgecolors=edges, linewidths=0.8,
+            zorder=3))
     axes.set_xlim(low[0], high[0])
     axes.set_ylim(low[1], high[1])
     axes.set_aspect('equal', adjustable='box')
@@ -125,19 +139,21 @@ def plot_positions(data, path, title='', vehicle=None, every=SNAPSHOT_EVERY):
           below=True)
 
 
-def _draw_snapshot(axes, series, leader, instant, vehicle, colours):
-    """Draw every body at ``instant`` [s] and a line from the leader to each vehicle."""
+def _snapshot(series, leader, instant, vehicle, colours):
+    """
+    Return each vehicle's (line from the leader, body, colour) at ``instant`` [s].
+
+    The line is the segment from the leader's reference point to the vehicle's (None for
+    the leader), the body its corners (`cfc_core.body.body_corners`); nothing when the
+    leader has no pose then.
+    """
     at = {name: pose_at(poses, instant) for name, poses in series.items()
           if poses[0, 0] <= instant <= poses[-1, 0]}
     if leader not in at:
-        return
-    for name, (x, y, yaw) in at.items():
-        if name != leader:
-            axes.plot([at[leader][0], x], [at[leader][1], y], color='0.55', linewidth=0.5,
-                      zorder=2)
-        axes.add_patch(matplotlib.patches.Polygon(body_corners(x, y, yaw, vehicle), closed=True,
-                                                  fill=False, edgecolor=colours[name],
-                                                  linewidth=0.8, zorder=3))
+        return []
+    return [(None if name == leader else [at[leader][:2], (x, y)],
+             body_corners(x, y, yaw, vehicle), colours[name])
+            for name, (x, y, yaw) in at.items()]
 
 
 def plot_energy(data, path, title=''):
