@@ -243,3 +243,19 @@ def test_shared_tracks_give_each_core_what_its_own_tracks_would_drops_counted():
                 b.throttle_force, b.steering_angle, b.dropped_poses), (step, name)
     assert own['f1'].dropped_poses == shared['f1'].dropped_poses == 2
     assert own['f2'].dropped_poses == shared['f2'].dropped_poses == 2  # its own state
+
+
+def test_a_vehicle_state_the_followers_drop_ends_the_direct_engine_saying_why():
+    formation = load_formation(os.path.join(CONFIG, 'formations', 'wedge3.yaml'))
+    path = generate_path([(0.0, 0.0), (100.0, 0.0)], VEHICLE.min_turning_radius)
+    engine = FormationEngine(EngineSettings(
+        formation=formation, path=path, vehicle=VEHICLE,
+        initial_poses={name: (x, y, 0.0) for name, (x, y)
+                       in formation.world_positions(0.0, 0.0, 0.0).items()}))
+    for _ in range(3):
+        engine.step()
+    engine.vehicles['f2'].state[0] = math.inf  # its x, as a broken integration would
+    with pytest.raises(ValueError, match=r'^the state of f2 at 0\.03 s is not a vehicle\'s '
+                       r'\(not finite, or beyond 1e\+06 m\): f2 \(x, y, yaw, speed\) = '
+                       r'\(nan, '):  # in map: inf rotated
+        engine.step()

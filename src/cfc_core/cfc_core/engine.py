@@ -34,7 +34,7 @@ from .follower_core import FollowerCore, STALE_TIMEOUT, take_shared_states
 from .frames import start_frame
 from .leader_core import LeaderCore, LeaderStep
 from .monitor_core import MonitorCore, MonitorStep
-from .pose_track import PoseTrack
+from .pose_track import MAX_COORDINATE, PoseTrack
 from .speed_control import SpeedLoopGains
 from .tracking import PurePursuitGains, SpeedLimits
 from .vehicle_core import COMMAND_TIMEOUT, VehicleCore
@@ -141,7 +141,12 @@ class FormationEngine:
         self.monitor.take_path(points)
 
     def step(self):
-        """Advance every core by one step; the first call gives the initial instant."""
+        """
+        Advance every core by one step; the first call gives the initial instant.
+
+        Raises ValueError when a vehicle's state is one the followers drop (not finite,
+        or beyond `cfc_core.pose_track.MAX_COORDINATE`), which they cannot go on without.
+        """
         t_ns = 0 if self.t_ns is None else self.t_ns + self.step_ns
         samples, poses, diagnostics, transforms = {}, {}, [], []
         for name, core in self.vehicles.items():
@@ -165,9 +170,18 @@ class FormationEngine:
         self.vehicles[self.leader_name].take_command(t_ns, leader.throttle_force,
                                                      leader.steering_angle)
         followers = {}
-        take_shared_states(self.followers.values(), self.tracks, t_ns,
-                           {name: (*poses[name], sample.speed)
-                            for name, sample in samples.items()})
+        dropped = take_shared_states(self.followers.values(), self.tracks, t_ns,
+                                     {name: (*poses[name], sample.speed)
+                                      for name, sample in samples.items()})
+        if dropped:
+            # A follower takes no such state: in lockstep over DDS it would wait for one
+            # for ever (the run stalls); here the run ends, saying why.
+            raise ValueError(
+                f'the state of {", ".join(dropped)} at {t_ns * 1e-9:.2f} s is not a '
+                f'vehicle\'s (not finite, or beyond {MAX_COORDINATE:g} m): '
+                + '; '.join(f'{name} (x, y, yaw, speed) = ({poses[name][0]:g}, '
+                            f'{poses[name][1]:g}, {poses[name][2]:g}, '
+                            f'{samples[name].speed:g})' for name in dropped))
         for name, core in self.followers.items():
             step = core.update(t_ns)
             self.vehicles[name].take_command(t_ns, step.throttle_force, step.steering_angle)
