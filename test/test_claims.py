@@ -679,10 +679,9 @@ def test_a_snapshot_is_a_line_from_the_leader_to_each_follower_and_every_body():
         'f1': np.column_stack([t, t - 1.0, np.full(2, 2.0), np.full(2, 0.5)]),
         'f2': np.column_stack([t + 1.5, t, np.zeros(2), np.zeros(2)]),  # from 1.5 s
     }
-    drawn = plots._snapshot(series, 'leader', 1.0, vehicle, {'leader': 'a', 'f1': 'b',
-                                                             'f2': 'c'})
-    assert [(line is None, colour) for line, _, colour in drawn] == [(True, 'a'),
-                                                                      (False, 'b')]
+    colours = {'leader': 'a', 'f1': 'b', 'f2': 'c'}
+    drawn = plots._snapshot(series, 'leader', 1.0, vehicle, colours)
+    assert [(line is None, colour) for line, _, colour in drawn] == [(True, 'a'), (False, 'b')]
     np.testing.assert_allclose(drawn[1][0], [[1.0, 0.0], [0.0, 2.0]])
     np.testing.assert_allclose(drawn[0][1], body_corners(1.0, 0.0, 0.0, vehicle))
     np.testing.assert_allclose(drawn[1][1], body_corners(0.0, 2.0, 0.5, vehicle))

@@ -257,3 +257,41 @@ def test_followers_whose_paths_cross_in_a_change_keep_their_bodies_apart(tmp_pat
     assert 15.0 < metrics['min_body_clearance_time'] < 25.0  # during the change
     assert metrics['vehicle_energy_peak'] > 0.0
     assert metrics['changes'][0]['formation'] == 'wedge3_crossed'
+
+
+def test_the_direct_engines_reach_filter_changes_no_force():
+    """Many vehicles: the pairs found once per step give every follower what all would."""
+    from cfc_core.engine import EngineSettings, FormationEngine, REACH_FILTER_FROM
+    from cfc_core.formation import generate_formation
+    from cfc_core.path import generate_path
+    from cfc_core.tracking import SpeedLimits
+    # 16 vehicles 2.5 m apart in ranks, started 0.5 m off their places: some pairs start
+    # inside the 2 m sensing range, the ranks far apart are out of every reach.
+    formation = build_formation(generate_formation('wedge', 16, follow_distance=2.5))
+    assert len(formation.vehicles) >= REACH_FILTER_FROM
+    path = generate_path([(0.0, 0.0), (200.0, 0.0)], VEHICLE.min_turning_radius)
+    rng = np.random.default_rng(3)
+    poses = {name: (x + rng.uniform(-0.5, 0.5), y + rng.uniform(-0.5, 0.5),
+                    rng.uniform(-0.2, 0.2))
+             for name, (x, y) in formation.world_positions(0.0, 0.0, 0.0).items()}
+    settings = EngineSettings(formation=formation, path=path, vehicle=VEHICLE,
+                              initial_poses=poses, speed_limits=SpeedLimits(cruise_speed=3.0))
+    filtered, every = FormationEngine(settings), FormationEngine(settings)
+    every._reach = None  # every follower measures every other vehicle
+    found = []  # what the filter gave the followers at each step
+    within_reach = filtered._within_reach
+    filtered._within_reach = lambda *args: found.append(within_reach(*args)) or found[-1]
+    acted = 0
+    for _ in range(400):
+        a, b = filtered.step(), every.step()
+        for name in formation.followers:
+            x, y = a.followers[name], b.followers[name]
+            assert (x.throttle_force, x.steering_angle) == (y.throttle_force, y.steering_angle)
+            assert x.forces.vehicles == y.forces.vehicles
+            acted += bool(x.forces.vehicles)
+        assert a.vehicles == b.vehicles
+    kept = [len(names) - 1 for sets in found for names in sets.values()]  # not itself
+    print(f'{acted} follower steps repelled; of 15 others, {min(kept)} to {max(kept)} '
+          f'kept, {np.mean(kept):.1f} on average')
+    # The filter had pairs to keep and pairs to leave out.
+    assert len(found) == 400 and acted > 100 and 0 < np.mean(kept) < 10

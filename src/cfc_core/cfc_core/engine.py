@@ -28,6 +28,9 @@ the caller (`cfc_bringup.direct`) turns them into messages.
 from dataclasses import dataclass, field
 from typing import NamedTuple, Optional
 
+import numpy as np
+
+from .body import reach
 from .controller import ControllerGains
 from .diagnostics import DEFAULT_DIAGNOSTICS_RATE, DEFAULT_TF_RATE
 from .follower_core import FollowerCore, STALE_TIMEOUT, take_shared_states
@@ -40,6 +43,9 @@ from .tracking import PurePursuitGains, SpeedLimits
 from .vehicle_core import COMMAND_TIMEOUT, VehicleCore
 
 STEP_NS = 10_000_000  # 10 ms, the lockstep clock's step and the vehicles' update period
+# From this many vehicles on, the pairs within the vehicle repulsion's reach are found
+# once per step for every follower (`FormationEngine._within_reach`).
+REACH_FILTER_FROM = 12
 
 
 @dataclass(frozen=True)
@@ -127,6 +133,15 @@ class FormationEngine:
                                              shared_tracks=self.tracks)
                           for name in formation.followers}
         self.monitor = MonitorCore(formation, rate, settings.vehicle, settings.obstacles)
+        # Every formation a follower can be in: the first and each change's target.
+        repulsions = [shape.vehicle_repulsion for shape in
+                      (formation, *(target for target, _, _ in settings.changes))]
+        self._reach_names = list(formation.vehicles)
+        self._reach = (2.0 * reach(settings.vehicle),
+                       max(r.sensing_range for r in repulsions),
+                       max(r.lookahead for r in repulsions)) \
+            if len(formation.vehicles) >= REACH_FILTER_FROM \
+            and any(r.gain > 0.0 for r in repulsions) else None
         for from_ns, obstacles in settings.obstacle_events:
             for core in (self.leader, *self.followers.values(), self.monitor):
                 core.set_obstacles(obstacles, from_ns)
@@ -135,6 +150,28 @@ class FormationEngine:
             for core in self.followers.values():
                 core.add_change(target, start, duration)
         self.t_ns = None  # the instant of the last step
+
+    def _within_reach(self, poses, samples):
+        """
+        Return, per follower, the vehicles that can be within its repulsion's reach; or None.
+
+        For many vehicles only (`REACH_FILTER_FROM`; for a few, numpy costs more than it
+        saves): every pair at once, against a bound no pair in reach exceeds, whatever the
+        formation in force (`vehicle_repulsion`: two bodies' reach, its sensing range
+        and its lookahead times the pair's closing speed, at most twice the fastest
+        vehicle's). The followers then measure only those (`FollowerCore.update`).
+        """
+        if self._reach is None:
+            return None
+        names = self._reach_names
+        xy = np.array([poses[name][:2] for name in names])
+        fastest = max(abs(sample.speed) for sample in samples.values())
+        centres, sensing, lookahead = self._reach
+        bound = (centres + sensing + 2.0 * lookahead * fastest) * (1.0 + 1e-9) + 1e-9
+        apart = xy[:, None, :] - xy[None, :, :]
+        near = np.einsum('ijk,ijk->ij', apart, apart) < bound * bound
+        return {name: {names[j] for j in np.flatnonzero(near[i])}
+                for i, name in enumerate(names) if name in self.followers}
 
     def take_path(self, points):
         """Give the monitor the published path's points (as the path topic would)."""
@@ -178,12 +215,14 @@ class FormationEngine:
             # for ever (the run stalls); here the run ends, saying why.
             raise ValueError(
                 f'the state of {", ".join(dropped)} at {t_ns * 1e-9:.2f} s is not a '
-                f'vehicle\'s (not finite, or beyond {MAX_COORDINATE:g} m): '
+                f"vehicle's (not finite, or beyond {MAX_COORDINATE:g} m): "
                 + '; '.join(f'{name} (x, y, yaw, speed) = ({poses[name][0]:g}, '
                             f'{poses[name][1]:g}, {poses[name][2]:g}, '
                             f'{samples[name].speed:g})' for name in dropped))
+        within_reach = self._within_reach(poses, samples)
         for name, core in self.followers.items():
-            step = core.update(t_ns)
+            step = core.update(t_ns, within_reach=None if within_reach is None
+                               else within_reach[name])
             self.vehicles[name].take_command(t_ns, step.throttle_force, step.steering_angle)
             followers[name] = step
 

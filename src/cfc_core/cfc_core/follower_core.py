@@ -250,11 +250,15 @@ class FollowerCore:
         return tuple(name for name in self.watched
                      if receipts[name] is None or now_ns - receipts[name] > limit)
 
-    def update(self, t_ns, now_ns=None):
+    def update(self, t_ns, now_ns=None, within_reach=None):
         """
         Return the `FollowerStep` at the own state's instant ``t_ns``.
 
         ``now_ns`` is the time staleness is judged at (real time); None judges none.
+        ``within_reach`` (gated only): the nearby vehicles that can be within the vehicle
+        repulsion's reach at this instant, a superset known to whoever has every pose
+        (the direct engine, `cfc_core.engine`); only those are gathered and measured,
+        with the same result. None: every nearby vehicle.
         """
         t = seconds(t_ns)
         self.obstacles = self.obstacle_schedule.at(int(t_ns))
@@ -273,8 +277,12 @@ class FollowerCore:
 
         if now_ns is None:  # gated: the states of this very instant
             positions, headings, velocities = {}, {}, {}
-            for name, track in self.tracks.items():
-                positions[name], headings[name], velocities[name] = track.at(t)
+            tracks = self.tracks
+            names = tracks if within_reach is None else (
+                self.name, *self.watched, *(name for name in self.nearby
+                                            if name in within_reach))
+            for name in names:
+                positions[name], headings[name], velocities[name] = tracks[name].at(t)
         else:  # a nearby vehicle not heard from yet is not there to repel
             known = [(name, track) for name, track in self.tracks.items() if track.known]
             positions = {name: track.position_at(t) for name, track in known}
