@@ -260,7 +260,7 @@ def test_followers_whose_paths_cross_in_a_change_keep_their_bodies_apart(tmp_pat
 
 
 def test_the_direct_engines_reach_filter_changes_no_force():
-    """Many vehicles: the pairs found once per step give every follower what all would."""
+    """Many vehicles: the pairs found once per step give the cores what every pair would."""
     from cfc_core.engine import EngineSettings, FormationEngine, REACH_FILTER_FROM
     from cfc_core.formation import generate_formation
     from cfc_core.path import generate_path
@@ -281,7 +281,7 @@ def test_the_direct_engines_reach_filter_changes_no_force():
     found = []  # what the filter gave the followers at each step
     within_reach = filtered._within_reach
     filtered._within_reach = lambda *args: found.append(within_reach(*args)) or found[-1]
-    acted = 0
+    acted = potential = 0
     for _ in range(400):
         a, b = filtered.step(), every.step()
         for name in formation.followers:
@@ -290,8 +290,10 @@ def test_the_direct_engines_reach_filter_changes_no_force():
             assert x.forces.vehicles == y.forces.vehicles
             acted += bool(x.forces.vehicles)
         assert a.vehicles == b.vehicles
+        assert a.monitor.energy == b.monitor.energy  # the monitor's repulsion potential too
+        potential += a.monitor.energy.vehicle_energy > 0.0
     kept = [len(names) - 1 for sets in found for names in sets.values()]  # not itself
     print(f'{acted} follower steps repelled; of 15 others, {min(kept)} to {max(kept)} '
           f'kept, {np.mean(kept):.1f} on average')
     # The filter had pairs to keep and pairs to leave out.
-    assert len(found) == 400 and acted > 100 and 0 < np.mean(kept) < 10
+    assert len(found) == 400 and acted > 100 and potential > 100 and 0 < np.mean(kept) < 10

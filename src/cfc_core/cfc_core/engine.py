@@ -155,6 +155,9 @@ class FormationEngine:
         """
         Return, per follower, the vehicles that can be within its repulsion's reach; or None.
 
+        The same sets serve the monitor's repulsion potential (`vehicle_energy`: a reach
+        without the lookahead's share).
+
         For many vehicles only (`REACH_FILTER_FROM`; for a few, numpy costs more than it
         saves): every pair at once, against a bound no pair in reach exceeds, whatever the
         formation in force (`vehicle_repulsion`: two bodies' reach, its sensing range
@@ -230,4 +233,5 @@ class FormationEngine:
         for name, sample in samples.items():
             monitor.take_state(name, t_ns, *poses[name], sample.speed)
         return EngineStep(t_ns, samples, frozenset(diagnostics), frozenset(transforms),
-                          leader, followers, monitor.poll(gated=True))
+                          leader, followers, monitor.poll(gated=True,
+                                                          within_reach=within_reach))

@@ -148,13 +148,14 @@ class MonitorCore:
             self.latest_time = max(self.latest_time, seconds(stamp_ns))
         return True
 
-    def poll(self, gated, wait_for_path=False):
+    def poll(self, gated, wait_for_path=False, within_reach=None):
         """
         Return the `MonitorStep` of the pending instant once its inputs are in, else None.
 
         ``gated``: the states of that very instant (lockstep); ``wait_for_path``: and the
         leader's path (a lockstep node, whose path arrives over DDS in its own time; the
         direct engine hands it over before the first step, or has none).
+        ``within_reach``: as `vehicle_energy` takes it (the direct engine's).
         """
         if self.pending is None:
             return None
@@ -185,7 +186,8 @@ class MonitorCore:
             poses = {name: (*positions[name], track.heading)
                      for name, track in self.tracks.items()}
             energy = replace(energy, vehicle_energy=vehicle_energy(
-                poses, formation.followers, self.vehicle, formation.vehicle_repulsion))
+                poses, formation.followers, self.vehicle, formation.vehicle_repulsion,
+                within_reach))
         return MonitorStep(t_ns, energy, self.dropped_poses,
                            self._markers(t_ns, t, positions), formation)
 

@@ -67,13 +67,18 @@ class VehicleForce(NamedTuple):
     potential: float  # U [J] of the pair
 
 
-def _pairs_in_range(poses, first, vehicle, parameters):
-    """Yield (other, clearance, n_hat of first) for every other vehicle within range."""
+def _pairs_in_range(poses, first, vehicle, parameters, candidates=None):
+    """
+    Yield (other, clearance, n_hat of first) for every other vehicle within range.
+
+    ``candidates``: a superset of the others within range (None: every vehicle).
+    """
     # Two bodies whose reference points are farther apart than this cannot be in range.
     far = 2.0 * reach(vehicle) + parameters.sensing_range
     x, y, _ = pose = poses[first]
     for other, other_pose in poses.items():
-        if other == first or math.hypot(other_pose[0] - x, other_pose[1] - y) >= far:
+        if other == first or (candidates is not None and other not in candidates) \
+                or math.hypot(other_pose[0] - x, other_pose[1] - y) >= far:
             continue
         gap, direction = separation(pose, other_pose, vehicle)
         if gap < parameters.sensing_range:
@@ -120,12 +125,14 @@ def vehicle_repulsion(name, poses, vehicle, parameters, velocities=None):
     return tuple(forces)
 
 
-def vehicle_energy(poses, followers, vehicle, parameters):
+def vehicle_energy(poses, followers, vehicle, parameters, within_reach=None):
     """
     Return the repulsion potential [J]: U of every pair within range that holds a follower.
 
     Each pair counts once (the potential both its followers descend); a pair of a
     follower and the leader counts too (the follower alone is repelled).
+    ``within_reach`` maps each follower to a superset of the vehicles within its range
+    (the direct engine's, `cfc_core.engine`); None: every vehicle is measured.
     """
     if parameters.gain == 0.0:
         return 0.0
@@ -134,7 +141,8 @@ def vehicle_energy(poses, followers, vehicle, parameters):
     total, seen = 0.0, set()
     for name in followers:
         seen.add(name)
-        for other, gap, _ in _pairs_in_range(poses, name, vehicle, parameters):
+        candidates = None if within_reach is None else within_reach[name]
+        for other, gap, _ in _pairs_in_range(poses, name, vehicle, parameters, candidates):
             if other not in seen:
                 total += parameters.potential(gap)
     return total
