@@ -155,14 +155,13 @@ class FormationEngine:
         """
         Return, per follower, the vehicles that can be within its repulsion's reach; or None.
 
-        The same sets serve the monitor's repulsion potential (`vehicle_energy`: a reach
-        without the lookahead's share).
-
         For many vehicles only (`REACH_FILTER_FROM`; for a few, numpy costs more than it
         saves): every pair at once, against a bound no pair in reach exceeds, whatever the
         formation in force (`vehicle_repulsion`: two bodies' reach, its sensing range
         and its lookahead times the pair's closing speed, at most twice the fastest
-        vehicle's). The followers then measure only those (`FollowerCore.update`).
+        vehicle's). The followers then measure only those (`FollowerCore.update`), and
+        so does the monitor's repulsion potential (`vehicle_energy`, whose reach has no
+        lookahead's share).
         """
         if self._reach is None:
             return None
