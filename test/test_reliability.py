@@ -218,12 +218,16 @@ def test_hostile_commands_are_not_obeyed_and_hostile_states_are_dropped(
         stopped = process.poll() is None
         if stopped:
             process.send_signal(signal.SIGINT)
-        assert process.wait(timeout=90) == (130 if stopped else 0)
+        code = process.wait(timeout=90)
     finally:
         stop_run(process)  # Ctrl-C first: a killed cfc-run would leave its nodes running
     run = tmp_path / 'run'
     bag = run / 'bag'
     record = json.loads((run / 'run.json').read_text())
+    # Ended by the Ctrl-C, or by its time limit: before the test got here, or as the
+    # Ctrl-C came (seen beside stress-ng: the limit ended the run first, exit 0).
+    assert (code, record['status']) in ({(130, 'interrupted'), (0, 'time limit')} if stopped
+                                        else {(0, 'time limit')}), (code, record['message'])
     # The orchestrator named the intruder; the vehicle ignored its 100 commands (their
     # 75 NaN and inf ones never reached the model: nothing was dropped there) and, while
     # it published, every command: the command timed out and the vehicle braked, then
