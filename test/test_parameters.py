@@ -9,6 +9,7 @@ A running follower takes a new gain from its next step; the change is logged and
 the bag on /parameter_events; a refused one changes nothing.
 """
 
+import bisect
 from dataclasses import replace
 import json
 import os
@@ -85,6 +86,13 @@ WAIT = '60'
 # (On the direct engine it is within 0.05 m/s of the new speed 1 s after the set, within
 # 0.015 m/s 2 s after.)
 WINDOW_DELAY, WINDOW_LENGTH = 3.0, 5.0  # [s]
+# A command the vehicle drives on is late once the state it answers is this old [s]:
+# five steps where one is on time.
+COMMAND_LATE = 0.05
+
+
+def stamp_s(message):
+    return message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
 WINDOW_END = WINDOW_DELAY + WINDOW_LENGTH + 1.5  # [s] after the set
 
 
@@ -273,10 +281,29 @@ def test_the_cruise_speed_set_live_is_held_from_then_on(live_run):
         states = [reader.deserialize(raw, c.msgtype) for c, _, raw in
                   reader.messages(connections=wanted)]
         wanted = [c for c in reader.connections if c.topic == '/leader/vehicle_state']
-        timed_out = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
-                     for m in (reader.deserialize(raw, c.msgtype) for c, _, raw in
-                               reader.messages(connections=wanted))
-                     if m.command_timed_out]
+        vehicle = [reader.deserialize(raw, c.msgtype) for c, _, raw in
+                   reader.messages(connections=wanted)]
+        wanted = [c for c in reader.connections if c.topic == '/leader/command']
+        commands = [reader.deserialize(raw, c.msgtype) for c, _, raw in
+                    reader.messages(connections=wanted)]
+    timed_out = [stamp_s(m) for m in vehicle if m.command_timed_out]
+    # How old the command each vehicle state was under is: its stamp less that of the
+    # state the command answered (each command is stamped with it; the throttle forces
+    # vary from step to step, so the latest command of that force is the one). On time:
+    # the answer to the state a step before, 10 ms.
+    answered = {}  # throttle force -> stamps of the commands with it
+    for command in commands:
+        answered.setdefault(command.throttle_force, []).append(stamp_s(command))
+    answered = {force: sorted(stamps) for force, stamps in answered.items()}
+    ages = {}  # state's stamp -> age of its command [s]
+    for state in vehicle:
+        stamps_of = answered.get(state.commanded_throttle_force, ())
+        before = bisect.bisect_right(stamps_of, stamp_s(state))
+        if before:
+            ages[stamp_s(state)] = stamp_s(state) - stamps_of[before - 1]
+    # Every state after the first command was under one of the recorded commands.
+    assert len(ages) >= len(vehicle) - 100, (len(ages), len(vehicle))
+    held = [t for t, age in ages.items() if age > COMMAND_LATE]
     stamps = np.array([s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 for s in states])
     speeds = np.array([s.twist.twist.linear.x for s in states])
     assert speeds[stamps < set_at[0] * 1e-9].max() > 2.2  # it was near 2.5 m/s first
@@ -287,10 +314,15 @@ def test_the_cruise_speed_set_live_is_held_from_then_on(live_run):
         'the live sets took too long for the window to remain'
     assert speeds[window].mean() == pytest.approx(2.0, abs=0.05)
     # Within 0.1 m/s at every step, unless a busy machine held the leader's command past
-    # the vehicle's command_timeout (0.2 s) in or shortly before the window: the vehicle
-    # then brakes for safety, as it must, and the speed loop takes a few seconds to recover.
+    # the vehicle's command_timeout (0.2 s) in or shortly before the window (the vehicle
+    # then brakes for safety, as it must, and the speed loop takes a few seconds to
+    # recover), or held its commands back: the vehicle drove on an old one (seen beside
+    # stress-ng: 0.18 m/s off with no timeout).
     braked = [t for t in timed_out if start - 4.0 < t < start + WINDOW_LENGTH]
+    late = [t for t in held if start - 4.0 < t < start + WINDOW_LENGTH]
     deviation = np.abs(speeds[window] - 2.0).max()
     print(f'the leader within {deviation:.3f} m/s of 2.0 m/s; '
-          f'{len(braked)} of its steps timed out a command in or just before the window')
-    assert deviation < 0.1 or braked
+          f'{len(braked)} of its steps timed out a command and {len(late)} drove on one '
+          f'over {COMMAND_LATE * 1e3:.0f} ms old, in or just before the window (the '
+          f'median command {np.median(list(ages.values())) * 1e3:.0f} ms old)')
+    assert deviation < 0.1 or braked or late
