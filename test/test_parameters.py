@@ -86,6 +86,7 @@ WAIT = '60'
 # (On the direct engine it is within 0.05 m/s of the new speed 1 s after the set, within
 # 0.015 m/s 2 s after.)
 WINDOW_DELAY, WINDOW_LENGTH = 3.0, 5.0  # [s]
+WINDOW_END = WINDOW_DELAY + WINDOW_LENGTH + 1.5  # [s] after the set
 # A command the vehicle drives on is late once the state it answers is this old [s]:
 # five steps where one is on time.
 COMMAND_LATE = 0.05
@@ -93,7 +94,6 @@ COMMAND_LATE = 0.05
 
 def stamp_s(message):
     return message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
-WINDOW_END = WINDOW_DELAY + WINDOW_LENGTH + 1.5  # [s] after the set
 
 
 @pytest.fixture(scope='module')
