@@ -110,8 +110,14 @@ def live_run(tmp_path_factory):
     # The vehicles' states at every step: a command timeout shows at the step it happens.
     # The robot layout (a process per robot, its nodes' parameters as in any layout):
     # less CPU than a process per node.
+    # A 500 m road (200 s at cruise): the run ends by its Ctrl-C however long a busy
+    # machine takes over the calls (beside stress-ng the leader once reached the end of
+    # the 150 m one first).
+    road = tmp_path / 'road.yaml'
+    road.write_text('name: road\nframe_id: map\nwaypoints:\n  - [0.0, 0.0]\n'
+                    '  - [500.0, 0.0]\n')
     path = experiment_file(tmp_path, time_limit=LIVE_SECONDS, diagnostics_rate=100,
-                           layout='robot')
+                           layout='robot', trajectory=str(road))
     run = subprocess.Popen([*RUN, path, '--no-progress'], stderr=subprocess.PIPE, text=True)
     calls = {}
     try:

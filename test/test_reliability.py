@@ -177,7 +177,10 @@ def test_sigkill_of_a_vehicle_makes_its_neighbours_brake(tmp_path):
 @pytest.mark.timeout(150)
 def test_hostile_commands_are_not_obeyed_and_hostile_states_are_dropped(
         tmp_path, ros_domain):
-    path = experiment_file(tmp_path, time_limit=18, diagnostics_rate=100)
+    # Ended by a Ctrl-C once the rogue has left; the time limit only if a busy machine
+    # took longer than that (beside stress-ng 18 s once ended it before the rogue's 100
+    # states were all counted).
+    path = experiment_file(tmp_path, time_limit=60, diagnostics_rate=100)
     process = start_and_wait_for_the_leader(path)
     try:
         record = json.loads((tmp_path / 'run' / 'run.json').read_text())
