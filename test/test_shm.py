@@ -96,16 +96,17 @@ def kill(process):
     assert process.poll() == -signal.SIGKILL
 
 
-def assert_all_gone(made):
+def assert_all_gone(made, in_use=frozenset()):
     """
     Assert that every file of ``made`` (path -> inode) is gone.
 
     The port pool from 7000 is the same for every domain, so another test's participant
     may take over one of its ports (it then uses it) or make a new file of the same name
-    (another inode) meanwhile: those are not ours.
+    (another inode) meanwhile: those are not ours. ``in_use``: files another process
+    mapped when they were removed (kept then).
     """
     left = {path for path, inode in snapshot().items() if made.get(path) == inode}
-    foreign = closure(shm._in_use())  # our processes are dead by now
+    foreign = closure(shm._in_use()) | set(in_use)  # our processes are dead by now
     assert not left - foreign, f'left in /dev/shm: {sorted(left - foreign)}'
 
 
@@ -145,10 +146,14 @@ def test_every_file_of_a_killed_participant_is_removed(tmp_path, ros_domain):
     assert own_ports | semaphores <= set(own), sorted(own)
     made.update(own)
 
+    # What another process maps is kept: judged as remove_unused judges it, in use just
+    # before it or still after (beside stress-ng a file in use at the removal was let go
+    # before the check).
+    in_use = closure(shm._in_use())
     removed = shm.remove_unused(noted)
 
-    assert set(made) - set(removed) <= closure(shm._in_use())
-    assert_all_gone(made)
+    assert set(made) - set(removed) <= in_use | closure(shm._in_use())
+    assert_all_gone(made, in_use)
 
 
 @pytest.mark.timeout(120)
