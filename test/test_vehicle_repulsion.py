@@ -277,7 +277,7 @@ def test_the_direct_engines_reach_filter_changes_no_force():
     settings = EngineSettings(formation=formation, path=path, vehicle=VEHICLE,
                               initial_poses=poses, speed_limits=SpeedLimits(cruise_speed=3.0))
     filtered, every = FormationEngine(settings), FormationEngine(settings)
-    every._reach = None  # every follower measures every other vehicle
+    every._repulsions = None  # every follower measures every other vehicle
     found = []  # what the filter gave the followers at each step
     within_reach = filtered._within_reach
     filtered._within_reach = lambda *args: found.append(within_reach(*args)) or found[-1]

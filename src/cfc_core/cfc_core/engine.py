@@ -28,9 +28,6 @@ the caller (`cfc_bringup.direct`) turns them into messages.
 from dataclasses import dataclass, field
 from typing import NamedTuple, Optional
 
-import numpy as np
-
-from .body import reach
 from .controller import ControllerGains
 from .diagnostics import DEFAULT_DIAGNOSTICS_RATE, DEFAULT_TF_RATE
 from .follower_core import FollowerCore, STALE_TIMEOUT, take_shared_states
@@ -41,6 +38,7 @@ from .pose_track import MAX_COORDINATE, PoseTrack
 from .speed_control import SpeedLoopGains
 from .tracking import PurePursuitGains, SpeedLimits
 from .vehicle_core import COMMAND_TIMEOUT, VehicleCore
+from .vehicle_repulsion import vehicles_within_reach
 
 STEP_NS = 10_000_000  # 10 ms, the lockstep clock's step and the vehicles' update period
 # From this many vehicles on, the pairs within the vehicle repulsion's reach are found
@@ -136,11 +134,8 @@ class FormationEngine:
         # Every formation a follower can be in: the first and each change's target.
         repulsions = [shape.vehicle_repulsion for shape in
                       (formation, *(target for target, _, _ in settings.changes))]
-        self._reach_names = list(formation.vehicles)
-        self._reach = (2.0 * reach(settings.vehicle),
-                       max(r.sensing_range for r in repulsions),
-                       max(r.lookahead for r in repulsions)) \
-            if len(formation.vehicles) >= REACH_FILTER_FROM \
+        # For a few vehicles numpy costs more than the loop over every pair it saves.
+        self._repulsions = repulsions if len(formation.vehicles) >= REACH_FILTER_FROM \
             and any(r.gain > 0.0 for r in repulsions) else None
         for from_ns, obstacles in settings.obstacle_events:
             for core in (self.leader, *self.followers.values(), self.monitor):
@@ -152,28 +147,12 @@ class FormationEngine:
         self.t_ns = None  # the instant of the last step
 
     def _within_reach(self, poses, samples):
-        """
-        Return, per follower, the vehicles that can be within its repulsion's reach; or None.
-
-        For many vehicles only (`REACH_FILTER_FROM`; for a few, numpy costs more than it
-        saves): every pair at once, against a bound no pair in reach exceeds, whatever the
-        formation in force (`vehicle_repulsion`: two bodies' reach, its sensing range
-        and its lookahead times the pair's closing speed, at most twice the fastest
-        vehicle's). The followers then measure only those (`FollowerCore.update`), and
-        so does the monitor's repulsion potential (`vehicle_energy`, whose reach has no
-        lookahead's share).
-        """
-        if self._reach is None:
+        """Return `vehicles_within_reach` for many vehicles (`REACH_FILTER_FROM`), or None."""
+        if self._repulsions is None:
             return None
-        names = self._reach_names
-        xy = np.array([poses[name][:2] for name in names])
-        fastest = max(abs(sample.speed) for sample in samples.values())
-        centres, sensing, lookahead = self._reach
-        bound = (centres + sensing + 2.0 * lookahead * fastest) * (1.0 + 1e-9) + 1e-9
-        apart = xy[:, None, :] - xy[None, :, :]
-        near = np.einsum('ijk,ijk->ij', apart, apart) < bound * bound
-        return {name: {names[j] for j in np.flatnonzero(near[i])}
-                for i, name in enumerate(names) if name in self.followers}
+        return vehicles_within_reach(poses, self.followers, self.settings.vehicle,
+                                     self._repulsions,
+                                     max(abs(sample.speed) for sample in samples.values()))
 
     def take_path(self, points):
         """Give the monitor the published path's points (as the path topic would)."""

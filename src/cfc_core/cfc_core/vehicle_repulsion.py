@@ -45,6 +45,8 @@ turns it off), set live like the spring constants (``formation.vehicle_repulsion
 import math
 from typing import NamedTuple
 
+import numpy as np
+
 from .body import reach, separation
 from .obstacles import RepulsionParameters
 
@@ -123,6 +125,28 @@ def vehicle_repulsion(name, poses, vehicle, parameters, velocities=None):
             forces.append(VehicleForce(other, gap, (magnitude * nx, magnitude * ny),
                                        parameters.potential(gap)))
     return tuple(forces)
+
+
+def vehicles_within_reach(poses, followers, vehicle, repulsions, fastest):
+    """
+    Return, per follower, a superset of the vehicles within its repulsion's reach.
+
+    ``poses`` maps every vehicle to (x, y, ...); ``repulsions`` are the
+    `RepulsionParameters` of every formation in force at some time; ``fastest`` [m/s] is
+    the greatest speed of any vehicle now. Every pair at once (numpy), against a bound no
+    pair in reach exceeds: two bodies' reach and the widest `RepulsionParameters.reach`
+    at twice the fastest speed (the pair's closing speed is at most that). It also
+    covers `vehicle_energy`'s range, which has no lookahead's share.
+    """
+    names = list(poses)
+    bound = 2.0 * reach(vehicle) + max(r.reach(2.0 * fastest) for r in repulsions)
+    bound = bound * (1.0 + 1e-9) + 1e-9  # rounding on the safe side
+    xy = np.array([poses[name][:2] for name in names])
+    apart = xy[:, None, :] - xy[None, :, :]
+    near = np.einsum('ijk,ijk->ij', apart, apart) < bound * bound
+    wanted = set(followers)
+    return {name: {names[j] for j in np.flatnonzero(near[i])}
+            for i, name in enumerate(names) if name in wanted}
 
 
 def vehicle_energy(poses, followers, vehicle, parameters, within_reach=None):
