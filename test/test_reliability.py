@@ -41,6 +41,11 @@ def stamp_ns(message):
     return message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
 
 
+# A backstop above the sum of kill_after_start's own bounded waits (the probe's minute, the
+# run's 90 s after the kill, stop_run's minute), so that a slow step fails with its message.
+KILL_TIMEOUT = 300
+
+
 def kill_after_start(tmp_path, node, delay=3.0, **settings):
     """
     Run the wedge on the straight line; SIGKILL ``node`` once the run is ``delay`` s old.
@@ -53,6 +58,11 @@ def kill_after_start(tmp_path, node, delay=3.0, **settings):
     settings.setdefault('diagnostics_rate', 100)
     path = experiment_file(tmp_path, **settings)
     process = start_and_wait_for_the_leader(path)
+    # The rest of the orchestrator's stderr, read as it comes (a full pipe would stall it)
+    # and shown if a step below fails.
+    said = []
+    reader = threading.Thread(target=lambda: said.extend(process.stderr), daemon=True)
+    reader.start()
     try:
         record = json.loads((tmp_path / 'run' / 'run.json').read_text())
         wait_for_odometry_span(record['domain_id'], '/leader/odom', delay)
@@ -61,14 +71,17 @@ def kill_after_start(tmp_path, node, delay=3.0, **settings):
         for name in [node] if isinstance(node, str) else node:
             os.kill(record['nodes'][name]['pid'], signal.SIGKILL)
         code = process.wait(timeout=90)
+    except (TimeoutError, subprocess.TimeoutExpired) as error:
+        raise AssertionError(f'{error}; cfc-run said:\n' + ''.join(said)[-4000:]) from error
     finally:
         stop_run(process)  # Ctrl-C first: a killed cfc-run would leave its nodes running
+        reader.join(timeout=10)
     record = json.loads((tmp_path / 'run' / 'run.json').read_text())
     return code, record, killed_at
 
 
 @pytest.mark.system
-@pytest.mark.timeout(150)
+@pytest.mark.timeout(KILL_TIMEOUT)
 def test_sigkill_of_the_recorder_is_reported_and_the_bag_recovered(tmp_path):
     code, record, killed_at = kill_after_start(tmp_path, 'recorder')
     assert code == 1
@@ -86,7 +99,7 @@ def test_sigkill_of_the_recorder_is_reported_and_the_bag_recovered(tmp_path):
 
 
 @pytest.mark.system
-@pytest.mark.timeout(150)
+@pytest.mark.timeout(KILL_TIMEOUT)
 def test_sigkill_of_the_controllers_brakes_their_vehicles_and_names_them(tmp_path):
     # A follower's controller and the leader's, killed together: each vehicle loses its
     # commands; the orchestrator names both (the second died while the others ran on).
@@ -145,7 +158,7 @@ def test_sigkill_of_the_controllers_brakes_their_vehicles_and_names_them(tmp_pat
 
 
 @pytest.mark.system
-@pytest.mark.timeout(150)
+@pytest.mark.timeout(KILL_TIMEOUT)
 def test_sigkill_of_a_vehicle_makes_its_neighbours_brake(tmp_path):
     code, record, _ = kill_after_start(tmp_path, 'f1.vehicle_sim')
     assert code == 1 and 'f1.vehicle_sim exited with code -9' in record['message']

@@ -148,7 +148,10 @@ def test_a_stopping_node_waits_for_its_subscribers_acknowledgements_within_a_bou
     rclpy.init(context=context, domain_id=ros_domain.domain_id)
     node = rclpy.create_node('flush_talker', context=context)
     try:
-        assert listener.stdout.readline() == 'ready\n'
+        # Fast DDS writes its own log lines to stdout (a shared-memory port another
+        # domain's participant holds, on a busy machine): read past them to 'ready'.
+        lines = iter(listener.stdout.readline, '')
+        assert 'ready\n' in lines, 'the listener ended before it was ready'
         publisher = node.create_publisher(Int32, '/flushed', 100)  # reliable, volatile
         deadline = time.monotonic() + 30.0
         while publisher.get_subscription_count() == 0:
