@@ -195,7 +195,8 @@ def table(results):
              'completeness | memory max / total [MiB] | status |',
              '|---|---|---|---|---|---|---|---|---|---|---|']
     for r in results:
-        rate = (_cell(r['rate'], '{:.2f}x') if r['clock'] == 'lockstep'
+        # three significant digits: 1000 robots run at a hundredth of real time
+        rate = (_cell(r['rate'], '{:.3g}x') if r['clock'] == 'lockstep'
                 else _cell(r['rate'], '{:.1f} Hz'))
         late = _cell(None if r['late'] is None else 100 * r['late'], '{:.2f} %')
         if r.get('late_recording') is not None:
@@ -248,7 +249,7 @@ def targets(results):
                 verdict = 'met' if r['rate'] >= wanted else \
                     f'NOT met, {wanted / r["rate"]:.1f} times too slow'
                 lines.append(f'direct engine, {wanted_robots} robots, full recording: '
-                             f'>= {wanted:g}x wanted; {r["rate"]:.2f}x ({verdict})')
+                             f'>= {wanted:g}x wanted; {r["rate"]:.3g}x ({verdict})')
     for r in results:
         if r['layout'] == 'direct' and r['vehicles'] == 100 and r['memory_max']:
             verdict = 'met' if r['memory_max'] <= 1024.0 else 'NOT met'
