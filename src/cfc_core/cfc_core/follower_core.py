@@ -158,6 +158,7 @@ class FollowerCore:
         self.stale = None  # the stale names at the last step; None before the first
         self.last_control_time = None  # [s]
         self.speed = 0.0
+        self._ranked = None  # (formation, name -> its index in formation.vehicles)
 
     @property
     def formation(self):
@@ -278,9 +279,10 @@ class FollowerCore:
         if now_ns is None:  # gated: the states of this very instant
             positions, headings, velocities = {}, {}, {}
             tracks = self.tracks
+            # (within reach and tracked: nearby, or the follower itself or one watched,
+            # gathered again to the same values)
             names = tracks if within_reach is None else (
-                self.name, *self.watched, *(name for name in self.nearby
-                                            if name in within_reach))
+                self.name, *self.watched, *(name for name in within_reach if name in tracks))
             for name in names:
                 positions[name], headings[name], velocities[name] = tracks[name].at(t)
         else:  # a nearby vehicle not heard from yet is not there to repel
@@ -296,8 +298,7 @@ class FollowerCore:
                               self.vehicle, formation.repulsion,
                               self.speed) if self.obstacles else ()
         vehicles = () if formation.vehicle_repulsion.gain == 0.0 else vehicle_repulsion(
-            self.name, {name: (*positions[name], headings[name])
-                        for name in formation.vehicles if name in positions},
+            self.name, self._poses(formation, positions, headings, within_reach is not None),
             self.vehicle, formation.vehicle_repulsion, velocities)
         forces = forces.with_repulsion(obstacles, vehicles)
         output = self.controller.update(forces.resultant, headings[self.name], self.speed,
@@ -316,6 +317,24 @@ class FollowerCore:
                             desired_heading=float(output.desired_heading),
                             dropped_poses=self.dropped_poses, stale=stale, stale_before=before,
                             non_finite=False, diagnostics=self.pacer.due(t_ns))
+
+    def _poses(self, formation, positions, headings, few):
+        """
+        Return name -> (x, y, yaw) of every vehicle of ``formation`` with a position.
+
+        In the formation's order (the order `vehicle_repulsion` sums its forces in). With
+        ``few`` (the positions of a few of many vehicles), they are sorted by their rank
+        in the formation, rather than every vehicle of it asked whether it has one.
+        """
+        if not few:
+            names = [name for name in formation.vehicles if name in positions]
+        else:
+            if self._ranked is None or self._ranked[0] is not formation:
+                self._ranked = (formation, {name: i for i, name
+                                            in enumerate(formation.vehicles)})
+            rank = self._ranked[1]
+            names = sorted((name for name in positions if name in rank), key=rank.__getitem__)
+        return {name: (*positions[name], headings[name]) for name in names}
 
 
 def take_shared_states(cores, tracks, t_ns, states):

@@ -69,18 +69,19 @@ class VehicleForce(NamedTuple):
     potential: float  # U [J] of the pair
 
 
-def _pairs_in_range(poses, first, vehicle, parameters, candidates=None):
+def _pairs_in_range(poses, first, vehicle, parameters, others=None):
     """
     Yield (other, clearance, n_hat of first) for every other vehicle within range.
 
-    ``candidates``: a superset of the others within range (None: every vehicle).
+    ``others``: the names of a superset of the others within range, in ``poses``' order
+    (None: every vehicle).
     """
     # Two bodies whose reference points are farther apart than this cannot be in range.
     far = 2.0 * reach(vehicle) + parameters.sensing_range
     x, y, _ = pose = poses[first]
-    for other, other_pose in poses.items():
-        if other == first or (candidates is not None and other not in candidates) \
-                or math.hypot(other_pose[0] - x, other_pose[1] - y) >= far:
+    for other in poses if others is None else others:
+        other_pose = poses[other]
+        if other == first or math.hypot(other_pose[0] - x, other_pose[1] - y) >= far:
             continue
         gap, direction = separation(pose, other_pose, vehicle)
         if gap < parameters.sensing_range:
@@ -162,11 +163,15 @@ def vehicle_energy(poses, followers, vehicle, parameters, within_reach=None):
         return 0.0
     wanted = set(followers)
     followers = [name for name in poses if name in wanted]
+    # The few candidates of each follower, put in poses' order (the sum's order, as when
+    # every vehicle is measured), rather than every vehicle asked whether it is one.
+    rank = None if within_reach is None else {name: i for i, name in enumerate(poses)}
     total, seen = 0.0, set()
     for name in followers:
         seen.add(name)
-        candidates = None if within_reach is None else within_reach[name]
-        for other, gap, _ in _pairs_in_range(poses, name, vehicle, parameters, candidates):
+        others = None if rank is None else sorted(
+            (other for other in within_reach[name] if other in rank), key=rank.__getitem__)
+        for other, gap, _ in _pairs_in_range(poses, name, vehicle, parameters, others):
             if other not in seen:
                 total += parameters.potential(gap)
     return total
