@@ -82,3 +82,34 @@ def test_big_endian_bytes_are_read_too():
     assert (t_ns, x, y, speed) == (12_000_000_345, 1.5, -2.5, 1.75)
     assert yaw == pytest.approx(0.5)
     assert frame_of_cdr(b'\x00\x00\x00\x00' + payload) == b'map'
+
+
+def test_rows_read_at_once_are_the_rows_read_one_by_one():
+    # Messages of many layouts interleaved, as in a bag: vehicles of four name lengths
+    # (their odom frames at two origins), the big-endian message above, and one with
+    # bytes after its end (read one by one: its tail is not where the layout puts it).
+    from cfc_common.odometry_wire import odometry_rows
+    messages = []
+    for k, sample in enumerate(samples(120, 'rows')):
+        vehicle = ['f', 'f12', 'leader', 'follower_12'][k % 4]
+        origin = start_frame(3.0, -1.0, 0.4) if k % 3 else IDENTITY
+        messages.append(OdometryWriter(vehicle, origin)(sample))
+    big = b'\x00\x00\x00\x00' + struct.pack('>iII', 12, 345, 4) + b'map\x00' \
+        + struct.pack('>I', 13) + b'f1/base_link\x00' + b'\x00' * 7 \
+        + struct.pack('>7d', 1.5, -2.5, 0.0, 0.0, 0.0, math.sin(0.25), math.cos(0.25)) \
+        + b'\x00' * 288 + struct.pack('>d', 1.75) + b'\x00' * (5 * 8 + 288)
+    messages[7:7] = [big, messages[3] + b'\x00' * 8, big]
+    rows, frames = odometry_rows(messages)
+    for k, data in enumerate(messages):
+        t_ns, x, y, yaw, speed = odometry_of_cdr(data)
+        sec, nanosec = divmod(t_ns, 1_000_000_000)
+        assert rows[k].tolist() == [sec + nanosec * 1e-9, x, y, yaw, speed], k
+    # every row once, under its own frame, in the messages' order
+    assert sorted(int(k) for _, indices in frames for k in indices) == list(range(len(messages)))
+    for frame, indices in frames:
+        assert list(indices) == sorted(indices)
+        assert all(frame_of_cdr(messages[k]) == frame for k in indices)
+    assert len(frames) == 4 + 2  # four vehicles' layouts, the big one, the odd one
+    assert odometry_rows([])[0].shape == (0, 5)
+    with pytest.raises(struct.error):
+        odometry_rows([messages[0][:40]])

@@ -29,7 +29,7 @@ import struct
 from cfc_bag.bag import bag_messages, BagError, check_bag, Decoder, recover_hint, topic_types
 from cfc_common.conversions import (map_transforms_of, obstacles_of, quaternion_to_yaw,
                                     stamp_to_seconds)
-from cfc_common.odometry_wire import frame_of_cdr, odometry_of_cdr
+from cfc_common.odometry_wire import odometry_rows
 from cfc_common.topics import (ENERGY_TOPIC, OBSTACLES_TOPIC, TF_STATIC_TOPIC,
                                TRANSITION_TOPIC, WORLD_FRAME)
 from cfc_core.body import body_corners, clearance, reach
@@ -117,7 +117,7 @@ def _wanted(topic, type_name):
 
 def _read_run(bag):
     data = RunData()
-    odometry, old_poses, energy, progress = {}, {}, [], []
+    raw_odometry, old_poses, energy, progress = {}, {}, [], []
     statics = {}  # frame -> [(log time [s], x, y, yaw)]: each map -> frame on /tf_static
     types = topic_types(bag)
     # Every topic the bag lists, those without a message too (the MCAP summaries count
@@ -131,12 +131,9 @@ def _read_run(bag):
     decode, energy_reader = Decoder(), EnergyReader()
     for topic, type_name, log_time, raw, definition in bag_messages(bag, _wanted):
         if type_name == ODOMETRY_TYPE and topic.endswith('/odom'):
-            # Most of a bag: read from its bytes (`odometry_wire`, what the nodes read).
-            t_ns, x, y, yaw, speed = odometry_of_cdr(raw)
-            sec, nanosec = divmod(t_ns, 1_000_000_000)
-            frame = frame_of_cdr(raw).decode().lstrip('/')
-            odometry.setdefault((topic.strip('/').split('/')[0], frame), []).append(
-                [sec + nanosec * 1e-9, x, y, yaw, speed])
+            # Most of a bag: read from its bytes (`odometry_wire`, what the nodes read),
+            # each vehicle's at once after the loop.
+            raw_odometry.setdefault(topic.strip('/').split('/')[0], []).append(raw)
             continue
         if topic == ENERGY_TOPIC and energy_reader.knows(definition):
             energy.append((*energy_of_cdr(raw), log_time * 1e-9))  # read from its bytes too
@@ -182,7 +179,7 @@ def _read_run(bag):
         else:
             data.path = np.array([[q.pose.position.x, q.pose.position.y]
                                   for q in message.poses])
-    odometry = _in_map(odometry, statics, bag)
+    odometry = _in_map(_odometry_by_frame(raw_odometry), statics, bag)
     for name in sorted(set(odometry) | set(old_poses), key=lambda n: (n != data.leader, n)):
         if name in odometry:
             series = odometry[name]
@@ -220,6 +217,24 @@ def _read_run(bag):
         data.progress = np.array(sorted(progress))
     data.start_time = _moving_start(data)
     return data
+
+
+def _odometry_by_frame(raw_odometry):
+    """
+    Return (name, frame) -> (N, 5) t, x, y, yaw, speed, in the bag's order.
+
+    ``raw_odometry`` maps each vehicle to its serialized odometry, in the bag's order;
+    the frame is the message's, without a leading slash.
+    """
+    odometry = {}
+    for name, messages in raw_odometry.items():
+        rows, frames = odometry_rows(messages)
+        parts = {}
+        for frame, indices in frames:
+            parts.setdefault(frame.decode().lstrip('/'), []).append(indices)
+        for frame, indices in parts.items():
+            odometry[(name, frame)] = rows[np.sort(np.concatenate(indices))]
+    return odometry
 
 
 def _in_map(odometry, statics, bag):

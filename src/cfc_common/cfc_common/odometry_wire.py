@@ -19,6 +19,8 @@ import struct
 from cfc_core.geometry import quaternion_to_yaw, yaw_to_quaternion
 from cfc_core.vehicle_core import VehicleSample
 
+import numpy as np
+
 from .messages import odometry_message, PLAIN, serialized
 
 _STAMP_LE = struct.Struct('<iI')
@@ -33,6 +35,7 @@ _COVARIANCE = 36 * 8
 # the twist: fixed sizes, after the two strings of variable length.
 _TWIST_TO_END = 6 * 8 + _COVARIANCE
 _POSE_TO_TWIST = 7 * 8 + _COVARIANCE
+_POSE_TO_END = _POSE_TO_TWIST + _TWIST_TO_END  # the pose starts this far from the end
 
 
 class OdometryWriter:
@@ -83,13 +86,64 @@ def odometry_of_cdr(data):
     follow XCDR1: after the 4-byte encapsulation header, each primitive aligned to its
     size from there; either byte order.
     """
+    order, sec, nanosec, at = _layout(data)
+    _, _, pose, double = _READ[order]
+    x, y, _, qx, qy, qz, qw = pose.unpack_from(data, at)
+    speed = double.unpack_from(data, at + 7 * 8 + _COVARIANCE)[0]
+    return sec * 1_000_000_000 + nanosec, x, y, quaternion_to_yaw(qx, qy, qz, qw), speed
+
+
+def _layout(data):
+    """Return (byte order, sec, nanosec, the pose's offset) of serialized odometry."""
     order = '<' if data[1] & 1 else '>'  # encapsulation CDR_LE = 0x0001, CDR_BE = 0x0000
-    stamp, length, pose, double = _READ[order]
+    stamp, length, _, _ = _READ[order]
     sec, nanosec, frame_length, _ = stamp.unpack_from(data, 4)
     offset = 12 + frame_length  # past the stamp, frame_id's length and characters
     offset += -offset % 4
     offset += 4 + length.unpack_from(data, 4 + offset)[0]  # child_frame_id
     offset += -offset % 8
-    x, y, _, qx, qy, qz, qw = pose.unpack_from(data, 4 + offset)
-    speed = double.unpack_from(data, 4 + offset + 7 * 8 + _COVARIANCE)[0]
-    return sec * 1_000_000_000 + nanosec, x, y, quaternion_to_yaw(qx, qy, qz, qw), speed
+    return order, sec, nanosec, 4 + offset
+
+
+def odometry_rows(messages):
+    """
+    Return the rows of serialized odometry ``messages`` (a sequence of bytes), at once.
+
+    Returns (rows, frames): ``rows`` an (N, 5) array of t [s], x, y, yaw [rad] and
+    forward speed [m/s], row k what `odometry_of_cdr` gives message k (its stamp as
+    ``sec + nanosec * 1e-9``); ``frames`` a list of (frame, indices), the frame
+    (`frame_of_cdr`'s bytes) of the rows at ``indices`` (ascending). The messages of one
+    layout (the same byte order, frame names and length: one vehicle's, as a rule) are
+    read together, their fixed-size tail (pose, twist and their covariances) at the same
+    offset from the end; a bag's analysis reads its odometry so (`cfc_analysis`).
+    """
+    groups = {}
+    for index, data in enumerate(messages):
+        key = (len(data), bytes(data[:4]), bytes(data[12:len(data) - _POSE_TO_END]))
+        groups.setdefault(key, []).append(index)
+    rows = np.empty((len(messages), 5))
+    frames = []
+    for (length, _, _), indices in groups.items():
+        first = messages[indices[0]]
+        order, _, _, pose = _layout(first)  # a message too short raises struct.error
+        at = np.array(indices)
+        if pose != length - _POSE_TO_END:  # not the layout's size (bytes after its end)
+            for k in indices:
+                _, sec, nanosec, _ = _layout(messages[k])
+                rows[k] = (sec + nanosec * 1e-9, *odometry_of_cdr(messages[k])[1:])
+            frames.append((frame_of_cdr(first), at))
+            continue
+        block = np.frombuffer(b''.join(messages[k] for k in indices),
+                              dtype=np.uint8).reshape(len(indices), length)
+        stamps = np.ascontiguousarray(block[:, 4:12]).view(
+            np.dtype([('sec', order + 'i4'), ('nanosec', order + 'u4')]))[:, 0]
+        values = np.ascontiguousarray(block[:, pose:pose + 7 * 8]).view(order + 'f8')
+        speed = np.ascontiguousarray(
+            block[:, pose + 7 * 8 + _COVARIANCE:pose + 8 * 8 + _COVARIANCE]).view(order + 'f8')
+        rows[at, 0] = stamps['sec'].astype(float) + stamps['nanosec'] * 1e-9
+        rows[at, 1] = values[:, 0]
+        rows[at, 2] = values[:, 1]
+        rows[at, 3] = [quaternion_to_yaw(*q) for q in values[:, 3:7].tolist()]
+        rows[at, 4] = speed[:, 0]
+        frames.append((frame_of_cdr(first), at))
+    return rows, frames
