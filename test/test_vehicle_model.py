@@ -170,20 +170,31 @@ def test_steering_never_exceeds_its_limit_or_its_rate():
         previous = x[model.STEER]
 
 
-def test_rk4_is_fourth_order():
+@pytest.mark.parametrize('kind', [np.array, list])  # list: the vehicle's unrolled sums
+def test_rk4_is_fourth_order(kind):
     # Halving the step shrinks the global error about 16 times.
-    x0 = model.make_state(speed=2.0)
+    x0 = kind(model.make_state(speed=2.0).tolist())
     u = (20.0, 0.3)
 
     def integrate(dt, seconds=1.0):
         x = x0
         for k in range(int(round(seconds / dt))):
             x = model.rk4_step(model.vehicle_dynamics, k * dt, x, u, dt, DEFAULT)
-        return x
+        return np.array(x)
 
     reference = integrate(1e-4)
     errors = [np.max(np.abs(integrate(dt) - reference)) for dt in (0.1, 0.05)]
     assert 12.0 < errors[0] / errors[1] < 20.0
+
+
+def test_rk4_of_five_floats_unrolled_is_the_loops_to_the_bit():
+    generator = np.random.default_rng(3)
+    for _ in range(500):
+        x = generator.uniform([-50, -50, -3, 0, -0.5], [50, 50, 3, 3, 0.5]).tolist()
+        u = tuple(generator.uniform([-60, -0.6], [60, 0.6]).tolist())
+        unrolled = model.rk4_step(model.vehicle_dynamics, 0.3, x, u, 0.01, DEFAULT)
+        loop = model.rk4_step(model.vehicle_dynamics, 0.3, tuple(x), u, 0.01, DEFAULT)
+        assert type(unrolled) is list and unrolled == loop
 
 
 def test_at_rest_with_zero_input_nothing_moves():

@@ -109,8 +109,10 @@ def rk4_step(dynamics, t, x, u, dt, params):
     a sequence of the same length. The arithmetic runs element by element on floats:
     the vehicle's five states are too few for numpy's per-call cost to pay.
     """
-    kind = np.array if isinstance(x, np.ndarray) else list
     half = dt / 2.0
+    if type(x) is list and len(x) == 5:  # the vehicle's state: the same sums, unrolled
+        return _rk4_step_5(dynamics, t, x, u, dt, half, params)
+    kind = np.array if isinstance(x, np.ndarray) else list
     k1 = dynamics(t, x, u, params)
     k2 = dynamics(t + half, kind([a + half * b for a, b in zip(x, k1)]), u, params)
     k3 = dynamics(t + half, kind([a + half * b for a, b in zip(x, k2)]), u, params)
@@ -118,6 +120,24 @@ def rk4_step(dynamics, t, x, u, dt, params):
     sixth = dt / 6.0
     return kind([a + sixth * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
                  for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)])
+
+
+def _rk4_step_5(dynamics, t, x, u, dt, half, params):
+    """`rk4_step` of a list of five floats: each element's arithmetic as the loop's."""
+    x0, x1, x2, x3, x4 = x
+    a0, a1, a2, a3, a4 = dynamics(t, x, u, params)
+    b0, b1, b2, b3, b4 = dynamics(t + half, [x0 + half * a0, x1 + half * a1, x2 + half * a2,
+                                             x3 + half * a3, x4 + half * a4], u, params)
+    c0, c1, c2, c3, c4 = dynamics(t + half, [x0 + half * b0, x1 + half * b1, x2 + half * b2,
+                                             x3 + half * b3, x4 + half * b4], u, params)
+    d0, d1, d2, d3, d4 = dynamics(t + dt, [x0 + dt * c0, x1 + dt * c1, x2 + dt * c2,
+                                           x3 + dt * c3, x4 + dt * c4], u, params)
+    sixth = dt / 6.0
+    return [x0 + sixth * (a0 + 2.0 * b0 + 2.0 * c0 + d0),
+            x1 + sixth * (a1 + 2.0 * b1 + 2.0 * c1 + d1),
+            x2 + sixth * (a2 + 2.0 * b2 + 2.0 * c2 + d2),
+            x3 + sixth * (a3 + 2.0 * b3 + 2.0 * c3 + d3),
+            x4 + sixth * (a4 + 2.0 * b4 + 2.0 * c4 + d4)]
 
 
 def clamp(value, low, high):
