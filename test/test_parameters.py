@@ -171,10 +171,17 @@ def test_the_live_run_ends_by_ctrl_c_with_its_bag(live_run):
     assert {node['stopped'] for node in record['nodes'].values()} == {'SIGINT (0)'}, record
     assert all(not alive(node['pid']) for node in record['nodes'].values())
     assert (run / 'bag' / 'metadata.yaml').is_file()
-    # The leader's odometry until the Ctrl-C, at 100 Hz (less 20 %: on a busy machine a
-    # vehicle's timer slips): the bag holds the whole run, its tail included.
+    # The bag holds the whole run, its tail included: the leader's state of the
+    # monitor's last instant (each energy comes from the states of its instant, which
+    # the recorder took before it) ...
+    data = read_run(run / 'bag')
+    assert data.poses[data.leader][-1, 0] >= data.energy_t[-1], record
+    # ... and the leader's odometry at 100 Hz, less what a busy machine costs: a
+    # vehicle's timer that fires late integrates the steps it missed and publishes once
+    # (`VehicleCore.follow_clock`), so the rate is no law. Beside stress-ng with three
+    # test workers it fell to 79 % once, beside another experiment over DDS to 74 %.
     odometry = read_summary(str(run / 'bag'))['/leader/odom']
-    assert odometry >= 0.8 * 100 * record['simulated_time'], (odometry, record)
+    assert odometry >= 0.6 * 100 * record['simulated_time'], (odometry, record)
     assert_clean_logs(run)
 
 

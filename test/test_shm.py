@@ -175,7 +175,11 @@ def test_files_a_living_peer_uses_are_kept_until_it_exits(tmp_path, ros_domain):
         assert ports_held(peer.pid) <= existing
         removed = shm.remove_unused(noted)
         assert not set(removed) & peer_uses
-        assert all(os.path.exists(path) for path in existing)
+        # Only a port's files may be gone since: named by the port alone, they are every
+        # domain's, and Fast DDS in another run's participant may take one over (seen
+        # beside another experiment over DDS). The peer's own segments stay whole.
+        gone = {path for path in existing if not os.path.exists(path)}
+        assert all('_port' in path for path in gone), gone
     finally:
         results = stop_all([peer, victim], sigint_timeout=5.0, sigterm_timeout=5.0)
     assert results['peer'].startswith('SIGINT'), results
