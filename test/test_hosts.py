@@ -184,7 +184,18 @@ def test_a_host_whose_peers_stop_mid_run_fails_with_the_reason(two_hosts, tmp_pa
         other.send_signal(signal.SIGINT)
         _, rest = other.communicate(timeout=120)
         assert other.returncode == 130, rest[-3000:]
-        _, err = here.communicate(timeout=120)
+        try:
+            _, err = here.communicate(timeout=120)
+        except subprocess.TimeoutExpired as error:
+            # Seen now and then, on a quiet machine too: this host ran on for 120 s after
+            # its peers had left, its follower braking on their stale states. What it
+            # said, to see why.
+            partial = error.stderr or b''  # what communicate read so far, as bytes
+            if isinstance(partial, bytes):
+                partial = partial.decode(errors='replace')
+            raise AssertionError(
+                "the host running f2 did not fail within 120 s of its peers' Ctrl-C; it "
+                'said:\n' + partial[-4000:]) from error
     finally:
         for side in sides:
             stop_run(side)
