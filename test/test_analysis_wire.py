@@ -13,8 +13,9 @@ from rclpy.serialization import serialize_message
 
 
 def _energy(generator, names, t_ns):
-    edges = [EdgeState(a, b, generator.uniform(0, 10), generator.uniform(0, 10),
-                       generator.uniform(-1, 1), generator.uniform(0, 5)) for a, b in names]
+    edges = tuple(EdgeState(a, b, generator.uniform(0, 10), generator.uniform(0, 10),
+                            generator.uniform(-1, 1), generator.uniform(0, 5))
+                  for a, b in names)
     return MonitorStep(t_ns=t_ns, energy=FormationEnergy(
         potential_energy=generator.uniform(0, 50), torsional_energy=generator.uniform(0, 5),
         edges=edges, obstacle_energy=generator.uniform(0, 1),

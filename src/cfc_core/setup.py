@@ -1,6 +1,29 @@
+import os
+import sys
+
 from setuptools import find_packages, setup
 
 package_name = 'cfc_core'
+
+# The modules of a direct run's step (and of the nodes' cores), compiled to C extensions
+# by mypyc when the build asks for it (CFC_COMPILE=1: scripts/setup does); the sources
+# stay the law, and a build without it (colcon's, a plain pip install) runs them as they
+# are. The others are left out: their classes are copied and pickled (experiments,
+# sweeps), which mypyc's native classes do not support, or they are not on the step.
+COMPILED = ['body', 'diagnostics', 'follower_core', 'frames', 'geometry', 'leader_core',
+            'model', 'monitor_core', 'pose_track', 'timebase', 'vehicle_core',
+            'vehicle_repulsion']
+
+
+def compiled_modules():
+    """Return the extension modules of `COMPILED`, or none (CFC_COMPILE unset or 0)."""
+    if os.environ.get('CFC_COMPILE', '0') != '1' or {'egg_info', 'dist_info'} & set(sys.argv):
+        return []  # not asked for, or only the metadata (mypyc's analysis takes 7 s)
+    from mypyc.build import mypycify
+    # mypy's cache in build/ (removed after the install), not beside the sources
+    return mypycify(['--ignore-missing-imports', '--cache-dir', 'build/mypy_cache']
+                    + [f'{package_name}/{name}.py' for name in COMPILED], opt_level='3')
+
 
 setup(
     name=package_name,
@@ -11,7 +34,9 @@ setup(
         ('share/' + package_name, ['package.xml']),
     ],
     install_requires=['setuptools', 'numpy', 'PyYAML'],
-    zip_safe=True,
+    ext_modules=compiled_modules(),
+    options={'build_ext': {'parallel': os.cpu_count() or 1}},
+    zip_safe=False,
     maintainer='cfc developers',
     maintainer_email='dev@cfc.invalid',
     description=('The step laws of cfc, free of ROS: vehicle model, path, formation, forces, '

@@ -31,7 +31,7 @@ throttle and steering (`cfc_core.controller.FollowerController`):
 """
 
 import math
-from typing import NamedTuple, Optional
+from typing import Any, NamedTuple, Optional
 
 from .controller import FollowerController
 from .diagnostics import DEFAULT_DIAGNOSTICS_RATE, Pacer
@@ -161,7 +161,7 @@ class FollowerCore:
         self._ranked = None  # (formation, name -> its index in formation.vehicles)
 
     @property
-    def formation(self):
+    def formation(self) -> Any:
         """Return the formation the follower started in (its constants as set live)."""
         return self.schedule.base
 

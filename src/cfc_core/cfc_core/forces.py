@@ -10,6 +10,7 @@ than a NaN.
 
 from dataclasses import dataclass
 import math
+from typing import Any
 
 import numpy as np
 
@@ -181,7 +182,7 @@ class EdgeForces:
     damper: tuple
 
     @property
-    def total(self):
+    def total(self) -> Any:
         return (self.linear_spring[0] + self.torsional_spring[0] + self.damper[0],
                 self.linear_spring[1] + self.torsional_spring[1] + self.damper[1])
 

@@ -20,7 +20,7 @@ points once every ``PATH_MARKER_PERIOD``, so a viewer that joins late still gets
 """
 
 from dataclasses import replace
-from typing import NamedTuple, Optional
+from typing import Any, NamedTuple, Optional
 
 from .diagnostics import DEFAULT_DIAGNOSTICS_RATE, Pacer
 from .energy import formation_energy, FormationEnergy
@@ -49,7 +49,7 @@ class MonitorStep(NamedTuple):
     energy: FormationEnergy
     dropped_poses: int
     markers: Optional[MarkerFrame]
-    formation: object = None  # the Formation in force at the instant
+    formation: Any = None  # the Formation in force at the instant
 
 
 class MonitorCore:
@@ -86,7 +86,7 @@ class MonitorCore:
         self.last_path_marker = None  # [s]
 
     @property
-    def formation(self):
+    def formation(self) -> Any:
         """Return the formation the run started in (its constants as set live)."""
         return self.schedule.base
 

@@ -153,7 +153,9 @@ class RepulsionParameters:
 class ObstacleForce(NamedTuple):
     """The repulsion of one obstacle on a follower: world frame [N], its clearance [m]."""
 
-    index: int  # the obstacle's place in the list (its index on /obstacles)
+    # the obstacle's place in the list (its index on /obstacles); the name hides tuple's
+    # index(), which mypy (the compiled build, setup.py) would refuse unless told
+    index: int  # type: ignore[assignment]
     clearance: float
     force: tuple  # (x, y)
     potential: float  # U [J]

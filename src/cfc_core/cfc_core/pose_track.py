@@ -42,7 +42,7 @@ class PoseTrack:
         self.earlier = None  # (stamp, position, heading, velocity) before the latest
 
     @property
-    def known(self):
+    def known(self) -> bool:
         return self.stamp is not None
 
     def update(self, stamp, x, y, heading, speed):

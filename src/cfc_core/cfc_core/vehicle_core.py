@@ -132,7 +132,7 @@ class VehicleCore:
         self.steering_rate = 0.0
 
     @property
-    def started(self):
+    def started(self) -> bool:
         return self.t_ns is not None
 
     def start(self, t_ns):
