@@ -2,12 +2,13 @@
 
 import random
 
-from cfc_analysis.wire import energy_of_cdr, ENERGY_TYPE, EnergyReader
+from cfc_analysis.wire import energy_of_cdr, energy_rows, ENERGY_TYPE, EnergyReader
 from cfc_bag.bag import Decoder
 from cfc_bag.msgdefs import full_definition
 from cfc_common import messages
 from cfc_core.energy import EdgeState, FormationEnergy
 from cfc_core.monitor_core import MonitorStep
+import numpy as np
 import pytest
 from rclpy.serialization import serialize_message
 
@@ -49,3 +50,26 @@ def test_only_this_trees_definition_is_read_from_bytes():
     assert reader.knows(full_definition(ENERGY_TYPE).encode())
     older = full_definition(ENERGY_TYPE).replace('float64 vehicle_energy\n', '')
     assert older != full_definition(ENERGY_TYPE) and not reader.knows(older.encode())
+
+
+def test_energy_rows_read_every_message_as_energy_of_cdr_does():
+    # One run's messages (the same names: one group), others of the same size with other
+    # names (their own), other sizes, no edge, an edge named twice (the last one counts,
+    # as in energy_of_cdr's dict), each stamp in its own place.
+    generator = random.Random(7)
+    layouts = [NAMES[:3]] * 6 + [[('f12', 'f1'), ('f1', 'f2'), ('f12', 'leader')],
+                                  [('leader', 'f1'), ('f1', 'f3'), ('f12', 'leader')],
+                                  [], NAMES, [('a', 'b'), ('a', 'b')]] + [NAMES[:3]] * 3
+    data = [serialize_message(messages.energy_message(
+        _energy(generator, names, generator.randrange(0, 10**12))))
+        for names in generator.sample(layouts, len(layouts))]
+    groups = energy_rows(data)
+    places = np.concatenate([group[0] for group in groups])
+    assert sorted(places.tolist()) == list(range(len(data)))
+    assert len(groups) < len(data)  # the run's messages were read together
+    for indices, t, energies, names, edges in groups:
+        for k, index in enumerate(indices):
+            expected = energy_of_cdr(data[index])
+            assert (t[k], *energies[k]) == expected[:5]
+            assert names == list(expected[5])
+            assert [tuple(row) for row in edges[k]] == list(expected[5].values())

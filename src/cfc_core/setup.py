@@ -8,8 +8,10 @@ package_name = 'cfc_core'
 # The modules of a direct run's step (and of the nodes' cores), compiled to C extensions
 # by mypyc when the build asks for it (CFC_COMPILE=1: scripts/setup does); the sources
 # stay the law, and a build without it (colcon's, a plain pip install) runs them as they
-# are. The others are left out: their classes are copied and pickled (experiments,
-# sweeps), which mypyc's native classes do not support, or they are not on the step.
+# are. The others stay Python: mypyc's dataclasses check their fields' types when made
+# (before the checks of bad input, which say what is wrong in one line), and its native
+# classes cannot be copied or pickled (an experiment is; a sweep pickles its points);
+# the step modules hold no dataclass.
 COMPILED = ['body', 'diagnostics', 'follower_core', 'frames', 'geometry', 'leader_core',
             'model', 'monitor_core', 'pose_track', 'timebase', 'vehicle_core',
             'vehicle_repulsion']

@@ -49,7 +49,7 @@ from .live_constants import (constant_sets, edge_energy_record_error, MONITOR,
 from .settling import (cruise_window, detrended, first_holding, SETTLING_BAND, SETTLING_HOLD,
                        SHAPE_TOLERANCE)
 from .shape import corner_lag, corners, longest, shape_series
-from .wire import energy_of_cdr, EnergyReader
+from .wire import energy_rows, EnergyReader
 
 
 @dataclass
@@ -118,6 +118,7 @@ def _wanted(topic, type_name):
 def _read_run(bag):
     data = RunData()
     raw_odometry, old_poses, energy, progress = {}, {}, [], []
+    raw_energy, energy_log_ns = [], []  # (its place among the energies, bytes); log times
     statics = {}  # frame -> [(log time [s], x, y, yaw)]: each map -> frame on /tf_static
     types = topic_types(bag)
     # Every topic the bag lists, those without a message too (the MCAP summaries count
@@ -136,7 +137,9 @@ def _read_run(bag):
             raw_odometry.setdefault(topic.strip('/').split('/')[0], []).append(raw)
             continue
         if topic == ENERGY_TOPIC and energy_reader.knows(definition):
-            energy.append((*energy_of_cdr(raw), log_time * 1e-9))  # read from its bytes too
+            # read from its bytes too, all at once after the loop (`wire.energy_rows`)
+            raw_energy.append((len(energy_log_ns), raw))
+            energy_log_ns.append(log_time)
             continue
         message = decode(type_name, definition, raw)
         if topic == PARAMETER_EVENTS_TOPIC:
@@ -153,12 +156,15 @@ def _read_run(bag):
         t = stamp_to_seconds(message.header.stamp)  # every other type has a header
         if topic == ENERGY_TOPIC:
             # (bags of older runs have neither repulsion's energy)
-            energy.append((t, message.potential_energy, message.torsional_energy,
-                           getattr(message, 'obstacle_energy', 0.0),
-                           getattr(message, 'vehicle_energy', 0.0),
-                           {f'{e.vehicle_a}-{e.vehicle_b}': (
-                               e.free_length_error, e.potential_energy, e.desired_length)
-                            for e in message.edges}, log_time * 1e-9))
+            edges = {f'{e.vehicle_a}-{e.vehicle_b}': (
+                e.free_length_error, e.potential_energy, e.desired_length)
+                for e in message.edges}
+            energy.append((np.array([len(energy_log_ns)]), np.array([t]), np.array([[
+                message.potential_energy, message.torsional_energy,
+                getattr(message, 'obstacle_energy', 0.0),
+                getattr(message, 'vehicle_energy', 0.0)]]), list(edges),
+                np.array([list(edges.values())], dtype=float).reshape(1, len(edges), 3)))
+            energy_log_ns.append(log_time)
         elif topic == OBSTACLES_TOPIC:
             try:
                 data.obstacle_sets.append((max(t, log_time * 1e-9), obstacles_of(message)))
@@ -187,21 +193,12 @@ def _read_run(bag):
             data.speeds[name] = series[:, [0, 4]]
         else:
             data.poses[name] = np.array(sorted(old_poses[name]))
+    if raw_energy:
+        places = np.array([place for place, _ in raw_energy])
+        energy += [(places[indices], *rest) for indices, *rest in
+                   energy_rows([raw for _, raw in raw_energy])]
     if energy:
-        energy.sort(key=lambda row: row[0])
-        data.edge_names = list(dict.fromkeys(name for row in energy for name in row[5]))
-        series = np.array([row[:5] for row in energy])
-        data.energy_t = series[:, 0]
-        data.energy_log_t = np.array([row[6] for row in energy])
-        data.potential_energy = series[:, 1]
-        data.torsional_energy = series[:, 2]
-        data.obstacle_energy = series[:, 3]
-        data.vehicle_energy = series[:, 4]
-        edges = np.full((len(energy), len(data.edge_names), 3), np.nan)
-        for i, row in enumerate(energy):
-            for j, name in enumerate(data.edge_names):
-                if name in row[5]:
-                    edges[i, j] = row[5][name]
+        edges = _energy_series(data, energy, np.array(energy_log_ns) * 1e-9)
         data.free_length_errors = edges[:, :, 0]
         data.edge_energies = edges[:, :, 1]
         # each edge's last desired length (the formation's at the end, for an edge in it)
@@ -217,6 +214,44 @@ def _read_run(bag):
         data.progress = np.array(sorted(progress))
     data.start_time = _moving_start(data)
     return data
+
+
+def _energy_series(data, groups, log_t):
+    """
+    Fill ``data``'s energy series from ``groups`` (`wire.energy_rows`' groups, their
+    indices the messages' places in the bag), sorted by stamp (the bag's order among
+    equal stamps); return the (N, edges, 3) edges, NaN where an edge is not in a message.
+
+    The edges are named in the order they first appear (by stamp, then within the
+    message).
+    """
+    places = np.concatenate([group[0] for group in groups])
+    t = np.concatenate([group[1] for group in groups])
+    energies = np.concatenate([group[2] for group in groups])
+    order = np.lexsort((places, t))  # by stamp, then by place in the bag
+    rank = np.empty(len(order), dtype=int)
+    rank[order] = np.arange(len(order))
+    first = {}  # name -> (the first row it is in, its place in that row)
+    start = 0
+    for indices, _, _, names, _ in groups:
+        row = int(rank[start:start + len(indices)].min())
+        for column, name in enumerate(names):
+            first[name] = min(first.get(name, (row, column)), (row, column))
+        start += len(indices)
+    data.edge_names = sorted(first, key=first.get)
+    data.energy_t = t[order]
+    data.energy_log_t = log_t[places[order]]
+    data.potential_energy, data.torsional_energy, data.obstacle_energy, \
+        data.vehicle_energy = energies[order].T.copy()
+    column = {name: j for j, name in enumerate(data.edge_names)}
+    edges = np.full((len(order), len(data.edge_names), 3), np.nan)
+    start = 0
+    for indices, _, _, names, values in groups:
+        rows = rank[start:start + len(indices)]
+        if names:
+            edges[rows[:, None], [column[name] for name in names]] = values
+        start += len(indices)
+    return edges
 
 
 def _odometry_by_frame(raw_odometry):

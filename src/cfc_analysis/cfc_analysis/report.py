@@ -18,6 +18,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 import json
 import math
+import multiprocessing
 import os
 import sys
 
@@ -106,14 +107,19 @@ def _ok(results):
     return [r for r in results if r.usable]
 
 
-def draw_figures(results, folder):
-    """Draw the report's figures into ``folder``; return [(file name, caption)]."""
+def draw_figures(results, folder, jobs=None):
+    """
+    Draw the report's figures into ``folder``; return [(file name, caption)].
+
+    They are drawn ``jobs`` at a time (default: one per core), each by a process forked
+    from this one, which has the runs' data already (`_draw_all`).
+    """
     os.makedirs(folder, exist_ok=True)
     ok = [run for run in _ok(results) if run.seed == 1]  # the other seeds are in the tables
-    figures = []
+    figures, draws = [], []
 
     def save(name, caption, draw):
-        draw(os.path.join(folder, name))
+        draws.append((os.path.join(folder, name), draw))
         figures.append((name, caption))
 
     main = {(r.entry['trajectory'], r.entry['damping'], r.entry['shape'],
@@ -216,7 +222,39 @@ def draw_figures(results, folder):
                  f'(`scripts/cfc-bag plot runs/{run.name}`: free_length_errors.png)',
                  lambda path, run=run: plot_free_length_errors(
                      run.data, path, f'{run.name}: free-length errors'))
+    _draw_all(draws, jobs)
     return figures
+
+
+# The figures a forked worker of `_draw_all` draws: the parent's, as it was at the fork.
+_DRAWS = []
+
+
+def _draw_all(draws, jobs=None):
+    """
+    Call each ``draw(path)`` of ``draws``, ``jobs`` at a time in forked processes.
+
+    A figure's closure holds its runs' data: a forked worker has it, nothing is pickled
+    but an index. Without fork (or with one job) they are drawn here, in order. An error
+    in one is raised here, as a draw in this process would raise it.
+    """
+    global _DRAWS
+    jobs = min(jobs or os.cpu_count() or 1, len(draws))
+    if jobs <= 1 or 'fork' not in multiprocessing.get_all_start_methods():
+        for path, draw in draws:
+            draw(path)
+        return
+    _DRAWS = draws
+    try:
+        with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context('fork')) as pool:
+            list(pool.map(_draw_one, range(len(draws))))
+    finally:
+        _DRAWS = []
+
+
+def _draw_one(index):
+    path, draw = _DRAWS[index]
+    draw(path)
 
 
 def finding_lines(results):

@@ -15,6 +15,7 @@ of a run.
 import struct
 
 from cfc_bag.msgdefs import full_definition
+import numpy as np
 
 ENERGY_TYPE = 'cfc_msgs/msg/FormationEnergy'
 
@@ -55,6 +56,98 @@ def energy_of_cdr(data):
         offset += 32
         edges[f'{a}-{b}'] = (free_length_error, energy, desired)
     return sec + nanosec * 1e-9, potential, torsional, obstacle, vehicle, edges
+
+
+def _layout(data):
+    """
+    Return (edge names, offsets, skeleton) of a FormationEnergy's bytes, as `energy_of_cdr`
+    walks them.
+
+    ``offsets`` are the byte offsets of its doubles, in order: the four energies, then
+    each edge's desired length, free-length error and energy; ``skeleton`` the (start,
+    end) byte ranges of what is not a number: the frame, the count, the names.
+    """
+    order = '<' if data[1] & 1 else '>'
+    head, length, _ = _FORMATS[order]
+    frame_length = head.unpack_from(data, 4)[2]
+    skeleton = [(12, 16 + frame_length)]
+    offset = 12 + frame_length
+    offset += -offset % 8
+    offsets = [4 + offset + 8 * k for k in range(4)]
+    offset += 32
+    skeleton.append((4 + offset, 8 + offset))
+    count = length.unpack_from(data, 4 + offset)[0]
+    offset += 4
+    names = []
+    for _ in range(count):
+        parts = []
+        for _ in range(2):
+            offset += -offset % 4
+            size = length.unpack_from(data, 4 + offset)[0]
+            skeleton.append((4 + offset, 8 + offset + size))
+            parts.append(data[8 + offset:8 + offset + size - 1].decode())
+            offset += 4 + size
+        offset += -offset % 8
+        offsets += [4 + offset + 8, 4 + offset + 16, 4 + offset + 24]
+        offset += 32
+        names.append('-'.join(parts))
+    if 4 + offset > len(data):
+        raise struct.error('a FormationEnergy shorter than its edges')
+    return names, offsets, skeleton
+
+
+def energy_rows(messages):
+    """
+    Return what `energy_of_cdr` gives of each of ``messages`` (bytes), read at once.
+
+    Returns a list of groups (indices, t, energies, names, edges) that covers every
+    message once: ``indices`` (n,) the messages' places in ``messages``, ``t`` (n,) [s],
+    ``energies`` (n, 4) potential, torsional, obstacle and vehicle [J], ``names`` the
+    'a-b' of the group's edges and ``edges`` (n, len(names), 3) each edge's free-length
+    error [m], potential energy [J] and desired length [m]: row k equal to
+    `energy_of_cdr` of message ``indices[k]``. Messages of one size whose frame and edge
+    names are the same bytes (a run's, as a rule) are one group, read with numpy; any
+    other message (an edge named twice) is a group of its own.
+    """
+    groups = {}
+    for index, data in enumerate(messages):
+        groups.setdefault((len(data), bytes(data[:4])), []).append(index)
+    out = []
+    for (size, _), indices in groups.items():
+        first = messages[indices[0]]
+        names, offsets, skeleton = _layout(first)
+        if len(set(names)) != len(names):
+            out += [_single(index, messages[index]) for index in indices]
+            continue
+        block = np.frombuffer(b''.join(messages[k] for k in indices),
+                              dtype=np.uint8).reshape(len(indices), size)
+        same = np.ones(len(indices), dtype=bool)
+        for start, end in skeleton:
+            same &= (block[:, start:end] == block[0, start:end]).all(axis=1)
+        at = np.array(indices)
+        for index in at[~same]:  # a layout of its own (other names of the same size)
+            out.append(_single(int(index), messages[int(index)]))
+        if not same.any():
+            continue
+        block = block[same]
+        order = '<' if first[1] & 1 else '>'
+        stamps = np.ascontiguousarray(block[:, 4:12]).view(
+            np.dtype([('sec', order + 'i4'), ('nanosec', order + 'u4')]))[:, 0]
+        t = stamps['sec'].astype(float) + stamps['nanosec'] * 1e-9
+        columns = np.array(offsets)[:, None] + np.arange(8)
+        numbers = np.ascontiguousarray(block[:, columns]).view(order + 'f8')[:, :, 0]
+        # each edge's desired length, free-length error, energy -> the reader's order
+        edges = numbers[:, 4:].reshape(len(block), len(names), 3)[:, :, [1, 2, 0]]
+        out.append((at[same], t, numbers[:, :4], names, edges))
+    return out
+
+
+def _single(index, data):
+    t, potential, torsional, obstacle, vehicle, edges = energy_of_cdr(data)
+    return (np.array([index]), np.array([t]), np.array([[potential, torsional, obstacle,
+                                                         vehicle]]),
+            list(edges), np.array([list(edges.values())], dtype=float).reshape(
+                1, len(edges), 3))
 
 
 class EnergyReader:
