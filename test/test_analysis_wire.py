@@ -57,9 +57,10 @@ def test_energy_rows_read_every_message_as_energy_of_cdr_does():
     # names (their own), other sizes, no edge, an edge named twice (the last one counts,
     # as in energy_of_cdr's dict), each stamp in its own place.
     generator = random.Random(7)
-    layouts = [NAMES[:3]] * 6 + [[('f12', 'f1'), ('f1', 'f2'), ('f12', 'leader')],
-                                  [('leader', 'f1'), ('f1', 'f3'), ('f12', 'leader')],
-                                  [], NAMES, [('a', 'b'), ('a', 'b')]] + [NAMES[:3]] * 3
+    others = [[('f12', 'f1'), ('f1', 'f2'), ('f12', 'leader')],
+              [('leader', 'f1'), ('f1', 'f3'), ('f12', 'leader')],
+              [], NAMES, [('a', 'b'), ('a', 'b')]]
+    layouts = [NAMES[:3]] * 6 + others + [NAMES[:3]] * 3
     data = [serialize_message(messages.energy_message(
         _energy(generator, names, generator.randrange(0, 10**12))))
         for names in generator.sample(layouts, len(layouts))]

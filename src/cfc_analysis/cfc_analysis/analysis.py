@@ -218,11 +218,11 @@ def _read_run(bag):
 
 def _energy_series(data, groups, log_t):
     """
-    Fill ``data``'s energy series from ``groups`` (`wire.energy_rows`' groups, their
-    indices the messages' places in the bag), sorted by stamp (the bag's order among
-    equal stamps); return the (N, edges, 3) edges, NaN where an edge is not in a message.
+    Fill ``data``'s energy series from ``groups``; return the (N, edges, 3) edges.
 
-    The edges are named in the order they first appear (by stamp, then within the
+    ``groups`` are `wire.energy_rows`' groups, their indices the messages' places in the
+    bag. The rows are sorted by stamp (the bag's order among equal stamps); an edge not
+    in a message is NaN there. The edges are named in the order they first appear (by stamp, then within the
     message).
     """
     places = np.concatenate([group[0] for group in groups])

@@ -60,10 +60,9 @@ def energy_of_cdr(data):
 
 def _layout(data):
     """
-    Return (edge names, offsets, skeleton) of a FormationEnergy's bytes, as `energy_of_cdr`
-    walks them.
+    Return (edge names, offsets, skeleton) of a FormationEnergy's bytes.
 
-    ``offsets`` are the byte offsets of its doubles, in order: the four energies, then
+    As `energy_of_cdr` walks them: ``offsets`` are the byte offsets of its doubles, in order: the four energies, then
     each edge's desired length, free-length error and energy; ``skeleton`` the (start,
     end) byte ranges of what is not a number: the frame, the count, the names.
     """
