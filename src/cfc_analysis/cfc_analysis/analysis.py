@@ -222,8 +222,8 @@ def _energy_series(data, groups, log_t):
 
     ``groups`` are `wire.energy_rows`' groups, their indices the messages' places in the
     bag. The rows are sorted by stamp (the bag's order among equal stamps); an edge not
-    in a message is NaN there. The edges are named in the order they first appear (by stamp, then within the
-    message).
+    in a message is NaN there. The edges are named in the order they first appear (by
+    stamp, then within the message).
     """
     places = np.concatenate([group[0] for group in groups])
     t = np.concatenate([group[1] for group in groups])

@@ -62,9 +62,10 @@ def _layout(data):
     """
     Return (edge names, offsets, skeleton) of a FormationEnergy's bytes.
 
-    As `energy_of_cdr` walks them: ``offsets`` are the byte offsets of its doubles, in order: the four energies, then
-    each edge's desired length, free-length error and energy; ``skeleton`` the (start,
-    end) byte ranges of what is not a number: the frame, the count, the names.
+    As `energy_of_cdr` walks them: ``offsets`` are the byte offsets of its doubles, in
+    order: the four energies, then each edge's desired length, free-length error and
+    energy; ``skeleton`` the (start, end) byte ranges of what is not a number: the frame,
+    the count, the names.
     """
     order = '<' if data[1] & 1 else '>'
     head, length, _ = _FORMATS[order]
