@@ -211,6 +211,26 @@ def test_short_matrix_runs_every_kind_and_reports(tmp_path):
             assert f'(figures/animation_{run.name}.gif)' in text
             assert (folder / 'figures' / f'animation_{run.name}.gif').stat().st_size > 1000
 
+    # The report took each run's metrics from its metrics.json: with none of them (and
+    # one run's in another's folder, which is not its bag's) it computes them from the
+    # bags, and says the same, figure for figure.
+    drawn = {figure: (folder / figure).read_bytes() for figure in figures}
+    runs = folder / 'runs'
+    shutil.copy(runs / 'gate_straight' / 'metrics.json', runs / 'prelim1' / 'kept.json')
+    for written in runs.glob('*/metrics.json'):
+        written.unlink()
+    (runs / 'prelim1' / 'kept.json').rename(runs / 'prelim1' / 'metrics.json')
+    done = subprocess.run([sys.executable, '-m', 'cfc_analysis.report', str(folder)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    again = (folder / 'report.md').read_text()  # (without the animations' section)
+    # (the matrix's whole time, which matrix.json has once the matrix has ended)
+    whole = re.compile(r'; the whole command, this report included, [0-9.]+ s')
+    assert whole.sub('', again.split('Animations of the runs:')[0]) == \
+        whole.sub('', text.split('## Animations')[0])
+    assert again.split('## Metrics of every run')[1] == text.split('## Metrics of every run')[1]
+    assert {figure: (folder / figure).read_bytes() for figure in figures} == drawn
+
     # A bag gone and a bag corrupted: the report is still written, the claims that need
     # those runs are INCOMPLETE and name them.
     gone, corrupt = 'prelim1', 'vee3_racetrack_damped'

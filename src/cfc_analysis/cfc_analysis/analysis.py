@@ -711,6 +711,9 @@ def _finite(value):
 
 # Orientation errors are evaluated on a grid of this rate [Hz].
 ORIENTATION_RATE = 10.0
+# A run folder's config.yaml read with libyaml's parser when PyYAML has it (the same
+# documents, about 8 times faster: the report reads two of each run's).
+_YAML_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 
 
 def run_formation(bag_folder):
@@ -725,7 +728,8 @@ def run_formation(bag_folder):
     config = Path(bag_folder).resolve().parent / 'config.yaml'
     try:
         with open(config) as handle:
-            document = yaml.safe_load(handle)['formation_document']
+            document = yaml.load(handle, Loader=_YAML_LOADER)  # noqa: S506 (a SafeLoader)
+        document = document['formation_document']
         return build_formation(document, source=f'{config}: formation_document')
     except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
         return None
@@ -742,7 +746,7 @@ def run_vehicle(bag_folder):
     config = Path(bag_folder).resolve().parent / 'config.yaml'
     try:
         with open(config) as handle:
-            values = yaml.safe_load(handle)['vehicle_parameters']
+            values = yaml.load(handle, Loader=_YAML_LOADER)['vehicle_parameters']  # noqa: S506
         return VehicleParameters(**values)
     except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
         return None
@@ -979,16 +983,18 @@ def pose_recording(data):
     return (min(rates), max(gaps)) if rates else (None, None)
 
 
-def claim_metrics(data, formation=None, vehicle=None):
+def claim_metrics(data, formation=None, vehicle=None, computed=None):
     """
     Return `compute_metrics` with the measures the seed's claims need added.
 
     Added keys: ``energies_finite`` (every energy sample finite), ``strain_energy``
     (`strain_energy`: the energy of a shape held within `SHAPE_TOLERANCE`),
     ``mean_desired_length`` [m], ``pose_rate_min`` [Hz] and ``pose_gap_max`` [s]
-    (`pose_recording`).
+    (`pose_recording`). ``computed``: `compute_metrics` of this run as the run wrote it
+    (its ``metrics.json``), which is then not computed again.
     """
-    metrics = compute_metrics(data, vehicle, formation)
+    metrics = (compute_metrics(data, vehicle, formation) if computed is None
+               else dict(computed))
     metrics['energies_finite'] = bool(
         data.potential_energy is not None and data.potential_energy.size
         and np.all(np.isfinite(data.potential_energy))

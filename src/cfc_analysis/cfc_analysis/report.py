@@ -94,12 +94,31 @@ def _load_run(folder, entry):
         return result
     try:
         result.data = read_run(bag)
-        result.metrics = claim_metrics(result.data, result.formation, run_vehicle(bag))
+        result.metrics = claim_metrics(result.data, result.formation, run_vehicle(bag),
+                                       _written_metrics(bag, result.data))
     except Exception as error:  # noqa: B902 (a corrupt bag raises what its reader does)
         result.data = None
         result.error = (f'bag unreadable: {os.path.relpath(bag, folder)} '
                         f'({type(error).__name__}: {error})')
     return result
+
+
+def _written_metrics(bag, data):
+    """
+    Return the metrics the run wrote (its ``metrics.json``) if they are this bag's.
+
+    They are when they count the messages of each topic as the bag does and name its
+    vehicles; else (missing, unreadable, of another bag) None: the report computes them.
+    """
+    try:
+        with open(os.path.join(os.path.dirname(bag), 'metrics.json')) as handle:
+            metrics = json.load(handle)
+    except (OSError, ValueError):
+        return None
+    if not isinstance(metrics, dict) or metrics.get('messages_per_topic') != data.counts \
+            or metrics.get('vehicles') != data.vehicles:
+        return None
+    return metrics
 
 
 def _ok(results):

@@ -158,7 +158,11 @@ class EnergyReader:
             self.known = full_definition(ENERGY_TYPE).encode()
         except LookupError:  # the definitions are not installed: rosbags decodes them all
             self.known = None
+        self._last, self._last_known = None, False
 
     def knows(self, definition):
         """Return whether ``definition`` (the schema's bytes) is this tree's."""
-        return self.known is not None and bytes(definition) == self.known
+        if definition is not self._last:  # a bag's messages share their schema's bytes
+            self._last = definition
+            self._last_known = self.known is not None and bytes(definition) == self.known
+        return self._last_known
