@@ -161,6 +161,7 @@ def test_short_matrix_runs_every_kind_and_reports(tmp_path):
     print(done.stdout[-2000:], done.stderr[-1000:])
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     assert re.search(r'wall time [0-9.]+ s', done.stdout)
+    assert not (folder / '.handoff').exists()  # what the runs left for the report: gone
     record = json.loads((folder / 'matrix.json').read_text())
     assert record['engine'] == 'direct'
     assert sorted(run['name'] for run in record['runs']) == sorted(matrix.SHORT_RUNS)

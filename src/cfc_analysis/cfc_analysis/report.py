@@ -20,6 +20,7 @@ import json
 import math
 import multiprocessing
 import os
+import pickle
 import sys
 
 from cfc_core.checks import checked_number
@@ -59,14 +60,15 @@ class Report:
     figures: list
 
 
-def load_results(folder, jobs=None):
+def load_results(folder, jobs=None, handoff=None):
     """
     Read ``matrix.json`` and every run's bag; return (matrix record, [RunResult]).
 
     Each run's formation comes from its experiment file (written before the run, so known
     even for a run that failed), else from its run folder. A run whose bag is missing or
     cannot be read keeps its error, which the claims that need it name. The bags are read
-    ``jobs`` at a time (default: one per core).
+    ``jobs`` at a time (default: one per core). A run that left what it read of its bag
+    in ``handoff`` (the matrix's: `cfc_bringup.run_folder.hand_off`) is not read again.
     """
     with open(os.path.join(folder, 'matrix.json')) as handle:
         record = json.load(handle)
@@ -79,13 +81,13 @@ def load_results(folder, jobs=None):
     if jobs > 1 and len(record['runs']) > 1:
         with ProcessPoolExecutor(jobs) as pool:
             results = list(pool.map(_load_run, [folder] * len(record['runs']),
-                                    record['runs']))
+                                    record['runs'], [handoff] * len(record['runs'])))
     else:
-        results = [_load_run(folder, entry) for entry in record['runs']]
+        results = [_load_run(folder, entry, handoff) for entry in record['runs']]
     return record, results
 
 
-def _load_run(folder, entry):
+def _load_run(folder, entry, handoff=None):
     result = RunResult(entry)
     bag = os.path.join(folder, entry['folder'], 'bag')
     result.formation = run_formation(bag)
@@ -93,7 +95,7 @@ def _load_run(folder, entry):
         result.error = f'no complete bag: {os.path.relpath(bag, folder)}'
         return result
     try:
-        result.data = read_run(bag)
+        result.data = _handed_off(handoff, entry) or read_run(bag)
         result.metrics = claim_metrics(result.data, result.formation, run_vehicle(bag),
                                        _written_metrics(bag, result.data))
     except Exception as error:  # noqa: B902 (a corrupt bag raises what its reader does)
@@ -101,6 +103,18 @@ def _load_run(folder, entry):
         result.error = (f'bag unreadable: {os.path.relpath(bag, folder)} '
                         f'({type(error).__name__}: {error})')
     return result
+
+
+def _handed_off(handoff, entry):
+    """Return the `RunData` the run left in ``handoff``, or None."""
+    if handoff is None:
+        return None
+    try:  # written by the matrix's own runs, in its own folder
+        with open(os.path.join(handoff, os.path.basename(entry['folder']) + '.pickle'),
+                  'rb') as handle:
+            return pickle.load(handle)  # noqa: S301
+    except (OSError, EOFError, pickle.UnpicklingError):
+        return None
 
 
 def _written_metrics(bag, data):
@@ -602,14 +616,14 @@ def render(record, results, claims, figures, animations=()):
     return '\n'.join(lines) + '\n'
 
 
-def write_report(folder, safety_margin=None, animations=False):
+def write_report(folder, safety_margin=None, animations=False, handoff=None):
     """
     Write ``report.md`` and ``figures/`` of the matrix in ``folder``; return a `Report`.
 
     ``safety_margin`` [m]: the least body clearance of the collision claim; default the
     matrix's (``matrix.json``), else `claims.SAFETY_MARGIN`. With ``animations`` one GIF
     per main run is drawn too (`draw_animations`: more than the rest of the report's
-    time); without, the report says how to draw them.
+    time); without, the report says how to draw them. ``handoff``: `load_results`'.
 
     Raises
     ------
@@ -619,7 +633,7 @@ def write_report(folder, safety_margin=None, animations=False):
         If ``matrix.json`` is not a matrix record.
 
     """
-    record, results = load_results(folder)
+    record, results = load_results(folder, handoff=handoff)
     short = record.get('short', False)
     if safety_margin is None:
         safety_margin = record.get('safety_margin', SAFETY_MARGIN)

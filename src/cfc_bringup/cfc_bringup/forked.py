@@ -36,15 +36,17 @@ class ForkedRun:
     A run forked from this process: ``run_main.main()`` with ``argv``, output to ``log``.
 
     ``env`` becomes the child's environment. The child ignores nothing: SIGINT and
-    SIGTERM stop the run as they stop ``cfc-run`` (its bag closed, exit 130).
+    SIGTERM stop the run as they stop ``cfc-run`` (its bag closed, exit 130). With a
+    ``handoff`` folder the run leaves the data its analysis read there
+    (`run_folder.hand_off`).
     """
 
-    def __init__(self, argv, log_path, env):
+    def __init__(self, argv, log_path, env, handoff=None):
         sys.stdout.flush()
         sys.stderr.flush()
         pid = os.fork()
         if pid == 0:  # the child: never returns
-            _child(argv, log_path, env)
+            _child(argv, log_path, env, handoff)
         self.pid = pid
         self.returncode = None
 
@@ -69,7 +71,7 @@ class ForkedRun:
             os.kill(self.pid, signum)
 
 
-def _child(argv, log_path, env):
+def _child(argv, log_path, env, handoff):
     code = 1
     try:
         os.setsid()  # as start_new_session: a terminal's Ctrl-C reaches the parent only
@@ -86,7 +88,9 @@ def _child(argv, log_path, env):
         sys.stdout = open(1, 'w', buffering=1, closefd=False)
         sys.stderr = open(2, 'w', buffering=1, closefd=False)
         sys.argv = list(argv)
-        from cfc_bringup import run_main
+        from cfc_bringup import run_folder, run_main
+        if handoff is not None:  # the run's decoded bag, for the matrix's report
+            run_folder.hand_off(handoff)
         code = run_main.main()
     except SystemExit as stop:
         code = stop.code if isinstance(stop.code, int) else (0 if stop.code is None else 1)

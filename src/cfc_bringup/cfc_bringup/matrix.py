@@ -350,6 +350,7 @@ class Job:
         self.failed_attempts = []
         self.previous_wall_time = None
         self.cluster = None  # a `cfc_bringup.execution.DaskExecutor`: the run goes there
+        self.handoff = None  # where a forked run leaves its decoded bag (the report's)
         self.future = None
 
     @classmethod
@@ -420,7 +421,8 @@ class Job:
             return
         arguments = [self.experiment_file, '--output', self.folder, '--no-progress']
         if forked:  # the direct engine: its modules are imported already (`forked`)
-            self.process = ForkedRun(['cfc-run', *arguments], self.log_path, env)
+            self.process = ForkedRun(['cfc-run', *arguments], self.log_path, env,
+                                     self.handoff)
         else:
             with open(self.log_path, 'w') as log:
                 self.process = subprocess.Popen(
@@ -764,8 +766,15 @@ def main():
     display = Display(jobs)
     # A direct run's start (its imports) is paid once, here, not once per run.
     forked = cluster is None and settings.get('engine') == 'direct' and hasattr(os, 'fork')
+    # Each forked run leaves the data its analysis read here, for the report; removed
+    # once it is written.
+    handoff = os.path.join(folder, '.handoff')
+    shutil.rmtree(handoff, ignore_errors=True)
     if forked:
         preload()
+        os.makedirs(handoff)
+        for job in jobs:
+            job.handoff = handoff
     try:
         interrupted = run_jobs(jobs, args.jobs, display, args.retries, forked)
     finally:
@@ -779,7 +788,10 @@ def main():
 
     from cfc_analysis.report import write_report
     print('cfc-matrix: writing the report from the bags', flush=True)
-    report = write_report(folder, animations=args.animations)
+    try:
+        report = write_report(folder, animations=args.animations, handoff=handoff)
+    finally:
+        shutil.rmtree(handoff, ignore_errors=True)
     wall_time = time.monotonic() - started
     write_record(folder, jobs, settings, earlier + wall_time)
     for claim in report.claims:

@@ -8,6 +8,7 @@ ROS: the direct engine loads no rclpy.
 import json
 import math
 import os
+import pickle
 import shutil
 import sys
 import time
@@ -17,6 +18,26 @@ from cfc_analysis.plots import plot_run
 import yaml
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+# Where a finished run leaves the data its analysis read from its bag (`hand_off`), for
+# the process that forked it: the matrix's report then does not read the bag again.
+_HANDOFF = None
+
+
+def hand_off(folder):
+    """Leave each run's decoded bag (`RunData`) in ``folder`` as ``<run folder>.pickle``."""
+    global _HANDOFF
+    _HANDOFF = folder
+
+
+def _leave(data, output):
+    path = os.path.join(_HANDOFF, os.path.basename(output) + '.pickle')
+    try:
+        with open(path + '.tmp', 'wb') as handle:
+            pickle.dump(data, handle, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(path + '.tmp', path)
+    except OSError:
+        pass  # (a full disk) the report reads the bag
 
 
 def prepare_output(folder, overwrite):
@@ -65,6 +86,8 @@ def finish_run(output, experiment, status, message, record, wall_time, sim_time,
             with open(os.path.join(output, 'metrics.json'), 'w') as handle:
                 json.dump(_plain(metrics), handle, indent=2)
             plot_run(data, os.path.join(output, 'figures'), experiment.name)
+            if _HANDOFF is not None:
+                _leave(data, output)
         except KeyboardInterrupt:  # Ctrl-C while analysing: the run is recorded anyway
             record['analysis_error'] = 'interrupted (the bag is complete: scripts/cfc-bag ' \
                                        'metrics and plot analyse it again)'
