@@ -66,7 +66,8 @@ def test_the_installed_step_modules_are_the_compiled_ones():
     for name in names:
         module = importlib.import_module(f'cfc_core.{name}')
         assert module.__file__.endswith(tuple(importlib.machinery.EXTENSION_SUFFIXES)), \
-            module.__file__
+            (f'{module.__file__}: not compiled (set up with CFC_COMPILE=0? then run the '
+             'tests with it too)')
         assert not module.__file__.startswith(SOURCES)
     # What stays Python (its classes are copied, pickled and checked as Python classes)
     import cfc_core.formation
