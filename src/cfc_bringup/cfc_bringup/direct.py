@@ -54,6 +54,7 @@ from rosgraph_msgs.msg import Clock
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
+from .figure_drawer import FigureDrawer
 from .live_view import FoxgloveView, LiveViewError
 from .node_parameters import Consumed, node_parameters
 from .nodes import node_name
@@ -231,6 +232,15 @@ class DirectRun:
 
     def execute(self):
         """Run the experiment; return the exit code."""
+        # Forked first (no thread yet, no file open): it imports the figures' modules
+        # while the run steps, and draws them while the metrics are computed.
+        drawer = FigureDrawer()
+        try:
+            return self._execute(drawer)
+        finally:
+            drawer.close()
+
+    def _execute(self, drawer):
         started = time.monotonic()
         previous = {sig: signal.signal(sig, self._on_signal)
                     for sig in (signal.SIGINT, signal.SIGTERM)}
@@ -352,7 +362,7 @@ class DirectRun:
             return EXIT_FAILED
         try:
             return finish_run(self.output, experiment, status, message, record, wall_time,
-                              sim_time, self.log)
+                              sim_time, self.log, figures=drawer)
         except OSError as error:  # run.json or the analysis's files: the disk is full
             message = f'cannot write the results into {self.output}: {_reason(error)}'
             self.log(f'{experiment.name}: failed: {message}')

@@ -14,7 +14,6 @@ import sys
 import time
 
 from cfc_analysis.analysis import compute_metrics, read_run
-from cfc_analysis.plots import plot_run
 import yaml
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -66,11 +65,14 @@ def write_config(output, experiment, **extra):
         yaml.safe_dump(resolved, handle, sort_keys=False)
 
 
-def finish_run(output, experiment, status, message, record, wall_time, sim_time, log):
+def finish_run(output, experiment, status, message, record, wall_time, sim_time, log,
+               figures=None):
     """
     Analyse the bag of a finished run (metrics.json, figures), write run.json, report.
 
-    Shared by both engines. Returns the exit code of the status.
+    Shared by both engines. ``figures``: a `figure_drawer.FigureDrawer`, which draws the
+    figures while the metrics are computed; None: drawn here. Returns the exit code of
+    the status.
     """
     bag = os.path.join(output, 'bag')
     if str(record.get('bag', '')).startswith('recorded on another host'):
@@ -81,11 +83,18 @@ def finish_run(output, experiment, status, message, record, wall_time, sim_time,
         record['bag'] = bag
         try:
             data = read_run(bag)
+            drawn = os.path.join(output, 'figures')
+            handed = figures is not None and figures.draw(data, drawn, experiment.name)
             metrics = compute_metrics(data, experiment.vehicle, experiment.formation)
             metrics['status'] = status
             with open(os.path.join(output, 'metrics.json'), 'w') as handle:
                 json.dump(_plain(metrics), handle, indent=2)
-            plot_run(data, os.path.join(output, 'figures'), experiment.name)
+            failed = figures.wait() if handed else False
+            if failed is False:  # not handed over, or its process was killed
+                from cfc_analysis.plots import plot_run  # matplotlib: only now
+                plot_run(data, drawn, experiment.name)
+            elif failed:
+                record['analysis_error'] = failed
             if _HANDOFF is not None:
                 _leave(data, output)
         except KeyboardInterrupt:  # Ctrl-C while analysing: the run is recorded anyway
