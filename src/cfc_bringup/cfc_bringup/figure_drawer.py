@@ -20,6 +20,15 @@ import signal
 import sys
 import threading
 
+# Whether runs fork a drawer (`disable`).
+_ENABLED = True
+
+
+def disable():
+    """Draw the figures in the run's own process (a matrix's runs fill every core)."""
+    global _ENABLED
+    _ENABLED = False
+
 
 class FigureDrawer:
     """The process that draws a run's figures (`plot_run`), forked now."""
@@ -27,7 +36,7 @@ class FigureDrawer:
     def __init__(self):
         self.pid = self._data = self._answer = None
         self._handed = False
-        if not hasattr(os, 'fork') or threading.active_count() > 1:
+        if not _ENABLED or not hasattr(os, 'fork') or threading.active_count() > 1:
             return  # a fork beside other threads could inherit their locks: none
         data_read, data_write = os.pipe()
         answer_read, answer_write = os.pipe()
