@@ -303,6 +303,15 @@ def test_resume_keeps_the_runs_that_ended_and_sets_the_others_aside(tmp_path):
     assert not (tmp_path / 'runs' / failed.name).exists()
     assert (tmp_path / 'logs' / f'{failed.name}.attempt1.log').is_file()
     assert jobs[2].ended is None and jobs[2].attempt == 1 and not jobs[2].failed_attempts
+    # A failed attempt's decoded bag, left for the report, goes with it: not the run's.
+    handoff = tmp_path / '.handoff'
+    handoff.mkdir()
+    (tmp_path / 'runs' / failed.name).mkdir()
+    (handoff / f'{failed.name}.pickle').write_bytes(b'attempt 2')
+    (handoff / f'{done.name}.pickle').write_bytes(b'kept')
+    jobs[1].handoff = handoff
+    jobs[1].keep_failed_attempt()
+    assert sorted(path.name for path in handoff.iterdir()) == [f'{done.name}.pickle']
 
 
 @pytest.mark.system

@@ -62,6 +62,7 @@ matrix are findings, stated in the report; they do not change the exit code.
 """
 
 import argparse
+import contextlib
 from dataclasses import asdict, dataclass, replace
 import fnmatch
 import json
@@ -388,6 +389,9 @@ class Job:
         for source, target in ((self.folder, kept), (self.log_path, log)):
             if os.path.exists(source):
                 os.replace(source, target)
+        if self.handoff is not None:  # what this attempt read of its bag is not the run's
+            with contextlib.suppress(FileNotFoundError):
+                os.remove(os.path.join(self.handoff, f'{self.run.name}.pickle'))
         top = os.path.dirname(os.path.dirname(self.folder))
         message = (self.message or '').replace(self.folder + os.sep, kept + os.sep) or None
         self.failed_attempts.append({
