@@ -213,14 +213,18 @@ def test_short_matrix_runs_every_kind_and_reports(tmp_path):
             assert (folder / 'figures' / f'animation_{run.name}.gif').stat().st_size > 1000
 
     # The report took each run's metrics from its metrics.json: with none of them (and
-    # one run's in another's folder, which is not its bag's) it computes them from the
-    # bags, and says the same, figure for figure.
+    # one run's in another's folder, which is not its bag's; one written by an older
+    # analysis, which says otherwise) it computes them from the bags, and says the same,
+    # figure for figure.
     drawn = {figure: (folder / figure).read_bytes() for figure in figures}
     runs = folder / 'runs'
     shutil.copy(runs / 'gate_straight' / 'metrics.json', runs / 'prelim1' / 'kept.json')
+    older = json.loads((runs / 'prelim7' / 'metrics.json').read_text())
+    older.update(metrics_version=older['metrics_version'] - 1, min_body_clearance=0.01)
     for written in runs.glob('*/metrics.json'):
         written.unlink()
     (runs / 'prelim1' / 'kept.json').rename(runs / 'prelim1' / 'metrics.json')
+    (runs / 'prelim7' / 'metrics.json').write_text(json.dumps(older))
     done = subprocess.run([sys.executable, '-m', 'cfc_analysis.report', str(folder)],
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr

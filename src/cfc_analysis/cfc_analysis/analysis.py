@@ -455,6 +455,12 @@ def energy_oscillation(data, window):
     return float(np.sqrt(np.mean(residual[inside] ** 2))) if inside.any() else None
 
 
+# What `compute_metrics` measures and how, as ``metrics.json`` records it: one more
+# whenever a metric is added or measured otherwise, so that the matrix report computes
+# again the metrics of a run analysed by an older tree (`report._written_metrics`).
+METRICS_VERSION = 1
+
+
 def compute_metrics(data, vehicle=None, formation=None):
     """
     Return the metrics of a run as a plain dict (for ``metrics.json``).
@@ -469,8 +475,8 @@ def compute_metrics(data, vehicle=None, formation=None):
     at the start), None for a run with a formation change.
     """
     vehicle = vehicle or VehicleParameters()
-    metrics = {'vehicles': data.vehicles, 'leader': data.leader,
-               'messages_per_topic': data.counts}
+    metrics = {'metrics_version': METRICS_VERSION, 'vehicles': data.vehicles,
+               'leader': data.leader, 'messages_per_topic': data.counts}
     end = max((series[-1, 0] for series in data.poses.values()), default=data.start_time)
     metrics['duration'] = float(end - data.start_time)
     if data.progress is not None:

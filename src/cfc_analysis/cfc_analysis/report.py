@@ -28,7 +28,7 @@ from cfc_core.energy import ORIENTATION_HELD
 from cfc_core.parameters import VehicleParameters
 import numpy as np
 
-from .analysis import claim_metrics, read_run, run_formation, run_vehicle
+from .analysis import claim_metrics, METRICS_VERSION, read_run, run_formation, run_vehicle
 from .claims import (check_claims, corner_text, degrees_text, number_text, replicates,
                      RunResult, SAFETY_MARGIN)
 from .plots import (plot_energy, plot_energy_comparison, plot_follow_angle_comparison,
@@ -121,15 +121,18 @@ def _written_metrics(bag, data):
     """
     Return the metrics the run wrote (its ``metrics.json``) if they are this bag's.
 
-    They are when they count the messages of each topic as the bag does and name its
-    vehicles; else (missing, unreadable, of another bag) None: the report computes them.
+    They are when this tree's analysis wrote them (`analysis.METRICS_VERSION`), they
+    count the messages of each topic as the bag does and name its vehicles; else
+    (missing, unreadable, of an older tree, of another bag) None: the report computes
+    them.
     """
     try:
         with open(os.path.join(os.path.dirname(bag), 'metrics.json')) as handle:
             metrics = json.load(handle)
     except (OSError, ValueError):
         return None
-    if not isinstance(metrics, dict) or metrics.get('messages_per_topic') != data.counts \
+    if not isinstance(metrics, dict) or metrics.get('metrics_version') != METRICS_VERSION \
+            or metrics.get('messages_per_topic') != data.counts \
             or metrics.get('vehicles') != data.vehicles:
         return None
     return metrics
