@@ -23,7 +23,9 @@ compares it with a decoder's).
 
 from dataclasses import dataclass, field
 import math
+import os
 from pathlib import Path
+import pickle
 import struct
 
 from cfc_bag.bag import bag_messages, BagError, check_bag, Decoder, recover_hint, topic_types
@@ -49,7 +51,7 @@ from .live_constants import (constant_sets, edge_energy_record_error, MONITOR,
 from .settling import (cruise_window, detrended, first_holding, SETTLING_BAND, SETTLING_HOLD,
                        SHAPE_TOLERANCE)
 from .shape import corner_lag, corners, longest, shape_series
-from .wire import energy_rows, EnergyReader
+from .wire import energy_group, energy_rows, EnergyReader
 
 
 @dataclass
@@ -118,7 +120,9 @@ def _wanted(topic, type_name):
 def _read_run(bag):
     data = RunData()
     raw_odometry, old_poses, energy, progress = {}, {}, [], []
-    raw_energy, energy_log_ns = [], []  # (its place among the energies, bytes); log times
+    # the energies read from their bytes: their places among all the energies, bytes;
+    # every energy's log time
+    raw_places, raw_energy, energy_log_ns = [], [], []
     statics = {}  # frame -> [(log time [s], x, y, yaw)]: each map -> frame on /tf_static
     types = topic_types(bag)
     # Every topic the bag lists, those without a message too (the MCAP summaries count
@@ -138,7 +142,8 @@ def _read_run(bag):
             continue
         if topic == ENERGY_TOPIC and energy_reader.knows(definition):
             # read from its bytes too, all at once after the loop (`wire.energy_rows`)
-            raw_energy.append((len(energy_log_ns), raw))
+            raw_places.append(len(energy_log_ns))
+            raw_energy.append(raw)
             energy_log_ns.append(log_time)
             continue
         message = decode(type_name, definition, raw)
@@ -156,14 +161,13 @@ def _read_run(bag):
         t = stamp_to_seconds(message.header.stamp)  # every other type has a header
         if topic == ENERGY_TOPIC:
             # (bags of older runs have neither repulsion's energy)
-            edges = {f'{e.vehicle_a}-{e.vehicle_b}': (
-                e.free_length_error, e.potential_energy, e.desired_length)
-                for e in message.edges}
-            energy.append((np.array([len(energy_log_ns)]), np.array([t]), np.array([[
-                message.potential_energy, message.torsional_energy,
+            energy.append(energy_group(
+                len(energy_log_ns), t, message.potential_energy, message.torsional_energy,
                 getattr(message, 'obstacle_energy', 0.0),
-                getattr(message, 'vehicle_energy', 0.0)]]), list(edges),
-                np.array([list(edges.values())], dtype=float).reshape(1, len(edges), 3)))
+                getattr(message, 'vehicle_energy', 0.0),
+                {f'{e.vehicle_a}-{e.vehicle_b}': (
+                    e.free_length_error, e.potential_energy, e.desired_length)
+                 for e in message.edges}))
             energy_log_ns.append(log_time)
         elif topic == OBSTACLES_TOPIC:
             try:
@@ -194,9 +198,8 @@ def _read_run(bag):
         else:
             data.poses[name] = np.array(sorted(old_poses[name]))
     if raw_energy:
-        places = np.array([place for place, _ in raw_energy])
-        energy += [(places[indices], *rest) for indices, *rest in
-                   energy_rows([raw for _, raw in raw_energy])]
+        places = np.array(raw_places)
+        energy += [(places[indices], *rest) for indices, *rest in energy_rows(raw_energy)]
     if energy:
         edges = _energy_series(data, energy, np.array(energy_log_ns) * 1e-9)
         data.free_length_errors = edges[:, :, 0]
@@ -214,6 +217,36 @@ def _read_run(bag):
         data.progress = np.array(sorted(progress))
     data.start_time = _moving_start(data)
     return data
+
+
+def hand_off(handoff, run_folder, data):
+    """
+    Leave a run's decoded bag in the folder ``handoff``, for `handed_off`.
+
+    A matrix's runs do (`cfc_bringup.run_folder.hand_off`), so that its report does not
+    read their bags again. A disk that refuses it leaves nothing: the report reads the bag.
+    """
+    path = handoff_path(handoff, run_folder)
+    try:
+        with open(path + '.tmp', 'wb') as handle:
+            pickle.dump(data, handle, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(path + '.tmp', path)
+    except OSError:
+        pass
+
+
+def handed_off(handoff, run_folder):
+    """Return the `RunData` `hand_off` left in ``handoff`` for ``run_folder``, or None."""
+    try:  # written by the matrix's own runs, in its own folder
+        with open(handoff_path(handoff, run_folder), 'rb') as handle:
+            return pickle.load(handle)  # noqa: S301
+    except (OSError, EOFError, pickle.UnpicklingError):
+        return None
+
+
+def handoff_path(handoff, run_folder):
+    """Return where `hand_off` leaves the data of ``run_folder`` in ``handoff``."""
+    return os.path.join(handoff, os.path.basename(os.path.normpath(run_folder)) + '.pickle')
 
 
 def _energy_series(data, groups, log_t):

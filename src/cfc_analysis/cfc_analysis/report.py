@@ -20,7 +20,6 @@ import json
 import math
 import multiprocessing
 import os
-import pickle
 import sys
 
 from cfc_core.checks import checked_number
@@ -28,7 +27,8 @@ from cfc_core.energy import ORIENTATION_HELD
 from cfc_core.parameters import VehicleParameters
 import numpy as np
 
-from .analysis import claim_metrics, METRICS_VERSION, read_run, run_formation, run_vehicle
+from .analysis import (claim_metrics, handed_off, METRICS_VERSION, read_run, run_formation,
+                       run_vehicle)
 from .claims import (check_claims, corner_text, degrees_text, number_text, replicates,
                      RunResult, SAFETY_MARGIN)
 from .plots import (plot_energy, plot_energy_comparison, plot_follow_angle_comparison,
@@ -95,7 +95,7 @@ def _load_run(folder, entry, handoff=None):
         result.error = f'no complete bag: {os.path.relpath(bag, folder)}'
         return result
     try:
-        result.data = _handed_off(handoff, entry) or read_run(bag)
+        result.data = (handoff and handed_off(handoff, entry['folder'])) or read_run(bag)
         result.metrics = claim_metrics(result.data, result.formation, run_vehicle(bag),
                                        _written_metrics(bag, result.data))
     except Exception as error:  # noqa: B902 (a corrupt bag raises what its reader does)
@@ -103,18 +103,6 @@ def _load_run(folder, entry, handoff=None):
         result.error = (f'bag unreadable: {os.path.relpath(bag, folder)} '
                         f'({type(error).__name__}: {error})')
     return result
-
-
-def _handed_off(handoff, entry):
-    """Return the `RunData` the run left in ``handoff``, or None."""
-    if handoff is None:
-        return None
-    try:  # written by the matrix's own runs, in its own folder
-        with open(os.path.join(handoff, os.path.basename(entry['folder']) + '.pickle'),
-                  'rb') as handle:
-            return pickle.load(handle)  # noqa: S301
-    except (OSError, EOFError, pickle.UnpicklingError):
-        return None
 
 
 def _written_metrics(bag, data):
@@ -429,20 +417,14 @@ def draw_animations(results, folder, jobs=None):
     """
     os.makedirs(folder, exist_ok=True)
     runs = [run for run in _ok(results) if run.seed == 1 and run.entry['kind'] == 'main']
-    tasks = [(run.data, os.path.join(folder, f'animation_{run.name}.gif'), run.name,
-              run.metrics.get('body')) for run in runs]
-    jobs = jobs or os.cpu_count() or 1
-    if jobs > 1 and len(tasks) > 1:
-        with ProcessPoolExecutor(jobs) as pool:
-            list(pool.map(_animate, tasks))
-    else:
-        for task in tasks:
-            _animate(task)
-    return [(os.path.basename(task[1]), task[2]) for task in tasks]
+    draws = [(os.path.join(folder, f'animation_{run.name}.gif'),
+              lambda path, run=run: _animate(run.data, path, run.name,
+                                             run.metrics.get('body'))) for run in runs]
+    _draw_all(draws, jobs)  # side by side, as the figures
+    return [(os.path.basename(path), run.name) for (path, _), run in zip(draws, runs)]
 
 
-def _animate(task):
-    data, path, title, body = task
+def _animate(data, path, title, body):
     from .animation import animate  # matplotlib's animation: only where it is drawn
     vehicle = VehicleParameters(**body) if body else None
     animate(data, path, vehicle, fps=ANIMATION_FPS, speed=ANIMATION_SPEED, title=title)

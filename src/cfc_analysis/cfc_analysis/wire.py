@@ -143,11 +143,19 @@ def energy_rows(messages):
 
 
 def _single(index, data):
-    t, potential, torsional, obstacle, vehicle, edges = energy_of_cdr(data)
-    return (np.array([index]), np.array([t]), np.array([[potential, torsional, obstacle,
-                                                         vehicle]]),
-            list(edges), np.array([list(edges.values())], dtype=float).reshape(
-                1, len(edges), 3))
+    return energy_group(index, *energy_of_cdr(data))
+
+
+def energy_group(index, t, potential, torsional, obstacle, vehicle, edges):
+    """
+    Return one message's group of `energy_rows` (its place ``index``).
+
+    From what `energy_of_cdr` gives of it (``edges``: 'a-b' -> (free-length error,
+    energy, desired length)), however the message was decoded.
+    """
+    return (np.array([index]), np.array([t]),
+            np.array([[potential, torsional, obstacle, vehicle]]), list(edges),
+            np.array([list(edges.values())], dtype=float).reshape(1, len(edges), 3))
 
 
 class EnergyReader:

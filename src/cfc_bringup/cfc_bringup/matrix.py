@@ -74,6 +74,7 @@ import subprocess
 import sys
 import time
 
+from cfc_analysis.analysis import handoff_path
 from cfc_analysis.claims import SAFETY_MARGIN
 from cfc_core.checks import checked_number
 from cfc_core.formation import load_formation
@@ -391,7 +392,7 @@ class Job:
                 os.replace(source, target)
         if self.handoff is not None:  # what this attempt read of its bag is not the run's
             with contextlib.suppress(FileNotFoundError):
-                os.remove(os.path.join(self.handoff, f'{self.run.name}.pickle'))
+                os.remove(handoff_path(self.handoff, self.folder))
         top = os.path.dirname(os.path.dirname(self.folder))
         message = (self.message or '').replace(self.folder + os.sep, kept + os.sep) or None
         self.failed_attempts.append({

@@ -8,12 +8,11 @@ ROS: the direct engine loads no rclpy.
 import json
 import math
 import os
-import pickle
 import shutil
 import sys
 import time
 
-from cfc_analysis.analysis import compute_metrics, read_run
+from cfc_analysis.analysis import compute_metrics, hand_off as leave_for_report, read_run
 import yaml
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -24,19 +23,9 @@ _HANDOFF = None
 
 
 def hand_off(folder):
-    """Leave each run's decoded bag (`RunData`) in ``folder`` as ``<run folder>.pickle``."""
+    """Leave each run's decoded bag in ``folder`` (`cfc_analysis.analysis.hand_off`)."""
     global _HANDOFF
     _HANDOFF = folder
-
-
-def _leave(data, output):
-    path = os.path.join(_HANDOFF, os.path.basename(output) + '.pickle')
-    try:
-        with open(path + '.tmp', 'wb') as handle:
-            pickle.dump(data, handle, protocol=pickle.HIGHEST_PROTOCOL)
-        os.replace(path + '.tmp', path)
-    except OSError:
-        pass  # (a full disk) the report reads the bag
 
 
 def prepare_output(folder, overwrite):
@@ -96,7 +85,7 @@ def finish_run(output, experiment, status, message, record, wall_time, sim_time,
             elif failed:
                 record['analysis_error'] = failed
             if _HANDOFF is not None:
-                _leave(data, output)
+                leave_for_report(_HANDOFF, output, data)
         except KeyboardInterrupt:  # Ctrl-C while analysing: the run is recorded anyway
             record['analysis_error'] = 'interrupted (the bag is complete: scripts/cfc-bag ' \
                                        'metrics and plot analyse it again)'

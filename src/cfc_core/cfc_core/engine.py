@@ -26,7 +26,7 @@ the caller (`cfc_bringup.direct`) turns them into messages.
 """
 
 from dataclasses import dataclass, field
-from typing import Any, NamedTuple, Optional
+from typing import NamedTuple, Optional
 
 from .controller import ControllerGains
 from .diagnostics import DEFAULT_DIAGNOSTICS_RATE, DEFAULT_TF_RATE
@@ -50,9 +50,9 @@ REACH_FILTER_FROM = 12
 class EngineSettings:
     """Everything of a run the cores take, with the nodes' defaults."""
 
-    formation: Any
-    path: Any
-    vehicle: Any  # VehicleParameters of every vehicle
+    formation: object
+    path: object
+    vehicle: object  # VehicleParameters of every vehicle
     initial_poses: dict  # name -> (x, y, yaw) [m, m, rad]
     damping: bool = True
     controller: ControllerGains = field(default_factory=ControllerGains)
@@ -69,7 +69,7 @@ class EngineSettings:
     obstacle_events: tuple = ()  # (from [ns], obstacles): the sets in force from then
     changes: tuple = ()  # (target Formation, start [s], transition [s]), in time order
     stalls: dict = field(default_factory=dict)  # name -> [(start_ns, end_ns)] (faults)
-    pacing: Any = None  # cfc_core.pacing.PacingParameters of the leader; None: off
+    pacing: object = None  # cfc_core.pacing.PacingParameters of the leader; None: off
 
 
 class EngineStep(NamedTuple):

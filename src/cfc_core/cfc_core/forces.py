@@ -10,7 +10,6 @@ than a NaN.
 
 from dataclasses import dataclass
 import math
-from typing import Any
 
 import numpy as np
 
@@ -182,7 +181,7 @@ class EdgeForces:
     damper: tuple
 
     @property
-    def total(self) -> Any:
+    def total(self):
         return (self.linear_spring[0] + self.torsional_spring[0] + self.damper[0],
                 self.linear_spring[1] + self.torsional_spring[1] + self.damper[1])
 

@@ -26,7 +26,6 @@ before the steps they act on, so a change gives the same result in both.
 
 from dataclasses import dataclass
 import math
-from typing import Any
 
 from .checks import checked_number
 from .formation import Edge, Formation, TorsionalSpring
@@ -149,7 +148,7 @@ class FormationChange:
     duration: float  # T [s], > 0
 
     @property
-    def end(self) -> Any:
+    def end(self):
         return self.start + self.duration
 
 
@@ -180,7 +179,7 @@ class FormationSchedule:
         self.changes = []  # FormationChange, in time order, none overlapping
 
     @property
-    def final(self) -> Any:
+    def final(self):
         """Return the formation once every accepted change is done."""
         return self.changes[-1].target if self.changes else self.base
 
