@@ -118,57 +118,86 @@ def _wanted(topic, type_name):
 
 
 def _read_run(bag):
-    data = RunData()
-    raw_odometry, old_poses, energy, progress = {}, {}, [], []
-    # the energies read from their bytes: their places among all the energies, bytes;
-    # every energy's log time
-    raw_places, raw_energy, energy_log_ns = [], [], []
-    statics = {}  # frame -> [(log time [s], x, y, yaw)]: each map -> frame on /tf_static
-    types = topic_types(bag)
-    # Every topic the bag lists, those without a message too (the MCAP summaries count
-    # only the channels that have some).
-    data.counts = {topic: bag.counts.get(topic, 0) for topic in types}
-    for topic, type_name in types.items():
-        parts = topic.strip('/').split('/')
-        if len(parts) == 2 and (parts[1], type_name) == ('progress',
-                                                         'cfc_msgs/msg/LeaderProgress'):
-            data.leader = parts[0]
-    decode, energy_reader = Decoder(), EnergyReader()
-    for topic, type_name, log_time, raw, definition in bag_messages(bag, _wanted):
+    reader = RunReader(topic_types(bag))
+    add = reader.add
+    for message in bag_messages(bag, _wanted):
+        add(*message)
+    return reader.finish(bag.counts, bag.folder)
+
+
+class RunReader:
+    """
+    `read_run`'s decoding of a bag's messages, handed over one by one in the bag's order.
+
+    ``types`` maps every topic of the bag to its type name. `add` takes each message
+    `_wanted` picks (topic, type name, log time [ns], CDR bytes, its schema's
+    definition), `finish` returns the `RunData`. `read_run` hands it a bag's messages;
+    `RunTap`, a run's, while its bag is written. The odometry and the energy, most of a
+    bag, are read from their bytes (`odometry_wire.odometry_rows`, `wire.energy_rows`)
+    ``BLOCK`` messages at a time as they come, so that little is left for `finish`.
+    """
+
+    BLOCK = 1024
+
+    def __init__(self, types):
+        self.types = types
+        self.data = RunData()
+        self._raw_odometry = {}  # vehicle -> its serialized odometry not read yet
+        self._odometry = {}  # vehicle -> [odometry_rows' (rows, frames)], block by block
+        self._old_poses, self._energy, self._progress = {}, [], []
+        # the energies not read yet: their places among all the energies, bytes; every
+        # energy's log time
+        self._raw_places, self._raw_energy, self._energy_log_ns = [], [], []
+        self._statics = {}  # frame -> [(log time [s], x, y, yaw)]: each map -> frame
+        for topic, type_name in types.items():
+            parts = topic.strip('/').split('/')
+            if len(parts) == 2 and (parts[1], type_name) == ('progress',
+                                                             'cfc_msgs/msg/LeaderProgress'):
+                self.data.leader = parts[0]
+        self._decode, self._energy_reader = Decoder(), EnergyReader()
+
+    def add(self, topic, type_name, log_time, raw, definition):
+        """Take one message of the bag (the next in its order)."""
+        data = self.data
         if type_name == ODOMETRY_TYPE and topic.endswith('/odom'):
-            # Most of a bag: read from its bytes (`odometry_wire`, what the nodes read),
-            # each vehicle's at once after the loop.
-            raw_odometry.setdefault(topic.strip('/').split('/')[0], []).append(raw)
-            continue
-        if topic == ENERGY_TOPIC and energy_reader.knows(definition):
-            # read from its bytes too, all at once after the loop (`wire.energy_rows`)
-            raw_places.append(len(energy_log_ns))
-            raw_energy.append(raw)
-            energy_log_ns.append(log_time)
-            continue
-        message = decode(type_name, definition, raw)
+            # Most of a bag: read from its bytes (`odometry_wire`, what the nodes read).
+            name = topic.strip('/').split('/')[0]
+            raw_odometry = self._raw_odometry.setdefault(name, [])
+            raw_odometry.append(raw)
+            if len(raw_odometry) >= self.BLOCK:
+                self._read_odometry(name)
+            return
+        if topic == ENERGY_TOPIC and self._energy_reader.knows(definition):
+            # read from its bytes too (`wire.energy_rows`)
+            self._raw_places.append(len(self._energy_log_ns))
+            self._raw_energy.append(raw)
+            self._energy_log_ns.append(log_time)
+            if len(self._raw_energy) >= self.BLOCK:
+                self._read_energy()
+            return
+        message = self._decode(type_name, definition, raw)
         if topic == PARAMETER_EVENTS_TOPIC:
             data.constant_sets += constant_sets(message, log_time * 1e-9)
-            continue
+            return
         if topic == TF_STATIC_TOPIC:
             try:
                 for frame, x, y, yaw in map_transforms_of(message):
-                    statics.setdefault(frame, []).append((log_time * 1e-9, x, y, yaw))
+                    self._statics.setdefault(frame, []).append((log_time * 1e-9, x, y, yaw))
             except ValueError:
                 pass  # dropped, as the nodes drop it: the transforms held are kept
-            continue
+            return
         parts = topic.strip('/').split('/')
         t = stamp_to_seconds(message.header.stamp)  # every other type has a header
         if topic == ENERGY_TOPIC:
             # (bags of older runs have neither repulsion's energy)
-            energy.append(energy_group(
-                len(energy_log_ns), t, message.potential_energy, message.torsional_energy,
-                getattr(message, 'obstacle_energy', 0.0),
+            self._energy.append(energy_group(
+                len(self._energy_log_ns), t, message.potential_energy,
+                message.torsional_energy, getattr(message, 'obstacle_energy', 0.0),
                 getattr(message, 'vehicle_energy', 0.0),
                 {f'{e.vehicle_a}-{e.vehicle_b}': (
                     e.free_length_error, e.potential_energy, e.desired_length)
                  for e in message.edges}))
-            energy_log_ns.append(log_time)
+            self._energy_log_ns.append(log_time)
         elif topic == OBSTACLES_TOPIC:
             try:
                 data.obstacle_sets.append((max(t, log_time * 1e-9), obstacles_of(message)))
@@ -179,44 +208,110 @@ def _read_run(bag):
         elif parts[1] == 'pose':
             p = message.pose
             q = p.orientation
-            old_poses.setdefault(parts[0], []).append(
+            self._old_poses.setdefault(parts[0], []).append(
                 [t, p.position.x, p.position.y, quaternion_to_yaw(q.x, q.y, q.z, q.w)])
         elif parts[1] == 'progress':
-            progress.append([t, message.arc_length, message.fraction,
-                             message.cross_track_error, float(message.done),
-                             float(getattr(message, 'paced', False)),
-                             float(getattr(message, 'yielding_to', -1))])
+            self._progress.append([t, message.arc_length, message.fraction,
+                                   message.cross_track_error, float(message.done),
+                                   float(getattr(message, 'paced', False)),
+                                   float(getattr(message, 'yielding_to', -1))])
         else:
             data.path = np.array([[q.pose.position.x, q.pose.position.y]
                                   for q in message.poses])
-    odometry = _in_map(_odometry_by_frame(raw_odometry), statics, bag)
-    for name in sorted(set(odometry) | set(old_poses), key=lambda n: (n != data.leader, n)):
-        if name in odometry:
-            series = odometry[name]
-            data.poses[name] = series[:, :4]
-            data.speeds[name] = series[:, [0, 4]]
-        else:
-            data.poses[name] = np.array(sorted(old_poses[name]))
-    if raw_energy:
-        places = np.array(raw_places)
-        energy += [(places[indices], *rest) for indices, *rest in energy_rows(raw_energy)]
-    if energy:
-        edges = _energy_series(data, energy, np.array(energy_log_ns) * 1e-9)
-        data.free_length_errors = edges[:, :, 0]
-        data.edge_energies = edges[:, :, 1]
-        # each edge's last desired length (the formation's at the end, for an edge in it)
-        last = np.array([np.nonzero(~np.isnan(edges[:, j, 2]))[0][-1]
-                         for j in range(len(data.edge_names))], dtype=int)
-        data.desired_lengths = edges[last, np.arange(len(data.edge_names)), 2]
-        data.final_edges = ~np.isnan(edges[-1, :, 0])
-    data.changes.sort()
-    # Every obstacle that was ever in force, in the order they came.
-    data.obstacles = tuple(dict.fromkeys(
-        obstacle for _, obstacles in data.obstacle_sets for obstacle in obstacles))
-    if progress:
-        data.progress = np.array(sorted(progress))
-    data.start_time = _moving_start(data)
-    return data
+
+    def _read_odometry(self, name):
+        self._odometry.setdefault(name, []).append(odometry_rows(self._raw_odometry[name]))
+        self._raw_odometry[name] = []
+
+    def _read_energy(self):
+        places = np.array(self._raw_places)
+        self._energy += [(places[indices], *rest)
+                         for indices, *rest in energy_rows(self._raw_energy)]
+        self._raw_places, self._raw_energy = [], []
+
+    def finish(self, counts, folder):
+        """
+        Return the `RunData` of the messages taken.
+
+        ``counts`` maps topics to their messages in the bag (`bag.Bag.counts`: the
+        topics with some); ``folder``, the bag's, names it in a `BagError`.
+        """
+        data = self.data
+        # Every topic the bag lists, those without a message too (the MCAP summaries count
+        # only the channels that have some).
+        data.counts = {topic: counts.get(topic, 0) for topic in self.types}
+        for name, raw_odometry in self._raw_odometry.items():
+            if raw_odometry:
+                self._read_odometry(name)
+        odometry = _in_map(_odometry_by_frame(self._odometry), self._statics, folder)
+        old_poses = self._old_poses
+        for name in sorted(set(odometry) | set(old_poses), key=lambda n: (n != data.leader, n)):
+            if name in odometry:
+                series = odometry[name]
+                data.poses[name] = series[:, :4]
+                data.speeds[name] = series[:, [0, 4]]
+            else:
+                data.poses[name] = np.array(sorted(old_poses[name]))
+        if self._raw_energy:
+            self._read_energy()
+        energy = self._energy
+        if energy:
+            edges = _energy_series(data, energy, np.array(self._energy_log_ns) * 1e-9)
+            data.free_length_errors = edges[:, :, 0]
+            data.edge_energies = edges[:, :, 1]
+            # each edge's last desired length (the formation's at the end, for an edge in
+            # it)
+            last = np.array([np.nonzero(~np.isnan(edges[:, j, 2]))[0][-1]
+                             for j in range(len(data.edge_names))], dtype=int)
+            data.desired_lengths = edges[last, np.arange(len(data.edge_names)), 2]
+            data.final_edges = ~np.isnan(edges[-1, :, 0])
+        data.changes.sort()
+        # Every obstacle that was ever in force, in the order they came.
+        data.obstacles = tuple(dict.fromkeys(
+            obstacle for _, obstacles in data.obstacle_sets for obstacle in obstacles))
+        if self._progress:
+            data.progress = np.array(sorted(self._progress))
+        data.start_time = _moving_start(data)
+        return data
+
+
+class RunTap:
+    """
+    The `RunData` of a bag as it is written: a `cfc_bag.forked_writer` tap.
+
+    It hands each message `_wanted` picks to a `RunReader` as the bag's writer writes it;
+    `finish` returns what `read_run` reads of the finished bag (``test/test_run_tap.py``
+    compares them field by field).
+    """
+
+    def __init__(self, folder):
+        self.folder = folder  # the bag's
+        self.topics = []  # bag.Topic, in the order registered
+        self.wanted = {}  # channel id -> its definition, of the topics read
+        self.reader = None
+
+    def topic(self, topic, definition):
+        """Take a topic the bag registers (a `bag.Topic`) and its definition's bytes."""
+        self.topics.append(topic)
+        if _wanted(topic.name, topic.type_name):
+            self.wanted[topic.channel_id] = definition
+
+    def batch(self, messages, log_time):
+        """Take a batch the bag writes: (`bag.Topic`, CDR bytes), logged at ``log_time``."""
+        if self.reader is None:  # every topic is registered before the first message
+            self.reader = RunReader({topic.name: topic.type_name for topic in self.topics})
+        wanted, add = self.wanted, self.reader.add
+        for topic, raw in messages:
+            definition = wanted.get(topic.channel_id)
+            if definition is not None:
+                add(topic.name, topic.type_name, log_time, raw, definition)
+
+    def finish(self):
+        """Return the `RunData` of what was written."""
+        if self.reader is None:
+            self.reader = RunReader({topic.name: topic.type_name for topic in self.topics})
+        return self.reader.finish({topic.name: topic.count for topic in self.topics
+                                   if topic.count}, self.folder)
 
 
 def hand_off(handoff, run_folder, data):
@@ -287,25 +382,29 @@ def _energy_series(data, groups, log_t):
     return edges
 
 
-def _odometry_by_frame(raw_odometry):
+def _odometry_by_frame(blocks):
     """
     Return (name, frame) -> (N, 5) t, x, y, yaw, speed, in the bag's order.
 
-    ``raw_odometry`` maps each vehicle to its serialized odometry, in the bag's order;
-    the frame is the message's, without a leading slash.
+    ``blocks`` maps each vehicle to `odometry_rows`' (rows, frames) of its serialized
+    odometry, block after block in the bag's order; the frame is the message's, without a
+    leading slash.
     """
     odometry = {}
-    for name, messages in raw_odometry.items():
-        rows, frames = odometry_rows(messages)
+    for name, read in blocks.items():
+        rows = np.concatenate([block_rows for block_rows, _ in read])
         parts = {}
-        for frame, indices in frames:
-            parts.setdefault(frame.decode().lstrip('/'), []).append(indices)
+        start = 0
+        for block_rows, frames in read:
+            for frame, indices in frames:
+                parts.setdefault(frame.decode().lstrip('/'), []).append(indices + start)
+            start += len(block_rows)
         for frame, indices in parts.items():
             odometry[(name, frame)] = rows[np.sort(np.concatenate(indices))]
     return odometry
 
 
-def _in_map(odometry, statics, bag):
+def _in_map(odometry, statics, folder):
     """
     Return name -> (N, 5) t, x, y, yaw, speed in map, sorted by time, of every vehicle.
 
@@ -321,7 +420,7 @@ def _in_map(odometry, statics, bag):
         if frame != WORLD_FRAME:
             transforms = statics.get(frame)
             if not transforms:
-                raise BagError(f'{bag.folder}: the odometry of {name} is in {frame}, and '
+                raise BagError(f'{folder}: the odometry of {name} is in {frame}, and '
                                f'{TF_STATIC_TOPIC} holds no transform map -> {frame}')
             transforms.sort(key=lambda row: row[0])
             which = np.maximum(np.searchsorted([row[0] for row in transforms],

@@ -422,7 +422,7 @@ class BagWriter:
         self._last_flush = time.monotonic()
         self._pending = False  # messages written since the last flush
         self._schemas = {}
-        self._definitions = {}  # type name -> its ros2msg schema's bytes
+        self.definitions = {}  # type name -> its ros2msg schema's bytes
         self.topics = {}
         self.start_time = None
         self.end_time = None
@@ -464,7 +464,7 @@ class BagWriter:
                     full_definition(type_name).encode()
                 self._schemas[type_name] = self._writer.register_schema(
                     name=type_name, encoding='ros2msg', data=data)
-                self._definitions[type_name] = data
+                self.definitions[type_name] = data
                 self._topic_bytes += len(data) + 100
             channel_id = self._writer.register_channel(
                 topic=name, message_encoding='cdr', schema_id=self._schemas[type_name],
@@ -477,7 +477,7 @@ class BagWriter:
         topic = Topic(name, type_name, offered_qos, type_hash, channel_id)
         self.topics[name] = topic
         if self.mirror is not None:
-            self.mirror.add_topic(topic, self._definitions[type_name])
+            self.mirror.add_topic(topic, self.definitions[type_name])
         return topic
 
     def write(self, topic, data, log_time, publish_time):

@@ -17,6 +17,12 @@ clock's ``end_time``), or on SIGINT/SIGTERM (status ``interrupted``, exit 130); 
 is closed in every case. A write that fails (a full disk) ends it too: one line, exit 1,
 ``run.json`` ``failed`` with the reason, the bag closed with what reached it
 (`bag.BagWriteError`) and no analysis.
+
+The bag is written by a process of its own (`cfc_bag.forked_writer`, on the machine's
+other core), which decodes it for the analysis as it writes (`analysis.RunTap`): the run
+does not read back what it wrote. A run killed with SIGKILL so leaves a closed bag too.
+Where no process can be forked (beside other threads, in a matrix's runs) or with the
+live view, the run writes the bag itself and reads it back for the analysis.
 """
 
 import gc
@@ -25,7 +31,9 @@ import signal
 import sys
 import time
 
+from cfc_analysis.analysis import RunTap
 from cfc_bag.bag import as_discovered, BagWriteError, BagWriter, qos_to_dict
+from cfc_bag.forked_writer import start_bag_writer
 from cfc_bag.msgdefs import type_hash, type_name_of
 from cfc_common.markers import formation_markers
 from cfc_common.messages import (change_message, clock_message, command_message,
@@ -64,6 +72,7 @@ from .run_folder import EXIT_FAILED, finish_run, ProgressDisplay, write_config, 
 # The bag is flushed at least this often [s, wall], as the recorder does: a killed run
 # loses at most that much.
 FLUSH_PERIOD = 0.25
+CHUNK_SIZE = 1024 * 1024  # [bytes]
 
 
 def engine_settings(experiment):
@@ -256,8 +265,13 @@ class DirectRun:
                                     log=lambda text: self.log(f'{experiment.name}: {text}'))
                 self.log(f'{experiment.name}: live view for Foxglove at {view.url} '
                          f'(paced {experiment.foxglove_pace}; {view.app_url})')
-            writer = BagWriter(os.path.join(self.output, 'bag'), flush_period=FLUSH_PERIOD,
-                               chunk_size=1024 * 1024, mirror=view)
+            folder = os.path.join(self.output, 'bag')
+            if view is None:  # written by a process of its own, read as it is written
+                writer = start_bag_writer(folder, flush_period=FLUSH_PERIOD,
+                                          chunk_size=CHUNK_SIZE, tap=RunTap(folder))
+            else:  # the live view is given every message by the writer, here
+                writer = BagWriter(folder, flush_period=FLUSH_PERIOD, chunk_size=CHUNK_SIZE,
+                                   mirror=view)
         except (OSError, LiveViewError) as error:  # a full disk, a taken port: no run
             message = (str(error) if isinstance(error, LiveViewError) else
                        f'cannot write the run folder {self.output}: {_reason(error)}')
@@ -272,7 +286,7 @@ class DirectRun:
         self.log(f'{experiment.name}: {len(experiment.formation.vehicles)} vehicles on the '
                  f'direct engine; run folder {self.output}')
         status, message, sim_time = 'failed', None, 0.0
-        write_error = None
+        write_error = data = None
         display = ProgressDisplay(experiment.name, self.show_progress, self.log)
         end_ns = int(round(self.time_limit * 1e9))
         try:
@@ -336,7 +350,7 @@ class DirectRun:
             gc.unfreeze()  # a process that runs again (a sweep's worker) collects it then
             display.close()
             try:
-                writer.close()  # nothing more on a bag a failed write has closed
+                data = writer.close()  # nothing more on a bag a failed write has closed
             except BagWriteError as error:
                 write_error = error
             if view is not None:
@@ -353,6 +367,9 @@ class DirectRun:
         if write_error is not None:
             # No analysis of a run cut short by its disk (figures would not fit either):
             # the record says so, and the bag holds what reached it.
+            failed_at = getattr(writer, 'failed_at', None)  # a forked writer's, a few steps back
+            if failed_at is not None:
+                sim_time = seconds(failed_at)
             message = f'at {sim_time:.2f} s simulated: {write_error}'
             self.log(f'{experiment.name}: failed: {message}')
             bag = writer.folder
@@ -362,7 +379,7 @@ class DirectRun:
             return EXIT_FAILED
         try:
             return finish_run(self.output, experiment, status, message, record, wall_time,
-                              sim_time, self.log, figures=drawer)
+                              sim_time, self.log, figures=drawer, data=data)
         except OSError as error:  # run.json or the analysis's files: the disk is full
             message = f'cannot write the results into {self.output}: {_reason(error)}'
             self.log(f'{experiment.name}: failed: {message}')

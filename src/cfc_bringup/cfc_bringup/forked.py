@@ -88,12 +88,15 @@ def _child(argv, log_path, env, handoff):
         sys.stdout = open(1, 'w', buffering=1, closefd=False)
         sys.stderr = open(2, 'w', buffering=1, closefd=False)
         sys.argv = list(argv)
+        from cfc_bag import forked_writer
         from cfc_bringup import figure_drawer, run_folder, run_main
         if handoff is not None:  # the run's decoded bag, for the matrix's report
             run_folder.hand_off(handoff)
-        # The matrix runs one run per core: a process drawing the figures beside a run
-        # would find no core free, and only add the data's hand-over (3-5 s of its 60).
+        # The matrix runs one run per core: a process drawing the figures or writing the
+        # bag beside a run would find no core free, and only add the data's hand-over
+        # (3-5 s of its 60).
         figure_drawer.disable()
+        forked_writer.disable()
         code = run_main.main()
     except SystemExit as stop:
         code = stop.code if isinstance(stop.code, int) else (0 if stop.code is None else 1)

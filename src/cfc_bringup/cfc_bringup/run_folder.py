@@ -55,13 +55,14 @@ def write_config(output, experiment, **extra):
 
 
 def finish_run(output, experiment, status, message, record, wall_time, sim_time, log,
-               figures=None):
+               figures=None, data=None):
     """
     Analyse the bag of a finished run (metrics.json, figures), write run.json, report.
 
     Shared by both engines. ``figures``: a `figure_drawer.FigureDrawer`, which draws the
-    figures while the metrics are computed; None: drawn here. Returns the exit code of
-    the status.
+    figures while the metrics are computed; None: drawn here. ``data``: the `RunData` of
+    the bag, decoded as it was written (`analysis.RunTap`); None: read from the bag.
+    Returns the exit code of the status.
     """
     bag = os.path.join(output, 'bag')
     if str(record.get('bag', '')).startswith('recorded on another host'):
@@ -71,7 +72,8 @@ def finish_run(output, experiment, status, message, record, wall_time, sim_time,
     else:
         record['bag'] = bag
         try:
-            data = read_run(bag)
+            if data is None:
+                data = read_run(bag)
             drawn = os.path.join(output, 'figures')
             handed = figures is not None and figures.draw(data, drawn, experiment.name)
             metrics = compute_metrics(data, experiment.vehicle, experiment.formation)

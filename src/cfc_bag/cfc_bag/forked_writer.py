@@ -1,0 +1,325 @@
+"""
+A `BagWriter` in a process of its own, forked when the bag starts: the writing off the run's core.
+
+Of a 5-robot direct run's stepping, about a sixth was the bag's own work after the
+messages were encoded: the MCAP records, their chunk index, zstd, the file's writes. A
+`ForkedBagWriter` is forked when its bag starts; the child holds the `BagWriter` and the
+run hands it what `BagWriter.write_batch` would take, a few steps at a time (pickled
+through a pipe, about 64 KiB each), so it is written on the machine's other core while
+the run steps. The bag it writes is `BagWriter`'s, byte for byte, for the same messages
+and flushes.
+
+It keeps `BagWriter`'s promises, and one more:
+- A failed write (a full disk) closes the bag with the chunks that reached the file whole,
+  in the child, as `BagWriter` does; the run learns of it at its next hand-over (a few
+  steps later) and every later call raises the same `BagWriteError`. Its ``failed_at`` is
+  the log time [ns] of the batch that failed.
+- A run killed (SIGKILL), or ending without `close`, leaves a bag that is closed: the
+  child writes what it was handed, the summary and ``metadata.yaml`` when its pipe ends.
+  Only what the run had not handed over yet (up to 64 KiB) is lost.
+- The child ignores SIGINT and SIGTERM: a terminal's Ctrl-C, or a signal to the run's
+  process group, is the run's to handle; it then closes the bag.
+- A child killed (SIGKILL) leaves the bag as a killed `BagWriter` leaves it (unfinished,
+  for ``cfc-bag recover``); the run's next call raises `BagWriteError` saying so.
+
+``tap`` (optional) sees every message in the child as it is written: ``tap.topic(topic,
+definition)`` for each topic (a `bag.Topic`, its ``.msg`` definition's bytes),
+``tap.batch(messages, log_time)`` for each batch of (`bag.Topic`, data), and
+``tap.finish()`` when the bag is closed, whose value (pickled back) is `close`'s. A run
+so has its bag decoded as it is written (`cfc_analysis.analysis.RunTap`). A tap that
+raises is dropped (`close` then returns None); the bag is written all the same.
+
+Without ``os.fork``, beside other threads (a fork would copy their locks, held), or when
+`disable` was called (a matrix's runs fill every core), `start_bag_writer` gives the
+plain `BagWriter`.
+"""
+
+import fcntl
+from multiprocessing.connection import Connection
+import os
+import pickle
+import signal
+import sys
+import threading
+import time
+
+from .bag import BagWriteError, BagWriter, recover_hint
+
+# How much the run gathers before it hands it over [bytes of message data].
+HAND_OVER = 64 * 1024
+# What the pipe to the child holds (Linux's default limit, /proc/sys/fs/pipe-max-size):
+# the run waits for the child only when this much is handed over and not yet taken.
+PIPE_SIZE = 1024 * 1024
+# Whether `start_bag_writer` forks (`disable`).
+_ENABLED = True
+
+
+def disable():
+    """Write bags in the run's own process (a matrix's runs fill every core)."""
+    global _ENABLED
+    _ENABLED = False
+
+
+def can_fork():
+    """Whether a `ForkedBagWriter` may be started here and now."""
+    return _ENABLED and hasattr(os, 'fork') and threading.active_count() == 1
+
+
+def start_bag_writer(folder, flush_period=0.25, chunk_size=256 * 1024, tap=None):
+    """
+    Return a `ForkedBagWriter` where one can be forked (`can_fork`), else a `BagWriter`.
+
+    Either one's `close` returns ``tap.finish()``'s value or None (a `BagWriter` has no
+    tap): the caller reads the bag then.
+    """
+    if can_fork():
+        return ForkedBagWriter(folder, flush_period, chunk_size, tap)
+    return BagWriter(folder, flush_period=flush_period, chunk_size=chunk_size)
+
+
+class ForkedBagWriter:
+    """
+    The `BagWriter` of ``folder`` in a child process, forked now.
+
+    Its calls are `BagWriter`'s: `add_topic` (which returns a topic's handle, for
+    `write_batch`), `write_batch`, `write`, `close`; ``folder``, ``path`` and ``error``
+    too. Raises what `BagWriter` raises when the bag cannot start.
+    """
+
+    def __init__(self, folder, flush_period=0.25, chunk_size=256 * 1024, tap=None):
+        self.folder = os.path.abspath(folder)
+        name = os.path.basename(self.folder)
+        self.path = os.path.join(self.folder, f'{name}_0.mcap')
+        self.error = None
+        self.failed_at = None  # the log time [ns] of the batch whose write failed
+        self.closed = False
+        self._pending = []  # (log time, publish time, [(handle, data)]) not handed over
+        self._pending_bytes = 0
+        self._flush_period = flush_period
+        self._handed = time.monotonic()
+        self._result = None
+        orders_read, orders_write = os.pipe()
+        _widen(orders_write)
+        answers_read, answers_write = os.pipe()
+        sys.stdout.flush()
+        sys.stderr.flush()
+        pid = os.fork()
+        if pid == 0:  # the writer: never returns
+            os.close(orders_write)
+            os.close(answers_read)
+            _child(Connection(orders_read, writable=False),
+                   Connection(answers_write, readable=False),
+                   (folder, flush_period, chunk_size), tap)
+        os.close(orders_read)
+        os.close(answers_write)
+        self.pid = pid
+        self._orders = Connection(orders_write, readable=False)
+        self._answers = Connection(answers_read, writable=False)
+        try:
+            self._answer()  # the bag started, or what BagWriter raised
+        except BaseException:
+            self._end()
+            raise
+
+    def add_topic(self, name, type_name, offered_qos, type_hash, definition=None):
+        """Register a topic (`BagWriter.add_topic`); return its handle for `write_batch`."""
+        self._send(('topic', (name, type_name, offered_qos, type_hash, definition)))
+        return self._answer()
+
+    def write(self, topic, data, log_time, publish_time):
+        """Write one serialized message (`BagWriter.write`)."""
+        self.write_batch([(topic, data)], log_time, publish_time)
+
+    def write_batch(self, messages, log_time, publish_time):
+        """Hand over ``messages``, a list of (handle, data) of one instant [ns]."""
+        self._check()
+        self._pending.append((log_time, publish_time, messages))
+        self._pending_bytes += sum(len(data) for _, data in messages)
+        if self._pending_bytes >= HAND_OVER or \
+                time.monotonic() - self._handed >= self._flush_period:
+            self._hand_over()
+
+    def close(self):
+        """
+        Finish the bag (`BagWriter.close`) and end the child; return ``tap.finish()``'s value.
+
+        Raises `BagWriteError` as `BagWriter.close` does, or with the error that closed
+        the bag before; does nothing (None) once closed.
+        """
+        if self.closed:
+            return None
+        try:
+            if self.error is None:
+                self._hand_over()
+                self._send(('close', None))
+                self._result = self._answer()
+        finally:
+            self.closed = True
+            self._end()
+        if self.error is not None:
+            raise BagWriteError(self.error)
+        return self._result
+
+    def _hand_over(self):
+        if self._pending:
+            self._send(('batches', self._pending))
+            self._pending = []
+            self._pending_bytes = 0
+        self._handed = time.monotonic()
+        if self._answers.poll():  # a word from the writer now is a failed write
+            self._answer()
+
+    def _check(self):
+        if self.error is not None:
+            raise BagWriteError(self.error)
+        if self.closed:
+            raise BagWriteError(f'{self.path}: the bag is closed')
+
+    def _send(self, order):
+        self._check()
+        try:
+            self._orders.send_bytes(pickle.dumps(order, protocol=pickle.HIGHEST_PROTOCOL))
+        except OSError:
+            self._lost()
+
+    def _answer(self):
+        """Return the child's answer to the last order; raise what it raised."""
+        try:
+            kind, value = pickle.loads(self._answers.recv_bytes())
+        except (EOFError, OSError):
+            self._lost()
+        if kind == 'failed':  # a batch's write: the bag is closed, the run is told
+            self.error, self.failed_at = value
+            raise BagWriteError(self.error)
+        if kind == 'raised':
+            raise value
+        return value
+
+    def _lost(self):
+        """Raise the `BagWriteError` of a child gone without a word: how, and the bag left."""
+        self.error = f'{self.path}: the bag writer process ended ({self._ending()}); the ' \
+                     f'bag is left unfinished: {recover_hint(self.folder)}'
+        raise BagWriteError(self.error)
+
+    def _ending(self):
+        try:
+            pid, status = os.waitpid(self.pid, 0)
+        except ChildProcessError:
+            return 'reaped elsewhere'
+        self.pid = None
+        if os.WIFSIGNALED(status):
+            return f'killed by {signal.Signals(os.WTERMSIG(status)).name}'
+        return f'exit code {os.WEXITSTATUS(status)}'
+
+    def _end(self):
+        for connection in (self._orders, self._answers):
+            connection.close()
+        if self.pid is not None:
+            try:
+                os.waitpid(self.pid, 0)
+            except ChildProcessError:
+                pass
+            self.pid = None
+
+
+def _widen(fd):
+    """Let the pipe hold `PIPE_SIZE` (Linux), so the run goes on while the child writes."""
+    try:
+        fcntl.fcntl(fd, getattr(fcntl, 'F_SETPIPE_SZ', 1031), PIPE_SIZE)
+    except OSError:  # a smaller limit (/proc/sys/fs/pipe-max-size): the run waits more
+        pass
+
+
+def _child(orders, answers, arguments, tap):
+    code = 1
+    try:
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, signal.SIG_IGN)
+        code = _serve(orders, answers, arguments, tap)
+    except BaseException:  # noqa: B902 (the writer's end: the run reads the pipe's end)
+        code = 1
+    finally:
+        os._exit(code)
+
+
+def _serve(orders, answers, arguments, tap):
+    def answer(kind, value):
+        answers.send_bytes(pickle.dumps((kind, value), protocol=pickle.HIGHEST_PROTOCOL))
+
+    folder, flush_period, chunk_size = arguments
+    try:
+        writer = BagWriter(folder, flush_period=flush_period, chunk_size=chunk_size)
+    except Exception as error:  # noqa: B902 (what BagWriter raised, raised in the run)
+        answer('raised', _picklable(error))
+        return 1
+    answer('ok', None)
+    topics = []  # handle -> bag.Topic
+    failed = False
+    while True:
+        try:
+            kind, value = pickle.loads(orders.recv_bytes())
+        except EOFError:  # the run is gone (killed): its bag is closed all the same
+            break
+        if kind == 'batches':
+            if failed:
+                continue  # handed over before the run heard of it: not written
+            for log_time, publish_time, messages in value:
+                batch = [(topics[handle], data) for handle, data in messages]
+                try:
+                    writer.write_batch(batch, log_time, publish_time)
+                except BagWriteError as error:
+                    failed = True
+                    answer('failed', (str(error), log_time))
+                    break
+                tap = _fed(tap, 'batch', batch, log_time)
+        elif kind == 'topic':
+            try:
+                topic = writer.add_topic(*value)
+            except Exception as error:  # noqa: B902 (what BagWriter raised, raised in the run)
+                answer('raised', _picklable(error))
+                continue
+            topics.append(topic)
+            tap = _fed(tap, 'topic', topic, writer.definitions[topic.type_name])
+            answer('ok', len(topics) - 1)
+        elif kind == 'close':
+            try:
+                writer.close()
+            except BagWriteError as error:
+                answer('failed', (str(error), None))
+                return 1
+            try:
+                answer('ok', _fed_result(tap))
+            except (pickle.PicklingError, TypeError, AttributeError):  # it cannot come back
+                answer('ok', None)
+            return 0
+    if not failed:
+        writer.close()
+    return 0
+
+
+def _fed(tap, method, *arguments):
+    """Call ``tap.method(*arguments)``; return the tap, or None once it has raised."""
+    if tap is None:
+        return None
+    try:
+        getattr(tap, method)(*arguments)
+        return tap
+    except Exception:  # noqa: B902 (a tap never stops the bag: close returns None)
+        return None
+
+
+def _fed_result(tap):
+    if tap is None:
+        return None
+    try:
+        return tap.finish()
+    except Exception:  # noqa: B902 (as _fed)
+        return None
+
+
+def _picklable(error):
+    try:
+        pickle.loads(pickle.dumps(error))
+        return error
+    except Exception:  # noqa: B902 (its words, then)
+        return BagWriteError(f'{type(error).__name__}: {error}')
