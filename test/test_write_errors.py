@@ -21,6 +21,7 @@ import time
 
 from cfc_analysis.analysis import read_run
 from cfc_bag import bag as bag_module
+from cfc_bag import forked_writer
 from cfc_bag.bag import (BagError, BagWriteError, BagWriter, check_bag, qos_to_dict,
                          read_summary, recover_bag)
 from cfc_bag.msgdefs import type_hash
@@ -28,7 +29,6 @@ from cfc_bringup.bag_main import main as bag_main
 from cfc_bringup.direct import DirectRun
 from cfc_bringup.experiment import load_experiment
 from cfc_bringup.record_main import main as record_main
-from cfc_bringup.run_main import main as run_main
 from cfc_msgs.msg import FormationForce
 from helpers.cli import call_main
 from helpers.ros_messages import fill_sample
@@ -200,14 +200,78 @@ def test_on_a_full_tmpfs_the_bag_is_closed_with_what_fit(small_disk):
         assert sum(1 for _ in reader.messages()) == written
 
 
+# The direct engine writes its bag through a process of its own where it can fork one
+# (`cfc_bag.forked_writer`: no other thread) and in its own process otherwise; each case
+# runs on both. The forked one runs in a process of its own (a pytest worker may have
+# threads), the failing writes patched there as here (`fail_writes`).
+WRITERS = ['in-process', 'forked']
+FORKED_RUN = """
+import json, sys
+sys.path[:0] = [sys.argv[1]]
+from _pytest.monkeypatch import MonkeyPatch
+from cfc_bag import forked_writer
+import test_write_errors as cases
+patch = MonkeyPatch()
+rule = sys.argv[3]
+if rule == 'full':  # no patch: a small disk
+    pass
+elif rule == 'refused':
+    cases.refuse_start(patch)
+else:
+    chunk, once = rule.split(':')
+    cases.fail_writes(patch, cases.on_chunk(int(chunk), once == 'once'))
+assert forked_writer.can_fork()
+code, lines = cases.direct_run(sys.argv[2], time_limit=json.loads(sys.argv[4]))
+print(json.dumps([code, lines]))
+"""
+
+
+def direct_run(output, writer='in-process', rule=None, monkeypatch=None, time_limit=20.0):
+    """
+    Run the straight 3-robot experiment into ``output``; return (exit code, log lines).
+
+    ``rule``: the writes that fail, 'CHUNK:once' or 'CHUNK:all' (`on_chunk`), 'refused'
+    (`refuse_start`) or 'full' (none: a small disk).
+    """
+    if writer == 'forked':
+        result = subprocess.run(
+            [sys.executable, '-c', FORKED_RUN, os.path.dirname(os.path.abspath(__file__)),
+             str(output), rule, json.dumps(time_limit)], capture_output=True, text=True,
+            timeout=300)
+        assert result.returncode == 0, result.stderr[-3000:]
+        code, lines = json.loads(result.stdout.splitlines()[-1])
+        return code, lines
+    if monkeypatch is not None:
+        monkeypatch.setattr(forked_writer, '_ENABLED', False)
+        if rule == 'refused':
+            refuse_start(monkeypatch)
+        elif rule not in (None, 'full'):
+            chunk, once = rule.split(':')
+            fail_writes(monkeypatch, on_chunk(int(chunk), once == 'once'))
+    lines = []
+    run = DirectRun(load_experiment(STRAIGHT), str(output), time_limit=time_limit,
+                    show_progress=False, log=lines.append)
+    os.makedirs(output, exist_ok=True)
+    code = run.execute()
+    if monkeypatch is not None:
+        monkeypatch.undo()
+    return code, lines
+
+
+def refuse_start(monkeypatch):
+    """Make every `BagWriter` fail to start, as on a full disk."""
+    def full(self, *args, **kwargs):
+        raise BagWriteError(f'{args[0]}/bag_0.mcap: cannot start the bag ({NO_SPACE})')
+    monkeypatch.setattr(bag_module.BagWriter, '__init__', full)
+
+
 @pytest.mark.system
-def test_the_direct_engine_on_a_full_tmpfs_fails_in_one_line(small_disk, capsys, monkeypatch):
+@pytest.mark.parametrize('writer', WRITERS)
+def test_the_direct_engine_on_a_full_tmpfs_fails_in_one_line(small_disk, monkeypatch, writer):
     output = small_disk / 'run'
-    monkeypatch.setattr(sys, 'argv', ['cfc-run', STRAIGHT, '--engine', 'direct', '--output',
-                                      str(output), '--no-progress'])
-    assert run_main() == 1
-    errors = [line for line in capsys.readouterr().err.splitlines()
-              if 'on the direct engine' not in line]
+    code, lines = direct_run(output, writer, 'full', monkeypatch, time_limit=None)
+    assert code == 1
+    errors = lines[1:]
     assert len(errors) == 1 and NO_SPACE in errors[0], errors
     record = json.loads((output / 'run.json').read_text())
     assert record['status'] == 'failed' and record['exit_code'] == 1
@@ -219,24 +283,17 @@ def test_the_direct_engine_on_a_full_tmpfs_fails_in_one_line(small_disk, capsys,
     assert sum(counts.values()) == kept > 1000
     data = read_run(str(output / 'bag'))
     assert sorted(data.vehicles) == ['f1', 'f2', 'leader']
-    assert 1.0 < data.poses['leader'][-1, 0] < record['simulated_time']
+    # the time the message gives is that of the bag's last message or later
+    at = float(record['message'].split()[1])
+    assert 1.0 < data.poses['leader'][-1, 0] <= at + 0.005 <= record['simulated_time'] + 0.01
     assert call_main(bag_main, 'cfc-bag', 'info', output)[0] == 0
 
 
-# -- the direct engine, injected ---------------------------------------------------------
-
-def direct_run(output, time_limit=20.0):
-    lines = []
-    run = DirectRun(load_experiment(STRAIGHT), str(output), time_limit=time_limit,
-                    show_progress=False, log=lines.append)
-    os.makedirs(output)
-    return run.execute(), lines
-
-
 @pytest.mark.system
-def test_the_direct_engine_with_a_failed_write_records_the_reason(tmp_path, monkeypatch):
-    fail_writes(monkeypatch, on_chunk(2))
-    code, lines = direct_run(tmp_path / 'run')
+@pytest.mark.parametrize('writer', WRITERS)
+def test_the_direct_engine_with_a_failed_write_records_the_reason(tmp_path, monkeypatch,
+                                                                  writer):
+    code, lines = direct_run(tmp_path / 'run', writer, '2:once', monkeypatch)
     assert code == 1
     assert [line for line in lines if 'write failed' in line] == lines[1:]
     assert len(lines) == 2 and 'Traceback' not in lines[1]
@@ -250,23 +307,22 @@ def test_the_direct_engine_with_a_failed_write_records_the_reason(tmp_path, monk
     # No analysis of a run its disk cut short.
     assert not (tmp_path / 'run' / 'metrics.json').exists()
     assert not (tmp_path / 'run' / 'figures').exists()
-    monkeypatch.undo()
     kept = int(record['message'].split('closed with the ')[1].split()[0])
     assert sum(read_summary(str(tmp_path / 'run' / 'bag')).values()) == kept > 0
     assert read_run(str(tmp_path / 'run' / 'bag')).poses['leader'].shape[0] > 0
 
 
 @pytest.mark.system
-def test_the_direct_engine_on_a_disk_that_stays_full_names_recover(tmp_path, monkeypatch):
-    fail_writes(monkeypatch, on_chunk(2, once=False))
-    code, lines = direct_run(tmp_path / 'run')
+@pytest.mark.parametrize('writer', WRITERS)
+def test_the_direct_engine_on_a_disk_that_stays_full_names_recover(tmp_path, monkeypatch,
+                                                                   writer):
+    code, lines = direct_run(tmp_path / 'run', writer, '2:all', monkeypatch)
     assert code == 1 and len(lines) == 2
     record = json.loads((tmp_path / 'run' / 'run.json').read_text())
     bag = tmp_path / 'run' / 'bag'
     assert record['status'] == 'failed'
     assert f'"scripts/cfc-bag recover {bag}"' in record['message']
     assert record['bag'] == f'incomplete: "scripts/cfc-bag recover {bag}" salvages it'
-    monkeypatch.undo()
     code, out, err = call_main(bag_main, 'cfc-bag', 'recover', bag)
     assert code == 0 and err == ''
     assert out.strip().endswith(f'into a new bag: {bag}-recovered')
@@ -274,14 +330,9 @@ def test_the_direct_engine_on_a_disk_that_stays_full_names_recover(tmp_path, mon
 
 
 @pytest.mark.system
-def test_a_run_folder_that_cannot_be_written_is_one_line(tmp_path, monkeypatch):
-    original = bag_module.BagWriter.__init__
-
-    def full(self, *args, **kwargs):
-        raise BagWriteError(f'{args[0]}/bag_0.mcap: cannot start the bag ({NO_SPACE})')
-    monkeypatch.setattr(bag_module.BagWriter, '__init__', full)
-    code, lines = direct_run(tmp_path / 'run')
-    monkeypatch.setattr(bag_module.BagWriter, '__init__', original)
+@pytest.mark.parametrize('writer', WRITERS)
+def test_a_run_folder_that_cannot_be_written_is_one_line(tmp_path, monkeypatch, writer):
+    code, lines = direct_run(tmp_path / 'run', writer, 'refused', monkeypatch)
     assert code == 1
     assert lines == [f'wedge3_straight: cannot write the run folder {tmp_path}/run: '
                      f'{tmp_path}/run/bag/bag_0.mcap: cannot start the bag ({NO_SPACE})']

@@ -13,7 +13,7 @@ It keeps `BagWriter`'s promises, and one more:
 - A failed write (a full disk) closes the bag with the chunks that reached the file whole,
   in the child, as `BagWriter` does; the run learns of it at its next hand-over (a few
   steps later) and every later call raises the same `BagWriteError`. Its ``failed_at`` is
-  the log time [ns] of the batch that failed.
+  the log time [ns] of the last batch handed to the bag then (its chunk's last).
 - A run killed (SIGKILL), or ending without `close`, leaves a bag that is closed: the
   child writes what it was handed, the summary and ``metadata.yaml`` when its pipe ends.
   Only what the run had not handed over yet (up to 64 KiB) is lost.
@@ -82,8 +82,8 @@ class ForkedBagWriter:
     The `BagWriter` of ``folder`` in a child process, forked now.
 
     Its calls are `BagWriter`'s: `add_topic` (which returns a topic's handle, for
-    `write_batch`), `write_batch`, `write`, `close`; ``folder``, ``path`` and ``error``
-    too. Raises what `BagWriter` raises when the bag cannot start.
+    `write_batch`), `write_batch`, `write`, `flush`, `close`; ``folder``, ``path`` and
+    ``error`` too. Raises what `BagWriter` raises when the bag cannot start.
     """
 
     def __init__(self, folder, flush_period=0.25, chunk_size=256 * 1024, tap=None):
@@ -91,7 +91,7 @@ class ForkedBagWriter:
         name = os.path.basename(self.folder)
         self.path = os.path.join(self.folder, f'{name}_0.mcap')
         self.error = None
-        self.failed_at = None  # the log time [ns] of the batch whose write failed
+        self.failed_at = None  # the log time [ns] of the last batch before a failed write
         self.closed = False
         self._pending = []  # (log time, publish time, [(handle, data)]) not handed over
         self._pending_bytes = 0
@@ -139,25 +139,29 @@ class ForkedBagWriter:
                 time.monotonic() - self._handed >= self._flush_period:
             self._hand_over()
 
+    def flush(self):
+        """Hand over what waits, and have the open chunk written now (`BagWriter.flush`)."""
+        self._hand_over()
+        self._send(('flush', None))
+        self._answer()
+
     def close(self):
         """
         Finish the bag (`BagWriter.close`) and end the child; return ``tap.finish()``'s value.
 
-        Raises `BagWriteError` as `BagWriter.close` does, or with the error that closed
-        the bag before; does nothing (None) once closed.
+        Raises `BagWriteError` as `BagWriter.close` does, or for a failed write the run
+        had not heard of yet; does nothing (None) on a closed bag, a failed one too.
         """
         if self.closed:
             return None
         try:
-            if self.error is None:
+            if self.error is None:  # (an error is raised once it is known)
                 self._hand_over()
                 self._send(('close', None))
                 self._result = self._answer()
         finally:
             self.closed = True
             self._end()
-        if self.error is not None:
-            raise BagWriteError(self.error)
         return self._result
 
     def _hand_over(self):
@@ -255,6 +259,7 @@ def _serve(orders, answers, arguments, tap):
     answer('ok', None)
     topics = []  # handle -> bag.Topic
     failed = False
+    last = None  # the log time of the last batch handed to the writer [ns]
     while True:
         try:
             kind, value = pickle.loads(orders.recv_bytes())
@@ -265,6 +270,7 @@ def _serve(orders, answers, arguments, tap):
                 continue  # handed over before the run heard of it: not written
             for log_time, publish_time, messages in value:
                 batch = [(topics[handle], data) for handle, data in messages]
+                last = log_time
                 try:
                     writer.write_batch(batch, log_time, publish_time)
                 except BagWriteError as error:
@@ -281,11 +287,20 @@ def _serve(orders, answers, arguments, tap):
             topics.append(topic)
             tap = _fed(tap, 'topic', topic, writer.definitions[topic.type_name])
             answer('ok', len(topics) - 1)
+        elif kind == 'flush':
+            if not failed:
+                try:
+                    writer.flush()
+                except BagWriteError as error:
+                    failed = True
+                    answer('failed', (str(error), last))
+                    continue
+                answer('ok', None)
         elif kind == 'close':
             try:
                 writer.close()
             except BagWriteError as error:
-                answer('failed', (str(error), None))
+                answer('failed', (str(error), last))
                 return 1
             try:
                 answer('ok', _fed_result(tap))
