@@ -132,3 +132,18 @@ def test_a_non_finite_value_is_encoded_as_rclpy_does():
     decoded = deserialize_message(encoder(type(ros))(plain), type(ros))
     position = decoded.pose.pose.position
     assert position.x == math.inf and math.isnan(position.y)
+
+
+def test_a_path_marker_is_of_its_points_made_once_for_the_same_list():
+    stamp = messages.time_message(0, PLAIN)
+    first = [(0.0, 0.0), (1.0, 2.0), (3.0, -1.5)]
+    for types in (PLAIN, messages.ROS, PLAIN):
+        a, b = (markers.path_marker(stamp, first, types) for _ in range(2))
+        assert [(p.x, p.y, p.z) for p in a.points] == [(x, y, 0.0) for x, y in first]
+        assert all(type(p) is types.Point for p in a.points)
+        # the same Points again, in a list of each marker's own
+        assert a.points is not b.points and all(p is q for p, q in zip(a.points, b.points))
+    # another list (a new path): its points, though the first list had them before
+    second = list(first)
+    second[1] = (7.0, 7.0)
+    assert [(p.x, p.y) for p in markers.path_marker(stamp, second, PLAIN).points] == second

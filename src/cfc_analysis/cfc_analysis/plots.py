@@ -16,7 +16,9 @@ free-length error of each run (Figs. 4-10, 4-11), and the orientation error of e
 run's shape about its leader (the seed's claim about the torsional springs).
 """
 
+from concurrent.futures import ProcessPoolExecutor
 import math
+import multiprocessing
 import os
 
 from cfc_core.body import body_corners
@@ -182,16 +184,54 @@ def plot_free_length_errors(data, path, title=''):
           title or 'Free-length errors', columns=2)
 
 
-def plot_run(data, folder, title=''):
-    """Write the three figures of a run into ``folder``; return their paths."""
+def plot_run(data, folder, title='', jobs=1):
+    """
+    Write the three figures of a run into ``folder``; return their paths.
+
+    ``jobs`` at a time (`draw_all`: a run's figure drawer draws them side by side).
+    """
     os.makedirs(folder, exist_ok=True)
-    paths = {}
+    paths, draws = {}, []
     for stem, function in (('positions', plot_positions), ('potential_energy', plot_energy),
                            ('free_length_errors', plot_free_length_errors)):
         paths[stem] = os.path.join(folder, f'{stem}.png')
-        function(data, paths[stem], title=f'{title}: {stem.replace("_", " ")}' if title
-                 else '')
+        figure_title = f'{title}: {stem.replace("_", " ")}' if title else ''
+        draws.append((paths[stem], lambda path, function=function, figure_title=figure_title:
+                      function(data, path, title=figure_title)))
+    draw_all(draws, jobs)
     return paths
+
+
+# The figures a forked worker of `draw_all` draws: the parent's, as it was at the fork.
+_DRAWS = []
+
+
+def draw_all(draws, jobs=None):
+    """
+    Call each ``draw(path)`` of ``draws``, ``jobs`` at a time in forked processes.
+
+    A figure's closure holds its runs' data: a forked worker has it, nothing is pickled
+    but an index. Without fork (or with one job) they are drawn here, in order. An error
+    in one is raised here, as a draw in this process would raise it. ``jobs`` None: one
+    per core.
+    """
+    global _DRAWS
+    jobs = min(jobs or os.cpu_count() or 1, len(draws))
+    if jobs <= 1 or 'fork' not in multiprocessing.get_all_start_methods():
+        for path, draw in draws:
+            draw(path)
+        return
+    _DRAWS = draws
+    try:
+        with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context('fork')) as pool:
+            list(pool.map(_draw_one, range(len(draws))))
+    finally:
+        _DRAWS = []
+
+
+def _draw_one(index):
+    path, draw = _DRAWS[index]
+    draw(path)
 
 
 def plot_energy_comparison(runs, path, title=''):

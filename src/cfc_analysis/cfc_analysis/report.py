@@ -18,7 +18,6 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 import json
 import math
-import multiprocessing
 import os
 import sys
 
@@ -31,8 +30,9 @@ from .analysis import (claim_metrics, handed_off, METRICS_VERSION, read_run, run
                        run_vehicle)
 from .claims import (check_claims, corner_text, degrees_text, number_text, replicates,
                      RunResult, SAFETY_MARGIN)
-from .plots import (plot_energy, plot_energy_comparison, plot_follow_angle_comparison,
-                    plot_free_length_error_comparison, plot_free_length_errors, plot_positions)
+from .plots import (draw_all, plot_energy, plot_energy_comparison,
+                    plot_follow_angle_comparison, plot_free_length_error_comparison,
+                    plot_free_length_errors, plot_positions)
 from .settling import RULE
 
 # Seed figures of positions: (trajectory, damping, shape, robots) -> figure number.
@@ -136,7 +136,7 @@ def draw_figures(results, folder, jobs=None):
     Draw the report's figures into ``folder``; return [(file name, caption)].
 
     They are drawn ``jobs`` at a time (default: one per core), each by a process forked
-    from this one, which has the runs' data already (`_draw_all`).
+    from this one, which has the runs' data already (`plots.draw_all`).
     """
     os.makedirs(folder, exist_ok=True)
     ok = [run for run in _ok(results) if run.seed == 1]  # the other seeds are in the tables
@@ -246,39 +246,8 @@ def draw_figures(results, folder, jobs=None):
                  f'(`scripts/cfc-bag plot runs/{run.name}`: free_length_errors.png)',
                  lambda path, run=run: plot_free_length_errors(
                      run.data, path, f'{run.name}: free-length errors'))
-    _draw_all(draws, jobs)
+    draw_all(draws, jobs)
     return figures
-
-
-# The figures a forked worker of `_draw_all` draws: the parent's, as it was at the fork.
-_DRAWS = []
-
-
-def _draw_all(draws, jobs=None):
-    """
-    Call each ``draw(path)`` of ``draws``, ``jobs`` at a time in forked processes.
-
-    A figure's closure holds its runs' data: a forked worker has it, nothing is pickled
-    but an index. Without fork (or with one job) they are drawn here, in order. An error
-    in one is raised here, as a draw in this process would raise it.
-    """
-    global _DRAWS
-    jobs = min(jobs or os.cpu_count() or 1, len(draws))
-    if jobs <= 1 or 'fork' not in multiprocessing.get_all_start_methods():
-        for path, draw in draws:
-            draw(path)
-        return
-    _DRAWS = draws
-    try:
-        with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context('fork')) as pool:
-            list(pool.map(_draw_one, range(len(draws))))
-    finally:
-        _DRAWS = []
-
-
-def _draw_one(index):
-    path, draw = _DRAWS[index]
-    draw(path)
 
 
 def finding_lines(results):
@@ -420,7 +389,7 @@ def draw_animations(results, folder, jobs=None):
     draws = [(os.path.join(folder, f'animation_{run.name}.gif'),
               lambda path, run=run: _animate(run.data, path, run.name,
                                              run.metrics.get('body'))) for run in runs]
-    _draw_all(draws, jobs)  # side by side, as the figures
+    draw_all(draws, jobs)  # side by side, as the figures
     return [(os.path.basename(path), run.name) for (path, _), run in zip(draws, runs)]
 
 

@@ -6,7 +6,8 @@ about a second, some 0.4 s of it importing matplotlib, after the metrics. A
 `FigureDrawer` is a process forked at the run's start: it imports the figures' modules
 while the run steps (the machine's other core), then waits. `draw` hands it the data the
 analysis read (pickled through a pipe) and returns, so the figures are drawn while the
-run's metrics are computed; `wait` returns what it said. Without ``os.fork``, or when the
+run's metrics are computed, side by side, each by a process forked from the drawer
+(`plots.draw_all`); `wait` returns what it said. Without ``os.fork``, or when the
 process is gone (killed), or beside other threads (a fork would copy their locks, held),
 the run draws them itself, as before (`run_folder.finish_run`).
 
@@ -22,6 +23,9 @@ import threading
 
 # Whether runs fork a drawer (`disable`).
 _ENABLED = True
+# The figures drawn at once, each by a process forked from the drawer (`plots.draw_all`):
+# the run's metrics are computed beside them, and then it waits for them.
+JOBS = 3
 
 
 def disable():
@@ -113,7 +117,7 @@ def _drawer(data_read, answer_write):
         if handed:
             data, folder, title = pickle.loads(handed)
             try:
-                plot_run(data, folder, title)
+                plot_run(data, folder, title, jobs=JOBS)
                 answer = b'ok'
             except Exception as error:  # noqa: B902 (the run's record says what went wrong)
                 answer = f'{type(error).__name__}: {error}'.encode()

@@ -79,12 +79,22 @@ def springs_marker(stamp, segments, types=ROS):
     return marker
 
 
+# The last path's points as Point messages: (its points, types, [Point]). The monitor sends
+# the same path (the same list) once a second: its thousand Points are made once.
+_last_path = (None, None, [])
+
+
 def path_marker(stamp, points, types=ROS):
     """Return a LINE_STRIP marker of the path through ``points`` [(x, y), ...]."""
+    global _last_path
     marker = _marker(stamp, 'path', 0, types.Marker.LINE_STRIP, types)
     marker.scale.x = 0.05
     marker.color = types.ColorRGBA(r=0.6, g=0.6, b=0.6, a=1.0)
-    marker.points = [types.Point(x=float(x), y=float(y), z=0.0) for x, y in points]
+    last_points, last_types, made = _last_path
+    if points is not last_points or types is not last_types:
+        made = [types.Point(x=float(x), y=float(y), z=0.0) for x, y in points]
+        _last_path = (points, types, made)
+    marker.points = list(made)  # the same Points (never changed), a list of its own
     return marker
 
 
