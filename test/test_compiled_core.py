@@ -71,9 +71,39 @@ def test_the_installed_step_modules_are_the_compiled_ones():
         assert not module.__file__.startswith(SOURCES)
     # What stays Python (its classes are copied, pickled and checked as Python classes)
     import cfc_core.formation
-    import cfc_core.path
     assert cfc_core.formation.__file__.endswith('.py')
-    assert cfc_core.path.__file__.endswith('.py')
+
+
+def test_the_compiled_modules_dataclasses_stay_python_classes():
+    """
+    Each dataclass of a compiled module is a plain Python class (`cfc_core._mypyc`).
+
+    Its fields are not checked against their annotations when it is made, its methods can
+    be replaced, and it is copied and pickled as before; so is the path.
+    """
+    skip_unless_compiled()
+    import copy
+    import dataclasses
+    import pickle
+
+    from cfc_core.controller import ControllerGains
+    from cfc_core.path import generate_path, Line
+    found = 0
+    for name in compiled_names():
+        module = importlib.import_module(f'cfc_core.{name}')
+        for value in list(vars(module).values()):
+            if isinstance(value, type) and value.__module__ == module.__name__ and \
+                    dataclasses.is_dataclass(value):
+                value._probe = 1.0  # a native class's namespace takes nothing new
+                del value._probe
+                found += 1
+    assert found >= 8
+    gains = ControllerGains()
+    assert pickle.loads(pickle.dumps(gains)) == gains == copy.deepcopy(gains)
+    assert Line([0.0, 0.0], [3.0, 4.0]).start == [0.0, 0.0]  # a list as given (not a tuple)
+    path = generate_path([(0.0, 0.0), (30.0, 0.0), (30.0, 30.0)], 5.0)
+    for again in (copy.deepcopy(path), pickle.loads(pickle.dumps(path))):
+        assert again.length == path.length and again.segments == path.segments
 
 
 def _steps(experiment, steps, sources):

@@ -12,9 +12,9 @@ package_name = 'cfc_core'
 # (before the checks of bad input, which say what is wrong in one line), and its native
 # classes cannot be copied or pickled (an experiment is; a sweep pickles its points);
 # the step modules hold no dataclass.
-COMPILED = ['body', 'diagnostics', 'follower_core', 'frames', 'geometry', 'leader_core',
-            'model', 'monitor_core', 'pose_track', 'timebase', 'vehicle_core',
-            'vehicle_repulsion']
+COMPILED = ['body', 'controller', 'diagnostics', 'follower_core', 'forces', 'frames',
+            'geometry', 'leader_core', 'model', 'monitor_core', 'path', 'pose_track',
+            'speed_control', 'timebase', 'tracking', 'vehicle_core', 'vehicle_repulsion']
 
 
 def compiled_modules():

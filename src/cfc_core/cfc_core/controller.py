@@ -37,11 +37,13 @@ Inner loop: throttle tracks the desired speed with the shared speed loop
 from dataclasses import dataclass, field
 import math
 
+from cfc_core._mypyc import mypyc_attr
 from cfc_core.model import clamp
 from cfc_core.parameters import check_ranges, described
 from cfc_core.speed_control import SpeedController, SpeedLoopGains
 
 
+@mypyc_attr(native_class=False)
 @dataclass(frozen=True)
 class ControllerGains:
     """Gains and limits of the follower controller; see the module docstring."""
@@ -62,6 +64,7 @@ class ControllerGains:
         check_ranges(self)
 
 
+@mypyc_attr(native_class=False)
 @dataclass
 class ControlOutput:
     """One control step's result; angles [rad], speeds [m/s], forces [N]."""

@@ -10,8 +10,11 @@ than a NaN.
 
 from dataclasses import dataclass
 import math
+from typing import Any
 
 import numpy as np
+
+from ._mypyc import mypyc_attr
 
 ZERO = np.zeros(2)
 # Below this edge length [m] the direction L_hat is taken as undefined.
@@ -171,6 +174,7 @@ def damper_force(damping, edge_vector, rate_of_length):
     return np.array(_damper(damping, edge_vector[0], edge_vector[1], rate_of_length))
 
 
+@mypyc_attr(native_class=False)
 @dataclass
 class EdgeForces:
     """The three forces one edge puts on a follower, world frame [N], as (x, y) pairs."""
@@ -181,11 +185,12 @@ class EdgeForces:
     damper: tuple
 
     @property
-    def total(self):
+    def total(self) -> Any:
         return (self.linear_spring[0] + self.torsional_spring[0] + self.damper[0],
                 self.linear_spring[1] + self.torsional_spring[1] + self.damper[1])
 
 
+@mypyc_attr(native_class=False)
 @dataclass
 class FollowerForces:
     """

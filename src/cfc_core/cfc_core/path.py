@@ -27,9 +27,11 @@ counter-clockwise from x; curvature is 1/m, positive for a left (counter-clockwi
 import bisect
 from dataclasses import dataclass
 import math
+from typing import Any
 
 import numpy as np
 
+from ._mypyc import mypyc_attr
 from .waypoints import format_waypoint, load_waypoints, validate_waypoints
 
 TWO_PI = 2.0 * math.pi
@@ -53,6 +55,7 @@ def wrap_angle(angle):
     return (np.asarray(angle) + math.pi) % TWO_PI - math.pi
 
 
+@mypyc_attr(native_class=False)
 @dataclass(frozen=True)
 class Line:
     """
@@ -67,35 +70,43 @@ class Line:
 
     """
 
-    start: tuple
-    end: tuple
+    start: Any  # (x, y): any pair (compiled code reads a field as its annotation says)
+    end: Any  # (x, y)
 
     def __post_init__(self):
         if self.length <= 0.0:
             raise ValueError(f'a line needs two distinct points, got {self.start} twice')
 
     @property
-    def length(self):
+    def length(self) -> Any:
         """Length [m]."""
         return math.hypot(self.end[0] - self.start[0], self.end[1] - self.start[1])
 
     @property
-    def heading(self):
+    def heading(self) -> Any:
         """Direction of travel [rad], counter-clockwise from x."""
         return math.atan2(self.end[1] - self.start[1], self.end[0] - self.start[0])
 
     # A line keeps its heading and has no curvature [1/m].
-    start_heading = heading
-    end_heading = heading
+    @property
+    def start_heading(self) -> Any:
+        """Direction of travel at the first point [rad]: `heading`."""
+        return self.heading
+
+    @property
+    def end_heading(self) -> Any:
+        """Direction of travel at the last point [rad]: `heading`."""
+        return self.heading
+
     curvature = 0.0
 
     @property
-    def start_point(self):
+    def start_point(self) -> Any:
         """(x, y) where the segment begins [m]."""
         return self.start
 
     @property
-    def end_point(self):
+    def end_point(self) -> Any:
         """(x, y) where the segment ends [m]."""
         return self.end
 
@@ -141,6 +152,7 @@ class Line:
         return t, math.hypot(point[0] - x, point[1] - y)
 
 
+@mypyc_attr(native_class=False)
 @dataclass(frozen=True)
 class Arc:
     """
@@ -161,7 +173,7 @@ class Arc:
 
     """
 
-    center: tuple
+    center: Any  # (x, y)
     radius: float
     start_angle: float
     sweep: float
@@ -173,27 +185,27 @@ class Arc:
             raise ValueError(f'an arc needs 0 < |sweep| < 2 pi, got {self.sweep!r}')
 
     @property
-    def direction(self):
+    def direction(self) -> Any:
         """+1.0 for a counter-clockwise (left) arc, -1.0 for a clockwise (right) one."""
         return math.copysign(1.0, self.sweep)
 
     @property
-    def length(self):
+    def length(self) -> Any:
         """Length R |sweep| [m]."""
         return self.radius * abs(self.sweep)
 
     @property
-    def curvature(self):
+    def curvature(self) -> Any:
         """Signed curvature [1/m]: +1/R for a left arc, -1/R for a right one."""
         return self.direction / self.radius
 
     @property
-    def start_heading(self):
+    def start_heading(self) -> Any:
         """Direction of travel at the first point [rad]."""
         return float(wrap_angle(self.start_angle + self.direction * math.pi / 2.0))
 
     @property
-    def end_heading(self):
+    def end_heading(self) -> Any:
         """Direction of travel at the last point [rad]."""
         return float(wrap_angle(self.start_angle + self.sweep
                                 + self.direction * math.pi / 2.0))
@@ -203,13 +215,13 @@ class Arc:
                 self.center[1] + self.radius * np.sin(angle))
 
     @property
-    def start_point(self):
+    def start_point(self) -> Any:
         """(x, y) where the arc begins [m]."""
         x, y = self._point_at_angle(self.start_angle)
         return float(x), float(y)
 
     @property
-    def end_point(self):
+    def end_point(self) -> Any:
         """(x, y) where the arc ends [m]."""
         x, y = self._point_at_angle(self.start_angle + self.sweep)
         return float(x), float(y)
@@ -265,6 +277,7 @@ class Arc:
         return t, distance
 
 
+@mypyc_attr(native_class=False)
 class Path:
     """
     A heading-continuous path of `Line` and `Arc` segments, parametrised by arc length.
@@ -312,7 +325,7 @@ class Path:
         self.length = float(np.sum(lengths))
 
     @property
-    def arcs(self):
+    def arcs(self) -> Any:
         """Return the `Arc` segments, in driving order."""
         return tuple(segment for segment in self.segments if isinstance(segment, Arc))
 

@@ -9,10 +9,12 @@ speed loop of the project.
 
 from dataclasses import dataclass, field
 
+from ._mypyc import mypyc_attr
 from .model import friction_force
 from .parameters import check_ranges, described
 
 
+@mypyc_attr(native_class=False)
 @dataclass(frozen=True)
 class SpeedLoopGains:
     """

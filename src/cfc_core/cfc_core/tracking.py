@@ -37,6 +37,7 @@ from cfc_core.parameters import check_ranges, described
 from cfc_core.speed_control import SpeedController, SpeedLoopGains
 import numpy as np
 
+from ._mypyc import mypyc_attr
 from .path import DEFAULT_SEARCH_AHEAD, wrap_angle
 
 
@@ -45,6 +46,7 @@ def _require(condition, message):
         raise ValueError(message)
 
 
+@mypyc_attr(native_class=False)
 @dataclass(frozen=True)
 class PurePursuitGains:
     """
@@ -166,6 +168,7 @@ def pure_pursuit_steering(x, y, yaw, target_x, target_y, wheelbase):
     return math.atan(2.0 * wheelbase * math.sin(alpha) / distance)
 
 
+@mypyc_attr(native_class=False)
 @dataclass(frozen=True)
 class SpeedLimits:
     """
@@ -360,6 +363,7 @@ class SpeedProfile:
         return float(acceleration) if acceleration.ndim == 0 else acceleration
 
 
+@mypyc_attr(native_class=False)
 @dataclass(frozen=True)
 class LeaderCommand:
     """
