@@ -36,10 +36,10 @@ from cfc_bag.bag import as_discovered, BagWriteError, BagWriter, qos_to_dict
 from cfc_bag.forked_writer import start_bag_writer
 from cfc_bag.msgdefs import type_hash, type_name_of
 from cfc_common.markers import formation_markers
-from cfc_common.messages import (change_message, clock_message, command_message,
-                                 energy_message, formation_force_message, obstacles_message,
-                                 path_message, path_points, PLAIN, progress_message,
-                                 serialized, static_transform_message, transform_message,
+from cfc_common.message_wire import ClockWriter, CommandWriter, TransformWriter
+from cfc_common.messages import (change_message, energy_message, formation_force_message,
+                                 obstacles_message, path_message, path_points, PLAIN,
+                                 progress_message, serialized, static_transform_message,
                                  vehicle_state_message)
 from cfc_common.odometry_wire import OdometryWriter
 from cfc_common.qos_profiles import (CHANGES, CLOCK, LATCHED, LOCKSTEP_DATA, OBSTACLES,
@@ -186,38 +186,55 @@ class _Topics:
         self.pending = []
 
 
-def write_step(topics, step, engine, odometry_writers, path_frame, types=PLAIN):
+class StepWriters:
     """
-    Write every message of one `EngineStep` to the bag, in the lockstep order.
+    The bytes of a run's most frequent messages, written over templates (`message_wire`).
 
-    ``odometry_writers`` maps each vehicle to its `OdometryWriter`: the bytes its node
-    publishes.
+    Each vehicle's odometry (`OdometryWriter`: the bytes its node publishes) and /tf, the
+    commands and the clock: what their builders make, for every value.
     """
+
+    def __init__(self, origins):
+        self.odometry = {name: OdometryWriter(name, origin) for name, origin in origins.items()}
+        self.transform = {name: TransformWriter(name, origin)
+                          for name, origin in origins.items()}
+        self.command = CommandWriter()
+        self.clock = ClockWriter()
+        # the topics' names, made once
+        self.topics = {name: (odom_topic(name), vehicle_state_topic(name),
+                              command_topic(name)) for name in origins}
+        self.force_topics = {name: formation_force_topic(name) for name in origins}
+
+
+def write_step(topics, step, engine, writers, path_frame):
+    """Write every message of one `EngineStep` to the bag, in the lockstep order."""
     t = step.t_ns
-    write = topics.write
-    write(CLOCK_TOPIC, clock_message(t, types))
-    for name, write_odometry in odometry_writers.items():
+    write, write_serialized, names = topics.write, topics.write_serialized, writers.topics
+    write_serialized(CLOCK_TOPIC, writers.clock(t))
+    transform = writers.transform
+    for name, write_odometry in writers.odometry.items():
         sample = step.vehicles[name]
-        topics.write_serialized(odom_topic(name), write_odometry(sample))
+        write_serialized(names[name][0], write_odometry(sample))
         if name in step.vehicle_diagnostics:
-            write(vehicle_state_topic(name), vehicle_state_message(sample, name, types))
+            write(names[name][1], vehicle_state_message(sample, name, PLAIN))
         if name in step.vehicle_transforms:
-            write(TF_TOPIC, transform_message(sample, name, write_odometry.origin, types))
+            write_serialized(TF_TOPIC, transform[name](sample))
+    command = writers.command
     leader = engine.leader_name
-    write(command_topic(leader), command_message(
-        t, step.leader.throttle_force, step.leader.steering_angle, types))
+    write_serialized(names[leader][2], command(
+        t, step.leader.throttle_force, step.leader.steering_angle))
     if step.leader.diagnostics:
-        write(progress_topic(leader), progress_message(step.leader, path_frame, types))
+        write(progress_topic(leader), progress_message(step.leader, path_frame, PLAIN))
     for name, follower in step.followers.items():
-        write(command_topic(name), command_message(
-            t, follower.throttle_force, follower.steering_angle, types))
+        write_serialized(names[name][2], command(
+            t, follower.throttle_force, follower.steering_angle))
         if follower.diagnostics:
-            write(formation_force_topic(name), formation_force_message(name, follower, types))
+            write(writers.force_topics[name], formation_force_message(name, follower, PLAIN))
     if step.monitor is not None:
-        write(ENERGY_TOPIC, energy_message(step.monitor, types))
+        write(ENERGY_TOPIC, energy_message(step.monitor, PLAIN))
         if step.monitor.markers is not None:
             write(MARKERS_TOPIC, formation_markers(
-                step.monitor, step.monitor.formation, engine.settings.vehicle, types,
+                step.monitor, step.monitor.formation, engine.settings.vehicle, PLAIN,
                 engine.monitor.obstacles))
     topics.flush(t)
 
@@ -308,8 +325,8 @@ class DirectRun:
                     name, engine.settings.initial_poses[name], 0, PLAIN))
             topics.flush(0)
             engine.take_path(path_points(path))
-            vehicles = {name: OdometryWriter(name, engine.origins[name])
-                        for name in experiment.formation.vehicles}
+            writers = StepWriters({name: engine.origins[name]
+                                   for name in experiment.formation.vehicles})
             frame = experiment.path.frame_id
             energy = None
             next_show = 0.0
@@ -323,7 +340,7 @@ class DirectRun:
                     status, message = 'interrupted', 'interrupted by a signal'
                     break
                 step = engine.step()
-                write_step(topics, step, engine, vehicles, frame)
+                write_step(topics, step, engine, writers, frame)
                 sim_time = seconds(step.t_ns)
                 if step.monitor is not None:
                     energy = step.monitor.energy.potential_energy
