@@ -4,9 +4,9 @@ A `BagWriter` in a process of its own, forked when the bag starts: the writing o
 Of a 5-robot direct run's stepping, about a sixth was the bag's own work after the
 messages were encoded: the MCAP records, their chunk index, zstd, the file's writes. A
 `ForkedBagWriter` is forked when its bag starts; the child holds the `BagWriter` and the
-run hands it what `BagWriter.write_batch` would take, a few steps at a time (pickled
-through a pipe, about 64 KiB each), so it is written on the machine's other core while
-the run steps. The bag it writes is `BagWriter`'s, byte for byte, for the same messages
+run hands it what `BagWriter.write_batch` would take, some 256 KiB at a time (pickled into
+memory both share; a pipe says where), so it is written on the machine's other core
+while the run steps. The bag it writes is `BagWriter`'s, byte for byte, for the same messages
 and flushes.
 
 It keeps `BagWriter`'s promises, and one more:
@@ -16,7 +16,8 @@ It keeps `BagWriter`'s promises, and one more:
   the log time [ns] of the last batch handed to the bag then (its chunk's last).
 - A run killed (SIGKILL), or ending without `close`, leaves a bag that is closed: the
   child writes what it was handed, the summary and ``metadata.yaml`` when its pipe ends.
-  Only what the run had not handed over yet (up to 64 KiB) is lost.
+  Only what the run had not handed over yet is lost: up to 256 KiB, and no more than
+  ``flush_period`` of it (it hands over at least that often, as `BagWriter` flushes).
 - The child ignores SIGINT and SIGTERM: a terminal's Ctrl-C, or a signal to the run's
   process group, is the run's to handle; it then closes the bag.
 - A child killed (SIGKILL) leaves the bag as a killed `BagWriter` leaves it (unfinished,
@@ -35,6 +36,7 @@ plain `BagWriter`.
 """
 
 import fcntl
+import mmap
 from multiprocessing.connection import Connection
 import os
 import pickle
@@ -46,10 +48,17 @@ import time
 from .bag import BagWriteError, BagWriter, recover_hint
 
 # How much the run gathers before it hands it over [bytes of message data].
-HAND_OVER = 64 * 1024
-# What the pipe to the child holds (Linux's default limit, /proc/sys/fs/pipe-max-size):
-# the run waits for the child only when this much is handed over and not yet taken.
+HAND_OVER = 256 * 1024
+# What the pipe to the child holds (Linux's default limit, /proc/sys/fs/pipe-max-size).
 PIPE_SIZE = 1024 * 1024
+# The hand-overs go through memory both processes share, SLOTS slots of SLOT bytes each:
+# the pipe only says which slot holds the next one (a 64 KiB write to a pipe cost about
+# 140 us here, the copy into memory 4 us; a write that wakes the child, about 100 us,
+# whatever its size: so a hand-over is large), and the child gives each slot back once it
+# has written what it held. The run waits for the child only when every slot is taken. A
+# hand-over larger than a slot (a step of hundreds of vehicles) goes through the pipe.
+SLOT = 512 * 1024
+SLOTS = 8
 # Whether `start_bag_writer` forks (`disable`).
 _ENABLED = True
 
@@ -93,25 +102,32 @@ class ForkedBagWriter:
         self.error = None
         self.failed_at = None  # the log time [ns] of the last batch before a failed write
         self.closed = False
-        self._pending = []  # (log time, publish time, [(handle, data)]) not handed over
+        # what waits to be handed over, in flat lists (pickled several times faster than a
+        # list of batches of pairs): each batch's log and publish time and its number of
+        # messages; every message's handle and data
+        self._times, self._counts, self._handles, self._data = [], [], [], []
         self._pending_bytes = 0
         self._flush_period = flush_period
         self._handed = time.monotonic()
         self._result = None
+        self._ring = mmap.mmap(-1, SLOT * SLOTS)  # shared with the child (MAP_SHARED)
+        self._free = list(range(SLOTS))  # the slots the child has given back
         orders_read, orders_write = os.pipe()
         _widen(orders_write)
         answers_read, answers_write = os.pipe()
+        freed_read, freed_write = os.pipe()
         sys.stdout.flush()
         sys.stderr.flush()
         pid = os.fork()
         if pid == 0:  # the writer: never returns
-            os.close(orders_write)
-            os.close(answers_read)
+            for fd in (orders_write, answers_read, freed_read):
+                os.close(fd)
             _child(Connection(orders_read, writable=False),
                    Connection(answers_write, readable=False),
-                   (folder, flush_period, chunk_size), tap)
-        os.close(orders_read)
-        os.close(answers_write)
+                   (folder, flush_period, chunk_size), tap, (self._ring, freed_write))
+        for fd in (orders_read, answers_write, freed_write):
+            os.close(fd)
+        self._freed = freed_read
         self.pid = pid
         self._orders = Connection(orders_write, readable=False)
         self._answers = Connection(answers_read, writable=False)
@@ -133,8 +149,12 @@ class ForkedBagWriter:
     def write_batch(self, messages, log_time, publish_time):
         """Hand over ``messages``, a list of (handle, data) of one instant [ns]."""
         self._check()
-        self._pending.append((log_time, publish_time, messages))
-        self._pending_bytes += sum(len(data) for _, data in messages)
+        handles, data = zip(*messages) if messages else ((), ())
+        self._times += (log_time, publish_time)
+        self._counts.append(len(data))
+        self._handles += handles
+        self._data += data
+        self._pending_bytes += sum(map(len, data))
         if self._pending_bytes >= HAND_OVER or \
                 time.monotonic() - self._handed >= self._flush_period:
             self._hand_over()
@@ -165,10 +185,17 @@ class ForkedBagWriter:
         return self._result
 
     def _hand_over(self):
-        if self._pending:
-            self._send(('batches', self._pending))
-            self._pending = []
+        if self._counts:
+            data = pickle.dumps(('batches', (self._times, self._counts, self._handles,
+                                             self._data)), protocol=pickle.HIGHEST_PROTOCOL)
+            self._times, self._counts, self._handles, self._data = [], [], [], []
             self._pending_bytes = 0
+            if len(data) <= SLOT:
+                slot = self._slot()
+                self._ring[slot * SLOT:slot * SLOT + len(data)] = data
+                self._send(('slot', (slot, len(data))))
+            else:
+                self._send(data)
         self._handed = time.monotonic()
         if self._answers.poll():  # a word from the writer now is a failed write
             self._answer()
@@ -179,10 +206,24 @@ class ForkedBagWriter:
         if self.closed:
             raise BagWriteError(f'{self.path}: the bag is closed')
 
+    def _slot(self):
+        """Return a free slot of the shared memory, waiting for the child to free one."""
+        while not self._free:
+            try:
+                freed = os.read(self._freed, SLOTS)
+            except OSError:
+                freed = b''
+            if not freed:  # the child is gone
+                self._lost()
+            self._free.extend(freed)
+        return self._free.pop()
+
     def _send(self, order):
+        """Send ``order`` (or its pickled bytes) to the child."""
         self._check()
         try:
-            self._orders.send_bytes(pickle.dumps(order, protocol=pickle.HIGHEST_PROTOCOL))
+            self._orders.send_bytes(order if isinstance(order, bytes) else
+                                    pickle.dumps(order, protocol=pickle.HIGHEST_PROTOCOL))
         except OSError:
             self._lost()
 
@@ -218,6 +259,10 @@ class ForkedBagWriter:
     def _end(self):
         for connection in (self._orders, self._answers):
             connection.close()
+        if self._freed is not None:
+            os.close(self._freed)
+            self._freed = None
+        self._ring.close()
         if self.pid is not None:
             try:
                 os.waitpid(self.pid, 0)
@@ -234,21 +279,23 @@ def _widen(fd):
         pass
 
 
-def _child(orders, answers, arguments, tap):
+def _child(orders, answers, arguments, tap, shared):
     code = 1
     try:
         for signum in (signal.SIGINT, signal.SIGTERM):
             signal.signal(signum, signal.SIG_IGN)
-        code = _serve(orders, answers, arguments, tap)
+        code = _serve(orders, answers, arguments, tap, shared)
     except BaseException:  # noqa: B902 (the writer's end: the run reads the pipe's end)
         code = 1
     finally:
         os._exit(code)
 
 
-def _serve(orders, answers, arguments, tap):
+def _serve(orders, answers, arguments, tap, shared):
     def answer(kind, value):
         answers.send_bytes(pickle.dumps((kind, value), protocol=pickle.HIGHEST_PROTOCOL))
+
+    ring, freed = shared
 
     folder, flush_period, chunk_size = arguments
     try:
@@ -265,11 +312,21 @@ def _serve(orders, answers, arguments, tap):
             kind, value = pickle.loads(orders.recv_bytes())
         except EOFError:  # the run is gone (killed): its bag is closed all the same
             break
+        if kind == 'slot':  # a hand-over in the shared memory: read, its slot given back
+            slot, length = value
+            with memoryview(ring) as view:
+                kind, value = pickle.loads(view[slot * SLOT:slot * SLOT + length])
+            os.write(freed, bytes([slot]))
         if kind == 'batches':
             if failed:
                 continue  # handed over before the run heard of it: not written
-            for log_time, publish_time, messages in value:
-                batch = [(topics[handle], data) for handle, data in messages]
+            times, counts, handles, data = value
+            start = 0
+            for k, count in enumerate(counts):
+                log_time, publish_time = times[2 * k], times[2 * k + 1]
+                batch = [(topics[handle], message) for handle, message in
+                         zip(handles[start:start + count], data[start:start + count])]
+                start += count
                 last = log_time
                 try:
                     writer.write_batch(batch, log_time, publish_time)
