@@ -10,7 +10,7 @@ are apart, a run without orientation data, a run that cannot be read).
 import math
 import os
 
-from cfc_analysis import claims, uncertainty
+from cfc_analysis import analysis, claims, uncertainty
 from cfc_analysis.analysis import (claim_metrics, min_body_clearance, orientation_drift,
                                    orientation_errors, run_shape, run_window, RunData,
                                    strain_energy)
@@ -18,6 +18,7 @@ from cfc_analysis.claims import INCOMPLETE, NOT_CHECKED, RunResult
 from cfc_analysis.settling import cruise_window, detrended
 from cfc_analysis.shape import corner_lag, corners, FIT_MIN, longest, wrong_side
 from cfc_analysis.uncertainty import Estimate, FAIL, INCONCLUSIVE, PASS
+from cfc_core.body import body_corners, clearance
 from cfc_core.energy import orientation_fit, ORIENTATION_HELD
 from cfc_core.formation import load_formation
 from cfc_core.parameters import VehicleParameters
@@ -377,6 +378,37 @@ def test_bodies_touch_while_their_reference_points_are_a_wheelbase_and_more_apar
     metrics = claim_metrics(in_line(1.1), None, VEHICLE)
     assert metrics['min_separation'] == pytest.approx(1.1, abs=1e-9)
     assert metrics['min_body_clearance'] == pytest.approx(1.1 - 1.2, abs=1e-9)
+
+
+def measured_everywhere(data, vehicle):
+    """Return `min_body_clearance` as it was: every pair measured at every instant."""
+    times = analysis._grid(data, data.vehicles)
+    corners = {}
+    for name in data.vehicles:
+        series = data.poses[name]
+        x, y = analysis._interpolate(series, times).T
+        yaw = np.interp(times, series[:, 0], np.unwrap(series[:, 3]))
+        corners[name] = body_corners(x, y, yaw, vehicle)
+    best = (math.inf, None, None, None)
+    for i, a in enumerate(data.vehicles):
+        for b in data.vehicles[i + 1:]:
+            gaps = clearance(corners[a], corners[b])
+            k = int(np.argmin(gaps))
+            if gaps[k] < best[0]:
+                best = (float(gaps[k]), a, b, float(times[k] - data.start_time))
+    return best
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_the_least_body_clearance_is_that_of_measuring_every_pair_at_every_instant(seed):
+    generator = np.random.default_rng(seed)
+    data = in_line(1.5 + seed % 3, formation('wedge5' if seed % 2 else 'wedge3'))
+    for name in data.vehicles[1:]:  # followers that wander: the least is somewhere
+        poses = data.poses[name]
+        wander = np.cumsum(generator.normal(0.0, 0.02, (len(poses), 2)), axis=0)
+        poses[:, 1:3] += wander * (seed % 3 != 0)  # seeds 0 and 3: a constant gap
+        poses[:, 3] += 0.2 * np.sin(poses[:, 0] * generator.uniform(0.1, 1.0))
+    assert min_body_clearance(data, VEHICLE) == measured_everywhere(data, VEHICLE)
 
 
 # -- the claims --------------------------------------------------------------------------

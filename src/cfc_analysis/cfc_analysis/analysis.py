@@ -517,20 +517,27 @@ def min_body_clearance(data, vehicle):
         corners[name] = body_corners(x, y, yaw, vehicle)
         points.append(x + 1j * y)
     points = np.array(points)
-    # No pair is nearer than its reference points' least distance less twice the reach
-    # of a body (each lies in that disc): a pair whose bound exceeds the least clearance
-    # found so far cannot hold the least; the rest are measured, in order, as all were.
+    # No two bodies are nearer than their reference points' distance less twice the
+    # reach of a body (each lies in that disc): at no instant whose bound exceeds the
+    # least clearance found so far, or the pair's clearance where its bound is least, can
+    # the pair hold the least. Only the other instants are measured, in order: the least
+    # and its first instant are those of measuring every one.
     far = 2.0 * reach(vehicle) + 1e-9
     best = (math.inf, None, None, None)
     for i, a in enumerate(names):
-        bounds = np.abs(points[i + 1:] - points[i]).min(axis=1) - far
-        for b, bound in zip(names[i + 1:], bounds.tolist()):
-            if bound > best[0]:
+        bounds = np.abs(points[i + 1:] - points[i]) - far  # (pairs, instants)
+        for b, bound in zip(names[i + 1:], bounds):
+            if not bound.min() <= best[0]:
                 continue
-            gaps = clearance(corners[a], corners[b])
+            nearest = int(np.argmin(bound))
+            limit = min(float(clearance(corners[a][nearest], corners[b][nearest])), best[0])
+            measured = np.flatnonzero(bound <= limit)
+            if not measured.size:
+                continue
+            gaps = clearance(corners[a][measured], corners[b][measured])
             k = int(np.argmin(gaps))
             if gaps[k] < best[0]:
-                best = (float(gaps[k]), a, b, float(times[k] - data.start_time))
+                best = (float(gaps[k]), a, b, float(times[measured[k]] - data.start_time))
     return best
 
 
