@@ -36,7 +36,6 @@ from urllib.parse import quote
 
 from cfc_common.topics import OBSTACLES_TOPIC, TF_STATIC_TOPIC, TRANSITION_TOPIC
 
-from .foxglove_server import FoxgloveServer, ServerError
 
 DEFAULT_PORT = 8765
 DEFAULT_HOST = '127.0.0.1'
@@ -100,6 +99,8 @@ class FoxgloveView:
             raise LiveViewError(f'foxglove pace must be one of {", ".join(PACES)}, '
                                 f'not {pace!r}')
         say = log or (lambda text: print(text, file=sys.stderr, flush=True))
+        # (asyncio and the server only when there is a view: a run's start pays 25 ms less)
+        from .foxglove_server import FoxgloveServer, ServerError
         try:
             self.server = FoxgloveServer(
                 host, port, name,
