@@ -36,10 +36,11 @@ from cfc_bag.bag import as_discovered, BagWriteError, BagWriter, qos_to_dict
 from cfc_bag.forked_writer import start_bag_writer
 from cfc_bag.msgdefs import type_hash, type_name_of
 from cfc_common.markers import formation_markers
-from cfc_common.message_wire import ClockWriter, CommandWriter, TransformWriter
-from cfc_common.messages import (change_message, energy_message, formation_force_message,
-                                 obstacles_message, path_message, path_points, PLAIN,
-                                 progress_message, serialized, static_transform_message,
+from cfc_common.message_wire import (ClockWriter, CommandWriter, EnergyWriter,
+                                     TransformWriter)
+from cfc_common.messages import (change_message, formation_force_message, obstacles_message,
+                                 path_message, path_points, PLAIN, progress_message,
+                                 serialized, static_transform_message,
                                  vehicle_state_message)
 from cfc_common.odometry_wire import OdometryWriter
 from cfc_common.qos_profiles import (CHANGES, CLOCK, LATCHED, LOCKSTEP_DATA, OBSTACLES,
@@ -191,7 +192,7 @@ class StepWriters:
     The bytes of a run's most frequent messages, written over templates (`message_wire`).
 
     Each vehicle's odometry (`OdometryWriter`: the bytes its node publishes) and /tf, the
-    commands and the clock: what their builders make, for every value.
+    commands, the clock and the energy: what their builders make, for every value.
     """
 
     def __init__(self, origins):
@@ -200,6 +201,7 @@ class StepWriters:
                           for name, origin in origins.items()}
         self.command = CommandWriter()
         self.clock = ClockWriter()
+        self.energy = EnergyWriter()
         # the topics' names, made once
         self.topics = {name: (odom_topic(name), vehicle_state_topic(name),
                               command_topic(name)) for name in origins}
@@ -231,7 +233,7 @@ def write_step(topics, step, engine, writers, path_frame):
         if follower.diagnostics:
             write(writers.force_topics[name], formation_force_message(name, follower, PLAIN))
     if step.monitor is not None:
-        write(ENERGY_TOPIC, energy_message(step.monitor, PLAIN))
+        write_serialized(ENERGY_TOPIC, writers.energy(step.monitor))
         if step.monitor.markers is not None:
             write(MARKERS_TOPIC, formation_markers(
                 step.monitor, step.monitor.formation, engine.settings.vehicle, PLAIN,
