@@ -325,14 +325,19 @@ def test_a_forked_run_is_the_run_and_stops_on_sigint_with_its_bag(tmp_path):
     from cfc_bringup.forked import ForkedRun, preload
     from test_system import experiment_file
     preload()
-    path = experiment_file(tmp_path, time_limit=3000, engine='direct')
+    path = experiment_file(tmp_path, time_limit=3000, engine='direct',
+                           trajectory=os.path.join(TOP, 'config', 'trajectories',
+                                                   'racetrack.yaml'))
     log = tmp_path / 'run.log'
     run = ForkedRun(['cfc-run', path, '--no-progress'], str(log), dict(os.environ))
+    # Interrupted once it has written to its bag (not at a fixed wall time: the run
+    # steps at 40x real time and more).
+    bag = tmp_path / 'run' / 'bag' / 'bag_0.mcap'
     deadline = time.monotonic() + 120
-    while 'vehicles on the direct engine' not in (log.read_text() if log.exists() else ''):
-        assert run.poll() is None and time.monotonic() < deadline, log.read_text()
-        time.sleep(0.05)
-    time.sleep(1.0)  # well into the run
+    while not (bag.exists() and bag.stat().st_size > 100_000):
+        assert run.poll() is None and time.monotonic() < deadline, \
+            log.read_text() if log.exists() else ''
+        time.sleep(0.02)
     run.send_signal(signal.SIGINT)
     assert run.wait() == 130, log.read_text()
     record = json.loads((tmp_path / 'run' / 'run.json').read_text())

@@ -75,8 +75,10 @@ def _child(argv, log_path, env, handoff):
     code = 1
     try:
         os.setsid()  # as start_new_session: a terminal's Ctrl-C reaches the parent only
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(signum, signal.SIG_DFL)
+        # the handlers of a new interpreter (a SIGINT after the run's steps, while it
+        # analyses, is a KeyboardInterrupt: the run records it and exits 130)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
         os.environ.clear()
         os.environ.update(env)
         log = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
