@@ -266,6 +266,21 @@ for folder, patch, expected in (
     except ChildProcessError:
         pass
 
+# a topic the bag refuses: what BagWriter.add_topic raises, at the next write
+try:
+    BagWriter(top + '/refused_here').add_topic('/a', 'no_pkg/msg/Nothing', [], 'RIHS01_')
+    raise AssertionError('taken')
+except Exception as error:
+    expected = (type(error), str(error))
+writer = ForkedBagWriter(top + '/refused')
+handle = writer.add_topic('/a', 'no_pkg/msg/Nothing', [], 'RIHS01_')  # not waited for
+try:
+    writer.write_batch([(handle, b'x')], 1, 1)
+    raise AssertionError('written')
+except Exception as error:
+    assert (type(error), str(error)) == expected, (error, expected)
+writer.close()
+
 # a tap that raises is dropped: the bag is written all the same
 class Broken:
     def topic(self, topic, definition):

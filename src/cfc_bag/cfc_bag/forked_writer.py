@@ -110,6 +110,8 @@ class ForkedBagWriter:
         self._flush_period = flush_period
         self._handed = time.monotonic()
         self._result = None
+        self._registered = 0  # topics registered
+        self._unsettled = 0  # of them, not answered yet
         self._ring = mmap.mmap(-1, SLOT * SLOTS)  # shared with the child (MAP_SHARED)
         self._free = list(range(SLOTS))  # the slots the child has given back
         orders_read, orders_write = os.pipe()
@@ -138,9 +140,17 @@ class ForkedBagWriter:
             raise
 
     def add_topic(self, name, type_name, offered_qos, type_hash, definition=None):
-        """Register a topic (`BagWriter.add_topic`); return its handle for `write_batch`."""
+        """
+        Register a topic (`BagWriter.add_topic`); return its handle for `write_batch`.
+
+        Not waited for (a round trip to the child took about a millisecond here, and a
+        run registers its thirty topics at once): what `BagWriter.add_topic` raises is
+        raised by the next call that writes, flushes or closes.
+        """
         self._send(('topic', (name, type_name, offered_qos, type_hash, definition)))
-        return self._answer()
+        self._unsettled += 1
+        self._registered += 1
+        return self._registered - 1
 
     def write(self, topic, data, log_time, publish_time):
         """Write one serialized message (`BagWriter.write`)."""
@@ -149,6 +159,8 @@ class ForkedBagWriter:
     def write_batch(self, messages, log_time, publish_time):
         """Hand over ``messages``, a list of (handle, data) of one instant [ns]."""
         self._check()
+        if self._unsettled:
+            self._settle()
         handles, data = zip(*messages) if messages else ((), ())
         self._times += (log_time, publish_time)
         self._counts.append(len(data))
@@ -161,6 +173,7 @@ class ForkedBagWriter:
 
     def flush(self):
         """Hand over what waits, and have the open chunk written now (`BagWriter.flush`)."""
+        self._settle()
         self._hand_over()
         self._send(('flush', None))
         self._answer()
@@ -176,6 +189,7 @@ class ForkedBagWriter:
             return None
         try:
             if self.error is None:  # (an error is raised once it is known)
+                self._settle()
                 self._hand_over()
                 self._send(('close', None))
                 self._result = self._answer()
@@ -205,6 +219,12 @@ class ForkedBagWriter:
             raise BagWriteError(self.error)
         if self.closed:
             raise BagWriteError(f'{self.path}: the bag is closed')
+
+    def _settle(self):
+        """Take the child's answers to the topics registered since the last call."""
+        while self._unsettled:
+            self._unsettled -= 1
+            self._answer()
 
     def _slot(self):
         """Return a free slot of the shared memory, waiting for the child to free one."""
@@ -339,6 +359,7 @@ def _serve(orders, answers, arguments, tap, shared):
             try:
                 topic = writer.add_topic(*value)
             except Exception as error:  # noqa: B902 (what BagWriter raised, raised in the run)
+                topics.append(None)  # (its handle taken: the run stops at its next call)
                 answer('raised', _picklable(error))
                 continue
             topics.append(topic)
