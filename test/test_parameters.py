@@ -258,9 +258,12 @@ def test_a_spring_constant_raised_mid_run_shows_in_the_energy(live_run):
     # The monitor's energy of the edge is k (DL - |L|)^2 / 2 with the k it held when it
     # computed it: 1 up to the set, 5 from then on, switched once in the stamps' order.
     # An energy is stamped with its states' instant, which a busy machine's monitor
-    # computes late: the switch is at the set's stamp at the latest (plus a step and the
-    # half step by which stamps may lead the clock, +5 ms seen; 30 ms allowed), and earlier
-    # by the monitor's lag (2 s allowed).
+    # computes late: the switch is at the set's stamp at the latest, plus a step and the
+    # half step by which stamps lead the monitor's clock (+5 ms seen on an idle machine),
+    # and earlier by the monitor's lag (2 s allowed). In real time the states may lead the
+    # monitor's clock by more, as long as its /clock comes late: +56 ms seen while one of
+    # the two cores ran at half the other's speed; 0.5 s allowed (a set never applied, or
+    # applied seconds late, still fails).
     assert all(k == pytest.approx(1.0, rel=1e-9) or k == pytest.approx(5.0, rel=1e-9)
                for _, k in springs), springs
     raised = [k > 3.0 for _, k in springs]
@@ -268,7 +271,7 @@ def test_a_spring_constant_raised_mid_run_shows_in_the_energy(live_run):
     assert 0 < switch and all(raised[switch:]), 'not one switch from 1 to 5'
     print(f'the energy switched to k = 5 at {(springs[switch][0] - changed) * 1e-9:+.3f} s '
           f'from the set')
-    assert changed - 2_000_000_000 < springs[switch][0] < changed + 30_000_000
+    assert changed - 2_000_000_000 < springs[switch][0] < changed + 500_000_000
     # The analysis, from the run folder alone: the formation the run started with and the
     # sets recorded on /parameter_events, each from its instant on, give every recorded
     # edge energy as k e^2 / 2 (eq. 4-29); the start's constants alone do not.

@@ -52,7 +52,8 @@ def kill_after_start(tmp_path, node, delay=3.0, **settings):
 
     ``node`` may be a list: each is killed, one right after the other. The run's age is
     read on the leader's stamps (a probe on the run's domain waits for ``delay`` s of
-    them, up to a minute: discovery is slow on a loaded machine). The diagnostics go out
+    them, up to 150 s: discovery is slow on a loaded machine, and the orchestrator itself
+    waits up to 120 s for its graph). The diagnostics go out
     at every step, so the vehicle states show each step.
     """
     settings.setdefault('diagnostics_rate', 100)
@@ -65,7 +66,8 @@ def kill_after_start(tmp_path, node, delay=3.0, **settings):
     reader.start()
     try:
         record = json.loads((tmp_path / 'run' / 'run.json').read_text())
-        wait_for_odometry_span(record['domain_id'], '/leader/odom', delay)
+        # (up to the orchestrator's own wait for its graph to be ready, and then some)
+        wait_for_odometry_span(record['domain_id'], '/leader/odom', delay, timeout=150.0)
         record = json.loads((tmp_path / 'run' / 'run.json').read_text())
         killed_at = time.time()
         for name in [node] if isinstance(node, str) else node:
