@@ -8,10 +8,10 @@ package_name = 'cfc_core'
 # The modules of a direct run's step (and of the nodes' cores), compiled to C extensions
 # by mypyc when the build asks for it (CFC_COMPILE=1: scripts/setup does); the sources
 # stay the law, and a build without it (colcon's, a plain pip install) runs them as they
-# are. The others stay Python: mypyc's dataclasses check their fields' types when made
-# (before the checks of bad input, which say what is wrong in one line), and its native
-# classes cannot be copied or pickled (an experiment is; a sweep pickles its points);
-# the step modules hold no dataclass.
+# are. Their dataclasses (and the path) say @mypyc_attr(native_class=False)
+# (cfc_core/_mypyc.py) and stay plain Python classes: mypyc's own would check their fields'
+# types when made (before the checks of bad input, which say what is wrong in one line),
+# and could not be copied or pickled (an experiment is; a sweep pickles its points).
 COMPILED = ['body', 'controller', 'diagnostics', 'follower_core', 'forces', 'frames',
             'geometry', 'leader_core', 'model', 'monitor_core', 'path', 'pose_track',
             'speed_control', 'timebase', 'tracking', 'vehicle_core', 'vehicle_repulsion']
