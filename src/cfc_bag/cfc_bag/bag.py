@@ -428,6 +428,7 @@ class BagWriter:
         self.end_time = None
         self.closed = False
         self.error = None
+        self.failed_at = None  # (a forked writer's: here the failed call is the run's own)
         self.custom_data = {}
         self._topic_bytes = 0  # what the topics add to the summary and metadata [bytes]
         self._stream = _FileStream(self.path)

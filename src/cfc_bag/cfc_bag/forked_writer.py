@@ -69,9 +69,21 @@ def disable():
     _ENABLED = False
 
 
+def fork_is_safe():
+    """Whether this process may fork a helper: ``os.fork``, and no other thread (its locks)."""
+    return hasattr(os, 'fork') and threading.active_count() == 1
+
+
+def fork_helper():
+    """Flush this process's stdio (a child must not write it again) and fork; the pid."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    return os.fork()
+
+
 def can_fork():
     """Whether a `ForkedBagWriter` may be started here and now."""
-    return _ENABLED and hasattr(os, 'fork') and threading.active_count() == 1
+    return _ENABLED and fork_is_safe()
 
 
 def start_bag_writer(folder, flush_period=0.25, chunk_size=256 * 1024, tap=None):
@@ -118,9 +130,7 @@ class ForkedBagWriter:
         _widen(orders_write)
         answers_read, answers_write = os.pipe()
         freed_read, freed_write = os.pipe()
-        sys.stdout.flush()
-        sys.stderr.flush()
-        pid = os.fork()
+        pid = fork_helper()
         if pid == 0:  # the writer: never returns
             for fd in (orders_write, answers_read, freed_read):
                 os.close(fd)

@@ -386,9 +386,8 @@ class DirectRun:
         if write_error is not None:
             # No analysis of a run cut short by its disk (figures would not fit either):
             # the record says so, and the bag holds what reached it.
-            failed_at = getattr(writer, 'failed_at', None)  # a forked writer's, a few steps back
-            if failed_at is not None:
-                sim_time = seconds(failed_at)
+            if writer.failed_at is not None:  # a forked writer's, a few steps back
+                sim_time = seconds(writer.failed_at)
             message = f'at {sim_time:.2f} s simulated: {write_error}'
             self.log(f'{experiment.name}: failed: {message}')
             bag = writer.folder

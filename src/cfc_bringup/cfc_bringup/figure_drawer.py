@@ -18,8 +18,8 @@ what it recorded) and ends when the run hands it nothing (`close`).
 import os
 import pickle
 import signal
-import sys
-import threading
+
+from cfc_bag.forked_writer import fork_helper, fork_is_safe
 
 # Whether runs fork a drawer (`disable`).
 _ENABLED = True
@@ -40,13 +40,11 @@ class FigureDrawer:
     def __init__(self):
         self.pid = self._data = self._answer = None
         self._handed = False
-        if not _ENABLED or not hasattr(os, 'fork') or threading.active_count() > 1:
+        if not _ENABLED or not fork_is_safe():
             return  # a fork beside other threads could inherit their locks: none
         data_read, data_write = os.pipe()
         answer_read, answer_write = os.pipe()
-        sys.stdout.flush()
-        sys.stderr.flush()
-        pid = os.fork()
+        pid = fork_helper()
         if pid == 0:  # the drawer: never returns
             os.close(data_write)
             os.close(answer_read)
