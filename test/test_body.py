@@ -143,3 +143,29 @@ def test_separation_is_antisymmetric_in_direction_when_apart():
     gap_ba, n_ba = separation(b, a, VEHICLE)
     assert gap_ab == pytest.approx(gap_ba, abs=1e-12) and gap_ab > 0.0
     assert n_ab == pytest.approx((-n_ba[0], -n_ba[1]), abs=1e-12)
+
+
+def test_separation_within_a_range_is_exact_inside_it_and_a_bound_beyond_it():
+    """
+    ``within``: pairs nearer than it get the exact clearance and direction; the rest a
+    separating axis's gap, never more than the clearance and never less than ``within``.
+    """
+    rng = np.random.default_rng(11)
+    skipped = 0
+    for _ in range(600):
+        a = (*rng.uniform(-2.0, 2.0, 2), rng.uniform(-math.pi, math.pi))
+        b = (*rng.uniform(-6.0, 6.0, 2), rng.uniform(-math.pi, math.pi))
+        within = rng.uniform(0.0, 3.0)
+        exact = separation(a, b, VEHICLE)
+        gap, (nx, ny) = separation(a, b, VEHICLE, within)
+        if exact[0] < within:
+            assert (gap, (nx, ny)) == exact, (a, b, within)
+        else:
+            assert within <= gap <= exact[0] + 1e-12, (a, b, within)
+            assert math.hypot(nx, ny) == pytest.approx(1.0, abs=1e-12)
+            # the gap between the two bodies' corners projected on (nx, ny), A beyond B
+            along_a = body_corners(*a, VEHICLE) @ np.array([nx, ny])
+            along_b = body_corners(*b, VEHICLE) @ np.array([nx, ny])
+            assert gap == pytest.approx(along_a.min() - along_b.max(), abs=1e-12)
+            skipped += gap < exact[0] - 1e-9
+    assert skipped > 20  # the bound is used, not only the exact clearance

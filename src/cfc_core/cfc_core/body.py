@@ -92,7 +92,7 @@ def reach(vehicle):
     return math.hypot(vehicle.wheelbase + vehicle.body_overhang, 0.5 * vehicle.body_width)
 
 
-def separation(pose_a, pose_b, vehicle):
+def separation(pose_a, pose_b, vehicle, within=math.inf):
     """
     Return (clearance [m], (nx, ny)) of body A at ``pose_a`` from body B at ``pose_b``.
 
@@ -106,6 +106,11 @@ def separation(pose_a, pose_b, vehicle):
     body's two axes with each box's projection as its centre's plus its half extents',
     and, when apart, each corner of one against the other box in that box's frame (the
     closest points of two disjoint convex polygons include a vertex of one).
+
+    ``within`` [m]: when the gap along one of the axes is already that much or more (the
+    clearance is at least that gap), that gap and its axis are returned, and the corners
+    are not searched: a caller that wants only the pairs nearer than ``within`` (the
+    repulsion's range) learns that this one is not, in about half the time.
     """
     rear = -vehicle.body_overhang
     front = vehicle.wheelbase + vehicle.body_overhang
@@ -136,7 +141,7 @@ def separation(pose_a, pose_b, vehicle):
         if min(forward, backward) < depth:
             depth = min(forward, backward)
             axis = (nx, ny) if forward <= backward else (-nx, -ny)
-    if depth > 0.0:
+    if depth > 0.0 or -depth >= within:  # overlapping, or certainly ``within`` apart
         return -depth, axis
     # Apart or touching: each corner of one body against the other body, taken in that
     # body's frame, where it is the box [rear, front] x [-half, half]; the corner's

@@ -83,7 +83,7 @@ def _pairs_in_range(poses, first, vehicle, parameters, others=None):
         other_pose = poses[other]
         if other == first or math.hypot(other_pose[0] - x, other_pose[1] - y) >= far:
             continue
-        gap, direction = separation(pose, other_pose, vehicle)
+        gap, direction = separation(pose, other_pose, vehicle, parameters.sensing_range)
         if gap < parameters.sensing_range:
             yield other, gap, direction
 
@@ -117,7 +117,7 @@ def vehicle_repulsion(name, poses, vehicle, parameters, velocities=None):
         far = sensing + lookahead * math.hypot(relative_x, relative_y)
         if math.hypot(other_pose[0] - x, other_pose[1] - y) >= centres + far:
             continue
-        gap, (nx, ny) = separation(pose, other_pose, vehicle)
+        gap, (nx, ny) = separation(pose, other_pose, vehicle, far)
         if gap >= far:
             continue
         closing = -(relative_x * nx + relative_y * ny)
