@@ -147,8 +147,10 @@ def test_separation_is_antisymmetric_in_direction_when_apart():
 
 def test_separation_within_a_range_is_exact_inside_it_and_a_bound_beyond_it():
     """
-    ``within``: pairs nearer than it get the exact clearance and direction; the rest a
-    separating axis's gap, never more than the clearance and never less than ``within``.
+    Pairs nearer than ``within`` get the exact clearance and direction.
+
+    The rest get a separating axis's gap: never more than the clearance, never less than
+    ``within``.
     """
     rng = np.random.default_rng(11)
     skipped = 0
