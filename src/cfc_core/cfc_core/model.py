@@ -30,6 +30,7 @@ fourth-order Runge-Kutta step (`rk4_step`), the only integrator of the project.
 """
 
 import math
+from typing import Tuple
 
 import numpy as np
 
@@ -44,9 +45,28 @@ def make_state(x=0.0, y=0.0, yaw=0.0, speed=0.0, steering_angle=0.0):
 
 def _mass_terms(tan_phi, params):
     """Return (M(phi), dM/dphi) from tan(phi): M = m + a t^2, M' = 2 a t (1 + t^2)."""
-    a = params.mass / 4.0 + params.izz / params.wheelbase ** 2
+    return _masses(tan_phi, params.mass, params.izz, params.wheelbase)
+
+
+# The law on plain floats, typed: compiled (setup.py), its arithmetic is C's on doubles,
+# the operations and their order Python's, so the results are the same to the bit.
+def _masses(tan_phi: float, mass: float, izz: float,
+            wheelbase: float) -> Tuple[float, float]:
+    a = mass / 4.0 + izz / wheelbase ** 2
     square = tan_phi * tan_phi
-    return params.mass + a * square, 2.0 * a * tan_phi * (1.0 + square)
+    return mass + a * square, 2.0 * a * tan_phi * (1.0 + square)
+
+
+def _derivative(yaw: float, speed: float, steer: float, throttle: float, steer_rate: float,
+                mass: float, izz: float, wheelbase: float,
+                friction: float) -> Tuple[float, float, float, float, float]:
+    """`vehicle_dynamics` of floats; ``friction``: the friction coefficient k_d."""
+    tan_phi = math.tan(steer)
+    inertia, inertia_derivative = _masses(tan_phi, mass, izz, wheelbase)
+    speed_rate = (throttle - friction * mass * speed
+                  - inertia_derivative * steer_rate * speed) / inertia
+    return (speed * math.cos(yaw), speed * math.sin(yaw), speed * tan_phi / wheelbase,
+            speed_rate, steer_rate)
 
 
 def generalized_mass(steering_angle, params):
@@ -90,14 +110,9 @@ def vehicle_dynamics(t, x, u, params):
         M V_dot + M'(phi) phi_dot V = f - f_friction.
 
     """
-    yaw, speed, steer = x[YAW], x[SPEED], x[STEER]
     throttle, steer_rate = u
-    tan_phi = math.tan(steer)
-    mass, mass_derivative = _mass_terms(tan_phi, params)
-    speed_rate = (throttle - friction_force(speed, params)
-                  - mass_derivative * steer_rate * speed) / mass
-    return (speed * math.cos(yaw), speed * math.sin(yaw), speed * tan_phi / params.wheelbase,
-            speed_rate, steer_rate)
+    return _derivative(x[YAW], x[SPEED], x[STEER], throttle, steer_rate, params.mass,
+                       params.izz, params.wheelbase, params.friction_coefficient)
 
 
 def rk4_step(dynamics, t, x, u, dt, params):
@@ -124,6 +139,10 @@ def rk4_step(dynamics, t, x, u, dt, params):
 
 def _rk4_step_5(dynamics, t, x, u, dt, half, params):
     """`rk4_step` of a list of five floats: each element's arithmetic as the loop's."""
+    if dynamics is vehicle_dynamics:  # the vehicle's: on floats, the parameters read once
+        return list(_rk4_vehicle(x[0], x[1], x[2], x[3], x[4], u[0], u[1], dt, half,
+                                 params.mass, params.izz, params.wheelbase,
+                                 params.friction_coefficient))
     x0, x1, x2, x3, x4 = x
     a0, a1, a2, a3, a4 = dynamics(t, x, u, params)
     b0, b1, b2, b3, b4 = dynamics(t + half, [x0 + half * a0, x1 + half * a1, x2 + half * a2,
@@ -138,6 +157,27 @@ def _rk4_step_5(dynamics, t, x, u, dt, half, params):
             x2 + sixth * (a2 + 2.0 * b2 + 2.0 * c2 + d2),
             x3 + sixth * (a3 + 2.0 * b3 + 2.0 * c3 + d3),
             x4 + sixth * (a4 + 2.0 * b4 + 2.0 * c4 + d4)]
+
+
+def _rk4_vehicle(x0: float, x1: float, x2: float, x3: float, x4: float, throttle: float,
+                 steer_rate: float, dt: float, half: float, mass: float, izz: float,
+                 wheelbase: float,
+                 friction: float) -> Tuple[float, float, float, float, float]:
+    """`_rk4_step_5` of `vehicle_dynamics` (time-invariant: no t), on floats."""
+    a0, a1, a2, a3, a4 = _derivative(x2, x3, x4, throttle, steer_rate, mass, izz, wheelbase,
+                                     friction)
+    b0, b1, b2, b3, b4 = _derivative(x2 + half * a2, x3 + half * a3, x4 + half * a4, throttle,
+                                     steer_rate, mass, izz, wheelbase, friction)
+    c0, c1, c2, c3, c4 = _derivative(x2 + half * b2, x3 + half * b3, x4 + half * b4, throttle,
+                                     steer_rate, mass, izz, wheelbase, friction)
+    d0, d1, d2, d3, d4 = _derivative(x2 + dt * c2, x3 + dt * c3, x4 + dt * c4, throttle,
+                                     steer_rate, mass, izz, wheelbase, friction)
+    sixth = dt / 6.0
+    return (x0 + sixth * (a0 + 2.0 * b0 + 2.0 * c0 + d0),
+            x1 + sixth * (a1 + 2.0 * b1 + 2.0 * c1 + d1),
+            x2 + sixth * (a2 + 2.0 * b2 + 2.0 * c2 + d2),
+            x3 + sixth * (a3 + 2.0 * b3 + 2.0 * c3 + d3),
+            x4 + sixth * (a4 + 2.0 * b4 + 2.0 * c4 + d4))
 
 
 def clamp(value, low, high):
