@@ -10,7 +10,7 @@ than a NaN.
 
 from dataclasses import dataclass
 import math
-from typing import Any
+from typing import Any, Tuple
 
 import numpy as np
 
@@ -22,16 +22,23 @@ MIN_LENGTH = 1e-9
 
 # Each law is written once, on plain floats (the edge vector's components ex, ey), so the
 # closed loop pays no numpy overhead on 2-vectors; the public functions below return
-# numpy arrays of the same values.
+# numpy arrays of the same values. The laws are typed: compiled (setup.py), their
+# arithmetic is C's on doubles, in Python's order, so the results are the same to the bit;
+# the public functions hand them floats (of numpy's numbers too).
 
 
 def rotate_xy(x, y, angle):
     """Return (x, y) turned counter-clockwise by ``angle`` [rad], as floats."""
+    return _rotate(float(x), float(y), float(angle))
+
+
+def _rotate(x: float, y: float, angle: float) -> Tuple[float, float]:
     cos_a, sin_a = math.cos(angle), math.sin(angle)
     return cos_a * x - sin_a * y, sin_a * x + cos_a * y
 
 
-def _linear(spring_constant, ex, ey, desired_length):
+def _linear(spring_constant: float, ex: float, ey: float,
+            desired_length: float) -> Tuple[float, float]:
     length = math.hypot(ex, ey)
     if length < MIN_LENGTH:
         return 0.0, 0.0
@@ -41,6 +48,10 @@ def _linear(spring_constant, ex, ey, desired_length):
 
 def torsional_angle_xy(dx, dy, ex, ey):
     """Return `torsional_angle` of the direction (dx, dy) and the edge (ex, ey), floats."""
+    return _angle(float(dx), float(dy), float(ex), float(ey))
+
+
+def _angle(dx: float, dy: float, ex: float, ey: float) -> float:
     length = math.hypot(ex, ey)
     if length < MIN_LENGTH:
         return 0.0
@@ -48,24 +59,26 @@ def torsional_angle_xy(dx, dy, ex, ey):
     return math.atan2(dx * uy - dy * ux, dx * ux + dy * uy)
 
 
-def _torsional(torsional_constant, ex, ey, dx, dy):
+def _torsional(torsional_constant: float, ex: float, ey: float, dx: float,
+               dy: float) -> Tuple[float, float, float]:
     length = math.hypot(ex, ey)
     if length < MIN_LENGTH:
         return 0.0, 0.0, 0.0
-    angle = torsional_angle_xy(dx, dy, ex, ey)
+    angle = _angle(dx, dy, ex, ey)
     ux, uy = ex / length, ey / length
     scale = torsional_constant * angle / length
     return -scale * uy, scale * ux, angle  # along k_hat x L_hat = (-uy, ux)
 
 
-def _rate(ex, ey, vix, viy, vjx, vjy):
+def _rate(ex: float, ey: float, vix: float, viy: float, vjx: float, vjy: float) -> float:
     length = math.hypot(ex, ey)
     if length < MIN_LENGTH:
         return 0.0
     return (ex * (vjx - vix) + ey * (vjy - viy)) / length
 
 
-def _damper(damping, ex, ey, rate_of_length):
+def _damper(damping: float, ex: float, ey: float,
+            rate_of_length: float) -> Tuple[float, float]:
     length = math.hypot(ex, ey)
     if length < MIN_LENGTH:
         return 0.0, 0.0
@@ -95,7 +108,8 @@ def linear_spring_force(spring_constant, edge_vector, desired_length):
         DL_ij [m].
 
     """
-    return np.array(_linear(spring_constant, edge_vector[0], edge_vector[1], desired_length))
+    return np.array(_linear(float(spring_constant), float(edge_vector[0]),
+                            float(edge_vector[1]), float(desired_length)))
 
 
 def torsional_angle(desired_direction, edge_vector):
@@ -141,15 +155,16 @@ def torsional_spring_force(torsional_constant, edge_vector, desired_direction):
         The force and dtheta.
 
     """
-    fx, fy, angle = _torsional(torsional_constant, edge_vector[0], edge_vector[1],
-                               desired_direction[0], desired_direction[1])
+    fx, fy, angle = _torsional(float(torsional_constant), float(edge_vector[0]),
+                               float(edge_vector[1]), float(desired_direction[0]),
+                               float(desired_direction[1]))
     return np.array([fx, fy]), angle
 
 
 def length_rate(edge_vector, velocity_i, velocity_j):
     """Return d|L_ij|/dt = L_hat . (v_j - v_i) [m/s]: positive while i and j separate."""
-    return _rate(edge_vector[0], edge_vector[1], velocity_i[0], velocity_i[1],
-                 velocity_j[0], velocity_j[1])
+    return _rate(float(edge_vector[0]), float(edge_vector[1]), float(velocity_i[0]),
+                 float(velocity_i[1]), float(velocity_j[0]), float(velocity_j[1]))
 
 
 def damper_force(damping, edge_vector, rate_of_length):
@@ -171,7 +186,8 @@ def damper_force(damping, edge_vector, rate_of_length):
         d|L_ij|/dt [m/s].
 
     """
-    return np.array(_damper(damping, edge_vector[0], edge_vector[1], rate_of_length))
+    return np.array(_damper(float(damping), float(edge_vector[0]), float(edge_vector[1]),
+                            float(rate_of_length)))
 
 
 @mypyc_attr(native_class=False)
@@ -219,7 +235,7 @@ class FollowerForces:
 
 
 def follower_forces(formation, follower, positions, velocities, leader_heading,
-                    damping=True):
+                    damping=True) -> Any:  # typed (its float locals compiled as such)
     """
     Return the forces of every edge and torsional spring on ``follower``.
 
@@ -245,20 +261,25 @@ def follower_forces(formation, follower, positions, velocities, leader_heading,
 
     """
     own_x, own_y = positions[follower]
+    x0: float = own_x
+    y0: float = own_y
     springs = formation.springs_by_reference(follower)
     edges = []
-    total_x = total_y = 0.0
+    total_x: float = 0.0
+    total_y: float = 0.0
     for edge in formation.edges_of(follower):
         neighbour = edge.other(follower)
         other_x, other_y = positions[neighbour]
-        ex, ey = other_x - own_x, other_y - own_y
+        ex: float = other_x - x0
+        ey: float = other_y - y0
         linear = _linear(edge.spring_constant, ex, ey, edge.desired_length)
         torsion = (0.0, 0.0)
         spring = springs.get(neighbour)
         if spring is not None:
-            dx, dy = rotate_xy(spring.desired_direction[0], spring.desired_direction[1],
-                               leader_heading)
-            torsion = _torsional(spring.constant, ex, ey, dx, dy)[:2]
+            dx, dy = _rotate(spring.desired_direction[0], spring.desired_direction[1],
+                             leader_heading)
+            fx, fy, _ = _torsional(spring.constant, ex, ey, dx, dy)
+            torsion = (fx, fy)
         damper = (0.0, 0.0)
         if damping and edge.damping > 0.0:
             vi, vj = velocities[follower], velocities[neighbour]
