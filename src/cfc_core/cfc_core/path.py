@@ -27,7 +27,7 @@ counter-clockwise from x; curvature is 1/m, positive for a left (counter-clockwi
 import bisect
 from dataclasses import dataclass
 import math
-from typing import Any
+from typing import Any, Tuple
 
 import numpy as np
 
@@ -141,15 +141,20 @@ class Line:
             The local arc length of the closest point [m] and the distance to it [m].
 
         """
-        length = self.length
-        t_max = length if t_max is None else t_max
-        heading = self.heading
-        along = ((point[0] - self.start[0]) * math.cos(heading)
-                 + (point[1] - self.start[1]) * math.sin(heading))
-        t = min(max(along, t_min), t_max)
-        x = self.start[0] + t * math.cos(heading)
-        y = self.start[1] + t * math.sin(heading)
-        return t, math.hypot(point[0] - x, point[1] - y)
+        t_max = self.length if t_max is None else t_max
+        return _project_on_line(point[0], point[1], self.start[0], self.start[1],
+                                self.heading, t_min, t_max)
+
+
+def _project_on_line(px: float, py: float, start_x: float, start_y: float, heading: float,
+                     t_min: float, t_max: float) -> Tuple[float, float]:
+    """`Line.project` on floats, typed (compiled: C's arithmetic, in Python's order)."""
+    cos_h, sin_h = math.cos(heading), math.sin(heading)
+    along = (px - start_x) * cos_h + (py - start_y) * sin_h
+    t = min(max(along, t_min), t_max)
+    x = start_x + t * cos_h
+    y = start_y + t * sin_h
+    return t, math.hypot(px - x, py - y)
 
 
 @mypyc_attr(native_class=False)
@@ -459,7 +464,7 @@ class Path:
         best_distance, best_s = math.inf, low
         for number in range(first, last + 1):
             segment = self.segments[number]
-            start = self.segment_starts[number]
+            start = self._starts[number]  # a float: no numpy scalars in the sums
             t_min = max(low - start, 0.0)
             t_max = min(high - start, segment.length)
             if t_min > t_max:
