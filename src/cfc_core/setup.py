@@ -12,7 +12,7 @@ package_name = 'cfc_core'
 # (cfc_core/_mypyc.py) and stay plain Python classes: mypyc's own would check their fields'
 # types when made (before the checks of bad input, which say what is wrong in one line),
 # and could not be copied or pickled (an experiment is; a sweep pickles its points).
-COMPILED = ['body', 'controller', 'diagnostics', 'follower_core', 'forces', 'frames',
+COMPILED = ['body', 'controller', 'diagnostics', 'energy', 'follower_core', 'forces', 'frames',
             'geometry', 'leader_core', 'model', 'monitor_core', 'path', 'pose_track',
             'speed_control', 'timebase', 'tracking', 'vehicle_core', 'vehicle_repulsion']
 

@@ -7,8 +7,9 @@ The formation's stored energy and per-edge state (SPEC section 6, seed eq. 4-42)
 
 from dataclasses import dataclass
 import math
+from typing import Any
 
-
+from ._mypyc import mypyc_attr
 from .forces import rotate_xy, torsional_angle_xy
 
 # Bounds on `orientation_error` that tell a shape the torsional springs hold from one
@@ -17,6 +18,7 @@ ORIENTATION_HELD = math.radians(10.0)  # held: the shape stays within this of it
 ORIENTATION_ROTATED = math.radians(90.0)  # rotated: a quarter turn, off its sides
 
 
+@mypyc_attr(native_class=False)
 @dataclass(frozen=True)
 class EdgeState:
     """One edge's length [m], desired length [m], free-length error DL - |L| [m], energy [J]."""
@@ -29,6 +31,7 @@ class EdgeState:
     potential_energy: float
 
 
+@mypyc_attr(native_class=False)
 @dataclass(frozen=True)
 class FormationEnergy:
     """
@@ -46,7 +49,8 @@ class FormationEnergy:
     vehicle_energy: float = 0.0
 
 
-def formation_energy(formation, positions, leader_heading):
+def formation_energy(formation, positions, leader_heading, obstacle_energy=0.0,
+                     vehicle_energy=0.0) -> Any:
     """
     Return the formation's energy and the state of each edge.
 
@@ -58,23 +62,26 @@ def formation_energy(formation, positions, leader_heading):
         name -> world position (x, y) [m] of every vehicle.
     leader_heading : float
         The leader's heading [rad], for the torsional springs' desired directions.
+    obstacle_energy, vehicle_energy : float
+        The repulsion potentials [J] it carries beside (`FormationEnergy`).
 
     """
     edges = []
     for edge in formation.edges:
-        length = math.dist(positions[edge.a], positions[edge.b])
-        error = edge.desired_length - length
+        length: float = math.dist(positions[edge.a], positions[edge.b])
+        error: float = edge.desired_length - length
         edges.append(EdgeState(edge.a, edge.b, length, edge.desired_length, error,
                                0.5 * edge.spring_constant * error ** 2))
-    torsional = 0.0
+    torsional: float = 0.0
     for spring in formation.torsional_springs:
         reference, follower = positions[spring.reference], positions[spring.follower]
         dx, dy = rotate_xy(spring.desired_direction[0], spring.desired_direction[1],
                            leader_heading)
-        angle = torsional_angle_xy(dx, dy, reference[0] - follower[0], reference[1] - follower[1])
+        angle: float = torsional_angle_xy(dx, dy, reference[0] - follower[0],
+                                          reference[1] - follower[1])
         torsional += 0.5 * spring.constant * angle ** 2
     return FormationEnergy(sum(edge.potential_energy for edge in edges), torsional,
-                           tuple(edges))
+                           tuple(edges), obstacle_energy, vehicle_energy)
 
 
 def orientation_fit(formation, positions, leader_heading):

@@ -19,7 +19,6 @@ Markers are diagnostics (`cfc_core.diagnostics`): an energy step carries a
 points once every ``PATH_MARKER_PERIOD``, so a viewer that joins late still gets them.
 """
 
-from dataclasses import replace
 from typing import Any, NamedTuple, Optional
 
 from .diagnostics import DEFAULT_DIAGNOSTICS_RATE, Pacer
@@ -174,20 +173,19 @@ class MonitorCore:
         formation = self.schedule.at(t)
         leader_heading = self.tracks[formation.leader].heading
         positions = {name: track.position_at(t) for name, track in self.tracks.items()}
-        energy = formation_energy(formation, positions, leader_heading)
         self.obstacles = self.obstacle_schedule.at(t_ns)
+        obstacles = vehicles = 0.0
         if self.obstacles:
-            energy = replace(energy, obstacle_energy=sum(
-                entry.potential for name in formation.followers
-                for entry in repulsion(self.obstacles, *positions[name],
-                                       self.tracks[name].heading, self.vehicle,
-                                       formation.repulsion)))
+            obstacles = sum(entry.potential for name in formation.followers
+                            for entry in repulsion(self.obstacles, *positions[name],
+                                                   self.tracks[name].heading, self.vehicle,
+                                                   formation.repulsion))
         if self.vehicle is not None and formation.vehicle_repulsion.gain > 0.0:
             poses = {name: (*positions[name], track.heading)
                      for name, track in self.tracks.items()}
-            energy = replace(energy, vehicle_energy=vehicle_energy(
-                poses, formation.followers, self.vehicle, formation.vehicle_repulsion,
-                within_reach))
+            vehicles = vehicle_energy(poses, formation.followers, self.vehicle,
+                                      formation.vehicle_repulsion, within_reach)
+        energy = formation_energy(formation, positions, leader_heading, obstacles, vehicles)
         return MonitorStep(t_ns, energy, self.dropped_poses,
                            self._markers(t_ns, t, positions), formation)
 

@@ -477,7 +477,8 @@ class LeaderController:
             Throttle and steering, and the quantities behind them.
 
         """
-        _require(dt > 0.0, f'dt must be > 0 s, not {dt!r}')
+        if not dt > 0.0:  # (its message made only then: this runs at every step)
+            _require(False, f'dt must be > 0 s, not {dt!r}')
         window = max(DEFAULT_SEARCH_AHEAD, 3.0 * abs(speed) * dt)
         arc_length, _, cross_track_error = self.path.closest(
             (x, y), hint_s=self.arc_length, window=window)

@@ -131,6 +131,8 @@ class PathYield:
         ``desired_speed`` and ``desired_acceleration`` are the profile's; ``dt`` [s] the
         control period; ``max_acceleration`` [m/s^2] the profile's, the ramp's rate.
         """
+        if not self.blocks and self.ramp is None:  # nothing to yield to: the profile's
+            return YieldCommand(desired_speed, desired_acceleration, False, -1, math.inf)
         blocked_at, index = self.first_block(arc_length)
         stop_distance = blocked_at - self.parameters.spacing - arc_length
         cap, cap_acceleration = math.inf, 0.0
