@@ -131,9 +131,9 @@ class EnergyWriter:
         energy = replace(step.energy, potential_energy=next(given),
                          torsional_energy=next(given), obstacle_energy=next(given),
                          vehicle_energy=next(given), edges=tuple(
-                             replace(edge, length=next(given), desired_length=next(given),
-                                     free_length_error=next(given),
-                                     potential_energy=next(given))
+                             edge._replace(length=next(given), desired_length=next(given),
+                                           free_length_error=next(given),
+                                           potential_energy=next(given))
                              for edge in step.energy.edges))
         data = bytearray(serialized(energy_message(
             step._replace(energy=energy, dropped_poses=_COUNT_MARK), PLAIN)))

@@ -7,7 +7,7 @@ The formation's stored energy and per-edge state (SPEC section 6, seed eq. 4-42)
 
 from dataclasses import dataclass
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 from ._mypyc import mypyc_attr
 from .forces import rotate_xy, torsional_angle_xy
@@ -18,9 +18,7 @@ ORIENTATION_HELD = math.radians(10.0)  # held: the shape stays within this of it
 ORIENTATION_ROTATED = math.radians(90.0)  # rotated: a quarter turn, off its sides
 
 
-@mypyc_attr(native_class=False)
-@dataclass(frozen=True)
-class EdgeState:
+class EdgeState(NamedTuple):  # (a tuple: made for every edge at every step)
     """One edge's length [m], desired length [m], free-length error DL - |L| [m], energy [J]."""
 
     a: str
