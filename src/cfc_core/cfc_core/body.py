@@ -17,6 +17,7 @@ every step, where numpy's overhead on 4 corners would cost more than the arithme
 """
 
 import math
+from typing import List, Tuple
 
 import numpy as np
 
@@ -112,20 +113,29 @@ def separation(pose_a, pose_b, vehicle, within=math.inf):
     are not searched: a caller that wants only the pairs nearer than ``within`` (the
     repulsion's range) learns that this one is not, in about half the time.
     """
-    rear = -vehicle.body_overhang
-    front = vehicle.wheelbase + vehicle.body_overhang
-    half = 0.5 * vehicle.body_width
+    (xa, ya, yaw_a), (xb, yb, yaw_b) = pose_a, pose_b
+    gap, nx, ny = _separation(xa, ya, yaw_a, xb, yb, yaw_b, -vehicle.body_overhang,
+                              vehicle.wheelbase + vehicle.body_overhang,
+                              0.5 * vehicle.body_width, within)
+    return gap, (nx, ny)
+
+
+# `separation` on floats, typed: compiled (setup.py), its arithmetic is C's on doubles in
+# Python's order, the same to the bit. ``rear``, ``front``: the body's ends ahead of the
+# reference point [m]; ``half``: its half width [m]. Returns (clearance, nx, ny).
+def _separation(xa: float, ya: float, yaw_a: float, xb: float, yb: float, yaw_b: float,
+                rear: float, front: float, half: float,
+                within: float) -> Tuple[float, float, float]:
     half_length = 0.5 * (front - rear)
     middle = 0.5 * (front + rear)  # the box's centre ahead of the reference point
-    (xa, ya, yaw_a), (xb, yb, yaw_b) = pose_a, pose_b
     ca, sa, cb, sb = math.cos(yaw_a), math.sin(yaw_a), math.cos(yaw_b), math.sin(yaw_b)
     # the boxes' centres
     mxa, mya, mxb, myb = xa + middle * ca, ya + middle * sa, xb + middle * cb, yb + middle * sb
-    depth, axis = math.inf, (1.0, 0.0)
+    depth, axis_x, axis_y = math.inf, 1.0, 0.0
     # Each body's axes in the order of its edges from the rear right corner: across its
     # heading (the normal of a side, none for a body of no length), then back along it
     # (the normal of the front, none for a body of no width).
-    axes = []
+    axes: List[Tuple[float, float]] = []
     for cos_yaw, sin_yaw in ((ca, sa), (cb, sb)):
         if half_length > 0.0:
             axes.append((-sin_yaw, cos_yaw))
@@ -140,27 +150,32 @@ def separation(pose_a, pose_b, vehicle, within=math.inf):
         forward, backward = (pb + rb) - (pa - ra), (pa + ra) - (pb - rb)
         if min(forward, backward) < depth:
             depth = min(forward, backward)
-            axis = (nx, ny) if forward <= backward else (-nx, -ny)
+            axis_x, axis_y = (nx, ny) if forward <= backward else (-nx, -ny)
     if depth > 0.0 or -depth >= within:  # overlapping, or certainly ``within`` apart
-        return -depth, axis
+        return -depth, axis_x, axis_y
     # Apart or touching: each corner of one body against the other body, taken in that
     # body's frame, where it is the box [rear, front] x [-half, half]; the corner's
     # nearest point of it is the corner clamped to the box.
-    best, nearest = math.inf, None  # squared distance, (A's point, B's point)
-    bodies = ((xa, ya, ca, sa), (xb, yb, cb, sb))
-    for flip in (False, True):  # A's corners against B, then B's against A
-        (x, y, c, s), (ox, oy, oc, osin) = bodies[flip], bodies[not flip]
-        for u, v in ((rear, -half), (front, -half), (front, half), (rear, half)):
+    best = math.inf  # squared distance
+    ax = ay = bx = by = 0.0  # A's nearest point, B's
+    corners = ((rear, -half), (front, -half), (front, half), (rear, half))
+    # A's corners against B, then B's against A
+    for x, y, c, s, ox, oy, oc, osin, flip in ((xa, ya, ca, sa, xb, yb, cb, sb, False),
+                                               (xb, yb, cb, sb, xa, ya, ca, sa, True)):
+        for u, v in corners:
             dx, dy = x + c * u - s * v - ox, y + s * u + c * v - oy
             lu, lv = oc * dx + osin * dy, oc * dy - osin * dx  # in the other's frame
             nu, nv = min(max(lu, rear), front), min(max(lv, -half), half)
             squared = (lu - nu) ** 2 + (lv - nv) ** 2
             if squared < best:
-                corner = (ox + dx, oy + dy)
-                point = (ox + oc * nu - osin * nv, oy + osin * nu + oc * nv)
-                best, nearest = squared, (point, corner) if flip else (corner, point)
+                corner_x, corner_y = ox + dx, oy + dy
+                point_x, point_y = ox + oc * nu - osin * nv, oy + osin * nu + oc * nv
+                best = squared
+                if flip:
+                    ax, ay, bx, by = point_x, point_y, corner_x, corner_y
+                else:
+                    ax, ay, bx, by = corner_x, corner_y, point_x, point_y
     distance = math.sqrt(best)
-    (ax, ay), (bx, by) = nearest
     if distance == 0.0:  # touching: the separating axis is the way out
-        return 0.0, axis
-    return distance, ((ax - bx) / distance, (ay - by) / distance)
+        return 0.0, axis_x, axis_y
+    return distance, (ax - bx) / distance, (ay - by) / distance
