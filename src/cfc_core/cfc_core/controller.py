@@ -36,6 +36,7 @@ Inner loop: throttle tracks the desired speed with the shared speed loop
 
 from dataclasses import dataclass, field
 import math
+from typing import Any
 
 from cfc_core._mypyc import mypyc_attr
 from cfc_core.model import clamp
@@ -99,7 +100,7 @@ class FollowerController:
         self._last_steering_saturation = 0.0
         self.speed_loop.reset()
 
-    def update(self, force, heading, speed, dt):
+    def update(self, force, heading: float, speed: float, dt: float) -> Any:
         """
         Advance the controller by ``dt`` seconds.
 
@@ -131,8 +132,11 @@ class FollowerController:
             step_x, step_y = step_x - lateral * left_x, step_y - lateral * left_y
         integral_x, integral_y = self.integral
         candidate_x, candidate_y = integral_x + step_x, integral_y + step_y
-        limit = gains.max_desired_speed
-        k_p, k_i = gains.force_gain, gains.force_integral_gain
+        # typed: compiled (setup.py), the loop's arithmetic is C's on doubles, in Python's
+        # order (the same bits)
+        limit: float = gains.max_desired_speed
+        k_p: float = gains.force_gain
+        k_i: float = gains.force_integral_gain
         velocity_x = k_p * force_x + k_i * candidate_x
         velocity_y = k_p * force_y + k_i * candidate_y
         if math.hypot(velocity_x, velocity_y) > limit and \
