@@ -63,7 +63,7 @@ def _derivative(yaw: float, speed: float, steer: float, throttle: float, steer_r
     """`vehicle_dynamics` of floats; ``friction``: the friction coefficient k_d."""
     tan_phi = math.tan(steer)
     inertia, inertia_derivative = _masses(tan_phi, mass, izz, wheelbase)
-    speed_rate = (throttle - friction * mass * speed
+    speed_rate = (throttle - _friction(friction, mass, speed)
                   - inertia_derivative * steer_rate * speed) / inertia
     return (speed * math.cos(yaw), speed * math.sin(yaw), speed * tan_phi / wheelbase,
             speed_rate, steer_rate)
@@ -85,7 +85,11 @@ def generalized_mass_derivative(steering_angle, params):
 
 def friction_force(speed, params):
     """Return the viscous friction force k_d m V [N], opposing the motion."""
-    return params.friction_coefficient * params.mass * speed
+    return _friction(params.friction_coefficient, params.mass, float(speed))
+
+
+def _friction(coefficient: float, mass: float, speed: float) -> float:
+    return coefficient * mass * speed
 
 
 def vehicle_dynamics(t, x, u, params):
