@@ -192,9 +192,14 @@ def test_rk4_of_five_floats_unrolled_is_the_loops_to_the_bit():
     for _ in range(500):
         x = generator.uniform([-50, -50, -3, 0, -0.5], [50, 50, 3, 3, 0.5]).tolist()
         u = tuple(generator.uniform([-60, -0.6], [60, 0.6]).tolist())
-        unrolled = model.rk4_step(model.vehicle_dynamics, 0.3, x, u, 0.01, DEFAULT)
+        # the vehicle's own (typed, its parameters read once), the unrolled sums of any
+        # dynamics (the same law behind another function), and the loop
+        vehicle = model.rk4_step(model.vehicle_dynamics, 0.3, x, u, 0.01, DEFAULT)
+        unrolled = model.rk4_step(lambda *args: model.vehicle_dynamics(*args), 0.3, x, u,
+                                  0.01, DEFAULT)
         loop = model.rk4_step(model.vehicle_dynamics, 0.3, tuple(x), u, 0.01, DEFAULT)
-        assert type(unrolled) is list and unrolled == loop
+        assert type(vehicle) is list and type(unrolled) is list
+        assert vehicle == unrolled == loop
 
 
 def test_at_rest_with_zero_input_nothing_moves():
