@@ -490,6 +490,50 @@ def test_a_tuning_study_finds_the_known_optimum_and_writes_a_runnable_best(tmp_p
     assert len(read_results(folder)) == 2  # the trials as a sweep's runs
 
 
+@pytest.mark.system
+@pytest.mark.timeout(900)
+def test_an_interrupted_study_resumes_to_its_number_of_trials_with_new_values(tmp_path):
+    """
+    Ctrl-C after the first trial's run, then ``--resume``: all the trials asked for, new values.
+
+    The study ends with as many trials whose runs ended as it asked for, each at values of
+    its own. A trial whose run the Ctrl-C stopped is listed as INTERRUPTED and not counted; the
+    resumed sampler goes on from the trials it holds rather than drawing the first
+    session's values again.
+    """
+    write_experiment(tmp_path)
+    spec = write_spec(tmp_path, (
+        'experiment: config/experiments/short.yaml\n'
+        'tune:\n  cruise_speed: {low: 1.0, high: 3.0}\n'
+        'objective: {metric: leader_done_time, direction: minimize}\n'
+        'trials: 3\nparallel: 1\nsampler: random\nseed: 3\n'))
+    folder = tmp_path / 'study'
+    tune = os.path.join(TOP, 'scripts', 'cfc-tune')
+    process = subprocess.Popen([tune, spec, '--output', folder, '--jobs', '1'],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=foreground_signals)
+    try:
+        wait_for(lambda: finished_runs(folder) >= 1 or process.poll() is not None, 600,
+                 'the first trial')
+        process.send_signal(signal.SIGINT)
+        out, err = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 130, err
+    assert 'cfc-tune --resume' in err
+    resumed = subprocess.run([tune, '--resume', folder, '--jobs', '1'], capture_output=True,
+                             text=True, timeout=600)
+    assert resumed.returncode == 0, resumed.stderr
+    with open(folder / 'trials.csv') as handle:
+        trials = list(csv.DictReader(handle))
+    ran = [t for t in trials if t['state'] == 'COMPLETE']
+    assert len(ran) == 3 and {t['state'] for t in trials} <= {'COMPLETE', 'INTERRUPTED'}
+    assert len({t['cruise_speed'] for t in ran}) == 3  # none drawn again
+    assert sorted(row['id'] for row in read_results(folder)
+                  if row['status'] == 'completed') == sorted(t['run'] for t in ran)
+
+
 def test_a_points_experiment_has_no_live_view_of_the_base_experiments(tmp_path):
     write_experiment(tmp_path, foxglove=8765, foxglove_pace='real')
     spec = load_spec(write_spec(tmp_path, (

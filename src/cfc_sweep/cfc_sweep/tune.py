@@ -32,10 +32,13 @@ written as an experiment, ``DIR/best/config/experiments/best.yaml``, that
 ``scripts/cfc-run`` runs as it is (with its own formation file beside it).
 """
 
+import contextlib
 import csv
 import math
 import os
 import re
+import signal
+import threading
 
 from cfc_bringup.portable import write_files
 
@@ -142,51 +145,120 @@ def run_study(spec, settings, folder, state, executor, study_name, say=print):
     """
     import optuna
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    sampler_options = {'seed': settings['seed']}
-    if settings['sampler'] == 'tpe':
-        sampler = optuna.samplers.TPESampler(
-            **sampler_options, constraints_func=lambda trial: trial.user_attrs.get(
-                'constraints', [1.0] * len(settings['constraints'])))
-    else:
-        sampler = optuna.samplers.RandomSampler(**sampler_options)
-    study = optuna.create_study(storage=_storage(settings, folder), sampler=sampler,
+    study = optuna.create_study(storage=_storage(settings, folder),
+                                sampler=_sampler(settings, settings['seed']),
                                 study_name=study_name, direction=settings['direction'],
                                 load_if_exists=True)
-    finished = sum(1 for trial in study.trials if trial.state.is_finished())
+    if study.trials:
+        # Resumed: the sampler seeded as in the first session would draw its values again
+        # (a random sampler its first trial's); seeded past the trials it holds, it goes
+        # on, as deterministic for the same history.
+        study.sampler = _sampler(settings, settings['seed'] + len(study.trials))
+    # A trial counts toward ``trials`` once its run ended, failed or not. An interrupted
+    # session's trials (told FAIL as interrupted, or never told) do not: the budget is the
+    # trials that ran.
+    finished = sum(1 for trial in study.trials if _ran(trial))
     for trial in study.trials:  # a trial asked but never told (an interrupted session)
         if not trial.state.is_finished():
             study.tell(trial.number, state=optuna.trial.TrialState.FAIL)
     parallel = settings['parallel'] or getattr(executor, 'jobs', None) or 2
     remaining = settings['trials'] - finished
-    interrupted = False
-    while remaining > 0 and not interrupted:
-        batch = []
-        for _ in range(min(parallel, remaining)):
-            trial = study.ask()
-            values = {}
-            for key, (low, high, log) in settings['ranges'].items():
-                values[key] = trial.suggest_float(key, low, high, log=log)
-            batch.append((trial, Point(f't{trial.number + 1:04d}', values)))
-        points = add_points(folder, state, spec, [point for _, point in batch])
-        interrupted = not run_points(folder, state, executor, points, say=say)
-        for trial, point in batch:
-            run = state['runs'].get(point.id)
-            if run is None:
-                study.tell(trial, state=optuna.trial.TrialState.FAIL)
-                continue
-            metrics = metrics_of(folder, point.id)
-            objective = _flat(metrics, settings['metric']) if run['status'] in OK else None
-            constraints = _constraint_values(settings, metrics) if metrics else None
-            if objective is None or (settings['constraints'] and constraints is None):
-                trial.set_user_attr('run', point.id)
-                study.tell(trial, state=optuna.trial.TrialState.FAIL)
-                continue
-            trial.set_user_attr('run', point.id)
-            trial.set_user_attr('constraints', constraints or [])
-            study.tell(trial, objective)
-        remaining -= len(batch)
+    with _Interrupts() as interrupts:
+        while remaining > 0 and not interrupts.requested:
+            batch = []
+            for _ in range(min(parallel, remaining)):
+                trial = study.ask()
+                values = {}
+                for key, (low, high, log) in settings['ranges'].items():
+                    values[key] = trial.suggest_float(key, low, high, log=log)
+                batch.append((trial, Point(f't{trial.number + 1:04d}', values)))
+            points = add_points(folder, state, spec, [point for _, point in batch])
+            if not interrupts.requested:
+                with interrupts.raising():
+                    if not run_points(folder, state, executor, points, say=say):
+                        interrupts.requested = True
+            _tell(study, settings, folder, state, batch)
+            remaining -= len(batch)
     save_state(folder, state)
-    return study, interrupted
+    return study, interrupts.requested
+
+
+class _Interrupts:
+    """
+    Ctrl-C in a study: raised while its runs run, else noted until its records are written.
+
+    A `KeyboardInterrupt` only while the runs run (`run_points` stops them); while the
+    study's storage and the sweep's state are written it is noted, and the study stops once
+    they are (a journal's line cut short would lose the study; a traceback would say
+    nothing a user needs).
+    """
+
+    def __init__(self):
+        self.requested = False
+        self._raise = False
+
+    def __enter__(self):
+        # a study driven from another thread than the main one has no signal of its own
+        self._previous = signal.signal(signal.SIGINT, self._note) \
+            if threading.current_thread() is threading.main_thread() else None
+        return self
+
+    def __exit__(self, *exc_info):
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+
+    def _note(self, signum, frame):
+        self.requested = True
+        if self._raise:
+            raise KeyboardInterrupt
+
+    @contextlib.contextmanager
+    def raising(self):
+        self._raise = True
+        try:
+            yield
+        except KeyboardInterrupt:  # in the instant after the runs, before the bookkeeping
+            self.requested = True
+        finally:
+            self._raise = False
+
+
+def _tell(study, settings, folder, state, batch):
+    """Tell the study each trial's result: the metric, or FAIL (failed, or interrupted)."""
+    import optuna
+    for trial, point in batch:
+        run = state['runs'].get(point.id)
+        if run is None or run['status'] == 'interrupted':  # not run, or stopped by Ctrl-C
+            if run is not None:
+                trial.set_user_attr('run', point.id)
+            trial.set_user_attr('interrupted', True)
+            study.tell(trial, state=optuna.trial.TrialState.FAIL)
+            continue
+        metrics = metrics_of(folder, point.id)
+        objective = _flat(metrics, settings['metric']) if run['status'] in OK else None
+        constraints = _constraint_values(settings, metrics) if metrics else None
+        if objective is None or (settings['constraints'] and constraints is None):
+            trial.set_user_attr('run', point.id)
+            study.tell(trial, state=optuna.trial.TrialState.FAIL)
+            continue
+        trial.set_user_attr('run', point.id)
+        trial.set_user_attr('constraints', constraints or [])
+        study.tell(trial, objective)
+
+
+def _sampler(settings, seed):
+    import optuna
+    if settings['sampler'] == 'tpe':
+        return optuna.samplers.TPESampler(
+            seed=seed, constraints_func=lambda trial: trial.user_attrs.get(
+                'constraints', [1.0] * len(settings['constraints'])))
+    return optuna.samplers.RandomSampler(seed=seed)
+
+
+def _ran(trial):
+    """Whether a trial's run ended, failed or not, so that it counts as one of the study's."""
+    return (trial.state.is_finished() and 'run' in trial.user_attrs
+            and not trial.user_attrs.get('interrupted'))
 
 
 def feasible(trial):
@@ -217,7 +289,9 @@ def write_trials(folder, study, settings):
                          *constraint_names, 'best'])
         for trial in study.trials:
             constraints = trial.user_attrs.get('constraints', [])
-            writer.writerow([trial.number, trial.user_attrs.get('run', ''), trial.state.name,
+            state = trial.state.name if _ran(trial) or trial.state.name != 'FAIL' \
+                else 'INTERRUPTED'  # its run did not end: it does not count (`run_study`)
+            writer.writerow([trial.number, trial.user_attrs.get('run', ''), state,
                              *(trial.params.get(key, '') for key in keys),
                              '' if trial.value is None else trial.value,
                              feasible(trial) if trial.value is not None else '',
