@@ -68,6 +68,7 @@ class Readiness:
             if node.count_publishers(command) == 0:
                 missing.append(f'{command} has no publisher')
         expected = odometry_readers(formation, self.experiment.pacing is not None)
+        self.seen_readers = {}  # what the graph shows of a topic some reader is missing on
         for name in formation.vehicles:
             odom = odom_topic(name)
             readers = subscribers(odom)
@@ -76,6 +77,7 @@ class Readiness:
                 if reader != '/' + RECORDER_NODE and (namespace or '/', node_name) \
                         not in readers:
                     missing.append(f'{reader} does not receive {odom}')
+                    self.seen_readers[odom] = readers
         if node.count_publishers(ENERGY_TOPIC) == 0:
             missing.append(f'{ENERGY_TOPIC} has no publisher')
         # The monitor draws the path from its first markers on: it must have the latched
@@ -147,6 +149,13 @@ class Readiness:
                 self._peers_seen = bool(self.peers)
                 return
             if time.monotonic() > deadline:
+                # What the graph showed instead, for whoever reads the log: the nodes may
+                # have matched (their data flows) while this node's graph lacks them.
+                for topic, readers in self.seen_readers.items():
+                    self.log(f'{self.experiment.name}: the graph shows as readers of {topic}: '
+                             + (', '.join(f'{namespace.rstrip("/")}/{node_name}'
+                                          for namespace, node_name in sorted(readers))
+                                or 'none'))
                 raise RuntimeError(f'nodes not ready after {READY_TIMEOUT:g} s: '
                                    + '; '.join(missing[:5]))
             # The shared-memory files of a node killed before the start are known too.
