@@ -70,6 +70,13 @@ class Readiness:
         expected = odometry_readers(formation, self.experiment.pacing is not None)
         self.seen_readers = {}  # what the graph shows of a topic some reader is missing on
         for name in formation.vehicles:
+            if name in self.first_states:
+                # In real time a vehicle publishes its first state only once as many
+                # subscriptions as its run has readers have matched its odometry
+                # (``wait_for_readers``, DDS's own count of matches): they are in, however
+                # late this node's graph names them (twice it had not after 120 s, while
+                # the nodes' data flowed).
+                continue
             odom = odom_topic(name)
             readers = subscribers(odom)
             for reader in expected[name]:  # the recorder's: below
