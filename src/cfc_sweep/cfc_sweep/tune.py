@@ -177,7 +177,7 @@ def run_study(spec, settings, folder, state, executor, study_name, say=print):
                 with interrupts.raising():
                     if not run_points(folder, state, executor, points, say=say):
                         interrupts.requested = True
-            _tell(study, settings, folder, state, batch)
+            _tell(study, settings, folder, state, batch, interrupts.requested)
             remaining -= len(batch)
     save_state(folder, state)
     return study, interrupts.requested
@@ -223,12 +223,18 @@ class _Interrupts:
             self._raise = False
 
 
-def _tell(study, settings, folder, state, batch):
-    """Tell the study each trial's result: the metric, or FAIL (failed, or interrupted)."""
+def _tell(study, settings, folder, state, batch, interrupted):
+    """
+    Tell the study each trial's result: the metric, or FAIL (failed, or interrupted).
+
+    A trial is interrupted when its run did not run, or was stopped while the study was
+    (``interrupted``: its Ctrl-C). A run stopped by anything else is a failed trial, which
+    counts: a study whose every run something else stops still ends.
+    """
     import optuna
     for trial, point in batch:
         run = state['runs'].get(point.id)
-        if run is None or run['status'] == 'interrupted':  # not run, or stopped by Ctrl-C
+        if run is None or (interrupted and run['status'] == 'interrupted'):
             if run is not None:
                 trial.set_user_attr('run', point.id)
             trial.set_user_attr('interrupted', True)
