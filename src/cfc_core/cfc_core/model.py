@@ -43,15 +43,11 @@ def make_state(x=0.0, y=0.0, yaw=0.0, speed=0.0, steering_angle=0.0):
     return np.array([x, y, yaw, speed, steering_angle], dtype=float)
 
 
-def _mass_terms(tan_phi, params):
-    """Return (M(phi), dM/dphi) from tan(phi): M = m + a t^2, M' = 2 a t (1 + t^2)."""
-    return _masses(tan_phi, params.mass, params.izz, params.wheelbase)
-
-
 # The law on plain floats, typed: compiled (setup.py), its arithmetic is C's on doubles,
 # the operations and their order Python's, so the results are the same to the bit.
 def _masses(tan_phi: float, mass: float, izz: float,
             wheelbase: float) -> Tuple[float, float]:
+    """Return (M(phi), dM/dphi) from tan(phi): M = m + a t^2, M' = 2 a t (1 + t^2)."""
     a = mass / 4.0 + izz / wheelbase ** 2
     square = tan_phi * tan_phi
     return mass + a * square, 2.0 * a * tan_phi * (1.0 + square)
@@ -75,12 +71,12 @@ def generalized_mass(steering_angle, params):
 
     The kinetic energy of the vehicle is 1/2 M(phi) V^2.
     """
-    return _mass_terms(math.tan(steering_angle), params)[0]
+    return _masses(math.tan(steering_angle), params.mass, params.izz, params.wheelbase)[0]
 
 
 def generalized_mass_derivative(steering_angle, params):
     """Return dM/dphi = (m/2 + 2 Izz / L^2) tan(phi) / cos^2(phi) [kg/rad]."""
-    return _mass_terms(math.tan(steering_angle), params)[1]
+    return _masses(math.tan(steering_angle), params.mass, params.izz, params.wheelbase)[1]
 
 
 def friction_force(speed, params):
